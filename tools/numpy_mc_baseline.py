@@ -7,7 +7,13 @@ Lemma 1), vectorised over runs (every signal is an array of shape (runs,)), with
 loops over steps and vehicles. numpy and the standard library only.
 
     python tools/numpy_mc_baseline.py SCENARIO.toml --runs R [--steps K] [--seed S]
-                                      [--json OUT.json] [--m4]
+                                      [--json OUT.json] [--m4] [--style tuned|plain]
+
+Two styles of the same model and the same statistics (mean and variance per step and
+vehicle), both vectorised over runs:
+- tuned (default): preallocated arrays, in-place `out=` operations, copies under masks.
+- plain: the equations written as they read, `theta * (e - ehat) + ehat`, with full matrix
+  products `A @ x + B * e` and `zeta.mean()`, `zeta.var(ddof=1)`: how most numpy code looks.
 
 Prints one line of JSON to stdout: runs, steps, vehicles, seconds (wall time of the
 simulation loop only, time.perf_counter) and vehicle_steps_per_second
@@ -360,6 +366,66 @@ def simulate(sc, runs, steps, seed, m4=False):
     return mean, var, mom4, seconds
 
 
+def simulate_plain(sc, runs, steps, seed):
+    """The same model as `simulate`, written the plain way. Returns mean, var (ddof=1) and
+    the wall time of the simulation loop."""
+    R = runs
+    veh = sc["vehicles"]; N = len(veh)
+    y0 = leader_trajectory(sc["leader"], sc["ts"], steps)
+    p = np.array([v["p"] for v in veh])
+    common = sc["model"] == "common-shock"
+    thr = (p / sc["shock"] if common else p)[:, None]
+    rng = np.random.default_rng(seed)
+    V = []
+    for v in veh:
+        Ag, Cg, _ = tf2ss(*v["G"]); Ak, Ck, Dk = tf2ss(*v["K"])
+        Bg = np.eye(Ag.shape[0], 1); Bk = np.eye(Ak.shape[0], 1)
+        V.append(dict(s=v["strategy"], h=v["h"], Ag=Ag, Bg=Bg, Cg=Cg, Ak=Ak, Bk=Bk, Ck=Ck, Dk=Dk,
+                      xg=np.zeros((Ag.shape[0], R)), xk=np.zeros((Ak.shape[0], R)),
+                      yold=np.zeros(R), m1=np.zeros(R), m2=np.zeros(R)))
+    mean = np.zeros((steps + 1, N)); var = np.zeros((steps + 1, N))
+    t0 = time.perf_counter()
+    for k in range(steps + 1):
+        if common:
+            theta = ((rng.random((N, R)) < thr) & (rng.random(R) < sc["shock"])).astype(float)
+        else:
+            theta = (rng.random((N, R)) < thr).astype(float)
+        ys = [v["Cg"] @ v["xg"] for v in V]
+        yprev = np.full(R, y0[k])
+        for i, v in enumerate(V):
+            th = theta[i]; y = ys[i]; h = v["h"]
+            w = (1 + h) * y - h * v["yold"]
+            zeta = yprev - w
+            s = v["s"]
+            if s == "hold-error-and-control":
+                ehat = th * (zeta - v["m1"]) + v["m1"]
+                u = v["Ck"] @ v["xk"]
+                uin = th * (u - v["m2"]) + v["m2"]
+                v["m1"], v["m2"] = ehat, u
+                e = ehat
+            else:
+                if s == "zero-error":
+                    e = th * zeta
+                elif s == "zero-measurement":
+                    e = th * yprev - w
+                elif s == "hold-measurement":
+                    v["m1"] = th * (yprev - v["m1"]) + v["m1"]
+                    e = v["m1"] - w
+                else:
+                    eta = 2 * v["m1"] - v["m2"]
+                    yhat = th * (yprev - eta) + eta
+                    v["m1"], v["m2"] = yhat, v["m1"]
+                    e = yhat - w
+                uin = v["Ck"] @ v["xk"] + v["Dk"] * e
+            v["xk"] = v["Ak"] @ v["xk"] + v["Bk"] * e
+            v["xg"] = v["Ag"] @ v["xg"] + v["Bg"] * uin
+            v["yold"] = y
+            mean[k, i] = zeta.mean()
+            var[k, i] = zeta.var(ddof=1)
+            yprev = y
+    return mean, var, time.perf_counter() - t0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -368,6 +434,8 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=None, help="horizon K (steps 0..=K); default: the scenario's")
     ap.add_argument("--seed", type=int, default=None, help="default: [channels] seed")
     ap.add_argument("--json", dest="json_out", default=None, help="write per-(step, vehicle) mean and variance")
+    ap.add_argument("--style", choices=("tuned", "plain"), default="tuned",
+                    help="how the numpy code is written (see the module docstring)")
     ap.add_argument("--m4", action="store_true",
                     help="also accumulate the fourth central moment (validation; slower)")
     a = ap.parse_args(argv)
@@ -385,8 +453,14 @@ def main(argv=None):
     steps = sc["steps"] if a.steps is None else a.steps
     seed = sc["seed"] if a.seed is None else a.seed
     N = len(sc["vehicles"])
-    mean, var, mom4, seconds = simulate(sc, a.runs, steps, seed, m4=a.m4)
-    summary = dict(runs=a.runs, steps=steps, vehicles=N, seconds=seconds,
+    if a.style == "plain":
+        if a.m4:
+            ap.error("--m4 goes with --style tuned")
+        mean, var, seconds = simulate_plain(sc, a.runs, steps, seed)
+        mom4 = None
+    else:
+        mean, var, mom4, seconds = simulate(sc, a.runs, steps, seed, m4=a.m4)
+    summary = dict(runs=a.runs, steps=steps, vehicles=N, style=a.style, seconds=seconds,
                    vehicle_steps_per_second=a.runs * (steps + 1) * N / seconds)
     if a.json_out:
         full = dict(summary, scenario=sc["name"], seed=seed, model=sc["model"],

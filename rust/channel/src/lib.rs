@@ -13,7 +13,7 @@
 pub mod rng;
 
 use nalgebra::DMatrix;
-use rng::{bits53, key, threshold, uniform, Stream};
+use rng::{key, threshold, uniform, Stream};
 
 /// Two-state Markov loss of one link (Gilbert 1960, Elliott 1963).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -312,74 +312,143 @@ impl ChannelSampler {
     /// distance model reads the current gaps `gaps[link * lanes + lane]` [m]; the other
     /// models ignore them. Steps must be drawn in order for Gilbert–Elliott.
     pub fn draw(&mut self, step: u64, gaps: Option<&[f64]>, theta: &mut [f64]) {
-        let (seed, lanes, run0) = (self.seed, self.lanes, self.first_run);
-        let n = self.links();
-        // θ = [uniform < p], as an exact integer-threshold comparison.
-        let constant = |theta: &mut [f64], link: usize, p: f64| {
-            let (k, t) = (key(seed, step, link as u64, Stream::Link), threshold(p));
-            let out = &mut theta[link * lanes..(link + 1) * lanes];
-            for (l, o) in out.iter_mut().enumerate() {
-                *o = ((bits53(k, run0 + l as u64) as f64) < t) as u8 as f64;
+        let lanes = self.lanes;
+        for i in 0..self.links() {
+            let ls = self.link_step(step, i);
+            let r = i * lanes..(i + 1) * lanes;
+            let (theta, gaps) = (&mut theta[r.clone()], gaps.map(|g| &g[r]));
+            let mut off = 0;
+            while off + LANE_CHUNK <= lanes {
+                let g = match gaps {
+                    Some(g) => g[off..off + LANE_CHUNK].try_into().unwrap(),
+                    None => [ls.nominal_gap; LANE_CHUNK],
+                };
+                theta[off..off + LANE_CHUNK].copy_from_slice(&self.draw_at(&ls, off, &g));
+                off += LANE_CHUNK;
             }
-        };
+            for l in off..lanes {
+                let g = gaps.map_or(ls.nominal_gap, |g| g[l]);
+                theta[l] = self.draw_at::<1>(&ls, l, &[g])[0];
+            }
+        }
+    }
+
+    /// What every run shares in the draw of `link` at `step`: the keys and thresholds.
+    /// `draw_at` with it, for every lane in turn; for Gilbert–Elliott, steps in order.
+    #[inline]
+    pub fn link_step(&self, step: u64, link: usize) -> LinkStep {
+        let link_key = key(self.seed, step, link as u64, Stream::Link);
+        let (mut t, mut second, mut t_second, mut nominal_gap) = (0, 0, 0, 0.0);
         match &self.model {
-            ChannelModel::Independent { p } => {
-                for i in 0..n {
-                    constant(theta, i, p[i]);
-                }
-            }
+            ChannelModel::Independent { p } => t = int_threshold(p[link]),
             ChannelModel::CommonShock { p, shock } => {
                 // θ_i = S b_i: S shared by the links of a run, b_i ~ Bernoulli(p_i / shock).
-                for i in 0..n {
-                    constant(theta, i, p[i] / shock);
+                t = int_threshold(p[link] / shock);
+                second = key(self.seed, step, 0, Stream::Shock);
+                t_second = int_threshold(*shock);
+            }
+            ChannelModel::GilbertElliott { .. } => {
+                second = key(self.seed, step, link as u64, Stream::Transition);
+            }
+            ChannelModel::Distance { nominal_gap: g, .. } => nominal_gap = g[link],
+            ChannelModel::Covariance { .. } => unreachable!("checked in new"),
+        }
+        LinkStep {
+            link,
+            link_key,
+            t,
+            second,
+            t_second,
+            nominal_gap,
+        }
+    }
+
+    /// `θ` of the link of `ls` for the `M` runs `first_run + off ..`, given their gaps to the
+    /// predecessor [m] (read by the distance model only).
+    #[inline(always)]
+    pub fn draw_at<const M: usize>(
+        &mut self,
+        ls: &LinkStep,
+        off: usize,
+        gaps: &[f64; M],
+    ) -> [f64; M] {
+        let run = self.first_run + off as u64;
+        let bits = lane_bits::<M>(ls.link_key, run);
+        let mut theta = [0.0; M];
+        match &self.model {
+            ChannelModel::Independent { .. } => {
+                for k in 0..M {
+                    theta[k] = (bits[k] < ls.t) as u8 as f64;
                 }
-                let (k, t) = (key(seed, step, 0, Stream::Shock), threshold(*shock));
-                for l in 0..lanes {
-                    if (bits53(k, run0 + l as u64) as f64) >= t {
-                        for i in 0..n {
-                            theta[i * lanes + l] = 0.0;
-                        }
-                    }
+            }
+            ChannelModel::CommonShock { .. } => {
+                let shock = lane_bits::<M>(ls.second, run);
+                for k in 0..M {
+                    theta[k] = ((bits[k] < ls.t) & (shock[k] < ls.t_second)) as u8 as f64;
                 }
             }
             ChannelModel::GilbertElliott { links } => {
-                for (i, ge) in links.iter().enumerate() {
-                    let k = key(seed, step, i as u64, Stream::Link);
-                    let (t_bad, t_good) =
-                        (threshold(1.0 - ge.loss_bad), threshold(1.0 - ge.loss_good));
-                    let state = &self.bad[i * lanes..(i + 1) * lanes];
-                    for l in 0..lanes {
-                        let t = if state[l] { t_bad } else { t_good };
-                        theta[i * lanes + l] =
-                            ((bits53(k, run0 + l as u64) as f64) < t) as u8 as f64;
-                    }
+                let ge = &links[ls.link];
+                let (t_bad, t_good) = (threshold(1.0 - ge.loss_bad), threshold(1.0 - ge.loss_good));
+                let u = lane_bits::<M>(ls.second, run);
+                let lanes = self.lanes;
+                let state = &mut self.bad[ls.link * lanes + off..ls.link * lanes + off + M];
+                for k in 0..M {
+                    let t = if state[k] { t_bad } else { t_good };
+                    theta[k] = ((bits[k] as f64) < t) as u8 as f64;
                     // Then move the chain to step + 1.
-                    let k = key(seed, step, i as u64, Stream::Transition);
-                    for l in 0..lanes {
-                        let u = uniform(k, run0 + l as u64);
-                        let s = &mut self.bad[i * lanes + l];
-                        *s = if *s {
-                            u >= ge.p_bad_to_good
-                        } else {
-                            u < ge.p_good_to_bad
-                        };
-                    }
+                    let u = u[k] as f64 * (1.0 / (1u64 << 53) as f64);
+                    state[k] = if state[k] {
+                        u >= ge.p_bad_to_good
+                    } else {
+                        u < ge.p_good_to_bad
+                    };
                 }
             }
-            ChannelModel::Distance { model, nominal_gap } => {
-                for i in 0..n {
-                    let k = key(seed, step, i as u64, Stream::Link);
-                    for l in 0..lanes {
-                        let gap = gaps.map_or(nominal_gap[i], |g| g[i * lanes + l]);
-                        theta[i * lanes + l] = ((bits53(k, run0 + l as u64) as f64)
-                            < threshold(model.arrival(gap)))
-                            as u8 as f64;
-                    }
+            ChannelModel::Distance { model, .. } => {
+                for k in 0..M {
+                    theta[k] = ((bits[k] as f64) < threshold(model.arrival(gaps[k]))) as u8 as f64;
                 }
             }
             ChannelModel::Covariance { .. } => unreachable!("checked in new"),
         }
+        theta
     }
+}
+
+/// Lanes drawn together by [`ChannelSampler::draw`].
+const LANE_CHUNK: usize = 8;
+
+/// The per-(step, link) part of a draw: see [`ChannelSampler::link_step`].
+#[derive(Debug, Clone, Copy)]
+pub struct LinkStep {
+    link: usize,
+    link_key: u64,
+    /// Integer threshold of the link draw ([`int_threshold`]).
+    t: u64,
+    /// The common shock's or the Gilbert–Elliott transition's key.
+    second: u64,
+    t_second: u64,
+    nominal_gap: f64,
+}
+
+/// `bits53(key, run + k)` for `k < M`. `run · c` is stepped by additions, which are exact in
+/// wrapping arithmetic, so this is [`bits53`] to the bit.
+#[inline(always)]
+fn lane_bits<const M: usize>(key: u64, run: u64) -> [u64; M] {
+    const C: u64 = rng::RUN_MULTIPLIER;
+    let base = run.wrapping_mul(C);
+    let mut out = [0u64; M];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = rng::mix(key ^ base.wrapping_add((k as u64).wrapping_mul(C))) >> 11;
+    }
+    out
+}
+
+/// The integer form of `uniform < p`: for the 53-bit integer `m` of a draw, `m 2^-53 < p`
+/// iff `m < ⌈p 2^53⌉`, exactly ([`threshold`] is exact, and `m` is an integer).
+fn int_threshold(p: f64) -> u64 {
+    threshold(p).ceil() as u64
 }
 
 #[cfg(test)]

@@ -49,8 +49,11 @@ pub fn uniform(key: u64, run: u64) -> f64 {
 /// The 53 random bits of a draw, as an integer `m` with `uniform = m 2^-53`.
 #[inline]
 pub fn bits53(key: u64, run: u64) -> u64 {
-    mix(key ^ run.wrapping_mul(0x9FB2_1C65_1E98_DF25)) >> 11
+    mix(key ^ run.wrapping_mul(RUN_MULTIPLIER)) >> 11
 }
+
+/// The odd constant that spreads the run index before mixing.
+pub const RUN_MULTIPLIER: u64 = 0x9FB2_1C65_1E98_DF25;
 
 /// `uniform(key, run) < p` without the division: `m 2^-53 < p` iff `m < p 2^53`, exactly,
 /// since scaling by a power of two is exact. `threshold(p)` is `p 2^53`.

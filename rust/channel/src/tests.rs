@@ -187,3 +187,56 @@ fn draws_do_not_depend_on_batching() {
         }
     }
 }
+
+/// The chunked draws are the definition `θ = [bits53(key(seed, step, link), run) < p 2^53]`
+/// (and `S = [bits53(shock key, run) < shock 2^53]`), to the bit, for runs inside and outside
+/// whole chunks and an offset first run.
+#[test]
+fn draws_are_the_counter_definition() {
+    use rng::bits53;
+    let (seed, first, lanes) = (5, 1_000_003u64, 2 * LANE_CHUNK + 5);
+    let p = vec![0.9, 0.37, 1.0];
+    for model in [
+        ChannelModel::Independent { p: p.clone() },
+        ChannelModel::CommonShock {
+            p: p.iter().map(|x| x * 0.95).collect(),
+            shock: 0.95,
+        },
+    ] {
+        let mut s = ChannelSampler::new(&model, seed, first, lanes);
+        let mut theta = vec![0.0; 3 * lanes];
+        for step in 0..20 {
+            s.draw(step, None, &mut theta);
+            for i in 0..3 {
+                for l in 0..lanes {
+                    let run = first + l as u64;
+                    let arrive = |p: f64, stream| {
+                        (bits53(
+                            key(
+                                seed,
+                                step,
+                                if stream == Stream::Shock { 0 } else { i as u64 },
+                                stream,
+                            ),
+                            run,
+                        ) as f64)
+                            < threshold(p)
+                    };
+                    let want = match &model {
+                        ChannelModel::Independent { p } => arrive(p[i], Stream::Link),
+                        ChannelModel::CommonShock { p, shock } => {
+                            arrive(p[i] / shock, Stream::Link) && arrive(*shock, Stream::Shock)
+                        }
+                        _ => unreachable!(),
+                    };
+                    assert_eq!(
+                        theta[i * lanes + l],
+                        want as u8 as f64,
+                        "{} step {step} link {i} lane {l}",
+                        model.name()
+                    );
+                }
+            }
+        }
+    }
+}

@@ -13,46 +13,64 @@
 use platoon_lti::StateSpace;
 use platoon_mss::{Strategy, VehicleBlocks};
 
+/// Lanes advanced together by the `*_at` kernels: one AVX-512 register of `f64`, two AVX2
+/// ones. The slice methods run whole chunks of `W` lanes, then the rest one by one; the
+/// arithmetic of a lane is the same either way, to the bit.
+pub const W: usize = 16;
+
 /// A SISO state-space block for `L` lanes: `x+ = A x + B u`, `y = C x + D u`.
+///
+/// Only the nonzero entries are kept, in their order: a lane does the arithmetic of the dense
+/// products with the zero terms skipped.
 #[derive(Debug, Clone)]
 pub struct BlockBank {
-    n: usize,
     lanes: usize,
-    /// Row-major `A`.
-    a: Vec<f64>,
-    b: Vec<f64>,
-    c: Vec<f64>,
+    rows: Vec<Row>,
+    /// Nonzero `(j, C_j)`.
+    c: Vec<(usize, f64)>,
     d: f64,
-    /// `Some(c)` for a row that only copies state `c` (`x_r+ = x_c`, as in the shift rows of
-    /// the companion realisation): a copy instead of arithmetic.
-    shift: Vec<Option<usize>>,
     x: Vec<f64>,
     next: Vec<f64>,
+}
+
+/// One row of `x+ = A x + B u`.
+#[derive(Debug, Clone)]
+enum Row {
+    /// `x_r+ = x_c`, as in the shift rows of the companion realisation: a copy.
+    Shift(usize),
+    /// `x_r+ = B_r u + Σ A_rc x_c` over the nonzero `A_rc`; `b` is `None` when `B_r = 0`.
+    Sum {
+        b: Option<f64>,
+        terms: Vec<(usize, f64)>,
+    },
 }
 
 impl BlockBank {
     pub fn new(ss: &StateSpace, lanes: usize) -> Self {
         let n = ss.order();
-        let mut a = Vec::with_capacity(n * n);
-        for r in 0..n {
-            for c in 0..n {
-                a.push(ss.a[(r, c)]);
-            }
-        }
-        let shift = (0..n)
+        let rows = (0..n)
             .map(|r| {
-                let nz: Vec<usize> = (0..n).filter(|&c| a[r * n + c] != 0.0).collect();
-                (ss.b[r] == 0.0 && nz.len() == 1 && a[r * n + nz[0]] == 1.0).then(|| nz[0])
+                let terms: Vec<(usize, f64)> = (0..n)
+                    .map(|c| (c, ss.a[(r, c)]))
+                    .filter(|&(_, a)| a != 0.0)
+                    .collect();
+                match (ss.b[r], terms.as_slice()) {
+                    (b, &[(c, a)]) if b == 0.0 && a == 1.0 => Row::Shift(c),
+                    (b, _) => Row::Sum {
+                        b: (b != 0.0).then_some(b),
+                        terms,
+                    },
+                }
             })
             .collect();
         Self {
-            n,
             lanes,
-            a,
-            b: ss.b.iter().copied().collect(),
-            c: ss.c.iter().copied().collect(),
+            rows,
+            c: (0..n)
+                .map(|j| (j, ss.c[j]))
+                .filter(|&(_, c)| c != 0.0)
+                .collect(),
             d: ss.d,
-            shift,
             x: vec![0.0; n * lanes],
             next: vec![0.0; n * lanes],
         }
@@ -69,57 +87,107 @@ impl BlockBank {
 
     /// `y = C x + D u` for every lane.
     pub fn output(&self, u: &[f64], y: &mut [f64]) {
-        self.state_output(y);
-        if self.d != 0.0 {
-            for (yk, uk) in y[..self.lanes].iter_mut().zip(u) {
-                *yk += self.d * uk;
-            }
+        let l = self.lanes;
+        let (u, y) = (&u[..l], &mut y[..l]);
+        let mut off = 0;
+        while off + W <= l {
+            let v = self.output_at::<W>(off, u[off..off + W].try_into().unwrap());
+            y[off..off + W].copy_from_slice(&v);
+            off += W;
+        }
+        for k in off..l {
+            y[k] = self.output_at::<1>(k, &[u[k]])[0];
         }
     }
 
     /// `y = C x` (strictly proper blocks, or the part of the output without the input).
     pub fn state_output(&self, y: &mut [f64]) {
         let l = self.lanes;
-        y[..l].fill(0.0);
-        for j in 0..self.n {
-            let cj = self.c[j];
-            if cj != 0.0 {
-                let xj = &self.x[j * l..(j + 1) * l];
-                for k in 0..l {
-                    y[k] += cj * xj[k];
-                }
-            }
+        let y = &mut y[..l];
+        let mut off = 0;
+        while off + W <= l {
+            y[off..off + W].copy_from_slice(&self.state_output_at::<W>(off));
+            off += W;
+        }
+        for k in off..l {
+            y[k] = self.state_output_at::<1>(k)[0];
         }
     }
 
     /// `x = A x + B u` for every lane.
     pub fn advance(&mut self, u: &[f64]) {
-        let (n, l) = (self.n, self.lanes);
+        let l = self.lanes;
         let u = &u[..l];
-        for r in 0..n {
-            let br = self.b[r];
-            let out = &mut self.next[r * l..(r + 1) * l];
-            if let Some(c) = self.shift[r] {
-                out.copy_from_slice(&self.x[c * l..(c + 1) * l]);
-                continue;
+        let mut off = 0;
+        while off + W <= l {
+            self.advance_at::<W>(off, u[off..off + W].try_into().unwrap());
+            off += W;
+        }
+        for k in off..l {
+            self.advance_at::<1>(k, &[u[k]]);
+        }
+        self.commit();
+    }
+
+    /// `C x` for the `M` lanes from `off`.
+    #[inline(always)]
+    pub fn state_output_at<const M: usize>(&self, off: usize) -> [f64; M] {
+        let l = self.lanes;
+        let mut y = [0.0; M];
+        for &(j, cj) in &self.c {
+            let xj: &[f64; M] = self.x[j * l + off..j * l + off + M].try_into().unwrap();
+            for k in 0..M {
+                y[k] += cj * xj[k];
             }
-            if br == 0.0 {
-                out.fill(0.0);
-            } else {
-                for (o, uk) in out.iter_mut().zip(u) {
-                    *o = br * uk;
-                }
+        }
+        y
+    }
+
+    /// `C x + D u` for the `M` lanes from `off`.
+    #[inline(always)]
+    pub fn output_at<const M: usize>(&self, off: usize, u: &[f64; M]) -> [f64; M] {
+        let mut y = self.state_output_at::<M>(off);
+        if self.d != 0.0 {
+            for k in 0..M {
+                y[k] += self.d * u[k];
             }
-            for c in 0..n {
-                let arc = self.a[r * n + c];
-                if arc != 0.0 {
-                    let xc = &self.x[c * l..(c + 1) * l];
-                    for (o, xk) in out.iter_mut().zip(xc) {
-                        *o += arc * xk;
+        }
+        y
+    }
+
+    /// `A x + B u` for the `M` lanes from `off`, written to the next state. It takes effect at
+    /// [`commit`](Self::commit), which must follow once every lane has been advanced.
+    #[inline(always)]
+    pub fn advance_at<const M: usize>(&mut self, off: usize, u: &[f64; M]) {
+        let l = self.lanes;
+        let (x, next) = (&self.x, &mut self.next);
+        let lane = |j: usize| -> &[f64; M] { x[j * l + off..j * l + off + M].try_into().unwrap() };
+        for (r, row) in self.rows.iter().enumerate() {
+            // Accumulated in a local, so that the lanes stay in registers.
+            let mut acc = [0.0; M];
+            match row {
+                Row::Shift(c) => acc = *lane(*c),
+                Row::Sum { b, terms } => {
+                    if let Some(b) = b {
+                        for k in 0..M {
+                            acc[k] = b * u[k];
+                        }
+                    }
+                    for &(c, a) in terms {
+                        let xc = lane(c);
+                        for k in 0..M {
+                            acc[k] += a * xc[k];
+                        }
                     }
                 }
             }
+            next[r * l + off..r * l + off + M].copy_from_slice(&acc);
         }
+    }
+
+    /// Makes the states written by [`advance_at`](Self::advance_at) current.
+    #[inline]
+    pub fn commit(&mut self) {
         std::mem::swap(&mut self.x, &mut self.next);
     }
 }
@@ -137,8 +205,6 @@ pub struct ControllerBank {
     m1: Vec<f64>,
     /// `ŷ(k-2)` or `u(k-1)`.
     m2: Vec<f64>,
-    e: Vec<f64>,
-    u: Vec<f64>,
 }
 
 impl ControllerBank {
@@ -151,8 +217,6 @@ impl ControllerBank {
             y_prev: vec![0.0; lanes],
             m1: vec![0.0; lanes],
             m2: vec![0.0; lanes],
-            e: vec![0.0; lanes],
-            u: vec![0.0; lanes],
         }
     }
 
@@ -167,13 +231,7 @@ impl ControllerBank {
     /// Back to the initial state: every state and memory zero (`y_i(-1) = y_i(0) = 0`).
     pub fn reset(&mut self) {
         self.controller.reset();
-        for v in [
-            &mut self.y_prev,
-            &mut self.m1,
-            &mut self.m2,
-            &mut self.e,
-            &mut self.u,
-        ] {
+        for v in [&mut self.y_prev, &mut self.m1, &mut self.m2] {
             v.fill(0.0);
         }
     }
@@ -185,56 +243,106 @@ impl ControllerBank {
     /// vehicle's own measured position `y_i(k)`. Writes the plant command to `command`.
     pub fn step(&mut self, theta: &[f64], y_rx: &[f64], y_own: &[f64], command: &mut [f64]) {
         let l = self.lanes;
+        let (theta, y_rx, y_own, command) =
+            (&theta[..l], &y_rx[..l], &y_own[..l], &mut command[..l]);
+        let mut off = 0;
+        while off + W <= l {
+            let r = off..off + W;
+            let c = self.step_at::<W>(
+                off,
+                theta[r.clone()].try_into().unwrap(),
+                y_rx[r.clone()].try_into().unwrap(),
+                y_own[r.clone()].try_into().unwrap(),
+            );
+            command[r].copy_from_slice(&c);
+            off += W;
+        }
+        for k in off..l {
+            command[k] = self.step_at::<1>(k, &[theta[k]], &[y_rx[k]], &[y_own[k]])[0];
+        }
+        self.commit();
+    }
+
+    /// One step for the `M` lanes from `off`; the arguments and the result as in
+    /// [`step`](Self::step). The controller's new state takes effect at
+    /// [`commit`](Self::commit), once every lane has stepped.
+    #[inline(always)]
+    pub fn step_at<const M: usize>(
+        &mut self,
+        off: usize,
+        theta: &[f64; M],
+        y_rx: &[f64; M],
+        y_own: &[f64; M],
+    ) -> [f64; M] {
         let h = self.h;
-        let (theta, y_rx, y_own) = (&theta[..l], &y_rx[..l], &y_own[..l]);
+        let r = off..off + M;
+        let y_prev: &mut [f64; M] = (&mut self.y_prev[r.clone()]).try_into().unwrap();
+        let m1: &mut [f64; M] = (&mut self.m1[r.clone()]).try_into().unwrap();
+        let m2: &mut [f64; M] = (&mut self.m2[r]).try_into().unwrap();
+        let mut e = [0.0; M];
+        let mut command = [0.0; M];
+        // w = (1 + h) y_i(k) - h y_i(k-1), the headway-weighted own position.
+        let mut w = [0.0; M];
+        for k in 0..M {
+            w[k] = (1.0 + h) * y_own[k] - h * y_prev[k];
+            y_prev[k] = y_own[k];
+        }
         match self.strategy {
             Strategy::HoldErrorAndControl => {
                 // ê(k) = θ (e(k) - ê(k-1)) + ê(k-1); û(k) = θ (u(k) - u(k-1)) + u(k-1),
                 // u = K[ê] strictly proper: u(k) depends on the state only.
-                self.controller.state_output(&mut self.u);
-                for k in 0..l {
-                    let w = (1.0 + h) * y_own[k] - h * self.y_prev[k];
-                    let e = y_rx[k] - w;
-                    let ehat = theta[k] * (e - self.m1[k]) + self.m1[k];
-                    let uhat = theta[k] * (self.u[k] - self.m2[k]) + self.m2[k];
-                    command[k] = uhat;
-                    self.e[k] = ehat;
-                    self.m1[k] = ehat;
-                    self.m2[k] = self.u[k];
-                    self.y_prev[k] = y_own[k];
+                let u = self.controller.state_output_at::<M>(off);
+                for k in 0..M {
+                    let ek = y_rx[k] - w[k];
+                    let ehat = theta[k] * (ek - m1[k]) + m1[k];
+                    command[k] = theta[k] * (u[k] - m2[k]) + m2[k];
+                    e[k] = ehat;
+                    m1[k] = ehat;
+                    m2[k] = u[k];
                 }
-                self.controller.advance(&self.e);
             }
-            strategy => {
-                for k in 0..l {
-                    let w = (1.0 + h) * y_own[k] - h * self.y_prev[k];
-                    self.e[k] = match strategy {
-                        // ê = θ e, e = y_{i-1} - w.
-                        Strategy::ZeroError => theta[k] * (y_rx[k] - w),
-                        // ŷ = θ y_{i-1}.
-                        Strategy::ZeroMeasurement => theta[k] * y_rx[k] - w,
-                        // ŷ = θ (y_{i-1} - ŷ(k-1)) + ŷ(k-1).
-                        Strategy::HoldMeasurement => {
-                            let yhat = theta[k] * (y_rx[k] - self.m1[k]) + self.m1[k];
-                            self.m1[k] = yhat;
-                            yhat - w
-                        }
-                        // ŷ = θ (y_{i-1} - η) + η, η = 2 ŷ(k-1) - ŷ(k-2).
-                        Strategy::ExtrapolateMeasurement => {
-                            let eta = 2.0 * self.m1[k] - self.m2[k];
-                            let yhat = theta[k] * (y_rx[k] - eta) + eta;
-                            self.m2[k] = self.m1[k];
-                            self.m1[k] = yhat;
-                            yhat - w
-                        }
-                        Strategy::HoldErrorAndControl => unreachable!(),
-                    };
-                    self.y_prev[k] = y_own[k];
+            // ê = θ e, e = y_{i-1} - w.
+            Strategy::ZeroError => {
+                for k in 0..M {
+                    e[k] = theta[k] * (y_rx[k] - w[k]);
                 }
-                self.controller.output(&self.e, command);
-                self.controller.advance(&self.e);
+            }
+            // ŷ = θ y_{i-1}.
+            Strategy::ZeroMeasurement => {
+                for k in 0..M {
+                    e[k] = theta[k] * y_rx[k] - w[k];
+                }
+            }
+            // ŷ = θ (y_{i-1} - ŷ(k-1)) + ŷ(k-1).
+            Strategy::HoldMeasurement => {
+                for k in 0..M {
+                    let yhat = theta[k] * (y_rx[k] - m1[k]) + m1[k];
+                    m1[k] = yhat;
+                    e[k] = yhat - w[k];
+                }
+            }
+            // ŷ = θ (y_{i-1} - η) + η, η = 2 ŷ(k-1) - ŷ(k-2).
+            Strategy::ExtrapolateMeasurement => {
+                for k in 0..M {
+                    let eta = 2.0 * m1[k] - m2[k];
+                    let yhat = theta[k] * (y_rx[k] - eta) + eta;
+                    m2[k] = m1[k];
+                    m1[k] = yhat;
+                    e[k] = yhat - w[k];
+                }
             }
         }
+        if self.strategy != Strategy::HoldErrorAndControl {
+            command = self.controller.output_at::<M>(off, &e);
+        }
+        self.controller.advance_at::<M>(off, &e);
+        command
+    }
+
+    /// Makes the controller states written by [`step_at`](Self::step_at) current.
+    #[inline]
+    pub fn commit(&mut self) {
+        self.controller.commit();
     }
 }
 

@@ -113,32 +113,34 @@ proptest! {
     }
 }
 
-/// Lanes are independent: a bank of lanes equals the same number of single controllers.
+/// Lanes are independent: a bank of lanes equals the same number of single controllers, to
+/// the bit. 19 lanes are two chunks of `W` = 8 and three lanes one by one.
 #[test]
 fn lanes_are_independent_runs() {
-    let b = blocks(
-        1.0,
-        1.35,
-        -0.88,
-        0.79,
-        4.0,
+    for strategy in [
         Strategy::ExtrapolateMeasurement,
-    );
-    let lanes = 4;
-    let mut bank = ControllerBank::new(&b, lanes);
-    let mut singles: Vec<VehicleController> =
-        (0..lanes).map(|_| VehicleController::new(&b)).collect();
-    for k in 0..50 {
-        let theta: Vec<f64> = (0..lanes)
-            .map(|l| ((k + l) % 3 != 0) as u8 as f64)
-            .collect();
-        let y_rx: Vec<f64> = (0..lanes).map(|l| (k * 3 + l) as f64).collect();
-        let y_own: Vec<f64> = (0..lanes).map(|l| (k * 2 + l) as f64 * 0.9).collect();
-        let mut cmd = vec![0.0; lanes];
-        bank.step(&theta, &y_rx, &y_own, &mut cmd);
-        for l in 0..lanes {
-            let c = singles[l].step((theta[l] == 1.0).then_some(y_rx[l]), y_own[l]);
-            assert_eq!(c, cmd[l]);
+        Strategy::ZeroError,
+        Strategy::HoldErrorAndControl,
+        Strategy::ZeroMeasurement,
+        Strategy::HoldMeasurement,
+    ] {
+        let b = blocks(1.0, 1.35, -0.88, 0.79, 4.0, strategy);
+        let lanes = 2 * super::W + 3;
+        let mut bank = ControllerBank::new(&b, lanes);
+        let mut singles: Vec<VehicleController> =
+            (0..lanes).map(|_| VehicleController::new(&b)).collect();
+        for k in 0..50 {
+            let theta: Vec<f64> = (0..lanes)
+                .map(|l| ((k + l) % 3 != 0) as u8 as f64)
+                .collect();
+            let y_rx: Vec<f64> = (0..lanes).map(|l| (k * 3 + l) as f64).collect();
+            let y_own: Vec<f64> = (0..lanes).map(|l| (k * 2 + l) as f64 * 0.9).collect();
+            let mut cmd = vec![0.0; lanes];
+            bank.step(&theta, &y_rx, &y_own, &mut cmd);
+            for l in 0..lanes {
+                let c = singles[l].step((theta[l] == 1.0).then_some(y_rx[l]), y_own[l]);
+                assert_eq!(c.to_bits(), cmd[l].to_bits(), "{strategy:?} k={k} lane {l}");
+            }
         }
     }
 }

@@ -15,8 +15,8 @@ pub mod compare;
 pub mod stats;
 
 use nalgebra::DVector;
-use platoon_channel::{ChannelModel, ChannelSampler};
-use platoon_control::{BlockBank, ControllerBank};
+use platoon_channel::{ChannelModel, ChannelSampler, LinkStep};
+use platoon_control::{BlockBank, ControllerBank, W};
 use platoon_mss::VehicleModel;
 use platoon_scenario::{Scenario, VehicleKind};
 use rayon::prelude::*;
@@ -61,10 +61,7 @@ enum Dynamics {
         controller: Box<ControllerBank>,
         plant: BlockBank,
     },
-    Custom {
-        model: VehicleModel,
-        x: Vec<DVector<f64>>,
-    },
+    Custom(Custom),
 }
 
 impl Dynamics {
@@ -75,57 +72,37 @@ impl Dynamics {
                 controller: Box::new(ControllerBank::new(blocks, lanes)),
                 plant: BlockBank::new(&blocks.plant, lanes),
             },
-            VehicleKind::Custom(_) => Dynamics::Custom {
+            VehicleKind::Custom(_) => Dynamics::Custom(Custom {
                 model: model.clone(),
                 x: (0..lanes).map(|_| DVector::zeros(model.n_x())).collect(),
-            },
+            }),
         }
     }
+}
 
+/// A vehicle given by its `F_i` (Lemma 1's state space), one state per lane.
+struct Custom {
+    model: VehicleModel,
+    x: Vec<DVector<f64>>,
+}
+
+impl Custom {
     /// `y_i(k)` for every lane.
     fn position(&self, y: &mut [f64]) {
-        match self {
-            Dynamics::Blocks { plant, .. } => plant.state_output(y),
-            Dynamics::Custom { model, x } => {
-                for (l, xl) in x.iter().enumerate() {
-                    y[l] = model.c_y.dot(&xl.transpose());
-                }
-            }
+        for (l, xl) in self.x.iter().enumerate() {
+            y[l] = self.model.c_y.dot(&xl.transpose());
         }
     }
 
-    /// Tracking error, command and the step to `k+1`, given the predecessor position,
-    /// the own position and last position, and the channel outcomes.
-    fn step(
-        &mut self,
-        y_pred: &[f64],
-        y_own: &[f64],
-        y_last: &[f64],
-        theta: &[f64],
-        zeta: &mut [f64],
-        cmd: &mut [f64],
-    ) {
-        match self {
-            Dynamics::Blocks {
-                h,
-                controller,
-                plant,
-            } => {
-                let h = *h;
-                for l in 0..zeta.len() {
-                    zeta[l] = y_pred[l] - (1.0 + h) * y_own[l] + h * y_last[l];
-                }
-                controller.step(theta, y_pred, y_own, cmd);
-                plant.advance(cmd);
-            }
-            Dynamics::Custom { model, x } => {
-                for (l, xl) in x.iter_mut().enumerate() {
-                    zeta[l] = model.c_zeta.dot(&xl.transpose()) + model.d_zeta * y_pred[l];
-                    let v = &model.c_v * &*xl + &model.d_v * y_pred[l];
-                    cmd[l] = theta[l] * v[0];
-                    *xl = &model.a * &*xl + &model.b * v * theta[l];
-                }
-            }
+    /// Tracking error, command and the step to `k+1`, given the predecessor position and
+    /// the channel outcomes.
+    fn step(&mut self, y_pred: &[f64], theta: &[f64], zeta: &mut [f64], cmd: &mut [f64]) {
+        let model = &self.model;
+        for (l, xl) in self.x.iter_mut().enumerate() {
+            zeta[l] = model.c_zeta.dot(&xl.transpose()) + model.d_zeta * y_pred[l];
+            let v = &model.c_v * &*xl + &model.d_v * y_pred[l];
+            cmd[l] = theta[l] * v[0];
+            *xl = &model.a * &*xl + &model.b * v * theta[l];
         }
     }
 }
@@ -139,7 +116,102 @@ struct Setup<'a> {
 
 /// Simulates `runs_in_batch` runs starting at run `first_run`; returns the per-point moments
 /// of the batch and the rows of kept runs (`run < keep`).
+///
+/// The same code is compiled for AVX-512 and AVX2 besides the portable build, and picked by
+/// what the CPU has. None of them fuses a multiply and an add, so all three give the same
+/// bits.
+#[allow(unsafe_code)]
 fn batch(
+    setup: &Setup,
+    first_run: u64,
+    lanes: usize,
+    keep: u64,
+) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512dq") {
+            // SAFETY: the CPU has the features the function is compiled for.
+            return unsafe { batch_avx512(setup, first_run, lanes, keep) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above.
+            return unsafe { batch_avx2(setup, first_run, lanes, keep) };
+        }
+    }
+    batch_lanes(setup, first_run, lanes, keep)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq")]
+fn batch_avx512(
+    s: &Setup,
+    first: u64,
+    lanes: usize,
+    keep: u64,
+) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+    batch_lanes(s, first, lanes, keep)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn batch_avx2(
+    s: &Setup,
+    first: u64,
+    lanes: usize,
+    keep: u64,
+) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+    batch_lanes(s, first, lanes, keep)
+}
+
+/// One vehicle of the block form, one step, for the `M` lanes from `off`: the channel draw,
+/// `ζ_i(k)`, the runtime controller and the plant, fused so that the lanes' values stay in
+/// registers. `y_pred` holds `y_{i-1}(k)`, `y_last` `y_i(k-1)`; writes `y_i(k)` to `own`
+/// and `ζ`, `θ` and the command to `out`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn blocks_at<const M: usize>(
+    h: f64,
+    min_gap: f64,
+    controller: &mut ControllerBank,
+    plant: &mut BlockBank,
+    sampler: &mut ChannelSampler,
+    ls: &LinkStep,
+    off: usize,
+    y_pred: &[f64],
+    y_last: &[f64],
+    own: &mut [f64],
+    out: &mut VehicleOut,
+) {
+    let r = off..off + M;
+    let y_own = plant.state_output_at::<M>(off);
+    let yp: &[f64; M] = y_pred[r.clone()].try_into().unwrap();
+    let yl: &[f64; M] = y_last[r.clone()].try_into().unwrap();
+    let mut gaps = [0.0; M];
+    for k in 0..M {
+        gaps[k] = yp[k] - y_own[k] + min_gap;
+    }
+    let theta = sampler.draw_at::<M>(ls, off, &gaps);
+    let mut zeta = [0.0; M];
+    for k in 0..M {
+        zeta[k] = yp[k] - (1.0 + h) * y_own[k] + h * yl[k];
+    }
+    let cmd = controller.step_at::<M>(off, &theta, yp, &y_own);
+    plant.advance_at::<M>(off, &cmd);
+    own[r.clone()].copy_from_slice(&y_own);
+    out.zeta[r.clone()].copy_from_slice(&zeta);
+    out.theta[r.clone()].copy_from_slice(&theta);
+    out.cmd[r].copy_from_slice(&cmd);
+}
+
+/// The per-lane results of one vehicle at one step.
+struct VehicleOut {
+    zeta: Vec<f64>,
+    theta: Vec<f64>,
+    cmd: Vec<f64>,
+}
+
+#[inline(always)]
+fn batch_lanes(
     setup: &Setup,
     first_run: u64,
     lanes: usize,
@@ -154,63 +226,90 @@ fn batch(
         .map(|v| Dynamics::new(&v.kind, &v.model, lanes))
         .collect();
     let mut sampler = ChannelSampler::new(&setup.model, s.seed, first_run, lanes);
-    let needs_gaps = matches!(setup.model, ChannelModel::Distance { .. });
     let mut pos = vec![0.0; n * lanes];
     let mut last = vec![0.0; n * lanes];
-    let mut gaps = vec![0.0; n * lanes];
-    let mut theta = vec![0.0; n * lanes];
-    let mut zeta = vec![0.0; lanes];
-    let mut cmd = vec![0.0; lanes];
-    let leader = vec![0.0; lanes];
-    let mut leader_now = leader.clone();
+    let mut vo = VehicleOut {
+        zeta: vec![0.0; lanes],
+        theta: vec![0.0; lanes],
+        cmd: vec![0.0; lanes],
+    };
+    let mut leader_now = vec![0.0; lanes];
     let mut out = Vec::with_capacity(steps * n);
     let kept = keep.saturating_sub(first_run).min(lanes as u64) as usize;
     let mut rows = Vec::new();
     for k in 0..steps {
-        for (i, d) in dyn_.iter().enumerate() {
-            d.position(&mut pos[i * lanes..(i + 1) * lanes]);
-        }
         leader_now.fill(setup.y0[k]);
-        if needs_gaps {
-            for i in 0..n {
-                let g = s.vehicles[i].min_gap;
-                for l in 0..lanes {
-                    let ahead = if i == 0 {
-                        leader_now[l]
-                    } else {
-                        pos[(i - 1) * lanes + l]
-                    };
-                    gaps[i * lanes + l] = ahead - pos[i * lanes + l] + g;
-                }
-            }
-        }
-        sampler.draw(k as u64, needs_gaps.then_some(&gaps[..]), &mut theta);
         for i in 0..n {
-            let (before, own) = pos.split_at(i * lanes);
+            let ls = sampler.link_step(k as u64, i);
+            let (before, rest) = pos.split_at_mut(i * lanes);
+            let own = &mut rest[..lanes];
             let y_pred = if i == 0 {
                 &leader_now[..]
             } else {
                 &before[(i - 1) * lanes..]
             };
-            let th = &theta[i * lanes..(i + 1) * lanes];
-            dyn_[i].step(
-                y_pred,
-                &own[..lanes],
-                &last[i * lanes..(i + 1) * lanes],
-                th,
-                &mut zeta,
-                &mut cmd,
-            );
-            out.push(Moments::of(&zeta));
+            let y_last = &last[i * lanes..(i + 1) * lanes];
+            let min_gap = s.vehicles[i].min_gap;
+            match &mut dyn_[i] {
+                Dynamics::Blocks {
+                    h,
+                    controller,
+                    plant,
+                } => {
+                    let mut off = 0;
+                    while off + W <= lanes {
+                        blocks_at::<W>(
+                            *h,
+                            min_gap,
+                            controller,
+                            plant,
+                            &mut sampler,
+                            &ls,
+                            off,
+                            y_pred,
+                            y_last,
+                            own,
+                            &mut vo,
+                        );
+                        off += W;
+                    }
+                    for l in off..lanes {
+                        blocks_at::<1>(
+                            *h,
+                            min_gap,
+                            controller,
+                            plant,
+                            &mut sampler,
+                            &ls,
+                            l,
+                            y_pred,
+                            y_last,
+                            own,
+                            &mut vo,
+                        );
+                    }
+                    controller.commit();
+                    plant.commit();
+                }
+                Dynamics::Custom(c) => {
+                    c.position(own);
+                    for l in 0..lanes {
+                        let gap = y_pred[l] - own[l] + min_gap;
+                        vo.theta[l] = sampler.draw_at::<1>(&ls, l, &[gap])[0];
+                    }
+                    c.step(y_pred, &vo.theta, &mut vo.zeta, &mut vo.cmd);
+                }
+            }
+            out.push(Moments::of(&vo.zeta));
             for l in 0..kept {
                 rows.push(TrajectoryRow {
                     run: first_run + l as u64,
                     step: k,
                     vehicle: i + 1,
                     position: own[l],
-                    zeta: zeta[l],
-                    theta: th[l],
-                    command: cmd[l],
+                    zeta: vo.zeta[l],
+                    theta: vo.theta[l],
+                    command: vo.cmd[l],
                 });
             }
         }

@@ -5,6 +5,23 @@
 //! fixed order, so memory does not grow with the number of runs and the result does not
 //! depend on the number of threads.
 
+/// Running sums kept by [`Moments::of`].
+pub const PARTIALS: usize = 32;
+
+/// The sum of the partial sums, pairwise in a fixed order.
+#[inline(always)]
+fn total(s: &[f64; PARTIALS]) -> f64 {
+    let mut t = *s;
+    let mut w = PARTIALS;
+    while w > 1 {
+        w /= 2;
+        for j in 0..w {
+            t[j] += t[j + w];
+        }
+    }
+    t[0]
+}
+
 /// Count, mean and central moment sums `M_p = Σ (x - mean)^p`, `p = 2, 3, 4`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Moments {
@@ -16,27 +33,50 @@ pub struct Moments {
 }
 
 impl Moments {
-    /// The moments of a sample, by two passes.
+    /// The moments of a sample, by two passes. Each pass keeps [`PARTIALS`] running sums,
+    /// element `j` into sum `j mod PARTIALS`, added up in a fixed order at the end: the same
+    /// input gives the same bits, and the passes vectorise.
+    #[inline(always)]
     pub fn of(x: &[f64]) -> Self {
         let n = x.len() as f64;
         if x.is_empty() {
             return Self::default();
         }
-        let mean = x.iter().sum::<f64>() / n;
-        let (mut m2, mut m3, mut m4) = (0.0, 0.0, 0.0);
-        for v in x {
+        let mut s = [0.0; PARTIALS];
+        let chunks = x.chunks_exact(PARTIALS);
+        let rest = chunks.remainder();
+        for c in chunks {
+            for j in 0..PARTIALS {
+                s[j] += c[j];
+            }
+        }
+        for (j, v) in rest.iter().enumerate() {
+            s[j] += v;
+        }
+        let mean = total(&s) / n;
+        let (mut m2, mut m3, mut m4) = ([0.0; PARTIALS], [0.0; PARTIALS], [0.0; PARTIALS]);
+        let mut add = |j: usize, v: f64| {
             let d = v - mean;
             let d2 = d * d;
-            m2 += d2;
-            m3 += d2 * d;
-            m4 += d2 * d2;
+            m2[j] += d2;
+            m3[j] += d2 * d;
+            m4[j] += d2 * d2;
+        };
+        let chunks = x.chunks_exact(PARTIALS);
+        for c in chunks {
+            for j in 0..PARTIALS {
+                add(j, c[j]);
+            }
+        }
+        for (j, v) in rest.iter().enumerate() {
+            add(j, *v);
         }
         Self {
             n,
             mean,
-            m2,
-            m3,
-            m4,
+            m2: total(&m2),
+            m3: total(&m3),
+            m4: total(&m4),
         }
     }
 

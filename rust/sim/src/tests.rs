@@ -193,3 +193,55 @@ fn custom_matrices_simulate_like_the_named_strategy() {
         );
     }
 }
+
+/// The kernel compiled for this CPU's vector units (what `simulate` runs) and the portable
+/// build give the same bits, for every strategy and channel model of the paper scenarios and a
+/// batch whose size is not a multiple of the chunk (so the one-lane tail runs too).
+#[test]
+fn vector_kernel_equals_portable_kernel() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sumo_scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(dir.join("paper"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.push(dir.join("checks/gilbert-elliott-bursts.toml"));
+    files.sort();
+    let mut checked = 0;
+    let mut scenarios: Vec<(String, Scenario)> = files
+        .iter()
+        .map(|f| (f.display().to_string(), Scenario::load(f).unwrap()))
+        .collect();
+    // The distance model, which reads the gaps inside the kernel.
+    let text = std::fs::read_to_string(dir.join("paper/homogeneous-p090.toml"))
+        .unwrap()
+        .replace("p = 0.9\n", "")
+        .replace(
+            "model = \"independent\"",
+            "model = \"distance\"\nsensitivity_dbm = -80.0",
+        );
+    let f = dir.join("distance.toml");
+    scenarios.push(("distance".into(), Scenario::parse(&text, &f).unwrap()));
+    for (f, s) in scenarios {
+        if !s.channel.can_sample() {
+            continue;
+        }
+        let setup = Setup {
+            scenario: &s,
+            y0: s.leader_trajectory(),
+            model: s.channel.clone(),
+        };
+        let lanes = 2 * W + 5;
+        let (a, ra) = batch(&setup, 77, lanes, 80);
+        let (b, rb) = batch_lanes(&setup, 77, lanes, 80);
+        let bits = |m: &[Moments]| -> Vec<[u64; 5]> {
+            m.iter()
+                .map(|m| [m.n, m.mean, m.m2, m.m3, m.m4].map(f64::to_bits))
+                .collect()
+        };
+        assert_eq!(bits(&a), bits(&b), "{f}");
+        assert_eq!(ra, rb, "{f}");
+        checked += 1;
+    }
+    assert!(checked >= 16, "{checked}");
+}

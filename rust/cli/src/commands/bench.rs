@@ -128,47 +128,53 @@ fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
             .output()
             .expect("platoon simulate runs")
     });
-    let (mut np_engine, mut np_whole) = (None, None);
-    if let Some(py) = venv_python() {
-        let script = root.join("tools/numpy_mc_baseline.py");
-        let mut inner = Vec::new();
-        let w = time(reps, || {
-            let o = std::process::Command::new(&py)
-                .args([
-                    script.to_str().unwrap(),
-                    scenario_file.to_str().unwrap(),
-                    "--runs",
-                    "10000",
-                ])
-                .output()
-                .expect("numpy baseline runs");
-            if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&o.stdout) {
-                inner.push(v["seconds"].as_f64().unwrap_or(f64::NAN));
-            }
+    // The numpy script in both of its styles (tools/numpy_mc_baseline.py): tuned, with
+    // in-place operations, and plain, the equations as they read.
+    for style in ["tuned", "plain"] {
+        let (mut np_engine, mut np_whole) = (None, None);
+        if let Some(py) = venv_python() {
+            let script = root.join("tools/numpy_mc_baseline.py");
+            let mut inner = Vec::new();
+            let w = time(reps, || {
+                let o = std::process::Command::new(&py)
+                    .args([
+                        script.to_str().unwrap(),
+                        scenario_file.to_str().unwrap(),
+                        "--runs",
+                        "10000",
+                        "--style",
+                        style,
+                    ])
+                    .output()
+                    .expect("numpy baseline runs");
+                if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&o.stdout) {
+                    inner.push(v["seconds"].as_f64().unwrap_or(f64::NAN));
+                }
+            });
+            inner.sort_by(f64::total_cmp);
+            np_engine = inner.get(inner.len() / 2).copied();
+            np_whole = Some(w);
+        }
+        println!(
+            "Monte Carlo, homogeneous 10 vehicles, 10,000 runs x 401 steps: engine {:.1} M vehicle-steps/s, numpy ({style}) {} M vehicle-steps/s",
+            work / engine / 1e6,
+            np_engine.map_or("-".to_string(), |t| format!("{:.1}", work / t / 1e6))
+        );
+        rows.push(Row {
+            what: format!("Monte Carlo engine vs numpy loop, {style} (s)"),
+            n: 10,
+            structured_s: engine,
+            dense_s: np_engine,
+            speedup: np_engine.map(|t| t / engine),
         });
-        inner.sort_by(f64::total_cmp);
-        np_engine = inner.get(inner.len() / 2).copied();
-        np_whole = Some(w);
+        rows.push(Row {
+            what: format!("whole simulate process vs numpy script, {style} (s)"),
+            n: 10,
+            structured_s: whole,
+            dense_s: np_whole,
+            speedup: np_whole.map(|t| t / whole),
+        });
     }
-    println!(
-        "Monte Carlo, homogeneous 10 vehicles, 10,000 runs x 401 steps: engine {:.1} M vehicle-steps/s, numpy {} M vehicle-steps/s",
-        work / engine / 1e6,
-        np_engine.map_or("-".to_string(), |t| format!("{:.1}", work / t / 1e6))
-    );
-    rows.push(Row {
-        what: "Monte Carlo engine vs numpy loop (s)".into(),
-        n: 10,
-        structured_s: engine,
-        dense_s: np_engine,
-        speedup: np_engine.map(|t| t / engine),
-    });
-    rows.push(Row {
-        what: "whole simulate process vs numpy script (s)".into(),
-        n: 10,
-        structured_s: whole,
-        dense_s: np_whole,
-        speedup: np_whole.map(|t| t / whole),
-    });
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(())
 }
@@ -269,7 +275,11 @@ pub fn run(out: &Path, dense_max: usize, quick: bool) -> Result<()> {
             r.n,
             r.structured_s,
             r.dense_s.map_or("-".into(), |d| format!("{d:.4}")),
-            r.speedup.map_or("-".into(), |x| format!("{x:.0}x")),
+            r.speedup.map_or("-".into(), |x| if x < 10.0 {
+                format!("{x:.1}x")
+            } else {
+                format!("{x:.0}x")
+            }),
         );
     }
     crate::output::ensure_dir(out)?;
