@@ -65,9 +65,22 @@ fn straight_road_cosim_equals_simulate() {
         "analysis.json",
         "report.html",
         "cosim.mcap",
+        "timing.json",
     ] {
         assert!(c.join(name).exists(), "{name}");
     }
+    // The bridge's timings: one round trip and one SUMO step per commanded step of each run
+    // (their values are wall clock and are benchmarked, not tested).
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(c.join("timing.json")).unwrap()).unwrap();
+    assert_eq!(t["runs_with_timing"], 2);
+    assert_eq!(t["round_trip_us"]["steps"], 2 * 200);
+    assert_eq!(t["sumo_step_us"]["steps"], 2 * 200);
+    let (median, p99) = (
+        t["round_trip_us"]["median"].as_f64().unwrap(),
+        t["round_trip_us"]["p99"].as_f64().unwrap(),
+    );
+    assert!(median > 0.0 && p99 >= median, "{t}");
 }
 
 /// The MCAP file is read by the Python `mcap` package: the topics, and one message per step

@@ -7,9 +7,15 @@ Order of events (every wait under a timeout):
 3. Ask the controller for the scene (a query on ``platoon/<run-id>/scene``).
 4. Start SUMO, insert the platoon, declare the bridge's liveliness token, publish state 0.
 5. For k = 0 .. steps-1: wait for command k, apply it, step, publish state k+1.
+6. Publish the timings on ``platoon/<run-id>/timing``: per step, the round trip from encoding
+   state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's
+   work), and the SUMO step apart from it.
 
 A command for another step, a malformed message, a lost controller or a timeout ends the run
 with a message that names the run and the step, and SUMO is closed.
+
+A worker (``serve_worker``) repeats this for run after run on one Zenoh session: before each
+run it asks ``platoon/<worker-id>/next`` for the run id, and it stops at an empty reply.
 """
 
 from __future__ import annotations
@@ -38,8 +44,14 @@ class LinkError(RuntimeError):
         self.code = code
 
 
-def zenoh_config(*, connect: str | None, config_file: str | None) -> zenoh.Config:
+def zenoh_config(*, connect: str | None, config_file: str | None, low_latency: bool = False) -> zenoh.Config:
+    """The session's configuration. ``low_latency`` selects Zenoh's low-latency unicast
+    transport with QoS off, which both ends must agree on: the controller asks for it when it
+    runs on its own default configuration."""
     cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    if low_latency:
+        cfg.insert_json5("transport/unicast/lowlatency", "true")
+        cfg.insert_json5("transport/unicast/qos/enabled", "false")
     if not config_file:
         cfg.insert_json5("mode", '"peer"')
         cfg.insert_json5("scouting/multicast/enabled", "false")
@@ -79,12 +91,21 @@ class Link:
             with Scene(config=config, gui=gui, run=run) as scene:
                 state = scene.insert()
                 token = session.liveliness().declare_token(wire.bridge_alive_key(self.run_id))
+                round_trip_ns: list[int] = []
+                sumo_step_ns: list[int] = []
                 try:
+                    t_state = time.perf_counter_ns()
                     publisher.put(state.encode())
                     for k in range(steps):
                         command = self._next_command(inbox, k)
+                        t_command = time.perf_counter_ns()
+                        round_trip_ns.append(t_command - t_state)
                         state = scene.step(command)
+                        t_state = time.perf_counter_ns()
+                        sumo_step_ns.append(t_state - t_command)
                         publisher.put(state.encode())
+                    timing = {"round_trip_ns": round_trip_ns, "sumo_step_ns": sumo_step_ns}
+                    session.put(wire.timing_key(self.run_id), json.dumps(timing))
                 finally:
                     token.undeclare()
             return EXIT_OK
@@ -121,9 +142,50 @@ class Link:
         return command
 
 
-def serve(*, connect: str | None, run_id: str, gui: bool, timeout: float, config_file: str | None) -> int:
+def next_run(session: zenoh.Session, worker_id: str, timeout: float) -> str | None:
+    """The id of the worker's next run, or None when there are no more."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for reply in session.get(wire.worker_next_key(worker_id), timeout=timeout):
+            if reply.ok is not None:
+                run_id = reply.ok.payload.to_bytes().decode()
+                return run_id or None
+        time.sleep(0.005)
+    raise LinkError(f"worker {worker_id}: no run handed out within {timeout} s", EXIT_TIMEOUT)
+
+
+def serve_worker(*, connect: str | None, worker_id: str, gui: bool, timeout: float, config_file: str | None,
+                 low_latency: bool = False) -> int:
     try:
-        session = zenoh.open(zenoh_config(connect=connect, config_file=config_file))
+        session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
+    except Exception as e:  # zenoh raises its own error type
+        print(f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session to {connect}: {e}", file=sys.stderr)
+        return EXIT_GONE
+    token = session.liveliness().declare_token(wire.worker_alive_key(worker_id))
+    run_id = "-"
+    try:
+        while True:
+            run_id = next_run(session, worker_id, timeout)
+            if run_id is None:
+                return EXIT_OK
+            code = Link(run_id=run_id, timeout=timeout).run(session=session, gui=gui)
+            if code != EXIT_OK:
+                return code
+    except LinkError as e:
+        print(f"platoon_bridge: {e}", file=sys.stderr)
+        return e.code
+    except SceneError as e:
+        print(f"platoon_bridge: run {run_id}: {e}", file=sys.stderr)
+        return EXIT_SCENE
+    finally:
+        token.undeclare()
+        session.close()
+
+
+def serve(*, connect: str | None, run_id: str, gui: bool, timeout: float, config_file: str | None,
+          low_latency: bool = False) -> int:
+    try:
+        session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
     except Exception as e:  # zenoh raises its own error type
         print(f"platoon_bridge: run {run_id}: cannot open a Zenoh session to {connect}: {e}", file=sys.stderr)
         return EXIT_GONE

@@ -181,3 +181,18 @@ def controller_alive_key(run_id: str) -> str:
 
 def scene_key(run_id: str) -> str:
     return f"platoon/{run_id}/scene"
+
+
+def worker_next_key(worker_id: str) -> str:
+    """Worker to controller, a query before each run: the reply is the next run id, or empty
+    when there are no more runs."""
+    return f"platoon/{worker_id}/next"
+
+
+def worker_alive_key(worker_id: str) -> str:
+    return f"platoon/{worker_id}/alive/worker"
+
+
+def timing_key(run_id: str) -> str:
+    """Bridge to controller, once after the last state: wall-clock timings (JSON)."""
+    return f"platoon/{run_id}/timing"

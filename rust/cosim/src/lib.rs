@@ -68,6 +68,15 @@ pub struct CosimOptions {
     pub start_timeout: Duration,
     /// A prefix for run ids, unique per invocation.
     pub run_prefix: String,
+    /// Zenoh's low-latency unicast transport on the default loopback session (both ends).
+    /// It does not fragment, so a message must fit in one batch: see [`fits_low_latency`].
+    pub low_latency: bool,
+}
+
+/// Whether the state of a platoon of `vehicles` (leader included) fits in one Zenoh batch
+/// (64 KiB, with room for the transport's own framing), as the low-latency transport needs.
+pub fn fits_low_latency(vehicles: usize) -> bool {
+    platoon_wire::state_len(vehicles) <= 60_000
 }
 
 /// Opens the controller's Zenoh session and returns it with the endpoint the bridge should
@@ -81,6 +90,12 @@ pub fn open_session(opts: &CosimOptions) -> Result<(zenoh::Session, String), Cos
             z(c.insert_json5("scouting/multicast/enabled", "false"))?;
             z(c.insert_json5("listen/endpoints", r#"["tcp/127.0.0.1:0"]"#))?;
             z(c.insert_json5("transport/link/tx/lease", "1000"))?;
+            if opts.low_latency {
+                // One small message per direction per step: Zenoh's low-latency transport (no
+                // batching task, no QoS lanes); the bridge is told to match (`--low-latency`).
+                z(c.insert_json5("transport/unicast/lowlatency", "true"))?;
+                z(c.insert_json5("transport/unicast/qos/enabled", "false"))?;
+            }
             c
         }
     };
@@ -120,6 +135,19 @@ pub struct RunResult {
     pub commands: Vec<Command>,
     /// The leader's trajectory in the paper's frame, `y0(k)`.
     pub leader: Vec<f64>,
+    /// The bridge's wall-clock timings, when it sent them. Not reproducible: kept out of the
+    /// byte-identical outputs.
+    pub timing: Option<Timing>,
+}
+
+/// Wall-clock timings measured by the bridge, one entry per step [ns].
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+pub struct Timing {
+    /// From encoding state `k` to holding the decoded command `k`: Zenoh both ways, both
+    /// encodings and this process's work, without the SUMO step.
+    pub round_trip_ns: Vec<u64>,
+    /// The SUMO step with applying the commands and reading the state back.
+    pub sumo_step_ns: Vec<u64>,
 }
 
 /// The scene as the bridge takes it (`bridge/platoon_bridge/scene.py`, `SceneConfig`).
@@ -158,15 +186,160 @@ pub fn scene_json(s: &Scenario, run: u64) -> Result<serde_json::Value, CosimErro
     }))
 }
 
-/// Kills the bridge if it is still there when the run ends, however it ends.
-struct BridgeProcess(Child);
+/// A bridge process. Its standard error is read as it comes (so a chatty bridge never blocks
+/// on a full pipe), and the last part of it is kept for error messages. Dropping it kills the
+/// process if it is still there, however the run ended.
+pub struct BridgeProcess {
+    child: Child,
+    stderr: std::sync::Arc<std::sync::Mutex<String>>,
+}
+
+impl BridgeProcess {
+    /// Starts `python -m platoon_bridge --connect ENDPOINT <who...>`.
+    fn spawn(endpoint: &str, who: [&str; 2], opts: &CosimOptions) -> Result<Self, CosimError> {
+        let mut args = vec![
+            "-m".to_string(),
+            "platoon_bridge".into(),
+            "--connect".into(),
+            endpoint.to_string(),
+            who[0].into(),
+            who[1].into(),
+            "--timeout".into(),
+            format!("{}", opts.step_timeout.as_secs_f64().max(1.0) * 2.0),
+        ];
+        if opts.gui {
+            args.push("--gui".into());
+        }
+        if opts.zenoh_config.is_none() && opts.low_latency {
+            args.push("--low-latency".into());
+        }
+        let mut child = std::process::Command::new(&opts.python)
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                CosimError::Setup(format!(
+                    "cannot start the bridge with {}: {e}",
+                    opts.python.display()
+                ))
+            })?;
+        let stderr = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        if let Some(pipe) = child.stderr.take() {
+            let keep = stderr.clone();
+            std::thread::spawn(move || {
+                use std::io::BufRead;
+                for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
+                    let mut k = keep.lock().expect("lock");
+                    k.push_str(&line);
+                    k.push('\n');
+                    if k.len() > 16_384 {
+                        let cut = k.len() - 8_192;
+                        let cut = (cut..k.len())
+                            .find(|&i| k.is_char_boundary(i))
+                            .unwrap_or(cut);
+                        k.drain(..cut);
+                    }
+                }
+            });
+        }
+        Ok(Self { child, stderr })
+    }
+
+    /// What the bridge wrote to standard error, after it exited (a short wait for the reader).
+    fn stderr_text(&self) -> String {
+        std::thread::sleep(Duration::from_millis(50));
+        self.stderr.lock().expect("lock").trim().to_string()
+    }
+}
 
 impl Drop for BridgeProcess {
     fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
         }
-        let _ = self.0.wait();
+        let _ = self.child.wait();
+    }
+}
+
+/// What a worker's `next` query is answered with.
+#[derive(Debug, Clone, PartialEq)]
+enum Next {
+    /// No run ready yet: no reply, the worker asks again.
+    Wait,
+    Run(String),
+    /// No more runs: an empty reply, and the worker exits.
+    Done,
+}
+
+/// A bridge that serves run after run (`python -m platoon_bridge --worker ID`): Python, Zenoh
+/// and the SUMO library start once instead of once per run.
+pub struct Worker {
+    id: String,
+    process: BridgeProcess,
+    next: std::sync::Arc<std::sync::Mutex<Next>>,
+    _queryable: zenoh::query::Queryable<()>,
+}
+
+impl Worker {
+    /// Starts worker `index` of this invocation.
+    pub fn spawn(
+        session: &zenoh::Session,
+        endpoint: &str,
+        opts: &CosimOptions,
+        index: usize,
+    ) -> Result<Self, CosimError> {
+        let id = format!("{}-w{index}", opts.run_prefix);
+        let next = std::sync::Arc::new(std::sync::Mutex::new(Next::Wait));
+        let answer = next.clone();
+        let queryable = z(session
+            .declare_queryable(keys::worker_next(&id))
+            .callback(move |q| {
+                let mut n = answer.lock().expect("lock");
+                let reply = match &*n {
+                    Next::Wait => return,
+                    Next::Run(run_id) => run_id.clone(),
+                    Next::Done => String::new(),
+                };
+                if q.reply(q.key_expr().clone(), reply).wait().is_ok() && *n != Next::Done {
+                    *n = Next::Wait;
+                }
+            })
+            .wait())?;
+        let process = BridgeProcess::spawn(endpoint, ["--worker", &id], opts)?;
+        Ok(Self {
+            id,
+            process,
+            next,
+            _queryable: queryable,
+        })
+    }
+
+    /// Tells the worker there are no more runs and waits for it to exit.
+    pub fn finish(mut self, timeout: Duration) -> Result<(), CosimError> {
+        *self.next.lock().expect("lock") = Next::Done;
+        let deadline = Instant::now() + timeout;
+        loop {
+            match self.process.child.try_wait() {
+                Ok(Some(status)) if status.success() => return Ok(()),
+                Ok(Some(status)) => {
+                    return Err(CosimError::Setup(format!(
+                        "worker bridge {} exited with {status}: {}",
+                        self.id,
+                        self.process.stderr_text()
+                    )))
+                }
+                _ if Instant::now() > deadline => {
+                    return Err(CosimError::Setup(format!(
+                        "worker bridge {} did not exit within {:.0} s after the last run",
+                        self.id,
+                        timeout.as_secs_f64()
+                    )))
+                }
+                _ => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
     }
 }
 
@@ -177,6 +350,19 @@ pub fn run_one(
     session: &zenoh::Session,
     endpoint: &str,
     opts: &CosimOptions,
+) -> Result<RunResult, CosimError> {
+    run_on(s, run, session, endpoint, opts, None)
+}
+
+/// One co-simulation run, on a bridge spawned for it (`worker` is `None`) or on a worker
+/// bridge that serves run after run.
+pub fn run_on(
+    s: &Scenario,
+    run: u64,
+    session: &zenoh::Session,
+    endpoint: &str,
+    opts: &CosimOptions,
+    worker: Option<&mut Worker>,
 ) -> Result<RunResult, CosimError> {
     let run_id = format!("{}-{run}", opts.run_prefix);
     let fail = |step: u64, message: String| CosimError::Run {
@@ -222,6 +408,7 @@ pub fn run_one(
         })
         .wait())?;
     let states = z(session.declare_subscriber(keys::state(&run_id)).wait())?;
+    let timings = z(session.declare_subscriber(keys::timing(&run_id)).wait())?;
     let bridge_alive = z(session
         .liveliness()
         .declare_subscriber(keys::bridge_alive(&run_id))
@@ -233,34 +420,16 @@ pub fn run_one(
         .declare_token(keys::controller_alive(&run_id))
         .wait())?;
 
-    let mut args = vec![
-        "-m".to_string(),
-        "platoon_bridge".into(),
-        "--connect".into(),
-        endpoint.to_string(),
-        "--run-id".into(),
-        run_id.clone(),
-    ];
-    args.extend([
-        "--timeout".into(),
-        format!("{}", opts.step_timeout.as_secs_f64().max(1.0) * 2.0),
-    ]);
-    if opts.gui {
-        args.push("--gui".into());
-    }
-    let child = std::process::Command::new(&opts.python)
-        .args(&args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| {
-            CosimError::Setup(format!(
-                "cannot start the bridge with {}: {e}",
-                opts.python.display()
-            ))
-        })?;
-    let mut bridge = BridgeProcess(child);
+    // Everything for the run is declared: now the bridge may start it.
+    let mut own = None;
+    let is_worker = worker.is_some();
+    let bridge: &mut BridgeProcess = match worker {
+        Some(w) => {
+            *w.next.lock().expect("lock") = Next::Run(run_id.clone());
+            &mut w.process
+        }
+        None => own.insert(BridgeProcess::spawn(endpoint, ["--run-id", &run_id], opts)?),
+    };
 
     let mut zeta = Vec::with_capacity(s.steps + 1);
     let mut rows = Vec::new();
@@ -298,21 +467,16 @@ pub fn run_one(
                     "the bridge is gone (its liveliness token was dropped)".into(),
                 ));
             }
-            if let Ok(Some(status)) = bridge.0.try_wait() {
+            if let Ok(Some(status)) = bridge.child.try_wait() {
                 // A state may still be in flight; take it if it is there.
                 if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
                     break sample;
-                }
-                let mut err = String::new();
-                if let Some(mut e) = bridge.0.stderr.take() {
-                    use std::io::Read;
-                    let _ = e.read_to_string(&mut err);
                 }
                 return Err(fail(
                     k as u64,
                     format!(
                         "the bridge exited ({status}) before sending this step: {}",
-                        err.trim()
+                        bridge.stderr_text()
                     ),
                 ));
             }
@@ -437,29 +601,54 @@ pub fn run_one(
         .map_err(|e| fail(k as u64, e.to_string()))?;
         command_log.push(command);
     }
-    // The bridge exits by itself after the last step.
-    let deadline = Instant::now() + opts.step_timeout.max(Duration::from_secs(5));
-    loop {
-        match bridge.0.try_wait() {
-            Ok(Some(status)) if status.success() => break,
-            Ok(Some(status)) => {
-                return Err(fail(
+    let timing = if is_worker {
+        // A worker's timings are its last message of the run.
+        let t = timings
+            .recv_timeout(opts.step_timeout)
+            .ok()
+            .flatten()
+            .ok_or_else(|| {
+                fail(
                     s.steps as u64,
-                    format!("the bridge exited with {status} after the last step"),
-                ))
+                    "the worker bridge did not finish the run".into(),
+                )
+            })?;
+        serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok()
+    } else {
+        // The bridge exits by itself after the last step.
+        let deadline = Instant::now() + opts.step_timeout.max(Duration::from_secs(5));
+        loop {
+            match bridge.child.try_wait() {
+                Ok(Some(status)) if status.success() => break,
+                Ok(Some(status)) => {
+                    return Err(fail(
+                        s.steps as u64,
+                        format!(
+                            "the bridge exited with {status} after the last step: {}",
+                            bridge.stderr_text()
+                        ),
+                    ))
+                }
+                _ if Instant::now() > deadline => {
+                    return Err(fail(
+                        s.steps as u64,
+                        "the bridge did not exit after the last step".into(),
+                    ))
+                }
+                _ => std::thread::sleep(Duration::from_millis(10)),
             }
-            _ if Instant::now() > deadline => {
-                return Err(fail(
-                    s.steps as u64,
-                    "the bridge did not exit after the last step".into(),
-                ))
-            }
-            _ => std::thread::sleep(Duration::from_millis(10)),
         }
-    }
+        // The timings were put before the bridge closed its session.
+        timings
+            .recv_timeout(Duration::from_millis(500))
+            .ok()
+            .flatten()
+            .and_then(|t| serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok())
+    };
     drop(token);
     drop(queryable);
     Ok(RunResult {
+        timing,
         run,
         zeta,
         rows,

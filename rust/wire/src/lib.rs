@@ -93,7 +93,8 @@ fn pad8(x: usize) -> usize {
     x.div_ceil(8) * 8
 }
 
-fn state_len(n: usize) -> usize {
+/// The encoded size of a [`State`] for `n` vehicles [bytes].
+pub fn state_len(n: usize) -> usize {
     HEADER + pad8(8 + 8 + n * (8 + 8 + 8 + 4 + 1))
 }
 
@@ -269,6 +270,19 @@ pub mod keys {
     /// Controller to bridge, once: the scene to load (JSON).
     pub fn scene(run_id: &str) -> String {
         format!("platoon/{run_id}/scene")
+    }
+    /// Worker bridge to controller, a query before each run: the reply is the next run id, or
+    /// empty when there are no more runs.
+    pub fn worker_next(worker_id: &str) -> String {
+        format!("platoon/{worker_id}/next")
+    }
+    pub fn worker_alive(worker_id: &str) -> String {
+        format!("platoon/{worker_id}/alive/worker")
+    }
+    /// Bridge to controller, once after the last state: the bridge's wall-clock timings
+    /// (JSON `{"round_trip_ns": [..], "sumo_step_ns": [..]}`, one entry per step).
+    pub fn timing(run_id: &str) -> String {
+        format!("platoon/{run_id}/timing")
     }
 }
 

@@ -179,10 +179,79 @@ fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
     Ok(())
 }
 
+/// The co-simulation's per-step round trip without the SUMO step, as the bridge measures it
+/// (`timing.json` of `platoon cosim`): the straight 11-vehicle scene, 5 runs x 200 steps, one
+/// worker, on the default session (Zenoh's low-latency transport) against the same session
+/// with Zenoh's default transport, in the same run. Skipped without the bridge's `.venv`.
+fn cosim_round_trip(rows: &mut Vec<Row>) -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    if venv_python().is_none() {
+        eprintln!("co-simulation round trip: skipped (no .venv with the bridge)");
+        return Ok(());
+    }
+    let tmp = std::env::temp_dir().join(format!("platoon-bench-cosim-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp)?;
+    let plain = tmp.join("default-transport.json5");
+    std::fs::write(
+        &plain,
+        r#"{ mode: "peer", scouting: { multicast: { enabled: false } }, listen: { endpoints: ["tcp/127.0.0.1:0"] } }"#,
+    )?;
+    let scene = root.join("sumo_scenarios/straight/straight.toml");
+    let median = |extra: &[&str], name: &str| -> Option<f64> {
+        let dir = tmp.join(name);
+        let o = std::process::Command::new(std::env::current_exe().ok()?)
+            .args([
+                "cosim",
+                scene.to_str()?,
+                "--runs",
+                "5",
+                "--workers",
+                "1",
+                "--out",
+            ])
+            .arg(&dir)
+            .args(extra)
+            .output()
+            .ok()?;
+        if !o.status.success() {
+            eprintln!(
+                "co-simulation round trip ({name}): {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+            return None;
+        }
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("timing.json")).ok()?).ok()?;
+        Some(t["round_trip_us"]["median"].as_f64()? * 1e-6)
+    };
+    let fast = median(&[], "low-latency");
+    let base = median(
+        &["--zenoh-config", plain.to_str().unwrap()],
+        "default-transport",
+    );
+    if let Some(f) = fast {
+        println!(
+            "co-simulation, 11 vehicles: median round trip per step without the SUMO step {:.0} µs (low-latency transport), {} (Zenoh's default transport)",
+            f * 1e6,
+            base.map_or("-".into(), |b| format!("{:.0} µs", b * 1e6))
+        );
+        rows.push(Row {
+            what: "cosim round trip/step, low-latency vs default (s)".into(),
+            n: 11,
+            structured_s: f,
+            dense_s: base,
+            speedup: base.map(|b| b / f),
+        });
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(())
+}
+
 pub fn run(out: &Path, dense_max: usize, quick: bool) -> Result<()> {
     let mut rows = Vec::new();
     let reps = if quick { 1 } else { 3 };
     monte_carlo(&mut rows, reps)?;
+    cosim_round_trip(&mut rows)?;
     // Structured vs dense on the same platoons.
     for n in 2..=dense_max {
         let pl = synthetic_platoon(n, Strategy::HoldErrorAndControl, n as u64);

@@ -8,7 +8,7 @@ use crate::InputError;
 use anyhow::{Context, Result};
 use platoon_cosim::record::Recorder;
 use platoon_cosim::CosimError;
-use platoon_cosim::{open_session, run_one, CosimOptions, RunResult};
+use platoon_cosim::{open_session, run_on, CosimOptions, RunResult, Worker};
 use platoon_scenario::Scenario;
 use platoon_sim::stats::Moments;
 use platoon_sim::{SimResult, TrajectoryRow};
@@ -53,6 +53,57 @@ pub struct Args {
     pub zenoh_config: Option<PathBuf>,
     pub python: Option<PathBuf>,
     pub out: PathBuf,
+}
+
+/// Median and 99th percentile of a pooled set of per-step times.
+#[derive(Debug, serde::Serialize)]
+struct Quantiles {
+    steps: usize,
+    median: f64,
+    p99: f64,
+}
+
+impl Quantiles {
+    fn of_ns(mut v: Vec<u64>) -> Self {
+        v.sort_unstable();
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize] as f64 / 1e3;
+        Self {
+            steps: v.len(),
+            median: q(0.5),
+            p99: q(0.99),
+        }
+    }
+}
+
+/// `timing.json`: wall-clock figures, not reproducible, so kept apart from the outputs that
+/// are byte-identical for a seed.
+#[derive(Debug, serde::Serialize)]
+struct TimingSummary {
+    what: &'static str,
+    runs_with_timing: usize,
+    round_trip_us: Quantiles,
+    sumo_step_us: Quantiles,
+}
+
+fn timing_summary(results: &[RunResult]) -> Option<TimingSummary> {
+    let with: Vec<_> = results.iter().filter_map(|r| r.timing.as_ref()).collect();
+    let rt: Vec<u64> = with
+        .iter()
+        .flat_map(|t| t.round_trip_ns.iter().copied())
+        .collect();
+    let st: Vec<u64> = with
+        .iter()
+        .flat_map(|t| t.sumo_step_ns.iter().copied())
+        .collect();
+    if rt.is_empty() || st.is_empty() {
+        return None;
+    }
+    Some(TimingSummary {
+        what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back. Microseconds, wall clock.",
+        runs_with_timing: with.len(),
+        round_trip_us: Quantiles::of_ns(rt),
+        sumo_step_us: Quantiles::of_ns(st),
+    })
 }
 
 fn repo_root() -> PathBuf {
@@ -113,6 +164,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     }
     ensure_dir(&a.out)?;
     let opts = CosimOptions {
+        low_latency: platoon_cosim::fits_low_latency(s.vehicles.len() + 1),
         python,
         zenoh_config: a.zenoh_config.clone(),
         gui: a.gui,
@@ -132,7 +184,8 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         .with_context(|| format!("cannot write {}", mcap_path.display()))?;
     let platoon = s.platoon();
     let bar = progress_bar(a.runs, "cosim");
-    // Runs go to `workers` threads, each driving its own bridge process; finished runs are
+    // Runs go to `workers` threads, each driving one worker bridge that serves run after run
+    // (Python, Zenoh and SUMO's library load once per worker); finished runs are
     // recorded in run order (so the files do not depend on the worker count), each run's
     // chunk flushed as soon as it and every run before it are done.
     let workers = a.workers.clamp(1, a.runs);
@@ -145,30 +198,38 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         rec,
     });
     std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| loop {
-                if failed.lock().expect("lock").is_some() {
-                    break;
-                }
-                let run = next.fetch_add(1, Ordering::SeqCst);
-                if run >= a.runs {
-                    break;
-                }
-                match run_one(&s, run as u64, &session, &endpoint, &opts) {
-                    Ok(r) => {
-                        let mut o = ordered.lock().expect("lock");
-                        if let Err(e) = o.add(run, r) {
-                            failed
-                                .lock()
-                                .expect("lock")
-                                .get_or_insert(CosimError::Setup(format!("recording: {e}")));
-                        }
-                        bar.inc(1);
+        for w in 0..workers {
+            let (s, session, endpoint, opts) = (&s, &session, &endpoint, &opts);
+            let (next, failed, ordered, bar) = (&next, &failed, &ordered, &bar);
+            scope.spawn(move || {
+                let fail = |e: CosimError| {
+                    failed.lock().expect("lock").get_or_insert(e);
+                };
+                let mut worker = match Worker::spawn(session, endpoint, opts, w) {
+                    Ok(worker) => worker,
+                    Err(e) => return fail(e),
+                };
+                loop {
+                    if failed.lock().expect("lock").is_some() {
+                        return;
                     }
-                    Err(e) => {
-                        failed.lock().expect("lock").get_or_insert(e);
+                    let run = next.fetch_add(1, Ordering::SeqCst);
+                    if run >= a.runs {
                         break;
                     }
+                    match run_on(s, run as u64, session, endpoint, opts, Some(&mut worker)) {
+                        Ok(r) => {
+                            let mut o = ordered.lock().expect("lock");
+                            if let Err(e) = o.add(run, r) {
+                                return fail(CosimError::Setup(format!("recording: {e}")));
+                            }
+                            bar.inc(1);
+                        }
+                        Err(e) => return fail(e),
+                    }
+                }
+                if let Err(e) = worker.finish(opts.step_timeout) {
+                    fail(e);
                 }
             });
         }
@@ -257,6 +318,20 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     let outcome = prediction.compare(sim);
     extra.extend(departures(&results));
     let summary = write_outputs(&a.out, &s, &outcome, extra)?;
+    if let Some(t) = timing_summary(&results) {
+        crate::output::write_atomic(&a.out, "timing.json", |w| {
+            serde_json::to_writer_pretty(&mut *w, &t)?;
+            writeln!(w)
+        })?;
+        eprintln!(
+            "bridge round trip per step (Zenoh both ways and both encodings, without the SUMO step): median {:.0} µs, p99 {:.0} µs over {} steps; SUMO step median {:.0} µs; wrote {}",
+            t.round_trip_us.median,
+            t.round_trip_us.p99,
+            t.round_trip_us.steps,
+            t.sumo_step_us.median,
+            a.out.join("timing.json").display()
+        );
+    }
     eprintln!(
         "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} SUMO runs; wrote {} and {}",
         s.name,
