@@ -6,3 +6,4 @@ mod errors;
 mod paper;
 mod predict;
 mod simulate;
+mod sweep;

@@ -62,6 +62,20 @@ pub enum Command {
         #[arg(long)]
         python: Option<PathBuf>,
     },
+    /// The MSS verdict over a grid of scenario parameters: heat maps of the spectral radii and
+    /// the MSS region, with CSV and JSON.
+    Sweep {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// An axis, PATH=LO:HI:N: N values from LO to HI for the field at PATH, e.g.
+        /// vehicles.1.p=0.5:1.0:51 (numbers in the path count [[vehicles]] tables from 1).
+        /// Repeat for a grid.
+        #[arg(long = "set", value_name = "PATH=LO:HI:N", required = true)]
+        set: Vec<String>,
+        /// Output folder: sweep.csv, sweep.json, the SVG figures and report.html.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Rebuild report.html from the files in a simulate (or co-simulation) output folder.
     Report {
         /// The output folder of `simulate`.

@@ -6,6 +6,7 @@ mod cosim;
 mod predict;
 mod report;
 mod simulate;
+mod sweep;
 
 use crate::cli::{Cli, Command};
 use anyhow::Result;
@@ -28,6 +29,7 @@ pub fn run(cli: Cli) -> Result<()> {
             &run.out,
         ),
         Command::Report { dir } => report::run(&dir),
+        Command::Sweep { scenario, set, out } => sweep::run(&scenario, &set, &out),
         Command::Cosim {
             run,
             workers,

@@ -1,0 +1,167 @@
+//! `platoon sweep`: the paper's two MSS-region cases (section 5.1), against the thresholds that
+//! the independent numpy script `tools/paper_readings.py` computes (docs/paper-readings.md,
+//! section 4), every grid point against `platoon analyze` of the same file, and bad input.
+
+use crate::common::{analyze_json, platoon, root, scratch};
+use std::path::Path;
+
+/// `(p1, p2, mss)` of `sweep.csv`.
+fn region(dir: &Path) -> Vec<(f64, f64, bool)> {
+    let text = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "vehicles.1.p,vehicles.2.p,rho_mean,rho_variance,mean,variance,mss"
+    );
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[6] == "holds",
+            )
+        })
+        .collect()
+}
+
+fn sweep(scene: &str, dir: &Path, sets: &[&str]) -> std::process::Output {
+    let file = root().join(scene);
+    let mut args = vec![
+        "sweep",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    platoon(&args)
+}
+
+const GRID: [&str; 2] = ["vehicles.1.p=0.05:1.0:20", "vehicles.2.p=0.05:1.0:20"];
+
+/// Case 1, independent channels and K1 = K2 = K_VA: the rectangle p1, p2 > 0.20200.
+#[test]
+fn case1_region_is_the_rectangle() {
+    let dir = scratch("sweep-case1");
+    let out = sweep(
+        "sumo_scenarios/paper/arrival-rates-case1-p050-p050.toml",
+        &dir,
+        &GRID,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = region(&dir);
+    assert_eq!(r.len(), 400);
+    for (p1, p2, mss) in r {
+        assert_eq!(mss, p1 > 0.20200 && p2 > 0.20200, "p1 = {p1}, p2 = {p2}");
+    }
+    for f in [
+        "sweep.json",
+        "rho_mean.svg",
+        "rho_variance.svg",
+        "mss_region.svg",
+        "report.html",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+}
+
+/// Case 2, K1 = K_VA/p1 and K2 = 2 K_VA/(p1+p2): p1 > 0.57117 and p2 > p2*(p1), the threshold
+/// moving with p1 (the interplay of the paper's figure).
+#[test]
+fn case2_region_has_the_interplay() {
+    let dir = scratch("sweep-case2");
+    let out = sweep(
+        "sumo_scenarios/paper/arrival-rates-case2-p050-p090.toml",
+        &dir,
+        &GRID,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let threshold = [
+        (0.6, 0.54839),
+        (0.7, 0.47526),
+        (0.8, 0.41283),
+        (0.9, 0.36208),
+        (1.0, 0.32236),
+    ];
+    let mut checked = 0;
+    for (p1, p2, mss) in region(&dir) {
+        if p1 < 0.57117 {
+            assert!(!mss, "p1 = {p1} is below vehicle 1's threshold, p2 = {p2}");
+        }
+        if let Some((_, t)) = threshold.iter().find(|(a, _)| (a - p1).abs() < 1e-9) {
+            assert_eq!(mss, p2 > *t, "p1 = {p1}, p2 = {p2}, p2* = {t}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 5 * 20);
+}
+
+/// Each grid point is the scenario file with the values put in: its radii equal those of
+/// `platoon analyze` on that file, written out by hand, to the last digit.
+#[test]
+fn a_grid_point_equals_analyze_of_the_edited_file() {
+    let dir = scratch("sweep-point");
+    let scene = "sumo_scenarios/paper/arrival-rates-case1-p050-p050.toml";
+    let out = sweep(
+        scene,
+        &dir,
+        &["vehicles.2.p=0.3:0.3:1", "vehicles.1.headway=2.5:2.5:1"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    let point = &json["points"][0];
+    // The same edit by text: the second `p = 0.5` and the first `headway`.
+    let text = std::fs::read_to_string(root().join(scene)).unwrap();
+    let first_p = text.find("\np = 0.5").unwrap();
+    let second_p = first_p + 1 + text[first_p + 1..].find("\np = 0.5").unwrap();
+    let mut edited = format!("{}\np = 0.3{}", &text[..second_p], &text[second_p + 8..]);
+    let h = edited.find("headway = ").unwrap();
+    let end = h + edited[h..].find('\n').unwrap();
+    edited.replace_range(h..end, "headway = 2.5");
+    let file = dir.join("edited.toml");
+    std::fs::write(&file, edited).unwrap();
+    let a = analyze_json(&file);
+    assert_eq!(a["vehicles"][1]["p"], 0.3);
+    assert_eq!(point["rho_mean"], a["rho_mean"]);
+    assert_eq!(point["rho_variance"], a["rho_variance"]);
+    // Not vacuous: the edit changed the verdict's numbers.
+    let base = analyze_json(&root().join(scene));
+    assert_ne!(point["rho_variance"], base["rho_variance"]);
+}
+
+/// Bad axes and bad values: exit code 2, the field named, nothing written.
+#[test]
+fn sweep_input_errors() {
+    let scene = "sumo_scenarios/paper/arrival-rates-case1-p050-p050.toml";
+    for (set, says) in [
+        ("vehicles.3.p=0.1:1:3", "index 3"),
+        ("vehicles.1.q=0.1:1:3", "q"),
+        ("vehicles.1.p=0.0:1:3", "p"),
+        ("vehicles.1.p=0.1:1", "LO:HI:N"),
+        ("vehicles.1.p=0.1:x:3", "HI"),
+        ("steps=1.5:1.5:1", "integer"),
+        ("vehicles.1.strategy=1:2:2", "not a number"),
+    ] {
+        let dir = scratch("sweep-errors");
+        let out = sweep(scene, &dir, &[set]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(says), "{set}: {err}");
+        assert!(!dir.join("sweep.csv").exists(), "{set}");
+    }
+}
