@@ -2,6 +2,7 @@
 
 mod common;
 mod cosim;
+mod distributed;
 mod errors;
 mod paper;
 mod predict;

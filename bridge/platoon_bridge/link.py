@@ -14,8 +14,9 @@ Order of events (every wait under a timeout):
 A command for another step, a malformed message, a lost controller or a timeout ends the run
 with a message that names the run and the step, and SUMO is closed.
 
-A worker (``serve_worker``) repeats this for run after run on one Zenoh session: before each
-run it asks ``platoon/<worker-id>/next`` for the run id, and it stops at an empty reply.
+A worker (``serve_worker``) repeats this for run after run on one Zenoh session. It declares the
+liveliness token ``platoon/pool/<pool>/workers/<id>`` and, before each run, asks
+``platoon/pool/<pool>/workers/<id>/next`` for the run id; an empty reply means no more work.
 """
 
 from __future__ import annotations
@@ -142,34 +143,52 @@ class Link:
         return command
 
 
-def next_run(session: zenoh.Session, worker_id: str, timeout: float) -> str | None:
-    """The id of the worker's next run, or None when there are no more."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for reply in session.get(wire.worker_next_key(worker_id), timeout=timeout):
+def next_run(session: zenoh.Session, pool: str, worker_id: str, timeout: float | None) -> str:
+    """The id of the worker's next run, or "" when the coordinator says there is no more work.
+    Waits up to ``timeout`` seconds for an answer (``None``: as long as it takes)."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    pause = 0.005 if timeout is not None else 0.05
+    while deadline is None or time.monotonic() < deadline:
+        for reply in session.get(wire.pool_next_key(pool, worker_id), timeout=10.0):
             if reply.ok is not None:
-                run_id = reply.ok.payload.to_bytes().decode()
-                return run_id or None
-        time.sleep(0.005)
+                return reply.ok.payload.to_bytes().decode()
+        time.sleep(pause)
     raise LinkError(f"worker {worker_id}: no run handed out within {timeout} s", EXIT_TIMEOUT)
 
 
-def serve_worker(*, connect: str | None, worker_id: str, gui: bool, timeout: float, config_file: str | None,
-                 low_latency: bool = False) -> int:
+def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, gui: bool, timeout: float,
+                 config_file: str | None, low_latency: bool = False) -> int:
+    """Serves runs of ``pool`` one after another. With ``once`` (a worker that ``platoon cosim``
+    spawned for itself) it exits at the first "no more work" or failed run; otherwise (a worker
+    of a shared pool, started by hand) it keeps waiting for work until it is stopped, and a
+    failed run is reported and does not end it."""
     try:
         session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
     except Exception as e:  # zenoh raises its own error type
         print(f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session to {connect}: {e}", file=sys.stderr)
         return EXIT_GONE
-    token = session.liveliness().declare_token(wire.worker_alive_key(worker_id))
+    token = session.liveliness().declare_token(wire.pool_worker_key(pool, worker_id))
+    if not once:
+        print(f"platoon_bridge: worker {worker_id} of pool {pool!r} ready", file=sys.stderr, flush=True)
     run_id = "-"
     try:
         while True:
-            run_id = next_run(session, worker_id, timeout)
-            if run_id is None:
-                return EXIT_OK
-            code = Link(run_id=run_id, timeout=timeout).run(session=session, gui=gui)
-            if code != EXIT_OK:
+            run_id = next_run(session, pool, worker_id, timeout if once else None)
+            if not run_id:
+                if once:
+                    return EXIT_OK
+                time.sleep(0.2)
+                continue
+            if not once:
+                print(f"platoon_bridge: worker {worker_id}: run {run_id}", file=sys.stderr, flush=True)
+            try:
+                code = Link(run_id=run_id, timeout=timeout).run(session=session, gui=gui)
+            except (LinkError, SceneError) as e:
+                if once:
+                    raise
+                print(f"platoon_bridge: worker {worker_id}: run {run_id}: {e}", file=sys.stderr, flush=True)
+                continue
+            if code != EXIT_OK and once:
                 return code
     except LinkError as e:
         print(f"platoon_bridge: {e}", file=sys.stderr)

@@ -183,14 +183,15 @@ def scene_key(run_id: str) -> str:
     return f"platoon/{run_id}/scene"
 
 
-def worker_next_key(worker_id: str) -> str:
-    """Worker to controller, a query before each run: the reply is the next run id, or empty
-    when there are no more runs."""
-    return f"platoon/{worker_id}/next"
+def pool_worker_key(pool: str, worker_id: str) -> str:
+    """A worker bridge's liveliness token in a pool."""
+    return f"platoon/pool/{pool}/workers/{worker_id}"
 
 
-def worker_alive_key(worker_id: str) -> str:
-    return f"platoon/{worker_id}/alive/worker"
+def pool_next_key(pool: str, worker_id: str) -> str:
+    """Worker to coordinator, a query before each run: the reply is the next run id, or empty
+    when there is no more work."""
+    return f"platoon/pool/{pool}/workers/{worker_id}/next"
 
 
 def timing_key(run_id: str) -> str:

@@ -61,6 +61,23 @@ pub enum Command {
         /// The Python with the bridge installed (default: .venv/bin/python of the project).
         #[arg(long)]
         python: Option<PathBuf>,
+        /// Take the runs from workers started by hand
+        /// (`python -m platoon_bridge --connect tcp/HOST:7447 --worker`), for example on other
+        /// machines through a router (see --zenoh-config), instead of spawning --workers
+        /// local ones.
+        #[arg(long)]
+        external_workers: bool,
+        /// The pool the external workers serve.
+        #[arg(long, default_value = "default", requires = "external_workers")]
+        pool: String,
+    },
+    /// A Zenoh router, for co-simulation ensembles spread over machines: coordinator and
+    /// workers connect to it. Runs until stopped (Ctrl-C).
+    Router {
+        /// Where to listen, e.g. tcp/0.0.0.0:7447 (repeat for several). Port 0 picks a free
+        /// port; the endpoints really listened on are printed.
+        #[arg(long, required = true)]
+        listen: Vec<String>,
     },
     /// The MSS verdict over a grid of scenario parameters: heat maps of the spectral radii and
     /// the MSS region, with CSV and JSON.

@@ -19,6 +19,7 @@
 pub mod record;
 
 pub use mcap;
+pub use zenoh;
 
 use platoon_channel::ChannelSampler;
 use platoon_control::{BlockBank, ControllerBank};
@@ -80,7 +81,7 @@ pub fn fits_low_latency(vehicles: usize) -> bool {
 }
 
 /// Opens the controller's Zenoh session and returns it with the endpoint the bridge should
-/// connect to.
+/// connect to (empty when the session listens on no tcp endpoint).
 pub fn open_session(opts: &CosimOptions) -> Result<(zenoh::Session, String), CosimError> {
     let config = match &opts.zenoh_config {
         Some(path) => z(zenoh::Config::from_file(path))?,
@@ -107,10 +108,31 @@ pub fn open_session(opts: &CosimOptions) -> Result<(zenoh::Session, String), Cos
         .into_iter()
         .find(|l| l.protocol().as_str() == "tcp")
         .map(|l| l.to_string())
-        .ok_or_else(|| {
-            CosimError::Setup("the Zenoh session has no tcp listener to give the bridge".into())
-        })?;
+        // None is fine for external workers, which reach the session their own way.
+        .unwrap_or_default();
     Ok((session, endpoint))
+}
+
+/// Opens a Zenoh session in router mode listening on `listen` (multicast scouting off), and
+/// returns it with the endpoints it really listens on (port 0 resolved).
+pub fn open_router(listen: &[String]) -> Result<(zenoh::Session, Vec<String>), CosimError> {
+    let mut c = zenoh::Config::default();
+    z(c.insert_json5("mode", r#""router""#))?;
+    z(c.insert_json5("scouting/multicast/enabled", "false"))?;
+    let endpoints = serde_json::to_string(listen).expect("JSON");
+    c.insert_json5("listen/endpoints", &endpoints)
+        .map_err(|e| CosimError::Setup(format!("--listen {}: {e}", listen.join(" "))))?;
+    let session = zenoh::open(c)
+        .wait()
+        .map_err(|e| CosimError::Setup(format!("cannot listen on {}: {e}", listen.join(", "))))?;
+    let locators = session
+        .info()
+        .locators()
+        .wait()
+        .into_iter()
+        .map(|l| l.to_string())
+        .collect();
+    Ok((session, locators))
 }
 
 /// What SUMO reported that the linear model does not have.
@@ -196,17 +218,21 @@ pub struct BridgeProcess {
 
 impl BridgeProcess {
     /// Starts `python -m platoon_bridge --connect ENDPOINT <who...>`.
-    fn spawn(endpoint: &str, who: [&str; 2], opts: &CosimOptions) -> Result<Self, CosimError> {
+    pub fn spawn(endpoint: &str, who: &[&str], opts: &CosimOptions) -> Result<Self, CosimError> {
+        if endpoint.is_empty() {
+            return Err(CosimError::Setup(
+                "the Zenoh session has no tcp listener to give the bridge: with --zenoh-config, listen on a tcp endpoint, or use --external-workers".into(),
+            ));
+        }
         let mut args = vec![
             "-m".to_string(),
             "platoon_bridge".into(),
             "--connect".into(),
             endpoint.to_string(),
-            who[0].into(),
-            who[1].into(),
             "--timeout".into(),
             format!("{}", opts.step_timeout.as_secs_f64().max(1.0) * 2.0),
         ];
+        args.extend(who.iter().map(|w| w.to_string()));
         if opts.gui {
             args.push("--gui".into());
         }
@@ -247,8 +273,13 @@ impl BridgeProcess {
         Ok(Self { child, stderr })
     }
 
+    /// The exit status, once the process has exited.
+    pub fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        self.child.try_wait().ok().flatten()
+    }
+
     /// What the bridge wrote to standard error, after it exited (a short wait for the reader).
-    fn stderr_text(&self) -> String {
+    pub fn stderr_text(&self) -> String {
         std::thread::sleep(Duration::from_millis(50));
         self.stderr.lock().expect("lock").trim().to_string()
     }
@@ -269,32 +300,30 @@ enum Next {
     /// No run ready yet: no reply, the worker asks again.
     Wait,
     Run(String),
-    /// No more runs: an empty reply, and the worker exits.
+    /// No more runs: an empty reply.
     Done,
 }
 
-/// A bridge that serves run after run (`python -m platoon_bridge --worker ID`): Python, Zenoh
-/// and the SUMO library start once instead of once per run.
-pub struct Worker {
-    id: String,
-    process: BridgeProcess,
+/// The coordinator's end of one worker bridge of a pool (`python -m platoon_bridge --worker`),
+/// which serves run after run: it answers the worker's `next` queries with run ids, and
+/// watches the worker's liveliness token. Local workers (spawned by `platoon cosim`) and
+/// external ones (started by hand on other machines, through a router) are handled alike.
+pub struct WorkerHandle {
+    pub id: String,
+    pool: String,
     next: std::sync::Arc<std::sync::Mutex<Next>>,
     _queryable: zenoh::query::Queryable<()>,
+    alive: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    gone: bool,
 }
 
-impl Worker {
-    /// Starts worker `index` of this invocation.
-    pub fn spawn(
-        session: &zenoh::Session,
-        endpoint: &str,
-        opts: &CosimOptions,
-        index: usize,
-    ) -> Result<Self, CosimError> {
-        let id = format!("{}-w{index}", opts.run_prefix);
+impl WorkerHandle {
+    /// The coordinator's end for worker `id` of `pool`.
+    pub fn new(session: &zenoh::Session, pool: &str, id: &str) -> Result<Self, CosimError> {
         let next = std::sync::Arc::new(std::sync::Mutex::new(Next::Wait));
         let answer = next.clone();
         let queryable = z(session
-            .declare_queryable(keys::worker_next(&id))
+            .declare_queryable(keys::pool_next(pool, id))
             .callback(move |q| {
                 let mut n = answer.lock().expect("lock");
                 let reply = match &*n {
@@ -307,39 +336,75 @@ impl Worker {
                 }
             })
             .wait())?;
-        let process = BridgeProcess::spawn(endpoint, ["--worker", &id], opts)?;
+        let alive = z(session
+            .liveliness()
+            .declare_subscriber(keys::pool_worker(pool, id))
+            .history(true)
+            .wait())?;
         Ok(Self {
-            id,
-            process,
+            id: id.to_string(),
+            pool: pool.to_string(),
             next,
             _queryable: queryable,
+            alive,
+            gone: false,
         })
     }
 
-    /// Tells the worker there are no more runs and waits for it to exit.
-    pub fn finish(mut self, timeout: Duration) -> Result<(), CosimError> {
+    /// Whether the worker's liveliness token has gone.
+    pub fn is_gone(&mut self) -> bool {
+        while let Ok(Some(tok)) = self.alive.try_recv() {
+            self.gone = tok.kind() == SampleKind::Delete;
+        }
+        self.gone
+    }
+
+    /// Tells the worker there are no more runs (a local worker exits on that).
+    pub fn finish(&self) {
         *self.next.lock().expect("lock") = Next::Done;
-        let deadline = Instant::now() + timeout;
-        loop {
-            match self.process.child.try_wait() {
-                Ok(Some(status)) if status.success() => return Ok(()),
-                Ok(Some(status)) => {
-                    return Err(CosimError::Setup(format!(
-                        "worker bridge {} exited with {status}: {}",
-                        self.id,
-                        self.process.stderr_text()
-                    )))
+    }
+
+    pub fn pool(&self) -> &str {
+        &self.pool
+    }
+}
+
+/// Watches a pool for workers: each one that declares its liveliness token
+/// (`platoon/pool/<pool>/workers/<id>`) is returned once by [`PoolWatch::arrived`].
+pub struct PoolWatch {
+    sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    seen: std::collections::BTreeSet<String>,
+    prefix: String,
+}
+
+impl PoolWatch {
+    pub fn new(session: &zenoh::Session, pool: &str) -> Result<Self, CosimError> {
+        let sub = z(session
+            .liveliness()
+            .declare_subscriber(keys::pool_workers(pool))
+            .history(true)
+            .wait())?;
+        Ok(Self {
+            sub,
+            seen: Default::default(),
+            prefix: keys::pool_worker(pool, ""),
+        })
+    }
+
+    /// Workers that appeared since the last call, waiting up to `wait` for the first one.
+    pub fn arrived(&mut self, wait: Duration) -> Vec<String> {
+        let mut new = Vec::new();
+        let mut first = self.sub.recv_timeout(wait).ok().flatten();
+        while let Some(tok) = first.take().or_else(|| self.sub.try_recv().ok().flatten()) {
+            if tok.kind() == SampleKind::Put {
+                if let Some(id) = tok.key_expr().as_str().strip_prefix(&self.prefix) {
+                    if self.seen.insert(id.to_string()) {
+                        new.push(id.to_string());
+                    }
                 }
-                _ if Instant::now() > deadline => {
-                    return Err(CosimError::Setup(format!(
-                        "worker bridge {} did not exit within {:.0} s after the last run",
-                        self.id,
-                        timeout.as_secs_f64()
-                    )))
-                }
-                _ => std::thread::sleep(Duration::from_millis(5)),
             }
         }
+        new
     }
 }
 
@@ -355,14 +420,14 @@ pub fn run_one(
 }
 
 /// One co-simulation run, on a bridge spawned for it (`worker` is `None`) or on a worker
-/// bridge that serves run after run.
+/// bridge of a pool, which serves run after run.
 pub fn run_on(
     s: &Scenario,
     run: u64,
     session: &zenoh::Session,
     endpoint: &str,
     opts: &CosimOptions,
-    worker: Option<&mut Worker>,
+    mut worker: Option<&mut WorkerHandle>,
 ) -> Result<RunResult, CosimError> {
     let run_id = format!("{}-{run}", opts.run_prefix);
     let fail = |step: u64, message: String| CosimError::Run {
@@ -421,14 +486,17 @@ pub fn run_on(
         .wait())?;
 
     // Everything for the run is declared: now the bridge may start it.
-    let mut own = None;
     let is_worker = worker.is_some();
-    let bridge: &mut BridgeProcess = match worker {
+    let mut bridge = match worker.as_deref_mut() {
         Some(w) => {
             *w.next.lock().expect("lock") = Next::Run(run_id.clone());
-            &mut w.process
+            None
         }
-        None => own.insert(BridgeProcess::spawn(endpoint, ["--run-id", &run_id], opts)?),
+        None => Some(BridgeProcess::spawn(
+            endpoint,
+            &["--run-id", &run_id],
+            opts,
+        )?),
     };
 
     let mut zeta = Vec::with_capacity(s.steps + 1);
@@ -458,6 +526,9 @@ pub fn run_on(
             while let Ok(Some(tok)) = bridge_alive.try_recv() {
                 gone |= tok.kind() == SampleKind::Delete;
             }
+            // A worker of a pool: its own token too (it goes before a run's token is declared
+            // if the worker dies while starting the run).
+            gone |= worker.as_deref_mut().is_some_and(WorkerHandle::is_gone);
             if gone {
                 if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
                     break sample;
@@ -467,18 +538,20 @@ pub fn run_on(
                     "the bridge is gone (its liveliness token was dropped)".into(),
                 ));
             }
-            if let Ok(Some(status)) = bridge.child.try_wait() {
-                // A state may still be in flight; take it if it is there.
-                if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
-                    break sample;
+            if let Some(b) = bridge.as_mut() {
+                if let Some(status) = b.exited() {
+                    // A state may still be in flight; take it if it is there.
+                    if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
+                        break sample;
+                    }
+                    return Err(fail(
+                        k as u64,
+                        format!(
+                            "the bridge exited ({status}) before sending this step: {}",
+                            b.stderr_text()
+                        ),
+                    ));
                 }
-                return Err(fail(
-                    k as u64,
-                    format!(
-                        "the bridge exited ({status}) before sending this step: {}",
-                        bridge.stderr_text()
-                    ),
-                ));
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -601,7 +674,7 @@ pub fn run_on(
         .map_err(|e| fail(k as u64, e.to_string()))?;
         command_log.push(command);
     }
-    let timing = if is_worker {
+    let timing = if let (true, None) = (is_worker, bridge.as_ref()) {
         // A worker's timings are its last message of the run.
         let t = timings
             .recv_timeout(opts.step_timeout)
@@ -616,6 +689,7 @@ pub fn run_on(
         serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok()
     } else {
         // The bridge exits by itself after the last step.
+        let bridge = bridge.as_mut().expect("a bridge of its own");
         let deadline = Instant::now() + opts.step_timeout.max(Duration::from_secs(5));
         loop {
             match bridge.child.try_wait() {

@@ -271,13 +271,18 @@ pub mod keys {
     pub fn scene(run_id: &str) -> String {
         format!("platoon/{run_id}/scene")
     }
-    /// Worker bridge to controller, a query before each run: the reply is the next run id, or
-    /// empty when there are no more runs.
-    pub fn worker_next(worker_id: &str) -> String {
-        format!("platoon/{worker_id}/next")
+    /// A worker bridge's liveliness token in a pool: `platoon/pool/<pool>/workers/<id>`.
+    pub fn pool_worker(pool: &str, id: &str) -> String {
+        format!("platoon/pool/{pool}/workers/{id}")
     }
-    pub fn worker_alive(worker_id: &str) -> String {
-        format!("platoon/{worker_id}/alive/worker")
+    /// Every worker token of a pool.
+    pub fn pool_workers(pool: &str) -> String {
+        format!("platoon/pool/{pool}/workers/*")
+    }
+    /// Worker to coordinator, a query before each run: the reply is the next run id, or empty
+    /// when there is no more work.
+    pub fn pool_next(pool: &str, id: &str) -> String {
+        format!("platoon/pool/{pool}/workers/{id}/next")
     }
     /// Bridge to controller, once after the last state: the bridge's wall-clock timings
     /// (JSON `{"round_trip_ns": [..], "sumo_step_ns": [..]}`, one entry per step).

@@ -8,15 +8,17 @@ use crate::InputError;
 use anyhow::{Context, Result};
 use platoon_cosim::record::Recorder;
 use platoon_cosim::CosimError;
-use platoon_cosim::{open_session, run_on, CosimOptions, RunResult, Worker};
+use platoon_cosim::{
+    open_session, run_on, BridgeProcess, CosimOptions, PoolWatch, RunResult, WorkerHandle,
+};
 use platoon_scenario::Scenario;
 use platoon_sim::stats::Moments;
 use platoon_sim::{SimResult, TrajectoryRow};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Finished runs, recorded in run order whatever order they finish in.
 struct InOrder {
@@ -52,6 +54,9 @@ pub struct Args {
     pub gui: bool,
     pub zenoh_config: Option<PathBuf>,
     pub python: Option<PathBuf>,
+    /// External workers: the pool whose workers (started by hand) take the runs; `None`
+    /// spawns `workers` local ones.
+    pub pool: Option<String>,
     pub out: PathBuf,
 }
 
@@ -184,12 +189,29 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         .with_context(|| format!("cannot write {}", mcap_path.display()))?;
     let platoon = s.platoon();
     let bar = progress_bar(a.runs, "cosim");
-    // Runs go to `workers` threads, each driving one worker bridge that serves run after run
-    // (Python, Zenoh and SUMO's library load once per worker); finished runs are
-    // recorded in run order (so the files do not depend on the worker count), each run's
-    // chunk flushed as soon as it and every run before it are done.
-    let workers = a.workers.clamp(1, a.runs);
-    let next = AtomicUsize::new(0);
+    // Runs go to a pool of worker bridges, each serving run after run (Python, Zenoh and the
+    // SUMO library load once per worker): `workers` local ones spawned here, or, with
+    // `--external-workers`, whatever workers join the pool through the Zenoh configuration
+    // (a router). Each worker that announces itself gets a driver thread. A run whose worker
+    // dies goes back in the queue and is done again elsewhere, counted once. Finished runs are
+    // recorded in run order (so the files do not depend on the workers), each run's chunk
+    // flushed as soon as it and every run before it are done.
+    let pool = a.pool.clone().unwrap_or_else(|| opts.run_prefix.clone());
+    let mut local = Vec::new();
+    if a.pool.is_none() {
+        for w in 0..a.workers.clamp(1, a.runs) {
+            let id = format!("w{w}");
+            local.push(BridgeProcess::spawn(
+                &endpoint,
+                &["--worker", "--once", "--pool", &pool, "--worker-id", &id],
+                &opts,
+            )?);
+        }
+    }
+    let mut watch = PoolWatch::new(&session, &pool)?;
+    let queue: Mutex<VecDeque<usize>> = Mutex::new((0..a.runs).collect());
+    let done = AtomicUsize::new(0);
+    let active = AtomicUsize::new(0);
     let failed: Mutex<Option<CosimError>> = Mutex::new(None);
     let ordered = Mutex::new(InOrder {
         next: 0,
@@ -197,43 +219,66 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         done: Vec::with_capacity(a.runs),
         rec,
     });
+    let retired: Mutex<Vec<WorkerHandle>> = Mutex::new(Vec::new());
+    let fail = |e: CosimError| {
+        failed.lock().expect("lock").get_or_insert(e);
+    };
+    let over = || failed.lock().expect("lock").is_some() || done.load(Ordering::SeqCst) >= a.runs;
     std::thread::scope(|scope| {
-        for w in 0..workers {
-            let (s, session, endpoint, opts) = (&s, &session, &endpoint, &opts);
-            let (next, failed, ordered, bar) = (&next, &failed, &ordered, &bar);
-            scope.spawn(move || {
-                let fail = |e: CosimError| {
-                    failed.lock().expect("lock").get_or_insert(e);
-                };
-                let mut worker = match Worker::spawn(session, endpoint, opts, w) {
-                    Ok(worker) => worker,
-                    Err(e) => return fail(e),
-                };
-                loop {
-                    if failed.lock().expect("lock").is_some() {
-                        return;
-                    }
-                    let run = next.fetch_add(1, Ordering::SeqCst);
-                    if run >= a.runs {
-                        break;
-                    }
-                    match run_on(s, run as u64, session, endpoint, opts, Some(&mut worker)) {
-                        Ok(r) => {
-                            let mut o = ordered.lock().expect("lock");
-                            if let Err(e) = o.add(run, r) {
-                                return fail(CosimError::Setup(format!("recording: {e}")));
-                            }
-                            bar.inc(1);
-                        }
-                        Err(e) => return fail(e),
-                    }
-                }
-                if let Err(e) = worker.finish(opts.step_timeout) {
-                    fail(e);
-                }
-            });
+        let mut last_worker = Instant::now();
+        while !over() {
+            for id in watch.arrived(Duration::from_millis(50)) {
+                last_worker = Instant::now();
+                active.fetch_add(1, Ordering::SeqCst);
+                let (s, session, endpoint, opts, pool) = (&s, &session, &endpoint, &opts, &pool);
+                let (queue, done, active, ordered, bar, fail, over, retired) = (
+                    &queue, &done, &active, &ordered, &bar, &fail, &over, &retired,
+                );
+                scope.spawn(move || {
+                    drive(
+                        s, session, endpoint, opts, pool, &id, queue, ordered, done, bar, fail,
+                        over, retired,
+                    );
+                    active.fetch_sub(1, Ordering::SeqCst);
+                });
+            }
+            if over() {
+                break;
+            }
+            // Local workers that all exited before the work was done: say why.
+            if !local.is_empty()
+                && active.load(Ordering::SeqCst) == 0
+                && local.iter_mut().all(|b| b.exited().is_some())
+            {
+                let why: Vec<String> = local
+                    .iter()
+                    .map(BridgeProcess::stderr_text)
+                    .filter(|t| !t.is_empty())
+                    .collect();
+                fail(CosimError::Setup(format!(
+                    "every worker bridge exited before the runs were done: {}",
+                    why.join(" | ")
+                )));
+                break;
+            }
+            if active.load(Ordering::SeqCst) == 0 && last_worker.elapsed() > opts.start_timeout {
+                fail(CosimError::Setup(format!(
+                    "no worker in pool '{pool}' for {:.0} s ({} of {} runs done); start workers with `python -m platoon_bridge --connect ENDPOINT --worker --pool {pool}`",
+                    opts.start_timeout.as_secs_f64(),
+                    done.load(Ordering::SeqCst),
+                    a.runs
+                )));
+                break;
+            }
         }
     });
+    // Local workers exit once told there is no more work.
+    let t = Instant::now();
+    while local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(local);
+    drop(retired);
     bar.finish_and_clear();
     drop(session);
     if let Some(e) = failed.into_inner().expect("lock") {
@@ -343,4 +388,65 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         mcap_path.display()
     );
     Ok(())
+}
+
+/// Drives one worker of the pool: runs from the queue until every run is done. When the
+/// worker dies mid-run (its liveliness token goes), the run goes back in the queue.
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    s: &Scenario,
+    session: &platoon_cosim::zenoh::Session,
+    endpoint: &str,
+    opts: &CosimOptions,
+    pool: &str,
+    id: &str,
+    queue: &Mutex<VecDeque<usize>>,
+    ordered: &Mutex<InOrder>,
+    done: &AtomicUsize,
+    bar: &indicatif::ProgressBar,
+    fail: &(dyn Fn(CosimError) + Sync),
+    over: &(dyn Fn() -> bool + Sync),
+    retired: &Mutex<Vec<WorkerHandle>>,
+) {
+    let mut worker = match WorkerHandle::new(session, pool, id) {
+        Ok(w) => w,
+        Err(e) => return fail(e),
+    };
+    while !over() {
+        let Some(run) = queue.lock().expect("lock").pop_front() else {
+            // Every run is out; one may come back from a worker that dies.
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        };
+        match run_on(s, run as u64, session, endpoint, opts, Some(&mut worker)) {
+            Ok(r) => {
+                if let Err(e) = ordered.lock().expect("lock").add(run, r) {
+                    fail(CosimError::Setup(format!("recording: {e}")));
+                }
+                done.fetch_add(1, Ordering::SeqCst);
+                bar.inc(1);
+            }
+            Err(e) => {
+                // The worker's own token goes a moment after the run's.
+                let t = Instant::now();
+                while !worker.is_gone() && t.elapsed() < Duration::from_secs(3) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                if worker.is_gone() {
+                    bar.suspend(|| {
+                        eprintln!(
+                            "warning: worker {id} of pool {pool} is gone; run {run} goes back in the queue ({e})"
+                        )
+                    });
+                    queue.lock().expect("lock").push_front(run);
+                } else {
+                    fail(e);
+                }
+                break;
+            }
+        }
+    }
+    // Kept until the end, so that the worker gets its "no more work" answer.
+    worker.finish();
+    retired.lock().expect("lock").push(worker);
 }

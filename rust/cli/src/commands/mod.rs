@@ -36,6 +36,8 @@ pub fn run(cli: Cli) -> Result<()> {
             gui,
             zenoh_config,
             python,
+            external_workers,
+            pool,
         } => cosim::run(
             &load(&run.scenario)?,
             cosim::Args {
@@ -47,14 +49,27 @@ pub fn run(cli: Cli) -> Result<()> {
                 gui,
                 zenoh_config,
                 python,
+                pool: external_workers.then_some(pool),
                 out: run.out,
             },
         ),
+        Command::Router { listen } => router(&listen),
         Command::Bench {
             out,
             dense_max,
             quick,
         } => bench::run(&out, dense_max, quick),
+    }
+}
+
+/// `platoon router`: Zenoh's own router mode, listening where told, multicast scouting off.
+fn router(listen: &[String]) -> Result<()> {
+    let session = platoon_cosim::open_router(listen)?;
+    for l in &session.1 {
+        crate::output::print(&format!("router listening on {l}\n"))?;
+    }
+    loop {
+        std::thread::park();
     }
 }
 

@@ -1,0 +1,186 @@
+//! Ensembles over a Zenoh router: `platoon router`, three worker bridges started by hand
+//! (`python -m platoon_bridge --connect ... --worker`), and `platoon cosim --external-workers`.
+//! One worker is killed (SIGKILL) in the middle of a run: every run still completes, once, and
+//! the statistics equal those of an undisturbed local run with the same seed. Everything on
+//! loopback, multicast scouting off, every wait under a timeout.
+
+use crate::common::{root, run_ok, scratch};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// Kills the process when the test ends, however it ends.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The lines a child writes to a pipe, as they come.
+fn lines(pipe: impl std::io::Read + Send + 'static) -> mpsc::Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// The first line that satisfies `want`, within `timeout`.
+fn wait_for(
+    rx: &mpsc::Receiver<String>,
+    timeout: Duration,
+    want: impl Fn(&str) -> bool,
+) -> Option<String> {
+    let end = Instant::now() + timeout;
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        match rx.recv_timeout(left) {
+            Ok(l) if want(&l) => return Some(l),
+            Ok(_) => continue,
+            Err(_) => return None,
+        }
+    }
+    None
+}
+
+#[test]
+fn router_ensemble_survives_a_killed_worker() {
+    let python = root().join(".venv/bin/python");
+    assert!(python.exists(), "run tools/setup-venv.sh first");
+    let scene = root().join("sumo_scenarios/straight/straight.toml");
+    let runs = "36";
+
+    // The router, on a free loopback port read back from its output.
+    let mut router = Killed(
+        Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args(["router", "--listen", "tcp/127.0.0.1:0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let out = lines(router.0.stdout.take().unwrap());
+    let line = wait_for(&out, Duration::from_secs(20), |l| {
+        l.contains("tcp/127.0.0.1:")
+    })
+    .expect("the router prints where it listens");
+    let endpoint = line.rsplit(' ').next().unwrap().to_string();
+
+    // Three workers of a pool of this test's own.
+    let pool = format!("test-{}", std::process::id());
+    let mut workers = Vec::new();
+    let mut logs = Vec::new();
+    for w in 0..3 {
+        let mut child = Killed(
+            Command::new(&python)
+                .args([
+                    "-m",
+                    "platoon_bridge",
+                    "--connect",
+                    &endpoint,
+                    "--worker",
+                    "--pool",
+                    &pool,
+                ])
+                .args(["--worker-id", &format!("w{w}")])
+                .current_dir(root())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        );
+        logs.push(lines(child.0.stderr.take().unwrap()));
+        workers.push(child);
+    }
+    for (w, log) in logs.iter().enumerate() {
+        wait_for(log, Duration::from_secs(30), |l| l.contains("ready"))
+            .unwrap_or_else(|| panic!("worker w{w} starts"));
+    }
+
+    // The coordinator, through the router.
+    let dir = scratch("distributed");
+    let cfg = dir.join("client.json5");
+    std::fs::write(
+        &cfg,
+        format!(r#"{{ mode: "client", connect: {{ endpoints: ["{endpoint}"] }}, scouting: {{ multicast: {{ enabled: false }} }} }}"#),
+    )
+    .unwrap();
+    let out_dir = dir.join("out");
+    let mut coordinator = Killed(
+        Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args([
+                "cosim",
+                scene.to_str().unwrap(),
+                "--runs",
+                runs,
+                "--external-workers",
+                "--pool",
+                &pool,
+            ])
+            .args([
+                "--zenoh-config",
+                cfg.to_str().unwrap(),
+                "--out",
+                out_dir.to_str().unwrap(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let coord_err = lines(coordinator.0.stderr.take().unwrap());
+
+    // Kill worker w0 while it is in its third run.
+    wait_for(&logs[0], Duration::from_secs(60), |l| l.contains(": run ")).expect("w0 takes a run");
+    wait_for(&logs[0], Duration::from_secs(60), |l| l.contains(": run "))
+        .expect("w0 takes a second run");
+    wait_for(&logs[0], Duration::from_secs(60), |l| l.contains(": run "))
+        .expect("w0 takes a third run");
+    std::thread::sleep(Duration::from_millis(10));
+    workers[0].0.kill().unwrap();
+
+    // The coordinator finishes, within a bound.
+    let end = Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(s) = coordinator.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < end, "the coordinator did not finish");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let said: Vec<String> = coord_err.try_iter().collect();
+    assert!(status.success(), "{}", said.join("\n"));
+    assert!(
+        said.iter()
+            .any(|l| l.contains("worker w0") && l.contains("goes back in the queue")),
+        "the killed worker's run was requeued: {said:?}"
+    );
+
+    // Every run once, and the same numbers as an undisturbed local run with the same seed.
+    let local = dir.join("local");
+    run_ok(
+        "cosim",
+        "sumo_scenarios/straight/straight.toml",
+        &local,
+        &["--runs", runs],
+    );
+    for name in ["stats.csv", "summary.json"] {
+        let (a, b) = (
+            std::fs::read(out_dir.join(name)).unwrap(),
+            std::fs::read(local.join(name)).unwrap(),
+        );
+        assert!(a == b, "{name} differs from the undisturbed run");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 36);
+    // The surviving workers are still serving the pool.
+    assert!(workers[1].0.try_wait().unwrap().is_none());
+}
