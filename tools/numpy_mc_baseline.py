@@ -152,7 +152,7 @@ def load_scenario(path):
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("%s: TOML error: %s" % (path, exc))
     w = path
-    _check_keys(doc, ("name", "description", "step_length", "steps", "leader", "vehicles", "channels"), w)
+    _check_keys(doc, ("name", "description", "step_length", "steps", "leader", "vehicles", "channels", "sumo"), w)
     for key in ("name", "step_length", "steps", "leader", "vehicles"):
         if key not in doc:
             raise ScenarioError("%s: missing field '%s'" % (w, key))

@@ -16,6 +16,7 @@ back to SUMO, so the bridge clips negative commands to 0 itself and reports them
 from __future__ import annotations
 
 import math
+import operator
 import os
 from array import array
 from dataclasses import dataclass, field
@@ -107,21 +108,27 @@ def resolve(path: str) -> str:
 class Scene:
     """One SUMO run of a platoon."""
 
-    def __init__(self, *, config: SceneConfig, gui: bool = False, run: int = 0) -> None:
+    def __init__(self, *, config: SceneConfig, gui: bool = False, run: int = 0, traci: bool = False) -> None:
+        """``gui`` runs ``sumo-gui`` through TraCI; ``traci`` runs headless ``sumo`` through
+        TraCI's socket instead of in-process libsumo (the benchmark's baseline loops)."""
         for opt in config.options:
             if opt.split("=")[0] in BRIDGE_OPTIONS:
                 raise SceneError(f"SUMO option {opt} is set by the bridge itself")
         self.config = config
         self.run = run
-        if gui:
+        if gui or traci:
             import traci as sim  # sumo-gui needs a socket; the API is the same
         else:
             import libsumo as sim
         self.sim = sim
         self.ids = [m.vid for m in config.members]
+        self.lengths = [m.length for m in config.members]
+        # Background traffic can come between members (state() reads the leader chain then).
+        self.traffic = bool(config.routes or config.additional)
         self.start_offset = [0.0] * len(self.ids)
         self.clipped = bytearray(len(self.ids))
         self.commanded: list[float] = [math.nan] * len(self.ids)
+        self.left_to_sumo: set[int] = set()  # members whose last command was NaN
         self.seq = 0
         cmd = [
             sumo_binary("sumo-gui" if gui else "sumo"),
@@ -189,33 +196,70 @@ class Scene:
         if pending:
             raise SceneError(f"SUMO could not insert {', '.join(pending)}: the route start is blocked")
         self.seq = 0
+        # At rest; the leader driven by SUMO has no commanded speed.
+        self.commanded = [math.nan if (i == 0 and c.leader_driven_by_sumo) else 0.0 for i in range(len(self.ids))]
+        self.left_to_sumo = {0} if c.leader_driven_by_sumo else set()
         return self.state()
 
     def state(self) -> wire.State:
+        """The state after the last step.
+
+        Two shortcuts keep a step cheap for long platoons, both exact: without background
+        traffic (no route or additional files) nothing can come between two members, so the
+        gap is the difference of their route positions minus the predecessor's length, with
+        nobody between; and with the limits off a member's speed is the commanded one, which
+        SUMO realises exactly (speed mode 0, the exact vehicle type). Otherwise the gap comes
+        from the leader chain and the speed from SUMO."""
         sim = self.sim
-        present = set(sim.vehicle.getIDList())
+        veh = sim.vehicle
         collided = set(sim.simulation.getCollidingVehiclesIDList())
         teleported = set(sim.simulation.getStartingTeleportIDList())
         n = len(self.ids)
+        if self._all_present() and not collided and not teleported and not self.config.respect_limits:
+            return self._state_fast()
+        present = set(veh.getIDList())
         position, speed, gap = array("d", [math.nan] * n), array("d", [math.nan] * n), array("d", [math.nan] * n)
         between, flags = array("I", [0] * n), bytearray(n)
+        exact_speed = not self.config.respect_limits
+        get_distance, get_speed = veh.getDistance, veh.getSpeed
+        offset, commanded, clipped, lengths = self.start_offset, self.commanded, self.clipped, self.lengths
         for i, vid in enumerate(self.ids):
-            f = self.clipped[i]
-            if vid in collided:
+            f = clipped[i]
+            if collided and vid in collided:
                 f |= wire.COLLIDED
-            if vid in teleported:
+            if teleported and vid in teleported:
                 f |= wire.TELEPORTED
             if vid not in present:
                 flags[i] = f | wire.MISSING
                 continue
-            position[i] = self.start_offset[i] + sim.vehicle.getDistance(vid)
-            speed[i] = sim.vehicle.getSpeed(vid)
+            position[i] = offset[i] + get_distance(vid)
+            v = commanded[i]
+            speed[i] = v if exact_speed and v == v else get_speed(vid)
             if i > 0:
-                g, k = self._gap_to(vid, self.ids[i - 1])
-                gap[i], between[i] = g, k
+                if self.traffic:
+                    gap[i], between[i] = self._gap_to(vid, self.ids[i - 1])
+                else:
+                    gap[i] = position[i - 1] - position[i] - lengths[i - 1]
             flags[i] = f
         return wire.State(seq=self.seq, run=self.run, time=sim.simulation.getTime(), position=position,
                           speed=speed, gap=gap, between=between, flags=flags)
+
+    def _all_present(self) -> bool:
+        """Without background traffic, every member is there when SUMO counts them all."""
+        return not self.traffic and self.sim.vehicle.getIDCount() == len(self.ids)
+
+    def _state_fast(self) -> wire.State:
+        """:meth:`state` for the common case, whole arrays at a time: no background traffic,
+        every member present, no collision or teleport, the limits off."""
+        sim, ids, n = self.sim, self.ids, len(self.ids)
+        position = array("d", map(operator.add, self.start_offset, map(sim.vehicle.getDistance, ids)))
+        speed = array("d", self.commanded)
+        for i in self.left_to_sumo:  # no command: SUMO's own speed
+            speed[i] = sim.vehicle.getSpeed(ids[i])
+        gap = array("d", [math.nan])
+        gap.extend(map(_gap_ahead, position[:-1], position[1:], self.lengths[:-1]))
+        return wire.State(seq=self.seq, run=self.run, time=sim.simulation.getTime(), position=position, speed=speed,
+                          gap=gap, between=array("I", bytes(4 * n)), flags=bytearray(self.clipped))
 
     def _gap_to(self, vid: str, pred: str) -> tuple[float, int]:
         """Bumper-to-bumper distance to ``pred`` along the leader chain, and the number of
@@ -240,20 +284,22 @@ class Scene:
         if len(command.speed) != len(self.ids):
             raise SceneError(f"command for {len(command.speed)} vehicles, the platoon has {len(self.ids)}")
         sim = self.sim
-        present = set(sim.vehicle.getIDList())
-        for i, vid in enumerate(self.ids):
-            self.clipped[i] = 0
-            v = command.speed[i]
-            if vid not in present:
+        present = None if self._all_present() else set(sim.vehicle.getIDList())
+        set_speed, clipped, commanded = sim.vehicle.setSpeed, self.clipped, self.commanded
+        for i, (vid, v) in enumerate(zip(self.ids, command.speed)):
+            clipped[i] = 0
+            if present is not None and vid not in present:
                 continue
-            if math.isnan(v):
-                self.commanded[i] = math.nan
+            if v != v:
+                commanded[i] = math.nan
+                self.left_to_sumo.add(i)
                 continue  # left to SUMO
+            self.left_to_sumo.discard(i)
             if v < 0.0:
                 v = 0.0
-                self.clipped[i] = wire.CLIPPED
-            self.commanded[i] = v
-            sim.vehicle.setSpeed(vid, v)
+                clipped[i] = wire.CLIPPED
+            commanded[i] = v
+            set_speed(vid, v)
         sim.simulationStep()
         self.seq += 1
         if self.config.respect_limits:
@@ -263,6 +309,10 @@ class Scene:
                 if vid in present and not math.isnan(want) and abs(sim.vehicle.getSpeed(vid) - want) > 1e-9:
                     self.clipped[i] = wire.CLIPPED
         return self.state()
+
+
+def _gap_ahead(ahead: float, own: float, length_ahead: float) -> float:
+    return ahead - own - length_ahead
 
 
 def env_for_children() -> dict[str, str]:

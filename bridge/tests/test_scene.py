@@ -54,7 +54,15 @@ def test_commanded_speeds_are_realised_exactly():
             assert nxt.seq == k + 1
             for i in range(3):
                 assert abs(nxt.position[i] - (st.position[i] + v[i] * ts)) < 1e-9, (k, i)
+                # The reported speed is the commanded one with the limits off: SUMO's own is it.
                 assert nxt.speed[i] == v[i]
+                assert s.sim.vehicle.getSpeed(s.ids[i]) == v[i]
+            # Without background traffic the gaps come from the positions: SUMO's leader
+            # chain gives the same.
+            for i in (1, 2):
+                lid, g = s.sim.vehicle.getLeader(s.ids[i], 1000.0)
+                assert lid == s.ids[i - 1]
+                assert abs(nxt.gap[i] - g) < 1e-9, (k, i, nxt.gap[i], g)
             assert all(f == 0 for f in nxt.flags)
             st = nxt
 
@@ -65,6 +73,7 @@ def test_negative_commands_are_clipped_and_reported():
         st = s.step(cmd(0, [5.0, -2.0, 1.0]))
         assert st.flags[1] & wire.CLIPPED
         assert st.speed[1] == 0.0
+        assert s.sim.vehicle.getSpeed(s.ids[1]) == 0.0
         assert not st.flags[0] & wire.CLIPPED
 
 

@@ -88,26 +88,38 @@ struct TimingSummary {
     runs_with_timing: usize,
     round_trip_us: Quantiles,
     sumo_step_us: Quantiles,
+    /// The whole step as the bridge sees it: round trip plus SUMO step.
+    step_us: Quantiles,
+    /// Vehicles (leader included) times steps, over the summed step times.
+    vehicle_steps_per_second: f64,
 }
 
-fn timing_summary(results: &[RunResult]) -> Option<TimingSummary> {
+fn timing_summary(results: &[RunResult], vehicles: usize) -> Option<TimingSummary> {
     let with: Vec<_> = results.iter().filter_map(|r| r.timing.as_ref()).collect();
-    let rt: Vec<u64> = with
+    let pooled = |f: fn(&platoon_cosim::Timing) -> &Vec<u64>| -> Vec<u64> {
+        with.iter().flat_map(|t| f(t).iter().copied()).collect()
+    };
+    let (rt, st) = (pooled(|t| &t.round_trip_ns), pooled(|t| &t.sumo_step_ns));
+    let step: Vec<u64> = with
         .iter()
-        .flat_map(|t| t.round_trip_ns.iter().copied())
+        .flat_map(|t| {
+            t.round_trip_ns
+                .iter()
+                .zip(&t.sumo_step_ns)
+                .map(|(a, b)| a + b)
+        })
         .collect();
-    let st: Vec<u64> = with
-        .iter()
-        .flat_map(|t| t.sumo_step_ns.iter().copied())
-        .collect();
-    if rt.is_empty() || st.is_empty() {
+    if rt.is_empty() || st.is_empty() || step.is_empty() {
         return None;
     }
+    let total_s = step.iter().sum::<u64>() as f64 / 1e9;
     Some(TimingSummary {
-        what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back. Microseconds, wall clock.",
+        what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back; step: the two together. Microseconds, wall clock.",
         runs_with_timing: with.len(),
+        vehicle_steps_per_second: (vehicles * step.len()) as f64 / total_s,
         round_trip_us: Quantiles::of_ns(rt),
         sumo_step_us: Quantiles::of_ns(st),
+        step_us: Quantiles::of_ns(step),
     })
 }
 
@@ -363,7 +375,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     let outcome = prediction.compare(sim);
     extra.extend(departures(&results));
     let summary = write_outputs(&a.out, &s, &outcome, extra)?;
-    if let Some(t) = timing_summary(&results) {
+    if let Some(t) = timing_summary(&results, s.vehicles.len() + 1) {
         crate::output::write_atomic(&a.out, "timing.json", |w| {
             serde_json::to_writer_pretty(&mut *w, &t)?;
             writeln!(w)

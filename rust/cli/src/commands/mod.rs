@@ -58,7 +58,8 @@ pub fn run(cli: Cli) -> Result<()> {
             out,
             dense_max,
             quick,
-        } => bench::run(&out, dense_max, quick),
+            only,
+        } => bench::run(&out, dense_max, quick, &only),
     }
 }
 

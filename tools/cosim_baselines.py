@@ -1,0 +1,161 @@
+#!/usr/bin/env python3
+"""The co-simulation baselines of `platoon bench`: the same scene and control law as
+`platoon cosim`, coupled to SUMO the usual ways, timed per step.
+
+    python tools/cosim_baselines.py SCENARIO.toml --loop traci|traci-subscribe|libsumo [--steps K]
+
+- traci: a Python controller drives `sumo` through the `traci` package, one call per vehicle
+  command and per position read, as Plexe, Veins, Flow and OpenCDA do.
+- traci-subscribe: the same with TraCI subscriptions: one call per step for all positions.
+- libsumo: in-process libsumo, the control law in Python inside the same process: the limit
+  for any out-of-process design.
+
+The scene is set up by the bridge's own `Scene` (same network, insertion at rest, speed mode,
+lane changes off). The control law is the scenario's, written with numpy over the followers
+(a homogeneous platoon: every follower the same plant, controller and strategy; plant
+G = g/(z-1), so the speed command is g û / Ts): the strategy equations of section 2.2.1 and
+K in controllable canonical form, as in tools/numpy_mc_baseline.py. Channel outcomes are
+Bernoulli(p) from numpy. Per step the clock covers: reading the positions, the control law,
+the speed commands and `simulationStep`.
+
+Prints one line of JSON: loop, vehicles, steps, median_us, p99_us, vehicle_steps_per_second.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "bridge"))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import numpy as np  # noqa: E402
+import tomllib  # noqa: E402
+
+from numpy_mc_baseline import ScenarioError, load_scenario, tf2ss  # noqa: E402
+from platoon_bridge.scene import Member, Scene, SceneConfig  # noqa: E402
+
+
+class Law:
+    """The scenario's strategy and controller for the followers, vectorised over them."""
+
+    def __init__(self, sc):
+        v0 = sc["vehicles"][0]
+        for v in sc["vehicles"]:
+            if (v["strategy"], v["h"], v["p"]) != (v0["strategy"], v0["h"], v0["p"]) or \
+                    any(not np.array_equal(a, b) for a, b in zip(v["G"] + v["K"], v0["G"] + v0["K"])):
+                raise ScenarioError("the baselines need a homogeneous platoon")
+        num, den = v0["G"]
+        if den.size != 2 or abs(den[1] / den[0] + 1.0) > 1e-12 or num.size != 1:
+            raise ScenarioError("the baselines need a plant g/(z-1)")
+        self.g = num[0] / den[0]
+        n = len(sc["vehicles"])
+        self.s, self.h, self.p, self.ts = v0["strategy"], v0["h"], v0["p"], sc["ts"]
+        self.Ak, self.Ck, self.Dk = tf2ss(*v0["K"])
+        self.xk = np.zeros((self.Ak.shape[0], n))
+        self.yold, self.m1, self.m2 = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.rng = np.random.default_rng(1)
+
+    def speeds(self, y):
+        """Positions of leader and followers (paper frame) -> the followers' speed commands."""
+        own, pred = y[1:], y[:-1]
+        th = (self.rng.random(own.size) < self.p).astype(float)
+        w = (1 + self.h) * own - self.h * self.yold
+        zeta = pred - w
+        if self.s == "hold-error-and-control":
+            ehat = th * (zeta - self.m1) + self.m1
+            u = self.Ck @ self.xk
+            uin = th * (u - self.m2) + self.m2
+            self.m1, self.m2, e = ehat, u, ehat
+        else:
+            if self.s == "zero-error":
+                e = th * zeta
+            elif self.s == "zero-measurement":
+                e = th * pred - w
+            elif self.s == "hold-measurement":
+                self.m1 = th * (pred - self.m1) + self.m1
+                e = self.m1 - w
+            else:
+                eta = 2 * self.m1 - self.m2
+                yhat = th * (pred - eta) + eta
+                self.m1, self.m2 = yhat, self.m1
+                e = yhat - w
+            uin = self.Ck @ self.xk + self.Dk * e
+        new = self.Ak[0] @ self.xk + e if self.xk.shape[0] else None
+        if self.xk.shape[0] > 1:
+            self.xk[1:] = self.xk[:-1]
+        if new is not None:
+            self.xk[0] = new
+        self.yold = own
+        return np.maximum(self.g * uin / self.ts, 0.0)
+
+
+def scene_config(path):
+    with open(path, "rb") as fh:
+        doc = tomllib.load(fh)
+    sumo = doc["sumo"]
+    net = os.path.join(os.path.dirname(os.path.abspath(path)), sumo["net"])
+    members = [Member("leader", 5.0, 0.0)]
+    k = 1
+    for v in doc["vehicles"]:
+        for _ in range(v.get("count", 1)):
+            members.append(Member(f"f{k}", float(v.get("length", 5.0)), float(v.get("min_gap", 2.0))))
+            k += 1
+    return SceneConfig(net=net, route=list(sumo["route"]), members=members, step_length=float(doc["step_length"]),
+                       depart_pos=float(sumo["depart_pos"]), seed=1)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario")
+    ap.add_argument("--loop", choices=("traci", "traci-subscribe", "libsumo"), required=True)
+    ap.add_argument("--steps", type=int, default=None, help="default: the scenario's")
+    a = ap.parse_args(argv)
+    try:
+        sc = load_scenario(a.scenario)
+        law = Law(sc)
+        cfg = scene_config(a.scenario)
+    except (ScenarioError, OSError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    steps = a.steps or sc["steps"]
+    leader_v = sc["leader"][1] if sc["leader"][0] == "speed" else 0.0
+    scene = Scene(config=cfg, traci=a.loop != "libsumo")
+    try:
+        scene.insert()
+        sim, ids = scene.sim, scene.ids
+        offset = np.array(scene.start_offset)
+        start = None
+        veh = sim.vehicle
+        if a.loop == "traci-subscribe":
+            import traci.constants as tc
+            for v in ids:
+                veh.subscribe(v, [tc.VAR_DISTANCE])
+        lat = []
+        for _ in range(steps):
+            t0 = time.perf_counter_ns()
+            if a.loop == "traci-subscribe":
+                res = veh.getAllSubscriptionResults()
+                d = np.array([res[v][tc.VAR_DISTANCE] for v in ids])
+            else:
+                d = np.array([veh.getDistance(v) for v in ids])
+            pos = offset + d
+            if start is None:
+                start = pos.copy()
+            speeds = law.speeds(pos - start)
+            veh.setSpeed(ids[0], leader_v)
+            for v, s in zip(ids[1:], speeds.tolist()):
+                veh.setSpeed(v, s)
+            sim.simulationStep()
+            lat.append(time.perf_counter_ns() - t0)
+    finally:
+        scene.close()
+    lat = np.array(lat[1:], dtype=float)  # the first step warms caches
+    print(json.dumps(dict(loop=a.loop, vehicles=len(ids), steps=int(lat.size), median_us=float(np.median(lat)) / 1e3,
+                          p99_us=float(np.percentile(lat, 99)) / 1e3,
+                          vehicle_steps_per_second=len(ids) * lat.size / (lat.sum() / 1e9))))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
