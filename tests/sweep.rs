@@ -25,6 +25,8 @@ fn region(dir: &Path) -> Vec<(f64, f64, bool)> {
         .collect()
 }
 
+/// `platoon sweep SCENE --out DIR`, each `PATH=...` of `sets` as a `--set`, other words as
+/// they are.
 fn sweep(scene: &str, dir: &Path, sets: &[&str]) -> std::process::Output {
     let file = root().join(scene);
     let mut args = vec![
@@ -34,7 +36,11 @@ fn sweep(scene: &str, dir: &Path, sets: &[&str]) -> std::process::Output {
         dir.to_str().unwrap(),
     ];
     for s in sets {
-        args.extend(["--set", s]);
+        if s.contains('=') {
+            args.extend(["--set", s]);
+        } else {
+            args.push(s);
+        }
     }
     platoon(&args)
 }
@@ -164,4 +170,53 @@ fn sweep_input_errors() {
         assert!(err.contains(says), "{set}: {err}");
         assert!(!dir.join("sweep.csv").exists(), "{set}");
     }
+}
+
+/// `--runs R`: every grid point is also run, in points/<index>/. Point 0 of this axis is the
+/// file itself, so its Monte-Carlo files equal those of `platoon simulate` on the file, to the
+/// byte; `--cosim` does the same in SUMO.
+#[test]
+fn sweep_runs_every_grid_point() {
+    let scene = "sumo_scenarios/paper/arrival-rates-case1-p050-p050.toml";
+    let dir = scratch("sweep-runs");
+    let out = sweep(scene, &dir, &["vehicles.1.p=0.5:0.9:2", "--runs", "200"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let direct = scratch("sweep-runs-direct");
+    crate::common::run_ok("simulate", scene, &direct, &["--runs", "200"]);
+    assert!(
+        std::fs::read(dir.join("points/00000/stats.csv")).unwrap()
+            == std::fs::read(direct.join("stats.csv")).unwrap()
+    );
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .ends_with(",runs_folder,mean_coverage,variance_coverage,conclusion"));
+    for (j, line) in lines.enumerate() {
+        assert!(line.contains(&format!("points/{j:05}")), "{line}");
+        assert!(line.contains("\"prediction "), "{line}");
+    }
+
+    let dir = scratch("sweep-cosim");
+    let out = sweep(
+        "sumo_scenarios/straight/straight.toml",
+        &dir,
+        &["vehicles.1.p=0.9:1.0:2", "--runs", "3", "--cosim"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for j in 0..2 {
+        assert!(dir.join(format!("points/{j:05}/cosim.mcap")).exists());
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(json["points"][1]["ensemble"]["folder"], "points/00001");
 }

@@ -92,6 +92,19 @@ pub enum Command {
         /// Output folder: sweep.csv, sweep.json, the SVG figures and report.html.
         #[arg(long)]
         out: PathBuf,
+        /// Also run R realisations at every grid point (Monte Carlo, or with --cosim in SUMO),
+        /// each in points/<index>/, and add their coverage and conclusion to the sweep.
+        #[arg(long, value_name = "R")]
+        runs: Option<usize>,
+        /// Co-simulate the runs of every grid point in SUMO (the scenario needs [sumo]).
+        #[arg(long, requires = "runs")]
+        cosim: bool,
+        /// Worker bridges for --cosim (default: the number of cores).
+        #[arg(long, requires = "cosim")]
+        workers: Option<usize>,
+        /// A Zenoh configuration file (JSON5) for --cosim.
+        #[arg(long, requires = "cosim")]
+        zenoh_config: Option<PathBuf>,
     },
     /// Rebuild report.html from the files in a simulate (or co-simulation) output folder.
     Report {
@@ -106,6 +119,10 @@ pub enum Command {
         /// Largest platoon for the dense Kronecker baseline (its cost grows as (N n)^6).
         #[arg(long, default_value_t = 4)]
         dense_max: usize,
+        /// Largest platoon for the numpy dense baseline (numpy.linalg.eigvals on the
+        /// (N n)^2 operator; about 22 s at N = 10).
+        #[arg(long, default_value_t = 10)]
+        numpy_max: usize,
         /// One repetition per figure instead of the median of three.
         #[arg(long)]
         quick: bool,

@@ -365,7 +365,13 @@ fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()> {
     Ok(())
 }
 
-pub fn run(out: &Path, dense_max: usize, quick: bool, only: &[String]) -> Result<()> {
+pub fn run(
+    out: &Path,
+    dense_max: usize,
+    numpy_max: usize,
+    quick: bool,
+    only: &[String],
+) -> Result<()> {
     let mut rows = Vec::new();
     let reps = if quick { 1 } else { 3 };
     let part = |p: &str| only.is_empty() || only.iter().any(|o| o == p);
@@ -376,13 +382,74 @@ pub fn run(out: &Path, dense_max: usize, quick: bool, only: &[String]) -> Result
         cosim_four_ways(&mut rows, &[11, 100, 1000])?;
     }
     if part("analysis") {
-        analysis(&mut rows, reps, dense_max);
+        analysis(&mut rows, reps, dense_max, numpy_max);
     }
     print_and_write(out, rows)
 }
 
 /// Structured against dense on the same platoons, and the structured path alone on long ones.
-fn analysis(rows: &mut Vec<Row>, reps: usize, dense_max: usize) {
+/// The numpy dense verdict (`tools/numpy_dense_mss.py`) on the matrices of Lemma 1 of `pl`:
+/// its seconds and radii, or `None` without numpy.
+fn numpy_dense(pl: &Platoon) -> Option<(f64, f64, f64)> {
+    let py = venv_python()?;
+    let l = lemma1(pl);
+    let m = |x: &DMatrix<f64>| {
+        serde_json::json!({"rows": x.nrows(), "cols": x.ncols(),
+            "data": (0..x.nrows()).flat_map(|r| (0..x.ncols()).map(move |c| x[(r, c)])).collect::<Vec<_>>()})
+    };
+    let doc = serde_json::json!({"a": m(&l.a), "cal_b": m(&l.cal_b), "c_v": m(&l.c_v),
+        "p_theta_v": l.p_theta_v.as_slice()});
+    let file =
+        std::env::temp_dir().join(format!("platoon-bench-lemma1-{}.json", std::process::id()));
+    std::fs::write(&file, doc.to_string()).ok()?;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let o = std::process::Command::new(py)
+        .arg(root.join("tools/numpy_dense_mss.py"))
+        .arg(&file)
+        .output()
+        .ok()?;
+    let _ = std::fs::remove_file(&file);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).ok()?;
+    Some((
+        v["seconds"].as_f64()?,
+        v["rho_mean"].as_f64()?,
+        v["rho_variance"].as_f64()?,
+    ))
+}
+
+fn analysis(rows: &mut Vec<Row>, reps: usize, dense_max: usize, numpy_max: usize) {
+    // The numpy dense verdict, what a researcher would write, against the structured one.
+    for n in 2..=numpy_max {
+        let pl = synthetic_platoon(n, Strategy::HoldErrorAndControl, n as u64);
+        let an = analyze(&pl);
+        let s = time(reps, || analyze(&pl));
+        let Some((d, rm, rv)) = numpy_dense(&pl) else {
+            eprintln!("numpy dense verdict: skipped (no numpy in .venv)");
+            break;
+        };
+        // The same numbers, or the comparison means nothing (repeated eigenvalues aside:
+        // the synthetic vehicles all differ).
+        let (sm, sv) = (
+            an.rho_mean.unwrap_or(f64::NAN),
+            an.rho_variance.unwrap_or(f64::NAN),
+        );
+        if (rm - sm).abs() > 1e-6 || (rv - sv).abs() > 1e-6 {
+            eprintln!("warning: numpy dense radii {rm:.9} / {rv:.9} differ from the structured {sm:.9} / {sv:.9} at N = {n}");
+        }
+        println!(
+            "MSS verdict N = {n} ({} states): structured {:.3} ms, numpy dense {:.3} s",
+            pl.vehicle(0).n_x() * n,
+            s * 1e3,
+            d
+        );
+        rows.push(Row {
+            what: "MSS verdict (Theorem 1) vs numpy dense eigvals".into(),
+            n,
+            structured_s: s,
+            dense_s: Some(d),
+            speedup: Some(d / s),
+        });
+    }
     // Structured vs dense on the same platoons.
     for n in 2..=dense_max {
         let pl = synthetic_platoon(n, Strategy::HoldErrorAndControl, n as u64);
@@ -437,23 +504,30 @@ fn analysis(rows: &mut Vec<Row>, reps: usize, dense_max: usize) {
         });
     }
     // The structured path at the sizes the issue asks for.
-    let pl = synthetic_platoon(1000, Strategy::HoldErrorAndControl, 1000);
-    rows.push(Row {
-        what: "MSS verdict (Theorem 1), common-shock".into(),
-        n: 1000,
-        structured_s: time(reps, || analyze(&pl)),
-        dense_s: None,
-        speedup: None,
-    });
-    let pl = synthetic_platoon(200, Strategy::HoldMeasurement, 200);
-    let an = analyze(&pl);
-    rows.push(Row {
-        what: "stationary covariance (Corollary 1), hold-measurement".into(),
-        n: 200,
-        structured_s: time(reps, || stationary(&pl, &an, 35.0)),
-        dense_s: None,
-        speedup: None,
-    });
+    for n in [1000usize, 10_000] {
+        let pl = synthetic_platoon(n, Strategy::HoldErrorAndControl, n as u64);
+        rows.push(Row {
+            what: "MSS verdict (Theorem 1), common-shock".into(),
+            n,
+            structured_s: time(reps, || analyze(&pl)),
+            dense_s: None,
+            speedup: None,
+        });
+    }
+    // O(N^2) pair blocks: 500 vehicles are 125,250 Stein solves and 25 M stored numbers.
+    for n in [200usize, 500] {
+        let pl = synthetic_platoon(n, Strategy::HoldMeasurement, n as u64);
+        let an = analyze(&pl);
+        rows.push(Row {
+            what: "stationary covariance (Corollary 1), hold-measurement".into(),
+            n,
+            structured_s: time(if n > 200 { 1 } else { reps }, || {
+                stationary(&pl, &an, 35.0)
+            }),
+            dense_s: None,
+            speedup: None,
+        });
+    }
     let pl = synthetic_platoon(100, Strategy::HoldErrorAndControl, 100);
     let y0 = ramp(1000, 35.0);
     rows.push(Row {

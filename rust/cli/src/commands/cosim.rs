@@ -46,6 +46,7 @@ impl InOrder {
     }
 }
 
+#[derive(Debug, Clone)]
 pub struct Args {
     pub runs: usize,
     pub workers: usize,

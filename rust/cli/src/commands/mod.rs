@@ -29,7 +29,31 @@ pub fn run(cli: Cli) -> Result<()> {
             &run.out,
         ),
         Command::Report { dir } => report::run(&dir),
-        Command::Sweep { scenario, set, out } => sweep::run(&scenario, &set, &out),
+        Command::Sweep {
+            scenario,
+            set,
+            out,
+            runs,
+            cosim,
+            workers,
+            zenoh_config,
+        } => {
+            let ensemble = runs.map(|runs| sweep::Ensemble {
+                runs,
+                cosim: cosim.then(|| cosim::Args {
+                    runs,
+                    workers: workers.unwrap_or_else(cores),
+                    seed: None,
+                    keep: 0,
+                    gui: false,
+                    zenoh_config,
+                    python: None,
+                    pool: None,
+                    out: out.clone(),
+                }),
+            });
+            sweep::run(&scenario, &set, &out, ensemble)
+        }
         Command::Cosim {
             run,
             workers,
@@ -42,8 +66,7 @@ pub fn run(cli: Cli) -> Result<()> {
             &load(&run.scenario)?,
             cosim::Args {
                 runs: run.runs,
-                workers: workers
-                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+                workers: workers.unwrap_or_else(cores),
                 seed: run.seed,
                 keep: run.keep_trajectories,
                 gui,
@@ -57,9 +80,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             out,
             dense_max,
+            numpy_max,
             quick,
             only,
-        } => bench::run(&out, dense_max, quick, &only),
+        } => bench::run(&out, dense_max, numpy_max, quick, &only),
     }
 }
 
@@ -72,6 +96,10 @@ fn router(listen: &[String]) -> Result<()> {
     loop {
         std::thread::park();
     }
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn load(path: &Path) -> Result<Scenario> {

@@ -11,6 +11,11 @@
 //!
 //! Outputs: `sweep.csv`, `sweep.json`, and for one or two axes `rho_mean.svg`,
 //! `rho_variance.svg`, `mss_region.svg` and `report.html`, which shows them.
+//!
+//! With an [`Ensemble`] (`--runs R`, and `--cosim` for SUMO), every grid point is also run:
+//! `R` Monte-Carlo runs of the linear model, or `R` co-simulation runs over the workers, one
+//! point after another, each in `points/<index>/` with the files of `simulate` or `cosim`; the
+//! sweep's CSV and JSON then carry each point's coverage and conclusion.
 
 use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
@@ -123,6 +128,22 @@ fn apply(doc: &mut toml::Table, path: &str, value: f64) -> Result<(), String> {
     Ok(())
 }
 
+/// Runs at every grid point besides the analysis.
+pub struct Ensemble {
+    pub runs: usize,
+    /// `Some`: co-simulate in SUMO with these options; `None`: Monte Carlo on the linear model.
+    pub cosim: Option<super::cosim::Args>,
+}
+
+/// What an ensemble at one grid point concluded (from its `summary.json`).
+#[derive(Debug, Clone, Serialize)]
+struct Checked {
+    folder: String,
+    mean_coverage: f64,
+    variance_coverage: f64,
+    conclusion: String,
+}
+
 /// The verdict at one grid point.
 #[derive(Debug, Clone, Serialize)]
 struct Point {
@@ -134,6 +155,8 @@ struct Point {
     mean: &'static str,
     variance: &'static str,
     mss: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ensemble: Option<Checked>,
 }
 
 fn word(d: Decision) -> &'static str {
@@ -152,7 +175,7 @@ struct SweepJson<'a> {
     points: &'a [Point],
 }
 
-pub fn run(scenario: &Path, sets: &[String], out: &Path) -> Result<()> {
+pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemble>) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
     let base_scenario = Scenario::load(scenario)?;
     let text = std::fs::read_to_string(scenario)
@@ -190,7 +213,7 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path) -> Result<()> {
         }
         v
     };
-    let results: Vec<Result<Point, String>> = (0..total)
+    let results: Vec<Result<(Scenario, Point), String>> = (0..total)
         .into_par_iter()
         .map(|j| {
             let values = coords(j);
@@ -204,21 +227,29 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path) -> Result<()> {
                 .map_err(|e| format!("{}: field `{}`: {}", e.file, e.field, e.message))?;
             let an = platoon_mss::analyze(&s.platoon());
             bar.inc(1);
-            Ok(Point {
-                values,
-                rho_mean: an.rho_mean,
-                rho_variance: an.rho_variance,
-                mean: word(an.mean),
-                variance: word(an.variance),
-                mss: word(an.mss),
-            })
+            Ok((
+                s,
+                Point {
+                    values,
+                    rho_mean: an.rho_mean,
+                    rho_variance: an.rho_variance,
+                    mean: word(an.mean),
+                    variance: word(an.variance),
+                    mss: word(an.mss),
+                    ensemble: None,
+                },
+            ))
         })
         .collect();
     bar.finish_and_clear();
     let mut points = Vec::with_capacity(total);
+    let mut scenarios = Vec::with_capacity(total);
     for (j, r) in results.into_iter().enumerate() {
         match r {
-            Ok(p) => points.push(p),
+            Ok((s, p)) => {
+                points.push(p);
+                scenarios.push(s);
+            }
             Err(e) => {
                 let at: Vec<String> = axes
                     .iter()
@@ -230,17 +261,57 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path) -> Result<()> {
         }
     }
 
+    if let Some(e) = &ensemble {
+        // The ensembles, one grid point after another (each one parallel inside).
+        for (j, (p, s)) in points.iter_mut().zip(&scenarios).enumerate() {
+            let folder = format!("points/{j:05}");
+            let dir = out.join(&folder);
+            let at: Vec<String> = axes
+                .iter()
+                .zip(&p.values)
+                .map(|(a, v)| format!("{} = {v}", a.path))
+                .collect();
+            eprintln!("grid point {} of {total}: {}", j + 1, at.join(", "));
+            match &e.cosim {
+                None => super::simulate::run(s, e.runs, None, 0, &dir),
+                Some(args) => super::cosim::run(
+                    s,
+                    super::cosim::Args {
+                        runs: e.runs,
+                        out: dir.clone(),
+                        ..args.clone()
+                    },
+                ),
+            }
+            .with_context(|| format!("at grid point {}", at.join(", ")))?;
+            let file = dir.join("summary.json");
+            let summary: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(&file)
+                    .with_context(|| format!("cannot read {}", file.display()))?,
+            )?;
+            p.ensemble = Some(Checked {
+                folder,
+                mean_coverage: summary["mean_coverage"].as_f64().unwrap_or(f64::NAN),
+                variance_coverage: summary["variance_coverage"].as_f64().unwrap_or(f64::NAN),
+                conclusion: summary["conclusion"].as_str().unwrap_or("").to_string(),
+            });
+        }
+    }
     write_atomic(out, "sweep.csv", |w| {
         for a in &axes {
             write!(w, "{},", a.path)?;
         }
-        writeln!(w, "rho_mean,rho_variance,mean,variance,mss")?;
+        write!(w, "rho_mean,rho_variance,mean,variance,mss")?;
+        if ensemble.is_some() {
+            write!(w, ",runs_folder,mean_coverage,variance_coverage,conclusion")?;
+        }
+        writeln!(w)?;
         let num = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
         for p in &points {
             for v in &p.values {
                 write!(w, "{v},")?;
             }
-            writeln!(
+            write!(
                 w,
                 "{},{},{},{},{}",
                 num(p.rho_mean),
@@ -249,6 +320,17 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path) -> Result<()> {
                 p.variance,
                 p.mss
             )?;
+            if let Some(c) = &p.ensemble {
+                write!(
+                    w,
+                    ",{},{},{},\"{}\"",
+                    c.folder,
+                    c.mean_coverage,
+                    c.variance_coverage,
+                    c.conclusion.replace('"', "'")
+                )?;
+            }
+            writeln!(w)?;
         }
         Ok(())
     })?;
