@@ -91,3 +91,73 @@ fn missing_file_is_a_clear_error() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/file.toml"));
 }
+
+/// The corpus of invalid scenarios, `tests/invalid/*.toml`: each file says what is wrong with
+/// it and which field (and line) the error must name (`# expect: field = F, line = L`).
+/// `analyze` exits with 2 and names the file, the field and the line, with nothing on
+/// standard output; `simulate` (and `cosim` for the SUMO cases) exit with 2 too and leave no
+/// output file behind.
+#[test]
+fn invalid_corpus() {
+    let dir = crate::common::root().join("tests/invalid");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 30, "{} files", files.len());
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        let expect = text
+            .lines()
+            .find_map(|l| l.strip_prefix("# expect: field = "))
+            .unwrap_or_else(|| panic!("{}: no '# expect:' line", file.display()));
+        let (field, line) = match expect.split_once(", line = ") {
+            Some((f, l)) => (f, Some(l)),
+            None => (expect, None),
+        };
+        let name = file.file_stem().unwrap().to_str().unwrap();
+        let path = file.to_str().unwrap();
+        let out = platoon(&["analyze", path]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(out.stdout.is_empty(), "{name}: nothing on stdout");
+        assert!(err.contains(path), "{name}: names the file: {err}");
+        assert!(
+            err.contains(&format!("`{field}`")),
+            "{name}: names `{field}`: {err}"
+        );
+        if let Some(l) = line {
+            assert!(
+                err.contains(&format!("{path}:{l}:")),
+                "{name}: names line {l}: {err}"
+            );
+        }
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        let mut verbs = vec!["simulate"];
+        if name.starts_with("sumo-") {
+            verbs.push("cosim");
+        }
+        for verb in verbs {
+            let out_dir = scratch(&format!("invalid-{name}-{verb}"));
+            let o = platoon(&[
+                verb,
+                path,
+                "--runs",
+                "10",
+                "--out",
+                out_dir.to_str().unwrap(),
+            ]);
+            assert_eq!(
+                o.status.code(),
+                Some(2),
+                "{name} {verb}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let left: Vec<_> = std::fs::read_dir(&out_dir)
+                .map_or(vec![], |d| d.map(|e| e.unwrap().file_name()).collect());
+            assert!(left.is_empty(), "{name} {verb}: wrote {left:?}");
+        }
+    }
+}

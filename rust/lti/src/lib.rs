@@ -25,7 +25,7 @@ pub enum LtiError {
     ZeroDenominator,
     #[error("the numerator is empty")]
     EmptyNumerator,
-    #[error("{what} contains a value that is not a finite number")]
+    #[error("{what}: a value that is not a finite number")]
     NonFinite { what: &'static str },
     #[error(
         "not proper: numerator degree {num_degree} exceeds denominator degree {den_degree} \

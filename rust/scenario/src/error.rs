@@ -95,19 +95,43 @@ impl Source<'_> {
                 line_start = end;
             }
         }
-        // The key: the last `name =` before the offset on the error's line.
+        // The key: the last `name =` before the offset on the error's line, behind the keys
+        // of the inline tables still open there (`controller = { zeros = [...`).
         let line = &self.text[line_start..offset];
-        let key = line
-            .rsplit([',', '{'])
-            .next()
-            .and_then(|chunk| {
-                let (k, _) = chunk.split_once('=')?;
-                let k = k.trim().trim_matches('"');
-                (!k.is_empty()
-                    && k.chars()
-                        .all(|c| c.is_alphanumeric() || c == '_' || c == '-' || c == '.'))
-                .then(|| k.to_string())
-            })
+        let is_key = |k: &str| {
+            !k.is_empty()
+                && k.chars()
+                    .all(|c| c.is_alphanumeric() || c == '_' || c == '-' || c == '.')
+        };
+        let (mut open, mut last, mut chunk, mut in_str) = (Vec::new(), None, String::new(), false);
+        for c in line.chars() {
+            match c {
+                '"' => {
+                    in_str = !in_str;
+                    chunk.push(c);
+                }
+                _ if in_str => chunk.push(c),
+                '=' => {
+                    let k = chunk.trim().trim_matches('"').to_string();
+                    last = is_key(&k).then_some(k);
+                    chunk.clear();
+                }
+                '{' => {
+                    if let Some(k) = last.take() {
+                        open.push(k);
+                    }
+                    chunk.clear();
+                }
+                '}' => {
+                    open.pop();
+                    last = None;
+                    chunk.clear();
+                }
+                ',' | '[' | ']' => chunk.clear(),
+                _ => chunk.push(c),
+            }
+        }
+        let key = last
             .or_else(|| {
                 // An unknown key: the span points at the key itself.
                 let rest = &self.text[offset..];
@@ -116,7 +140,12 @@ impl Source<'_> {
                     .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == '-')
                     .collect();
                 (!k.is_empty()).then_some(k)
-            });
+            })
+            .map(|k| {
+                open.push(k);
+                open.join(".")
+            })
+            .or_else(|| (!open.is_empty()).then(|| open.join(".")));
         match (header.is_empty(), key) {
             (true, Some(k)) => k,
             (false, Some(k)) => format!("{header}.{k}"),

@@ -737,6 +737,55 @@ fn sumo_file(
     Ok(SumoFile::Path(p.canonicalize().unwrap_or(p)))
 }
 
+/// The route against the network: every edge is a normal edge of the net, and each one leads
+/// to the next (a `<connection>` from one to the other). A `sumo:` network is checked by SUMO
+/// itself when the bridge loads it.
+fn check_route(net: &Path, route: &[String]) -> Result<(), String> {
+    let text = std::fs::read_to_string(net)
+        .map_err(|e| format!("cannot read the net {}: {e}", net.display()))?;
+    let doc = roxmltree::Document::parse(&text)
+        .map_err(|e| format!("the net {} is not valid XML: {e}", net.display()))?;
+    let mut edges = std::collections::HashSet::new();
+    let mut connected = std::collections::HashSet::new();
+    for node in doc.root_element().children().filter(|n| n.is_element()) {
+        match node.tag_name().name() {
+            "edge" if node.attribute("function") != Some("internal") => {
+                if let Some(id) = node.attribute("id") {
+                    edges.insert(id);
+                }
+            }
+            "connection" => {
+                if let (Some(a), Some(b)) = (node.attribute("from"), node.attribute("to")) {
+                    connected.insert((a, b));
+                }
+            }
+            _ => {}
+        }
+    }
+    if edges.is_empty() {
+        return Err(format!(
+            "the net {} has no edges: is it a SUMO network?",
+            net.display()
+        ));
+    }
+    for e in route {
+        if !edges.contains(e.as_str()) {
+            return Err(format!("edge \"{e}\" is not in the net {}", net.display()));
+        }
+    }
+    for w in route.windows(2) {
+        if !connected.contains(&(w[0].as_str(), w[1].as_str())) {
+            return Err(format!(
+                "the route is not connected: no connection from edge \"{}\" to edge \"{}\" in the net {}",
+                w[0],
+                w[1],
+                net.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn validate_sumo(
     src: &Source,
     raw: &Spanned<RawSumo>,
@@ -765,6 +814,9 @@ fn validate_sumo(
             "sumo.route",
             "expected the platoon's edges, in order",
         ));
+    }
+    if let SumoFile::Path(net_path) = &net {
+        check_route(net_path, &route).map_err(|m| src.error(span(&r.route), "sumo.route", m))?;
     }
     let depart_pos = finite(src, &r.depart_pos, "sumo.depart_pos")?;
     if depart_pos < 0.0 {

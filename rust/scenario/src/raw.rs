@@ -73,11 +73,46 @@ pub struct RawVehicle {
 }
 
 /// A root: a real number, or `[re, im]` for the conjugate pair `re ± i im`.
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug)]
 pub enum RawRoot {
     Real(f64),
     Pair([f64; 2]),
+}
+
+impl<'de> Deserialize<'de> for RawRoot {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Root;
+        const WANT: &str = "a root: a number, or [re, im] for the pair re ± i im";
+        impl<'de> serde::de::Visitor<'de> for Root {
+            type Value = RawRoot;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str(WANT)
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<RawRoot, E> {
+                Ok(RawRoot::Real(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<RawRoot, E> {
+                Ok(RawRoot::Real(v as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<RawRoot, A::Error> {
+                use serde::de::Error;
+                let re: f64 = a
+                    .next_element()?
+                    .ok_or_else(|| A::Error::invalid_length(0, &WANT))?;
+                let im: f64 = a
+                    .next_element()?
+                    .ok_or_else(|| A::Error::invalid_length(1, &WANT))?;
+                if a.next_element::<f64>()?.is_some() {
+                    return Err(A::Error::invalid_length(3, &WANT));
+                }
+                Ok(RawRoot::Pair([re, im]))
+            }
+        }
+        d.deserialize_any(Root)
+    }
 }
 
 #[derive(Debug, Deserialize)]
