@@ -84,10 +84,23 @@ impl Leader {
             Leader::Constant { .. } | Leader::Sumo { .. } => 0.0,
             Leader::Profile { segments, .. } => segments.last().map_or(0.0, |s| s.until),
         };
-        let k_end = (end / ts).ceil() as usize + 1;
+        let k_end = (end / ts).ceil() + 1.0;
         let mut v = self.initial_speed();
-        for k in 0..=k_end {
-            v = (v + self.accel(k as f64 * ts) * ts).max(0.0);
+        if k_end <= 1e7 {
+            // Step by step, as the trajectory does.
+            for k in 0..=k_end as usize {
+                v = (v + self.accel(k as f64 * ts) * ts).max(0.0);
+            }
+        } else if let Leader::Profile { segments, .. } = self {
+            // A profile far longer than any horizon: segment by segment, so that it takes
+            // no time (the speed is linear in a segment, and once clamped at 0 by a braking
+            // segment it stays there until the segment ends).
+            let mut from = 0.0f64;
+            for seg in segments {
+                let steps = ((seg.until / ts).ceil() - (from / ts).ceil()).max(0.0);
+                v = (v + seg.accel * ts * steps).max(0.0);
+                from = seg.until;
+            }
         }
         v * ts
     }

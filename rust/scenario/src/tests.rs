@@ -120,7 +120,7 @@ fn errors_name_the_field_and_line() {
         (
             "zeros = [0.0, 0.88], poles",
             "zeros = [0.0, \"x\"], poles",
-            "vehicles[0].zeros",
+            "vehicles[0].controller.zeros",
         ),
         (
             "model = \"common-shock\"",

@@ -169,3 +169,15 @@ fn mutated_scenarios_never_panic() {
         "{parsed} parsed, {rejected} rejected"
     );
 }
+
+/// Found by the fuzz above: a leader profile whose last segment ends at t = 1e300 s parsed
+/// for ever (the final speed was computed step by step). It now takes no time.
+#[test]
+fn a_very_long_leader_profile_parses_at_once() {
+    let text = BASE.replace(
+        "{ until = 10.0, accel = 0.0 }",
+        "{ until = 1e300, accel = 0.0 }",
+    );
+    let s = Scenario::parse(&text, Path::new("fuzz.toml")).unwrap();
+    assert_eq!(s.leader.final_slope(1.0), 10.0);
+}
