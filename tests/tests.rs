@@ -4,6 +4,8 @@ mod common;
 mod cosim;
 mod distributed;
 mod errors;
+mod faults;
+mod isolation;
 mod paper;
 mod predict;
 mod simulate;

@@ -22,7 +22,9 @@ liveliness token ``platoon/pool/<pool>/workers/<id>`` and, before each run, asks
 from __future__ import annotations
 
 import json
+import os
 import queue
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -67,6 +69,46 @@ def zenoh_config(*, connect: str | None, config_file: str | None, low_latency: b
 
 
 @dataclass
+class Fault:
+    """The test-only fault layer: ``PLATOON_BRIDGE_FAULT=KIND:RUN:STEP`` makes the bridge, in run
+    RUN when about to publish the state of step STEP, drop that message (``drop``), send it
+    twice (``duplicate``), send the previous state again instead (``reorder``), or SIGKILL
+    itself (``kill``). Unset, it publishes every state once, in order."""
+
+    kind: str = ""
+    run: int = -1
+    step: int = -1
+    last: bytes = b""
+
+    @classmethod
+    def from_env(cls, run: int) -> Fault:
+        spec = os.environ.get("PLATOON_BRIDGE_FAULT", "")
+        if not spec:
+            return cls()
+        kind, r, k = spec.split(":")
+        if kind not in ("drop", "duplicate", "reorder", "kill"):
+            raise ValueError(f"PLATOON_BRIDGE_FAULT: unknown kind {kind!r}")
+        return cls(kind=kind, run=int(r), step=int(k)) if int(r) == run else cls()
+
+    def publish(self, publisher, state: wire.State) -> None:
+        payload = state.encode()
+        if state.seq == self.step:
+            if self.kind == "kill":
+                os.kill(os.getpid(), signal.SIGKILL)
+            if self.kind == "drop":
+                self.last = payload
+                return
+            if self.kind == "reorder":
+                publisher.put(self.last)
+                self.last = payload
+                return
+            if self.kind == "duplicate":
+                publisher.put(payload)
+        publisher.put(payload)
+        self.last = payload
+
+
+@dataclass
 class Link:
     run_id: str
     timeout: float
@@ -97,6 +139,7 @@ class Link:
                 try:
                     t_state = time.perf_counter_ns()
                     publisher.put(state.encode())
+                    fault = Fault.from_env(run)
                     for k in range(steps):
                         command = self._next_command(inbox, k)
                         t_command = time.perf_counter_ns()
@@ -104,7 +147,7 @@ class Link:
                         state = scene.step(command)
                         t_state = time.perf_counter_ns()
                         sumo_step_ns.append(t_state - t_command)
-                        publisher.put(state.encode())
+                        fault.publish(publisher, state)
                     timing = {"round_trip_ns": round_trip_ns, "sumo_step_ns": sumo_step_ns}
                     session.put(wire.timing_key(self.run_id), json.dumps(timing))
                 finally:
@@ -143,13 +186,18 @@ class Link:
         return command
 
 
-def next_run(session: zenoh.Session, pool: str, worker_id: str, timeout: float | None) -> str:
+def next_run(session: zenoh.Session, pool: str, worker_id: str, timeout: float | None,
+             coordinator_gone=lambda: False) -> str:
     """The id of the worker's next run, or "" when the coordinator says there is no more work.
     Waits up to ``timeout`` seconds for an answer (``None``: as long as it takes)."""
     deadline = None if timeout is None else time.monotonic() + timeout
     pause = 0.005 if timeout is not None else 0.05
     while deadline is None or time.monotonic() < deadline:
-        for reply in session.get(wire.pool_next_key(pool, worker_id), timeout=10.0):
+        if coordinator_gone():
+            raise LinkError(f"worker {worker_id}: the coordinator is gone", EXIT_GONE)
+        # The coordinator answers at once or not at all: a short query timeout, so that a
+        # coordinator that died with a query in flight is noticed at the next round.
+        for reply in session.get(wire.pool_next_key(pool, worker_id), timeout=1.0):
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes().decode()
         time.sleep(pause)
@@ -168,12 +216,36 @@ def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, 
         print(f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session to {connect}: {e}", file=sys.stderr)
         return EXIT_GONE
     token = session.liveliness().declare_token(wire.pool_worker_key(pool, worker_id))
+    gone = []
+
+    def on_coordinator(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            gone.append(True)
+
+    # A worker that `platoon cosim` spawned for itself goes with its coordinator: when its
+    # liveliness token goes, or when the session has lost its only peer, the coordinator
+    # (for more than a second: a reconnection may be under way).
+    watch = session.liveliness().declare_subscriber(wire.pool_coordinator_key(pool), on_coordinator, history=True) \
+        if once else None
+    lonely_since: list[float] = []
+
+    def coordinator_gone() -> bool:
+        if gone:
+            return True
+        if not once or config_file:
+            return False
+        if session.info.peers_zid():
+            lonely_since.clear()
+            return False
+        if not lonely_since:
+            lonely_since.append(time.monotonic())
+        return time.monotonic() - lonely_since[0] > 1.0
     if not once:
         print(f"platoon_bridge: worker {worker_id} of pool {pool!r} ready", file=sys.stderr, flush=True)
     run_id = "-"
     try:
         while True:
-            run_id = next_run(session, pool, worker_id, timeout if once else None)
+            run_id = next_run(session, pool, worker_id, timeout if once else None, coordinator_gone=coordinator_gone)
             if not run_id:
                 if once:
                     return EXIT_OK
@@ -197,6 +269,8 @@ def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, 
         print(f"platoon_bridge: run {run_id}: {e}", file=sys.stderr)
         return EXIT_SCENE
     finally:
+        if watch is not None:
+            watch.undeclare()
         token.undeclare()
         session.close()
 

@@ -188,6 +188,12 @@ def pool_worker_key(pool: str, worker_id: str) -> str:
     return f"platoon/pool/{pool}/workers/{worker_id}"
 
 
+def pool_coordinator_key(pool: str) -> str:
+    """The coordinator's liveliness token: a worker that ``platoon cosim`` spawned exits when it
+    goes."""
+    return f"platoon/pool/{pool}/coordinator"
+
+
 def pool_next_key(pool: str, worker_id: str) -> str:
     """Worker to coordinator, a query before each run: the reply is the next run id, or empty
     when there is no more work."""

@@ -70,6 +70,10 @@ pub enum Command {
         /// The pool the external workers serve.
         #[arg(long, default_value = "default", requires = "external_workers")]
         pool: String,
+        /// Longest wait for one step's state from SUMO [s]; a run that waits longer fails,
+        /// named with its step. Raise it on a machine that runs many co-simulations at once.
+        #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+        step_timeout: f64,
     },
     /// A Zenoh router, for co-simulation ensembles spread over machines: coordinator and
     /// workers connect to it. Runs until stopped (Ctrl-C).

@@ -369,6 +369,18 @@ impl WorkerHandle {
     }
 }
 
+/// Declares the coordinator's liveliness token of `pool`: the workers it spawned exit when it
+/// goes (the coordinator exiting, or killed).
+pub fn declare_coordinator(
+    session: &zenoh::Session,
+    pool: &str,
+) -> Result<zenoh::liveliness::LivelinessToken, CosimError> {
+    z(session
+        .liveliness()
+        .declare_token(keys::pool_coordinator(pool))
+        .wait())
+}
+
 /// Watches a pool for workers: each one that declares its liveliness token
 /// (`platoon/pool/<pool>/workers/<id>`) is returned once by [`PoolWatch::arrived`].
 pub struct PoolWatch {

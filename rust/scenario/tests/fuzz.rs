@@ -106,7 +106,7 @@ fn mutate(text: &str, kind: u8, at: usize, pick: usize, junk: &str) -> String {
                 .char_indices()
                 .nth(at % text.chars().count())
                 .map_or(0, |(c, _)| c);
-            if pick % 2 == 0 {
+            if pick.is_multiple_of(2) {
                 text[..cut].to_string()
             } else {
                 format!("{}{}{}", &text[..cut], junk, &text[cut..])

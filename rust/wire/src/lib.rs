@@ -279,6 +279,10 @@ pub mod keys {
     pub fn pool_workers(pool: &str) -> String {
         format!("platoon/pool/{pool}/workers/*")
     }
+    /// The coordinator's liveliness token: the workers it spawned exit when it goes.
+    pub fn pool_coordinator(pool: &str) -> String {
+        format!("platoon/pool/{pool}/coordinator")
+    }
     /// Worker to coordinator, a query before each run: the reply is the next run id, or empty
     /// when there is no more work.
     pub fn pool_next(pool: &str, id: &str) -> String {

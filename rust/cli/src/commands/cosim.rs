@@ -58,6 +58,8 @@ pub struct Args {
     /// External workers: the pool whose workers (started by hand) take the runs; `None`
     /// spawns `workers` local ones.
     pub pool: Option<String>,
+    /// Longest wait for one step's state [s].
+    pub step_timeout: f64,
     pub out: PathBuf,
 }
 
@@ -158,6 +160,13 @@ fn departures(results: &[RunResult]) -> Vec<String> {
 
 pub fn run(s: &Scenario, a: Args) -> Result<()> {
     super::simulate::check_sampling(s, a.runs)?;
+    if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
+        return Err(InputError(format!(
+            "--step-timeout {}: expected a number of seconds > 0",
+            a.step_timeout
+        ))
+        .into());
+    }
     if s.sumo.is_none() {
         return Err(InputError(format!(
             "{}: no [sumo] table: nothing to co-simulate",
@@ -186,7 +195,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         python,
         zenoh_config: a.zenoh_config.clone(),
         gui: a.gui,
-        step_timeout: Duration::from_secs(10),
+        step_timeout: Duration::from_secs_f64(a.step_timeout),
         start_timeout: Duration::from_secs(60),
         run_prefix: format!(
             "cosim-{}-{}",
@@ -210,6 +219,9 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     // recorded in run order (so the files do not depend on the workers), each run's chunk
     // flushed as soon as it and every run before it are done.
     let pool = a.pool.clone().unwrap_or_else(|| opts.run_prefix.clone());
+    // The workers spawned here go when this token goes (this process exiting, or killed).
+    let _coordinator = platoon_cosim::declare_coordinator(&session, &pool)?;
+    let requeue = a.pool.is_some();
     let mut local = Vec::new();
     if a.pool.is_none() {
         for w in 0..a.workers.clamp(1, a.runs) {
@@ -250,7 +262,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
                 scope.spawn(move || {
                     drive(
                         s, session, endpoint, opts, pool, &id, queue, ordered, done, bar, fail,
-                        over, retired,
+                        over, retired, requeue,
                     );
                     active.fetch_sub(1, Ordering::SeqCst);
                 });
@@ -294,15 +306,52 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     drop(retired);
     bar.finish_and_clear();
     drop(session);
-    if let Some(e) = failed.into_inner().expect("lock") {
-        return Err(e.into());
-    }
+    // A failed run ends the ensemble, but the runs completed before it are kept: recorded,
+    // compared and reported, with the failed run named, and then the exit is non-zero.
+    let failure = failed.into_inner().expect("lock");
     let InOrder {
-        done: results,
+        done: mut results,
         mut rec,
+        pending,
         ..
     } = ordered.into_inner().expect("lock");
+    if let Some(e) = failure {
+        for r in pending.into_values() {
+            for (k, st) in r.states.iter().enumerate() {
+                rec.state(r.run, st)?;
+                if let Some(c) = r.commands.get(k) {
+                    rec.command(r.run, c)?;
+                }
+            }
+            results.push(r);
+        }
+        if results.is_empty() {
+            rec.finish()?;
+            return Err(e.into());
+        }
+        let failure = e.to_string();
+        let summary = finish(&s, &a, results, rec, &platoon, Some(&failure), &mcap_path)?;
+        return Err(anyhow::anyhow!(
+            "{failure}; the {} completed runs are kept in {} (conclusion there: {})",
+            summary.runs,
+            a.out.display(),
+            summary.conclusion
+        ));
+    }
+    finish(&s, &a, results, rec, &platoon, None, &mcap_path).map(|_| ())
+}
 
+/// The comparison, the report and the files, from the completed runs; `failure` names a run
+/// that failed and is left out.
+fn finish(
+    s: &Scenario,
+    a: &Args,
+    results: Vec<RunResult>,
+    mut rec: Recorder,
+    platoon: &platoon_mss::Platoon,
+    failure: Option<&str>,
+    mcap_path: &Path,
+) -> Result<super::simulate::Summary> {
     // The prediction: for a leader driven by SUMO, from its recorded trajectory (the mean
     // over runs; its spread across runs is a broken assumption of the deterministic leader).
     let mut extra = Vec::new();
@@ -329,9 +378,9 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
                 "Deterministic leader (Lemma 2): the leader's trajectory differs across runs, by up to {worst:.3} m (standard deviation, step {at})"
             ));
         }
-        Prediction::with_leader(&s, &platoon, &mean)
+        Prediction::with_leader(s, platoon, &mean)
     } else {
-        Prediction::of(&s, &platoon)
+        Prediction::of(s, platoon)
     };
     let n = s.vehicles.len();
     // The prediction is the same for every run: one row of means and variances per step.
@@ -367,15 +416,22 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         .flat_map(|r| r.rows.iter().copied())
         .collect();
     let sim = SimResult {
-        runs: a.runs,
+        runs: results.len(),
         steps,
         vehicles: n,
         moments,
         trajectories,
     };
     let outcome = prediction.compare(sim);
+    if let Some(why) = failure {
+        extra.push(format!(
+            "A run failed and is left out of the statistics: {why}. {} runs completed and are compared here, of {} asked for",
+            results.len(),
+            a.runs
+        ));
+    }
     extra.extend(departures(&results));
-    let summary = write_outputs(&a.out, &s, &outcome, extra)?;
+    let summary = write_outputs(&a.out, s, &outcome, extra)?;
     if let Some(t) = timing_summary(&results, s.vehicles.len() + 1) {
         crate::output::write_atomic(&a.out, "timing.json", |w| {
             serde_json::to_writer_pretty(&mut *w, &t)?;
@@ -396,15 +452,16 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
         summary.conclusion,
         summary.mean_coverage,
         summary.variance_coverage,
-        a.runs,
+        results.len(),
         a.out.join("report.html").display(),
         mcap_path.display()
     );
-    Ok(())
+    Ok(summary)
 }
 
-/// Drives one worker of the pool: runs from the queue until every run is done. When the
-/// worker dies mid-run (its liveliness token goes), the run goes back in the queue.
+/// Drives one worker of the pool: runs from the queue until every run is done. When an
+/// external worker dies mid-run (its liveliness token goes), the run goes back in the queue;
+/// a local one (`requeue` false) that fails ends the ensemble with the run and step named.
 #[allow(clippy::too_many_arguments)]
 fn drive(
     s: &Scenario,
@@ -420,6 +477,7 @@ fn drive(
     fail: &(dyn Fn(CosimError) + Sync),
     over: &(dyn Fn() -> bool + Sync),
     retired: &Mutex<Vec<WorkerHandle>>,
+    requeue: bool,
 ) {
     let mut worker = match WorkerHandle::new(session, pool, id) {
         Ok(w) => w,
@@ -438,6 +496,11 @@ fn drive(
                 }
                 done.fetch_add(1, Ordering::SeqCst);
                 bar.inc(1);
+            }
+            Err(e) if !requeue => {
+                // A worker of our own that dies is a failure to report, not to hide.
+                fail(e);
+                break;
             }
             Err(e) => {
                 // The worker's own token goes a moment after the run's.

@@ -49,6 +49,7 @@ pub fn run(cli: Cli) -> Result<()> {
                     zenoh_config,
                     python: None,
                     pool: None,
+                    step_timeout: 10.0,
                     out: out.clone(),
                 }),
             });
@@ -62,6 +63,7 @@ pub fn run(cli: Cli) -> Result<()> {
             python,
             external_workers,
             pool,
+            step_timeout,
         } => cosim::run(
             &load(&run.scenario)?,
             cosim::Args {
@@ -73,6 +75,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 zenoh_config,
                 python,
                 pool: external_workers.then_some(pool),
+                step_timeout,
                 out: run.out,
             },
         ),

@@ -1,0 +1,240 @@
+//! Faults: a bridge killed mid-run, lost, duplicated and reordered messages (the bridge's
+//! test-only fault layer, `PLATOON_BRIDGE_FAULT`), the controller killed mid-ensemble. Each is
+//! noticed, named with its run and step, and loses no completed run. Real SUMO, real Zenoh on
+//! loopback; every wait is bounded.
+
+use crate::common::{root, scratch};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn python() -> std::path::PathBuf {
+    let p = root().join(".venv/bin/python");
+    assert!(p.exists(), "run tools/setup-venv.sh first");
+    p
+}
+
+/// `platoon cosim straight --runs R --workers 1 ...` with the bridge fault `fault`.
+fn cosim_with_fault(fault: &str, dir: &Path, runs: &str) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "cosim",
+            root()
+                .join("sumo_scenarios/straight/straight.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--runs",
+            runs,
+            "--workers",
+            "1",
+            "--step-timeout",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .env("PLATOON_BRIDGE_FAULT", fault)
+        .current_dir(root())
+        .output()
+        .unwrap()
+}
+
+/// Messages per topic of an MCAP file, read with the Python `mcap` package's streaming
+/// reader, which also reads a file whose writer died (up to its last complete record), and
+/// whether the file ended cleanly.
+fn mcap_counts(file: &Path) -> serde_json::Value {
+    let script = r#"
+import json, sys
+from collections import Counter
+from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Message, Footer
+counts, topics, clean = Counter(), {}, False
+with open(sys.argv[1], "rb") as f:
+    try:
+        for r in StreamReader(f, emit_chunks=False).records:
+            if isinstance(r, Channel):
+                topics[r.id] = r.topic
+            elif isinstance(r, Message):
+                json.loads(r.data)
+                counts[topics[r.channel_id]] += 1
+            elif isinstance(r, Footer):
+                clean = True
+    except Exception as e:
+        print("stopped at:", type(e).__name__, e, file=sys.stderr)
+print(json.dumps({"counts": counts, "clean": clean}))
+"#;
+    let o = Command::new(python())
+        .args(["-c", script, file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// The bridge SIGKILLs itself in run 2 at step 50. Its liveliness token goes, so the controller
+/// notices at once (not by the step timeout), fails naming the run and the step, and keeps the
+/// two completed runs: recorded, compared and reported, with the failed run stated.
+#[test]
+fn a_killed_bridge_fails_the_run_and_keeps_the_others() {
+    let dir = scratch("fault-kill");
+    let out = cosim_with_fault("kill:2:50", &dir, "5");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("run 2 (") && err.contains("step 50"), "{err}");
+    assert!(
+        err.contains("the bridge is gone"),
+        "noticed through liveliness: {err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 2);
+    let report = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(
+        report.contains("A run failed and is left out of the statistics"),
+        "the report says so"
+    );
+    let stats = std::fs::read_to_string(dir.join("stats.csv")).unwrap();
+    assert_eq!(stats.lines().count(), 1 + 201 * 10);
+    let m = mcap_counts(&dir.join("cosim.mcap"));
+    assert_eq!(m["clean"], true);
+    assert_eq!(m["counts"]["/platoon/state"], 2 * 201, "{m}");
+    assert_eq!(m["counts"]["/platoon/tracking"], 2 * 201, "{m}");
+}
+
+/// A lost, a duplicated and a reordered state message: the sequence numbers catch each one, and
+/// the run fails loudly with its run and step.
+#[test]
+fn lost_duplicated_and_reordered_messages_fail_loudly() {
+    for (fault, says) in [
+        (
+            "drop:1:30",
+            "step 30: no state from the bridge within 2.0 s",
+        ),
+        (
+            "duplicate:1:30",
+            "step 31: state for step 30 arrived at step 31: lockstep broken",
+        ),
+        (
+            "reorder:1:30",
+            "step 30: state for step 29 arrived at step 30: lockstep broken",
+        ),
+    ] {
+        let dir = scratch(&format!("fault-{}", fault.replace(':', "-")));
+        let out = cosim_with_fault(fault, &dir, "3");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{fault}: {err}");
+        assert!(
+            err.contains("run 1 (") && err.contains(says),
+            "{fault}: {err}"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["runs"], 1, "{fault}: the run before is kept");
+    }
+}
+
+/// The processes whose parent is `pid`, with their state letter.
+fn children(pid: u32) -> Vec<(u32, char)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...: comm may hold spaces, so split after the last ')'.
+        let rest = &stat[stat.rfind(')').unwrap() + 2..];
+        let mut f = rest.split(' ');
+        let state = f.next().unwrap().chars().next().unwrap();
+        let ppid: u32 = f.next().unwrap().parse().unwrap();
+        if ppid == pid {
+            out.push((p, state));
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| {
+            !matches!(
+                s[s.rfind(')').unwrap() + 2..].chars().next(),
+                Some('Z') | Some('X')
+            )
+        })
+        .unwrap_or(false)
+}
+
+/// The controller is SIGKILLed mid-ensemble: its worker bridges notice (the coordinator's and
+/// the run's liveliness tokens go) and exit, closing SUMO, with no process left behind; and
+/// the MCAP file written so far stays readable up to its last completed chunk.
+#[test]
+fn a_killed_controller_leaves_no_orphans_and_a_readable_recording() {
+    let dir = scratch("fault-controller");
+    let mut controller = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "cosim",
+            root()
+                .join("sumo_scenarios/straight/straight.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--runs",
+            "400",
+            "--workers",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = controller.id();
+    let mcap = dir.join("cosim.mcap");
+    // Wait until a few runs are recorded (the file grows by one chunk per finished run).
+    let end = Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(&mcap).map_or(0, |m| m.len()) < 200_000 {
+        assert!(Instant::now() < end, "the co-simulation did not start");
+        assert!(
+            controller.try_wait().unwrap().is_none(),
+            "the controller ended early"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let bridges: Vec<u32> = children(pid).into_iter().map(|(p, _)| p).collect();
+    assert_eq!(bridges.len(), 2, "two worker bridges");
+    let grandchildren: Vec<u32> = bridges
+        .iter()
+        .flat_map(|b| children(*b))
+        .map(|(p, _)| p)
+        .collect();
+    controller.kill().unwrap();
+    controller.wait().unwrap();
+    let killed = Instant::now();
+    while bridges.iter().any(|b| alive(*b)) {
+        if killed.elapsed() > Duration::from_secs(10) {
+            let st: Vec<String> = bridges
+                .iter()
+                .map(|b| std::fs::read_to_string(format!("/proc/{b}/stat")).unwrap_or_default())
+                .collect();
+            panic!("the bridges outlived their controller: {st:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // libsumo runs SUMO inside the bridge; nothing the bridges started may survive either.
+    for g in grandchildren {
+        assert!(!alive(g), "process {g} of a bridge survived");
+    }
+    let m = mcap_counts(&mcap);
+    assert_eq!(m["clean"], false, "the writer died");
+    let states = m["counts"]["/platoon/state"].as_u64().unwrap();
+    assert!(
+        states >= 201 && states.is_multiple_of(201),
+        "whole runs only, at least one: {m}"
+    );
+}
