@@ -238,3 +238,59 @@ fn a_killed_controller_leaves_no_orphans_and_a_readable_recording() {
         "whole runs only, at least one: {m}"
     );
 }
+
+/// SUMO misbehaving is a fact of a run, not a crash: members that reach the end of the road
+/// and are removed, and collisions, are listed per run and member with their first step in
+/// `departures.json`; the points without data are left out, with no NaN in the files.
+#[test]
+fn sumo_events_are_reported_per_run() {
+    let dir = scratch("events-road-end");
+    crate::common::run_ok(
+        "cosim",
+        "tests/fixtures/scenes/road-end.toml",
+        &dir,
+        &["--runs", "2"],
+    );
+    let d: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("departures.json")).unwrap()).unwrap();
+    let events = d["events"].as_array().unwrap();
+    for run in 0..2 {
+        let leader = events
+            .iter()
+            .find(|e| e["run"] == run && e["kind"] == "missing" && e["vehicle"] == 0)
+            .unwrap_or_else(|| panic!("run {run}: the leader leaves the road: {events:?}"));
+        // 300 m from the end at 35 m/s: gone within ten steps, and never back.
+        let first = leader["first_step"].as_u64().unwrap();
+        assert!((5..=12).contains(&first), "{leader}");
+        assert_eq!(leader["steps"].as_u64().unwrap(), 61 - first, "{leader}");
+    }
+    for name in ["stats.csv", "summary.json", "report.html"] {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(!text.to_lowercase().contains("nan"), "{name} has a NaN");
+    }
+    let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    assert!(summary.contains("left out of the coverage"), "{summary}");
+
+    let dir = scratch("events-collisions");
+    crate::common::run_ok(
+        "cosim",
+        "sumo_scenarios/straight/homogeneous-p080.toml",
+        &dir,
+        &["--runs", "3"],
+    );
+    let d: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("departures.json")).unwrap()).unwrap();
+    let collided: Vec<_> = d["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "collided")
+        .collect();
+    assert!(
+        !collided.is_empty(),
+        "collisions at p = 0.8 with the limits off"
+    );
+    assert!(collided
+        .iter()
+        .all(|e| e["first_step"].as_u64().unwrap() > 0 && e["steps"].as_u64().unwrap() >= 1));
+}

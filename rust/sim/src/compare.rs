@@ -58,6 +58,9 @@ pub struct Point {
     pub variance_covered: bool,
     /// Checked one-sided (see [`TAIL_RUNS_PER_KURTOSIS`]).
     pub tail_limited: bool,
+    /// At least two runs have a finite `ζ` here. Without (members missing in SUMO), the point
+    /// has no simulated statistics and is left out of the coverage, neither hit nor miss.
+    pub has_data: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -127,6 +130,7 @@ pub fn compare(
             let m = sim.at(k, i);
             let (pm, pv) = (predicted_mean(k, i), predicted_variance(k, i));
             let (mean_ci, mut variance_ci) = (mean_interval(m), variance_interval(m));
+            let has_data = m.n >= 2.0 && m.mean.is_finite() && m.m2.is_finite();
             let tail_limited = k as f64 * tail_growth[i].ln() > limit;
             if tail_limited {
                 variance_ci.hi = f64::INFINITY;
@@ -138,9 +142,10 @@ pub fn compare(
                 simulated_variance: m.variance(),
                 mean_ci,
                 variance_ci,
-                mean_covered: mean_ci.contains(pm, MEAN_FLOOR),
-                variance_covered: variance_ci.contains(pv, VARIANCE_FLOOR),
+                mean_covered: !has_data || mean_ci.contains(pm, MEAN_FLOOR),
+                variance_covered: !has_data || variance_ci.contains(pv, VARIANCE_FLOOR),
                 tail_limited,
+                has_data,
             });
         }
     }
@@ -158,7 +163,10 @@ pub fn compare(
     };
     let per_vehicle: Vec<VehicleCoverage> = (0..n)
         .map(|i| {
-            let pts: Vec<&Point> = (0..steps).map(|k| &points[k * n + i]).collect();
+            let pts: Vec<&Point> = (0..steps)
+                .map(|k| &points[k * n + i])
+                .filter(|p| p.has_data)
+                .collect();
             let peak = |f: fn(&Point) -> f64| pts.iter().map(|p| f(p)).fold(0.0, f64::max);
             VehicleCoverage {
                 index: i + 1,
@@ -171,8 +179,9 @@ pub fn compare(
             }
         })
         .collect();
-    let mean_coverage = frac(&mut points.iter().map(|p| p.mean_covered));
-    let variance_coverage = frac(&mut points.iter().map(|p| p.variance_covered));
+    let with_data = || points.iter().filter(|p| p.has_data);
+    let mean_coverage = frac(&mut with_data().map(|p| p.mean_covered));
+    let variance_coverage = frac(&mut with_data().map(|p| p.variance_covered));
     let confirmed = mean_coverage >= CONFIRM_COVERAGE && variance_coverage >= CONFIRM_COVERAGE;
     // Where the prediction fails: among the vehicles that fall short of the bar (or all),
     // the earliest step that starts a run of PERSISTENT consecutive misses, so that an

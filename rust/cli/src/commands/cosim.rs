@@ -131,6 +131,50 @@ fn repo_root() -> PathBuf {
 }
 
 /// Sentences for what SUMO did that the linear model does not.
+/// One kind of SUMO event for one member in one run: `departures.json`.
+#[derive(Debug, serde::Serialize)]
+struct RunEvent {
+    run: u64,
+    kind: &'static str,
+    /// 0 is the leader, i the i-th follower.
+    vehicle: usize,
+    first_step: usize,
+    steps: usize,
+}
+
+/// Every run's SUMO events (clipped commands, collisions, teleports, missing members), per
+/// member with the first step: the facts of each run, in run order.
+fn run_events(results: &[RunResult]) -> Vec<RunEvent> {
+    let mut out = Vec::new();
+    for r in results {
+        let d = &r.departures;
+        for (kind, list) in [
+            ("clipped", &d.clipped),
+            ("collided", &d.collided),
+            ("teleported", &d.teleported),
+            ("missing", &d.missing),
+        ] {
+            let mut per: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
+            for &(k, i) in list {
+                let e = per.entry(i).or_insert((k, 0));
+                e.0 = e.0.min(k);
+                e.1 += 1;
+            }
+            out.extend(
+                per.into_iter()
+                    .map(|(vehicle, (first_step, steps))| RunEvent {
+                        run: r.run,
+                        kind,
+                        vehicle,
+                        first_step,
+                        steps,
+                    }),
+            );
+        }
+    }
+    out
+}
+
 fn departures(results: &[RunResult]) -> Vec<String> {
     let kinds: [(&str, fn(&RunResult) -> &[(usize, usize)]); 4] = [
         (
@@ -402,11 +446,20 @@ fn finish(
     // The co-simulated runs as the simulator's statistics, then the shared comparison.
     let (steps, n) = (s.steps + 1, s.vehicles.len());
     let mut moments = Vec::with_capacity(steps * n);
+    let mut no_data = 0usize;
     let mut sample = Vec::with_capacity(results.len());
     for k in 0..steps {
         for i in 0..n {
+            // Runs where the vehicle (or one ahead of it) went missing in SUMO have no finite
+            // ζ from then on; the statistics use the runs that do.
             sample.clear();
-            sample.extend(results.iter().map(|r| r.zeta[k][i]));
+            sample.extend(
+                results
+                    .iter()
+                    .map(|r| r.zeta[k][i])
+                    .filter(|z| z.is_finite()),
+            );
+            no_data += (sample.len() < 2) as usize;
             moments.push(Moments::of(&sample));
         }
     }
@@ -423,6 +476,11 @@ fn finish(
         trajectories,
     };
     let outcome = prediction.compare(sim);
+    if no_data > 0 {
+        extra.push(format!(
+            "{no_data} (step, vehicle) points have fewer than two runs with data (members missing in SUMO): they have no simulated statistics (empty in stats.csv) and are left out of the coverage"
+        ));
+    }
     if let Some(why) = failure {
         extra.push(format!(
             "A run failed and is left out of the statistics: {why}. {} runs completed and are compared here, of {} asked for",
@@ -432,6 +490,17 @@ fn finish(
     }
     extra.extend(departures(&results));
     let summary = write_outputs(&a.out, s, &outcome, extra)?;
+    let events = run_events(&results);
+    crate::output::write_atomic(&a.out, "departures.json", |w| {
+        serde_json::to_writer_pretty(
+            &mut *w,
+            &serde_json::json!({
+                "what": "per run and member, each kind of SUMO event that the linear model does not have: clipped commands, collisions, teleports, missing members; vehicle 0 is the leader",
+                "events": events,
+            }),
+        )?;
+        writeln!(w)
+    })?;
     if let Some(t) = timing_summary(&results, s.vehicles.len() + 1) {
         crate::output::write_atomic(&a.out, "timing.json", |w| {
             serde_json::to_writer_pretty(&mut *w, &t)?;

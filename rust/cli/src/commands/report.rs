@@ -53,7 +53,14 @@ fn read_stats(dir: &Path) -> Result<Vec<Row>> {
         if f.len() != 10 {
             return Err(bad().into());
         }
-        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad());
+        // An empty simulated field: no data at this point (members missing in SUMO).
+        let num = |i: usize| {
+            if i >= 4 && f[i].is_empty() {
+                Ok(f64::NAN)
+            } else {
+                f[i].parse::<f64>().map_err(|_| bad())
+            }
+        };
         rows.push(Row {
             step: f[0].parse().map_err(|_| bad())?,
             vehicle: f[1].parse().map_err(|_| bad())?,

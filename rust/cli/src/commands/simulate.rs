@@ -269,19 +269,28 @@ fn write_stats(out: &Path, c: &Comparison) -> Result<()> {
         for k in 0..c.steps {
             for i in 0..c.vehicles {
                 let p = c.at(k, i);
-                writeln!(
+                write!(
                     w,
-                    "{k},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+                    "{k},{},{:e},{:e}",
                     i + 1,
                     p.predicted_mean,
-                    p.predicted_variance,
-                    p.simulated_mean,
-                    p.simulated_variance,
-                    p.mean_ci.lo,
-                    p.mean_ci.hi,
-                    p.variance_ci.lo,
-                    p.variance_ci.hi
+                    p.predicted_variance
                 )?;
+                if p.has_data {
+                    writeln!(
+                        w,
+                        ",{:e},{:e},{:e},{:e},{:e},{:e}",
+                        p.simulated_mean,
+                        p.simulated_variance,
+                        p.mean_ci.lo,
+                        p.mean_ci.hi,
+                        p.variance_ci.lo,
+                        p.variance_ci.hi
+                    )?;
+                } else {
+                    // No simulated statistics here (fewer than two runs with data).
+                    writeln!(w, ",,,,,,")?;
+                }
             }
         }
         Ok(())
