@@ -3,6 +3,7 @@
 mod common;
 mod cosim;
 mod distributed;
+mod edge;
 mod errors;
 mod faults;
 mod isolation;
