@@ -4,51 +4,9 @@
 //! the statistics equal those of an undisturbed local run with the same seed. Everything on
 //! loopback, multicast scouting off, every wait under a timeout.
 
-use crate::common::{root, run_ok, scratch};
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use crate::common::{lines, root, run_ok, scratch, wait_for, Killed};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// Kills the process when the test ends, however it ends.
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// The lines a child writes to a pipe, as they come.
-fn lines(pipe: impl std::io::Read + Send + 'static) -> mpsc::Receiver<String> {
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    rx
-}
-
-/// The first line that satisfies `want`, within `timeout`.
-fn wait_for(
-    rx: &mpsc::Receiver<String>,
-    timeout: Duration,
-    want: impl Fn(&str) -> bool,
-) -> Option<String> {
-    let end = Instant::now() + timeout;
-    while let Some(left) = end.checked_duration_since(Instant::now()) {
-        match rx.recv_timeout(left) {
-            Ok(l) if want(&l) => return Some(l),
-            Ok(_) => continue,
-            Err(_) => return None,
-        }
-    }
-    None
-}
 
 #[test]
 fn router_ensemble_survives_a_killed_worker() {

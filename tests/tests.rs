@@ -11,3 +11,4 @@ mod paper;
 mod predict;
 mod simulate;
 mod sweep;
+mod tls;

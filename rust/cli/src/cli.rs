@@ -82,6 +82,10 @@ pub enum Command {
         /// port; the endpoints really listened on are printed.
         #[arg(long, required = true)]
         listen: Vec<String>,
+        /// A Zenoh configuration file (JSON5) for the rest: TLS certificates (listen on a
+        /// tls/ endpoint then), user/password authentication, access control.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// The MSS verdict over a grid of scenario parameters: heat maps of the spectral radii and
     /// the MSS region, with CSV and JSON.

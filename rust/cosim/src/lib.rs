@@ -113,10 +113,18 @@ pub fn open_session(opts: &CosimOptions) -> Result<(zenoh::Session, String), Cos
     Ok((session, endpoint))
 }
 
-/// Opens a Zenoh session in router mode listening on `listen` (multicast scouting off), and
-/// returns it with the endpoints it really listens on (port 0 resolved).
-pub fn open_router(listen: &[String]) -> Result<(zenoh::Session, Vec<String>), CosimError> {
-    let mut c = zenoh::Config::default();
+/// Opens a Zenoh session in router mode listening on `listen` (multicast scouting off), on
+/// top of `config` (JSON5, e.g. TLS certificates, user/password authentication or access
+/// control), and returns it with the endpoints it really listens on (port 0 resolved).
+pub fn open_router(
+    listen: &[String],
+    config: Option<&Path>,
+) -> Result<(zenoh::Session, Vec<String>), CosimError> {
+    let mut c = match config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| CosimError::Setup(format!("--config {}: {e}", path.display())))?,
+        None => zenoh::Config::default(),
+    };
     z(c.insert_json5("mode", r#""router""#))?;
     z(c.insert_json5("scouting/multicast/enabled", "false"))?;
     let endpoints = serde_json::to_string(listen).expect("JSON");

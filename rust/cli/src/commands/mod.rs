@@ -79,7 +79,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 out: run.out,
             },
         ),
-        Command::Router { listen } => router(&listen),
+        Command::Router { listen, config } => router(&listen, config.as_deref()),
         Command::Bench {
             out,
             dense_max,
@@ -91,8 +91,8 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 /// `platoon router`: Zenoh's own router mode, listening where told, multicast scouting off.
-fn router(listen: &[String]) -> Result<()> {
-    let session = platoon_cosim::open_router(listen)?;
+fn router(listen: &[String], config: Option<&Path>) -> Result<()> {
+    let session = platoon_cosim::open_router(listen, config)?;
     for l in &session.1 {
         crate::output::print(&format!("router listening on {l}\n"))?;
     }

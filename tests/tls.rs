@@ -1,0 +1,170 @@
+//! Zenoh's own TLS on loopback: a router listening on a tls/ endpoint with a certificate
+//! generated for the test (openssl), a worker bridge and the coordinator connecting with the
+//! test CA. The ensemble runs through TLS end to end.
+
+use crate::common::{lines, root, scratch, wait_for, Killed};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn openssl(dir: &std::path::Path, args: &[&str]) {
+    let o = Command::new("openssl")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("openssl is installed");
+    assert!(
+        o.status.success(),
+        "openssl {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn an_ensemble_runs_over_tls() {
+    let dir = scratch("tls");
+    openssl(
+        &dir,
+        &[
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            "ca.key",
+            "-out",
+            "ca.pem",
+            "-days",
+            "2",
+            "-subj",
+            "/CN=platoon-test-ca",
+        ],
+    );
+    openssl(
+        &dir,
+        &[
+            "req",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            "server.key",
+            "-out",
+            "server.csr",
+            "-subj",
+            "/CN=localhost",
+        ],
+    );
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .unwrap();
+    openssl(
+        &dir,
+        &[
+            "x509",
+            "-req",
+            "-in",
+            "server.csr",
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-out",
+            "server.pem",
+            "-days",
+            "2",
+            "-extfile",
+            "ext.cnf",
+        ],
+    );
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    std::fs::write(
+        dir.join("router.json5"),
+        format!(
+            r#"{{ transport: {{ link: {{ tls: {{ listen_private_key: "{}", listen_certificate: "{}" }} }} }} }}"#,
+            p("server.key"),
+            p("server.pem")
+        ),
+    )
+    .unwrap();
+    let mut router = Killed(
+        Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args([
+                "router",
+                "--listen",
+                "tls/127.0.0.1:0",
+                "--config",
+                &p("router.json5"),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let out = lines(router.0.stdout.take().unwrap());
+    let line = wait_for(&out, Duration::from_secs(20), |l| {
+        l.contains("tls/127.0.0.1:")
+    })
+    .expect("the router listens on TLS");
+    let port = line.rsplit(':').next().unwrap().to_string();
+    std::fs::write(
+        dir.join("client.json5"),
+        format!(
+            r#"{{ mode: "client", connect: {{ endpoints: ["tls/localhost:{port}"] }}, scouting: {{ multicast: {{ enabled: false }} }},
+               transport: {{ link: {{ tls: {{ root_ca_certificate: "{}" }} }} }} }}"#,
+            p("ca.pem")
+        ),
+    )
+    .unwrap();
+    let pool = format!("tls-{}", std::process::id());
+    let mut worker = Killed(
+        Command::new(root().join(".venv/bin/python"))
+            .args([
+                "-m",
+                "platoon_bridge",
+                "--zenoh-config",
+                &p("client.json5"),
+                "--worker",
+                "--pool",
+                &pool,
+            ])
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let log = lines(worker.0.stderr.take().unwrap());
+    wait_for(&log, Duration::from_secs(30), |l| l.contains("ready"))
+        .expect("the worker joins over TLS");
+    let out_dir = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "cosim",
+            root()
+                .join("sumo_scenarios/straight/straight.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--runs",
+            "3",
+            "--zenoh-config",
+            &p("client.json5"),
+            "--external-workers",
+            "--pool",
+            &pool,
+        ])
+        .args(["--out", out_dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 3);
+    drop(worker);
+    drop(router);
+}
