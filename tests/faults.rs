@@ -168,7 +168,8 @@ fn alive(pid: u32) -> bool {
 }
 
 /// The controller is SIGKILLed mid-ensemble: its worker bridges notice (the coordinator's and
-/// the run's liveliness tokens go) and exit, closing SUMO, with no process left behind; and
+/// the run's liveliness tokens go) and exit within 2 s, closing SUMO, with no process left
+/// behind; and
 /// the MCAP file written so far stays readable up to its last completed chunk.
 #[test]
 fn a_killed_controller_leaves_no_orphans_and_a_readable_recording() {
@@ -217,7 +218,7 @@ fn a_killed_controller_leaves_no_orphans_and_a_readable_recording() {
     controller.wait().unwrap();
     let killed = Instant::now();
     while bridges.iter().any(|b| alive(*b)) {
-        if killed.elapsed() > Duration::from_secs(10) {
+        if killed.elapsed() > Duration::from_secs(2) {
             let st: Vec<String> = bridges
                 .iter()
                 .map(|b| std::fs::read_to_string(format!("/proc/{b}/stat")).unwrap_or_default())

@@ -39,6 +39,14 @@ for f in sumo_scenarios/straight/straight.toml sumo_scenarios/straight/homogeneo
   "$bin" cosim "$f" --runs "$runs" --keep-trajectories 3 --out "$out/cosim/$stem"
   summary_row "$out/cosim/$stem" "$stem" cosim >> "$out/REPORT.md"
 done
+python3 - "$out/cosim/straight/timing.json" >> "$out/REPORT.md" <<'PY'
+import json, sys
+t = json.load(open(sys.argv[1]))
+print()
+print(f"Bridge round trip per step on the straight scene (Zenoh both ways and both encodings, without the "
+      f"SUMO step; wall clock, so not part of the reproducible files): median {t['round_trip_us']['median']:.0f} µs, "
+      f"p99 {t['round_trip_us']['p99']:.0f} µs; SUMO step median {t['sumo_step_us']['median']:.0f} µs.")
+PY
 {
   echo
   echo "## Predicted against simulated on the linear model (2,000 Monte-Carlo runs each)"
