@@ -205,3 +205,51 @@ fn results_do_not_depend_on_the_worker_count() {
         );
     }
 }
+
+/// A route on a network from the SUMO package (`sumo:`) is checked when SUMO loads it: an edge
+/// that is not there, or two edges that do not connect, is bad input (exit 2) naming
+/// `sumo.route`, and leaves no file behind.
+#[test]
+fn a_bad_route_on_a_package_network_is_bad_input() {
+    let _ = python();
+    let text =
+        std::fs::read_to_string(root().join("sumo_scenarios/real/a10-motorway.toml")).unwrap();
+    for (name, from, to, says) in [
+        (
+            "edge",
+            "route = [\"264306385\"",
+            "route = [\"nowhere\"",
+            "edge 'nowhere' is not in the net",
+        ),
+        (
+            "gap",
+            "route = [\"264306385\", \"264308375\"",
+            "route = [\"264306385\", \"151495017\"",
+            "the route is not connected",
+        ),
+    ] {
+        assert!(text.contains(from));
+        let dir = scratch(&format!("cosim-bad-route-{name}"));
+        // Its files are all `sumo:` paths, so the copy may live anywhere.
+        let file = dir.join("bad-route.toml");
+        std::fs::write(&file, text.replacen(from, to, 1)).unwrap();
+        let out_dir = dir.join("out");
+        let o = platoon(&[
+            "cosim",
+            file.to_str().unwrap(),
+            "--runs",
+            "2",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains("sumo.route") && err.contains(says),
+            "{name}: {err}"
+        );
+        let left: Vec<_> = std::fs::read_dir(&out_dir)
+            .map_or(vec![], |d| d.map(|e| e.unwrap().file_name()).collect());
+        assert!(left.is_empty(), "{name}: {left:?}");
+    }
+}

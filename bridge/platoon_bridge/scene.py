@@ -165,6 +165,7 @@ class Scene:
         sim, c = self.sim, self.config
         while sim.simulation.getTime() + 1e-9 < c.begin:
             sim.simulationStep()
+        self._check_route(c.route)
         sim.route.add("platoon_route", c.route)
         sim.vehicletype.copy("DEFAULT_VEHTYPE", "platoon")
         sim.vehicletype.setMinGap("platoon", 0.0)  # insertion and getLeader use the real gaps
@@ -200,6 +201,20 @@ class Scene:
         self.commanded = [math.nan if (i == 0 and c.leader_driven_by_sumo) else 0.0 for i in range(len(self.ids))]
         self.left_to_sumo = {0} if c.leader_driven_by_sumo else set()
         return self.state()
+
+    def _check_route(self, route: list[str]) -> None:
+        """The route against the loaded network: every edge in it, each leading to the next.
+        (The controller checks local networks when it reads the scenario; this also covers
+        networks from the SUMO package, ``sumo:`` paths.)"""
+        edges = set(self.sim.edge.getIDList())
+        for e in route:
+            if e not in edges:
+                raise SceneError(f"sumo.route: edge {e!r} is not in the net {self.config.net}")
+        for a, b in zip(route, route[1:]):
+            found = self.sim.simulation.findRoute(a, b)
+            if tuple(found.edges) != (a, b):
+                raise SceneError(f"sumo.route: the route is not connected: no connection from edge {a!r} to edge {b!r}"
+                                 f" in the net {self.config.net}")
 
     def state(self) -> wire.State:
         """The state after the last step.

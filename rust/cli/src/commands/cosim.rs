@@ -346,6 +346,11 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     while local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < Duration::from_secs(5) {
         std::thread::sleep(Duration::from_millis(10));
     }
+    // A worker that stopped on the scene itself (exit code 6: a route SUMO cannot drive, a
+    // file it cannot load): bad input, said as such.
+    let scene_error = local
+        .iter_mut()
+        .find_map(|b| (b.exited().and_then(|s| s.code()) == Some(6)).then(|| b.stderr_text()));
     drop(local);
     drop(retired);
     bar.finish_and_clear();
@@ -353,6 +358,16 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     // A failed run ends the ensemble, but the runs completed before it are kept: recorded,
     // compared and reported, with the failed run named, and then the exit is non-zero.
     let failure = failed.into_inner().expect("lock");
+    if let (Some(_), Some(why)) = (&failure, scene_error) {
+        // Nothing ran: no recording that looks like one.
+        drop(ordered);
+        let _ = std::fs::remove_file(&mcap_path);
+        return Err(InputError(format!(
+            "{}: the scene cannot be run: {why}",
+            s.path.display()
+        ))
+        .into());
+    }
     let InOrder {
         done: mut results,
         mut rec,
