@@ -168,3 +168,116 @@ fn an_ensemble_runs_over_tls() {
     drop(worker);
     drop(router);
 }
+
+/// Zenoh's user/password authentication on the router: a worker with a known user and
+/// password joins and serves an ensemble; one with a wrong password is refused (exit code 4,
+/// "cannot open a Zenoh session").
+#[test]
+fn user_and_password_admit_only_known_users() {
+    let dir = scratch("usrpwd");
+    std::fs::write(dir.join("users.txt"), "coordinator:s3cret\nworker:w0rk\n").unwrap();
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    std::fs::write(
+        dir.join("router.json5"),
+        format!(
+            r#"{{ transport: {{ auth: {{ usrpwd: {{ dictionary_file: "{}" }} }} }} }}"#,
+            p("users.txt")
+        ),
+    )
+    .unwrap();
+    let mut router = Killed(
+        Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args([
+                "router",
+                "--listen",
+                "tcp/127.0.0.1:0",
+                "--config",
+                &p("router.json5"),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let out = lines(router.0.stdout.take().unwrap());
+    let line = wait_for(&out, Duration::from_secs(20), |l| {
+        l.contains("tcp/127.0.0.1:")
+    })
+    .expect("the router listens");
+    let endpoint = line.rsplit(' ').next().unwrap().to_string();
+    let client = |name: &str, user: &str, password: &str| {
+        std::fs::write(
+            dir.join(name),
+            format!(
+                r#"{{ mode: "client", connect: {{ endpoints: ["{endpoint}"] }}, scouting: {{ multicast: {{ enabled: false }} }},
+                   transport: {{ auth: {{ usrpwd: {{ user: "{user}", password: "{password}" }} }} }} }}"#
+            ),
+        )
+        .unwrap();
+        p(name)
+    };
+    let pool = format!("usrpwd-{}", std::process::id());
+    let bridge = |cfg: &str| {
+        Command::new(root().join(".venv/bin/python"))
+            .args([
+                "-m",
+                "platoon_bridge",
+                "--zenoh-config",
+                cfg,
+                "--worker",
+                "--pool",
+                &pool,
+            ])
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    // The wrong password: refused.
+    let mut wrong = Killed(bridge(&client("wrong.json5", "worker", "guess")));
+    let end = std::time::Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(s) = wrong.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < end,
+            "a worker with a wrong password kept waiting"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(4));
+    // The right one: it serves the ensemble.
+    let mut worker = Killed(bridge(&client("worker.json5", "worker", "w0rk")));
+    let log = lines(worker.0.stderr.take().unwrap());
+    wait_for(&log, Duration::from_secs(30), |l| l.contains("ready"))
+        .expect("the known worker joins");
+    let out_dir = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "cosim",
+            root()
+                .join("sumo_scenarios/straight/straight.toml")
+                .to_str()
+                .unwrap(),
+        ])
+        .args([
+            "--runs",
+            "2",
+            "--zenoh-config",
+            &client("coordinator.json5", "coordinator", "s3cret"),
+        ])
+        .args([
+            "--external-workers",
+            "--pool",
+            &pool,
+            "--out",
+            out_dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    drop(worker);
+    drop(router);
+}

@@ -213,7 +213,8 @@ def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, 
     try:
         session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
     except Exception as e:  # zenoh raises its own error type
-        print(f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session to {connect}: {e}", file=sys.stderr)
+        print(f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session ({connect or config_file}): {e}",
+              file=sys.stderr)
         return EXIT_GONE
     token = session.liveliness().declare_token(wire.pool_worker_key(pool, worker_id))
     gone = []
@@ -280,7 +281,8 @@ def serve(*, connect: str | None, run_id: str, gui: bool, timeout: float, config
     try:
         session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
     except Exception as e:  # zenoh raises its own error type
-        print(f"platoon_bridge: run {run_id}: cannot open a Zenoh session to {connect}: {e}", file=sys.stderr)
+        print(f"platoon_bridge: run {run_id}: cannot open a Zenoh session ({connect or config_file}): {e}",
+              file=sys.stderr)
         return EXIT_GONE
     try:
         return Link(run_id=run_id, timeout=timeout).run(session=session, gui=gui)
