@@ -199,12 +199,16 @@ fn blocks_at<const M: usize>(
     plant.advance_at::<M>(off, &cmd);
     own[r.clone()].copy_from_slice(&y_own);
     out.zeta[r.clone()].copy_from_slice(&zeta);
-    out.theta[r.clone()].copy_from_slice(&theta);
-    out.cmd[r].copy_from_slice(&cmd);
+    if out.keep {
+        out.theta[r.clone()].copy_from_slice(&theta);
+        out.cmd[r].copy_from_slice(&cmd);
+    }
 }
 
-/// The per-lane results of one vehicle at one step.
+/// The per-lane results of one vehicle at one step (`θ` and the command only when trajectories
+/// are kept).
 struct VehicleOut {
+    keep: bool,
     zeta: Vec<f64>,
     theta: Vec<f64>,
     cmd: Vec<f64>,
@@ -228,14 +232,15 @@ fn batch_lanes(
     let mut sampler = ChannelSampler::new(&setup.model, s.seed, first_run, lanes);
     let mut pos = vec![0.0; n * lanes];
     let mut last = vec![0.0; n * lanes];
+    let kept = keep.saturating_sub(first_run).min(lanes as u64) as usize;
     let mut vo = VehicleOut {
+        keep: kept > 0,
         zeta: vec![0.0; lanes],
         theta: vec![0.0; lanes],
         cmd: vec![0.0; lanes],
     };
     let mut leader_now = vec![0.0; lanes];
     let mut out = Vec::with_capacity(steps * n);
-    let kept = keep.saturating_sub(first_run).min(lanes as u64) as usize;
     let mut rows = Vec::new();
     for k in 0..steps {
         leader_now.fill(setup.y0[k]);
