@@ -97,3 +97,29 @@ def test_lockstep_is_enforced():
 def test_bridge_options_cannot_be_overridden():
     with pytest.raises(SceneError, match="--step-length"):
         Scene(config=config(options=["--step-length", "0.1"]))
+
+
+def test_the_traci_path_of_the_gui_gives_the_same_states():
+    """``--gui`` drives sumo-gui through TraCI, which needs a display; the same TraCI code path
+    runs here against headless ``sumo``, and its states equal libsumo's to the bit."""
+    speeds = [[10.0 + 0.37 * k, 9.5 + 0.31 * k, -0.5 + 0.3 * k] for k in range(20)]
+
+    def states(traci):
+        out = []
+        with Scene(config=config(), traci=traci) as s:
+            out.append(s.insert().encode())
+            for k, v in enumerate(speeds):
+                out.append(s.step(cmd(k, v)).encode())
+        return out
+
+    a, b = states(False), states(True)
+    assert len(a) == 21
+    assert a == b
+    # Not vacuous: the negative command was clipped and reported.
+    assert wire.State.decode(a[1]).flags[2] & wire.CLIPPED
+
+
+def test_a_route_that_does_not_connect_is_a_scene_error():
+    with pytest.raises(SceneError, match="sumo.route"):
+        with Scene(config=config(route=["road", "road"])) as s:
+            s.insert()
