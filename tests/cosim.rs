@@ -253,3 +253,46 @@ fn a_bad_route_on_a_package_network_is_bad_input() {
         assert!(left.is_empty(), "{name}: {left:?}");
     }
 }
+
+/// `platoon report DIR` with only the recording there rebuilds every file of the
+/// co-simulation from `cosim.mcap` alone, byte for byte, also for a leader driven by SUMO
+/// (whose recorded trajectory is the prediction's) and with SUMO's departures.
+#[test]
+fn the_recording_alone_rebuilds_the_report() {
+    let _ = python();
+    for scene in [
+        "sumo_scenarios/straight/homogeneous-p080.toml",
+        "sumo_scenarios/motorway/motorway.toml",
+    ] {
+        let name = Path::new(scene)
+            .file_stem()
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .to_string();
+        let (a, b) = (
+            scratch(&format!("rebuild-{name}")),
+            scratch(&format!("rebuild-{name}-copy")),
+        );
+        run_ok("cosim", scene, &a, &["--runs", "3"]);
+        std::fs::copy(a.join("cosim.mcap"), b.join("cosim.mcap")).unwrap();
+        let o = platoon(&["report", b.to_str().unwrap()]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        for f in [
+            "stats.csv",
+            "summary.json",
+            "analysis.json",
+            "departures.json",
+            "report.html",
+        ] {
+            assert!(
+                std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+                "{name}: {f} differs"
+            );
+        }
+    }
+}

@@ -114,10 +114,15 @@ pub enum Command {
         #[arg(long, requires = "cosim")]
         zenoh_config: Option<PathBuf>,
     },
-    /// Rebuild report.html from the files in a simulate (or co-simulation) output folder.
+    /// Rebuild report.html from the files in a simulate (or co-simulation) output folder; for
+    /// a co-simulation, also every file from its recording cosim.mcap alone.
     Report {
-        /// The output folder of `simulate`.
+        /// The output folder of `simulate` or `cosim`.
         dir: PathBuf,
+        /// Rebuild stats.csv, summary.json, analysis.json, departures.json and report.html
+        /// from DIR/cosim.mcap (the default when only the recording is there).
+        #[arg(long)]
+        from_recording: bool,
     },
     /// Measure the speed figures, each beside a baseline run in the same process.
     Bench {

@@ -19,6 +19,7 @@
 pub mod record;
 
 pub use mcap;
+pub use platoon_wire;
 pub use zenoh;
 
 use platoon_channel::ChannelSampler;

@@ -75,7 +75,14 @@ struct TrackingMsg<'a> {
 type McapResult<T> = Result<T, mcap::McapError>;
 
 impl Recorder {
-    pub fn create(path: &Path, scenario_text: &str, step_length: f64) -> McapResult<Self> {
+    /// A new recording at `path` of the scenario `scenario_text`, read from `scenario_file`
+    /// (recorded too, so that `platoon report` can find the scenario's network again).
+    pub fn create(
+        path: &Path,
+        scenario_text: &str,
+        scenario_file: &Path,
+        step_length: f64,
+    ) -> McapResult<Self> {
         let file = File::create(path).map_err(mcap::McapError::from)?;
         let mut w = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -87,7 +94,10 @@ impl Recorder {
         let s_scen = w.add_schema(
             "platoon.Scenario",
             "jsonschema",
-            &schema("platoon.Scenario", &[("text", "string")]),
+            &schema(
+                "platoon.Scenario",
+                &[("text", "string"), ("file", "string")],
+            ),
         )?;
         let s_state = w.add_schema(
             "platoon.State",
@@ -137,7 +147,9 @@ impl Recorder {
         let state = w.add_channel(s_state, "/platoon/state", "json", &none)?;
         let command = w.add_channel(s_cmd, "/platoon/command", "json", &none)?;
         let tracking = w.add_channel(s_track, "/platoon/tracking", "json", &none)?;
-        let msg = serde_json::to_vec(&serde_json::json!({"text": scenario_text})).expect("JSON");
+        let file = scenario_file.display().to_string();
+        let msg = serde_json::to_vec(&serde_json::json!({"text": scenario_text, "file": file}))
+            .expect("JSON");
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id: scen,

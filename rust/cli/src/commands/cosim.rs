@@ -251,7 +251,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     };
     let (session, endpoint) = open_session(&opts)?;
     let mcap_path = a.out.join("cosim.mcap");
-    let rec = Recorder::create(&mcap_path, &s.source, s.step_length)
+    let rec = Recorder::create(&mcap_path, &s.source, &s.path, s.step_length)
         .with_context(|| format!("cannot write {}", mcap_path.display()))?;
     let platoon = s.platoon();
     let bar = progress_bar(a.runs, "cosim");
@@ -389,7 +389,15 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
             return Err(e.into());
         }
         let failure = e.to_string();
-        let summary = finish(&s, &a, results, rec, &platoon, Some(&failure), &mcap_path)?;
+        let summary = finish(
+            &s,
+            &a,
+            results,
+            Some(rec),
+            &platoon,
+            Some(&failure),
+            &mcap_path,
+        )?;
         return Err(anyhow::anyhow!(
             "{failure}; the {} completed runs are kept in {} (conclusion there: {})",
             summary.runs,
@@ -397,7 +405,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
             summary.conclusion
         ));
     }
-    finish(&s, &a, results, rec, &platoon, None, &mcap_path).map(|_| ())
+    finish(&s, &a, results, Some(rec), &platoon, None, &mcap_path).map(|_| ())
 }
 
 /// The comparison, the report and the files, from the completed runs; `failure` names a run
@@ -406,7 +414,7 @@ fn finish(
     s: &Scenario,
     a: &Args,
     results: Vec<RunResult>,
-    mut rec: Recorder,
+    rec: Option<Recorder>,
     platoon: &platoon_mss::Platoon,
     failure: Option<&str>,
     mcap_path: &Path,
@@ -451,12 +459,15 @@ fn finish(
             )
         })
         .collect();
-    for r in &results {
-        for (k, (mean, var)) in predicted.iter().enumerate() {
-            rec.tracking(r.run, k as u64, &r.zeta[k], mean, var)?;
+    // (A rebuild from the recording has no recorder: the file is there already.)
+    if let Some(mut rec) = rec {
+        for r in &results {
+            for (k, (mean, var)) in predicted.iter().enumerate() {
+                rec.tracking(r.run, k as u64, &r.zeta[k], mean, var)?;
+            }
         }
+        rec.finish()?;
     }
-    rec.finish()?;
 
     // The co-simulated runs as the simulator's statistics, then the shared comparison.
     let (steps, n) = (s.steps + 1, s.vehicles.len());
@@ -609,4 +620,129 @@ fn drive(
     // Kept until the end, so that the worker gets its "no more work" answer.
     worker.finish();
     retired.lock().expect("lock").push(worker);
+}
+
+/// `platoon report DIR` for a co-simulation: `stats.csv`, `summary.json`, `analysis.json`,
+/// `departures.json` and `report.html` rebuilt from `DIR/cosim.mcap` alone, the same files
+/// `platoon cosim` wrote. The scenario is the recorded text, read against the recorded file's
+/// folder for its network.
+pub fn rebuild(dir: &Path) -> Result<()> {
+    let path = dir.join("cosim.mcap");
+    let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bad = |why: String| InputError(format!("{}: {why}", path.display()));
+    let (mut text, mut file) = (None, None);
+    // run -> (zeta by step, leader position by step, SUMO events)
+    let mut runs: BTreeMap<
+        u64,
+        (
+            BTreeMap<u64, Vec<f64>>,
+            BTreeMap<u64, f64>,
+            platoon_cosim::Departures,
+        ),
+    > = BTreeMap::new();
+    let nums = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
+            .unwrap_or_default()
+    };
+    let stream = platoon_cosim::mcap::MessageStream::new(&bytes)
+        .map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
+    for m in stream {
+        let m = m.map_err(|e| bad(format!("unreadable record: {e}")))?;
+        let v: serde_json::Value = serde_json::from_slice(&m.data)
+            .map_err(|e| bad(format!("a message is not JSON: {e}")))?;
+        let (run, step) = (
+            v["run"].as_u64().unwrap_or(0),
+            v["step"].as_u64().unwrap_or(0),
+        );
+        match m.channel.topic.as_str() {
+            "/platoon/scenario" => {
+                text = v["text"].as_str().map(str::to_string);
+                file = v["file"].as_str().map(std::path::PathBuf::from);
+            }
+            "/platoon/tracking" => {
+                runs.entry(run)
+                    .or_default()
+                    .0
+                    .insert(step, nums(&v["zeta"]));
+            }
+            "/platoon/state" => {
+                let e = runs.entry(run).or_default();
+                if let Some(p0) = nums(&v["position"]).first() {
+                    e.1.insert(step, *p0);
+                }
+                let flags: Vec<u64> = v["flags"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
+                    .unwrap_or_default();
+                for (i, f) in flags.iter().enumerate() {
+                    use platoon_cosim::platoon_wire::flags::*;
+                    let at = (step as usize, i);
+                    let d = &mut e.2;
+                    for (bit, list) in [
+                        (CLIPPED, &mut d.clipped),
+                        (COLLIDED, &mut d.collided),
+                        (TELEPORTED, &mut d.teleported),
+                        (MISSING, &mut d.missing),
+                    ] {
+                        if f & bit as u64 != 0 {
+                            list.push(at);
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    let (text, file) = match (text, file) {
+        (Some(t), Some(f)) => (t, f),
+        _ => {
+            return Err(
+                bad("no /platoon/scenario message with the scenario text and file".into()).into(),
+            )
+        }
+    };
+    let s = Scenario::parse(&text, &file).map_err(|e| {
+        bad(format!(
+            "the recorded scenario cannot be read against {} (its network must be where it was): {e}",
+            file.display()
+        ))
+    })?;
+    let steps = s.steps + 1;
+    let mut results = Vec::new();
+    for (run, (zeta, leader, departures)) in runs {
+        if zeta.len() != steps {
+            continue; // a run without its tracking messages: not completed
+        }
+        let start = leader.get(&0).copied().unwrap_or(0.0);
+        results.push(RunResult {
+            run,
+            zeta: zeta.into_values().collect(),
+            rows: Vec::new(),
+            departures,
+            states: Vec::new(),
+            commands: Vec::new(),
+            leader: (0..steps as u64)
+                .map(|k| leader.get(&k).map_or(f64::NAN, |p| p - start))
+                .collect(),
+            timing: None,
+        });
+    }
+    if results.is_empty() {
+        return Err(bad("no completed run in the recording".into()).into());
+    }
+    let args = Args {
+        runs: results.len(),
+        workers: 1,
+        seed: None,
+        keep: 0,
+        gui: false,
+        zenoh_config: None,
+        python: None,
+        pool: None,
+        step_timeout: 10.0,
+        out: dir.to_path_buf(),
+    };
+    let platoon = s.platoon();
+    finish(&s, &args, results, None, &platoon, None, &path).map(|_| ())
 }

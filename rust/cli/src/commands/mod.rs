@@ -28,7 +28,17 @@ pub fn run(cli: Cli) -> Result<()> {
             run.keep_trajectories,
             &run.out,
         ),
-        Command::Report { dir } => report::run(&dir),
+        Command::Report {
+            dir,
+            from_recording,
+        } => {
+            let only_recording = !dir.join("stats.csv").exists() && dir.join("cosim.mcap").exists();
+            if from_recording || only_recording {
+                cosim::rebuild(&dir)
+            } else {
+                report::run(&dir)
+            }
+        }
         Command::Sweep {
             scenario,
             set,
