@@ -100,3 +100,43 @@ pub fn wait_for(
     }
     None
 }
+
+/// `platoon router --listen <listen> [args]`, and the endpoint it printed (port 0 resolved).
+pub fn spawn_router(listen: &str, args: &[&str]) -> (Killed, String) {
+    let mut router = Killed(
+        Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args(["router", "--listen", listen])
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let out = lines(router.0.stdout.take().unwrap());
+    let scheme = listen.split('/').next().unwrap().to_string();
+    let line = wait_for(&out, Duration::from_secs(20), |l| {
+        l.contains(&format!("{scheme}/127.0.0.1:"))
+    })
+    .expect("the router prints where it listens");
+    let endpoint = line.rsplit(' ').next().unwrap().to_string();
+    (router, endpoint)
+}
+
+/// `python -m platoon_bridge --worker --pool <pool> [args]` from the project's `.venv`, with
+/// the lines of its standard error.
+pub fn spawn_worker(pool: &str, args: &[&str]) -> (Killed, mpsc::Receiver<String>) {
+    let python = root().join(".venv/bin/python");
+    assert!(python.exists(), "run tools/setup-venv.sh first");
+    let mut child = Killed(
+        Command::new(python)
+            .args(["-m", "platoon_bridge", "--worker", "--pool", pool])
+            .args(args)
+            .current_dir(root())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let log = lines(child.0.stderr.take().unwrap());
+    (child, log)
+}

@@ -4,7 +4,7 @@
 //! the statistics equal those of an undisturbed local run with the same seed. Everything on
 //! loopback, multicast scouting off, every wait under a timeout.
 
-use crate::common::{lines, root, run_ok, scratch, wait_for, Killed};
+use crate::common::{lines, root, run_ok, scratch, spawn_router, spawn_worker, wait_for, Killed};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -16,45 +16,18 @@ fn router_ensemble_survives_a_killed_worker() {
     let runs = "36";
 
     // The router, on a free loopback port read back from its output.
-    let mut router = Killed(
-        Command::new(env!("CARGO_BIN_EXE_platoon"))
-            .args(["router", "--listen", "tcp/127.0.0.1:0"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let out = lines(router.0.stdout.take().unwrap());
-    let line = wait_for(&out, Duration::from_secs(20), |l| {
-        l.contains("tcp/127.0.0.1:")
-    })
-    .expect("the router prints where it listens");
-    let endpoint = line.rsplit(' ').next().unwrap().to_string();
+    let (_router, endpoint) = spawn_router("tcp/127.0.0.1:0", &[]);
 
     // Three workers of a pool of this test's own.
     let pool = format!("test-{}", std::process::id());
     let mut workers = Vec::new();
     let mut logs = Vec::new();
     for w in 0..3 {
-        let mut child = Killed(
-            Command::new(&python)
-                .args([
-                    "-m",
-                    "platoon_bridge",
-                    "--connect",
-                    &endpoint,
-                    "--worker",
-                    "--pool",
-                    &pool,
-                ])
-                .args(["--worker-id", &format!("w{w}")])
-                .current_dir(root())
-                .stdout(Stdio::null())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap(),
+        let (child, log) = spawn_worker(
+            &pool,
+            &["--connect", &endpoint, "--worker-id", &format!("w{w}")],
         );
-        logs.push(lines(child.0.stderr.take().unwrap()));
+        logs.push(log);
         workers.push(child);
     }
     for (w, log) in logs.iter().enumerate() {

@@ -2,8 +2,8 @@
 //! generated for the test (openssl), a worker bridge and the coordinator connecting with the
 //! test CA. The ensemble runs through TLS end to end.
 
-use crate::common::{lines, root, scratch, wait_for, Killed};
-use std::process::{Command, Stdio};
+use crate::common::{root, scratch, spawn_router, spawn_worker, wait_for};
+use std::process::Command;
 use std::time::Duration;
 
 fn openssl(dir: &std::path::Path, args: &[&str]) {
@@ -90,26 +90,8 @@ fn an_ensemble_runs_over_tls() {
         ),
     )
     .unwrap();
-    let mut router = Killed(
-        Command::new(env!("CARGO_BIN_EXE_platoon"))
-            .args([
-                "router",
-                "--listen",
-                "tls/127.0.0.1:0",
-                "--config",
-                &p("router.json5"),
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let out = lines(router.0.stdout.take().unwrap());
-    let line = wait_for(&out, Duration::from_secs(20), |l| {
-        l.contains("tls/127.0.0.1:")
-    })
-    .expect("the router listens on TLS");
-    let port = line.rsplit(':').next().unwrap().to_string();
+    let (router, endpoint) = spawn_router("tls/127.0.0.1:0", &["--config", &p("router.json5")]);
+    let port = endpoint.rsplit(':').next().unwrap().to_string();
     std::fs::write(
         dir.join("client.json5"),
         format!(
@@ -120,24 +102,7 @@ fn an_ensemble_runs_over_tls() {
     )
     .unwrap();
     let pool = format!("tls-{}", std::process::id());
-    let mut worker = Killed(
-        Command::new(root().join(".venv/bin/python"))
-            .args([
-                "-m",
-                "platoon_bridge",
-                "--zenoh-config",
-                &p("client.json5"),
-                "--worker",
-                "--pool",
-                &pool,
-            ])
-            .current_dir(root())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let log = lines(worker.0.stderr.take().unwrap());
+    let (worker, log) = spawn_worker(&pool, &["--zenoh-config", &p("client.json5")]);
     wait_for(&log, Duration::from_secs(30), |l| l.contains("ready"))
         .expect("the worker joins over TLS");
     let out_dir = dir.join("out");
@@ -185,26 +150,7 @@ fn user_and_password_admit_only_known_users() {
         ),
     )
     .unwrap();
-    let mut router = Killed(
-        Command::new(env!("CARGO_BIN_EXE_platoon"))
-            .args([
-                "router",
-                "--listen",
-                "tcp/127.0.0.1:0",
-                "--config",
-                &p("router.json5"),
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let out = lines(router.0.stdout.take().unwrap());
-    let line = wait_for(&out, Duration::from_secs(20), |l| {
-        l.contains("tcp/127.0.0.1:")
-    })
-    .expect("the router listens");
-    let endpoint = line.rsplit(' ').next().unwrap().to_string();
+    let (router, endpoint) = spawn_router("tcp/127.0.0.1:0", &["--config", &p("router.json5")]);
     let client = |name: &str, user: &str, password: &str| {
         std::fs::write(
             dir.join(name),
@@ -217,25 +163,11 @@ fn user_and_password_admit_only_known_users() {
         p(name)
     };
     let pool = format!("usrpwd-{}", std::process::id());
-    let bridge = |cfg: &str| {
-        Command::new(root().join(".venv/bin/python"))
-            .args([
-                "-m",
-                "platoon_bridge",
-                "--zenoh-config",
-                cfg,
-                "--worker",
-                "--pool",
-                &pool,
-            ])
-            .current_dir(root())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
     // The wrong password: refused.
-    let mut wrong = Killed(bridge(&client("wrong.json5", "worker", "guess")));
+    let (mut wrong, _) = spawn_worker(
+        &pool,
+        &["--zenoh-config", &client("wrong.json5", "worker", "guess")],
+    );
     let end = std::time::Instant::now() + Duration::from_secs(30);
     let status = loop {
         if let Some(s) = wrong.0.try_wait().unwrap() {
@@ -249,8 +181,10 @@ fn user_and_password_admit_only_known_users() {
     };
     assert_eq!(status.code(), Some(4));
     // The right one: it serves the ensemble.
-    let mut worker = Killed(bridge(&client("worker.json5", "worker", "w0rk")));
-    let log = lines(worker.0.stderr.take().unwrap());
+    let (worker, log) = spawn_worker(
+        &pool,
+        &["--zenoh-config", &client("worker.json5", "worker", "w0rk")],
+    );
     wait_for(&log, Duration::from_secs(30), |l| l.contains("ready"))
         .expect("the known worker joins");
     let out_dir = dir.join("out");
