@@ -1,7 +1,9 @@
 //! The controller process of the SUMO co-simulation.
 //!
-//! For each run it spawns the Python bridge (`python -m platoon_bridge`), serves it the scene,
-//! and then steps in lockstep over Zenoh: it receives the state of step `k`, maps real
+//! Runs go to worker bridges (`python -m platoon_bridge --worker`, [`WorkerHandle`]) of a
+//! pool: spawned by `platoon cosim` ([`BridgeProcess`]) or started by hand on other machines
+//! ([`PoolWatch`] finds them). For each run ([`run_on`]) it hands a worker the run id, serves it
+//! the scene, and then steps in lockstep over Zenoh: it receives the state of step `k`, maps real
 //! positions into the paper's frame (NOTES.md item 5: each member's route position minus its
 //! start position), draws the channel outcomes with the scenario's channel model (the same
 //! counter-based draws as `platoon simulate`), runs *the same per-vehicle runtime controller*
@@ -11,8 +13,8 @@
 //! integrator of `G_i(z) = G'_i(z)/(z-1)`; this process runs the proper remainder `G'_i` and
 //! commands `v = G'_i[û] / Ts`.
 //!
-//! Every wait is under a timeout; the bridge's liveliness token tells when it is gone. Keys
-//! are namespaced by run id ([`platoon_wire::keys`]). The default session is peer-to-peer,
+//! Every wait is under a timeout; the run's and the worker's liveliness tokens tell when the
+//! bridge is gone. Keys are namespaced by run id and pool ([`platoon_wire::keys`]). The default session is peer-to-peer,
 //! listening on `tcp/127.0.0.1:0` with multicast scouting off; the real port is read back and
 //! handed to the bridge.
 
@@ -429,26 +431,14 @@ impl PoolWatch {
     }
 }
 
-/// One co-simulation run, from spawning the bridge to its exit.
-pub fn run_one(
-    s: &Scenario,
-    run: u64,
-    session: &zenoh::Session,
-    endpoint: &str,
-    opts: &CosimOptions,
-) -> Result<RunResult, CosimError> {
-    run_on(s, run, session, endpoint, opts, None)
-}
-
-/// One co-simulation run, on a bridge spawned for it (`worker` is `None`) or on a worker
-/// bridge of a pool, which serves run after run.
+/// One co-simulation run on a worker bridge of a pool, which serves run after run: the run's
+/// keys are declared, the worker is handed the run id, and the lockstep goes to the end.
 pub fn run_on(
     s: &Scenario,
     run: u64,
     session: &zenoh::Session,
-    endpoint: &str,
     opts: &CosimOptions,
-    mut worker: Option<&mut WorkerHandle>,
+    worker: &mut WorkerHandle,
 ) -> Result<RunResult, CosimError> {
     let run_id = format!("{}-{run}", opts.run_prefix);
     let fail = |step: u64, message: String| CosimError::Run {
@@ -506,19 +496,8 @@ pub fn run_on(
         .declare_token(keys::controller_alive(&run_id))
         .wait())?;
 
-    // Everything for the run is declared: now the bridge may start it.
-    let is_worker = worker.is_some();
-    let mut bridge = match worker.as_deref_mut() {
-        Some(w) => {
-            *w.next.lock().expect("lock") = Next::Run(run_id.clone());
-            None
-        }
-        None => Some(BridgeProcess::spawn(
-            endpoint,
-            &["--run-id", &run_id],
-            opts,
-        )?),
-    };
+    // Everything for the run is declared: now the worker may start it.
+    *worker.next.lock().expect("lock") = Next::Run(run_id.clone());
 
     let mut zeta = Vec::with_capacity(s.steps + 1);
     let mut rows = Vec::new();
@@ -547,9 +526,9 @@ pub fn run_on(
             while let Ok(Some(tok)) = bridge_alive.try_recv() {
                 gone |= tok.kind() == SampleKind::Delete;
             }
-            // A worker of a pool: its own token too (it goes before a run's token is declared
-            // if the worker dies while starting the run).
-            gone |= worker.as_deref_mut().is_some_and(WorkerHandle::is_gone);
+            // The worker's own token too (it goes before a run's token is declared if the
+            // worker dies while starting the run).
+            gone |= worker.is_gone();
             if gone {
                 if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
                     break sample;
@@ -558,21 +537,6 @@ pub fn run_on(
                     k as u64,
                     "the bridge is gone (its liveliness token was dropped)".into(),
                 ));
-            }
-            if let Some(b) = bridge.as_mut() {
-                if let Some(status) = b.exited() {
-                    // A state may still be in flight; take it if it is there.
-                    if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
-                        break sample;
-                    }
-                    return Err(fail(
-                        k as u64,
-                        format!(
-                            "the bridge exited ({status}) before sending this step: {}",
-                            b.stderr_text()
-                        ),
-                    ));
-                }
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -695,51 +659,18 @@ pub fn run_on(
         .map_err(|e| fail(k as u64, e.to_string()))?;
         command_log.push(command);
     }
-    let timing = if let (true, None) = (is_worker, bridge.as_ref()) {
-        // A worker's timings are its last message of the run.
-        let t = timings
-            .recv_timeout(opts.step_timeout)
-            .ok()
-            .flatten()
-            .ok_or_else(|| {
-                fail(
-                    s.steps as u64,
-                    "the worker bridge did not finish the run".into(),
-                )
-            })?;
-        serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok()
-    } else {
-        // The bridge exits by itself after the last step.
-        let bridge = bridge.as_mut().expect("a bridge of its own");
-        let deadline = Instant::now() + opts.step_timeout.max(Duration::from_secs(5));
-        loop {
-            match bridge.child.try_wait() {
-                Ok(Some(status)) if status.success() => break,
-                Ok(Some(status)) => {
-                    return Err(fail(
-                        s.steps as u64,
-                        format!(
-                            "the bridge exited with {status} after the last step: {}",
-                            bridge.stderr_text()
-                        ),
-                    ))
-                }
-                _ if Instant::now() > deadline => {
-                    return Err(fail(
-                        s.steps as u64,
-                        "the bridge did not exit after the last step".into(),
-                    ))
-                }
-                _ => std::thread::sleep(Duration::from_millis(10)),
-            }
-        }
-        // The timings were put before the bridge closed its session.
-        timings
-            .recv_timeout(Duration::from_millis(500))
-            .ok()
-            .flatten()
-            .and_then(|t| serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok())
-    };
+    // The worker's timings are its last message of the run.
+    let t = timings
+        .recv_timeout(opts.step_timeout)
+        .ok()
+        .flatten()
+        .ok_or_else(|| {
+            fail(
+                s.steps as u64,
+                "the worker bridge did not finish the run".into(),
+            )
+        })?;
+    let timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
     drop(token);
     drop(queryable);
     Ok(RunResult {

@@ -299,14 +299,14 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
             for id in watch.arrived(Duration::from_millis(50)) {
                 last_worker = Instant::now();
                 active.fetch_add(1, Ordering::SeqCst);
-                let (s, session, endpoint, opts, pool) = (&s, &session, &endpoint, &opts, &pool);
+                let (s, session, opts, pool) = (&s, &session, &opts, &pool);
                 let (queue, done, active, ordered, bar, fail, over, retired) = (
                     &queue, &done, &active, &ordered, &bar, &fail, &over, &retired,
                 );
                 scope.spawn(move || {
                     drive(
-                        s, session, endpoint, opts, pool, &id, queue, ordered, done, bar, fail,
-                        over, retired, requeue,
+                        s, session, opts, pool, &id, queue, ordered, done, bar, fail, over,
+                        retired, requeue,
                     );
                     active.fetch_sub(1, Ordering::SeqCst);
                 });
@@ -561,7 +561,6 @@ fn finish(
 fn drive(
     s: &Scenario,
     session: &platoon_cosim::zenoh::Session,
-    endpoint: &str,
     opts: &CosimOptions,
     pool: &str,
     id: &str,
@@ -584,7 +583,7 @@ fn drive(
             std::thread::sleep(Duration::from_millis(10));
             continue;
         };
-        match run_on(s, run as u64, session, endpoint, opts, Some(&mut worker)) {
+        match run_on(s, run as u64, session, opts, &mut worker) {
             Ok(r) => {
                 if let Err(e) = ordered.lock().expect("lock").add(run, r) {
                     fail(CosimError::Setup(format!("recording: {e}")));
