@@ -173,7 +173,7 @@ pub struct RunResult {
     pub timing: Option<Timing>,
 }
 
-/// Wall-clock timings measured by the bridge, one entry per step [ns].
+/// Wall-clock timings measured by the bridge, one entry per step, in ns.
 #[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
 pub struct Timing {
     /// From encoding state `k` to holding the decoded command `k`: Zenoh both ways, both
