@@ -140,3 +140,13 @@ pub fn spawn_worker(pool: &str, args: &[&str]) -> (Killed, mpsc::Receiver<String
     let log = lines(child.0.stderr.take().unwrap());
     (child, log)
 }
+
+/// `platoon cosim <the straight road scene>`, run from the repository root; the caller adds
+/// the rest of the arguments.
+pub fn cosim_straight() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_platoon"));
+    c.arg("cosim")
+        .arg(root().join("sumo_scenarios/straight/straight.toml"))
+        .current_dir(root());
+    c
+}

@@ -4,15 +4,16 @@
 //! the statistics equal those of an undisturbed local run with the same seed. Everything on
 //! loopback, multicast scouting off, every wait under a timeout.
 
-use crate::common::{lines, root, run_ok, scratch, spawn_router, spawn_worker, wait_for, Killed};
-use std::process::{Command, Stdio};
+use crate::common::{
+    cosim_straight, lines, root, run_ok, scratch, spawn_router, spawn_worker, wait_for, Killed,
+};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 #[test]
 fn router_ensemble_survives_a_killed_worker() {
     let python = root().join(".venv/bin/python");
     assert!(python.exists(), "run tools/setup-venv.sh first");
-    let scene = root().join("sumo_scenarios/straight/straight.toml");
     let runs = "36";
 
     // The router, on a free loopback port read back from its output.
@@ -45,16 +46,8 @@ fn router_ensemble_survives_a_killed_worker() {
     .unwrap();
     let out_dir = dir.join("out");
     let mut coordinator = Killed(
-        Command::new(env!("CARGO_BIN_EXE_platoon"))
-            .args([
-                "cosim",
-                scene.to_str().unwrap(),
-                "--runs",
-                runs,
-                "--external-workers",
-                "--pool",
-                &pool,
-            ])
+        cosim_straight()
+            .args(["--runs", runs, "--external-workers", "--pool", &pool])
             .args([
                 "--zenoh-config",
                 cfg.to_str().unwrap(),

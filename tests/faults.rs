@@ -3,7 +3,7 @@
 //! noticed, named with its run and step, and loses no completed run. Real SUMO, real Zenoh on
 //! loopback; every wait is bounded.
 
-use crate::common::{root, scratch};
+use crate::common::{cosim_straight, root, scratch};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -16,14 +16,7 @@ fn python() -> std::path::PathBuf {
 
 /// `platoon cosim straight --runs R --workers 1 ...` with the bridge fault `fault`.
 fn cosim_with_fault(fault: &str, dir: &Path, runs: &str) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "cosim",
-            root()
-                .join("sumo_scenarios/straight/straight.toml")
-                .to_str()
-                .unwrap(),
-        ])
+    cosim_straight()
         .args([
             "--runs",
             runs,
@@ -174,14 +167,7 @@ fn alive(pid: u32) -> bool {
 #[test]
 fn a_killed_controller_leaves_no_orphans_and_a_readable_recording() {
     let dir = scratch("fault-controller");
-    let mut controller = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "cosim",
-            root()
-                .join("sumo_scenarios/straight/straight.toml")
-                .to_str()
-                .unwrap(),
-        ])
+    let mut controller = cosim_straight()
         .args([
             "--runs",
             "400",

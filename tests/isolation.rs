@@ -2,19 +2,12 @@
 //! other (run ids and pools namespace every key), many at once all complete, and the Monte
 //! Carlo's memory does not grow with the number of runs.
 
-use crate::common::{root, scratch};
+use crate::common::{cosim_straight, root, scratch};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn spawn_cosim(dir: &std::path::Path, runs: &str) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "cosim",
-            root()
-                .join("sumo_scenarios/straight/straight.toml")
-                .to_str()
-                .unwrap(),
-        ])
+    cosim_straight()
         .args([
             "--runs",
             runs,

@@ -2,7 +2,7 @@
 //! generated for the test (openssl), a worker bridge and the coordinator connecting with the
 //! test CA. The ensemble runs through TLS end to end.
 
-use crate::common::{root, scratch, spawn_router, spawn_worker, wait_for};
+use crate::common::{cosim_straight, scratch, spawn_router, spawn_worker, wait_for};
 use std::process::Command;
 use std::time::Duration;
 
@@ -106,14 +106,7 @@ fn an_ensemble_runs_over_tls() {
     wait_for(&log, Duration::from_secs(30), |l| l.contains("ready"))
         .expect("the worker joins over TLS");
     let out_dir = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "cosim",
-            root()
-                .join("sumo_scenarios/straight/straight.toml")
-                .to_str()
-                .unwrap(),
-        ])
+    let o = cosim_straight()
         .args([
             "--runs",
             "3",
@@ -188,14 +181,7 @@ fn user_and_password_admit_only_known_users() {
     wait_for(&log, Duration::from_secs(30), |l| l.contains("ready"))
         .expect("the known worker joins");
     let out_dir = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args([
-            "cosim",
-            root()
-                .join("sumo_scenarios/straight/straight.toml")
-                .to_str()
-                .unwrap(),
-        ])
+    let o = cosim_straight()
         .args([
             "--runs",
             "2",
