@@ -25,21 +25,23 @@ fn rows(path: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
-/// The exactness check: on the ideal straight road, SUMO realises the commands exactly, so
-/// co-simulated and simulated trajectories agree within 1e-6 m, with the same channel draws.
-#[test]
-fn straight_road_cosim_equals_simulate() {
-    let _ = python();
-    let (c, s) = (scratch("cosim-straight"), scratch("cosim-straight-sim"));
+/// Co-simulates and simulates two runs of `scene`; the largest difference of positions,
+/// tracking errors and commands between the two [m], after checking that the channel draws
+/// are the same.
+fn cosim_against_simulate(scene: &str, tag: &str) -> (std::path::PathBuf, f64) {
+    let (c, s) = (
+        scratch(&format!("cosim-{tag}")),
+        scratch(&format!("cosim-{tag}-sim")),
+    );
     run_ok(
         "cosim",
-        "sumo_scenarios/straight/straight.toml",
+        scene,
         &c,
         &["--runs", "2", "--keep-trajectories", "2"],
     );
     run_ok(
         "simulate",
-        "sumo_scenarios/straight/straight.toml",
+        scene,
         &s,
         &["--runs", "2", "--keep-trajectories", "2"],
     );
@@ -58,6 +60,35 @@ fn straight_road_cosim_equals_simulate() {
                 worst.max((x[col].parse::<f64>().unwrap() - y[col].parse::<f64>().unwrap()).abs());
         }
     }
+    (c, worst)
+}
+
+/// Bursty losses (one shared three-state chain) on the ideal road: the controller process
+/// draws the same bursts as the simulator, run by run.
+#[test]
+fn straight_road_bursty_cosim_equals_simulate() {
+    let _ = python();
+    let (c, worst) = cosim_against_simulate("sumo_scenarios/straight/bursty.toml", "bursty");
+    assert!(worst < 1e-6, "largest difference {worst} m");
+    // Not vacuous: the links really lose packets in runs of consecutive steps.
+    let lost: Vec<(String, String, String)> = rows(&c.join("trajectories.csv"))
+        .into_iter()
+        .filter(|r| r[5].parse::<f64>().unwrap() == 0.0)
+        .map(|r| (r[0].clone(), r[1].clone(), r[2].clone()))
+        .collect();
+    let burst = lost.iter().any(|(run, step, v)| {
+        let next = (step.parse::<usize>().unwrap() + 1).to_string();
+        lost.contains(&(run.clone(), next, v.clone()))
+    });
+    assert!(lost.len() > 20 && burst, "{} losses", lost.len());
+}
+
+/// The exactness check: on the ideal straight road, SUMO realises the commands exactly, so
+/// co-simulated and simulated trajectories agree within 1e-6 m, with the same channel draws.
+#[test]
+fn straight_road_cosim_equals_simulate() {
+    let _ = python();
+    let (c, worst) = cosim_against_simulate("sumo_scenarios/straight/straight.toml", "straight");
     assert!(worst < 1e-6, "largest difference {worst} m");
     for name in [
         "stats.csv",

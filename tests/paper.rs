@@ -128,7 +128,7 @@ fn to_hold_stationary_values_are_the_limit_of_the_recursion() {
     let platoon = s.platoon();
     let an = analyze(&platoon);
     let st = stationary(&platoon, &an, s.leader.final_slope(s.step_length));
-    let m = predict(&platoon, &s.leader_trajectory(), &|_| {});
+    let m = predict(&platoon, &s.leader_trajectory(), &|_| {}).expect("Bernoulli links");
     let last = m.steps - 1;
     for i in 0..platoon.len() {
         let (mean, var) = (st.mean[i].unwrap(), st.variance[i].unwrap());
@@ -152,7 +152,7 @@ fn to_hold_stationary_values_are_the_limit_of_the_recursion() {
 fn heterogeneous_p082_prediction_grows_behind_vehicle_8() {
     let path = paper_dir().join("heterogeneous-p082.toml");
     let s = Scenario::load(&path).unwrap();
-    let m = predict(&s.platoon(), &s.leader_trajectory(), &|_| {});
+    let m = predict(&s.platoon(), &s.leader_trajectory(), &|_| {}).expect("Bernoulli links");
     let (mid, last) = (m.steps / 2, m.steps - 1);
     for i in 0..10 {
         let growth = m.variance(last, i) / m.variance(mid, i).max(1e-300);

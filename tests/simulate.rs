@@ -109,8 +109,11 @@ fn same_seed_gives_identical_files_and_report_regenerates() {
     assert_eq!(std::fs::read(a.join("report.html")).unwrap(), before);
 }
 
+/// Bursty losses are predicted exactly (the Markov jump system), not through the marginals:
+/// on 20-step bursts at the paper's p = 0.9 the simulation confirms the Markov prediction,
+/// whose verdict is the opposite of the paper's theory at the same p, and the report says so.
 #[test]
-fn bursty_losses_are_reported_and_the_prediction_rejected() {
+fn bursty_losses_are_predicted_exactly() {
     let dir = scratch("simulate-ge");
     simulate(
         "sumo_scenarios/checks/gilbert-elliott-bursts.toml",
@@ -118,19 +121,21 @@ fn bursty_losses_are_reported_and_the_prediction_rejected() {
         &["--runs", "2000"],
     );
     let s = json(&dir.join("summary.json"));
-    assert_eq!(s["confirmed"], false, "{}", s["conclusion"]);
-    assert!(s["conclusion"]
-        .as_str()
-        .unwrap()
-        .starts_with("prediction rejected at step"));
+    assert_eq!(s["confirmed"], true, "{}", s["conclusion"]);
+    assert!(s["variance_coverage"].as_f64().unwrap() >= 0.95);
+    assert_eq!(s["verdict"], "not-mss");
     let a = s["assumptions"].as_array().unwrap();
     assert!(
-        a.iter()
+        !a.iter()
             .any(|x| x.as_str().unwrap().contains("Assumption 2")),
         "{a:?}"
     );
+    let an = json(&dir.join("analysis.json"));
+    assert_eq!(an["bursty"]["independent_in_time"]["verdict"], "mss");
+    assert!(an["rho_variance"].as_f64().unwrap() > 1.2);
     let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
-    assert!(html.contains("Broken assumption"));
+    assert!(html.contains("If the losses were independent in time"));
+    assert!(html.contains("Burstiness alone changes the verdict"));
 }
 
 #[test]

@@ -7,6 +7,7 @@ mod edge;
 mod errors;
 mod faults;
 mod isolation;
+mod markov;
 mod paper;
 mod predict;
 mod simulate;

@@ -33,7 +33,7 @@ PY
   echo "| scenario | runs | analysis | conclusion | mean coverage | variance coverage | one-sided variance points | what SUMO did differently | report |"
   echo "|---|---|---|---|---|---|---|---|---|"
 } > "$out/REPORT.md"
-for f in sumo_scenarios/straight/straight.toml sumo_scenarios/straight/homogeneous-p080.toml sumo_scenarios/straight/two-follower.toml sumo_scenarios/motorway/motorway.toml \
+for f in sumo_scenarios/straight/straight.toml sumo_scenarios/straight/bursty.toml sumo_scenarios/straight/homogeneous-p080.toml sumo_scenarios/straight/two-follower.toml sumo_scenarios/motorway/motorway.toml \
          sumo_scenarios/urban/urban.toml sumo_scenarios/real/a10-motorway.toml; do
   stem=$(basename "$f" .toml)
   "$bin" cosim "$f" --runs "$runs" --keep-trajectories 3 --out "$out/cosim/$stem"
@@ -56,7 +56,8 @@ PY
 } >> "$out/REPORT.md"
 for f in sumo_scenarios/paper/homogeneous-p090.toml sumo_scenarios/paper/homogeneous-p080.toml \
          sumo_scenarios/paper/to-hold.toml sumo_scenarios/paper/common-shock-heterogeneous.toml \
-         sumo_scenarios/checks/gilbert-elliott-bursts.toml; do
+         sumo_scenarios/checks/gilbert-elliott-bursts.toml sumo_scenarios/checks/bursty-per-link-mss.toml \
+         sumo_scenarios/checks/bursty-shared-chain.toml; do
   stem=$(basename "$f" .toml)
   "$bin" simulate "$f" --runs 2000 --keep-trajectories 5 --out "$out/simulation/$stem"
   summary_row "$out/simulation/$stem" "$stem" simulation >> "$out/REPORT.md"
@@ -79,6 +80,26 @@ word = lambda b: "converges" if b else ("diverges" if b is False else "undetermi
 why = "; ".join(r["failed"]) or "-"
 print(f"| {sys.argv[2]} | {r['verdict']} | {word(r['mean_converges'])} | {word(r['variance_converges'])} "
       f"| {r['rho_mean']:.5f} | {r['rho_variance']:.5f} | {why} |")
+PY
+done
+{
+  echo
+  echo "## Bursty links (Markov chains): the exact verdict, and the paper's at the same marginal rates"
+  echo
+  echo "| scenario | links | rho(Lambda) (Markov) | verdict | independent in time: rho(A⊗A+Δ) | verdict |"
+  echo "|---|---|---|---|---|---|"
+} >> "$out/REPORT.md"
+for f in sumo_scenarios/checks/*.toml; do
+  stem=$(basename "$f" .toml)
+  "$bin" analyze "$f" --json > "$out/analysis/$stem.json"
+  python3 - "$out/analysis/$stem.json" "$stem" >> "$out/REPORT.md" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+b = r["bursty"]
+t = b["independent_in_time"]
+links = f"one shared {b['states']}-state chain" if b["shared"] else f"a {b['states']}-state chain per link"
+flip = " (burstiness flips it)" if t["verdict"] != r["verdict"] else ""
+print(f"| {sys.argv[2]} | {links} | {r['rho_variance']:.5f} | **{r['verdict']}**{flip} | {t['rho_variance']:.5f} | {t['verdict']} |")
 PY
 done
 echo "wrote $out/REPORT.md"

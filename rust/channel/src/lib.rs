@@ -4,45 +4,21 @@
 //!
 //! * [`ChannelModel::Independent`], [`ChannelModel::CommonShock`]: exact, i.i.d. in time
 //!   (Assumption 2 holds).
-//! * [`ChannelModel::GilbertElliott`]: two-state bursty loss per link. Correlated in time, so
-//!   Assumption 2 fails; the theory is run with its stationary marginals.
+//! * [`ChannelModel::Markov`]: bursty losses driven by finite-state Markov chains, one per link
+//!   or one shared ([`markov`]); Gilbert–Elliott is the two-state case. Correlated in time, so
+//!   Assumption 2 fails; the analysis treats the platoon as a Markov jump linear system
+//!   (`platoon_mss::markov`), exactly.
 //! * [`ChannelModel::Distance`]: arrival probability from the inter-vehicle distance
 //!   (Nakagami-m fading over log-distance path loss). The outcome depends on the state, so
 //!   the theory is run at the nominal gaps.
 
+pub mod markov;
 pub mod rng;
+
+pub use markov::{ChainError, MarkovChain, MarkovLinks};
 
 use nalgebra::DMatrix;
 use rng::{key, threshold, uniform, Stream};
-
-/// Two-state Markov loss of one link (Gilbert 1960, Elliott 1963).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GilbertElliott {
-    pub p_good_to_bad: f64,
-    pub p_bad_to_good: f64,
-    /// Loss probability in the good state.
-    pub loss_good: f64,
-    /// Loss probability in the bad state.
-    pub loss_bad: f64,
-}
-
-impl GilbertElliott {
-    /// Stationary probability of the bad state.
-    pub fn pi_bad(&self) -> f64 {
-        self.p_good_to_bad / (self.p_good_to_bad + self.p_bad_to_good)
-    }
-
-    /// Stationary arrival probability `p`.
-    pub fn arrival(&self) -> f64 {
-        let b = self.pi_bad();
-        1.0 - ((1.0 - b) * self.loss_good + b * self.loss_bad)
-    }
-
-    /// Mean burst length in the bad state [steps].
-    pub fn mean_bad_run(&self) -> f64 {
-        1.0 / self.p_bad_to_good
-    }
-}
 
 /// Nakagami-m fading over log-distance path loss: the received power is Gamma distributed
 /// with shape `m` around the mean `P_t - PL(d)`, `PL(d) = PL(d_0) + 10 n log10(d / d_0)`; a
@@ -152,8 +128,11 @@ pub enum ChannelModel {
         p: Vec<f64>,
         shock: f64,
     },
-    GilbertElliott {
-        links: Vec<GilbertElliott>,
+    /// Bursty losses: Markov chains behind the links. `gilbert_elliott` only names the
+    /// scenario's parametrisation (two states, good and bad); the model is the same.
+    Markov {
+        links: MarkovLinks,
+        gilbert_elliott: bool,
     },
     Distance {
         model: Distance,
@@ -182,7 +161,7 @@ impl ChannelModel {
             ChannelModel::Independent { p }
             | ChannelModel::CommonShock { p, .. }
             | ChannelModel::Covariance { p, .. } => p.len(),
-            ChannelModel::GilbertElliott { links } => links.len(),
+            ChannelModel::Markov { links, .. } => links.links(),
             ChannelModel::Distance { nominal_gap, .. } => nominal_gap.len(),
         }
     }
@@ -192,7 +171,11 @@ impl ChannelModel {
         match self {
             ChannelModel::Independent { .. } => "independent",
             ChannelModel::CommonShock { .. } => "common-shock",
-            ChannelModel::GilbertElliott { .. } => "gilbert-elliott",
+            ChannelModel::Markov {
+                gilbert_elliott: true,
+                ..
+            } => "gilbert-elliott",
+            ChannelModel::Markov { .. } => "markov",
             ChannelModel::Distance { .. } => "distance",
             ChannelModel::Covariance { .. } => "covariance",
         }
@@ -236,22 +219,12 @@ impl ChannelModel {
                 p_theta: p_theta.clone(),
                 broken_assumptions: vec![],
             },
-            ChannelModel::GilbertElliott { links } => {
-                let p: Vec<f64> = links.iter().map(GilbertElliott::arrival).collect();
-                let longest = links
-                    .iter()
-                    .map(GilbertElliott::mean_bad_run)
-                    .fold(0.0, f64::max);
-                Declared {
-                    p_theta: diag(&p),
-                    mean: p,
-                    broken_assumptions: vec![format!(
-                        "Assumption 2 (losses independent in time): Gilbert-Elliott losses come in bursts \
-                         (mean bad-state run up to {longest:.1} steps); the prediction uses the stationary \
-                         marginals p_i, so it can be wrong"
-                    )],
-                }
-            }
+            // Exact: the analysis runs on the chains themselves, not on these marginals.
+            ChannelModel::Markov { links, .. } => Declared {
+                mean: (0..links.links()).map(|i| links.marginal(i)).collect(),
+                p_theta: links.marginal_covariance(),
+                broken_assumptions: vec![],
+            },
             ChannelModel::Distance { model, nominal_gap } => {
                 let p: Vec<f64> = nominal_gap.iter().map(|d| model.arrival(*d)).collect();
                 Declared {
@@ -275,32 +248,42 @@ pub struct ChannelSampler {
     seed: u64,
     first_run: u64,
     lanes: usize,
-    /// Gilbert–Elliott states, `true` = bad, `[link * lanes + lane]`.
-    bad: Vec<bool>,
+    /// Markov chain states, `[chain * lanes + lane]`, at step `at_step[chain]`.
+    state: Vec<u8>,
+    at_step: Vec<u64>,
 }
+
+/// The link index in the keys of a shared chain's draws (no real link has it).
+const SHARED_CHAIN: u64 = u64::MAX;
 
 impl ChannelSampler {
     /// # Panics
     /// For a model without a sampler ([`ChannelModel::can_sample`]).
     pub fn new(model: &ChannelModel, seed: u64, first_run: u64, lanes: usize) -> Self {
         assert!(model.can_sample(), "this channel model has no sampler");
-        let mut bad = Vec::new();
-        if let ChannelModel::GilbertElliott { links } = model {
+        let (mut state, mut at_step) = (Vec::new(), Vec::new());
+        if let ChannelModel::Markov { links, .. } = model {
             // Start in the stationary distribution, so the marginals hold from step 0.
-            bad = Vec::with_capacity(links.len() * lanes);
-            for (i, ge) in links.iter().enumerate() {
-                let k = key(seed, 0, i as u64, Stream::Initial);
+            state = Vec::with_capacity(links.chains.len() * lanes);
+            for (c, chain) in links.chains.iter().enumerate() {
+                assert!(
+                    chain.states() <= u8::MAX as usize,
+                    "at most 255 chain states"
+                );
+                let k = key(seed, 0, chain_key(links, c), Stream::Initial);
                 for l in 0..lanes {
-                    bad.push(uniform(k, first_run + l as u64) < ge.pi_bad());
+                    state.push(chain.initial(uniform(k, first_run + l as u64)) as u8);
                 }
             }
+            at_step = vec![0; links.chains.len()];
         }
         Self {
             model: model.clone(),
             seed,
             first_run,
             lanes,
-            bad,
+            state,
+            at_step,
         }
     }
 
@@ -310,7 +293,7 @@ impl ChannelSampler {
 
     /// Outcomes at `step` into `theta[link * lanes + lane]` (1.0 arrived, 0.0 lost). The
     /// distance model reads the current gaps `gaps[link * lanes + lane]` [m]; the other
-    /// models ignore them. Steps must be drawn in order for Gilbert–Elliott.
+    /// models ignore them. Steps must be drawn in order for Markov chains.
     pub fn draw(&mut self, step: u64, gaps: Option<&[f64]>, theta: &mut [f64]) {
         let lanes = self.lanes;
         for i in 0..self.links() {
@@ -334,10 +317,19 @@ impl ChannelSampler {
     }
 
     /// What every run shares in the draw of `link` at `step`: the keys and thresholds.
-    /// `draw_at` with it, for every lane in turn; for Gilbert–Elliott, steps in order.
+    /// `draw_at` with it, for every lane in turn. For Markov chains, steps in order: this
+    /// moves the link's chain (a shared chain: at link 0) to `step`.
     #[inline]
-    pub fn link_step(&self, step: u64, link: usize) -> LinkStep {
+    pub fn link_step(&mut self, step: u64, link: usize) -> LinkStep {
         let link_key = key(self.seed, step, link as u64, Stream::Link);
+        if let ChannelModel::Markov { links, .. } = &self.model {
+            let shared = links.shared;
+            if !shared {
+                self.advance(link, step);
+            } else if link == 0 {
+                self.advance(0, step);
+            }
+        }
         let (mut t, mut second, mut t_second, mut nominal_gap) = (0, 0, 0, 0.0);
         match &self.model {
             ChannelModel::Independent { p } => t = int_threshold(p[link]),
@@ -347,8 +339,8 @@ impl ChannelSampler {
                 second = key(self.seed, step, 0, Stream::Shock);
                 t_second = int_threshold(*shock);
             }
-            ChannelModel::GilbertElliott { .. } => {
-                second = key(self.seed, step, link as u64, Stream::Transition);
+            ChannelModel::Markov { links, .. } => {
+                second = if links.shared { 0 } else { link as u64 };
             }
             ChannelModel::Distance { nominal_gap: g, .. } => nominal_gap = g[link],
             ChannelModel::Covariance { .. } => unreachable!("checked in new"),
@@ -360,6 +352,29 @@ impl ChannelSampler {
             second,
             t_second,
             nominal_gap,
+        }
+    }
+
+    /// Moves chain `c` of every lane from its step to `step` (one transition per step; the
+    /// transition out of step `k` is drawn with the key of `k`).
+    fn advance(&mut self, c: usize, step: u64) {
+        let ChannelModel::Markov { links, .. } = &self.model else {
+            return;
+        };
+        let chain = &links.chains[c];
+        let lanes = self.lanes;
+        while self.at_step[c] < step {
+            let k = key(
+                self.seed,
+                self.at_step[c],
+                chain_key(links, c),
+                Stream::Transition,
+            );
+            let states = &mut self.state[c * lanes..(c + 1) * lanes];
+            for (l, s) in states.iter_mut().enumerate() {
+                *s = chain.next(*s as usize, uniform(k, self.first_run + l as u64)) as u8;
+            }
+            self.at_step[c] += 1;
         }
     }
 
@@ -387,22 +402,14 @@ impl ChannelSampler {
                     theta[k] = ((bits[k] < ls.t) & (shock[k] < ls.t_second)) as u8 as f64;
                 }
             }
-            ChannelModel::GilbertElliott { links } => {
-                let ge = &links[ls.link];
-                let (t_bad, t_good) = (threshold(1.0 - ge.loss_bad), threshold(1.0 - ge.loss_good));
-                let u = lane_bits::<M>(ls.second, run);
+            ChannelModel::Markov { links, .. } => {
+                let arrival = &links.arrival[ls.link];
                 let lanes = self.lanes;
-                let state = &mut self.bad[ls.link * lanes + off..ls.link * lanes + off + M];
+                let c = ls.second as usize;
+                let state = &self.state[c * lanes + off..c * lanes + off + M];
                 for k in 0..M {
-                    let t = if state[k] { t_bad } else { t_good };
+                    let t = threshold(arrival[state[k] as usize]);
                     theta[k] = ((bits[k] as f64) < t) as u8 as f64;
-                    // Then move the chain to step + 1.
-                    let u = u[k] as f64 * (1.0 / (1u64 << 53) as f64);
-                    state[k] = if state[k] {
-                        u >= ge.p_bad_to_good
-                    } else {
-                        u < ge.p_good_to_bad
-                    };
                 }
             }
             ChannelModel::Distance { model, .. } => {
@@ -416,6 +423,16 @@ impl ChannelSampler {
     }
 }
 
+/// The link index in the keys of chain `c`'s draws: the link's own for per-link chains (the
+/// Gilbert–Elliott streams of earlier versions), [`SHARED_CHAIN`] for a shared one.
+fn chain_key(links: &MarkovLinks, c: usize) -> u64 {
+    if links.shared {
+        SHARED_CHAIN
+    } else {
+        c as u64
+    }
+}
+
 /// Lanes drawn together by [`ChannelSampler::draw`].
 const LANE_CHUNK: usize = 8;
 
@@ -426,7 +443,7 @@ pub struct LinkStep {
     link_key: u64,
     /// Integer threshold of the link draw ([`int_threshold`]).
     t: u64,
-    /// The common shock's or the Gilbert–Elliott transition's key.
+    /// The common shock's key, or the index of the link's Markov chain.
     second: u64,
     t_second: u64,
     nominal_gap: f64,

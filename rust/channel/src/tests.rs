@@ -77,16 +77,24 @@ fn common_shock_matches_its_declared_correlation() {
     assert!(m.declared().p_theta[(0, 1)] > 0.06);
 }
 
+/// Gilbert–Elliott parameters as the scenario gives them.
+fn gilbert_elliott(p_gb: f64, p_bg: f64, loss_good: f64, loss_bad: f64, n: usize) -> MarkovLinks {
+    MarkovLinks {
+        chains: vec![MarkovChain::gilbert_elliott(p_gb, p_bg).unwrap(); n],
+        shared: false,
+        arrival: vec![vec![1.0 - loss_good, 1.0 - loss_bad]; n],
+    }
+}
+
 #[test]
 fn gilbert_elliott_matches_its_marginals_and_bursts() {
-    let ge = GilbertElliott {
-        p_good_to_bad: 0.02,
-        p_bad_to_good: 0.1,
-        loss_good: 0.01,
-        loss_bad: 0.7,
+    let (p_gb, p_bg, loss_good, loss_bad) = (0.02, 0.1, 0.01, 0.7);
+    let m = ChannelModel::Markov {
+        links: gilbert_elliott(p_gb, p_bg, loss_good, loss_bad, 2),
+        gilbert_elliott: true,
     };
-    let m = ChannelModel::GilbertElliott { links: vec![ge; 2] };
-    check(&m, 20_000, 10);
+    // One step: draws of one run at different steps are correlated, so steps are not pooled.
+    check(&m, 200_000, 1);
     // Bursts: P(θ(k+1) = 0 | θ(k) = 0) is far above the marginal loss rate.
     let runs = 50_000;
     let mut s = ChannelSampler::new(&m, 3, 0, runs);
@@ -97,15 +105,102 @@ fn gilbert_elliott_matches_its_marginals_and_bursts() {
     let lost = (0..runs).filter(|&l| a[l] == 0.0).count() as f64;
     let cond = lost_then_lost / lost;
     // Exact: P(bad | lost) ≈ 0.9597, then stays bad w.p. 0.9 and loses w.p. 0.7, etc.
-    let pb = ge.pi_bad();
-    let p_lost = pb * ge.loss_bad + (1.0 - pb) * ge.loss_good;
-    let p_bad_given_lost = pb * ge.loss_bad / p_lost;
-    let next_loss_bad = (1.0 - ge.p_bad_to_good) * ge.loss_bad + ge.p_bad_to_good * ge.loss_good;
-    let next_loss_good = ge.p_good_to_bad * ge.loss_bad + (1.0 - ge.p_good_to_bad) * ge.loss_good;
+    let pb = p_gb / (p_gb + p_bg);
+    let p_lost = pb * loss_bad + (1.0 - pb) * loss_good;
+    let p_bad_given_lost = pb * loss_bad / p_lost;
+    let next_loss_bad = (1.0 - p_bg) * loss_bad + p_bg * loss_good;
+    let next_loss_good = p_gb * loss_bad + (1.0 - p_gb) * loss_good;
     let want = p_bad_given_lost * next_loss_bad + (1.0 - p_bad_given_lost) * next_loss_good;
     let se = (want * (1.0 - want) / lost).sqrt();
     assert!((cond - want).abs() <= Z * se, "{cond} vs {want}");
     assert!(cond > 3.0 * p_lost);
+}
+
+/// One three-state chain behind three links: the links are correlated at each step (the
+/// declared marginal covariance is what the sampler gives), and the state occupancy is `π`.
+#[test]
+fn shared_chain_matches_its_marginal_covariance() {
+    let p =
+        nalgebra::DMatrix::from_row_slice(3, 3, &[0.9, 0.08, 0.02, 0.1, 0.8, 0.1, 0.05, 0.15, 0.8]);
+    let chain = MarkovChain::new(p.clone()).unwrap();
+    let pi = chain.stationary().clone();
+    assert!((pi.transpose() * &p - pi.transpose()).amax() < 1e-15);
+    let links = MarkovLinks {
+        chains: vec![chain],
+        shared: true,
+        arrival: vec![
+            vec![0.99, 0.6, 0.1],
+            vec![0.95, 0.5, 0.2],
+            vec![1.0, 0.7, 0.0],
+        ],
+    };
+    let cov = links.marginal_covariance();
+    assert!(
+        cov[(0, 1)] > 0.05,
+        "the shared state correlates the links: {cov}"
+    );
+    let m = ChannelModel::Markov {
+        links,
+        gilbert_elliott: false,
+    };
+    check(&m, 200_000, 1);
+}
+
+/// The two parametrisations give the same draws: a `markov` chain written out from
+/// Gilbert–Elliott parameters is the same model.
+#[test]
+fn gilbert_elliott_is_the_two_state_markov_chain() {
+    let ge = gilbert_elliott(0.1, 0.3, 0.05, 0.6, 3);
+    let general = MarkovLinks {
+        chains: vec![
+            MarkovChain::new(nalgebra::DMatrix::from_row_slice(
+                2,
+                2,
+                &[0.9, 0.1, 0.3, 0.7]
+            ))
+            .unwrap();
+            3
+        ],
+        shared: false,
+        arrival: vec![vec![1.0 - 0.05, 1.0 - 0.6]; 3],
+    };
+    let draws = |links: MarkovLinks, gilbert_elliott| {
+        let m = ChannelModel::Markov {
+            links,
+            gilbert_elliott,
+        };
+        let mut s = ChannelSampler::new(&m, 4, 17, 100);
+        let mut theta = vec![0.0; 300];
+        (0..50)
+            .flat_map(|k| {
+                s.draw(k, None, &mut theta);
+                theta.clone()
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(draws(ge, true), draws(general, false));
+}
+
+#[test]
+fn invalid_chains_are_named() {
+    use nalgebra::DMatrix;
+    let e = |v: &[f64], n| MarkovChain::new(DMatrix::from_row_slice(n, n, v)).unwrap_err();
+    assert!(matches!(
+        e(&[0.5, 0.4, 0.0, 1.0], 2),
+        ChainError::RowSum { row: 0, .. }
+    ));
+    assert!(matches!(
+        e(&[1.2, -0.2, 0.5, 0.5], 2),
+        ChainError::Entry { row: 0, col: 0, .. }
+    ));
+    assert!(matches!(
+        e(&[1.0, 0.0, 0.5, 0.5], 2),
+        ChainError::Reducible { from: 0, to: 1 }
+    ));
+    assert!(matches!(
+        MarkovChain::new(DMatrix::zeros(2, 3)).unwrap_err(),
+        ChainError::Shape { .. }
+    ));
 }
 
 #[test]
@@ -157,16 +252,9 @@ fn incomplete_gamma_matches_closed_forms() {
 
 #[test]
 fn draws_do_not_depend_on_batching() {
-    let m = ChannelModel::GilbertElliott {
-        links: vec![
-            GilbertElliott {
-                p_good_to_bad: 0.1,
-                p_bad_to_good: 0.3,
-                loss_good: 0.05,
-                loss_bad: 0.6
-            };
-            3
-        ],
+    let m = ChannelModel::Markov {
+        links: gilbert_elliott(0.1, 0.3, 0.05, 0.6, 3),
+        gilbert_elliott: true,
     };
     let mut whole = ChannelSampler::new(&m, 9, 0, 64);
     let mut halves = [

@@ -139,8 +139,8 @@ pub enum Command {
         /// One repetition per figure instead of the median of three.
         #[arg(long)]
         quick: bool,
-        /// Only these parts (repeat or comma-separate): monte-carlo, cosim, analysis.
-        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "analysis"])]
+        /// Only these parts (repeat or comma-separate): monte-carlo, cosim, analysis, markov.
+        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "analysis", "markov"])]
         only: Vec<String>,
     },
 }

@@ -161,33 +161,61 @@ pub(crate) struct Kernel {
     pub v: Vec<KernelVehicle>,
 }
 
+impl KernelVehicle {
+    /// The kernel data of `F_i` at arrival rate `p` (`α = A + p B C_v`): the platoon's `p_i`
+    /// for Bernoulli links, one chain state's arrival probability for Markov ones.
+    pub fn new(f: &crate::vehicle::VehicleModel, p: f64) -> Self {
+        KernelVehicle {
+            n: f.n_x(),
+            nv: f.n_v(),
+            p,
+            alpha: sparse(&f.alpha(p)),
+            b: sparse(&f.b),
+            c_v: sparse(&f.c_v),
+            c_y: f.c_y.iter().copied().collect(),
+            bdv: (&f.b * &f.d_v).iter().copied().collect(),
+        }
+    }
+}
+
+impl KernelVehicle {
+    /// `out = α m + p (B D_v) y`: the conditional mean of the next state given the state `m`
+    /// and the predecessor position `y`.
+    pub(crate) fn mean_step(&self, m: &[f64], y: f64, out: &mut [f64]) {
+        apply(&self.alpha, m, out);
+        if y != 0.0 {
+            for r in 0..self.n {
+                out[r] += self.p * self.bdv[r] * y;
+            }
+        }
+    }
+
+    /// `(B D_v)[r]`.
+    pub(crate) fn bdv_at(&self, r: usize) -> f64 {
+        self.bdv[r]
+    }
+
+    /// `out = B (C_v m + D_v y)`: what a delivered packet adds, for the state `m` and the
+    /// predecessor position `y`.
+    pub(crate) fn input_step(&self, m: &[f64], y: f64, sc: &mut Scratch, out: &mut [f64]) {
+        let cv = zeroed(&mut sc.small, self.nv);
+        apply(&self.c_v, m, cv);
+        out.fill(0.0);
+        for &(r, a, b) in &self.b {
+            out[r] += b * cv[a];
+        }
+        for r in 0..self.n {
+            out[r] += self.bdv[r] * y;
+        }
+    }
+}
+
 impl Kernel {
     pub fn new(platoon: &Platoon) -> Self {
         let v = (0..platoon.len())
-            .map(|i| {
-                let f = platoon.vehicle(i);
-                let t = platoon.terms(i);
-                KernelVehicle {
-                    n: f.n_x(),
-                    nv: f.n_v(),
-                    p: platoon.p()[i],
-                    alpha: sparse(&t.alpha),
-                    b: sparse(&f.b),
-                    c_v: sparse(&f.c_v),
-                    c_y: f.c_y.iter().copied().collect(),
-                    bdv: t.bdv.iter().copied().collect(),
-                }
-            })
+            .map(|i| KernelVehicle::new(platoon.vehicle(i), platoon.p()[i]))
             .collect();
         Self { v }
-    }
-
-    /// `y = M x` for a sparse `M`.
-    fn apply(m: &Sparse, x: &[f64], y: &mut [f64]) {
-        y.fill(0.0);
-        for &(r, c, val) in m {
-            y[r] += val * x[c];
-        }
     }
 
     /// `out = α_i X α_j' + q B_i C_vi X C_vj' B_j'` (column-major `n_i x n_j` slices).
@@ -200,43 +228,7 @@ impl Kernel {
         sc: &mut Scratch,
         out: &mut [f64],
     ) {
-        let (vi, vj) = (&self.v[i], &self.v[j]);
-        let (ni, nj) = (vi.n, vj.n);
-        let tmp = zeroed(&mut sc.tmp, ni * nj);
-        // tmp = X α_j': column c gains α_j[c,k] X[:,k].
-        for &(c, k, a) in &vj.alpha {
-            let (dst, src) = (c * ni, k * ni);
-            for r in 0..ni {
-                tmp[dst + r] += a * x[src + r];
-            }
-        }
-        // out = α_i tmp: row r gains α_i[r,k] tmp[k,:].
-        out.fill(0.0);
-        for &(r, k, a) in &vi.alpha {
-            for c in 0..nj {
-                out[r + c * ni] += a * tmp[k + c * ni];
-            }
-        }
-        if q != 0.0 {
-            // w = C_vi X C_vj' (n_vi x n_vj), through CX = C_vi X (n_vi x n_j).
-            let cx = zeroed(&mut sc.cx, vi.nv * nj);
-            for &(a, k, val) in &vi.c_v {
-                for c in 0..nj {
-                    cx[a + c * vi.nv] += val * x[k + c * ni];
-                }
-            }
-            let w = zeroed(&mut sc.w, vi.nv * vj.nv);
-            for &(b, k, val) in &vj.c_v {
-                for a in 0..vi.nv {
-                    w[a + b * vi.nv] += val * cx[a + k * vi.nv];
-                }
-            }
-            for &(r, a, bi) in &vi.b {
-                for &(c, b, bj) in &vj.b {
-                    out[r + c * ni] += q * bi * bj * w[a + b * vi.nv];
-                }
-            }
-        }
+        self_terms(&self.v[i], &self.v[j], q, x, sc, out);
     }
 
     /// `out += u1 (B_j D_vj)' + (B_i D_vi) u2' + q g_i g_j'`: the terms of block `(i,j)`
@@ -252,69 +244,15 @@ impl Kernel {
         sc: &mut Scratch,
         out: &mut [f64],
     ) {
-        let (vi, vj) = (&self.v[i], &self.v[j]);
-        let (ni, nj) = (vi.n, vj.n);
-        if q != 0.0 {
-            for c in 0..nj {
-                if g_j[c] != 0.0 {
-                    for r in 0..ni {
-                        out[r + c * ni] += q * g_i[r] * g_j[c];
-                    }
-                }
-            }
-        }
-        let Some(pos) = pos else { return };
-        if j > 0 {
-            let s = pos.s(i, j);
-            let u1 = zeroed(&mut sc.u1, ni);
-            Self::apply(&vi.alpha, s.as_slice(), u1);
-            for x in u1.iter_mut() {
-                *x *= vj.p;
-            }
-            if q != 0.0 {
-                let cs = zeroed(&mut sc.small, vi.nv);
-                Self::apply(&vi.c_v, s.as_slice(), cs);
-                for &(r, a, b) in &vi.b {
-                    u1[r] += q * b * cs[a];
-                }
-            }
-            if i > 0 {
-                let sigma = pos.sigma(self, i, j);
-                let f = sigma * (vi.p * vj.p + q);
-                for r in 0..ni {
-                    u1[r] += f * vi.bdv[r];
-                }
-            }
-            for c in 0..nj {
-                if vj.bdv[c] != 0.0 {
-                    for r in 0..ni {
-                        out[r + c * ni] += u1[r] * vj.bdv[c];
-                    }
-                }
-            }
-        }
-        if i > 0 {
-            let rv = pos.r(i, j);
-            let u2 = zeroed(&mut sc.u2, nj);
-            Self::apply(&vj.alpha, rv.as_slice(), u2);
-            for x in u2.iter_mut() {
-                *x *= vi.p;
-            }
-            if q != 0.0 {
-                let cr = zeroed(&mut sc.small, vj.nv);
-                Self::apply(&vj.c_v, rv.as_slice(), cr);
-                for &(c, b, val) in &vj.b {
-                    u2[c] += q * val * cr[b];
-                }
-            }
-            for r in 0..ni {
-                if vi.bdv[r] != 0.0 {
-                    for c in 0..nj {
-                        out[r + c * ni] += vi.bdv[r] * u2[c];
-                    }
-                }
-            }
-        }
+        let (s, r, sigma) = match pos {
+            None => (None, None, 0.0),
+            Some(pos) => (
+                (j > 0).then(|| pos.s(i, j).as_slice()),
+                (i > 0).then(|| pos.r(i, j).as_slice()),
+                if i > 0 { pos.sigma(self, i, j) } else { 0.0 },
+            ),
+        };
+        known_terms(&self.v[i], &self.v[j], q, s, r, sigma, g_i, g_j, sc, out);
     }
 
     /// `pc = P_ij C_y,j'` and `cp = P_ij' C_y,i'` for one block.
@@ -339,6 +277,136 @@ impl Kernel {
         }
         for c in 0..nj {
             cp[c] = dot(&self.v[i].c_y, &x[c * ni..(c + 1) * ni]);
+        }
+    }
+}
+
+/// `y = M x` for a sparse `M`.
+fn apply(m: &Sparse, x: &[f64], y: &mut [f64]) {
+    y.fill(0.0);
+    for &(r, c, val) in m {
+        y[r] += val * x[c];
+    }
+}
+
+/// `out = α_i X α_j' + q B_i C_vi X C_vj' B_j'` (column-major `n_i x n_j` slices).
+pub(crate) fn self_terms(
+    vi: &KernelVehicle,
+    vj: &KernelVehicle,
+    q: f64,
+    x: &[f64],
+    sc: &mut Scratch,
+    out: &mut [f64],
+) {
+    let (ni, nj) = (vi.n, vj.n);
+    let tmp = zeroed(&mut sc.tmp, ni * nj);
+    // tmp = X α_j': column c gains α_j[c,k] X[:,k].
+    for &(c, k, a) in &vj.alpha {
+        let (dst, src) = (c * ni, k * ni);
+        for r in 0..ni {
+            tmp[dst + r] += a * x[src + r];
+        }
+    }
+    // out = α_i tmp: row r gains α_i[r,k] tmp[k,:].
+    out.fill(0.0);
+    for &(r, k, a) in &vi.alpha {
+        for c in 0..nj {
+            out[r + c * ni] += a * tmp[k + c * ni];
+        }
+    }
+    if q != 0.0 {
+        // w = C_vi X C_vj' (n_vi x n_vj), through CX = C_vi X (n_vi x n_j).
+        let cx = zeroed(&mut sc.cx, vi.nv * nj);
+        for &(a, k, val) in &vi.c_v {
+            for c in 0..nj {
+                cx[a + c * vi.nv] += val * x[k + c * ni];
+            }
+        }
+        let w = zeroed(&mut sc.w, vi.nv * vj.nv);
+        for &(b, k, val) in &vj.c_v {
+            for a in 0..vi.nv {
+                w[a + b * vi.nv] += val * cx[a + k * vi.nv];
+            }
+        }
+        for &(r, a, bi) in &vi.b {
+            for &(c, b, bj) in &vj.b {
+                out[r + c * ni] += q * bi * bj * w[a + b * vi.nv];
+            }
+        }
+    }
+}
+
+/// `out += u1 (B_j D_vj)' + (B_i D_vi) u2' + q g_i g_j'`: the terms of block `(i,j)` that do
+/// not involve `P_ij`, from `s = Cov(x_i, y_{j-1})` (`None` for `j = 0`), `r = Cov(x_j, y_{i-1})`
+/// and `σ` (`None`/unused for `i = 0`), and `g = B μ_v`.
+pub(crate) fn known_terms(
+    vi: &KernelVehicle,
+    vj: &KernelVehicle,
+    q: f64,
+    s: Option<&[f64]>,
+    r: Option<&[f64]>,
+    sigma: f64,
+    g_i: &[f64],
+    g_j: &[f64],
+    sc: &mut Scratch,
+    out: &mut [f64],
+) {
+    let (ni, nj) = (vi.n, vj.n);
+    if q != 0.0 {
+        for c in 0..nj {
+            if g_j[c] != 0.0 {
+                for r in 0..ni {
+                    out[r + c * ni] += q * g_i[r] * g_j[c];
+                }
+            }
+        }
+    }
+    if let Some(s) = s {
+        let u1 = zeroed(&mut sc.u1, ni);
+        apply(&vi.alpha, s, u1);
+        for x in u1.iter_mut() {
+            *x *= vj.p;
+        }
+        if q != 0.0 {
+            let cs = zeroed(&mut sc.small, vi.nv);
+            apply(&vi.c_v, s, cs);
+            for &(r, a, b) in &vi.b {
+                u1[r] += q * b * cs[a];
+            }
+        }
+        if r.is_some() {
+            let f = sigma * (vi.p * vj.p + q);
+            for r in 0..ni {
+                u1[r] += f * vi.bdv[r];
+            }
+        }
+        for c in 0..nj {
+            if vj.bdv[c] != 0.0 {
+                for r in 0..ni {
+                    out[r + c * ni] += u1[r] * vj.bdv[c];
+                }
+            }
+        }
+    }
+    if let Some(rv) = r {
+        let u2 = zeroed(&mut sc.u2, nj);
+        apply(&vj.alpha, rv, u2);
+        for x in u2.iter_mut() {
+            *x *= vi.p;
+        }
+        if q != 0.0 {
+            let cr = zeroed(&mut sc.small, vj.nv);
+            apply(&vj.c_v, rv, cr);
+            for &(c, b, val) in &vj.b {
+                u2[c] += q * val * cr[b];
+            }
+        }
+        for r in 0..ni {
+            if vi.bdv[r] != 0.0 {
+                for c in 0..nj {
+                    out[r + c * ni] += vi.bdv[r] * u2[c];
+                }
+            }
         }
     }
 }

@@ -195,10 +195,24 @@ fn fmt_opt(x: Option<f64>) -> String {
     x.map_or_else(|| "n/a".to_string(), |v| format!("{v:.6}"))
 }
 
-/// Theorem 1, evaluated per vehicle and combined down the string.
+/// Theorem 1, evaluated per vehicle and combined down the string. For Markov-modulated
+/// links ([`Platoon::markov_links`]) the conditions are those of the Markov jump linear
+/// system ([`crate::markov::analyze`]).
 pub fn analyze(platoon: &Platoon) -> Analysis {
+    if let Some(links) = platoon.markov_links() {
+        return crate::markov::analyze(platoon, links);
+    }
+    let vehicles = per_vehicle(platoon, &|i| vehicle_conditions(platoon, i));
+    let rows = series_rows(&vehicles);
+    combine(platoon, vehicles, rows, &Wording::BERNOULLI)
+}
+
+/// `cond(i)` once per distinct vehicle model, in parallel, spread to every vehicle.
+pub(crate) fn per_vehicle<T: Clone + Send>(
+    platoon: &Platoon,
+    cond: &(dyn Fn(usize) -> T + Sync),
+) -> Vec<T> {
     let n = platoon.len();
-    // One computation per distinct vehicle model.
     let mut first_of_model = vec![usize::MAX; platoon.n_models()];
     for i in 0..n {
         let id = platoon.model_id(i);
@@ -206,36 +220,78 @@ pub fn analyze(platoon: &Platoon) -> Analysis {
             first_of_model[id] = i;
         }
     }
-    let per_model: Vec<VehicleConditions> = first_of_model
-        .par_iter()
-        .map(|&i| vehicle_conditions(platoon, i))
-        .collect();
-    let vehicles: Vec<VehicleConditions> = (0..n)
+    let per_model: Vec<T> = first_of_model.par_iter().map(|&i| cond(i)).collect();
+    (0..n)
         .map(|i| per_model[platoon.model_id(i)].clone())
-        .collect();
+        .collect()
+}
 
-    let mut verdicts = Vec::with_capacity(n);
+/// Row `i` of `M_11(z)` and of `M_21(z)`: the value at 1 and the zeros there.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Row {
+    pub m11_zeros: ZeroCount,
+    pub m11_at_1: Option<f64>,
+    pub m21_zeros: ZeroCount,
+    pub m21_at_1: Vec<Option<f64>>,
+}
+
+/// The rows of `M_11` and `M_21` as `M_ai Π_{k<i} T̄_k` and `M_bi Π_{k<i} T̄_k`.
+pub(crate) fn series_rows(vehicles: &[VehicleConditions]) -> Vec<Row> {
     let mut tbar_zeros_ahead = ZeroCount::Exact(0);
     let mut tbar_gain_ahead = Some(1.0);
+    vehicles
+        .iter()
+        .map(|c| {
+            let row = Row {
+                m11_zeros: c.ma_zeros.in_series(tbar_zeros_ahead),
+                m21_zeros: c.mb_zeros.in_series(tbar_zeros_ahead),
+                m11_at_1: c.ma_at_1.zip(tbar_gain_ahead).map(|(a, g)| a * g),
+                m21_at_1: c
+                    .mb_at_1
+                    .iter()
+                    .map(|b| b.zip(tbar_gain_ahead).map(|(b, g)| b * g))
+                    .collect(),
+            };
+            tbar_zeros_ahead = tbar_zeros_ahead.in_series(c.tbar_zeros);
+            tbar_gain_ahead = tbar_gain_ahead.zip(c.tbar_at_1).map(|(a, b)| a * b);
+            row
+        })
+        .collect()
+}
+
+/// How the reasons name the operators: the paper's, or the Markov jump system's.
+pub(crate) struct Wording {
+    pub mean_radius: &'static str,
+    pub variance_radius: &'static str,
+}
+
+impl Wording {
+    pub const BERNOULLI: Wording = Wording {
+        mean_radius: "rho(alpha)",
+        variance_radius: "rho(alpha kron alpha + delta)",
+    };
+}
+
+/// The verdicts down the string from per-vehicle conditions and the rows of `M_11`, `M_21`.
+pub(crate) fn combine(
+    platoon: &Platoon,
+    vehicles: Vec<VehicleConditions>,
+    rows: Vec<Row>,
+    wording: &Wording,
+) -> Analysis {
+    let n = platoon.len();
+    let mut verdicts = Vec::with_capacity(n);
     let mut mean_ahead = Decision::Holds;
     let mut var_ahead = Decision::Holds;
-    for (i, c) in vehicles.iter().enumerate() {
-        let m11_zeros = c.ma_zeros.in_series(tbar_zeros_ahead);
-        let m21_zeros = c.mb_zeros.in_series(tbar_zeros_ahead);
-        let m11_at_1 = c.ma_at_1.zip(tbar_gain_ahead).map(|(a, g)| a * g);
-        let m21_at_1 = c
-            .mb_at_1
-            .iter()
-            .map(|b| b.zip(tbar_gain_ahead).map(|(b, g)| b * g))
-            .collect();
+    for (i, (c, row)) in vehicles.iter().zip(rows).enumerate() {
         let stable = Decision::radius_below_one(c.rho_alpha);
         mean_ahead = Decision::all([mean_ahead, stable]);
-        let mean = Decision::all([mean_ahead, Decision::has_zero(m11_zeros)]);
+        let mean = Decision::all([mean_ahead, Decision::has_zero(row.m11_zeros)]);
         // A link that never drops (`[P_Θ]_ii = 0`) injects no noise, so its M_21 row is
         // irrelevant to the variance.
         let noisy = platoon.p_theta()[(i, i)] > 0.0;
         let var_zero = if noisy {
-            Decision::has_zero(m21_zeros)
+            Decision::has_zero(row.m21_zeros)
         } else {
             Decision::Holds
         };
@@ -248,15 +304,12 @@ pub fn analyze(platoon: &Platoon) -> Analysis {
         verdicts.push(VehicleVerdict {
             mean,
             variance: var_ahead,
-            m11_zeros,
-            m21_zeros,
-            m11_at_1,
-            m21_at_1,
+            m11_zeros: row.m11_zeros,
+            m21_zeros: row.m21_zeros,
+            m11_at_1: row.m11_at_1,
+            m21_at_1: row.m21_at_1,
         });
-        tbar_zeros_ahead = tbar_zeros_ahead.in_series(c.tbar_zeros);
-        tbar_gain_ahead = tbar_gain_ahead.zip(c.tbar_at_1).map(|(a, b)| a * b);
     }
-
     let rho_mean = max_opt(vehicles.iter().map(|c| c.rho_alpha));
     let rho_variance = max_opt(vehicles.iter().map(|c| c.rho_second_moment));
     let mean = Decision::all(verdicts.iter().map(|v| v.mean));
@@ -309,7 +362,8 @@ pub fn analyze(platoon: &Platoon) -> Analysis {
         &|i| Some(Decision::radius_below_one(vehicles[i].rho_alpha)),
         &|idx| {
             format!(
-                "rho(alpha) = {} is not below 1, so the mean diverges here and behind",
+                "{} = {} is not below 1, so the mean diverges here and behind",
+                wording.mean_radius,
                 radius(idx, &|i| vehicles[i].rho_alpha)
             )
         },
@@ -318,9 +372,10 @@ pub fn analyze(platoon: &Platoon) -> Analysis {
         &|i| Some(Decision::radius_below_one(vehicles[i].rho_second_moment)),
         &|idx| {
             format!(
-            "rho(alpha kron alpha + delta) = {} is not below 1, so the variance diverges here and behind",
-            radius(idx, &|i| vehicles[i].rho_second_moment)
-        )
+                "{} = {} is not below 1, so the variance diverges here and behind",
+                wording.variance_radius,
+                radius(idx, &|i| vehicles[i].rho_second_moment)
+            )
         },
     );
     group(
@@ -363,21 +418,12 @@ pub fn analyze(platoon: &Platoon) -> Analysis {
 /// Not an MSS condition, and an eigenproblem of size `C(n+3, 4)`, so it is kept out of
 /// [`analyze`]: the simulator uses it to decide where variance checks are one-sided.
 pub fn fourth_moment_radii(platoon: &Platoon) -> Vec<Option<f64>> {
-    let n = platoon.len();
-    let mut first = vec![usize::MAX; platoon.n_models()];
-    for i in 0..n {
-        let id = platoon.model_id(i);
-        if first[id] == usize::MAX {
-            first[id] = i;
-        }
+    if let Some(links) = platoon.markov_links() {
+        return crate::markov::fourth_moment_radii(platoon, links);
     }
-    let per_model: Vec<Option<f64>> = first
-        .par_iter()
-        .map(|&i| {
-            let f = platoon.vehicle(i);
-            let m1 = &f.a + &platoon.terms(i).bcv;
-            fourth_moment_radius(&f.a, &m1, platoon.p()[i]).ok()
-        })
-        .collect();
-    (0..n).map(|i| per_model[platoon.model_id(i)]).collect()
+    per_vehicle(platoon, &|i| {
+        let f = platoon.vehicle(i);
+        let m1 = &f.a + &platoon.terms(i).bcv;
+        fourth_moment_radius(&f.a, &m1, platoon.p()[i]).ok()
+    })
 }

@@ -12,10 +12,13 @@
 //! * [`stationary`]: Corollary 1, block by block.
 //! * [`moments`]: the Lemma 2 recursions.
 //! * [`dense`]: the same results from the dense Kronecker formulas, for checking.
+//! * [`markov`]: beyond the paper, bursty links driven by Markov chains: the platoon as a
+//!   Markov jump linear system, with the same results, exactly.
 
 pub mod blocks;
 pub mod conditions;
 pub mod dense;
+pub mod markov;
 pub mod moments;
 pub mod platoon;
 pub mod spectral;
@@ -26,7 +29,8 @@ pub mod zeros;
 pub use conditions::{
     analyze, fourth_moment_radii, Analysis, Decision, VehicleConditions, VehicleVerdict,
 };
-pub use moments::{predict, Moments};
+pub use markov::MarkovError;
+pub use moments::{check_predictable, predict, Moments};
 pub use platoon::{Platoon, PlatoonError};
 pub use stationary::{stationary, Stationary};
 pub use vehicle::{ModelError, Strategy, VehicleBlocks, VehicleModel};

@@ -29,6 +29,21 @@ pub struct Moments {
 }
 
 impl Moments {
+    /// From step-major `mean[k * vehicles + i]` and `variance[..]`.
+    pub(crate) fn from_parts(
+        vehicles: usize,
+        steps: usize,
+        mean: Vec<f64>,
+        variance: Vec<f64>,
+    ) -> Self {
+        Self {
+            vehicles,
+            steps,
+            mean,
+            variance,
+        }
+    }
+
     /// `E ζ_i(k)`, vehicle `i` 0-based.
     pub fn mean(&self, k: usize, i: usize) -> f64 {
         self.mean[k * self.vehicles + i]
@@ -41,8 +56,28 @@ impl Moments {
 }
 
 /// Lemma 2 for the leader trajectory `y0[k]`, `k = 0..y0.len()-1`. `progress` is called
-/// with the number of completed steps.
-pub fn predict(platoon: &Platoon, y0: &[f64], progress: &(dyn Fn(usize) + Sync)) -> Moments {
+/// with the number of completed steps. For Markov-modulated links this is
+/// [`crate::markov::predict`], which refuses platoons whose exact moments are too large.
+pub fn predict(
+    platoon: &Platoon,
+    y0: &[f64],
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Moments, crate::markov::MarkovError> {
+    if let Some(links) = platoon.markov_links() {
+        return crate::markov::predict(platoon, links, y0, progress);
+    }
+    Ok(predict_bernoulli(platoon, y0, progress))
+}
+
+/// Whether [`predict`] can give the exact moments of this platoon (always, for Bernoulli
+/// links; see [`crate::markov::check_exact`]).
+pub fn check_predictable(platoon: &Platoon) -> Result<(), crate::markov::MarkovError> {
+    platoon
+        .markov_links()
+        .map_or(Ok(()), crate::markov::check_exact)
+}
+
+fn predict_bernoulli(platoon: &Platoon, y0: &[f64], progress: &(dyn Fn(usize) + Sync)) -> Moments {
     let n = platoon.len();
     let steps = y0.len();
     let kernel = Kernel::new(platoon);

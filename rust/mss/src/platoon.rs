@@ -7,6 +7,7 @@
 
 use crate::vehicle::VehicleModel;
 use nalgebra::{DMatrix, DVector, RowDVector};
+use platoon_channel::MarkovLinks;
 use std::collections::HashMap;
 
 /// Why a set of vehicles and channel statistics is not a platoon.
@@ -22,6 +23,8 @@ pub enum PlatoonError {
     CovarianceShape { n: usize, rows: usize, cols: usize },
     #[error("P_Theta[{i}][{j}] = {value} is not a finite number or not symmetric")]
     CovarianceEntry { i: usize, j: usize, value: f64 },
+    #[error("{expected} vehicles but Markov chains for {got} links")]
+    ChainCount { expected: usize, got: usize },
 }
 
 /// Per-vehicle terms that every structured computation uses.
@@ -48,6 +51,10 @@ pub struct Platoon {
     /// results can be shared (long homogeneous platoons cost one vehicle).
     model_id: Vec<usize>,
     n_models: usize,
+    /// Bursty links: the chains behind the losses. `p` and `P_Θ` are then their stationary
+    /// marginals, and every result is computed for the Markov jump linear system
+    /// ([`crate::markov`]).
+    markov: Option<MarkovLinks>,
 }
 
 impl Platoon {
@@ -117,7 +124,36 @@ impl Platoon {
             terms,
             model_id,
             n_models,
+            markov: None,
         })
+    }
+
+    /// The platoon over Markov-modulated links: `p` and `P_Θ` are the chains' stationary
+    /// marginals ([`MarkovLinks::marginal`], [`MarkovLinks::marginal_covariance`]).
+    pub fn markov(vehicles: Vec<VehicleModel>, links: MarkovLinks) -> Result<Self, PlatoonError> {
+        if links.links() != vehicles.len() {
+            return Err(PlatoonError::ChainCount {
+                expected: vehicles.len(),
+                got: links.links(),
+            });
+        }
+        let p = (0..links.links()).map(|i| links.marginal(i)).collect();
+        let mut out = Self::new(vehicles, p, links.marginal_covariance())?;
+        out.markov = Some(links);
+        Ok(out)
+    }
+
+    /// The Markov chains behind the links, if the losses are bursty.
+    pub fn markov_links(&self) -> Option<&MarkovLinks> {
+        self.markov.as_ref()
+    }
+
+    /// The same platoon with losses independent in time at the same marginal rates and
+    /// correlation (the paper's Assumption 2): what the verdict would be without bursts.
+    pub fn independent_in_time(&self) -> Self {
+        let mut out = self.clone();
+        out.markov = None;
+        out
     }
 
     /// Independent channels: `P_Θ = diag(p_i (1 - p_i))` (Assumption 4).

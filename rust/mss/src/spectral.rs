@@ -117,6 +117,12 @@ pub fn fourth_moment_radius(
     m1: &DMatrix<f64>,
     p: f64,
 ) -> Result<f64, NoConvergence> {
+    spectral_radius(&fourth_moment_operator(m0, m1, p))
+}
+
+/// The matrix of `E[M_θ^{⊗4}]`, `θ ~ Bernoulli(p)`, on symmetric 4-tensors (the coordinates
+/// of [`fourth_moment_radius`]).
+pub fn fourth_moment_operator(m0: &DMatrix<f64>, m1: &DMatrix<f64>, p: f64) -> DMatrix<f64> {
     let n = m0.nrows();
     let mut index = vec![usize::MAX; n * n * n * n];
     let mut basis = Vec::new();
@@ -167,7 +173,7 @@ pub fn fourth_moment_radius(
             }
         }
     }
-    spectral_radius(&op)
+    op
 }
 
 #[cfg(test)]

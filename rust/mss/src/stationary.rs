@@ -24,6 +24,10 @@ pub struct Stationary {
     pub variance: Vec<Option<f64>>,
     /// Stationary `μ_v`, per vehicle, where the mean converges.
     pub mean_v: Vec<Option<DVector<f64>>>,
+    /// Markov links with independent per-link chains: the first vehicle (0-based) whose
+    /// stationary variance converges but was not computed, because the exact value needs the
+    /// joint state of more links than [`crate::markov::moments::MAX_BLOCK_MODES`] allows.
+    pub variance_limited_from: Option<usize>,
 }
 
 /// `(I - A)^-1 u` by block forward substitution: `(I - α_i) x_i = u_i + β_i C_y,i-1 x_{i-1}`,
@@ -51,8 +55,12 @@ fn solve_i_minus_a(
     Some(out)
 }
 
-/// Corollary 1 for every vehicle whose statistics converge (per [`Analysis::verdicts`]).
+/// Corollary 1 for every vehicle whose statistics converge (per [`Analysis::verdicts`]); for
+/// Markov-modulated links, [`crate::markov::stationary`].
 pub fn stationary(platoon: &Platoon, analysis: &Analysis, m0: f64) -> Stationary {
+    if let Some(links) = platoon.markov_links() {
+        return crate::markov::stationary(platoon, links, analysis, m0);
+    }
     let n = platoon.len();
     // Vehicles behind an unstable one have no stationary statistics; ahead of it every
     // vehicle has ρ(α) < 1, so (I - A) restricted to them is invertible.
@@ -69,6 +77,7 @@ pub fn stationary(platoon: &Platoon, analysis: &Analysis, m0: f64) -> Stationary
             mean,
             variance,
             mean_v,
+            variance_limited_from: None,
         };
     }
     // a = (I-A)^-1 B m0, b = (I-A)^-1 a; μ_ζ = -C_ζ b, μ_v = -C_v b.
@@ -81,6 +90,7 @@ pub fn stationary(platoon: &Platoon, analysis: &Analysis, m0: f64) -> Stationary
             mean,
             variance,
             mean_v,
+            variance_limited_from: None,
         };
     };
     let Some(b) = solve_i_minus_a(platoon, &a, count) else {
@@ -88,6 +98,7 @@ pub fn stationary(platoon: &Platoon, analysis: &Analysis, m0: f64) -> Stationary
             mean,
             variance,
             mean_v,
+            variance_limited_from: None,
         };
     };
     for i in 0..count {
@@ -127,6 +138,7 @@ pub fn stationary(platoon: &Platoon, analysis: &Analysis, m0: f64) -> Stationary
         mean,
         variance,
         mean_v,
+        variance_limited_from: None,
     }
 }
 

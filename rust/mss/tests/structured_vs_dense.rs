@@ -170,7 +170,7 @@ proptest! {
             y0[k] = y0[k - 1] + v;
             v = if k < 20 { v + 1.5 } else if k > 50 { (v - 1.0f64).max(0.0) } else { v };
         }
-        let got = predict(&pl, &y0, &|_| {});
+        let got = predict(&pl, &y0, &|_| {}).expect("Bernoulli links");
         let want = lemma1(&pl).moments(&y0);
         let scale_m = want.iter().map(|(m, _)| m.amax()).fold(1.0, f64::max);
         let scale_v = want.iter().map(|(_, v)| v.amax()).fold(1.0, f64::max);

@@ -16,10 +16,13 @@ pub use error::ScenarioError;
 
 use error::Source;
 use nalgebra::{DMatrix, DVector, RowDVector};
-use platoon_channel::{ChannelModel, Distance, GilbertElliott};
+use platoon_channel::{ChainError, ChannelModel, Distance, MarkovChain, MarkovLinks};
 use platoon_lti::{Root, TransferFunction};
 use platoon_mss::{Platoon, Strategy, VehicleBlocks, VehicleModel};
-use raw::{NumOrList, RawChannels, RawLeader, RawRoot, RawScenario, RawSumo, RawTf, RawVehicle};
+use raw::{
+    ListOrLists, NumOrList, RawChannels, RawLeader, RawRoot, RawScenario, RawSumo, RawTf,
+    RawVehicle,
+};
 use std::path::{Path, PathBuf};
 use toml::Spanned;
 
@@ -255,8 +258,14 @@ impl Scenario {
         self.channel.declared().p_theta
     }
 
-    /// The platoon of Lemma 1.
+    /// The platoon of Lemma 1; over Markov-modulated links, the Markov jump linear system
+    /// (its `p_i` and `P_Θ` are the chains' stationary marginals).
     pub fn platoon(&self) -> Platoon {
+        let models = || self.vehicles.iter().map(|v| v.model.clone()).collect();
+        if let ChannelModel::Markov { links, .. } = &self.channel {
+            return Platoon::markov(models(), links.clone())
+                .expect("validated scenarios form valid platoons");
+        }
         let p: Vec<f64> = self.vehicles.iter().map(|v| v.p).collect();
         Platoon::new(
             self.vehicles.iter().map(|v| v.model.clone()).collect(),
@@ -1024,7 +1033,10 @@ fn validate_channels(
         .map_or("independent", |m| m.get_ref().as_str());
     let model_span = c.model.as_ref().map_or_else(|| span(raw), span);
     // Fields each model takes; any other present field is an error.
-    let present: [(&str, Option<std::ops::Range<usize>>); 13] = [
+    let present: [(&str, Option<std::ops::Range<usize>>); 16] = [
+        ("shared", c.shared.as_ref().and_then(span)),
+        ("transition", c.transition.as_ref().and_then(span)),
+        ("arrival", c.arrival.as_ref().and_then(span)),
         ("shock", c.shock.as_ref().and_then(span)),
         ("covariance", c.covariance.as_ref().and_then(span)),
         ("p_good_to_bad", c.p_good_to_bad.as_ref().and_then(span)),
@@ -1052,7 +1064,14 @@ fn validate_channels(
         "independent" => &[],
         "common-shock" => &["shock"],
         "covariance" => &["covariance"],
-        "gilbert-elliott" => &["p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad"],
+        "gilbert-elliott" => &[
+            "p_good_to_bad",
+            "p_bad_to_good",
+            "loss_good",
+            "loss_bad",
+            "shared",
+        ],
+        "markov" => &["transition", "arrival", "shared"],
         "distance" => &[
             "tx_power_dbm",
             "reference_loss_db",
@@ -1063,7 +1082,7 @@ fn validate_channels(
             "nominal_gap",
         ],
         other => {
-            return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott or distance")));
+            return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov or distance")));
         }
     };
     for (name, sp) in &present {
@@ -1107,37 +1126,14 @@ fn validate_channels(
                 .map_err(|msg| src.error(span(cov), "channels.covariance", msg))?;
             ChannelModel::Covariance { p, p_theta: m }
         }
-        "gilbert-elliott" => {
-            let gb = per_link(src, &c.p_good_to_bad, "p_good_to_bad", n, 0.0, 1.0)?;
-            let bg = per_link(src, &c.p_bad_to_good, "p_bad_to_good", n, 0.0, 1.0)?;
-            let lg = per_link(src, &c.loss_good, "loss_good", n, 0.0, 1.0)?;
-            let lb = per_link(src, &c.loss_bad, "loss_bad", n, 0.0, 1.0)?;
-            let mut links = Vec::with_capacity(n);
-            for i in 0..n {
-                if gb[i] + bg[i] <= 0.0 {
-                    return Err(src.error(
-                        c.p_good_to_bad.as_ref().and_then(span),
-                        "channels.p_good_to_bad",
-                        "p_good_to_bad + p_bad_to_good must be > 0 (the chain must move)",
-                    ));
-                }
-                links.push(GilbertElliott {
-                    p_good_to_bad: gb[i],
-                    p_bad_to_good: bg[i],
-                    loss_good: lg[i],
-                    loss_bad: lb[i],
-                });
+        "gilbert-elliott" | "markov" => {
+            let links = validate_markov(src, c, model, n, model_span.clone())?;
+            let p: Vec<f64> = (0..n).map(|i| links.marginal(i)).collect();
+            check_implied(&p, model)?;
+            ChannelModel::Markov {
+                links,
+                gilbert_elliott: model == "gilbert-elliott",
             }
-            let p: Vec<f64> = links.iter().map(GilbertElliott::arrival).collect();
-            if let Some(i) = p.iter().position(|x| *x <= 0.0) {
-                return Err(src.error(
-                    c.loss_bad.as_ref().and_then(span),
-                    "channels.loss_bad",
-                    format!("link {} would never deliver a packet (p = 0)", i + 1),
-                ));
-            }
-            check_implied(&p, "gilbert-elliott")?;
-            ChannelModel::GilbertElliott { links }
         }
         "distance" => {
             let num = |x: &Option<Spanned<f64>>,
@@ -1206,6 +1202,151 @@ fn validate_channels(
         _ => unreachable!("checked above"),
     };
     Ok((channel, seed))
+}
+
+/// The chains of a `gilbert-elliott` or `markov` channel model: validated transition matrices
+/// (row-stochastic, irreducible) and arrival probabilities in `[0, 1]`, one chain per link or
+/// one shared (`shared = true`). Gilbert–Elliott is the two-state chain with state 0 good and
+/// state 1 bad, arrival `1 - loss`.
+fn validate_markov(
+    src: &Source,
+    c: &RawChannels,
+    model: &str,
+    n: usize,
+    model_span: Option<std::ops::Range<usize>>,
+) -> Result<MarkovLinks, ScenarioError> {
+    let shared = c.shared.as_ref().is_some_and(|s| *s.get_ref());
+    let chain_error =
+        |e: ChainError, field: &str, sp| src.error(sp, field.to_string(), e.to_string());
+    let (chains, arrival) = if model == "gilbert-elliott" {
+        let gb = per_link(src, &c.p_good_to_bad, "p_good_to_bad", n, 0.0, 1.0)?;
+        let bg = per_link(src, &c.p_bad_to_good, "p_bad_to_good", n, 0.0, 1.0)?;
+        let lg = per_link(src, &c.loss_good, "loss_good", n, 0.0, 1.0)?;
+        let lb = per_link(src, &c.loss_bad, "loss_bad", n, 0.0, 1.0)?;
+        let gb_span = c.p_good_to_bad.as_ref().and_then(span);
+        let count = if shared { 1 } else { n };
+        if shared {
+            for (field, v, raw) in [
+                ("p_good_to_bad", &gb, &c.p_good_to_bad),
+                ("p_bad_to_good", &bg, &c.p_bad_to_good),
+            ] {
+                if v.iter().any(|x| x.to_bits() != v[0].to_bits()) {
+                    return Err(src.error(
+                        raw.as_ref().and_then(span),
+                        format!("channels.{field}"),
+                        "shared = true: one chain drives every link, so give one number",
+                    ));
+                }
+            }
+        }
+        let mut chains = Vec::with_capacity(count);
+        for i in 0..count {
+            if gb[i] + bg[i] <= 0.0 {
+                return Err(src.error(
+                    gb_span,
+                    "channels.p_good_to_bad",
+                    "p_good_to_bad + p_bad_to_good must be > 0 (the chain must move)",
+                ));
+            }
+            chains.push(
+                MarkovChain::gilbert_elliott(gb[i], bg[i])
+                    .map_err(|e| chain_error(e, "channels.p_good_to_bad", gb_span.clone()))?,
+            );
+        }
+        let arrival = (0..n).map(|i| vec![1.0 - lg[i], 1.0 - lb[i]]).collect();
+        (chains, arrival)
+    } else {
+        let t = c.transition.as_ref().ok_or_else(|| {
+            src.error(
+                model_span.clone(),
+                "channels.transition",
+                "model = \"markov\" needs `transition`, the S x S matrix of Pr(next state | state) (rows sum to 1)",
+            )
+        })?;
+        let t_span = span(t);
+        let m = matrix(
+            src,
+            t.get_ref(),
+            "channels.transition".into(),
+            t_span.clone(),
+        )?;
+        let chain =
+            MarkovChain::new(m).map_err(|e| chain_error(e, "channels.transition", t_span))?;
+        let states = chain.states();
+        let a = c.arrival.as_ref().ok_or_else(|| {
+            src.error(
+                model_span.clone(),
+                "channels.arrival",
+                format!("model = \"markov\" needs `arrival`: the arrival probability in each of the {states} states, or one such list per link"),
+            )
+        })?;
+        let a_span = span(a);
+        let arrival: Vec<Vec<f64>> = match a.get_ref() {
+            ListOrLists::One(v) => vec![v.clone(); n],
+            ListOrLists::Many(v) if v.len() == n => v.clone(),
+            ListOrLists::Many(v) => {
+                return Err(src.error(
+                    a_span,
+                    "channels.arrival",
+                    format!(
+                        "expected one list for all links, or one per link ({n}), got {} lists",
+                        v.len()
+                    ),
+                ))
+            }
+        };
+        for (i, row) in arrival.iter().enumerate() {
+            if row.len() != states {
+                return Err(src.error(
+                    a_span,
+                    "channels.arrival",
+                    format!(
+                        "link {}: expected one probability per state ({states}), got {}",
+                        i + 1,
+                        row.len()
+                    ),
+                ));
+            }
+            if let Some(bad) = row
+                .iter()
+                .find(|x| !(x.is_finite() && (0.0..=1.0).contains(*x)))
+            {
+                return Err(src.error(
+                    a_span,
+                    "channels.arrival",
+                    format!(
+                        "link {}: arrival probability {bad} is outside [0, 1]",
+                        i + 1
+                    ),
+                ));
+            }
+        }
+        let chains = vec![chain; if shared { 1 } else { n }];
+        (chains, arrival)
+    };
+    let links = MarkovLinks {
+        chains,
+        shared,
+        arrival,
+    };
+    if let Some(i) = (0..n).find(|&i| links.marginal(i) <= 0.0) {
+        let field = if model == "markov" {
+            "arrival"
+        } else {
+            "loss_bad"
+        };
+        let sp = if model == "markov" {
+            c.arrival.as_ref().and_then(span)
+        } else {
+            c.loss_bad.as_ref().and_then(span)
+        };
+        return Err(src.error(
+            sp,
+            format!("channels.{field}"),
+            format!("link {} would never deliver a packet (p = 0)", i + 1),
+        ));
+    }
+    Ok(links)
 }
 
 /// Necessary conditions for `m` to be the covariance of a Bernoulli vector with means `p`:

@@ -150,6 +150,11 @@ pub struct RawChannels {
     pub p_bad_to_good: Option<Spanned<NumOrList>>,
     pub loss_good: Option<Spanned<NumOrList>>,
     pub loss_bad: Option<Spanned<NumOrList>>,
+    // gilbert-elliott and markov: one chain for all links (`true`) or one per link
+    pub shared: Option<Spanned<bool>>,
+    // markov: the transition matrix, and the arrival probability per state
+    pub transition: Option<Spanned<Vec<Vec<f64>>>>,
+    pub arrival: Option<Spanned<ListOrLists>>,
     // distance
     pub tx_power_dbm: Option<Spanned<f64>>,
     pub reference_loss_db: Option<Spanned<f64>>,
@@ -158,6 +163,14 @@ pub struct RawChannels {
     pub nakagami_m: Option<Spanned<f64>>,
     pub sensitivity_dbm: Option<Spanned<f64>>,
     pub nominal_gap: Option<Spanned<NumOrList>>,
+}
+
+/// One list for every link, or a list of lists with one per link.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum ListOrLists {
+    One(Vec<f64>),
+    Many(Vec<Vec<f64>>),
 }
 
 /// One number for every link, or a list with one per link.

@@ -29,7 +29,7 @@ fn growth(s: &Scenario) -> Vec<f64> {
 
 fn check(s: &Scenario, runs: usize) -> Comparison {
     let sim = simulate(s, runs, 0, &|_| {});
-    let pred = predict(&s.platoon(), &s.leader_trajectory(), &|_| {});
+    let pred = predict(&s.platoon(), &s.leader_trajectory(), &|_| {}).expect("Bernoulli links");
     compare(
         &sim,
         &|k, i| pred.mean(k, i),
@@ -74,7 +74,8 @@ fn a_wrong_prediction_is_rejected() {
     let s = paper("homogeneous-p090");
     let sim = simulate(&s, 2000, 0, &|_| {});
     let wrong = paper("homogeneous-p080");
-    let pred = predict(&wrong.platoon(), &wrong.leader_trajectory(), &|_| {});
+    let pred =
+        predict(&wrong.platoon(), &wrong.leader_trajectory(), &|_| {}).expect("Bernoulli links");
     let c = compare(
         &sim,
         &|k, i| pred.mean(k, i),
@@ -113,7 +114,8 @@ fn an_optimistic_variance_prediction_is_rejected() {
         .unwrap()
         .replace("p = 0.9", "p = 0.97");
     let better = Scenario::parse(&text, &s.path).unwrap();
-    let pred = predict(&better.platoon(), &better.leader_trajectory(), &|_| {});
+    let pred =
+        predict(&better.platoon(), &better.leader_trajectory(), &|_| {}).expect("Bernoulli links");
     let c = compare(
         &sim,
         &|k, i| pred.mean(k, i),
@@ -129,6 +131,43 @@ fn an_optimistic_variance_prediction_is_rejected() {
         "{}",
         honest.tail_limited_fraction
     );
+}
+
+/// Bursty losses: 2,000 runs of the 20-step bursts at the paper's p = 0.9 confirm the exact
+/// Markov prediction and reject the paper's prediction at the same marginal p (losses
+/// independent in time), which is what the product used before it had the Markov theory.
+#[test]
+fn bursts_confirm_the_markov_prediction_and_reject_the_marginal_one() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../sumo_scenarios/checks/gilbert-elliott-bursts.toml");
+    let s = Scenario::load(&path).unwrap();
+    let sim = simulate(&s, 2000, 0, &|_| {});
+    let y0 = s.leader_trajectory();
+    let markov = s.platoon();
+    assert!(markov.markov_links().is_some());
+    let exact = predict(&markov, &y0, &|_| {}).unwrap();
+    let c = compare(
+        &sim,
+        &|k, i| exact.mean(k, i),
+        &|k, i| exact.variance(k, i),
+        &growth(&s),
+    );
+    assert!(c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
+    let twin = markov.independent_in_time();
+    let marginal = predict(&twin, &y0, &|_| {}).unwrap();
+    let r2: Vec<_> = platoon_mss::analyze(&twin)
+        .vehicles
+        .iter()
+        .map(|v| v.rho_second_moment)
+        .collect();
+    let r4 = platoon_mss::fourth_moment_radii(&twin);
+    let c = compare(
+        &sim,
+        &|k, i| marginal.mean(k, i),
+        &|k, i| marginal.variance(k, i),
+        &crate::compare::tail_growth(&r2, &r4, &vec![true; r2.len()]),
+    );
+    assert!(!c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
 }
 
 /// A `custom` vehicle given the matrices of a named strategy's `F_i` simulates like the

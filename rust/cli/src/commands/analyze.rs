@@ -25,7 +25,34 @@ pub struct Report {
     /// Slope of the leader's final ramp [m/step], used for the stationary values.
     pub leader_final_slope: f64,
     pub tolerance: Tolerances,
+    /// Bursty (Markov-modulated) links only: the chains, and what the verdict would be if
+    /// the losses were independent in time at the same marginal rates and correlation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bursty: Option<Bursty>,
     pub vehicles: Vec<VehicleReport>,
+}
+
+/// The Markov-channel part of the report. With bursty links `rho_mean` and `rho_variance`
+/// are the radii of the per-mode moment operators of the Markov jump linear system
+/// (`max_i ρ(Λ1_i)`, `max_i ρ(Λ2_i)`), and so are the per-vehicle `rho_alpha` and
+/// `rho_second_moment`.
+#[derive(Debug, Serialize)]
+pub struct Bursty {
+    /// `true`: one chain drives every link; `false`: one independent chain per link.
+    pub shared: bool,
+    pub states: usize,
+    /// The longest mean stay in a state with the lowest arrival probability [steps].
+    pub longest_burst: f64,
+    pub independent_in_time: Twin,
+}
+
+/// The verdict of the paper's theory (Assumption 2) at the same marginals.
+#[derive(Debug, Serialize)]
+pub struct Twin {
+    pub verdict: &'static str,
+    pub mss: Option<bool>,
+    pub rho_mean: Option<f64>,
+    pub rho_variance: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -99,6 +126,30 @@ pub fn report(s: &Scenario) -> (Report, Analysis, Stationary) {
             }
         })
         .collect();
+    let bursty = platoon.markov_links().map(|links| {
+        let twin = analyze(&platoon.independent_in_time());
+        let longest_burst = (0..links.links())
+            .map(|i| {
+                let chain = links.chain_of(i);
+                let a = &links.arrival[i];
+                let worst = (0..a.len())
+                    .min_by(|&x, &y| a[x].total_cmp(&a[y]))
+                    .unwrap_or(0);
+                chain.mean_sojourn(worst)
+            })
+            .fold(0.0, f64::max);
+        Bursty {
+            shared: links.shared,
+            states: links.chains[0].states(),
+            longest_burst,
+            independent_in_time: Twin {
+                verdict: verdict_word(twin.mss),
+                mss: twin.mss.as_bool(),
+                rho_mean: twin.rho_mean,
+                rho_variance: twin.rho_variance,
+            },
+        }
+    });
     let report = Report {
         name: s.name.clone(),
         mss: an.mss.as_bool(),
@@ -114,6 +165,7 @@ pub fn report(s: &Scenario) -> (Report, Analysis, Stationary) {
             unit_circle: platoon_mss::conditions::UNIT_TOL,
             zero: platoon_mss::zeros::ZERO_TOL,
         },
+        bursty,
         vehicles,
     };
     (report, an, st)
@@ -166,14 +218,27 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         yes_no(an.mean),
         yes_no(an.variance)
     )?;
-    writeln!(
-        o,
-        "  rho(A)                = {}   (max over vehicles of rho(alpha_i); < 1 needed)",
-        num(an.rho_mean)
-    )?;
-    writeln!(
-        o,
-        "  rho(A kron A + Delta) = {}   (max over vehicles of rho(alpha_i kron alpha_i + delta_i); < 1 needed)", num(an.rho_variance))?;
+    if rep.bursty.is_some() {
+        writeln!(
+            o,
+            "  rho(Lambda_mean)      = {}   (max over vehicles of rho(Lambda1_i), per-mode first moment; < 1 needed)",
+            num(an.rho_mean)
+        )?;
+        writeln!(
+            o,
+            "  rho(Lambda)           = {}   (max over vehicles of rho(Lambda2_i), per-mode second moment; < 1 needed)",
+            num(an.rho_variance)
+        )?;
+    } else {
+        writeln!(
+            o,
+            "  rho(A)                = {}   (max over vehicles of rho(alpha_i); < 1 needed)",
+            num(an.rho_mean)
+        )?;
+        writeln!(
+            o,
+            "  rho(A kron A + Delta) = {}   (max over vehicles of rho(alpha_i kron alpha_i + delta_i); < 1 needed)", num(an.rho_variance))?;
+    }
     let m11_ok = an
         .verdicts
         .iter()
@@ -188,6 +253,29 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         if m11_ok { "yes" } else { "no" },
         if m21_ok { "yes" } else { "no" }
     )?;
+    if let Some(b) = &rep.bursty {
+        writeln!(
+            o,
+            "bursty losses: {} {}-state Markov chain{} (mean burst up to {:.1} steps), analysed exactly as a Markov jump linear system",
+            if b.shared { "one shared" } else { "an independent" },
+            b.states,
+            if b.shared { " for all links" } else { " per link" },
+            b.longest_burst
+        )?;
+        let t = &b.independent_in_time;
+        writeln!(
+            o,
+            "  if the losses were independent in time at the same marginal rates: {} (rho(A) = {}, rho(A kron A + Delta) = {}){}",
+            match t.mss {
+                Some(true) => "MEAN-SQUARE STABLE",
+                Some(false) => "NOT mean-square stable",
+                None => "UNDETERMINED",
+            },
+            num(t.rho_mean),
+            num(t.rho_variance),
+            if t.mss != rep.mss { "  <- burstiness alone changes the verdict" } else { "" }
+        )?;
+    }
     if !an.failed.is_empty() {
         writeln!(o, "why:")?;
         for f in &an.failed {
@@ -220,8 +308,17 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
             continue;
         }
         let c = &an.vehicles[i];
+        let limited = st.variance_limited_from.is_some_and(|from| i >= from)
+            && an.verdicts[i].variance == Decision::Holds;
         let fmt_stat =
             |x: Option<f64>| x.map_or_else(|| "diverges".to_string(), |v| format!("{v:.6}"));
+        let fmt_var = |x: Option<f64>| {
+            if limited {
+                "n/a (modes)".to_string()
+            } else {
+                fmt_stat(x)
+            }
+        };
         writeln!(
             o,
             "{:>5}  {:<24} {:>6.3} {:>10} {:>10} {:>10} {:>4} {:>4} {:>14} {:>14}",
@@ -234,7 +331,13 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
             zeros(c.ma_zeros),
             zeros(c.mb_zeros),
             fmt_stat(st.mean[i]),
-            fmt_stat(st.variance[i]),
+            fmt_var(st.variance[i]),
+        )?;
+    }
+    if let Some(from) = st.variance_limited_from {
+        writeln!(
+            o,
+            "n/a (modes): the exact stationary variance behind vehicle {from} needs the joint state of more than {from} independent chains; use shared = true for longer bursty platoons."
         )?;
     }
     writeln!(o)?;

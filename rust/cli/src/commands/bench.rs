@@ -57,6 +57,37 @@ pub fn synthetic_platoon(n: usize, strategy: Strategy, seed: u64) -> Platoon {
     Platoon::new(vehicles, p, cov).unwrap()
 }
 
+/// The vehicles of [`synthetic_platoon`] over bursty links: Gilbert–Elliott chains with
+/// per-link parameters (marginal arrival 0.9 to 0.97, mean bursts of 2 to 5 steps), one per
+/// link or one shared (then with per-link loss in the bad state).
+pub fn synthetic_markov(n: usize, shared: bool, seed: u64) -> Platoon {
+    use platoon_channel::{MarkovChain, MarkovLinks};
+    let base = synthetic_platoon(n, Strategy::HoldErrorAndControl, seed);
+    let mut rng = Mix(seed ^ 0x5EED);
+    let mut chains = Vec::new();
+    let mut arrival = Vec::new();
+    let chain = |rng: &mut Mix| {
+        let p_bg = rng.range(0.2, 0.5);
+        let p_gb = p_bg * rng.range(0.05, 0.15);
+        MarkovChain::gilbert_elliott(p_gb, p_bg).expect("valid chain")
+    };
+    if shared {
+        chains.push(chain(&mut rng));
+    }
+    for _ in 0..n {
+        if !shared {
+            chains.push(chain(&mut rng));
+        }
+        arrival.push(vec![1.0, rng.range(0.4, 0.7)]);
+    }
+    let links = MarkovLinks {
+        chains,
+        shared,
+        arrival,
+    };
+    Platoon::markov(base.vehicles().to_vec(), links).expect("valid platoon")
+}
+
 /// Median wall-clock seconds of `reps` runs.
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> f64 {
     let mut t: Vec<f64> = (0..reps.max(1))
@@ -384,6 +415,9 @@ pub fn run(
     if part("analysis") {
         analysis(&mut rows, reps, dense_max, numpy_max);
     }
+    if part("markov") {
+        markov(&mut rows, reps);
+    }
     print_and_write(out, rows)
 }
 
@@ -479,7 +513,9 @@ fn analysis(rows: &mut Vec<Row>, reps: usize, dense_max: usize, numpy_max: usize
     for n in [5usize, 10, 30] {
         let pl = synthetic_platoon(n, Strategy::HoldErrorAndControl, 20 + n as u64);
         let y0 = ramp(200, 35.0);
-        let s = time(reps, || predict(&pl, &y0, &|_| {}));
+        let s = time(reps, || {
+            predict(&pl, &y0, &|_| {}).expect("Bernoulli links")
+        });
         let d = time(1, || lemma1(&pl).moments(&y0));
         rows.push(Row {
             what: "Lemma 2 recursion, 200 steps".into(),
@@ -493,7 +529,7 @@ fn analysis(rows: &mut Vec<Row>, reps: usize, dense_max: usize, numpy_max: usize
         // The dense recursion at the prediction target's platoon size, over fewer steps.
         let pl = synthetic_platoon(100, Strategy::HoldErrorAndControl, 100);
         let y0 = ramp(50, 35.0);
-        let s = time(1, || predict(&pl, &y0, &|_| {}));
+        let s = time(1, || predict(&pl, &y0, &|_| {}).expect("Bernoulli links"));
         let d = time(1, || lemma1(&pl).moments(&y0));
         rows.push(Row {
             what: "Lemma 2 recursion, 50 steps".into(),
@@ -533,7 +569,84 @@ fn analysis(rows: &mut Vec<Row>, reps: usize, dense_max: usize, numpy_max: usize
     rows.push(Row {
         what: "Lemma 2 recursion, 1000 steps".into(),
         n: 100,
-        structured_s: time(1, || predict(&pl, &y0, &|_| {})),
+        structured_s: time(1, || predict(&pl, &y0, &|_| {}).expect("Bernoulli links")),
+        dense_s: None,
+        speedup: None,
+    });
+}
+
+/// Bursty links: the structured MJLS results ([`platoon_mss::markov`]) against the dense
+/// product-chain MJLS ([`platoon_mss::markov::dense`]) on the same platoons, and alone at the
+/// issue's sizes.
+fn markov(rows: &mut Vec<Row>, reps: usize) {
+    use platoon_mss::markov::dense::DenseMjls;
+    // The verdict: per-vehicle radii against the eigenvalues of the product-chain operators.
+    for (n, shared) in [(2usize, false), (2, true), (3, true)] {
+        let pl = synthetic_markov(n, shared, n as u64);
+        let links = pl.markov_links().expect("Markov links").clone();
+        let s = time(reps, || analyze(&pl));
+        let dense = DenseMjls::new(&pl, &links);
+        let d = time(1, || (dense.rho_mean(), dense.rho_variance()));
+        rows.push(Row {
+            what: format!(
+                "Markov verdict, {} chain(s) vs product chain",
+                if shared { "shared" } else { "per-link" }
+            ),
+            n,
+            structured_s: s,
+            dense_s: Some(d),
+            speedup: Some(d / s),
+        });
+    }
+    for n in [1000usize] {
+        let pl = synthetic_markov(n, false, n as u64);
+        rows.push(Row {
+            what: "Markov verdict, per-link heterogeneous chains".into(),
+            n,
+            structured_s: time(reps, || analyze(&pl)),
+            dense_s: None,
+            speedup: None,
+        });
+    }
+    // Lemma 2 against the product-chain recursion.
+    let y0 = ramp(200, 35.0);
+    for shared in [false, true] {
+        for n in 2usize..=6 {
+            let pl = synthetic_markov(n, shared, 10 + n as u64);
+            let links = pl.markov_links().expect("Markov links").clone();
+            let s = time(reps, || {
+                predict(&pl, &y0, &|_| {}).expect("within the exact size")
+            });
+            let dense = DenseMjls::new(&pl, &links);
+            let d = time(1, || dense.moments(&y0));
+            rows.push(Row {
+                what: format!(
+                    "Markov Lemma 2, 200 steps, {} vs product chain",
+                    if shared { "shared" } else { "per-link" }
+                ),
+                n,
+                structured_s: s,
+                dense_s: Some(d),
+                speedup: Some(d / s),
+            });
+        }
+    }
+    let pl = synthetic_markov(8, false, 8);
+    rows.push(Row {
+        what: "Markov Lemma 2, 200 steps, per-link chains".into(),
+        n: 8,
+        structured_s: time(1, || {
+            predict(&pl, &y0, &|_| {}).expect("within the exact size")
+        }),
+        dense_s: None,
+        speedup: None,
+    });
+    let pl = synthetic_markov(100, true, 100);
+    let y0 = ramp(1000, 35.0);
+    rows.push(Row {
+        what: "Markov Lemma 2, 1000 steps, shared chain".into(),
+        n: 100,
+        structured_s: time(1, || predict(&pl, &y0, &|_| {}).expect("shared: any size")),
         dense_s: None,
         speedup: None,
     });

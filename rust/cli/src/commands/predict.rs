@@ -1,6 +1,7 @@
 //! `platoon predict`: the Lemma 2 mean and variance of every tracking error over time.
 
 use crate::output::{ensure_dir, write_atomic};
+use crate::InputError;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use platoon_mss::{predict, Moments};
@@ -26,21 +27,24 @@ struct PredictionJson<'a> {
 }
 
 /// Runs Lemma 2 with a progress bar on a terminal.
-pub fn moments(s: &Scenario) -> (Vec<f64>, Moments) {
+pub fn moments(s: &Scenario) -> Result<(Vec<f64>, Moments)> {
     let platoon = s.platoon();
+    platoon_mss::check_predictable(&platoon)
+        .map_err(|e| InputError(format!("{}: {e}", s.path.display())))?;
     let y0 = s.leader_trajectory();
     let bar = ProgressBar::new(y0.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("predict {bar:40} {pos}/{len} steps ({eta} left)")
             .expect("static template"),
     );
-    let m = predict(&platoon, &y0, &|k| bar.set_position(k as u64));
+    let m = predict(&platoon, &y0, &|k| bar.set_position(k as u64))
+        .map_err(|e| InputError(format!("{}: {e}", s.path.display())))?;
     bar.finish_and_clear();
-    (y0, m)
+    Ok((y0, m))
 }
 
 pub fn run(s: &Scenario, out: &Path) -> Result<()> {
-    let (y0, m) = moments(s);
+    let (y0, m) = moments(s)?;
     ensure_dir(out)?;
     let n = m.vehicles;
     write_atomic(out, "prediction.csv", |w| {

@@ -322,12 +322,36 @@ pub fn run(dir: &Path) -> Result<()> {
         )?;
     }
     // The verdict table from `analyze`.
-    write!(
-        html,
-        "<h2>Analysis</h2><p>rho(A) = {}, rho(A⊗A+Δ) = {}.</p>",
-        fmt(&analysis["rho_mean"]),
-        fmt(&analysis["rho_variance"])
-    )?;
+    let bursty = &analysis["bursty"];
+    if bursty.is_object() {
+        let twin = &bursty["independent_in_time"];
+        let flips = twin["verdict"] != analysis["verdict"];
+        write!(
+            html,
+            "<h2>Analysis</h2><p>Bursty losses: {} {}-state Markov chain{} (mean burst up to {:.1} steps), analysed exactly as a \
+             Markov jump linear system: ρ(Λ_mean) = max ρ(Λ1_i) = {}, ρ(Λ) = max ρ(Λ2_i) = {}; verdict <b>{}</b>.</p>\
+             <p class=\"note\"><b>If the losses were independent in time</b> at the same marginal rates (the paper's Assumption 2), \
+             the verdict would be <b>{}</b> (ρ(A) = {}, ρ(A⊗A+Δ) = {}).{}</p>",
+            if bursty["shared"].as_bool() == Some(true) { "one shared" } else { "an independent" },
+            bursty["states"],
+            if bursty["shared"].as_bool() == Some(true) { " for all links" } else { " per link" },
+            bursty["longest_burst"].as_f64().unwrap_or(f64::NAN),
+            fmt(&analysis["rho_mean"]),
+            fmt(&analysis["rho_variance"]),
+            fmt(&analysis["verdict"]),
+            fmt(&twin["verdict"]),
+            fmt(&twin["rho_mean"]),
+            fmt(&twin["rho_variance"]),
+            if flips { " Burstiness alone changes the verdict." } else { "" },
+        )?;
+    } else {
+        write!(
+            html,
+            "<h2>Analysis</h2><p>rho(A) = {}, rho(A⊗A+Δ) = {}.</p>",
+            fmt(&analysis["rho_mean"]),
+            fmt(&analysis["rho_variance"])
+        )?;
+    }
     for f in analysis["failed"].as_array().cloned().unwrap_or_default() {
         write!(html, "<p class=\"bad\">{}</p>", fmt(&f))?;
     }

@@ -113,7 +113,7 @@ impl Prediction {
     /// driven by SUMO).
     pub fn with_leader(s: &Scenario, platoon: &platoon_mss::Platoon, y0: &[f64]) -> Self {
         let (mut rep, an, st) = analyze::report(s);
-        let pred = predict(platoon, y0, &|_| {});
+        let pred = predict(platoon, y0, &|_| {}).expect("checked by check_sampling");
         let r2: Vec<_> = an.vehicles.iter().map(|v| v.rho_second_moment).collect();
         let r4 = platoon_mss::fourth_moment_radii(platoon);
         for (v, r) in rep.vehicles.iter_mut().zip(&r4) {
@@ -227,12 +227,14 @@ pub fn check_sampling(s: &Scenario, runs: usize) -> Result<()> {
     }
     if !s.channel.can_sample() {
         return Err(InputError(format!(
-            "{}: channel model \"{}\" declares P_Theta but has no sampler; use independent, common-shock, gilbert-elliott or distance to simulate",
+            "{}: channel model \"{}\" declares P_Theta but has no sampler; use independent, common-shock, gilbert-elliott, markov or distance to simulate",
             s.path.display(),
             s.channel.name()
         ))
         .into());
     }
+    platoon_mss::check_predictable(&s.platoon())
+        .map_err(|e| InputError(format!("{}: {e}", s.path.display())))?;
     Ok(())
 }
 
