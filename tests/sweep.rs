@@ -220,3 +220,93 @@ fn sweep_runs_every_grid_point() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
     assert_eq!(json["points"][1]["ensemble"]["folder"], "points/00001");
 }
+
+/// Burstiness at a fixed loss rate: the MSS region in the (p_good_to_bad, p_bad_to_good)
+/// plane of `checks/bursty-region.toml` (loss rate 10%). Points where no loss_bad in [0, 1]
+/// gives 10% (pi_bad < 0.1) are skipped, exactly those; long rare bursts are unstable, short
+/// or frequent ones are not; a point equals `analyze` of the hand-edited file. Without
+/// --skip-invalid the first such point is bad input.
+#[test]
+fn burstiness_region_at_a_fixed_loss_rate() {
+    let dir = scratch("sweep-bursty");
+    let scene = "sumo_scenarios/checks/bursty-region.toml";
+    let grid = [
+        "channels.p_good_to_bad=0.01:0.3:12",
+        "channels.p_bad_to_good=0.02:0.8:12",
+    ];
+    let out = sweep(scene, &dir, &[grid[0], grid[1], "--skip-invalid"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    let points = json["points"].as_array().unwrap();
+    assert_eq!(points.len(), 144);
+    let (mut holds, mut fails) = (0, 0);
+    for p in points {
+        let (gb, bg) = (
+            p["values"][0].as_f64().unwrap(),
+            p["values"][1].as_f64().unwrap(),
+        );
+        let pi_bad = gb / (gb + bg);
+        if (pi_bad - 0.1).abs() < 1e-9 {
+            continue; // on the boundary either way is right
+        }
+        assert_eq!(
+            p["mss"] == "invalid",
+            pi_bad < 0.1,
+            "{gb} {bg}: {}",
+            p["mss"]
+        );
+        if p["mss"] == "invalid" {
+            assert!(p["invalid"]
+                .as_str()
+                .unwrap()
+                .contains("channels.loss_rate"));
+        }
+        holds += (p["mss"] == "holds") as usize;
+        fails += (p["mss"] == "fails") as usize;
+    }
+    assert!(holds > 20 && fails > 3, "{holds} {fails}");
+    // Frequent short bursts are stable, rare long ones are not (both at 10% loss).
+    let at = |gb: f64, bg: f64| {
+        points
+            .iter()
+            .min_by(|a, b| {
+                let d = |p: &serde_json::Value| {
+                    (p["values"][0].as_f64().unwrap() - gb).abs()
+                        + (p["values"][1].as_f64().unwrap() - bg).abs()
+                };
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(at(0.3, 0.8)["mss"], "holds");
+    assert_eq!(at(0.03, 0.1)["mss"], "fails");
+    // One point against analyze of the same file written by hand.
+    let p = at(0.03, 0.1);
+    let (gb, bg) = (
+        p["values"][0].as_f64().unwrap(),
+        p["values"][1].as_f64().unwrap(),
+    );
+    let text = std::fs::read_to_string(root().join(scene))
+        .unwrap()
+        .replace("p_good_to_bad = 0.01", &format!("p_good_to_bad = {gb}"))
+        .replace("p_bad_to_good = 0.05", &format!("p_bad_to_good = {bg}"));
+    let file = dir.join("point.toml");
+    std::fs::write(&file, text).unwrap();
+    let a = analyze_json(&file);
+    assert_eq!(a["rho_variance"].as_f64(), p["rho_variance"].as_f64());
+    assert_eq!(a["verdict"], "not-mss");
+    // Without --skip-invalid: exit 2, the point and the field named.
+    let out = sweep(scene, &scratch("sweep-bursty-strict"), &grid);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("at grid point") && err.contains("channels.loss_rate"),
+        "{err}"
+    );
+}

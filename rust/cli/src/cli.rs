@@ -113,6 +113,10 @@ pub enum Command {
         /// A Zenoh configuration file (JSON5) for --cosim.
         #[arg(long, requires = "cosim")]
         zenoh_config: Option<PathBuf>,
+        /// Record grid points whose scenario is not valid (say, a loss rate that the chain at
+        /// that point cannot give) as "invalid", with the reason, instead of ending the sweep.
+        #[arg(long)]
+        skip_invalid: bool,
     },
     /// Rebuild report.html from the files in a simulate (or co-simulation) output folder; for
     /// a co-simulation, also every file from its recording cosim.mcap alone.

@@ -1033,7 +1033,8 @@ fn validate_channels(
         .map_or("independent", |m| m.get_ref().as_str());
     let model_span = c.model.as_ref().map_or_else(|| span(raw), span);
     // Fields each model takes; any other present field is an error.
-    let present: [(&str, Option<std::ops::Range<usize>>); 16] = [
+    let present: [(&str, Option<std::ops::Range<usize>>); 17] = [
+        ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),
         ("transition", c.transition.as_ref().and_then(span)),
         ("arrival", c.arrival.as_ref().and_then(span)),
@@ -1069,6 +1070,7 @@ fn validate_channels(
             "p_bad_to_good",
             "loss_good",
             "loss_bad",
+            "loss_rate",
             "shared",
         ],
         "markov" => &["transition", "arrival", "shared"],
@@ -1222,7 +1224,42 @@ fn validate_markov(
         let gb = per_link(src, &c.p_good_to_bad, "p_good_to_bad", n, 0.0, 1.0)?;
         let bg = per_link(src, &c.p_bad_to_good, "p_bad_to_good", n, 0.0, 1.0)?;
         let lg = per_link(src, &c.loss_good, "loss_good", n, 0.0, 1.0)?;
-        let lb = per_link(src, &c.loss_bad, "loss_bad", n, 0.0, 1.0)?;
+        let lb = match (&c.loss_bad, &c.loss_rate) {
+            (Some(_), Some(r)) => {
+                return Err(src.error(
+                    span(r),
+                    "channels.loss_rate",
+                    "give loss_bad or loss_rate, not both",
+                ))
+            }
+            (_, Some(r)) => {
+                // loss_bad from the stationary loss rate: L = π_G loss_good + π_B loss_bad.
+                let rate = per_link(src, &c.loss_rate, "loss_rate", n, 0.0, 1.0)?;
+                let mut lb = Vec::with_capacity(n);
+                for i in 0..n {
+                    let pb = gb[i] / (gb[i] + bg[i]);
+                    let need = (rate[i] - (1.0 - pb) * lg[i]) / pb;
+                    if !(pb > 0.0 && (0.0..=1.0 + 1e-12).contains(&need)) {
+                        return Err(src.error(
+                            span(r),
+                            "channels.loss_rate",
+                            format!(
+                                "link {}: the bad state holds {:.2}% of the time (p_good_to_bad = {}, p_bad_to_good = {}), so a loss rate of {} with loss_good = {} needs loss_bad = {need:.4}, outside [0, 1]",
+                                i + 1,
+                                100.0 * pb,
+                                gb[i],
+                                bg[i],
+                                rate[i],
+                                lg[i]
+                            ),
+                        ));
+                    }
+                    lb.push(need.min(1.0));
+                }
+                lb
+            }
+            _ => per_link(src, &c.loss_bad, "loss_bad", n, 0.0, 1.0)?,
+        };
         let gb_span = c.p_good_to_bad.as_ref().and_then(span);
         let count = if shared { 1 } else { n };
         if shared {

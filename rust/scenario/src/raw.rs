@@ -150,6 +150,8 @@ pub struct RawChannels {
     pub p_bad_to_good: Option<Spanned<NumOrList>>,
     pub loss_good: Option<Spanned<NumOrList>>,
     pub loss_bad: Option<Spanned<NumOrList>>,
+    /// Instead of `loss_bad`: the stationary loss rate it must give.
+    pub loss_rate: Option<Spanned<NumOrList>>,
     // gilbert-elliott and markov: one chain for all links (`true`) or one per link
     pub shared: Option<Spanned<bool>>,
     // markov: the transition matrix, and the arrival probability per state

@@ -47,6 +47,7 @@ pub fn run(cli: Cli) -> Result<()> {
             cosim,
             workers,
             zenoh_config,
+            skip_invalid,
         } => {
             let ensemble = runs.map(|runs| sweep::Ensemble {
                 runs,
@@ -63,7 +64,7 @@ pub fn run(cli: Cli) -> Result<()> {
                     out: out.clone(),
                 }),
             });
-            sweep::run(&scenario, &set, &out, ensemble)
+            sweep::run(&scenario, &set, &out, ensemble, skip_invalid)
         }
         Command::Cosim {
             run,

@@ -155,6 +155,10 @@ struct Point {
     mean: &'static str,
     variance: &'static str,
     mss: &'static str,
+    /// With `--skip-invalid`: why the scenario at this point is not valid (then the decisions
+    /// are `"invalid"` and the radii empty).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    invalid: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     ensemble: Option<Checked>,
 }
@@ -175,7 +179,13 @@ struct SweepJson<'a> {
     points: &'a [Point],
 }
 
-pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemble>) -> Result<()> {
+pub fn run(
+    scenario: &Path,
+    sets: &[String],
+    out: &Path,
+    ensemble: Option<Ensemble>,
+    skip_invalid: bool,
+) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
     let base_scenario = Scenario::load(scenario)?;
     let text = std::fs::read_to_string(scenario)
@@ -213,7 +223,7 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
         }
         v
     };
-    let results: Vec<Result<(Scenario, Point), String>> = (0..total)
+    let results: Vec<Result<(Option<Scenario>, Point), String>> = (0..total)
         .into_par_iter()
         .map(|j| {
             let values = coords(j);
@@ -223,12 +233,33 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
             }
             let text = toml::to_string(&doc).map_err(|e| e.to_string())?;
             // Lines of the edited copy mean nothing to the user: the field and the message.
-            let s = Scenario::parse(&text, &base_scenario.path)
-                .map_err(|e| format!("{}: field `{}`: {}", e.file, e.field, e.message))?;
+            let s = match Scenario::parse(&text, &base_scenario.path) {
+                Ok(s) => s,
+                Err(e) => {
+                    let why = format!("field `{}`: {}", e.field, e.message);
+                    if !skip_invalid {
+                        return Err(format!("{}: {why}", e.file));
+                    }
+                    bar.inc(1);
+                    return Ok((
+                        None,
+                        Point {
+                            values,
+                            rho_mean: None,
+                            rho_variance: None,
+                            mean: "invalid",
+                            variance: "invalid",
+                            mss: "invalid",
+                            invalid: Some(why),
+                            ensemble: None,
+                        },
+                    ));
+                }
+            };
             let an = platoon_mss::analyze(&s.platoon());
             bar.inc(1);
             Ok((
-                s,
+                Some(s),
                 Point {
                     values,
                     rho_mean: an.rho_mean,
@@ -236,6 +267,7 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
                     mean: word(an.mean),
                     variance: word(an.variance),
                     mss: word(an.mss),
+                    invalid: None,
                     ensemble: None,
                 },
             ))
@@ -264,6 +296,7 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
     if let Some(e) = &ensemble {
         // The ensembles, one grid point after another (each one parallel inside).
         for (j, (p, s)) in points.iter_mut().zip(&scenarios).enumerate() {
+            let Some(s) = s else { continue };
             let folder = format!("points/{j:05}");
             let dir = out.join(&folder);
             let at: Vec<String> = axes
@@ -337,7 +370,7 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
     let json = SweepJson {
         scenario: scenario.display().to_string(),
         axes: &axes,
-        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance); the first axis varies slowest",
+        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); the first axis varies slowest",
         points: &points,
     };
     write_atomic(out, "sweep.json", |w| {
@@ -345,9 +378,11 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
         writeln!(w)
     })?;
     let holds = points.iter().filter(|p| p.mss == "holds").count();
+    let invalid = points.iter().filter(|p| p.invalid.is_some()).count();
     let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
     if axes.len() <= 2 {
-        let figures = figures(&axes, &points)?;
+        let markov = base_scenario.platoon().markov_links().is_some();
+        let figures = figures(&axes, &points, markov)?;
         for (name, svg) in &figures {
             write_atomic(out, name, |w| w.write_all(svg.as_bytes()))?;
             written.push(name.clone());
@@ -357,8 +392,13 @@ pub fn run(scenario: &Path, sets: &[String], out: &Path, ensemble: Option<Ensemb
         written.push("report.html".into());
     }
     eprintln!(
-        "{}: {total} grid points, MSS at {holds} ({:.1}%); wrote {} in {}",
+        "{}: {total} grid points{}, MSS at {holds} ({:.1}%); wrote {} in {}",
         base_scenario.name,
+        if invalid > 0 {
+            format!(" ({invalid} with no valid scenario, skipped)")
+        } else {
+            String::new()
+        },
         100.0 * holds as f64 / total as f64,
         written.join(", "),
         out.display()
@@ -387,18 +427,27 @@ fn region_colour(mss: &str) -> RGBColor {
     match mss {
         "holds" => RGBColor(70, 150, 90),
         "fails" => RGBColor(235, 235, 235),
+        "invalid" => RGBColor(150, 150, 170),
         _ => RGBColor(240, 170, 40),
     }
 }
 
-fn figures(axes: &[Axis], points: &[Point]) -> Result<Vec<(String, String)>> {
+/// The figures; `markov`: the radii are those of the per-mode moment operators of bursty
+/// links (`ρ(Λ_mean)`, `ρ(Λ)`), and the titles say so.
+fn figures(axes: &[Axis], points: &[Point], markov: bool) -> Result<Vec<(String, String)>> {
     let mut out = Vec::new();
     type Pick = fn(&Point) -> Option<f64>;
+    let (mean_title, var_title) = if markov {
+        (
+            "ρ(Λ_mean): mean (bursty links, per-mode first moment)",
+            "ρ(Λ): second moment (bursty links, per-mode)",
+        )
+    } else {
+        ("ρ(A): mean (Theorem 1)", "ρ(A⊗A+Δ): second moment")
+    };
     let fields: [(&str, &str, Pick); 2] = [
-        ("rho_mean.svg", "ρ(A): mean (Theorem 1)", |p| p.rho_mean),
-        ("rho_variance.svg", "ρ(A⊗A+Δ): second moment", |p| {
-            p.rho_variance
-        }),
+        ("rho_mean.svg", mean_title, |p| p.rho_mean),
+        ("rho_variance.svg", var_title, |p| p.rho_variance),
     ];
     for (name, title, pick) in fields {
         let vals: Vec<f64> = points.iter().filter_map(pick).collect();
@@ -421,7 +470,7 @@ fn figures(axes: &[Axis], points: &[Point]) -> Result<Vec<(String, String)>> {
             heat_map(
                 axes,
                 points,
-                "MSS region (green: MSS; orange: undetermined)",
+                "MSS region (green: MSS; orange: undetermined; slate: no valid scenario)",
                 |p| region_colour(p.mss),
             )?,
         ));
