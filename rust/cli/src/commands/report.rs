@@ -355,7 +355,12 @@ pub fn run(dir: &Path) -> Result<()> {
     for f in analysis["failed"].as_array().cloned().unwrap_or_default() {
         write!(html, "<p class=\"bad\">{}</p>", fmt(&f))?;
     }
-    html.push_str("<table><tr><th>i</th><th>strategy</th><th>p</th><th>ρ(α)</th><th>ρ(α⊗α+δ)</th><th>M_a zeros</th><th>M_b zeros</th><th>mean conv.</th><th>var. conv.</th><th>stationary mean</th><th>stationary var.</th><th>mean cov.</th><th>var. cov.</th><th>kurtosis growth</th></tr>");
+    let (r1, r2) = if bursty.is_object() {
+        ("ρ(Λ1_i)", "ρ(Λ2_i)")
+    } else {
+        ("ρ(α)", "ρ(α⊗α+δ)")
+    };
+    write!(html, "<table><tr><th>i</th><th>strategy</th><th>p</th><th>{r1}</th><th>{r2}</th><th>M_a zeros</th><th>M_b zeros</th><th>mean conv.</th><th>var. conv.</th><th>stationary mean</th><th>stationary var.</th><th>mean cov.</th><th>var. cov.</th><th>kurtosis growth</th></tr>")?;
     let sv = summary["vehicles"].as_array().cloned().unwrap_or_default();
     for (i, v) in analysis["vehicles"]
         .as_array()
