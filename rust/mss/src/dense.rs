@@ -24,28 +24,24 @@ pub struct Lemma1 {
     pub p_theta_v: DMatrix<f64>,
 }
 
+/// Where each block starts when blocks of sizes `dims` are stacked.
+pub(crate) fn offsets(dims: &[usize]) -> Vec<usize> {
+    dims.iter()
+        .scan(0, |s, &d| {
+            let o = *s;
+            *s += d;
+            Some(o)
+        })
+        .collect()
+}
+
 /// Assembles `A, B, calB, C_ζ, D_ζ, C_v, D_v` with `α_i` on the diagonal of `A` and
 /// `γ_i = p_i B_i D_vi C_y,i-1` below it.
 pub fn lemma1(platoon: &Platoon) -> Lemma1 {
     let n = platoon.len();
     let nx: Vec<usize> = platoon.vehicles().iter().map(|f| f.n_x()).collect();
     let nv: Vec<usize> = platoon.vehicles().iter().map(|f| f.n_v()).collect();
-    let ox: Vec<usize> = nx
-        .iter()
-        .scan(0, |s, &d| {
-            let o = *s;
-            *s += d;
-            Some(o)
-        })
-        .collect();
-    let ov: Vec<usize> = nv
-        .iter()
-        .scan(0, |s, &d| {
-            let o = *s;
-            *s += d;
-            Some(o)
-        })
-        .collect();
+    let (ox, ov) = (offsets(&nx), offsets(&nv));
     let (tx, tv) = (nx.iter().sum::<usize>(), nv.iter().sum::<usize>());
     let mut a = DMatrix::zeros(tx, tx);
     let mut b = DVector::zeros(tx);

@@ -36,14 +36,7 @@ impl DenseMjls {
     pub fn new(platoon: &Platoon, links: &MarkovLinks) -> Self {
         let n = platoon.len();
         let dims: Vec<usize> = platoon.vehicles().iter().map(|f| f.n_x()).collect();
-        let off: Vec<usize> = dims
-            .iter()
-            .scan(0, |s, &d| {
-                let o = *s;
-                *s += d;
-                Some(o)
-            })
-            .collect();
+        let off = crate::dense::offsets(&dims);
         let total: usize = dims.iter().sum();
         let mut a0 = DMatrix::zeros(total, total);
         let mut c_zeta = DMatrix::zeros(n, total);
