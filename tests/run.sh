@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
-# Runs every test of the project: the Rust workspace (unit, property and integration tests,
-# the paper's examples included) and the Python bridge against a real headless SUMO and a
-# real Zenoh session on loopback. Usage: bash tests/run.sh
+# Runs every test of the project: the linters (clippy, ruff), the Rust workspace (unit,
+# property and integration tests, the paper's examples included) and the Python bridge
+# against a real headless SUMO and a real Zenoh session on loopback. Usage: bash tests/run.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup-venv.sh
+# Lints first: they take a minute and fail fast.
+cargo clippy --workspace --all-targets --release --quiet -- -D warnings
+.venv/bin/ruff check bridge
+.venv/bin/ruff format --check bridge
 cargo test --workspace --release
 .venv/bin/python -m pytest -q bridge/tests

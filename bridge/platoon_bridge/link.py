@@ -164,13 +164,17 @@ class Link:
                 if reply.ok is not None:
                     return json.loads(reply.ok.payload.to_bytes())
             time.sleep(0.05)
-        raise LinkError(f"run {self.run_id}: no scene from the controller within {self.timeout} s", EXIT_TIMEOUT)
+        raise LinkError(
+            f"run {self.run_id}: no scene from the controller within {self.timeout} s", EXIT_TIMEOUT
+        )
 
     def _next_command(self, inbox: queue.Queue, k: int) -> wire.Command:
         try:
             kind, payload = inbox.get(timeout=self.timeout)
         except queue.Empty:
-            raise LinkError(f"run {self.run_id}: no command for step {k} within {self.timeout} s", EXIT_TIMEOUT) from None
+            raise LinkError(
+                f"run {self.run_id}: no command for step {k} within {self.timeout} s", EXIT_TIMEOUT
+            ) from None
         if kind == "gone":
             raise LinkError(f"run {self.run_id}: the controller is gone at step {k}", EXIT_GONE)
         try:
@@ -186,8 +190,9 @@ class Link:
         return command
 
 
-def next_run(session: zenoh.Session, pool: str, worker_id: str, timeout: float | None,
-             coordinator_gone=lambda: False) -> str:
+def next_run(
+    session: zenoh.Session, pool: str, worker_id: str, timeout: float | None, coordinator_gone=lambda: False
+) -> str:
     """The id of the worker's next run, or "" when the coordinator says there is no more work.
     Waits up to ``timeout`` seconds for an answer (``None``: as long as it takes)."""
     deadline = None if timeout is None else time.monotonic() + timeout
@@ -204,17 +209,29 @@ def next_run(session: zenoh.Session, pool: str, worker_id: str, timeout: float |
     raise LinkError(f"worker {worker_id}: no run handed out within {timeout} s", EXIT_TIMEOUT)
 
 
-def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, gui: bool, timeout: float,
-                 config_file: str | None, low_latency: bool = False) -> int:
+def serve_worker(
+    *,
+    connect: str | None,
+    pool: str,
+    worker_id: str,
+    once: bool,
+    gui: bool,
+    timeout: float,
+    config_file: str | None,
+    low_latency: bool = False,
+) -> int:
     """Serves runs of ``pool`` one after another. With ``once`` (a worker that ``platoon cosim``
     spawned for itself) it exits at the first "no more work" or failed run; otherwise (a worker
     of a shared pool, started by hand) it keeps waiting for work until it is stopped, and a
     failed run is reported and does not end it."""
     try:
         session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
-    except Exception as e:  # zenoh raises its own error type
-        print(f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session ({connect or config_file}): {e}",
-              file=sys.stderr)
+    except zenoh.ZError as e:
+        print(
+            f"platoon_bridge: worker {worker_id}: cannot open a Zenoh session "
+            f"({connect or config_file}): {e}",
+            file=sys.stderr,
+        )
         return EXIT_GONE
     token = session.liveliness().declare_token(wire.pool_worker_key(pool, worker_id))
     gone = []
@@ -226,8 +243,11 @@ def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, 
     # A worker that `platoon cosim` spawned for itself goes with its coordinator: when its
     # liveliness token goes, or when the session has lost its only peer, the coordinator
     # (for more than a second: a reconnection may be under way).
-    watch = session.liveliness().declare_subscriber(wire.pool_coordinator_key(pool), on_coordinator, history=True) \
-        if once else None
+    watch = (
+        session.liveliness().declare_subscriber(wire.pool_coordinator_key(pool), on_coordinator, history=True)
+        if once
+        else None
+    )
     lonely_since: list[float] = []
 
     def coordinator_gone() -> bool:
@@ -241,12 +261,15 @@ def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, 
         if not lonely_since:
             lonely_since.append(time.monotonic())
         return time.monotonic() - lonely_since[0] > 1.0
+
     if not once:
         print(f"platoon_bridge: worker {worker_id} of pool {pool!r} ready", file=sys.stderr, flush=True)
     run_id = "-"
     try:
         while True:
-            run_id = next_run(session, pool, worker_id, timeout if once else None, coordinator_gone=coordinator_gone)
+            run_id = next_run(
+                session, pool, worker_id, timeout if once else None, coordinator_gone=coordinator_gone
+            )
             if not run_id:
                 if once:
                     return EXIT_OK
@@ -276,13 +299,22 @@ def serve_worker(*, connect: str | None, pool: str, worker_id: str, once: bool, 
         session.close()
 
 
-def serve(*, connect: str | None, run_id: str, gui: bool, timeout: float, config_file: str | None,
-          low_latency: bool = False) -> int:
+def serve(
+    *,
+    connect: str | None,
+    run_id: str,
+    gui: bool,
+    timeout: float,
+    config_file: str | None,
+    low_latency: bool = False,
+) -> int:
     try:
         session = zenoh.open(zenoh_config(connect=connect, config_file=config_file, low_latency=low_latency))
-    except Exception as e:  # zenoh raises its own error type
-        print(f"platoon_bridge: run {run_id}: cannot open a Zenoh session ({connect or config_file}): {e}",
-              file=sys.stderr)
+    except zenoh.ZError as e:
+        print(
+            f"platoon_bridge: run {run_id}: cannot open a Zenoh session ({connect or config_file}): {e}",
+            file=sys.stderr,
+        )
         return EXIT_GONE
     try:
         return Link(run_id=run_id, timeout=timeout).run(session=session, gui=gui)

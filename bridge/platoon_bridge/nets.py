@@ -28,12 +28,18 @@ def build(*, prefix: Path) -> Path:
     tmp = out.with_name(out.name + ".partial")
     cmd = [
         sumo_binary("netconvert"),
-        "--node-files", str(prefix.with_suffix(".nod.xml")),
-        "--edge-files", str(prefix.with_suffix(".edg.xml")),
-        "--output-file", str(tmp),
-        "--no-turnarounds", "true",
+        "--node-files",
+        str(prefix.with_suffix(".nod.xml")),
+        "--edge-files",
+        str(prefix.with_suffix(".edg.xml")),
+        "--output-file",
+        str(tmp),
+        "--no-turnarounds",
+        "true",
     ]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120, env={**os.environ, "SUMO_HOME": sumo.SUMO_HOME})
+    subprocess.run(
+        cmd, check=True, capture_output=True, timeout=120, env={**os.environ, "SUMO_HOME": sumo.SUMO_HOME}
+    )
     tmp.replace(out)
     return out
 

@@ -20,7 +20,8 @@ import operator
 import os
 from array import array
 from dataclasses import dataclass, field
-from typing import Any
+from itertools import pairwise
+from typing import Any, Self
 
 import sumo  # first: it points SUMO_HOME at the package with bin/
 
@@ -30,9 +31,22 @@ from .nets import sumo_binary
 # Options the bridge sets itself; a scene's extra options must not repeat them.
 BRIDGE_OPTIONS = frozenset(
     {
-        "-n", "--net-file", "-r", "--route-files", "-a", "--additional-files", "--step-length",
-        "--seed", "--time-to-teleport", "--collision.action", "--no-step-log", "--begin", "-b",
-        "--start", "--quit-on-end", "--remote-port",
+        "-n",
+        "--net-file",
+        "-r",
+        "--route-files",
+        "-a",
+        "--additional-files",
+        "--step-length",
+        "--seed",
+        "--time-to-teleport",
+        "--collision.action",
+        "--no-step-log",
+        "--begin",
+        "-b",
+        "--start",
+        "--quit-on-end",
+        "--remote-port",
     }
 )
 # Speed mode with limits: max accel (2), max decel (4), right of way (8) and red lights (16),
@@ -71,7 +85,9 @@ class SceneConfig:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> SceneConfig:
-        members = [Member(vid=m["id"], length=float(m["length"]), min_gap=float(m["min_gap"])) for m in d["members"]]
+        members = [
+            Member(vid=m["id"], length=float(m["length"]), min_gap=float(m["min_gap"])) for m in d["members"]
+        ]
         return cls(
             net=d["net"],
             route=list(d["route"]),
@@ -97,7 +113,7 @@ class SceneError(RuntimeError):
 def resolve(path: str) -> str:
     """A scene file: ``sumo:<path>`` is a file inside the installed SUMO package."""
     if path.startswith("sumo:"):
-        full = os.path.join(sumo.SUMO_HOME, path[len("sumo:"):])
+        full = os.path.join(sumo.SUMO_HOME, path[len("sumo:") :])
     else:
         full = path
     if not os.path.isfile(full):
@@ -132,12 +148,18 @@ class Scene:
         self.seq = 0
         cmd = [
             sumo_binary("sumo-gui" if gui else "sumo"),
-            "-n", resolve(config.net),
-            "--step-length", repr(config.step_length),
-            "--seed", str(config.seed),
-            "--time-to-teleport", "-1",
-            "--collision.action", "warn",
-            "--no-step-log", "true",
+            "-n",
+            resolve(config.net),
+            "--step-length",
+            repr(config.step_length),
+            "--seed",
+            str(config.seed),
+            "--time-to-teleport",
+            "-1",
+            "--collision.action",
+            "warn",
+            "--no-step-log",
+            "true",
         ]
         if config.routes:
             cmd += ["-r", ",".join(resolve(r) for r in config.routes)]
@@ -154,7 +176,7 @@ class Scene:
             self._closed = True
             self.sim.close()
 
-    def __enter__(self) -> Scene:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -174,8 +196,12 @@ class Scene:
             sim.vehicletype.setDecel("platoon", c.vtype.get("decel", 4.5))
             sim.vehicletype.setMaxSpeed("platoon", c.vtype.get("max_speed", 50.0))
         else:
-            for setter in (sim.vehicletype.setAccel, sim.vehicletype.setDecel,
-                           sim.vehicletype.setEmergencyDecel, sim.vehicletype.setMaxSpeed):
+            for setter in (
+                sim.vehicletype.setAccel,
+                sim.vehicletype.setDecel,
+                sim.vehicletype.setEmergencyDecel,
+                sim.vehicletype.setMaxSpeed,
+            ):
                 setter("platoon", BIG)
         pos = c.depart_pos
         for i, m in enumerate(c.members):
@@ -185,8 +211,15 @@ class Scene:
             if pos < 0:
                 raise SceneError(f"{m.vid} would start {-pos:.1f} m before the route: increase depart_pos")
             self.start_offset[i] = pos
-            sim.vehicle.add(m.vid, "platoon_route", typeID="platoon", depart="now",
-                            departLane=str(c.depart_lane), departPos=repr(pos), departSpeed="0")
+            sim.vehicle.add(
+                m.vid,
+                "platoon_route",
+                typeID="platoon",
+                depart="now",
+                departLane=str(c.depart_lane),
+                departPos=repr(pos),
+                departSpeed="0",
+            )
             sim.vehicle.setLength(m.vid, m.length)
             sim.vehicle.setLaneChangeMode(m.vid, 0)
             if i == 0 and c.leader_driven_by_sumo:
@@ -198,7 +231,9 @@ class Scene:
             raise SceneError(f"SUMO could not insert {', '.join(pending)}: the route start is blocked")
         self.seq = 0
         # At rest; the leader driven by SUMO has no commanded speed.
-        self.commanded = [math.nan if (i == 0 and c.leader_driven_by_sumo) else 0.0 for i in range(len(self.ids))]
+        self.commanded = [
+            math.nan if (i == 0 and c.leader_driven_by_sumo) else 0.0 for i in range(len(self.ids))
+        ]
         self.left_to_sumo = {0} if c.leader_driven_by_sumo else set()
         return self.state()
 
@@ -210,11 +245,13 @@ class Scene:
         for e in route:
             if e not in edges:
                 raise SceneError(f"sumo.route: edge {e!r} is not in the net {self.config.net}")
-        for a, b in zip(route, route[1:]):
+        for a, b in pairwise(route):
             found = self.sim.simulation.findRoute(a, b)
             if tuple(found.edges) != (a, b):
-                raise SceneError(f"sumo.route: the route is not connected: no connection from edge {a!r} to edge {b!r}"
-                                 f" in the net {self.config.net}")
+                raise SceneError(
+                    f"sumo.route: the route is not connected: no connection from edge {a!r} to edge {b!r}"
+                    f" in the net {self.config.net}"
+                )
 
     def state(self) -> wire.State:
         """The state after the last step.
@@ -233,7 +270,11 @@ class Scene:
         if self._all_present() and not collided and not teleported and not self.config.respect_limits:
             return self._state_fast()
         present = set(veh.getIDList())
-        position, speed, gap = array("d", [math.nan] * n), array("d", [math.nan] * n), array("d", [math.nan] * n)
+        position, speed, gap = (
+            array("d", [math.nan] * n),
+            array("d", [math.nan] * n),
+            array("d", [math.nan] * n),
+        )
         between, flags = array("I", [0] * n), bytearray(n)
         exact_speed = not self.config.respect_limits
         get_distance, get_speed = veh.getDistance, veh.getSpeed
@@ -249,15 +290,23 @@ class Scene:
                 continue
             position[i] = offset[i] + get_distance(vid)
             v = commanded[i]
-            speed[i] = v if exact_speed and v == v else get_speed(vid)
+            speed[i] = v if exact_speed and not math.isnan(v) else get_speed(vid)
             if i > 0:
                 if self.traffic:
                     gap[i], between[i] = self._gap_to(vid, self.ids[i - 1])
                 else:
                     gap[i] = position[i - 1] - position[i] - lengths[i - 1]
             flags[i] = f
-        return wire.State(seq=self.seq, run=self.run, time=sim.simulation.getTime(), position=position,
-                          speed=speed, gap=gap, between=between, flags=flags)
+        return wire.State(
+            seq=self.seq,
+            run=self.run,
+            time=sim.simulation.getTime(),
+            position=position,
+            speed=speed,
+            gap=gap,
+            between=between,
+            flags=flags,
+        )
 
     def _all_present(self) -> bool:
         """Without background traffic, every member is there when SUMO counts them all."""
@@ -273,8 +322,16 @@ class Scene:
             speed[i] = sim.vehicle.getSpeed(ids[i])
         gap = array("d", [math.nan])
         gap.extend(map(_gap_ahead, position[:-1], position[1:], self.lengths[:-1]))
-        return wire.State(seq=self.seq, run=self.run, time=sim.simulation.getTime(), position=position, speed=speed,
-                          gap=gap, between=array("I", bytes(4 * n)), flags=bytearray(self.clipped))
+        return wire.State(
+            seq=self.seq,
+            run=self.run,
+            time=sim.simulation.getTime(),
+            position=position,
+            speed=speed,
+            gap=gap,
+            between=array("I", bytes(4 * n)),
+            flags=bytearray(self.clipped),
+        )
 
     def _gap_to(self, vid: str, pred: str) -> tuple[float, int]:
         """Bumper-to-bumper distance to ``pred`` along the leader chain, and the number of
@@ -305,7 +362,7 @@ class Scene:
             clipped[i] = 0
             if present is not None and vid not in present:
                 continue
-            if v != v:
+            if math.isnan(v):
                 commanded[i] = math.nan
                 self.left_to_sumo.add(i)
                 continue  # left to SUMO

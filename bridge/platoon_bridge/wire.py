@@ -109,7 +109,9 @@ class State:
         between = _array("I", m[at : at + 4 * n])
         at += 4 * n
         flags = bytearray(m[at : at + n])
-        return cls(seq=seq, run=run, time=time, position=position, speed=speed, gap=gap, between=between, flags=flags)
+        return cls(
+            seq=seq, run=run, time=time, position=position, speed=speed, gap=gap, between=between, flags=flags
+        )
 
 
 @dataclass

@@ -2,7 +2,6 @@
 read back), with a real headless SUMO. The test plays the controller side of the protocol."""
 
 import json
-import math
 import os
 import queue
 import subprocess
@@ -49,30 +48,55 @@ class Controller:
             "steps": steps,
             "run": 0,
             "scene": {
-                "net": NET, "route": ["road"], "step_length": TS, "depart_pos": 100.0, "seed": 1,
-                "members": [{"id": "p0", "length": 5.0, "min_gap": 0.0}, {"id": "p1", "length": 5.0, "min_gap": 2.0}],
+                "net": NET,
+                "route": ["road"],
+                "step_length": TS,
+                "depart_pos": 100.0,
+                "seed": 1,
+                "members": [
+                    {"id": "p0", "length": 5.0, "min_gap": 0.0},
+                    {"id": "p1", "length": 5.0, "min_gap": 2.0},
+                ],
             },
         }
         self.queryable = self.session.declare_queryable(
             wire.scene_key(self.run_id), lambda q: q.reply(q.key_expr, json.dumps(scene).encode())
         )
-        self.sub = self.session.declare_subscriber(wire.state_key(self.run_id), lambda s: self.states.put(s.payload.to_bytes()))
+        self.sub = self.session.declare_subscriber(
+            wire.state_key(self.run_id), lambda s: self.states.put(s.payload.to_bytes())
+        )
         self.pub = self.session.declare_publisher(wire.command_key(self.run_id))
         self.token = self.session.liveliness().declare_token(wire.controller_alive_key(self.run_id))
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "platoon_bridge", "--connect", self.endpoint, "--run-id", self.run_id, "--timeout", "5"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            [
+                sys.executable,
+                "-m",
+                "platoon_bridge",
+                "--connect",
+                self.endpoint,
+                "--run-id",
+                self.run_id,
+                "--timeout",
+                "5",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
 
     def state(self, timeout=30.0):
         return wire.State.decode(self.states.get(timeout=timeout))
 
     def command(self, seq, speeds):
-        self.pub.put(wire.Command(seq=seq, run=0, speed=array("d", speeds), theta=bytearray([1] * len(speeds))).encode())
+        self.pub.put(
+            wire.Command(
+                seq=seq, run=0, speed=array("d", speeds), theta=bytearray([1] * len(speeds))
+            ).encode()
+        )
 
     def wait(self, timeout=10.0):
         try:
-            out, err = self.proc.communicate(timeout=timeout)
+            _, err = self.proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             raise

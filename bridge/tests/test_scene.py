@@ -14,15 +14,18 @@ NET = str(ROOT / "sumo_scenarios" / "straight" / "straight.net.xml")
 
 
 def config(**kw):
-    base = dict(
-        net=NET,
-        route=["road"],
-        members=[Member(vid="p0", length=5.0, min_gap=0.0), Member(vid="p1", length=4.0, min_gap=2.0),
-                 Member(vid="p2", length=6.0, min_gap=3.0)],
-        step_length=0.5,
-        depart_pos=200.0,
-        seed=1,
-    )
+    base = {
+        "net": NET,
+        "route": ["road"],
+        "members": [
+            Member(vid="p0", length=5.0, min_gap=0.0),
+            Member(vid="p1", length=4.0, min_gap=2.0),
+            Member(vid="p2", length=6.0, min_gap=3.0),
+        ],
+        "step_length": 0.5,
+        "depart_pos": 200.0,
+        "seed": 1,
+    }
     base.update(kw)
     return SceneConfig(**base)
 
@@ -120,6 +123,5 @@ def test_the_traci_path_of_the_gui_gives_the_same_states():
 
 
 def test_a_route_that_does_not_connect_is_a_scene_error():
-    with pytest.raises(SceneError, match="sumo.route"):
-        with Scene(config=config(route=["road", "road"])) as s:
-            s.insert()
+    with pytest.raises(SceneError, match="sumo.route"), Scene(config=config(route=["road", "road"])) as s:
+        s.insert()

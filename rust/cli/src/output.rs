@@ -42,3 +42,9 @@ pub fn print(text: &str) -> Result<()> {
         other => Ok(other?),
     }
 }
+
+/// The project folder this binary was built from (the bridge, `tools/` and the `.venv` are
+/// found there). The one place that derives it.
+pub fn project_root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}

@@ -122,7 +122,7 @@ fn ramp(steps: usize, slope: f64) -> Vec<f64> {
 
 /// The Python of the project's virtual environment, where numpy baselines run.
 fn venv_python() -> Option<std::path::PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = crate::output::project_root();
     let py = root.join(".venv/bin/python");
     let ok = std::process::Command::new(&py)
         .args(["-c", "import numpy"])
@@ -135,7 +135,7 @@ fn venv_python() -> Option<std::path::PathBuf> {
 /// prediction, statistics, report), each against the numpy script vectorised over runs
 /// (`tools/numpy_mc_baseline.py`) on the same work: 10,000 runs x 10 vehicles x 401 steps.
 fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = crate::output::project_root();
     let file = root.join("sumo_scenarios/paper/homogeneous-p090.toml");
     let text = std::fs::read_to_string(&file)?.replace("steps = 200", "steps = 400");
     let tmp = std::env::temp_dir().join(format!("platoon-bench-{}", std::process::id()));
@@ -218,7 +218,7 @@ fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
 /// round trip on Zenoh's low-latency transport against its default one, at 11 vehicles.
 /// Skipped without the bridge's `.venv`.
 fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = crate::output::project_root();
     let Some(py) = venv_python() else {
         eprintln!("co-simulation: skipped (no .venv with the bridge)");
         return Ok(());
@@ -436,7 +436,7 @@ fn numpy_dense(pl: &Platoon) -> Option<(f64, f64, f64)> {
     let file =
         std::env::temp_dir().join(format!("platoon-bench-lemma1-{}.json", std::process::id()));
     std::fs::write(&file, doc.to_string()).ok()?;
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = crate::output::project_root();
     let o = std::process::Command::new(py)
         .arg(root.join("tools/numpy_dense_mss.py"))
         .arg(&file)
@@ -598,7 +598,8 @@ fn markov(rows: &mut Vec<Row>, reps: usize) {
             speedup: Some(d / s),
         });
     }
-    for n in [1000usize] {
+    let n = 1000;
+    {
         let pl = synthetic_markov(n, false, n as u64);
         rows.push(Row {
             what: "Markov verdict, per-link heterogeneous chains".into(),

@@ -126,10 +126,6 @@ fn timing_summary(results: &[RunResult], vehicles: usize) -> Option<TimingSummar
     })
 }
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 /// Sentences for what SUMO did that the linear model does not.
 /// One kind of SUMO event for one member in one run: `departures.json`.
 #[derive(Debug, serde::Serialize)]
@@ -225,7 +221,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
     let python = a
         .python
         .clone()
-        .unwrap_or_else(|| platoon_cosim::default_python(&repo_root()));
+        .unwrap_or_else(|| platoon_cosim::default_python(&crate::output::project_root()));
     if !python.exists() {
         return Err(InputError(format!(
             "{}: no Python with the bridge; run `bash tools/setup-venv.sh`, or pass --python",

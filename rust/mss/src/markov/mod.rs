@@ -357,7 +357,7 @@ impl Cascade {
 fn zero_row(read: &dyn Fn(usize) -> (f64, f64), d: f64, orders: usize) -> CascadeRow {
     let coeff = |k: usize| {
         let (v, scale) = read(k);
-        (if k % 2 == 0 { v } else { -v }, scale)
+        (if k.is_multiple_of(2) { v } else { -v }, scale)
     };
     let (v0, s0) = coeff(0);
     let at_1 = v0 + d;
