@@ -10,9 +10,11 @@
 //! leader `y_0(k)` in metres. All states start at zero in the paper's frame.
 
 mod error;
+pub mod overrides;
 mod raw;
 
 pub use error::ScenarioError;
+pub use overrides::{OverrideError, Overrides};
 
 use error::Source;
 use nalgebra::{DMatrix, DVector, RowDVector};

@@ -2,7 +2,7 @@
 //! spawned and driven in lockstep over Zenoh, every run recorded to MCAP, and the same
 //! predicted-against-simulated outputs as `platoon simulate`.
 
-use super::simulate::{progress_bar, write_outputs, Prediction};
+use super::simulate::{progress_bar, write_outputs};
 use crate::output::ensure_dir;
 use crate::InputError;
 use anyhow::{Context, Result};
@@ -11,6 +11,7 @@ use platoon_cosim::CosimError;
 use platoon_cosim::{
     open_session, run_on, BridgeProcess, CosimOptions, PoolWatch, RunResult, WorkerHandle,
 };
+use platoon_experiment::{Prediction, Summary};
 use platoon_scenario::Scenario;
 use platoon_sim::stats::Moments;
 use platoon_sim::{SimResult, TrajectoryRow};
@@ -198,7 +199,7 @@ fn departures(results: &[RunResult]) -> Vec<String> {
     out
 }
 
-pub fn run(s: &Scenario, a: Args) -> Result<()> {
+pub fn run(s: &Scenario, a: Args) -> Result<Summary> {
     super::simulate::check_sampling(s, a.runs)?;
     if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
         return Err(InputError(format!(
@@ -401,7 +402,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<()> {
             summary.conclusion
         ));
     }
-    finish(&s, &a, results, Some(rec), &platoon, None, &mcap_path).map(|_| ())
+    finish(&s, &a, results, Some(rec), &platoon, None, &mcap_path)
 }
 
 /// The comparison, the report and the files, from the completed runs; `failure` names a run
@@ -414,7 +415,7 @@ fn finish(
     platoon: &platoon_mss::Platoon,
     failure: Option<&str>,
     mcap_path: &Path,
-) -> Result<super::simulate::Summary> {
+) -> Result<Summary> {
     // The prediction: for a leader driven by SUMO, from its recorded trajectory (the mean
     // over runs; its spread across runs is a broken assumption of the deterministic leader).
     let mut extra = Vec::new();

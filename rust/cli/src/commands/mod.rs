@@ -27,7 +27,8 @@ pub fn run(cli: Cli) -> Result<()> {
             run.seed,
             run.keep_trajectories,
             &run.out,
-        ),
+        )
+        .map(|_| ()),
         Command::Report {
             dir,
             from_recording,
@@ -89,7 +90,8 @@ pub fn run(cli: Cli) -> Result<()> {
                 step_timeout,
                 out: run.out,
             },
-        ),
+        )
+        .map(|_| ()),
         Command::Router { listen, config } => router(&listen, config.as_deref()),
         Command::Bench {
             out,

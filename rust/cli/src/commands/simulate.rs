@@ -1,68 +1,16 @@
 //! `platoon simulate`: Monte-Carlo runs of the exact linear model beside the Lemma 2
-//! prediction, with 99% intervals, coverage and a report.
+//! prediction, with 99% intervals, coverage and a report: the runs and the comparison come
+//! from the experiment layer ([`platoon_experiment`]); this writes the files.
 
-use super::analyze;
 use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
-use platoon_mss::predict;
+use platoon_experiment::{simulate_and_compare, Outcome, Summary};
 use platoon_scenario::Scenario;
-use platoon_sim::compare::{compare, tail_growth, Comparison, MEAN_FLOOR, VARIANCE_FLOOR};
-use platoon_sim::{simulate, SimResult};
-use serde::Serialize;
+use platoon_sim::compare::Comparison;
+use platoon_sim::SimResult;
 use std::path::Path;
-
-/// `summary.json`. Keys are a contract: other tools read them.
-#[derive(Debug, Serialize)]
-pub struct Summary {
-    pub name: String,
-    pub runs: usize,
-    pub seed: u64,
-    pub steps: usize,
-    pub step_length: f64,
-    pub channel_model: String,
-    /// The analysis verdict: `"mss"`, `"not-mss"` or `"undetermined"`.
-    pub verdict: String,
-    pub mean_coverage: f64,
-    pub variance_coverage: f64,
-    /// "prediction confirmed" or "prediction rejected at step k for vehicle i (...)".
-    pub conclusion: String,
-    pub confirmed: bool,
-    /// Fraction of (step, vehicle) points whose variance was checked one-sided because the
-    /// fourth moment outgrows the square of the second (heavy tails).
-    pub tail_limited_fraction: f64,
-    pub confidence: f64,
-    pub mean_floor: f64,
-    pub variance_floor: f64,
-    pub vehicles: Vec<VehicleSummary>,
-    /// Assumptions of the paper the scenario breaks, as sentences; empty when none.
-    pub assumptions: Vec<String>,
-}
-
-#[derive(Debug, Serialize)]
-pub struct VehicleSummary {
-    /// `index`, the coverages and the peaks of the vehicle.
-    #[serde(flatten)]
-    pub coverage: platoon_sim::compare::VehicleCoverage,
-    /// Per-step growth factor of the kurtosis of ζ_i (1 or less: bounded tails).
-    pub kurtosis_growth: f64,
-}
-
-/// The assumptions of the paper a scenario breaks.
-pub fn broken_assumptions(s: &Scenario, rep: &analyze::Report) -> Vec<String> {
-    let mut out = s.channel.declared().broken_assumptions;
-    for v in &rep.vehicles {
-        if v.rho_ideal.is_some_and(|r| r >= 1.0) {
-            out.push(format!(
-                "Assumption 3.1 (T_i stable): vehicle {}'s loop is unstable even with perfect links (rho = {:.5})",
-                v.index,
-                v.rho_ideal.unwrap()
-            ));
-        }
-    }
-    out
-}
 
 pub fn progress_bar(total: usize, verb: &str) -> ProgressBar {
     let bar = ProgressBar::new(total as u64);
@@ -75,125 +23,15 @@ pub fn progress_bar(total: usize, verb: &str) -> ProgressBar {
     bar
 }
 
-/// A simulation beside its prediction.
-pub struct Outcome {
-    pub sim: SimResult,
-    pub cmp: Comparison,
-    pub rep: analyze::Report,
-    /// Per-vehicle kurtosis growth factor ([`tail_growth`]).
-    pub growth: Vec<f64>,
-}
-
-/// Simulation and comparison, for reuse (benchmarks).
-pub fn simulate_and_compare(s: &Scenario, runs: usize, keep: usize, bar: &ProgressBar) -> Outcome {
-    let platoon = s.platoon();
-    // The prediction and the fourth-moment radii are single-threaded: run them beside the
-    // (parallel) simulation rather than after it.
-    let (sim, prepared) = rayon::join(
-        || simulate(s, runs, keep, &|d| bar.set_position(d as u64)),
-        || Prediction::of(s, &platoon),
-    );
-    prepared.compare(sim)
-}
-
-/// Everything the comparison needs from the theory: the analysis, the Lemma 2 curves and
-/// the kurtosis growth per vehicle.
-pub struct Prediction {
-    rep: analyze::Report,
-    pred: platoon_mss::Moments,
-    growth: Vec<f64>,
-}
-
-impl Prediction {
-    pub fn of(s: &Scenario, platoon: &platoon_mss::Platoon) -> Self {
-        Self::with_leader(s, platoon, &s.leader_trajectory())
-    }
-
-    /// The prediction for a given leader trajectory `y0(k)` (a recorded one, for a leader
-    /// driven by SUMO).
-    pub fn with_leader(s: &Scenario, platoon: &platoon_mss::Platoon, y0: &[f64]) -> Self {
-        let (mut rep, an, st) = analyze::report(s);
-        let pred = predict(platoon, y0, &|_| {}).expect("checked by check_sampling");
-        let r2: Vec<_> = an.vehicles.iter().map(|v| v.rho_second_moment).collect();
-        let r4 = platoon_mss::fourth_moment_radii(platoon);
-        for (v, r) in rep.vehicles.iter_mut().zip(&r4) {
-            v.rho_fourth_moment = *r;
-        }
-        let nonzero: Vec<bool> = st
-            .variance
-            .iter()
-            .map(|v| v.is_some_and(|x| x > 0.0))
-            .collect();
-        let growth = tail_growth(&r2, &r4, &nonzero);
-        Self { rep, pred, growth }
-    }
-
-    pub fn mean(&self, k: usize, i: usize) -> f64 {
-        self.pred.mean(k, i)
-    }
-
-    pub fn variance(&self, k: usize, i: usize) -> f64 {
-        self.pred.variance(k, i)
-    }
-
-    /// The simulated statistics (linear model or SUMO) against this prediction.
-    pub fn compare(self, sim: SimResult) -> Outcome {
-        let cmp = compare(
-            &sim,
-            &|k, i| self.pred.mean(k, i),
-            &|k, i| self.pred.variance(k, i),
-            &self.growth,
-        );
-        Outcome {
-            sim,
-            cmp,
-            rep: self.rep,
-            growth: self.growth,
-        }
-    }
-}
-
 /// Writes stats.csv, trajectories.csv (when runs were kept), analysis.json, summary.json and
 /// report.html for an outcome; `extra` are broken assumptions found while running.
 pub fn write_outputs(out: &Path, s: &Scenario, o: &Outcome, extra: Vec<String>) -> Result<Summary> {
-    let Outcome {
-        sim,
-        cmp,
-        rep,
-        growth,
-    } = o;
-    write_stats(out, cmp)?;
-    if !sim.trajectories.is_empty() {
-        write_trajectories(out, sim)?;
+    write_stats(out, &o.cmp)?;
+    if !o.sim.trajectories.is_empty() {
+        write_trajectories(out, &o.sim)?;
     }
-    let mut assumptions = broken_assumptions(s, rep);
-    assumptions.extend(extra);
-    let summary = Summary {
-        name: s.name.clone(),
-        runs: sim.runs,
-        seed: s.seed,
-        steps: cmp.steps,
-        step_length: s.step_length,
-        channel_model: s.channel.name().to_string(),
-        verdict: rep.verdict.to_string(),
-        mean_coverage: cmp.mean_coverage,
-        variance_coverage: cmp.variance_coverage,
-        conclusion: cmp.sentence(),
-        confirmed: cmp.confirmed,
-        tail_limited_fraction: cmp.tail_limited_fraction,
-        confidence: 0.99,
-        mean_floor: MEAN_FLOOR,
-        variance_floor: VARIANCE_FLOOR,
-        vehicles: cmp
-            .per_vehicle
-            .iter()
-            .map(|v| VehicleSummary {
-                coverage: v.clone(),
-                kurtosis_growth: growth[v.index - 1],
-            })
-            .collect(),
-        assumptions,
-    };
+    let summary = Summary::of(s, o, extra);
+    let rep = &o.rep;
     write_atomic(out, "analysis.json", |w| {
         serde_json::to_writer_pretty(&mut *w, rep).map_err(std::io::Error::other)
     })?;
@@ -204,41 +42,23 @@ pub fn write_outputs(out: &Path, s: &Scenario, o: &Outcome, extra: Vec<String>) 
     Ok(summary)
 }
 
-/// `simulate` needs the checks of [`check_sampling`] and a leader it can compute.
+/// [`platoon_experiment::check_runs`], as bad input.
 pub fn check_runs(s: &Scenario, runs: usize) -> Result<()> {
-    check_sampling(s, runs)?;
-    if matches!(s.leader, platoon_scenario::Leader::Sumo { .. }) {
-        return Err(InputError(format!(
-            "{}: the leader is driven by SUMO (leader.driven_by = \"sumo\"): only `platoon cosim` can run it",
-            s.path.display()
-        ))
-        .into());
-    }
-    Ok(())
+    platoon_experiment::check_runs(s, runs).map_err(|e| InputError(e.to_string()).into())
 }
 
-/// The checks `simulate` and `cosim` share: enough runs, and a channel model that samples.
+/// [`platoon_experiment::check_sampling`], as bad input.
 pub fn check_sampling(s: &Scenario, runs: usize) -> Result<()> {
-    if runs < 2 {
-        return Err(InputError(format!(
-            "--runs must be at least 2 (a variance needs two runs), got {runs}"
-        ))
-        .into());
-    }
-    if !s.channel.can_sample() {
-        return Err(InputError(format!(
-            "{}: channel model \"{}\" declares P_Theta but has no sampler; use independent, common-shock, gilbert-elliott, markov or distance to simulate",
-            s.path.display(),
-            s.channel.name()
-        ))
-        .into());
-    }
-    platoon_mss::check_predictable(&s.platoon())
-        .map_err(|e| InputError(format!("{}: {e}", s.path.display())))?;
-    Ok(())
+    platoon_experiment::check_sampling(s, runs).map_err(|e| InputError(e.to_string()).into())
 }
 
-pub fn run(s: &Scenario, runs: usize, seed: Option<u64>, keep: usize, out: &Path) -> Result<()> {
+pub fn run(
+    s: &Scenario,
+    runs: usize,
+    seed: Option<u64>,
+    keep: usize,
+    out: &Path,
+) -> Result<Summary> {
     check_runs(s, runs)?;
     let mut s = s.clone();
     if let Some(seed) = seed {
@@ -248,7 +68,7 @@ pub fn run(s: &Scenario, runs: usize, seed: Option<u64>, keep: usize, out: &Path
     ensure_dir(out)?;
     let bar = progress_bar(runs, "simulate");
     let started = std::time::Instant::now();
-    let outcome = simulate_and_compare(&s, runs, keep, &bar);
+    let outcome = simulate_and_compare(&s, runs, keep, &|d| bar.set_position(d as u64));
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     let summary = write_outputs(out, &s, &outcome, vec![])?;
@@ -262,7 +82,7 @@ pub fn run(s: &Scenario, runs: usize, seed: Option<u64>, keep: usize, out: &Path
         steps as f64 / seconds / 1e6,
         out.join("report.html").display()
     );
-    Ok(())
+    Ok(summary)
 }
 
 fn write_stats(out: &Path, c: &Comparison) -> Result<()> {

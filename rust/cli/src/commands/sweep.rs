@@ -21,7 +21,7 @@ use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
 use anyhow::{Context, Result};
 use platoon_mss::conditions::Decision;
-use platoon_scenario::Scenario;
+use platoon_scenario::{OverrideError, Overrides, Scenario};
 use plotters::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -79,53 +79,6 @@ pub fn parse_axis(spec: &str) -> Result<Axis, InputError> {
         path: path.to_string(),
         values,
     })
-}
-
-/// Puts `value` at `path` in the scenario document. The field must exist already or its table
-/// must (a new field is then checked by the scenario validation like any other).
-fn apply(doc: &mut toml::Table, path: &str, value: f64) -> Result<(), String> {
-    let parts: Vec<&str> = path.split('.').collect();
-    let mut here: &mut toml::Value = doc
-        .get_mut(parts[0])
-        .ok_or_else(|| format!("the scenario has no field '{}'", parts[0]))?;
-    let mut walked = parts[0].to_string();
-    for (depth, part) in parts.iter().enumerate().skip(1) {
-        let last = depth == parts.len() - 1;
-        here = match here {
-            toml::Value::Array(items) => {
-                let j: usize = part.parse().map_err(|_| {
-                    format!("'{walked}' is an array: '{part}' must be an index counting from 1")
-                })?;
-                let len = items.len();
-                items.get_mut(j.wrapping_sub(1)).ok_or_else(|| {
-                    format!("'{walked}' has {len} entries; index {j} is not one of them (they count from 1)")
-                })?
-            }
-            toml::Value::Table(t) => {
-                if last && !t.contains_key(*part) {
-                    t.insert(part.to_string(), toml::Value::Float(value));
-                    return Ok(());
-                }
-                t.get_mut(*part)
-                    .ok_or_else(|| format!("'{walked}' has no field '{part}'"))?
-            }
-            _ => return Err(format!("'{walked}' is a value, not a table or an array")),
-        };
-        walked = format!("{walked}.{part}");
-    }
-    *here = match here {
-        toml::Value::Integer(_) => {
-            if value.fract() != 0.0 || value.abs() > 9.0e15 {
-                return Err(format!(
-                    "'{path}' is an integer field; {value} is not an integer"
-                ));
-            }
-            toml::Value::Integer(value as i64)
-        }
-        toml::Value::Float(_) => toml::Value::Float(value),
-        _ => return Err(format!("'{path}' is not a number, so it cannot be swept")),
-    };
-    Ok(())
 }
 
 /// Runs at every grid point besides the analysis.
@@ -187,11 +140,7 @@ pub fn run(
     skip_invalid: bool,
 ) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
-    let base_scenario = Scenario::load(scenario)?;
-    let text = std::fs::read_to_string(scenario)
-        .with_context(|| format!("cannot read {}", scenario.display()))?;
-    let base: toml::Table =
-        toml::from_str(&text).map_err(|e| InputError(format!("{}: {e}", scenario.display())))?;
+    let (base, base_scenario) = Overrides::load(scenario)?;
     if sets.is_empty() {
         return Err(InputError("give at least one --set PATH=LO:HI:N".into()).into());
     }
@@ -204,8 +153,8 @@ pub fn run(
             return Err(InputError(format!("--set {}: the same field twice", a.path)).into());
         }
         // Check the path once, with the first value, for a clear error before the grid runs.
-        apply(&mut base.clone(), &a.path, a.values[0])
-            .map_err(|e| InputError(format!("--set {}: {e}", a.path)))?;
+        base.check(&a.path, a.values[0])
+            .map_err(|e| InputError(format!("--set {e}")))?;
     }
     let total = axes
         .iter()
@@ -227,15 +176,18 @@ pub fn run(
         .into_par_iter()
         .map(|j| {
             let values = coords(j);
-            let mut doc = base.clone();
-            for (a, v) in axes.iter().zip(&values) {
-                apply(&mut doc, &a.path, *v)?;
-            }
-            let text = toml::to_string(&doc).map_err(|e| e.to_string())?;
+            let sets: Vec<(&str, f64)> = axes
+                .iter()
+                .zip(&values)
+                .map(|(a, v)| (a.path.as_str(), *v))
+                .collect();
             // Lines of the edited copy mean nothing to the user: the field and the message.
-            let s = match Scenario::parse(&text, &base_scenario.path) {
+            let s = match base.apply(&sets) {
                 Ok(s) => s,
-                Err(e) => {
+                Err(OverrideError::Path { path, message }) => {
+                    return Err(format!("{path}: {message}"))
+                }
+                Err(OverrideError::Invalid(e)) => {
                     let why = format!("field `{}`: {}", e.field, e.message);
                     if !skip_invalid {
                         return Err(format!("{}: {why}", e.file));
@@ -305,7 +257,7 @@ pub fn run(
                 .map(|(a, v)| format!("{} = {v}", a.path))
                 .collect();
             eprintln!("grid point {} of {total}: {}", j + 1, at.join(", "));
-            match &e.cosim {
+            let summary = match &e.cosim {
                 None => super::simulate::run(s, e.runs, None, 0, &dir),
                 Some(args) => super::cosim::run(
                     s,
@@ -317,16 +269,11 @@ pub fn run(
                 ),
             }
             .with_context(|| format!("at grid point {}", at.join(", ")))?;
-            let file = dir.join("summary.json");
-            let summary: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(&file)
-                    .with_context(|| format!("cannot read {}", file.display()))?,
-            )?;
             p.ensemble = Some(Checked {
                 folder,
-                mean_coverage: summary["mean_coverage"].as_f64().unwrap_or(f64::NAN),
-                variance_coverage: summary["variance_coverage"].as_f64().unwrap_or(f64::NAN),
-                conclusion: summary["conclusion"].as_str().unwrap_or("").to_string(),
+                mean_coverage: summary.mean_coverage,
+                variance_coverage: summary.variance_coverage,
+                conclusion: summary.conclusion,
             });
         }
     }

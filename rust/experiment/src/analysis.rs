@@ -1,0 +1,172 @@
+//! The analysis report: the MSS verdict of a scenario and the numbers behind it, as
+//! `analyze --json` prints them and `analysis.json` stores them.
+
+use platoon_mss::{analyze, stationary, Analysis, Decision, Stationary};
+use platoon_scenario::Scenario;
+use serde::Serialize;
+
+/// The JSON report (`--json`). Keys are a contract: other tools read them.
+#[derive(Debug, Serialize)]
+pub struct Report {
+    pub name: String,
+    /// `true`, `false`, or `null` when undetermined at the numerical tolerance.
+    pub mss: Option<bool>,
+    pub mean_converges: Option<bool>,
+    pub variance_converges: Option<bool>,
+    /// `"mss"`, `"not-mss"` or `"undetermined"`.
+    pub verdict: &'static str,
+    /// `ρ(A) = max_i ρ(α_i)`.
+    pub rho_mean: Option<f64>,
+    /// `ρ(A ⊗ A + Δ) = max_i ρ(α_i ⊗ α_i + δ_i)`.
+    pub rho_variance: Option<f64>,
+    pub failed: Vec<String>,
+    pub channels: &'static str,
+    /// Slope of the leader's final ramp [m/step], used for the stationary values.
+    pub leader_final_slope: f64,
+    pub tolerance: Tolerances,
+    /// Bursty (Markov-modulated) links only: the chains, and what the verdict would be if
+    /// the losses were independent in time at the same marginal rates and correlation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bursty: Option<Bursty>,
+    pub vehicles: Vec<VehicleReport>,
+}
+
+/// The Markov-channel part of the report. With bursty links `rho_mean` and `rho_variance`
+/// are the radii of the per-mode moment operators of the Markov jump linear system
+/// (`max_i ρ(Λ1_i)`, `max_i ρ(Λ2_i)`), and so are the per-vehicle `rho_alpha` and
+/// `rho_second_moment`.
+#[derive(Debug, Serialize)]
+pub struct Bursty {
+    /// `true`: one chain drives every link; `false`: one independent chain per link.
+    pub shared: bool,
+    pub states: usize,
+    /// The longest mean stay in a state with the lowest arrival probability [steps].
+    pub longest_burst: f64,
+    pub independent_in_time: Twin,
+}
+
+/// The verdict of the paper's theory (Assumption 2) at the same marginals.
+#[derive(Debug, Serialize)]
+pub struct Twin {
+    pub verdict: &'static str,
+    pub mss: Option<bool>,
+    pub rho_mean: Option<f64>,
+    pub rho_variance: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Tolerances {
+    /// Radii within this of 1 are undetermined.
+    pub unit_circle: f64,
+    /// Relative size below which a Taylor coefficient at z=1 counts as zero.
+    pub zero: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct VehicleReport {
+    pub index: usize,
+    pub strategy: String,
+    pub p: f64,
+    pub rho_alpha: Option<f64>,
+    pub rho_second_moment: Option<f64>,
+    /// `ρ(A_i + B_i C_vi)`, the loop with perfect links.
+    pub rho_ideal: Option<f64>,
+    /// Growth rate of the fourth moment of the vehicle's own loop (not an MSS condition;
+    /// see `platoon_mss::spectral::fourth_moment_radius`). Filled in by `simulate` only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rho_fourth_moment: Option<f64>,
+    pub ma_zeros_at_1: Option<usize>,
+    pub mb_zeros_at_1: Option<usize>,
+    pub ma_at_1: Option<f64>,
+    pub mb_at_1: Vec<Option<f64>>,
+    pub mean_converges: Option<bool>,
+    pub variance_converges: Option<bool>,
+    pub stationary_mean: Option<f64>,
+    pub stationary_variance: Option<f64>,
+}
+
+/// The verdict as a word: `"mss"`, `"not-mss"` or `"undetermined"`.
+pub fn verdict_word(d: Decision) -> &'static str {
+    match d {
+        Decision::Holds => "mss",
+        Decision::Fails => "not-mss",
+        Decision::Undetermined => "undetermined",
+    }
+}
+
+/// Everything `analyze` reports: the report, and the analysis and stationary values behind it.
+pub fn report(s: &Scenario) -> (Report, Analysis, Stationary) {
+    let platoon = s.platoon();
+    let an = analyze(&platoon);
+    let m0 = s.leader.final_slope(s.step_length);
+    let st = stationary(&platoon, &an, m0);
+    let vehicles = s
+        .vehicles
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let c = &an.vehicles[i];
+            let ver = &an.verdicts[i];
+            VehicleReport {
+                index: v.index,
+                strategy: v.strategy.map_or("custom", |s| s.name()).to_string(),
+                p: v.p,
+                rho_alpha: c.rho_alpha,
+                rho_second_moment: c.rho_second_moment,
+                rho_ideal: c.rho_ideal,
+                rho_fourth_moment: None,
+                ma_zeros_at_1: c.ma_zeros.value(),
+                mb_zeros_at_1: c.mb_zeros.value(),
+                ma_at_1: c.ma_at_1,
+                mb_at_1: c.mb_at_1.clone(),
+                mean_converges: ver.mean.as_bool(),
+                variance_converges: ver.variance.as_bool(),
+                stationary_mean: st.mean[i],
+                stationary_variance: st.variance[i],
+            }
+        })
+        .collect();
+    let bursty = platoon.markov_links().map(|links| {
+        let twin = analyze(&platoon.independent_in_time());
+        let longest_burst = (0..links.links())
+            .map(|i| {
+                let chain = links.chain_of(i);
+                let a = &links.arrival[i];
+                let worst = (0..a.len())
+                    .min_by(|&x, &y| a[x].total_cmp(&a[y]))
+                    .unwrap_or(0);
+                chain.mean_sojourn(worst)
+            })
+            .fold(0.0, f64::max);
+        Bursty {
+            shared: links.shared,
+            states: links.chains[0].states(),
+            longest_burst,
+            independent_in_time: Twin {
+                verdict: verdict_word(twin.mss),
+                mss: twin.mss.as_bool(),
+                rho_mean: twin.rho_mean,
+                rho_variance: twin.rho_variance,
+            },
+        }
+    });
+    let report = Report {
+        name: s.name.clone(),
+        mss: an.mss.as_bool(),
+        mean_converges: an.mean.as_bool(),
+        variance_converges: an.variance.as_bool(),
+        verdict: verdict_word(an.mss),
+        rho_mean: an.rho_mean,
+        rho_variance: an.rho_variance,
+        failed: an.failed.clone(),
+        channels: s.channel.name(),
+        leader_final_slope: m0,
+        tolerance: Tolerances {
+            unit_circle: platoon_mss::conditions::UNIT_TOL,
+            zero: platoon_mss::zeros::ZERO_TOL,
+        },
+        bursty,
+        vehicles,
+    };
+    (report, an, st)
+}

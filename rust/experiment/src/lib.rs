@@ -1,0 +1,13 @@
+//! The experiment layer: a validated scenario in, values out. The analysis report (the MSS
+//! verdict and the numbers behind it), the Lemma 2 prediction and its comparison with runs
+//! of the linear model or of SUMO, and `summary.json`, the contract other tools read. No
+//! files are written here and nothing is printed: the `platoon` binary does that.
+
+pub mod analysis;
+pub mod outcome;
+
+pub use analysis::{report, Report};
+pub use outcome::{
+    broken_assumptions, check_runs, check_sampling, simulate_and_compare, Outcome, Prediction,
+    RunError, Summary, VehicleSummary,
+};

@@ -1,0 +1,284 @@
+//! A prediction beside simulated runs: the Lemma 2 curves of a scenario, their comparison
+//! with runs of the linear model or of SUMO ([`platoon_sim::compare`]), and `summary.json`,
+//! the contract other tools read.
+
+use crate::analysis::{report, Report};
+use platoon_mss::predict;
+use platoon_scenario::{Leader, Scenario};
+use platoon_sim::compare::{compare, tail_growth, Comparison, MEAN_FLOOR, VARIANCE_FLOOR};
+use platoon_sim::{simulate, SimResult};
+use serde::Serialize;
+
+/// Why a scenario cannot be run and compared: bad input (exit code 2 in the CLI).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    #[error("--runs must be at least 2 (a variance needs two runs), got {0}")]
+    TooFewRuns(usize),
+    #[error("{file}: channel model \"{model}\" declares P_Theta but has no sampler; use independent, common-shock, gilbert-elliott, markov or distance to simulate")]
+    NoSampler { file: String, model: String },
+    #[error("{0}: the leader is driven by SUMO (leader.driven_by = \"sumo\"): only `platoon cosim` can run it")]
+    SumoLeader(String),
+    #[error("{file}: {error}")]
+    NotPredictable {
+        file: String,
+        error: platoon_mss::MarkovError,
+    },
+}
+
+/// The checks `simulate` and `cosim` share: enough runs, a channel model that samples, and
+/// a prediction that can be computed exactly.
+pub fn check_sampling(s: &Scenario, runs: usize) -> Result<(), RunError> {
+    let file = s.path.display().to_string();
+    if runs < 2 {
+        return Err(RunError::TooFewRuns(runs));
+    }
+    if !s.channel.can_sample() {
+        return Err(RunError::NoSampler {
+            file,
+            model: s.channel.name().to_string(),
+        });
+    }
+    platoon_mss::check_predictable(&s.platoon())
+        .map_err(|error| RunError::NotPredictable { file, error })
+}
+
+/// `simulate` needs the checks of [`check_sampling`] and a leader it can compute.
+pub fn check_runs(s: &Scenario, runs: usize) -> Result<(), RunError> {
+    check_sampling(s, runs)?;
+    if matches!(s.leader, Leader::Sumo { .. }) {
+        return Err(RunError::SumoLeader(s.path.display().to_string()));
+    }
+    Ok(())
+}
+
+/// `summary.json`. Keys are a contract: other tools read them.
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    pub name: String,
+    pub runs: usize,
+    pub seed: u64,
+    pub steps: usize,
+    pub step_length: f64,
+    pub channel_model: String,
+    /// The analysis verdict: `"mss"`, `"not-mss"` or `"undetermined"`.
+    pub verdict: String,
+    pub mean_coverage: f64,
+    pub variance_coverage: f64,
+    /// "prediction confirmed" or "prediction rejected at step k for vehicle i (...)".
+    pub conclusion: String,
+    pub confirmed: bool,
+    /// Fraction of (step, vehicle) points whose variance was checked one-sided because the
+    /// fourth moment outgrows the square of the second (heavy tails).
+    pub tail_limited_fraction: f64,
+    pub confidence: f64,
+    pub mean_floor: f64,
+    pub variance_floor: f64,
+    pub vehicles: Vec<VehicleSummary>,
+    /// Assumptions of the paper the scenario breaks, as sentences; empty when none.
+    pub assumptions: Vec<String>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct VehicleSummary {
+    /// `index`, the coverages and the peaks of the vehicle.
+    #[serde(flatten)]
+    pub coverage: platoon_sim::compare::VehicleCoverage,
+    /// Per-step growth factor of the kurtosis of ζ_i (1 or less: bounded tails).
+    pub kurtosis_growth: f64,
+}
+
+/// The assumptions of the paper a scenario breaks.
+pub fn broken_assumptions(s: &Scenario, rep: &Report) -> Vec<String> {
+    let mut out = s.channel.declared().broken_assumptions;
+    for v in &rep.vehicles {
+        if v.rho_ideal.is_some_and(|r| r >= 1.0) {
+            out.push(format!(
+                "Assumption 3.1 (T_i stable): vehicle {}'s loop is unstable even with perfect links (rho = {:.5})",
+                v.index,
+                v.rho_ideal.unwrap()
+            ));
+        }
+    }
+    out
+}
+
+/// A simulation beside its prediction.
+pub struct Outcome {
+    pub sim: SimResult,
+    pub cmp: Comparison,
+    pub rep: Report,
+    /// Per-vehicle kurtosis growth factor ([`tail_growth`]).
+    pub growth: Vec<f64>,
+}
+
+/// Simulation and comparison. `progress` is called with the number of runs done. The
+/// scenario must pass [`check_runs`].
+pub fn simulate_and_compare(
+    s: &Scenario,
+    runs: usize,
+    keep: usize,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Outcome {
+    let platoon = s.platoon();
+    // The prediction and the fourth-moment radii are single-threaded: run them beside the
+    // (parallel) simulation rather than after it.
+    let (sim, prepared) = rayon::join(
+        || simulate(s, runs, keep, progress),
+        || Prediction::of(s, &platoon),
+    );
+    prepared.compare(sim)
+}
+
+/// Everything the comparison needs from the theory: the analysis, the Lemma 2 curves and
+/// the kurtosis growth per vehicle.
+pub struct Prediction {
+    rep: Report,
+    pred: platoon_mss::Moments,
+    growth: Vec<f64>,
+}
+
+impl Prediction {
+    pub fn of(s: &Scenario, platoon: &platoon_mss::Platoon) -> Self {
+        Self::with_leader(s, platoon, &s.leader_trajectory())
+    }
+
+    /// The prediction for a given leader trajectory `y0(k)` (a recorded one, for a leader
+    /// driven by SUMO).
+    pub fn with_leader(s: &Scenario, platoon: &platoon_mss::Platoon, y0: &[f64]) -> Self {
+        let (mut rep, an, st) = report(s);
+        let pred = predict(platoon, y0, &|_| {}).expect("checked by check_sampling");
+        let r2: Vec<_> = an.vehicles.iter().map(|v| v.rho_second_moment).collect();
+        let r4 = platoon_mss::fourth_moment_radii(platoon);
+        for (v, r) in rep.vehicles.iter_mut().zip(&r4) {
+            v.rho_fourth_moment = *r;
+        }
+        let nonzero: Vec<bool> = st
+            .variance
+            .iter()
+            .map(|v| v.is_some_and(|x| x > 0.0))
+            .collect();
+        let growth = tail_growth(&r2, &r4, &nonzero);
+        Self { rep, pred, growth }
+    }
+
+    pub fn mean(&self, k: usize, i: usize) -> f64 {
+        self.pred.mean(k, i)
+    }
+
+    pub fn variance(&self, k: usize, i: usize) -> f64 {
+        self.pred.variance(k, i)
+    }
+
+    /// The simulated statistics (linear model or SUMO) against this prediction.
+    pub fn compare(self, sim: SimResult) -> Outcome {
+        let cmp = compare(
+            &sim,
+            &|k, i| self.pred.mean(k, i),
+            &|k, i| self.pred.variance(k, i),
+            &self.growth,
+        );
+        Outcome {
+            sim,
+            cmp,
+            rep: self.rep,
+            growth: self.growth,
+        }
+    }
+}
+
+impl Summary {
+    /// `summary.json` of an outcome; `extra` are broken assumptions found while running.
+    pub fn of(s: &Scenario, o: &Outcome, extra: Vec<String>) -> Self {
+        let Outcome {
+            sim,
+            cmp,
+            rep,
+            growth,
+        } = o;
+        let mut assumptions = broken_assumptions(s, rep);
+        assumptions.extend(extra);
+        Summary {
+            name: s.name.clone(),
+            runs: sim.runs,
+            seed: s.seed,
+            steps: cmp.steps,
+            step_length: s.step_length,
+            channel_model: s.channel.name().to_string(),
+            verdict: rep.verdict.to_string(),
+            mean_coverage: cmp.mean_coverage,
+            variance_coverage: cmp.variance_coverage,
+            conclusion: cmp.sentence(),
+            confirmed: cmp.confirmed,
+            tail_limited_fraction: cmp.tail_limited_fraction,
+            confidence: 0.99,
+            mean_floor: MEAN_FLOOR,
+            variance_floor: VARIANCE_FLOOR,
+            vehicles: cmp
+                .per_vehicle
+                .iter()
+                .map(|v| VehicleSummary {
+                    coverage: v.clone(),
+                    kurtosis_growth: growth[v.index - 1],
+                })
+                .collect(),
+            assumptions,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn scenario(stem: &str) -> Scenario {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../sumo_scenarios")
+            .join(format!("{stem}.toml"));
+        Scenario::load(&path).unwrap()
+    }
+
+    /// What cannot be run is said before anything runs, as a typed error naming the file.
+    #[test]
+    fn runs_that_cannot_be_compared_are_refused_with_the_reason() {
+        let s = scenario("paper/homogeneous-p090");
+        assert_eq!(check_runs(&s, 1), Err(RunError::TooFewRuns(1)));
+        assert_eq!(check_runs(&s, 2), Ok(()));
+        let leader = scenario("motorway/motorway");
+        assert!(
+            matches!(check_runs(&leader, 10), Err(RunError::SumoLeader(f)) if f.contains("motorway"))
+        );
+        assert_eq!(check_sampling(&leader, 10), Ok(()));
+        let long = Scenario::parse(
+            &std::fs::read_to_string(scenario("checks/gilbert-elliott-bursts").path)
+                .unwrap()
+                .replace("count = 10", "count = 14"),
+            Path::new("long.toml"),
+        )
+        .unwrap();
+        assert!(matches!(
+            check_runs(&long, 10),
+            Err(RunError::NotPredictable { file, .. }) if file == "long.toml"
+        ));
+    }
+
+    /// `summary.json` is built from the outcome alone: the same runs give the same summary,
+    /// and it carries the comparison's numbers.
+    #[test]
+    fn the_summary_is_the_comparison() {
+        let s = scenario("paper/to-hold");
+        let o = simulate_and_compare(&s, 200, 0, &|_| {});
+        let a = Summary::of(&s, &o, vec!["extra".into()]);
+        assert_eq!(a.runs, 200);
+        assert_eq!(a.mean_coverage, o.cmp.mean_coverage);
+        assert_eq!(a.confirmed, o.cmp.confirmed);
+        assert_eq!(a.vehicles.len(), s.vehicles.len());
+        assert_eq!(a.assumptions.last().map(String::as_str), Some("extra"));
+        let again = simulate_and_compare(&s, 200, 0, &|_| {});
+        let b = Summary::of(&s, &again, vec!["extra".into()]);
+        assert_eq!(
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(&b).unwrap()
+        );
+    }
+}

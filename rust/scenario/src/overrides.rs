@@ -1,0 +1,172 @@
+//! `--set PATH=VALUE`: a scenario with some of its numbers replaced, validated as a whole
+//! file. The raw TOML is edited here, in the crate that owns it, so that no other code sees
+//! unvalidated input (`platoon sweep` uses it for every grid point).
+//!
+//! A path names a field of the scenario file: `vehicles.1.p`, `channels.shock`,
+//! `vehicles.2.controller.gain`. A number in the path picks an entry of an array of tables,
+//! counting from 1 (`vehicles.2` is the second `[[vehicles]]` table). The field must exist
+//! already, or its table must (a new field is then checked by the validation like any other).
+
+use crate::{Scenario, ScenarioError};
+use std::path::{Path, PathBuf};
+
+/// A scenario file, parsed but not yet validated, that values can be put into.
+#[derive(Debug, Clone)]
+pub struct Overrides {
+    doc: toml::Table,
+    path: PathBuf,
+}
+
+/// Why a set of overrides does not give a scenario.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OverrideError {
+    /// The path does not name a number of the file.
+    #[error("{path}: {message}")]
+    Path { path: String, message: String },
+    /// The file with the values put in is not a valid scenario.
+    #[error("{0}")]
+    Invalid(ScenarioError),
+}
+
+impl Overrides {
+    /// Reads `path`, which must be a valid scenario as it is; returns it as well.
+    pub fn load(path: &Path) -> Result<(Self, Scenario), ScenarioError> {
+        let base = Scenario::load(path)?;
+        let doc: toml::Table = toml::from_str(&base.source).map_err(|e| ScenarioError {
+            file: path.display().to_string(),
+            line: None,
+            column: None,
+            field: String::new(),
+            message: e.message().trim().to_string(),
+        })?;
+        Ok((
+            Self {
+                doc,
+                path: path.to_path_buf(),
+            },
+            base,
+        ))
+    }
+
+    /// Whether `path` names a number of the file that `value` can replace.
+    pub fn check(&self, path: &str, value: f64) -> Result<(), OverrideError> {
+        put(&mut self.doc.clone(), path, value).map_err(|message| OverrideError::Path {
+            path: path.to_string(),
+            message,
+        })
+    }
+
+    /// The scenario with each `(path, value)` put in, validated as a whole file. Lines in
+    /// the errors refer to the edited copy, so use their field and message.
+    pub fn apply(&self, sets: &[(&str, f64)]) -> Result<Scenario, OverrideError> {
+        let mut doc = self.doc.clone();
+        for &(path, value) in sets {
+            put(&mut doc, path, value).map_err(|message| OverrideError::Path {
+                path: path.to_string(),
+                message,
+            })?;
+        }
+        let text = toml::to_string(&doc).map_err(|e| OverrideError::Path {
+            path: String::new(),
+            message: e.to_string(),
+        })?;
+        Scenario::parse(&text, &self.path).map_err(OverrideError::Invalid)
+    }
+}
+
+/// Puts `value` at `path` in the scenario document. The field must exist already or its table
+/// must (a new field is then checked by the scenario validation like any other).
+fn put(doc: &mut toml::Table, path: &str, value: f64) -> Result<(), String> {
+    let parts: Vec<&str> = path.split('.').collect();
+    let mut here: &mut toml::Value = doc
+        .get_mut(parts[0])
+        .ok_or_else(|| format!("the scenario has no field '{}'", parts[0]))?;
+    let mut walked = parts[0].to_string();
+    for (depth, part) in parts.iter().enumerate().skip(1) {
+        let last = depth == parts.len() - 1;
+        here = match here {
+            toml::Value::Array(items) => {
+                let j: usize = part.parse().map_err(|_| {
+                    format!("'{walked}' is an array: '{part}' must be an index counting from 1")
+                })?;
+                let len = items.len();
+                items.get_mut(j.wrapping_sub(1)).ok_or_else(|| {
+                    format!("'{walked}' has {len} entries; index {j} is not one of them (they count from 1)")
+                })?
+            }
+            toml::Value::Table(t) => {
+                if last && !t.contains_key(*part) {
+                    t.insert(part.to_string(), toml::Value::Float(value));
+                    return Ok(());
+                }
+                t.get_mut(*part)
+                    .ok_or_else(|| format!("'{walked}' has no field '{part}'"))?
+            }
+            _ => return Err(format!("'{walked}' is a value, not a table or an array")),
+        };
+        walked = format!("{walked}.{part}");
+    }
+    *here = match here {
+        toml::Value::Integer(_) => {
+            if value.fract() != 0.0 || value.abs() > 9.0e15 {
+                return Err(format!(
+                    "'{path}' is an integer field; {value} is not an integer"
+                ));
+            }
+            toml::Value::Integer(value as i64)
+        }
+        toml::Value::Float(_) => toml::Value::Float(value),
+        _ => return Err(format!("'{path}' is not a number, so it cannot be swept")),
+    };
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper(stem: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../sumo_scenarios/paper")
+            .join(format!("{stem}.toml"))
+    }
+
+    /// A value put in gives the same scenario as the file edited by hand.
+    #[test]
+    fn an_override_is_the_hand_edited_file() {
+        let file = paper("arrival-rates-case2-p050-p090");
+        let (o, base) = Overrides::load(&file).unwrap();
+        let s = o.apply(&[("vehicles.2.p", 0.7)]).unwrap();
+        assert_eq!(s.vehicles[1].p, 0.7);
+        assert_ne!(base.vehicles[1].p, 0.7);
+        let text = std::fs::read_to_string(&file).unwrap();
+        let edited = Scenario::parse(&text.replacen("p = 0.9", "p = 0.7", 1), &file).unwrap();
+        assert_eq!(s.vehicles[1].model, edited.vehicles[1].model);
+        assert_eq!(s.vehicles[1].p, edited.vehicles[1].p);
+        // Integers stay integers; a fraction there is refused.
+        assert!(o.apply(&[("steps", 50.0)]).unwrap().steps == 50);
+        assert!(matches!(
+            o.check("steps", 50.5),
+            Err(OverrideError::Path { .. })
+        ));
+    }
+
+    /// Paths that name no number are refused with what is wrong; values the validation
+    /// rejects come back as the scenario error naming the field.
+    #[test]
+    fn bad_paths_and_values_are_named() {
+        let (o, _) = Overrides::load(&paper("homogeneous-p090")).unwrap();
+        let path_error = |p: &str| match o.check(p, 1.0) {
+            Err(OverrideError::Path { message, .. }) => message,
+            other => panic!("{p}: {other:?}"),
+        };
+        assert!(path_error("nothing").contains("no field 'nothing'"));
+        assert!(path_error("vehicles.3.p").contains("index 3"));
+        assert!(path_error("vehicles.x.p").contains("counting from 1"));
+        assert!(path_error("vehicles.1.strategy").contains("not a number"));
+        match o.apply(&[("vehicles.1.p", 1.5)]) {
+            Err(OverrideError::Invalid(e)) => assert_eq!(e.field, "vehicles[0].p"),
+            other => panic!("{other:?}"),
+        }
+    }
+}
