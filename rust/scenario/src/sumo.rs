@@ -1,0 +1,256 @@
+//! `[sumo]`: the road scene of a co-simulation, its files and the route, checked against
+//! the network before anything runs.
+
+use super::*;
+
+/// A file of a SUMO scene: a path (resolved against the scenario's folder) or a file inside
+/// the installed SUMO package (`sumo:<path>`, resolved by the bridge).
+#[derive(Debug, Clone, PartialEq)]
+pub enum SumoFile {
+    Path(PathBuf),
+    Package(String),
+}
+
+impl SumoFile {
+    /// The form the bridge takes: an absolute path, or `sumo:<path>`.
+    pub fn to_bridge(&self) -> String {
+        match self {
+            SumoFile::Path(p) => p.display().to_string(),
+            SumoFile::Package(p) => format!("sumo:{p}"),
+        }
+    }
+}
+
+/// The `[sumo]` table: the road scene of a co-simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SumoScene {
+    pub net: SumoFile,
+    pub routes: Vec<SumoFile>,
+    pub additional: Vec<SumoFile>,
+    /// The edges the platoon drives, in order.
+    pub route: Vec<String>,
+    /// Where the leader's front starts on the first edge [m].
+    pub depart_pos: f64,
+    pub depart_lane: u32,
+    /// SUMO time at which the platoon is inserted (warm-up for traffic) [s].
+    pub begin: f64,
+    /// false: commands are realised exactly; true: the vehicle type's limits apply.
+    pub respect_limits: bool,
+    pub accel: f64,
+    pub decel: f64,
+    pub max_speed: f64,
+    /// Extra SUMO options, passed as argv (never through a shell).
+    pub options: Vec<String>,
+}
+
+/// SUMO options that the bridge sets itself; a scene may not give them.
+pub const BRIDGE_SUMO_OPTIONS: &[&str] = &[
+    "-n",
+    "--net-file",
+    "-r",
+    "--route-files",
+    "-a",
+    "--additional-files",
+    "--step-length",
+    "--seed",
+    "--time-to-teleport",
+    "--collision.action",
+    "--no-step-log",
+    "--begin",
+    "-b",
+    "--start",
+    "--quit-on-end",
+    "--remote-port",
+];
+
+pub(crate) fn sumo_file(
+    src: &Source,
+    value: &str,
+    sp: Option<std::ops::Range<usize>>,
+    field: &str,
+    base: &Path,
+) -> Result<SumoFile, ScenarioError> {
+    if let Some(inner) = value.strip_prefix("sumo:") {
+        if inner.is_empty() || inner.contains("..") {
+            return Err(src.error(
+                sp,
+                field,
+                format!("\"{value}\": expected sumo:<path inside the SUMO package>"),
+            ));
+        }
+        return Ok(SumoFile::Package(inner.to_string()));
+    }
+    let p = base.join(value);
+    if !p.is_file() {
+        return Err(src.error(sp, field, format!("file not found: {}", p.display())));
+    }
+    Ok(SumoFile::Path(p.canonicalize().unwrap_or(p)))
+}
+
+/// The route against the network: every edge is a normal edge of the net, and each one leads
+/// to the next (a `<connection>` from one to the other). A `sumo:` network is checked by SUMO
+/// itself when the bridge loads it.
+pub(crate) fn check_route(net: &Path, route: &[String]) -> Result<(), String> {
+    let text = std::fs::read_to_string(net)
+        .map_err(|e| format!("cannot read the net {}: {e}", net.display()))?;
+    let doc = roxmltree::Document::parse(&text)
+        .map_err(|e| format!("the net {} is not valid XML: {e}", net.display()))?;
+    let mut edges = std::collections::HashSet::new();
+    let mut connected = std::collections::HashSet::new();
+    for node in doc.root_element().children().filter(|n| n.is_element()) {
+        match node.tag_name().name() {
+            "edge" if node.attribute("function") != Some("internal") => {
+                if let Some(id) = node.attribute("id") {
+                    edges.insert(id);
+                }
+            }
+            "connection" => {
+                if let (Some(a), Some(b)) = (node.attribute("from"), node.attribute("to")) {
+                    connected.insert((a, b));
+                }
+            }
+            _ => {}
+        }
+    }
+    if edges.is_empty() {
+        return Err(format!(
+            "the net {} has no edges: is it a SUMO network?",
+            net.display()
+        ));
+    }
+    for e in route {
+        if !edges.contains(e.as_str()) {
+            return Err(format!("edge \"{e}\" is not in the net {}", net.display()));
+        }
+    }
+    for w in route.windows(2) {
+        if !connected.contains(&(w[0].as_str(), w[1].as_str())) {
+            return Err(format!(
+                "the route is not connected: no connection from edge \"{}\" to edge \"{}\" in the net {}",
+                w[0],
+                w[1],
+                net.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn validate_sumo(
+    src: &Source,
+    raw: &Spanned<RawSumo>,
+    path: &Path,
+) -> Result<SumoScene, ScenarioError> {
+    let r = raw.get_ref();
+    let base = path.parent().unwrap_or(Path::new("."));
+    let net = sumo_file(src, r.net.get_ref(), span(&r.net), "sumo.net", base)?;
+    let list =
+        |v: &Option<Spanned<Vec<String>>>, field: &str| -> Result<Vec<SumoFile>, ScenarioError> {
+            match v {
+                None => Ok(vec![]),
+                Some(l) => l
+                    .get_ref()
+                    .iter()
+                    .map(|f| sumo_file(src, f, span(l), field, base))
+                    .collect(),
+            }
+        };
+    let routes = list(&r.routes, "sumo.routes")?;
+    let additional = list(&r.additional, "sumo.additional")?;
+    let route = r.route.get_ref().clone();
+    if route.is_empty() || route.iter().any(|e| e.trim().is_empty()) {
+        return Err(src.error(
+            span(&r.route),
+            "sumo.route",
+            "expected the platoon's edges, in order",
+        ));
+    }
+    if let SumoFile::Path(net_path) = &net {
+        check_route(net_path, &route).map_err(|m| src.error(span(&r.route), "sumo.route", m))?;
+    }
+    let depart_pos = finite(src, &r.depart_pos, "sumo.depart_pos")?;
+    if depart_pos < 0.0 {
+        return Err(src.error(
+            span(&r.depart_pos),
+            "sumo.depart_pos",
+            format!("expected a position >= 0 m, got {depart_pos}"),
+        ));
+    }
+    let depart_lane = match &r.depart_lane {
+        None => 0,
+        Some(l) if *l.get_ref() >= 0 => *l.get_ref() as u32,
+        Some(l) => {
+            return Err(src.error(
+                span(l),
+                "sumo.depart_lane",
+                format!("expected a lane index >= 0, got {}", l.get_ref()),
+            ))
+        }
+    };
+    let begin = match &r.begin {
+        None => 0.0,
+        Some(b) => {
+            let v = finite(src, b, "sumo.begin")?;
+            if v < 0.0 {
+                return Err(src.error(
+                    span(b),
+                    "sumo.begin",
+                    format!("expected a time >= 0 s, got {v}"),
+                ));
+            }
+            v
+        }
+    };
+    let vt = r.vtype.as_ref();
+    let positive = |x: Option<f64>, name: &str, default: f64| -> Result<f64, ScenarioError> {
+        let v = x.unwrap_or(default);
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(src.error(
+                vt.and_then(span),
+                format!("sumo.vtype.{name}"),
+                format!("expected a value > 0, got {v}"),
+            ))
+        }
+    };
+    let (accel, decel, max_speed) = match vt {
+        None => (2.6, 4.5, 50.0),
+        Some(v) => {
+            let v = v.get_ref();
+            (
+                positive(v.accel, "accel", 2.6)?,
+                positive(v.decel, "decel", 4.5)?,
+                positive(v.max_speed, "max_speed", 50.0)?,
+            )
+        }
+    };
+    let options = r
+        .options
+        .as_ref()
+        .map_or_else(Vec::new, |o| o.get_ref().clone());
+    for opt in &options {
+        let name = opt.split('=').next().unwrap_or(opt);
+        if BRIDGE_SUMO_OPTIONS.contains(&name) {
+            return Err(src.error(
+                r.options.as_ref().and_then(span),
+                "sumo.options",
+                format!("{name} is set by the bridge itself; remove it"),
+            ));
+        }
+    }
+    Ok(SumoScene {
+        net,
+        routes,
+        additional,
+        route,
+        depart_pos,
+        depart_lane,
+        begin,
+        respect_limits: r.respect_limits.unwrap_or(false),
+        accel,
+        decel,
+        max_speed,
+        options,
+    })
+}
