@@ -156,6 +156,26 @@ pub struct Departures {
     pub missing: Vec<(usize, usize)>,
 }
 
+impl Departures {
+    /// The events of step `k` from the members' state flags: the one decoder of the flag
+    /// bits ([`platoon_wire::flags`]), for live runs and recordings alike.
+    pub fn add(&mut self, k: usize, flags: &[u8]) {
+        use platoon_wire::flags::*;
+        for (i, f) in flags.iter().enumerate() {
+            for (bit, list) in [
+                (CLIPPED, &mut self.clipped),
+                (COLLIDED, &mut self.collided),
+                (TELEPORTED, &mut self.teleported),
+                (MISSING, &mut self.missing),
+            ] {
+                if f & bit != 0 {
+                    list.push((k, i));
+                }
+            }
+        }
+    }
+}
+
 /// One finished run.
 #[derive(Debug, Clone)]
 pub struct RunResult {
@@ -569,21 +589,7 @@ pub fn run_on(
                 ),
             ));
         }
-        for (i, f) in state.flags.iter().enumerate() {
-            use platoon_wire::flags::*;
-            if f & CLIPPED != 0 {
-                departures.clipped.push((k, i));
-            }
-            if f & COLLIDED != 0 {
-                departures.collided.push((k, i));
-            }
-            if f & TELEPORTED != 0 {
-                departures.teleported.push((k, i));
-            }
-            if f & MISSING != 0 {
-                departures.missing.push((k, i));
-            }
-        }
+        departures.add(k, &state.flags);
         if k == 0 {
             start.copy_from_slice(&state.position);
         }

@@ -16,6 +16,15 @@ use std::path::Path;
 
 pub const FLUSH_EVERY: u64 = 200;
 
+/// The scenario text and file, once per recording.
+pub const TOPIC_SCENARIO: &str = "/platoon/scenario";
+/// What the bridge reported, per run and step.
+pub const TOPIC_STATE: &str = "/platoon/state";
+/// Speeds and channel outcomes, per run and step.
+pub const TOPIC_COMMAND: &str = "/platoon/command";
+/// Tracking errors with the prediction for the step.
+pub const TOPIC_TRACKING: &str = "/platoon/tracking";
+
 fn schema(title: &str, props: &[(&str, &str)]) -> Vec<u8> {
     let mut properties = serde_json::Map::new();
     for (name, ty) in props {
@@ -143,10 +152,10 @@ impl Recorder {
                 ],
             ),
         )?;
-        let scen = w.add_channel(s_scen, "/platoon/scenario", "json", &none)?;
-        let state = w.add_channel(s_state, "/platoon/state", "json", &none)?;
-        let command = w.add_channel(s_cmd, "/platoon/command", "json", &none)?;
-        let tracking = w.add_channel(s_track, "/platoon/tracking", "json", &none)?;
+        let scen = w.add_channel(s_scen, TOPIC_SCENARIO, "json", &none)?;
+        let state = w.add_channel(s_state, TOPIC_STATE, "json", &none)?;
+        let command = w.add_channel(s_cmd, TOPIC_COMMAND, "json", &none)?;
+        let tracking = w.add_channel(s_track, TOPIC_TRACKING, "json", &none)?;
         let file = scenario_file.display().to_string();
         let msg = serde_json::to_vec(&serde_json::json!({"text": scenario_text, "file": file}))
             .expect("JSON");
@@ -241,5 +250,158 @@ impl Recorder {
 
     pub fn finish(mut self) -> McapResult<()> {
         self.w.finish().map(|_| ())
+    }
+}
+
+/// One run as a recording has it: `ζ` and the leader position by step, and its SUMO events.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordedRun {
+    pub zeta: BTreeMap<u64, Vec<f64>>,
+    pub leader: BTreeMap<u64, f64>,
+    pub departures: crate::Departures,
+}
+
+/// What [`read`] gives back of a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    /// The scenario text and the file it was read from.
+    pub text: String,
+    pub file: std::path::PathBuf,
+    pub runs: BTreeMap<u64, RecordedRun>,
+}
+
+/// Why a recording cannot be read back.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReadError {
+    #[error("not a readable MCAP file: {0}")]
+    NotMcap(String),
+    #[error("unreadable record: {0}")]
+    Record(String),
+    #[error("a message is not JSON: {0}")]
+    NotJson(String),
+    #[error("no {TOPIC_SCENARIO} message with the scenario text and file")]
+    NoScenario,
+}
+
+/// Reads a recording written by [`Recorder`]: the scenario, and per run the tracking errors,
+/// the leader's position and the SUMO events (decoded from the state flags).
+pub fn read(bytes: &[u8]) -> Result<Recording, ReadError> {
+    let nums = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
+            .unwrap_or_default()
+    };
+    let (mut text, mut file) = (None, None);
+    let mut runs: BTreeMap<u64, RecordedRun> = BTreeMap::new();
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| ReadError::NotMcap(e.to_string()))?;
+    for m in stream {
+        let m = m.map_err(|e| ReadError::Record(e.to_string()))?;
+        let v: serde_json::Value =
+            serde_json::from_slice(&m.data).map_err(|e| ReadError::NotJson(e.to_string()))?;
+        let (run, step) = (
+            v["run"].as_u64().unwrap_or(0),
+            v["step"].as_u64().unwrap_or(0),
+        );
+        match m.channel.topic.as_str() {
+            TOPIC_SCENARIO => {
+                text = v["text"].as_str().map(str::to_string);
+                file = v["file"].as_str().map(std::path::PathBuf::from);
+            }
+            TOPIC_TRACKING => {
+                runs.entry(run)
+                    .or_default()
+                    .zeta
+                    .insert(step, nums(&v["zeta"]));
+            }
+            TOPIC_STATE => {
+                let e = runs.entry(run).or_default();
+                if let Some(p0) = nums(&v["position"]).first() {
+                    e.leader.insert(step, *p0);
+                }
+                let flags: Vec<u8> = v["flags"]
+                    .as_array()
+                    .map(|a| {
+                        a.iter()
+                            .filter_map(|x| x.as_u64())
+                            .map(|x| x as u8)
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                e.departures.add(step as usize, &flags);
+            }
+            _ => {}
+        }
+    }
+    match (text, file) {
+        (Some(text), Some(file)) => Ok(Recording { text, file, runs }),
+        _ => Err(ReadError::NoScenario),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_wire::{flags, Command, State};
+
+    /// Write a recording, read it back: the scenario, every run's tracking errors, leader
+    /// positions and flag events come back as they went in.
+    #[test]
+    fn a_recording_reads_back_what_was_written() {
+        let dir = std::env::temp_dir().join(format!("platoon-record-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.mcap");
+        let mut rec = Recorder::create(&path, "name = \"x\"", Path::new("/s/x.toml"), 0.5).unwrap();
+        for run in [3u64, 7] {
+            for step in 0..4u64 {
+                let mut f = vec![0u8; 3];
+                if run == 7 && step == 2 {
+                    f[1] = flags::CLIPPED | flags::COLLIDED;
+                    f[2] = flags::MISSING;
+                }
+                let st = State {
+                    seq: step,
+                    run: run as u32,
+                    time: 0.5 * step as f64,
+                    position: vec![10.0 * step as f64 + run as f64, 1.0, 2.0],
+                    speed: vec![1.0; 3],
+                    gap: vec![0.0; 3],
+                    between: vec![0; 3],
+                    flags: f,
+                };
+                rec.state(run, &st).unwrap();
+                let cmd = Command {
+                    seq: step,
+                    run: run as u32,
+                    speed: vec![1.0; 3],
+                    theta: vec![1, 1, 0],
+                };
+                rec.command(run, &cmd).unwrap();
+                let z = [step as f64, -(step as f64)];
+                rec.tracking(run, step, &z, &[0.0, 0.0], &[1.0, 1.0])
+                    .unwrap();
+            }
+        }
+        rec.finish().unwrap();
+        let r = read(&std::fs::read(&path).unwrap()).unwrap();
+        assert_eq!(r.text, "name = \"x\"");
+        assert_eq!(r.file, Path::new("/s/x.toml"));
+        assert_eq!(r.runs.keys().copied().collect::<Vec<_>>(), vec![3, 7]);
+        for (run, rr) in &r.runs {
+            assert_eq!(rr.zeta.len(), 4);
+            assert_eq!(rr.zeta[&2], vec![2.0, -2.0]);
+            assert_eq!(rr.leader[&3], 30.0 + *run as f64);
+        }
+        let d = &r.runs[&7].departures;
+        assert_eq!(d.clipped, vec![(2, 1)]);
+        assert_eq!(d.collided, vec![(2, 1)]);
+        assert_eq!(d.missing, vec![(2, 2)]);
+        assert!(d.teleported.is_empty());
+        assert_eq!(r.runs[&3].departures, crate::Departures::default());
+        // Not a recording: said, not a panic.
+        assert!(matches!(
+            read(b"not mcap"),
+            Err(ReadError::NotMcap(_) | ReadError::Record(_))
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

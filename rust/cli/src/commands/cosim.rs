@@ -626,78 +626,8 @@ pub fn rebuild(dir: &Path) -> Result<()> {
     let path = dir.join("cosim.mcap");
     let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
     let bad = |why: String| InputError(format!("{}: {why}", path.display()));
-    let (mut text, mut file) = (None, None);
-    // run -> (zeta by step, leader position by step, SUMO events)
-    let mut runs: BTreeMap<
-        u64,
-        (
-            BTreeMap<u64, Vec<f64>>,
-            BTreeMap<u64, f64>,
-            platoon_cosim::Departures,
-        ),
-    > = BTreeMap::new();
-    let nums = |v: &serde_json::Value| -> Vec<f64> {
-        v.as_array()
-            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
-            .unwrap_or_default()
-    };
-    let stream = platoon_cosim::mcap::MessageStream::new(&bytes)
-        .map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
-    for m in stream {
-        let m = m.map_err(|e| bad(format!("unreadable record: {e}")))?;
-        let v: serde_json::Value = serde_json::from_slice(&m.data)
-            .map_err(|e| bad(format!("a message is not JSON: {e}")))?;
-        let (run, step) = (
-            v["run"].as_u64().unwrap_or(0),
-            v["step"].as_u64().unwrap_or(0),
-        );
-        match m.channel.topic.as_str() {
-            "/platoon/scenario" => {
-                text = v["text"].as_str().map(str::to_string);
-                file = v["file"].as_str().map(std::path::PathBuf::from);
-            }
-            "/platoon/tracking" => {
-                runs.entry(run)
-                    .or_default()
-                    .0
-                    .insert(step, nums(&v["zeta"]));
-            }
-            "/platoon/state" => {
-                let e = runs.entry(run).or_default();
-                if let Some(p0) = nums(&v["position"]).first() {
-                    e.1.insert(step, *p0);
-                }
-                let flags: Vec<u64> = v["flags"]
-                    .as_array()
-                    .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
-                    .unwrap_or_default();
-                for (i, f) in flags.iter().enumerate() {
-                    use platoon_cosim::platoon_wire::flags::*;
-                    let at = (step as usize, i);
-                    let d = &mut e.2;
-                    for (bit, list) in [
-                        (CLIPPED, &mut d.clipped),
-                        (COLLIDED, &mut d.collided),
-                        (TELEPORTED, &mut d.teleported),
-                        (MISSING, &mut d.missing),
-                    ] {
-                        if f & bit as u64 != 0 {
-                            list.push(at);
-                        }
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    let (text, file) = match (text, file) {
-        (Some(t), Some(f)) => (t, f),
-        _ => {
-            return Err(
-                bad("no /platoon/scenario message with the scenario text and file".into()).into(),
-            )
-        }
-    };
+    let platoon_cosim::record::Recording { text, file, runs } =
+        platoon_cosim::record::read(&bytes).map_err(|e| bad(e.to_string()))?;
     let s = Scenario::parse(&text, &file).map_err(|e| {
         bad(format!(
             "the recorded scenario cannot be read against {} (its network must be where it was): {e}",
@@ -706,7 +636,15 @@ pub fn rebuild(dir: &Path) -> Result<()> {
     })?;
     let steps = s.steps + 1;
     let mut results = Vec::new();
-    for (run, (zeta, leader, departures)) in runs {
+    for (
+        run,
+        platoon_cosim::record::RecordedRun {
+            zeta,
+            leader,
+            departures,
+        },
+    ) in runs
+    {
         if zeta.len() != steps {
             continue; // a run without its tracking messages: not completed
         }
