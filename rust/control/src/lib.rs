@@ -13,6 +13,21 @@
 use platoon_lti::StateSpace;
 use platoon_mss::{Strategy, VehicleBlocks};
 
+/// The tracking error of section 2, `ζ_i(k) = y_{i-1}(k) - (1 + h_i) y_i(k) + h_i y_i(k-1)`
+/// (`y_{i-1} - w_i` with the constant-time-headway spacing `w_i`), in the paper's frame. The
+/// simulator and the co-simulation both compute it here, in this order of operations.
+#[inline(always)]
+pub fn tracking_error(h: f64, y_pred: f64, y_own: f64, y_last: f64) -> f64 {
+    y_pred - (1.0 + h) * y_own + h * y_last
+}
+
+/// The real gap to the predecessor, `y_{i-1} - y_i + min_gap_i`: the paper's frame shifts
+/// each position by the lengths and standstill gaps ahead of it (NOTES.md item 5).
+#[inline(always)]
+pub fn gap(y_pred: f64, y_own: f64, min_gap: f64) -> f64 {
+    y_pred - y_own + min_gap
+}
+
 /// Lanes advanced together by the `*_at` kernels: one AVX-512 register of `f64`, two AVX2
 /// ones. The slice methods run whole chunks of `W` lanes, then the rest one by one; the
 /// arithmetic of a lane is the same either way, to the bit.

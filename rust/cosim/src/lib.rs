@@ -605,7 +605,7 @@ pub fn run_on(
             gaps[i] = if g.is_finite() {
                 g
             } else {
-                y[i] - y[i + 1] + s.vehicles[i].min_gap
+                platoon_control::gap(y[i], y[i + 1], s.vehicles[i].min_gap)
             };
         }
         sampler.draw(k as u64, needs_gaps.then_some(&gaps[..]), &mut theta);
@@ -627,7 +627,7 @@ pub fn run_on(
                 VehicleKind::Custom(_) => unreachable!("rejected above"),
             };
             let (y_pred, y_own) = (y[i], y[i + 1]);
-            let zk = y_pred - (1.0 + h) * y_own + h * y_last[i + 1];
+            let zk = platoon_control::tracking_error(h, y_pred, y_own, y_last[i + 1]);
             z_k.push(zk);
             let mut uhat = [0.0];
             ctrl[i].step(&[theta[i]], &[y_pred], &[y_own], &mut uhat);

@@ -188,12 +188,12 @@ fn blocks_at<const M: usize>(
     let yl: &[f64; M] = y_last[r.clone()].try_into().unwrap();
     let mut gaps = [0.0; M];
     for k in 0..M {
-        gaps[k] = yp[k] - y_own[k] + min_gap;
+        gaps[k] = platoon_control::gap(yp[k], y_own[k], min_gap);
     }
     let theta = sampler.draw_at::<M>(ls, off, &gaps);
     let mut zeta = [0.0; M];
     for k in 0..M {
-        zeta[k] = yp[k] - (1.0 + h) * y_own[k] + h * yl[k];
+        zeta[k] = platoon_control::tracking_error(h, yp[k], y_own[k], yl[k]);
     }
     let cmd = controller.step_at::<M>(off, &theta, yp, &y_own);
     plant.advance_at::<M>(off, &cmd);
@@ -299,7 +299,7 @@ fn batch_lanes(
                 Dynamics::Custom(c) => {
                     c.position(own);
                     for l in 0..lanes {
-                        let gap = y_pred[l] - own[l] + min_gap;
+                        let gap = platoon_control::gap(y_pred[l], own[l], min_gap);
                         vo.theta[l] = sampler.draw_at::<1>(&ls, l, &[gap])[0];
                     }
                     c.step(y_pred, &vo.theta, &mut vo.zeta, &mut vo.cmd);
