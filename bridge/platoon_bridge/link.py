@@ -31,14 +31,14 @@ from dataclasses import dataclass
 
 import zenoh
 
-from . import wire
+from . import contract, wire
 from .scene import Scene, SceneConfig, SceneError
 
-EXIT_OK = 0
-EXIT_PROTOCOL = 3
-EXIT_GONE = 4
-EXIT_TIMEOUT = 5
-EXIT_SCENE = 6
+EXIT_OK = contract.EXIT["ok"]
+EXIT_PROTOCOL = contract.EXIT["protocol"]
+EXIT_GONE = contract.EXIT["gone"]
+EXIT_TIMEOUT = contract.EXIT["timeout"]
+EXIT_SCENE = contract.EXIT["scene"]
 
 
 class LinkError(RuntimeError):

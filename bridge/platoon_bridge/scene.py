@@ -25,30 +25,11 @@ from typing import Any, Self
 
 import sumo  # first: it points SUMO_HOME at the package with bin/
 
-from . import wire
+from . import contract, wire
 from .nets import sumo_binary
 
 # Options the bridge sets itself; a scene's extra options must not repeat them.
-BRIDGE_OPTIONS = frozenset(
-    {
-        "-n",
-        "--net-file",
-        "-r",
-        "--route-files",
-        "-a",
-        "--additional-files",
-        "--step-length",
-        "--seed",
-        "--time-to-teleport",
-        "--collision.action",
-        "--no-step-log",
-        "--begin",
-        "-b",
-        "--start",
-        "--quit-on-end",
-        "--remote-port",
-    }
-)
+BRIDGE_OPTIONS = contract.BRIDGE_SUMO_OPTIONS
 # Speed mode with limits: max accel (2), max decel (4), right of way (8) and red lights (16),
 # but not the car-following safe speed (1), so the controller's behaviour shows.
 RESPECT_LIMITS_SPEED_MODE = 30

@@ -16,18 +16,20 @@ import sys
 from array import array
 from dataclasses import dataclass, field
 
+from . import contract
+
 MAGIC = b"PLTN"
-VERSION = 1
+VERSION = contract.WIRE_VERSION
 KIND_STATE = 1
 KIND_COMMAND = 2
 _HEADER = struct.Struct("<4sHHQ")
 _COUNTS = struct.Struct("<II")
 _LITTLE = sys.byteorder == "little"
 
-COLLIDED = 1
-TELEPORTED = 2
-CLIPPED = 4
-MISSING = 8
+COLLIDED = contract.FLAGS["collided"]
+TELEPORTED = contract.FLAGS["teleported"]
+CLIPPED = contract.FLAGS["clipped"]
+MISSING = contract.FLAGS["missing"]
 
 
 class WireError(ValueError):
@@ -166,42 +168,42 @@ def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int]:
 
 
 def state_key(run_id: str) -> str:
-    return f"platoon/{run_id}/state"
+    return contract.key("state", run=run_id)
 
 
 def command_key(run_id: str) -> str:
-    return f"platoon/{run_id}/command"
+    return contract.key("command", run=run_id)
 
 
 def bridge_alive_key(run_id: str) -> str:
-    return f"platoon/{run_id}/alive/bridge"
+    return contract.key("bridge_alive", run=run_id)
 
 
 def controller_alive_key(run_id: str) -> str:
-    return f"platoon/{run_id}/alive/controller"
+    return contract.key("controller_alive", run=run_id)
 
 
 def scene_key(run_id: str) -> str:
-    return f"platoon/{run_id}/scene"
+    return contract.key("scene", run=run_id)
 
 
 def pool_worker_key(pool: str, worker_id: str) -> str:
     """A worker bridge's liveliness token in a pool."""
-    return f"platoon/pool/{pool}/workers/{worker_id}"
+    return contract.key("pool_worker", pool=pool, worker=worker_id)
 
 
 def pool_coordinator_key(pool: str) -> str:
     """The coordinator's liveliness token: a worker that ``platoon cosim`` spawned exits when it
     goes."""
-    return f"platoon/pool/{pool}/coordinator"
+    return contract.key("pool_coordinator", pool=pool)
 
 
 def pool_next_key(pool: str, worker_id: str) -> str:
     """Worker to coordinator, a query before each run: the reply is the next run id, or empty
     when there is no more work."""
-    return f"platoon/pool/{pool}/workers/{worker_id}/next"
+    return contract.key("pool_next", pool=pool, worker=worker_id)
 
 
 def timing_key(run_id: str) -> str:
     """Bridge to controller, once after the last state: wall-clock timings (JSON)."""
-    return f"platoon/{run_id}/timing"
+    return contract.key("timing", run=run_id)

@@ -43,25 +43,8 @@ pub struct SumoScene {
     pub options: Vec<String>,
 }
 
-/// SUMO options that the bridge sets itself; a scene may not give them.
-pub const BRIDGE_SUMO_OPTIONS: &[&str] = &[
-    "-n",
-    "--net-file",
-    "-r",
-    "--route-files",
-    "-a",
-    "--additional-files",
-    "--step-length",
-    "--seed",
-    "--time-to-teleport",
-    "--collision.action",
-    "--no-step-log",
-    "--begin",
-    "-b",
-    "--start",
-    "--quit-on-end",
-    "--remote-port",
-];
+/// SUMO options that the bridge sets itself; a scene may not give them (the wire contract).
+pub use platoon_wire::BRIDGE_SUMO_OPTIONS;
 
 pub(crate) fn sumo_file(
     src: &Source,

@@ -61,10 +61,30 @@ fn fixtures_decode_to_the_documented_messages() {
     );
 }
 
+fn contract_file() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../bridge/platoon_bridge/contract.json")
+}
+
+/// The contract file the bridge reads is what these constants generate (regenerate with
+/// the command below after changing one).
+#[test]
+fn the_bridge_contract_file_is_current() {
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(contract_file()).unwrap()).unwrap();
+    assert_eq!(file, crate::contract_json());
+    // Placeholders are the only variable part of a key.
+    assert_eq!(crate::keys::state("r7"), "platoon/r7/state");
+}
+
 /// `cargo test -p platoon-wire -- --ignored regenerate_fixtures` rewrites the fixtures.
 #[test]
 #[ignore]
 fn regenerate_fixtures() {
+    std::fs::write(
+        contract_file(),
+        serde_json::to_string_pretty(&crate::contract_json()).unwrap() + "\n",
+    )
+    .unwrap();
     std::fs::create_dir_all(fixtures()).unwrap();
     std::fs::write(
         fixtures().join("state-v1.bin"),

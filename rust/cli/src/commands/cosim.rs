@@ -343,11 +343,12 @@ pub fn run(s: &Scenario, a: Args) -> Result<Summary> {
     while local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < Duration::from_secs(5) {
         std::thread::sleep(Duration::from_millis(10));
     }
-    // A worker that stopped on the scene itself (exit code 6: a route SUMO cannot drive, a
+    // A worker that stopped on the scene itself (exit::SCENE: a route SUMO cannot drive, a
     // file it cannot load): bad input, said as such.
-    let scene_error = local
-        .iter_mut()
-        .find_map(|b| (b.exited().and_then(|s| s.code()) == Some(6)).then(|| b.stderr_text()));
+    let scene_error = local.iter_mut().find_map(|b| {
+        (b.exited().and_then(|s| s.code()) == Some(platoon_cosim::platoon_wire::exit::SCENE))
+            .then(|| b.stderr_text())
+    });
     drop(local);
     drop(retired);
     bar.finish_and_clear();
