@@ -27,6 +27,7 @@ import queue
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import zenoh
@@ -112,6 +113,10 @@ class Fault:
 class Link:
     run_id: str
     timeout: float
+    # The worker's view of its coordinator: true once it is gone (its token deleted, or the
+    # session alone for over a second). Checked while waiting, so that a wait never outlives
+    # the controller by more than a slice, whatever happened to the run's own token.
+    peer_gone: Callable[[], bool] = lambda: False
 
     def run(self, *, session: zenoh.Session, gui: bool) -> int:
         inbox: queue.Queue = queue.Queue()
@@ -124,9 +129,11 @@ class Link:
                 inbox.put(("gone", None))
 
         sub = session.declare_subscriber(wire.command_key(self.run_id), on_command)
-        watch = session.liveliness().declare_subscriber(wire.controller_alive_key(self.run_id), on_controller)
+        watch = session.liveliness().declare_subscriber(
+            wire.controller_alive_key(self.run_id), on_controller, history=True
+        )
         try:
-            scene_json = self._scene(session)
+            scene_json = self._scene(session, inbox)
             steps = int(scene_json["steps"])
             run = int(scene_json.get("run", 0))
             config = SceneConfig.from_json(scene_json["scene"])
@@ -157,24 +164,41 @@ class Link:
             watch.undeclare()
             sub.undeclare()
 
-    def _scene(self, session: zenoh.Session) -> dict:
+    def _scene(self, session: zenoh.Session, inbox: queue.Queue) -> dict:
+        """The scene of the run, asked for until it comes. Each query waits at most a second,
+        and between queries a controller that went away ends the wait: a query to a dead
+        controller would otherwise block for the whole timeout."""
         deadline = time.monotonic() + self.timeout
-        while time.monotonic() < deadline:
-            for reply in session.get(wire.scene_key(self.run_id), timeout=self.timeout):
+        while (left := deadline - time.monotonic()) > 0:
+            for reply in session.get(wire.scene_key(self.run_id), timeout=min(1.0, left)):
                 if reply.ok is not None:
                     return json.loads(reply.ok.payload.to_bytes())
+            try:
+                kind, _ = inbox.get_nowait()
+            except queue.Empty:
+                kind = None
+            if kind == "gone" or self.peer_gone():
+                raise LinkError(f"run {self.run_id}: the controller is gone before the scene", EXIT_GONE)
             time.sleep(0.05)
         raise LinkError(
             f"run {self.run_id}: no scene from the controller within {self.timeout} s", EXIT_TIMEOUT
         )
 
     def _next_command(self, inbox: queue.Queue, k: int) -> wire.Command:
-        try:
-            kind, payload = inbox.get(timeout=self.timeout)
-        except queue.Empty:
-            raise LinkError(
-                f"run {self.run_id}: no command for step {k} within {self.timeout} s", EXIT_TIMEOUT
-            ) from None
+        deadline = time.monotonic() + self.timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LinkError(
+                    f"run {self.run_id}: no command for step {k} within {self.timeout} s", EXIT_TIMEOUT
+                )
+            try:
+                kind, payload = inbox.get(timeout=min(0.2, left))
+                break
+            except queue.Empty:
+                if self.peer_gone():
+                    gone = f"run {self.run_id}: the controller is gone at step {k}"
+                    raise LinkError(gone, EXIT_GONE) from None
         if kind == "gone":
             raise LinkError(f"run {self.run_id}: the controller is gone at step {k}", EXIT_GONE)
         try:
@@ -278,7 +302,9 @@ def serve_worker(
             if not once:
                 print(f"platoon_bridge: worker {worker_id}: run {run_id}", file=sys.stderr, flush=True)
             try:
-                code = Link(run_id=run_id, timeout=timeout).run(session=session, gui=gui)
+                code = Link(run_id=run_id, timeout=timeout, peer_gone=coordinator_gone).run(
+                    session=session, gui=gui
+                )
             except (LinkError, SceneError) as e:
                 if once:
                     raise

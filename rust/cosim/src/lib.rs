@@ -19,14 +19,13 @@
 //! handed to the bridge.
 
 pub mod record;
+pub mod step;
 
 pub use mcap;
 pub use platoon_wire;
 pub use zenoh;
 
-use platoon_channel::ChannelSampler;
-use platoon_control::{BlockBank, ControllerBank};
-use platoon_scenario::{Scenario, VehicleKind};
+use platoon_scenario::Scenario;
 /// One row of a co-simulated trajectory, in the paper's frame: the simulator's row type, so
 /// that the two write the same `trajectories.csv`.
 pub use platoon_sim::TrajectoryRow as Row;
@@ -467,34 +466,7 @@ pub fn run_on(
         step,
         message,
     };
-    let n = s.vehicles.len();
-    let ts = s.step_length;
-    // Per follower: the runtime controller and the plant remainder G' (SUMO integrates).
-    let mut ctrl = Vec::with_capacity(n);
-    let mut remainder = Vec::with_capacity(n);
-    for v in &s.vehicles {
-        let VehicleKind::Blocks { plant, blocks, .. } = &v.kind else {
-            return Err(CosimError::Setup(format!("follower {}: a custom F_i has no plant to hand to SUMO; co-simulation needs plant and controller", v.index)));
-        };
-        let g_prime = plant
-            .without_pole(1.0, platoon_mss::vehicle::INTEGRATOR_TOL)
-            .ok_or_else(|| {
-                CosimError::Setup(format!(
-                    "follower {}: the plant has no pole at z=1",
-                    v.index
-                ))
-            })?;
-        let ss = g_prime
-            .realize()
-            .map_err(|e| CosimError::Setup(format!("follower {}: G'(z): {e}", v.index)))?;
-        ctrl.push(ControllerBank::new(blocks, 1));
-        remainder.push(BlockBank::new(&ss, 1));
-    }
-    let mut sampler = ChannelSampler::new(&s.channel, s.seed, run, 1);
-    let needs_gaps = matches!(s.channel, platoon_channel::ChannelModel::Distance { .. });
-    let y0 = s.leader_trajectory();
-    let driven_by_sumo = matches!(s.leader, platoon_scenario::Leader::Sumo { .. });
-    let mut leader = Vec::with_capacity(s.steps + 1);
+    let mut stepper = step::Stepper::new(s, run)?;
 
     let scene = serde_json::to_vec(&scene_json(s, run)?).expect("JSON");
     let queryable = z(session
@@ -519,14 +491,6 @@ pub fn run_on(
     // Everything for the run is declared: now the worker may start it.
     *worker.next.lock().expect("lock") = Next::Run(run_id.clone());
 
-    let mut zeta = Vec::with_capacity(s.steps + 1);
-    let mut rows = Vec::new();
-    let mut departures = Departures::default();
-    let (mut state_log, mut command_log) = (Vec::new(), Vec::new());
-    let mut start = vec![0.0; n + 1];
-    let mut y_last = vec![0.0; n + 1];
-    let mut theta = vec![0.0; n];
-    let mut gaps = vec![0.0; n];
     for k in 0..=s.steps {
         let timeout = if k == 0 {
             opts.start_timeout
@@ -576,94 +540,13 @@ pub fn run_on(
         };
         let state = State::decode(&sample.payload().to_bytes())
             .map_err(|e| fail(k as u64, format!("bad state message: {e}")))?;
-        if state.seq != k as u64 {
-            return Err(fail(k as u64, format!("state for step {} arrived at step {k}: lockstep broken (lost, repeated or reordered message)", state.seq)));
-        }
-        if state.position.len() != n + 1 {
-            return Err(fail(
-                k as u64,
-                format!(
-                    "state for {} vehicles, the platoon has {}",
-                    state.position.len(),
-                    n + 1
-                ),
-            ));
-        }
-        departures.add(k, &state.flags);
-        if k == 0 {
-            start.copy_from_slice(&state.position);
-        }
-        // Paper frame: y_i(k) = route position minus start position.
-        let y: Vec<f64> = state
-            .position
-            .iter()
-            .zip(&start)
-            .map(|(p, s0)| p - s0)
-            .collect();
-        for i in 0..n {
-            let g = state.gap[i + 1];
-            gaps[i] = if g.is_finite() {
-                g
-            } else {
-                platoon_control::gap(y[i], y[i + 1], s.vehicles[i].min_gap)
-            };
-        }
-        sampler.draw(k as u64, needs_gaps.then_some(&gaps[..]), &mut theta);
-        let mut z_k = Vec::with_capacity(n);
-        let mut speed = vec![f64::NAN; n + 1];
-        // The commanded leader: v(k) = (y0(k+1) - y0(k)) / Ts.
-        // The commanded leader: v(k) = (y0(k+1) - y0(k)) / Ts; NaN leaves it to SUMO.
-        speed[0] = if driven_by_sumo {
-            f64::NAN
-        } else if k < s.steps {
-            (y0[k + 1] - y0[k]) / ts
-        } else {
-            0.0
-        };
-        leader.push(y[0]);
-        for i in 0..n {
-            let h = match &s.vehicles[i].kind {
-                VehicleKind::Blocks { blocks, .. } => blocks.h,
-                VehicleKind::Custom(_) => unreachable!("rejected above"),
-            };
-            let (y_pred, y_own) = (y[i], y[i + 1]);
-            let zk = platoon_control::tracking_error(h, y_pred, y_own, y_last[i + 1]);
-            z_k.push(zk);
-            let mut uhat = [0.0];
-            ctrl[i].step(&[theta[i]], &[y_pred], &[y_own], &mut uhat);
-            let mut v = [0.0];
-            remainder[i].output(&uhat, &mut v);
-            remainder[i].advance(&uhat);
-            speed[i + 1] = v[0] / ts;
-            rows.push(Row {
-                run,
-                step: k,
-                vehicle: i + 1,
-                position: y_own,
-                zeta: zk,
-                theta: theta[i],
-                command: uhat[0],
-            });
-        }
-        y_last.copy_from_slice(&y);
-        zeta.push(z_k);
-        state_log.push(state);
-        if k == s.steps {
+        let Some(command) = stepper.step(state).map_err(|e| fail(k as u64, e))? else {
             break;
-        }
-        let mut th = vec![1u8];
-        th.extend(theta.iter().map(|t| *t as u8));
-        let command = Command {
-            seq: k as u64,
-            run: run as u32,
-            speed,
-            theta: th,
         };
         z(commands
             .put(command.encode().expect("consistent lengths"))
             .wait())
         .map_err(|e| fail(k as u64, e.to_string()))?;
-        command_log.push(command);
     }
     // The worker's timings are its last message of the run.
     let t = timings
@@ -679,16 +562,7 @@ pub fn run_on(
     let timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
     drop(token);
     drop(queryable);
-    Ok(RunResult {
-        timing,
-        run,
-        zeta,
-        rows,
-        departures,
-        states: state_log,
-        commands: command_log,
-        leader,
-    })
+    Ok(stepper.finish(timing))
 }
 
 /// The Python of the project's virtual environment.

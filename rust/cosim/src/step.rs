@@ -1,0 +1,292 @@
+//! The pure co-simulation step: from the decoded state that the bridge reports for step `k`
+//! to the command for the bridge and the tracking errors, for one run. No Zenoh and no SUMO:
+//! [`crate::run_on`] moves the messages, this computes, so it is tested alone (`tests` below
+//! feeds it an ideal road and checks it against the simulator).
+//!
+//! It runs the same code per vehicle as the simulator: the runtime controller
+//! ([`platoon_control::ControllerBank`]), the channel draws ([`platoon_channel`]) and
+//! [`platoon_control::tracking_error`]; SUMO integrates, so only the plant's remainder
+//! `G'(z) = (z-1) G(z)` is stepped here and its output becomes the commanded speed.
+
+use crate::{CosimError, Departures, Row, RunResult, Timing};
+use platoon_channel::{ChannelModel, ChannelSampler};
+use platoon_control::{BlockBank, ControllerBank};
+use platoon_scenario::{Leader, Scenario, VehicleKind};
+use platoon_wire::{Command, State};
+
+/// One run's controllers, channel draws and records, stepped one state at a time.
+pub struct Stepper {
+    run: u64,
+    steps: usize,
+    ts: f64,
+    y0: Vec<f64>,
+    driven_by_sumo: bool,
+    needs_gaps: bool,
+    h: Vec<f64>,
+    min_gap: Vec<f64>,
+    ctrl: Vec<ControllerBank>,
+    remainder: Vec<BlockBank>,
+    sampler: ChannelSampler,
+    start: Vec<f64>,
+    y_last: Vec<f64>,
+    theta: Vec<f64>,
+    gaps: Vec<f64>,
+    k: usize,
+    zeta: Vec<Vec<f64>>,
+    rows: Vec<Row>,
+    departures: Departures,
+    leader: Vec<f64>,
+    states: Vec<State>,
+    commands: Vec<Command>,
+}
+
+impl Stepper {
+    /// Per follower, the runtime controller and the plant remainder `G'`; the channel draws of
+    /// run `run`.
+    pub fn new(s: &Scenario, run: u64) -> Result<Self, CosimError> {
+        let n = s.vehicles.len();
+        let (mut ctrl, mut remainder, mut h) = (Vec::new(), Vec::new(), Vec::new());
+        for v in &s.vehicles {
+            let VehicleKind::Blocks { plant, blocks, .. } = &v.kind else {
+                return Err(CosimError::Setup(format!("follower {}: a custom F_i has no plant to hand to SUMO; co-simulation needs plant and controller", v.index)));
+            };
+            let g_prime = plant
+                .without_pole(1.0, platoon_mss::vehicle::INTEGRATOR_TOL)
+                .ok_or_else(|| {
+                    CosimError::Setup(format!(
+                        "follower {}: the plant has no pole at z=1",
+                        v.index
+                    ))
+                })?;
+            let ss = g_prime
+                .realize()
+                .map_err(|e| CosimError::Setup(format!("follower {}: G'(z): {e}", v.index)))?;
+            ctrl.push(ControllerBank::new(blocks, 1));
+            remainder.push(BlockBank::new(&ss, 1));
+            h.push(blocks.h);
+        }
+        Ok(Self {
+            run,
+            steps: s.steps,
+            ts: s.step_length,
+            y0: s.leader_trajectory(),
+            driven_by_sumo: matches!(s.leader, Leader::Sumo { .. }),
+            needs_gaps: matches!(s.channel, ChannelModel::Distance { .. }),
+            h,
+            min_gap: s.vehicles.iter().map(|v| v.min_gap).collect(),
+            ctrl,
+            remainder,
+            sampler: ChannelSampler::new(&s.channel, s.seed, run, 1),
+            start: vec![0.0; n + 1],
+            y_last: vec![0.0; n + 1],
+            theta: vec![0.0; n],
+            gaps: vec![0.0; n],
+            k: 0,
+            zeta: Vec::with_capacity(s.steps + 1),
+            rows: Vec::new(),
+            departures: Departures::default(),
+            leader: Vec::with_capacity(s.steps + 1),
+            states: Vec::with_capacity(s.steps + 1),
+            commands: Vec::with_capacity(s.steps),
+        })
+    }
+
+    /// The step the next state must be for.
+    pub fn step_index(&self) -> usize {
+        self.k
+    }
+
+    /// Takes the state of the current step: records it, computes every follower's tracking
+    /// error and command. Returns the command for the bridge, or `None` after the last step.
+    /// A state for another step or another platoon size is an error (lockstep broken).
+    pub fn step(&mut self, state: State) -> Result<Option<Command>, String> {
+        let (k, n) = (self.k, self.h.len());
+        if state.seq != k as u64 {
+            return Err(format!("state for step {} arrived at step {k}: lockstep broken (lost, repeated or reordered message)", state.seq));
+        }
+        if state.position.len() != n + 1 {
+            return Err(format!(
+                "state for {} vehicles, the platoon has {}",
+                state.position.len(),
+                n + 1
+            ));
+        }
+        self.departures.add(k, &state.flags);
+        if k == 0 {
+            self.start.copy_from_slice(&state.position);
+        }
+        // Paper frame: y_i(k) = route position minus start position.
+        let y: Vec<f64> = state
+            .position
+            .iter()
+            .zip(&self.start)
+            .map(|(p, s0)| p - s0)
+            .collect();
+        for i in 0..n {
+            let g = state.gap[i + 1];
+            self.gaps[i] = if g.is_finite() {
+                g
+            } else {
+                platoon_control::gap(y[i], y[i + 1], self.min_gap[i])
+            };
+        }
+        self.sampler.draw(
+            k as u64,
+            self.needs_gaps.then_some(&self.gaps[..]),
+            &mut self.theta,
+        );
+        let mut z_k = Vec::with_capacity(n);
+        let mut speed = vec![f64::NAN; n + 1];
+        // The commanded leader: v(k) = (y0(k+1) - y0(k)) / Ts; NaN leaves it to SUMO.
+        speed[0] = if self.driven_by_sumo {
+            f64::NAN
+        } else if k < self.steps {
+            (self.y0[k + 1] - self.y0[k]) / self.ts
+        } else {
+            0.0
+        };
+        self.leader.push(y[0]);
+        for i in 0..n {
+            let (y_pred, y_own) = (y[i], y[i + 1]);
+            let zk = platoon_control::tracking_error(self.h[i], y_pred, y_own, self.y_last[i + 1]);
+            z_k.push(zk);
+            let mut uhat = [0.0];
+            self.ctrl[i].step(&[self.theta[i]], &[y_pred], &[y_own], &mut uhat);
+            let mut v = [0.0];
+            self.remainder[i].output(&uhat, &mut v);
+            self.remainder[i].advance(&uhat);
+            speed[i + 1] = v[0] / self.ts;
+            self.rows.push(Row {
+                run: self.run,
+                step: k,
+                vehicle: i + 1,
+                position: y_own,
+                zeta: zk,
+                theta: self.theta[i],
+                command: uhat[0],
+            });
+        }
+        self.y_last.copy_from_slice(&y);
+        self.zeta.push(z_k);
+        self.states.push(state);
+        self.k += 1;
+        if k == self.steps {
+            return Ok(None);
+        }
+        let mut theta = vec![1u8];
+        theta.extend(self.theta.iter().map(|t| *t as u8));
+        let command = Command {
+            seq: k as u64,
+            run: self.run as u32,
+            speed,
+            theta,
+        };
+        self.commands.push(command.clone());
+        Ok(Some(command))
+    }
+
+    /// The finished run, with the bridge's timings if it sent them.
+    pub fn finish(self, timing: Option<Timing>) -> RunResult {
+        RunResult {
+            timing,
+            run: self.run,
+            zeta: self.zeta,
+            rows: self.rows,
+            departures: self.departures,
+            states: self.states,
+            commands: self.commands,
+            leader: self.leader,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn scene(stem: &str) -> Scenario {
+        Scenario::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../sumo_scenarios/straight")
+                .join(format!("{stem}.toml")),
+        )
+        .unwrap()
+    }
+
+    /// An ideal road in place of SUMO: every member moves by exactly its commanded speed
+    /// times Ts, so the step must reproduce the simulator's trajectories run by run.
+    fn ideal_road(s: &Scenario, run: u64) -> RunResult {
+        let n = s.vehicles.len();
+        let mut st = Stepper::new(s, run).unwrap();
+        // Route positions: the leader ahead, each follower a length and a gap behind.
+        let mut pos: Vec<f64> = (0..=n).map(|i| 500.0 - 7.0 * i as f64).collect();
+        for k in 0..=s.steps {
+            let state = State {
+                seq: k as u64,
+                run: run as u32,
+                time: k as f64 * s.step_length,
+                position: pos.clone(),
+                speed: vec![0.0; n + 1],
+                gap: vec![f64::NAN; n + 1],
+                between: vec![0; n + 1],
+                flags: vec![0; n + 1],
+            };
+            match st.step(state).unwrap() {
+                Some(c) => {
+                    for (p, v) in pos.iter_mut().zip(&c.speed) {
+                        *p += v * s.step_length;
+                    }
+                }
+                None => break,
+            }
+        }
+        st.finish(None)
+    }
+
+    #[test]
+    fn on_an_ideal_road_the_step_is_the_simulator() {
+        for stem in ["straight", "bursty"] {
+            let s = scene(stem);
+            let sim = platoon_sim::simulate(&s, 3, 3, &|_| {});
+            for run in 0..3u64 {
+                let r = ideal_road(&s, run);
+                assert_eq!(r.zeta.len(), s.steps + 1);
+                let mine: Vec<&Row> = sim.trajectories.iter().filter(|t| t.run == run).collect();
+                assert_eq!(mine.len(), r.rows.len());
+                for (a, b) in r.rows.iter().zip(mine) {
+                    assert_eq!((a.step, a.vehicle, a.theta), (b.step, b.vehicle, b.theta));
+                    assert!(
+                        (a.zeta - b.zeta).abs() < 1e-9,
+                        "{stem} run {run}: {a:?} vs {b:?}"
+                    );
+                    assert!((a.position - b.position).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    /// A state for the wrong step or the wrong platoon is refused, with the step named.
+    #[test]
+    fn a_broken_lockstep_is_an_error() {
+        let s = scene("straight");
+        let n = s.vehicles.len();
+        let state = |seq: u64, m: usize| State {
+            seq,
+            run: 0,
+            time: 0.0,
+            position: vec![0.0; m],
+            speed: vec![0.0; m],
+            gap: vec![0.0; m],
+            between: vec![0; m],
+            flags: vec![0; m],
+        };
+        let mut st = Stepper::new(&s, 0).unwrap();
+        let e = st.step(state(1, n + 1)).unwrap_err();
+        assert!(e.contains("state for step 1 arrived at step 0"), "{e}");
+        let e = st.step(state(0, n)).unwrap_err();
+        assert!(e.contains(&format!("the platoon has {}", n + 1)), "{e}");
+        assert!(st.step(state(0, n + 1)).unwrap().is_some());
+        assert_eq!(st.step_index(), 1);
+    }
+}
