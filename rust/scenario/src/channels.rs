@@ -108,7 +108,66 @@ pub(crate) fn validate_channels(
         .as_ref()
         .map_or("independent", |m| m.get_ref().as_str());
     let model_span = c.model.as_ref().map_or_else(|| span(raw), span);
-    // Fields each model takes; any other present field is an error.
+    check_fields(src, c, model, model_span.clone())?;
+    let channel = match model {
+        "independent" => ChannelModel::Independent { p: required_p()? },
+        "common-shock" => {
+            let p = required_p()?;
+            let s = c.shock.as_ref().ok_or_else(|| src.error(model_span.clone(), "channels.shock", "model = \"common-shock\" needs `shock`, the probability that the shared link state is up"))?;
+            let shock = finite(src, s, "channels.shock")?;
+            if !(shock > 0.0 && shock <= 1.0) {
+                return Err(src.error(
+                    span(s),
+                    "channels.shock",
+                    format!("expected a probability in (0, 1], got {shock}"),
+                ));
+            }
+            if let Some((i, pi)) = p.iter().enumerate().find(|(_, pi)| **pi > shock) {
+                return Err(src.error(span(s), "channels.shock", format!("shock = {shock} is below p = {pi} of follower {}: theta_i = s b_i needs p_i <= shock", i + 1)));
+            }
+            ChannelModel::CommonShock { p, shock }
+        }
+        "covariance" => {
+            let p = required_p()?;
+            let cov = c.covariance.as_ref().ok_or_else(|| {
+                src.error(
+                    model_span.clone(),
+                    "channels.covariance",
+                    "model = \"covariance\" needs `covariance`, the N x N matrix P_Theta",
+                )
+            })?;
+            let m = matrix(src, cov.get_ref(), "channels.covariance".into(), span(cov))?;
+            check_bernoulli_covariance(&m, &p)
+                .map_err(|msg| src.error(span(cov), "channels.covariance", msg))?;
+            ChannelModel::Covariance { p, p_theta: m }
+        }
+        "gilbert-elliott" | "markov" => {
+            let links = validate_markov(src, c, model, n, model_span.clone())?;
+            let p: Vec<f64> = (0..n).map(|i| links.marginal(i)).collect();
+            check_implied(&p, model)?;
+            ChannelModel::Markov {
+                links,
+                gilbert_elliott: model == "gilbert-elliott",
+            }
+        }
+        "distance" => {
+            let (model, nominal_gap, p) = validate_distance(src, c, n, model_span, default_gap)?;
+            check_implied(&p, "distance")?;
+            ChannelModel::Distance { model, nominal_gap }
+        }
+        _ => unreachable!("checked above"),
+    };
+    Ok((channel, seed))
+}
+
+/// The fields each channel model takes: any other field present is an error naming it, and
+/// an unknown model is one too.
+fn check_fields(
+    src: &Source,
+    c: &RawChannels,
+    model: &str,
+    model_span: Option<std::ops::Range<usize>>,
+) -> Result<(), ScenarioError> {
     let present: [(&str, Option<std::ops::Range<usize>>); 17] = [
         ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),
@@ -172,114 +231,70 @@ pub(crate) fn validate_channels(
             ));
         }
     }
-    let channel = match model {
-        "independent" => ChannelModel::Independent { p: required_p()? },
-        "common-shock" => {
-            let p = required_p()?;
-            let s = c.shock.as_ref().ok_or_else(|| src.error(model_span.clone(), "channels.shock", "model = \"common-shock\" needs `shock`, the probability that the shared link state is up"))?;
-            let shock = finite(src, s, "channels.shock")?;
-            if !(shock > 0.0 && shock <= 1.0) {
-                return Err(src.error(
-                    span(s),
-                    "channels.shock",
-                    format!("expected a probability in (0, 1], got {shock}"),
-                ));
-            }
-            if let Some((i, pi)) = p.iter().enumerate().find(|(_, pi)| **pi > shock) {
-                return Err(src.error(span(s), "channels.shock", format!("shock = {shock} is below p = {pi} of follower {}: theta_i = s b_i needs p_i <= shock", i + 1)));
-            }
-            ChannelModel::CommonShock { p, shock }
-        }
-        "covariance" => {
-            let p = required_p()?;
-            let cov = c.covariance.as_ref().ok_or_else(|| {
-                src.error(
-                    model_span.clone(),
-                    "channels.covariance",
-                    "model = \"covariance\" needs `covariance`, the N x N matrix P_Theta",
-                )
-            })?;
-            let m = matrix(src, cov.get_ref(), "channels.covariance".into(), span(cov))?;
-            check_bernoulli_covariance(&m, &p)
-                .map_err(|msg| src.error(span(cov), "channels.covariance", msg))?;
-            ChannelModel::Covariance { p, p_theta: m }
-        }
-        "gilbert-elliott" | "markov" => {
-            let links = validate_markov(src, c, model, n, model_span.clone())?;
-            let p: Vec<f64> = (0..n).map(|i| links.marginal(i)).collect();
-            check_implied(&p, model)?;
-            ChannelModel::Markov {
-                links,
-                gilbert_elliott: model == "gilbert-elliott",
-            }
-        }
-        "distance" => {
-            let num = |x: &Option<Spanned<f64>>,
-                       name: &str,
-                       default: f64|
-             -> Result<f64, ScenarioError> {
-                x.as_ref()
-                    .map_or(Ok(default), |s| finite(src, s, &format!("channels.{name}")))
-            };
-            let positive = |x: &Option<Spanned<f64>>,
-                            name: &str,
-                            default: f64|
-             -> Result<f64, ScenarioError> {
-                let v = num(x, name, default)?;
-                if v > 0.0 {
-                    Ok(v)
-                } else {
-                    Err(src.error(
-                        x.as_ref().and_then(span),
-                        format!("channels.{name}"),
-                        format!("expected a value > 0, got {v}"),
-                    ))
-                }
-            };
-            let model = Distance {
-                tx_power_dbm: num(&c.tx_power_dbm, "tx_power_dbm", 20.0)?,
-                reference_loss_db: num(&c.reference_loss_db, "reference_loss_db", 47.86)?,
-                reference_distance_m: positive(
-                    &c.reference_distance_m,
-                    "reference_distance_m",
-                    1.0,
-                )?,
-                path_loss_exponent: positive(&c.path_loss_exponent, "path_loss_exponent", 2.75)?,
-                nakagami_m: {
-                    let m = positive(&c.nakagami_m, "nakagami_m", 1.5)?;
-                    if m < 0.5 {
-                        return Err(src.error(
-                            c.nakagami_m.as_ref().and_then(span),
-                            "channels.nakagami_m",
-                            format!("expected m >= 0.5 (Nakagami's definition), got {m}"),
-                        ));
-                    }
-                    m
-                },
-                sensitivity_dbm: num(&c.sensitivity_dbm, "sensitivity_dbm", -92.0)?,
-            };
-            let nominal_gap = match &c.nominal_gap {
-                None => default_gap.to_vec(),
-                Some(_) => per_link(src, &c.nominal_gap, "nominal_gap", n, 0.0, f64::MAX)?,
-            };
-            let p: Vec<f64> = nominal_gap.iter().map(|d| model.arrival(*d)).collect();
-            if let Some(i) = p.iter().position(|x| *x <= 0.0) {
-                return Err(src.error(
-                    model_span,
-                    "channels.nominal_gap",
-                    format!(
-                        "at the nominal gap {:.1} m link {} would never deliver a packet (p = 0)",
-                        nominal_gap[i],
-                        i + 1
-                    ),
-                ));
-            }
-            check_implied(&p, "distance")?;
-            ChannelModel::Distance { model, nominal_gap }
-        }
-        _ => unreachable!("checked above"),
+    Ok(())
+}
+
+/// The Nakagami distance model's parameters (defaults where absent) and the arrival
+/// probabilities it gives at the nominal gaps.
+fn validate_distance(
+    src: &Source,
+    c: &RawChannels,
+    n: usize,
+    model_span: Option<std::ops::Range<usize>>,
+    default_gap: &[f64],
+) -> Result<(Distance, Vec<f64>, Vec<f64>), ScenarioError> {
+    let num = |x: &Option<Spanned<f64>>, name: &str, default: f64| -> Result<f64, ScenarioError> {
+        x.as_ref()
+            .map_or(Ok(default), |s| finite(src, s, &format!("channels.{name}")))
     };
-    Ok((channel, seed))
+    let positive =
+        |x: &Option<Spanned<f64>>, name: &str, default: f64| -> Result<f64, ScenarioError> {
+            let v = num(x, name, default)?;
+            if v > 0.0 {
+                Ok(v)
+            } else {
+                Err(src.error(
+                    x.as_ref().and_then(span),
+                    format!("channels.{name}"),
+                    format!("expected a value > 0, got {v}"),
+                ))
+            }
+        };
+    let model = Distance {
+        tx_power_dbm: num(&c.tx_power_dbm, "tx_power_dbm", 20.0)?,
+        reference_loss_db: num(&c.reference_loss_db, "reference_loss_db", 47.86)?,
+        reference_distance_m: positive(&c.reference_distance_m, "reference_distance_m", 1.0)?,
+        path_loss_exponent: positive(&c.path_loss_exponent, "path_loss_exponent", 2.75)?,
+        nakagami_m: {
+            let m = positive(&c.nakagami_m, "nakagami_m", 1.5)?;
+            if m < 0.5 {
+                return Err(src.error(
+                    c.nakagami_m.as_ref().and_then(span),
+                    "channels.nakagami_m",
+                    format!("expected m >= 0.5 (Nakagami's definition), got {m}"),
+                ));
+            }
+            m
+        },
+        sensitivity_dbm: num(&c.sensitivity_dbm, "sensitivity_dbm", -92.0)?,
+    };
+    let nominal_gap = match &c.nominal_gap {
+        None => default_gap.to_vec(),
+        Some(_) => per_link(src, &c.nominal_gap, "nominal_gap", n, 0.0, f64::MAX)?,
+    };
+    let p: Vec<f64> = nominal_gap.iter().map(|d| model.arrival(*d)).collect();
+    if let Some(i) = p.iter().position(|x| *x <= 0.0) {
+        return Err(src.error(
+            model_span,
+            "channels.nominal_gap",
+            format!(
+                "at the nominal gap {:.1} m link {} would never deliver a packet (p = 0)",
+                nominal_gap[i],
+                i + 1
+            ),
+        ));
+    }
+    Ok((model, nominal_gap, p))
 }
 
 /// The chains of a `gilbert-elliott` or `markov` channel model: validated transition matrices
