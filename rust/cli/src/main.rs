@@ -6,6 +6,8 @@
 
 mod cli;
 mod commands;
+mod files;
+mod html;
 mod output;
 
 use clap::Parser;

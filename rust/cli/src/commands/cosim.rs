@@ -2,7 +2,7 @@
 //! spawned and driven in lockstep over Zenoh, every run recorded to MCAP, and the same
 //! predicted-against-simulated outputs as `platoon simulate`.
 
-use super::simulate::{progress_bar, write_outputs};
+use crate::files::{check_sampling, progress_bar, write_outputs};
 use crate::output::ensure_dir;
 use crate::InputError;
 use anyhow::{Context, Result};
@@ -200,7 +200,7 @@ fn departures(results: &[RunResult]) -> Vec<String> {
 }
 
 pub fn run(s: &Scenario, a: Args) -> Result<Summary> {
-    super::simulate::check_sampling(s, a.runs)?;
+    check_sampling(s, a.runs)?;
     if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
         return Err(InputError(format!(
             "--step-timeout {}: expected a number of seconds > 0",

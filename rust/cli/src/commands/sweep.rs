@@ -162,7 +162,7 @@ pub fn run(
         .filter(|&n| n <= MAX_POINTS)
         .ok_or_else(|| InputError(format!("the grid has more than {MAX_POINTS} points")))?;
     ensure_dir(out)?;
-    let bar = super::simulate::progress_bar(total, "sweep");
+    let bar = crate::files::progress_bar(total, "sweep");
     // Point j: the first axis varies slowest.
     let coords = |mut j: usize| -> Vec<f64> {
         let mut v = vec![0.0; axes.len()];
