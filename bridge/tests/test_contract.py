@@ -42,3 +42,27 @@ def test_options_and_keys_are_the_contracts():
     assert wire.timing_key("r9") == "platoon/r9/timing"
     assert wire.bridge_alive_key("r9") == "platoon/r9/alive/bridge"
     assert wire.controller_alive_key("r9") == "platoon/r9/alive/controller"
+
+
+def test_the_scene_fixture_is_read_as_the_rust_side_wrote_it():
+    """``tests/fixtures/wire/scene-v1.json`` is the Rust ``SceneMessage`` (rust/wire): every
+    field arrives in ``SceneConfig`` with its value."""
+    from platoon_bridge.scene import SceneConfig
+
+    msg = json.loads(
+        (Path(__file__).resolve().parents[2] / "tests" / "fixtures" / "wire" / "scene-v1.json").read_text()
+    )
+    d = msg["scene"]
+    c = SceneConfig.from_json(d)
+    assert (msg["steps"], msg["run"]) == (200, 3)
+    assert c.net == d["net"] and c.routes == d["routes"] and c.additional == d["additional"]
+    assert c.route == d["route"] and c.depart_pos == d["depart_pos"] and c.depart_lane == d["depart_lane"]
+    assert c.begin == d["begin"] and c.step_length == d["step_length"] and c.seed == d["seed"]
+    assert c.respect_limits == d["respect_limits"] and c.options == d["options"]
+    assert c.vtype == d["vtype"] and set(c.vtype) == {"accel", "decel", "max_speed"}
+    assert c.leader_driven_by_sumo == d["leader_driven_by_sumo"]
+    assert [(m.vid, m.length, m.min_gap) for m in c.members] == [
+        (m["id"], m["length"], m["min_gap"]) for m in d["members"]
+    ]
+    # Every field of the message is one SceneConfig reads.
+    assert set(d) == {f for f in SceneConfig.__dataclass_fields__ if f != "members"} | {"members"}

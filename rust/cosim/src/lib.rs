@@ -203,39 +203,48 @@ pub struct Timing {
 }
 
 /// The scene as the bridge takes it (`bridge/platoon_bridge/scene.py`, `SceneConfig`).
-pub fn scene_json(s: &Scenario, run: u64) -> Result<serde_json::Value, CosimError> {
+pub fn scene_message(s: &Scenario, run: u64) -> Result<platoon_wire::SceneMessage, CosimError> {
+    use platoon_wire::{Member, Scene, SceneMessage, VehicleType};
     let sumo = s.sumo.as_ref().ok_or_else(|| {
         CosimError::Setup(format!(
             "{}: no [sumo] table: nothing to co-simulate",
             s.path.display()
         ))
     })?;
-    let mut members = vec![
-        serde_json::json!({"id": "leader", "length": platoon_scenario::DEFAULT_LENGTH, "min_gap": 0.0}),
-    ];
-    for v in &s.vehicles {
-        members.push(serde_json::json!({"id": format!("f{}", v.index), "length": v.length, "min_gap": v.min_gap}));
-    }
-    Ok(serde_json::json!({
-        "steps": s.steps,
-        "run": run,
-        "scene": {
-            "net": sumo.net.to_bridge(),
-            "routes": sumo.routes.iter().map(|f| f.to_bridge()).collect::<Vec<_>>(),
-            "additional": sumo.additional.iter().map(|f| f.to_bridge()).collect::<Vec<_>>(),
-            "route": sumo.route,
-            "depart_pos": sumo.depart_pos,
-            "depart_lane": sumo.depart_lane,
-            "begin": sumo.begin,
-            "step_length": s.step_length,
-            "respect_limits": sumo.respect_limits,
-            "vtype": {"accel": sumo.accel, "decel": sumo.decel, "max_speed": sumo.max_speed},
-            "options": sumo.options,
-            "seed": s.seed,
-            "members": members,
-            "leader_driven_by_sumo": matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
-        }
-    }))
+    let mut members = vec![Member {
+        id: "leader".into(),
+        length: platoon_scenario::DEFAULT_LENGTH,
+        min_gap: 0.0,
+    }];
+    members.extend(s.vehicles.iter().map(|v| Member {
+        id: format!("f{}", v.index),
+        length: v.length,
+        min_gap: v.min_gap,
+    }));
+    Ok(SceneMessage {
+        steps: s.steps,
+        run,
+        scene: Scene {
+            net: sumo.net.to_bridge(),
+            routes: sumo.routes.iter().map(|f| f.to_bridge()).collect(),
+            additional: sumo.additional.iter().map(|f| f.to_bridge()).collect(),
+            route: sumo.route.clone(),
+            depart_pos: sumo.depart_pos,
+            depart_lane: sumo.depart_lane,
+            begin: sumo.begin,
+            step_length: s.step_length,
+            respect_limits: sumo.respect_limits,
+            vtype: VehicleType {
+                accel: sumo.accel,
+                decel: sumo.decel,
+                max_speed: sumo.max_speed,
+            },
+            options: sumo.options.clone(),
+            seed: s.seed,
+            members,
+            leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
+        },
+    })
 }
 
 /// A bridge process. Its standard error is read as it comes (so a chatty bridge never blocks
@@ -468,7 +477,7 @@ pub fn run_on(
     };
     let mut stepper = step::Stepper::new(s, run)?;
 
-    let scene = serde_json::to_vec(&scene_json(s, run)?).expect("JSON");
+    let scene = serde_json::to_vec(&scene_message(s, run)?).expect("JSON");
     let queryable = z(session
         .declare_queryable(keys::scene(&run_id))
         .callback(move |q| {

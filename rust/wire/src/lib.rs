@@ -249,6 +249,62 @@ impl Command {
     }
 }
 
+/// The scene the controller hands the bridge once per run, as JSON under
+/// [`keys::scene`]: what SUMO must load and whom to insert. Read by
+/// `bridge/platoon_bridge/scene.py` (`SceneConfig.from_json`); both sides are tested on
+/// `tests/fixtures/wire/scene-v1.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneMessage {
+    /// Commanded steps of the run (states `0..=steps`).
+    pub steps: usize,
+    pub run: u64,
+    pub scene: Scene,
+}
+
+/// The road scene and the platoon, for SUMO.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// A path, or `sumo:<path>` inside the installed SUMO package.
+    pub net: String,
+    pub routes: Vec<String>,
+    pub additional: Vec<String>,
+    /// The edges the platoon drives, in order.
+    pub route: Vec<String>,
+    /// Where the leader's front starts on the first edge [m].
+    pub depart_pos: f64,
+    pub depart_lane: u32,
+    /// SUMO time at which the platoon is inserted [s].
+    pub begin: f64,
+    pub step_length: f64,
+    /// false: commands are realised exactly; true: the vehicle type's limits apply.
+    pub respect_limits: bool,
+    pub vtype: VehicleType,
+    /// Extra SUMO options, as argv.
+    pub options: Vec<String>,
+    pub seed: u64,
+    /// The leader first, then the followers in order.
+    pub members: Vec<Member>,
+    pub leader_driven_by_sumo: bool,
+}
+
+/// The limits of the platoon's vehicle type in SUMO.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleType {
+    pub accel: f64,
+    pub decel: f64,
+    pub max_speed: f64,
+}
+
+/// One platoon member in SUMO.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    pub id: String,
+    /// [m]
+    pub length: f64,
+    /// Standstill gap to the vehicle ahead [m].
+    pub min_gap: f64,
+}
+
 /// The bridge process's exit codes, which the controller reads to tell a scene SUMO cannot
 /// run (bad input) from a lost peer or a protocol fault.
 pub mod exit {

@@ -61,6 +61,63 @@ fn fixtures_decode_to_the_documented_messages() {
     );
 }
 
+/// The scene message of the fixture: a two-follower platoon on a package network.
+fn example_scene() -> crate::SceneMessage {
+    use crate::{Member, Scene, SceneMessage, VehicleType};
+    SceneMessage {
+        steps: 200,
+        run: 3,
+        scene: Scene {
+            net: "sumo:tools/game/highway/highway.net.xml".into(),
+            routes: vec!["traffic.rou.xml".into()],
+            additional: vec![],
+            route: vec!["e1".into(), "e2".into()],
+            depart_pos: 200.0,
+            depart_lane: 1,
+            begin: 30.0,
+            step_length: 0.5,
+            respect_limits: true,
+            vtype: VehicleType {
+                accel: 2.6,
+                decel: 4.5,
+                max_speed: 40.0,
+            },
+            options: vec!["--lateral-resolution".into(), "0.8".into()],
+            seed: 7,
+            members: vec![
+                Member {
+                    id: "leader".into(),
+                    length: 5.0,
+                    min_gap: 0.0,
+                },
+                Member {
+                    id: "f1".into(),
+                    length: 4.5,
+                    min_gap: 2.0,
+                },
+                Member {
+                    id: "f2".into(),
+                    length: 12.0,
+                    min_gap: 2.5,
+                },
+            ],
+            leader_driven_by_sumo: false,
+        },
+    }
+}
+
+/// The scene fixture is the message this build writes, and reads back to it.
+#[test]
+fn the_scene_fixture_is_the_scene_message() {
+    let text = std::fs::read_to_string(fixtures().join("scene-v1.json")).unwrap();
+    let m: crate::SceneMessage = serde_json::from_str(&text).unwrap();
+    assert_eq!(m, example_scene());
+    assert_eq!(
+        text,
+        serde_json::to_string_pretty(&example_scene()).unwrap() + "\n"
+    );
+}
+
 fn contract_file() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../bridge/platoon_bridge/contract.json")
 }
@@ -80,6 +137,11 @@ fn the_bridge_contract_file_is_current() {
 #[test]
 #[ignore]
 fn regenerate_fixtures() {
+    std::fs::write(
+        fixtures().join("scene-v1.json"),
+        serde_json::to_string_pretty(&example_scene()).unwrap() + "\n",
+    )
+    .unwrap();
     std::fs::write(
         contract_file(),
         serde_json::to_string_pretty(&crate::contract_json()).unwrap() + "\n",
