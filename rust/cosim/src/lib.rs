@@ -18,6 +18,7 @@
 //! listening on `tcp/127.0.0.1:0` with multicast scouting off; the real port is read back and
 //! handed to the bridge.
 
+pub mod pool;
 pub mod record;
 pub mod step;
 

@@ -6,6 +6,7 @@ use crate::files::{check_sampling, progress_bar, write_outputs};
 use crate::output::ensure_dir;
 use crate::InputError;
 use anyhow::{Context, Result};
+use platoon_cosim::pool::InOrder;
 use platoon_cosim::record::Recorder;
 use platoon_cosim::CosimError;
 use platoon_cosim::{
@@ -20,32 +21,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// Finished runs, recorded in run order whatever order they finish in.
-struct InOrder {
-    next: usize,
-    pending: BTreeMap<usize, RunResult>,
-    done: Vec<RunResult>,
-    rec: Recorder,
-}
-
-impl InOrder {
-    fn add(&mut self, run: usize, r: RunResult) -> Result<(), platoon_cosim::mcap::McapError> {
-        self.pending.insert(run, r);
-        while let Some(r) = self.pending.remove(&self.next) {
-            for (k, st) in r.states.iter().enumerate() {
-                self.rec.state(r.run, st)?;
-                if let Some(c) = r.commands.get(k) {
-                    self.rec.command(r.run, c)?;
-                }
-            }
-            self.rec.flush()?;
-            self.done.push(r);
-            self.next += 1;
-        }
-        Ok(())
-    }
-}
 
 #[derive(Debug, Clone)]
 pub struct Args {
@@ -279,12 +254,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<Summary> {
     let done = AtomicUsize::new(0);
     let active = AtomicUsize::new(0);
     let failed: Mutex<Option<CosimError>> = Mutex::new(None);
-    let ordered = Mutex::new(InOrder {
-        next: 0,
-        pending: BTreeMap::new(),
-        done: Vec::with_capacity(a.runs),
-        rec,
-    });
+    let ordered = Mutex::new(InOrder::new(rec, a.runs));
     let retired: Mutex<Vec<WorkerHandle>> = Mutex::new(Vec::new());
     let fail = |e: CosimError| {
         failed.lock().expect("lock").get_or_insert(e);
@@ -366,22 +336,9 @@ pub fn run(s: &Scenario, a: Args) -> Result<Summary> {
         ))
         .into());
     }
-    let InOrder {
-        done: mut results,
-        mut rec,
-        pending,
-        ..
-    } = ordered.into_inner().expect("lock");
+    let ordered = ordered.into_inner().expect("lock");
     if let Some(e) = failure {
-        for r in pending.into_values() {
-            for (k, st) in r.states.iter().enumerate() {
-                rec.state(r.run, st)?;
-                if let Some(c) = r.commands.get(k) {
-                    rec.command(r.run, c)?;
-                }
-            }
-            results.push(r);
-        }
+        let (results, rec) = ordered.into_completed()?;
         if results.is_empty() {
             rec.finish()?;
             return Err(e.into());
@@ -403,6 +360,7 @@ pub fn run(s: &Scenario, a: Args) -> Result<Summary> {
             summary.conclusion
         ));
     }
+    let (results, rec) = ordered.into_done();
     finish(&s, &a, results, Some(rec), &platoon, None, &mcap_path)
 }
 
