@@ -4,8 +4,10 @@
 //! Topics: `/platoon/scenario` (the scenario text, once), `/platoon/state` (what the bridge
 //! reported), `/platoon/command` (speeds and channel outcomes), `/platoon/tracking` (the
 //! tracking errors with the prediction for that step). Log times are simulation times, so
-//! the same scenario and seed give the same payloads. The writer flushes a chunk every
-//! [`FLUSH_EVERY`] messages, so a crash of this process loses at most the last chunk.
+//! the same scenario and seed give the same payloads. States and commands are recorded run by
+//! run, the chunk ended after each whole run ([`crate::pool::InOrder`]), so a crash of this
+//! process leaves whole runs; the tracking messages, written at the end, end a chunk every
+//! [`FLUSH_EVERY`] messages, so a crash loses at most the last chunk of them.
 
 use platoon_wire::{Command, State};
 use serde::Serialize;
@@ -180,7 +182,11 @@ impl Recorder {
         })
     }
 
-    fn put(&mut self, channel: u16, step: u64, data: &[u8]) -> McapResult<()> {
+    /// Writes one message; `periodic`: also end the chunk every [`FLUSH_EVERY`] messages.
+    /// States and commands are not flushed mid-run: the pool ends the chunk after each whole
+    /// run, so a crash leaves whole runs (a run larger than a chunk, 256 KiB, may still span
+    /// two).
+    fn put(&mut self, channel: u16, step: u64, data: &[u8], periodic: bool) -> McapResult<()> {
         let t = (step as f64 * self.step_length * 1e9).round() as u64;
         self.w.write_to_known_channel(
             &mcap::records::MessageHeader {
@@ -192,7 +198,7 @@ impl Recorder {
             data,
         )?;
         self.count += 1;
-        if self.count.is_multiple_of(FLUSH_EVERY) {
+        if periodic && self.count.is_multiple_of(FLUSH_EVERY) {
             self.w.flush()?;
         }
         Ok(())
@@ -210,7 +216,7 @@ impl Recorder {
             flags: &s.flags,
         };
         let data = serde_json::to_vec(&m).expect("JSON");
-        self.put(self.state, s.seq, &data)
+        self.put(self.state, s.seq, &data, false)
     }
 
     pub fn command(&mut self, run: u64, c: &Command) -> McapResult<()> {
@@ -221,7 +227,7 @@ impl Recorder {
             theta: &c.theta,
         })
         .expect("JSON");
-        self.put(self.command, c.seq, &data)
+        self.put(self.command, c.seq, &data, false)
     }
 
     pub fn tracking(
@@ -240,7 +246,7 @@ impl Recorder {
             predicted_variance: variance,
         })
         .expect("JSON");
-        self.put(self.tracking, step, &data)
+        self.put(self.tracking, step, &data, true)
     }
 
     /// Ends the current chunk: everything so far survives a crash.
