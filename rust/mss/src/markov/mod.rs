@@ -146,19 +146,20 @@ pub fn vehicle_conditions_markov(
     arrival: &[f64],
 ) -> VehicleConditions {
     let (n, s) = (f.n_x(), chain.states());
-    let (r1, r2) = radii(f, chain, arrival);
+    let lam = first_moment_operator(f, chain, arrival);
+    let r1 = spectral_radius(&lam);
+    let r2 = spectral_radius(&second_moment_operator(f, chain, arrival));
     let orders = 2 * n * s + 2;
     // w[k] = (I - Λ1)^-(k+1) b̃.
-    let w: Option<Vec<DVector<f64>>> = factor_i_minus(&first_moment_operator(f, chain, arrival))
-        .and_then(|lu| {
-            let mut out = Vec::with_capacity(orders + 1);
-            let mut v = mean_input(f, chain, arrival);
-            for _ in 0..=orders {
-                v = lu.solve(&v)?;
-                out.push(v.clone());
-            }
-            Some(out)
-        });
+    let w: Option<Vec<DVector<f64>>> = factor_i_minus(&lam).and_then(|lu| {
+        let mut out = Vec::with_capacity(orders + 1);
+        let mut v = mean_input(f, chain, arrival);
+        for _ in 0..=orders {
+            v = lu.solve(&v)?;
+            out.push(v.clone());
+        }
+        Some(out)
+    });
     let row = |c: &RowDVector<f64>, d: f64| match &w {
         None => (None, ZeroCount::PoleAtOne),
         Some(w) => {
