@@ -10,6 +10,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
+/// The most states a chain may have (the samplers keep a state in one byte).
+pub const MAX_STATES: usize = 255;
+
 /// Row sums may differ from 1 by this much (decimal input such as `0.1, 0.2, 0.7`).
 pub const ROW_SUM_TOL: f64 = 1e-9;
 
@@ -22,6 +25,8 @@ pub enum ChainError {
     Entry { row: usize, col: usize, value: f64 },
     #[error("row {row} sums to {sum}, not 1 (rows are Pr(next state | this state))")]
     RowSum { row: usize, sum: f64 },
+    #[error("{states} states: at most {MAX_STATES} are supported")]
+    TooManyStates { states: usize },
     #[error(
         "the chain is reducible: state {to} cannot be reached from state {from}, so it has no \
          unique stationary distribution to start from"
@@ -50,6 +55,9 @@ impl MarkovChain {
                 rows: s,
                 cols: transition.ncols(),
             });
+        }
+        if s > MAX_STATES {
+            return Err(ChainError::TooManyStates { states: s });
         }
         for row in 0..s {
             for col in 0..s {

@@ -201,6 +201,12 @@ fn invalid_chains_are_named() {
         MarkovChain::new(DMatrix::zeros(2, 3)).unwrap_err(),
         ChainError::Shape { .. }
     ));
+    // More states than a sampler can hold: refused, not a panic later.
+    let big = DMatrix::from_element(256, 256, 1.0 / 256.0);
+    assert!(matches!(
+        MarkovChain::new(big).unwrap_err(),
+        ChainError::TooManyStates { states: 256 }
+    ));
 }
 
 #[test]
