@@ -376,8 +376,8 @@ pub(crate) fn known_terms(
         }
         if r.is_some() {
             let f = sigma * (vi.p * vj.p + q);
-            for r in 0..ni {
-                u1[r] += f * vi.bdv[r];
+            for row in 0..ni {
+                u1[row] += f * vi.bdv[row];
             }
         }
         for c in 0..nj {
@@ -401,10 +401,10 @@ pub(crate) fn known_terms(
                 u2[c] += q * val * cr[b];
             }
         }
-        for r in 0..ni {
-            if vi.bdv[r] != 0.0 {
+        for row in 0..ni {
+            if vi.bdv[row] != 0.0 {
                 for c in 0..nj {
-                    out[r + c * ni] += vi.bdv[r] * u2[c];
+                    out[row + c * ni] += vi.bdv[row] * u2[c];
                 }
             }
         }
