@@ -6,9 +6,11 @@
 
 mod cli;
 mod commands;
+mod experiments;
 mod files;
 mod html;
 mod output;
+mod sweep_report;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -1,23 +1,29 @@
-//! The controller process of the SUMO co-simulation.
+//! The controller process of the SUMO co-simulation, in three rooms:
 //!
-//! Runs go to worker bridges (`python -m platoon_bridge --worker`, [`WorkerHandle`]) of a
-//! pool: spawned by `platoon cosim` ([`BridgeProcess`]) or started by hand on other machines
-//! ([`PoolWatch`] finds them). For each run ([`run_on`]) it hands a worker the run id, serves it
-//! the scene, and then steps in lockstep over Zenoh: it receives the state of step `k`, maps real
-//! positions into the paper's frame (NOTES.md item 5: each member's route position minus its
-//! start position), draws the channel outcomes with the scenario's channel model (the same
-//! counter-based draws as `platoon simulate`), runs *the same per-vehicle runtime controller*
-//! ([`platoon_control`]) and sends back the speed commands.
+//! - [`lockstep`], the transport: the Zenoh session (peer-to-peer on `tcp/127.0.0.1:0` with
+//!   multicast scouting off by default, the real port read back and handed to the bridge),
+//!   the bridge processes ([`BridgeProcess`]), the pool's workers ([`WorkerHandle`],
+//!   [`PoolWatch`]) and one run in lockstep ([`run_on`]): declarations, waits, decoding. Every
+//!   wait is under a timeout; the run's and the worker's liveliness tokens tell when the
+//!   bridge is gone. Keys are namespaced by run id and pool ([`platoon_wire::keys`]).
+//! - [`step`], pure: a decoded state of step `k` in, the speed commands and `ζ_i(k)` out. It
+//!   maps real positions into the paper's frame (NOTES.md item 5: each member's route
+//!   position minus its start position), draws the channel outcomes with the scenario's
+//!   channel model (the same counter-based draws as `platoon simulate`) and runs *the same
+//!   per-vehicle runtime controller* ([`platoon_control`]).
+//! - [`pool`]: [`run_ensemble`] hands the runs of an ensemble to worker bridges, requeues the
+//!   run of a worker that dies, and returns the runs in run order, recorded to MCAP
+//!   ([`record`]), with any failure typed ([`CosimError`]).
+//!
+//! [`compare`] turns the runs into the experiment layer's comparison with the prediction, and
+//! into the departures and timings reports.
 //!
 //! Plant contract: SUMO integrates the speed, `x(k+1) = x(k) + v(k) Ts`, so it realises the
 //! integrator of `G_i(z) = G'_i(z)/(z-1)`; this process runs the proper remainder `G'_i` and
 //! commands `v = G'_i[û] / Ts`.
-//!
-//! Every wait is under a timeout; the run's and the worker's liveliness tokens tell when the
-//! bridge is gone. Keys are namespaced by run id and pool ([`platoon_wire::keys`]). The default session is peer-to-peer,
-//! listening on `tcp/127.0.0.1:0` with multicast scouting off; the real port is read back and
-//! handed to the bridge.
 
+pub mod compare;
+pub mod lockstep;
 pub mod pool;
 pub mod record;
 pub mod step;
@@ -26,22 +32,27 @@ pub use mcap;
 pub use platoon_wire;
 pub use zenoh;
 
+pub use lockstep::{
+    declare_coordinator, open_router, open_session, run_on, BridgeProcess, PoolWatch, WorkerHandle,
+};
 use platoon_scenario::Scenario;
 /// One row of a co-simulated trajectory, in the paper's frame: the simulator's row type, so
 /// that the two write the same `trajectories.csv`.
 pub use platoon_sim::TrajectoryRow as Row;
-use platoon_wire::{keys, Command, State};
+use platoon_wire::{Command, State};
+pub use pool::{run_ensemble, Ensemble, EnsembleOptions, Progress};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
-use std::time::{Duration, Instant};
-use zenoh::sample::SampleKind;
-use zenoh::Wait;
+use std::time::Duration;
 
 /// Why a co-simulation run failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CosimError {
     #[error("{0}")]
     Setup(String),
+    /// A worker bridge stopped on the scene itself (exit code [`platoon_wire::exit::SCENE`]:
+    /// a route SUMO cannot drive, a file it cannot load): bad input.
+    #[error("the scene cannot be run: {stderr}")]
+    Scene { worker: String, stderr: String },
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error("run {run} ({run_id}): step {step}: {message}")]
@@ -51,10 +62,6 @@ pub enum CosimError {
         step: u64,
         message: String,
     },
-}
-
-fn z<T>(r: zenoh::Result<T>) -> Result<T, CosimError> {
-    r.map_err(|e| CosimError::Zenoh(e.to_string()))
 }
 
 /// How to start and reach the bridge.
@@ -81,69 +88,6 @@ pub struct CosimOptions {
 /// (64 KiB, with room for the transport's own framing), as the low-latency transport needs.
 pub fn fits_low_latency(vehicles: usize) -> bool {
     platoon_wire::state_len(vehicles) <= 60_000
-}
-
-/// Opens the controller's Zenoh session and returns it with the endpoint the bridge should
-/// connect to (empty when the session listens on no tcp endpoint).
-pub fn open_session(opts: &CosimOptions) -> Result<(zenoh::Session, String), CosimError> {
-    let config = match &opts.zenoh_config {
-        Some(path) => z(zenoh::Config::from_file(path))?,
-        None => {
-            let mut c = zenoh::Config::default();
-            z(c.insert_json5("mode", r#""peer""#))?;
-            z(c.insert_json5("scouting/multicast/enabled", "false"))?;
-            z(c.insert_json5("listen/endpoints", r#"["tcp/127.0.0.1:0"]"#))?;
-            z(c.insert_json5("transport/link/tx/lease", "1000"))?;
-            if opts.low_latency {
-                // One small message per direction per step: Zenoh's low-latency transport (no
-                // batching task, no QoS lanes); the bridge is told to match (`--low-latency`).
-                z(c.insert_json5("transport/unicast/lowlatency", "true"))?;
-                z(c.insert_json5("transport/unicast/qos/enabled", "false"))?;
-            }
-            c
-        }
-    };
-    let session = z(zenoh::open(config).wait())?;
-    let endpoint = session
-        .info()
-        .locators()
-        .wait()
-        .into_iter()
-        .find(|l| l.protocol().as_str() == "tcp")
-        .map(|l| l.to_string())
-        // None is fine for external workers, which reach the session their own way.
-        .unwrap_or_default();
-    Ok((session, endpoint))
-}
-
-/// Opens a Zenoh session in router mode listening on `listen` (multicast scouting off), on
-/// top of `config` (JSON5, e.g. TLS certificates, user/password authentication or access
-/// control), and returns it with the endpoints it really listens on (port 0 resolved).
-pub fn open_router(
-    listen: &[String],
-    config: Option<&Path>,
-) -> Result<(zenoh::Session, Vec<String>), CosimError> {
-    let mut c = match config {
-        Some(path) => zenoh::Config::from_file(path)
-            .map_err(|e| CosimError::Setup(format!("--config {}: {e}", path.display())))?,
-        None => zenoh::Config::default(),
-    };
-    z(c.insert_json5("mode", r#""router""#))?;
-    z(c.insert_json5("scouting/multicast/enabled", "false"))?;
-    let endpoints = serde_json::to_string(listen).expect("JSON");
-    c.insert_json5("listen/endpoints", &endpoints)
-        .map_err(|e| CosimError::Setup(format!("--listen {}: {e}", listen.join(" "))))?;
-    let session = zenoh::open(c)
-        .wait()
-        .map_err(|e| CosimError::Setup(format!("cannot listen on {}: {e}", listen.join(", "))))?;
-    let locators = session
-        .info()
-        .locators()
-        .wait()
-        .into_iter()
-        .map(|l| l.to_string())
-        .collect();
-    Ok((session, locators))
 }
 
 /// What SUMO reported that the linear model does not have.
@@ -246,333 +190,6 @@ pub fn scene_message(s: &Scenario, run: u64) -> Result<platoon_wire::SceneMessag
             leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
         },
     })
-}
-
-/// A bridge process. Its standard error is read as it comes (so a chatty bridge never blocks
-/// on a full pipe), and the last part of it is kept for error messages. Dropping it kills the
-/// process if it is still there, however the run ended.
-pub struct BridgeProcess {
-    child: Child,
-    stderr: std::sync::Arc<std::sync::Mutex<String>>,
-}
-
-impl BridgeProcess {
-    /// Starts `python -m platoon_bridge --connect ENDPOINT <who...>`.
-    pub fn spawn(endpoint: &str, who: &[&str], opts: &CosimOptions) -> Result<Self, CosimError> {
-        if endpoint.is_empty() {
-            return Err(CosimError::Setup(
-                "the Zenoh session has no tcp listener to give the bridge: with --zenoh-config, listen on a tcp endpoint, or use --external-workers".into(),
-            ));
-        }
-        let mut args = vec![
-            "-m".to_string(),
-            "platoon_bridge".into(),
-            "--connect".into(),
-            endpoint.to_string(),
-            "--timeout".into(),
-            format!("{}", opts.step_timeout.as_secs_f64().max(1.0) * 2.0),
-        ];
-        args.extend(who.iter().map(|w| w.to_string()));
-        if opts.gui {
-            args.push("--gui".into());
-        }
-        if opts.zenoh_config.is_none() && opts.low_latency {
-            args.push("--low-latency".into());
-        }
-        let mut child = std::process::Command::new(&opts.python)
-            .args(&args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| {
-                CosimError::Setup(format!(
-                    "cannot start the bridge with {}: {e}",
-                    opts.python.display()
-                ))
-            })?;
-        let stderr = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-        if let Some(pipe) = child.stderr.take() {
-            let keep = stderr.clone();
-            std::thread::spawn(move || {
-                use std::io::BufRead;
-                for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
-                    let mut k = keep.lock().expect("lock");
-                    k.push_str(&line);
-                    k.push('\n');
-                    if k.len() > 16_384 {
-                        let cut = k.len() - 8_192;
-                        let cut = (cut..k.len())
-                            .find(|&i| k.is_char_boundary(i))
-                            .unwrap_or(cut);
-                        k.drain(..cut);
-                    }
-                }
-            });
-        }
-        Ok(Self { child, stderr })
-    }
-
-    /// The exit status, once the process has exited.
-    pub fn exited(&mut self) -> Option<std::process::ExitStatus> {
-        self.child.try_wait().ok().flatten()
-    }
-
-    /// What the bridge wrote to standard error, after it exited (a short wait for the reader).
-    pub fn stderr_text(&self) -> String {
-        std::thread::sleep(Duration::from_millis(50));
-        self.stderr.lock().expect("lock").trim().to_string()
-    }
-}
-
-impl Drop for BridgeProcess {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-        }
-        let _ = self.child.wait();
-    }
-}
-
-/// What a worker's `next` query is answered with.
-#[derive(Debug, Clone, PartialEq)]
-enum Next {
-    /// No run ready yet: no reply, the worker asks again.
-    Wait,
-    Run(String),
-    /// No more runs: an empty reply.
-    Done,
-}
-
-/// The coordinator's end of one worker bridge of a pool (`python -m platoon_bridge --worker`),
-/// which serves run after run: it answers the worker's `next` queries with run ids, and
-/// watches the worker's liveliness token. Local workers (spawned by `platoon cosim`) and
-/// external ones (started by hand on other machines, through a router) are handled alike.
-pub struct WorkerHandle {
-    pub id: String,
-    pool: String,
-    next: std::sync::Arc<std::sync::Mutex<Next>>,
-    _queryable: zenoh::query::Queryable<()>,
-    alive: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    gone: bool,
-}
-
-impl WorkerHandle {
-    /// The coordinator's end for worker `id` of `pool`.
-    pub fn new(session: &zenoh::Session, pool: &str, id: &str) -> Result<Self, CosimError> {
-        let next = std::sync::Arc::new(std::sync::Mutex::new(Next::Wait));
-        let answer = next.clone();
-        let queryable = z(session
-            .declare_queryable(keys::pool_next(pool, id))
-            .callback(move |q| {
-                let mut n = answer.lock().expect("lock");
-                let reply = match &*n {
-                    Next::Wait => return,
-                    Next::Run(run_id) => run_id.clone(),
-                    Next::Done => String::new(),
-                };
-                if q.reply(q.key_expr().clone(), reply).wait().is_ok() && *n != Next::Done {
-                    *n = Next::Wait;
-                }
-            })
-            .wait())?;
-        let alive = z(session
-            .liveliness()
-            .declare_subscriber(keys::pool_worker(pool, id))
-            .history(true)
-            .wait())?;
-        Ok(Self {
-            id: id.to_string(),
-            pool: pool.to_string(),
-            next,
-            _queryable: queryable,
-            alive,
-            gone: false,
-        })
-    }
-
-    /// Whether the worker's liveliness token has gone.
-    pub fn is_gone(&mut self) -> bool {
-        while let Ok(Some(tok)) = self.alive.try_recv() {
-            self.gone = tok.kind() == SampleKind::Delete;
-        }
-        self.gone
-    }
-
-    /// Tells the worker there are no more runs (a local worker exits on that).
-    pub fn finish(&self) {
-        *self.next.lock().expect("lock") = Next::Done;
-    }
-
-    pub fn pool(&self) -> &str {
-        &self.pool
-    }
-}
-
-/// Declares the coordinator's liveliness token of `pool`: the workers it spawned exit when it
-/// goes (the coordinator exiting, or killed).
-pub fn declare_coordinator(
-    session: &zenoh::Session,
-    pool: &str,
-) -> Result<zenoh::liveliness::LivelinessToken, CosimError> {
-    z(session
-        .liveliness()
-        .declare_token(keys::pool_coordinator(pool))
-        .wait())
-}
-
-/// Watches a pool for workers: each one that declares its liveliness token
-/// (`platoon/pool/<pool>/workers/<id>`) is returned once by [`PoolWatch::arrived`].
-pub struct PoolWatch {
-    sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    seen: std::collections::BTreeSet<String>,
-    prefix: String,
-}
-
-impl PoolWatch {
-    pub fn new(session: &zenoh::Session, pool: &str) -> Result<Self, CosimError> {
-        let sub = z(session
-            .liveliness()
-            .declare_subscriber(keys::pool_workers(pool))
-            .history(true)
-            .wait())?;
-        Ok(Self {
-            sub,
-            seen: Default::default(),
-            prefix: keys::pool_worker(pool, ""),
-        })
-    }
-
-    /// Workers that appeared since the last call, waiting up to `wait` for the first one.
-    pub fn arrived(&mut self, wait: Duration) -> Vec<String> {
-        let mut new = Vec::new();
-        let mut first = self.sub.recv_timeout(wait).ok().flatten();
-        while let Some(tok) = first.take().or_else(|| self.sub.try_recv().ok().flatten()) {
-            if tok.kind() == SampleKind::Put {
-                if let Some(id) = tok.key_expr().as_str().strip_prefix(&self.prefix) {
-                    if self.seen.insert(id.to_string()) {
-                        new.push(id.to_string());
-                    }
-                }
-            }
-        }
-        new
-    }
-}
-
-/// One co-simulation run on a worker bridge of a pool, which serves run after run: the run's
-/// keys are declared, the worker is handed the run id, and the lockstep goes to the end.
-pub fn run_on(
-    s: &Scenario,
-    run: u64,
-    session: &zenoh::Session,
-    opts: &CosimOptions,
-    worker: &mut WorkerHandle,
-) -> Result<RunResult, CosimError> {
-    let run_id = format!("{}-{run}", opts.run_prefix);
-    let fail = |step: u64, message: String| CosimError::Run {
-        run,
-        run_id: run_id.clone(),
-        step,
-        message,
-    };
-    let mut stepper = step::Stepper::new(s, run)?;
-
-    let scene = serde_json::to_vec(&scene_message(s, run)?).expect("JSON");
-    let queryable = z(session
-        .declare_queryable(keys::scene(&run_id))
-        .callback(move |q| {
-            let _ = q.reply(q.key_expr().clone(), scene.clone()).wait();
-        })
-        .wait())?;
-    let states = z(session.declare_subscriber(keys::state(&run_id)).wait())?;
-    let timings = z(session.declare_subscriber(keys::timing(&run_id)).wait())?;
-    let bridge_alive = z(session
-        .liveliness()
-        .declare_subscriber(keys::bridge_alive(&run_id))
-        .history(true)
-        .wait())?;
-    let commands = z(session.declare_publisher(keys::command(&run_id)).wait())?;
-    let token = z(session
-        .liveliness()
-        .declare_token(keys::controller_alive(&run_id))
-        .wait())?;
-
-    // Everything for the run is declared: now the worker may start it.
-    *worker.next.lock().expect("lock") = Next::Run(run_id.clone());
-
-    for k in 0..=s.steps {
-        let timeout = if k == 0 {
-            opts.start_timeout
-        } else {
-            opts.step_timeout
-        };
-        let deadline = Instant::now() + timeout;
-        let sample = loop {
-            // A state already here comes first: the bridge publishes its last state and then
-            // drops its token, and the two arrive on different queues.
-            if let Ok(Some(sample)) = states.try_recv() {
-                break sample;
-            }
-            // The bridge's token: gone means the bridge died (after a last look for a state
-            // that may still be in flight).
-            let mut gone = false;
-            while let Ok(Some(tok)) = bridge_alive.try_recv() {
-                gone |= tok.kind() == SampleKind::Delete;
-            }
-            // The worker's own token too (it goes before a run's token is declared if the
-            // worker dies while starting the run).
-            gone |= worker.is_gone();
-            if gone {
-                if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
-                    break sample;
-                }
-                return Err(fail(
-                    k as u64,
-                    "the bridge is gone (its liveliness token was dropped)".into(),
-                ));
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(fail(
-                    k as u64,
-                    format!(
-                        "no state from the bridge within {:.1} s",
-                        timeout.as_secs_f64()
-                    ),
-                ));
-            }
-            match states.recv_timeout(left.min(Duration::from_millis(100))) {
-                Ok(Some(sample)) => break sample,
-                Ok(None) => continue,
-                Err(e) => return Err(fail(k as u64, format!("state subscriber closed: {e}"))),
-            }
-        };
-        let state = State::decode(&sample.payload().to_bytes())
-            .map_err(|e| fail(k as u64, format!("bad state message: {e}")))?;
-        let Some(command) = stepper.step(state).map_err(|e| fail(k as u64, e))? else {
-            break;
-        };
-        z(commands
-            .put(command.encode().expect("consistent lengths"))
-            .wait())
-        .map_err(|e| fail(k as u64, e.to_string()))?;
-    }
-    // The worker's timings are its last message of the run.
-    let t = timings
-        .recv_timeout(opts.step_timeout)
-        .ok()
-        .flatten()
-        .ok_or_else(|| {
-            fail(
-                s.steps as u64,
-                "the worker bridge did not finish the run".into(),
-            )
-        })?;
-    let timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
-    drop(token);
-    drop(queryable);
-    Ok(stepper.finish(timing))
 }
 
 /// The Python of the project's virtual environment.

@@ -1,11 +1,399 @@
-//! The pool's policies that need no transport: runs that finish in any order are recorded
-//! and returned in run order, so the files do not depend on the workers; on a failure, the
-//! runs completed so far are kept. The pool itself (workers, queue, requeue) is driven by
-//! `platoon cosim`.
+//! The pool room: the runs of an ensemble handed to worker bridges and back in run order.
+//!
+//! - [`schedule`] is the policy, with no transport: a queue of runs, one driver per worker as
+//!   workers join, a run whose worker dies put back in the queue and done again elsewhere
+//!   (counted once), and a failure that ends the ensemble with the runs completed so far kept.
+//!   It is unit-tested with a fake transport.
+//! - [`InOrder`]: runs that finish in any order are recorded and returned in run order, so the
+//!   files do not depend on the workers.
+//! - [`run_ensemble`]: the same policy over Zenoh workers: spawned here (`workers` local
+//!   bridges), or external ones that join the pool through a router.
 
+use crate::lockstep::{
+    declare_coordinator, open_session, run_on, BridgeProcess, PoolWatch, WorkerHandle,
+};
 use crate::record::Recorder;
-use crate::RunResult;
-use std::collections::BTreeMap;
+use crate::{CosimError, CosimOptions, RunResult};
+use platoon_scenario::Scenario;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One worker of a pool, as the scheduler sees it.
+pub trait Worker: Send {
+    fn id(&self) -> &str;
+    /// Runs run `run` (0-based position in the ensemble) to its end.
+    fn run(&mut self, run: usize) -> Result<RunResult, CosimError>;
+    /// After a failed run: whether the worker itself went away (then the run goes back in the
+    /// queue), given a moment to tell.
+    fn went_away(&mut self) -> bool;
+    /// There is no more work for this worker. It is kept until the ensemble ends, so that it
+    /// gets the answer.
+    fn finish(&mut self);
+}
+
+/// Where a pool's workers come from.
+pub trait Workers {
+    type W: Worker;
+    /// The workers that joined since the last call, waiting up to `wait` for the first one.
+    fn arrived(&mut self, wait: Duration) -> Result<Vec<Self::W>, CosimError>;
+    /// `Some(why)` once no worker can come any more (every local worker has exited).
+    fn exhausted(&mut self) -> Option<String>;
+}
+
+/// What the scheduler does with runs and workers.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    /// Put the run of a worker that went away back in the queue (external workers); `false`:
+    /// a failing worker of our own is a failure to report, not to hide.
+    pub requeue: bool,
+    /// Longest time with no worker at all before the ensemble fails.
+    pub start_timeout: Duration,
+    /// The pool's name, for messages.
+    pub pool: String,
+}
+
+/// What the ensemble is doing, for progress bars and warnings.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Progress {
+    /// One more run is done: `done` of the ensemble's runs in all.
+    Done { done: usize },
+    /// `worker` went away during `run`, which goes back in the queue.
+    Requeued {
+        worker: String,
+        run: usize,
+        why: String,
+    },
+}
+
+/// Hands runs `0..runs` to the workers of `pool` as they join, each worker on its own
+/// thread, until every run is done or one fails. Finished runs go to `ordered`. Returns the
+/// failure that ended the ensemble, if one did.
+pub fn schedule<P: Workers>(
+    pool: &mut P,
+    runs: usize,
+    policy: &Policy,
+    ordered: &Mutex<InOrder>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Option<CosimError> {
+    let queue: Mutex<VecDeque<usize>> = Mutex::new((0..runs).collect());
+    let done = AtomicUsize::new(0);
+    let active = AtomicUsize::new(0);
+    let failed: Mutex<Option<CosimError>> = Mutex::new(None);
+    let retired: Mutex<Vec<P::W>> = Mutex::new(Vec::new());
+    let fail = |e: CosimError| {
+        failed.lock().expect("lock").get_or_insert(e);
+    };
+    let over = || failed.lock().expect("lock").is_some() || done.load(Ordering::SeqCst) >= runs;
+    std::thread::scope(|scope| {
+        let mut last_worker = Instant::now();
+        while !over() {
+            let joined = match pool.arrived(Duration::from_millis(50)) {
+                Ok(w) => w,
+                Err(e) => {
+                    fail(e);
+                    break;
+                }
+            };
+            for mut worker in joined {
+                last_worker = Instant::now();
+                active.fetch_add(1, Ordering::SeqCst);
+                let (queue, done, active, ordered, fail, over, retired) =
+                    (&queue, &done, &active, ordered, &fail, &over, &retired);
+                scope.spawn(move || {
+                    drive(
+                        &mut worker,
+                        policy,
+                        queue,
+                        ordered,
+                        done,
+                        progress,
+                        fail,
+                        over,
+                    );
+                    // Kept until the end, so that the worker gets its "no more work" answer.
+                    worker.finish();
+                    retired.lock().expect("lock").push(worker);
+                    active.fetch_sub(1, Ordering::SeqCst);
+                });
+            }
+            if over() {
+                break;
+            }
+            if active.load(Ordering::SeqCst) == 0 {
+                if let Some(why) = pool.exhausted() {
+                    fail(CosimError::Setup(format!(
+                        "every worker bridge exited before the runs were done: {why}"
+                    )));
+                    break;
+                }
+                if last_worker.elapsed() > policy.start_timeout {
+                    let pool = &policy.pool;
+                    fail(CosimError::Setup(format!(
+                        "no worker in pool '{pool}' for {:.0} s ({} of {runs} runs done); start workers with `python -m platoon_bridge --connect ENDPOINT --worker --pool {pool}`",
+                        policy.start_timeout.as_secs_f64(),
+                        done.load(Ordering::SeqCst),
+                    )));
+                    break;
+                }
+            }
+        }
+    });
+    drop(retired);
+    failed.into_inner().expect("lock")
+}
+
+/// Drives one worker: runs from the queue until every run is done or one fails.
+#[allow(clippy::too_many_arguments)]
+fn drive<W: Worker>(
+    worker: &mut W,
+    policy: &Policy,
+    queue: &Mutex<VecDeque<usize>>,
+    ordered: &Mutex<InOrder>,
+    done: &AtomicUsize,
+    progress: &(dyn Fn(Progress) + Sync),
+    fail: &(dyn Fn(CosimError) + Sync),
+    over: &(dyn Fn() -> bool + Sync),
+) {
+    while !over() {
+        let Some(run) = queue.lock().expect("lock").pop_front() else {
+            // Every run is out; one may come back from a worker that dies.
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        };
+        match worker.run(run) {
+            Ok(r) => {
+                if let Err(e) = ordered.lock().expect("lock").add(run, r) {
+                    fail(CosimError::Setup(format!("recording: {e}")));
+                }
+                let done = done.fetch_add(1, Ordering::SeqCst) + 1;
+                progress(Progress::Done { done });
+            }
+            Err(e) if !policy.requeue => {
+                fail(e);
+                return;
+            }
+            Err(e) => {
+                if worker.went_away() {
+                    progress(Progress::Requeued {
+                        worker: worker.id().to_string(),
+                        run,
+                        why: e.to_string(),
+                    });
+                    queue.lock().expect("lock").push_front(run);
+                } else {
+                    fail(e);
+                }
+                return;
+            }
+        }
+    }
+}
+
+/// An ensemble of co-simulated runs.
+#[derive(Debug, Clone)]
+pub struct EnsembleOptions {
+    pub runs: usize,
+    /// Local worker bridges to spawn (at most `runs`); ignored with `external_pool`.
+    pub workers: usize,
+    /// The pool whose workers (started by hand, reached through the Zenoh configuration) take
+    /// the runs; `None` spawns `workers` local ones.
+    pub external_pool: Option<String>,
+    pub cosim: CosimOptions,
+    /// Where the MCAP recording goes.
+    pub recording: PathBuf,
+}
+
+/// The runs of an ensemble, in run order, recorded (states and commands; the recorder is
+/// still open for the tracking errors beside the prediction, [`crate::compare::record_tracking`]).
+pub struct Ensemble {
+    pub results: Vec<RunResult>,
+    pub recorder: Recorder,
+    /// The failure that ended the ensemble early; `results` are the runs completed before it.
+    pub failure: Option<CosimError>,
+}
+
+/// The Zenoh pool: local bridges spawned for it, or external workers that join it.
+struct ZenohPool<'a> {
+    s: &'a Scenario,
+    session: &'a zenoh::Session,
+    opts: &'a CosimOptions,
+    pool: String,
+    watch: PoolWatch,
+    local: Vec<BridgeProcess>,
+}
+
+struct ZenohWorker<'a> {
+    s: &'a Scenario,
+    session: &'a zenoh::Session,
+    opts: &'a CosimOptions,
+    handle: WorkerHandle,
+}
+
+impl Worker for ZenohWorker<'_> {
+    fn id(&self) -> &str {
+        &self.handle.id
+    }
+
+    fn run(&mut self, run: usize) -> Result<RunResult, CosimError> {
+        run_on(
+            self.s,
+            run as u64,
+            self.session,
+            self.opts,
+            &mut self.handle,
+        )
+    }
+
+    fn went_away(&mut self) -> bool {
+        // The worker's own token goes a moment after the run's.
+        let t = Instant::now();
+        while !self.handle.is_gone() && t.elapsed() < Duration::from_secs(3) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.handle.is_gone()
+    }
+
+    fn finish(&mut self) {
+        self.handle.finish();
+    }
+}
+
+impl<'a> Workers for ZenohPool<'a> {
+    type W = ZenohWorker<'a>;
+
+    fn arrived(&mut self, wait: Duration) -> Result<Vec<Self::W>, CosimError> {
+        self.watch
+            .arrived(wait)
+            .into_iter()
+            .map(|id| {
+                Ok(ZenohWorker {
+                    s: self.s,
+                    session: self.session,
+                    opts: self.opts,
+                    handle: WorkerHandle::new(self.session, &self.pool, &id)?,
+                })
+            })
+            .collect()
+    }
+
+    fn exhausted(&mut self) -> Option<String> {
+        if self.local.is_empty() || self.local.iter_mut().any(|b| b.exited().is_none()) {
+            return None;
+        }
+        let why: Vec<String> = self
+            .local
+            .iter()
+            .map(BridgeProcess::stderr_text)
+            .filter(|t| !t.is_empty())
+            .collect();
+        Some(why.join(" | "))
+    }
+}
+
+/// Runs an ensemble of `o.runs` co-simulated runs of `s` on worker bridges, each serving run
+/// after run (Python, Zenoh and the SUMO library load once per worker). Each worker that
+/// announces itself gets a driver thread; a run whose external worker dies goes back in the
+/// queue and is done again elsewhere, counted once. Finished runs are recorded in run order,
+/// each run's chunk ended as soon as it and every run before it are done.
+///
+/// A worker that stops on the scene itself is [`CosimError::Scene`], and nothing is
+/// recorded. A failure after some runs completed is returned in [`Ensemble::failure`] with
+/// those runs; with none completed, it is the error.
+pub fn run_ensemble(
+    s: &Scenario,
+    o: &EnsembleOptions,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Ensemble, CosimError> {
+    let opts = &o.cosim;
+    let (session, endpoint) = open_session(opts)?;
+    let rec = Recorder::create(&o.recording, &s.source, &s.path, s.step_length)
+        .map_err(|e| CosimError::Setup(format!("cannot write {}: {e}", o.recording.display())))?;
+    let pool = o
+        .external_pool
+        .clone()
+        .unwrap_or_else(|| opts.run_prefix.clone());
+    // The workers spawned here go when this token goes (this process exiting, or killed).
+    let coordinator = declare_coordinator(&session, &pool)?;
+    let mut local = Vec::new();
+    if o.external_pool.is_none() {
+        for w in 0..o.workers.clamp(1, o.runs.max(1)) {
+            let id = format!("w{w}");
+            local.push(BridgeProcess::spawn(
+                &endpoint,
+                &["--worker", "--once", "--pool", &pool, "--worker-id", &id],
+                opts,
+            )?);
+        }
+    }
+    let policy = Policy {
+        requeue: o.external_pool.is_some(),
+        start_timeout: opts.start_timeout,
+        pool: pool.clone(),
+    };
+    let mut zp = ZenohPool {
+        s,
+        session: &session,
+        opts,
+        watch: PoolWatch::new(&session, &pool)?,
+        pool,
+        local,
+    };
+    let ordered = Mutex::new(InOrder::new(rec, o.runs));
+    let failure = schedule(&mut zp, o.runs, &policy, &ordered, progress);
+    // Local workers exit once told there is no more work.
+    let t = Instant::now();
+    while zp.local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < Duration::from_secs(5)
+    {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let scene = zp.local.iter_mut().enumerate().find_map(|(w, b)| {
+        (b.exited().and_then(|s| s.code()) == Some(platoon_wire::exit::SCENE)).then(|| {
+            CosimError::Scene {
+                worker: format!("w{w}"),
+                stderr: b.stderr_text(),
+            }
+        })
+    });
+    drop(zp);
+    drop(coordinator);
+    drop(session);
+    let ordered = ordered.into_inner().expect("lock");
+    match (failure, scene) {
+        (Some(_), Some(scene)) => {
+            // Nothing ran: no recording that looks like one.
+            drop(ordered);
+            let _ = std::fs::remove_file(&o.recording);
+            Err(scene)
+        }
+        (Some(e), None) => {
+            let (results, recorder) = ordered
+                .into_completed()
+                .map_err(|e| CosimError::Setup(format!("recording: {e}")))?;
+            if results.is_empty() {
+                recorder
+                    .finish()
+                    .map_err(|e| CosimError::Setup(format!("recording: {e}")))?;
+                return Err(e);
+            }
+            Ok(Ensemble {
+                results,
+                recorder,
+                failure: Some(e),
+            })
+        }
+        (None, _) => {
+            let (results, recorder) = ordered.into_done();
+            Ok(Ensemble {
+                results,
+                recorder,
+                failure: None,
+            })
+        }
+    }
+}
 
 /// Finished runs, recorded in run order whatever order they finish in.
 pub struct InOrder {
@@ -158,5 +546,200 @@ mod tests {
             vec![0, 2, 3]
         );
         assert_eq!(recorded_runs(&path), vec![0, 2, 3]);
+    }
+
+    /// A fake transport: workers that serve runs from a script, with no Zenoh and no SUMO.
+    struct Fake {
+        id: String,
+        /// Runs at which this worker dies (its run fails, and it is gone).
+        dies_at: Option<usize>,
+        /// Runs at which a run fails with the worker still there.
+        fails_at: Option<usize>,
+        ran: std::sync::Arc<Mutex<Vec<(String, usize)>>>,
+        gone: bool,
+        finished: bool,
+    }
+
+    impl Worker for Fake {
+        fn id(&self) -> &str {
+            &self.id
+        }
+        fn run(&mut self, r: usize) -> Result<RunResult, CosimError> {
+            // Runs take different times, so that they finish out of order.
+            std::thread::sleep(Duration::from_millis(2 + (r as u64 * 7) % 5));
+            if self.dies_at == Some(r) || self.fails_at == Some(r) {
+                self.gone = self.dies_at == Some(r);
+                return Err(CosimError::Run {
+                    run: r as u64,
+                    run_id: format!("x-{r}"),
+                    step: 3,
+                    message: "the bridge is gone".into(),
+                });
+            }
+            self.ran.lock().unwrap().push((self.id.clone(), r));
+            Ok(run(r as u64))
+        }
+        fn went_away(&mut self) -> bool {
+            self.gone
+        }
+        fn finish(&mut self) {
+            self.finished = true;
+        }
+    }
+
+    struct FakePool {
+        /// Workers still to join, one per call to `arrived`.
+        joining: Vec<Fake>,
+        exhausted: Option<String>,
+    }
+
+    impl Workers for FakePool {
+        type W = Fake;
+        fn arrived(&mut self, _wait: Duration) -> Result<Vec<Fake>, CosimError> {
+            Ok(self.joining.pop().into_iter().collect())
+        }
+        fn exhausted(&mut self) -> Option<String> {
+            self.exhausted.clone()
+        }
+    }
+
+    fn fake(
+        id: &str,
+        dies_at: Option<usize>,
+        fails_at: Option<usize>,
+        ran: &std::sync::Arc<Mutex<Vec<(String, usize)>>>,
+    ) -> Fake {
+        Fake {
+            id: id.into(),
+            dies_at,
+            fails_at,
+            ran: ran.clone(),
+            gone: false,
+            finished: false,
+        }
+    }
+
+    fn policy(requeue: bool) -> Policy {
+        Policy {
+            requeue,
+            start_timeout: Duration::from_secs(5),
+            pool: "p".into(),
+        }
+    }
+
+    #[test]
+    fn a_run_whose_worker_dies_is_requeued_and_counted_once_in_run_order() {
+        let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
+        let mut pool = FakePool {
+            joining: vec![fake("b", Some(3), None, &ran), fake("a", None, None, &ran)],
+            exhausted: None,
+        };
+        let (rec, path) = recorder("requeue");
+        let ordered = Mutex::new(InOrder::new(rec, 8));
+        let events = Mutex::new(Vec::new());
+        let failure = schedule(&mut pool, 8, &policy(true), &ordered, &|p| {
+            events.lock().unwrap().push(p)
+        });
+        assert!(failure.is_none(), "{failure:?}");
+        let (done, rec) = ordered.into_inner().unwrap().into_done();
+        rec.finish().unwrap();
+        assert_eq!(
+            done.iter().map(|r| r.run).collect::<Vec<_>>(),
+            (0..8).collect::<Vec<_>>()
+        );
+        assert_eq!(recorded_runs(&path), (0..8).collect::<Vec<_>>());
+        // Every run completed exactly once; run 3 by the worker that stayed.
+        let mut ran = ran.lock().unwrap().clone();
+        ran.sort_by_key(|(_, r)| *r);
+        assert_eq!(
+            ran.iter().map(|(_, r)| *r).collect::<Vec<_>>(),
+            (0..8).collect::<Vec<_>>()
+        );
+        assert_eq!(ran[3].0, "a");
+        let events = events.into_inner().unwrap();
+        let requeued: Vec<_> = events
+            .iter()
+            .filter(|e| matches!(e, Progress::Requeued { .. }))
+            .collect();
+        assert_eq!(
+            requeued,
+            vec![&Progress::Requeued {
+                worker: "b".into(),
+                run: 3,
+                why: "run 3 (x-3): step 3: the bridge is gone".into()
+            }]
+        );
+        // The progress counts each run once, up to 8.
+        let counts: Vec<usize> = events
+            .iter()
+            .filter_map(|e| match e {
+                Progress::Done { done } => Some(*done),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(counts, (1..=8).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_failing_local_worker_ends_the_ensemble_and_keeps_the_completed_runs() {
+        let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
+        // Without requeueing, even a worker that went away is a failure, reported.
+        let mut pool = FakePool {
+            joining: vec![fake("w0", Some(2), None, &ran)],
+            exhausted: None,
+        };
+        let (rec, path) = recorder("local");
+        let ordered = Mutex::new(InOrder::new(rec, 6));
+        let failure = schedule(&mut pool, 6, &policy(false), &ordered, &|_| {});
+        let failure = failure.expect("the run failed");
+        assert!(failure.to_string().starts_with("run 2 "), "{failure}");
+        let (done, rec) = ordered.into_inner().unwrap().into_completed().unwrap();
+        rec.finish().unwrap();
+        assert_eq!(done.iter().map(|r| r.run).collect::<Vec<_>>(), vec![0, 1]);
+        assert_eq!(recorded_runs(&path), vec![0, 1]);
+    }
+
+    #[test]
+    fn a_run_that_fails_with_its_worker_still_there_is_not_requeued() {
+        let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
+        let mut pool = FakePool {
+            joining: vec![fake("a", None, Some(1), &ran)],
+            exhausted: None,
+        };
+        let (rec, _) = recorder("stays");
+        let ordered = Mutex::new(InOrder::new(rec, 4));
+        let failure = schedule(&mut pool, 4, &policy(true), &ordered, &|_| {});
+        assert!(failure.expect("fails").to_string().starts_with("run 1 "));
+    }
+
+    #[test]
+    fn workers_that_all_exit_or_never_come_are_a_setup_error() {
+        let (rec, _) = recorder("exhausted");
+        let ordered = Mutex::new(InOrder::new(rec, 3));
+        let mut pool = FakePool {
+            joining: vec![],
+            exhausted: Some("ModuleNotFoundError: libsumo".into()),
+        };
+        let e = schedule(&mut pool, 3, &policy(false), &ordered, &|_| {}).expect("fails");
+        assert_eq!(
+            e.to_string(),
+            "every worker bridge exited before the runs were done: ModuleNotFoundError: libsumo"
+        );
+        let (rec, _) = recorder("timeout");
+        let ordered = Mutex::new(InOrder::new(rec, 3));
+        let mut pool = FakePool {
+            joining: vec![],
+            exhausted: None,
+        };
+        let p = Policy {
+            start_timeout: Duration::from_millis(200),
+            ..policy(true)
+        };
+        let e = schedule(&mut pool, 3, &p, &ordered, &|_| {}).expect("fails");
+        assert!(
+            e.to_string()
+                .starts_with("no worker in pool 'p' for 0 s (0 of 3 runs done)"),
+            "{e}"
+        );
     }
 }

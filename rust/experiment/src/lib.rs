@@ -5,6 +5,7 @@
 
 pub mod analysis;
 pub mod outcome;
+pub mod sweep;
 
 pub use analysis::{report, Report};
 pub use outcome::{

@@ -9,6 +9,7 @@ mod simulate;
 mod sweep;
 
 use crate::cli::{Cli, Command};
+use crate::experiments::CosimArgs;
 use anyhow::Result;
 use platoon_scenario::Scenario;
 use std::path::Path;
@@ -32,14 +33,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Report {
             dir,
             from_recording,
-        } => {
-            let only_recording = !dir.join("stats.csv").exists() && dir.join("cosim.mcap").exists();
-            if from_recording || only_recording {
-                cosim::rebuild(&dir)
-            } else {
-                report::run(&dir)
-            }
-        }
+        } => report::run(&dir, from_recording),
         Command::Sweep {
             scenario,
             set,
@@ -52,17 +46,13 @@ pub fn run(cli: Cli) -> Result<()> {
         } => {
             let ensemble = runs.map(|runs| sweep::Ensemble {
                 runs,
-                cosim: cosim.then(|| cosim::Args {
-                    runs,
+                cosim: cosim.then(|| CosimArgs {
                     workers: workers.unwrap_or_else(cores),
-                    seed: None,
-                    keep: 0,
                     gui: false,
                     zenoh_config,
                     python: None,
                     pool: None,
                     step_timeout: 10.0,
-                    out: out.clone(),
                 }),
             });
             sweep::run(&scenario, &set, &out, ensemble, skip_invalid)
@@ -78,18 +68,18 @@ pub fn run(cli: Cli) -> Result<()> {
             step_timeout,
         } => cosim::run(
             &load(&run.scenario)?,
-            cosim::Args {
-                runs: run.runs,
+            run.runs,
+            run.seed,
+            run.keep_trajectories,
+            &CosimArgs {
                 workers: workers.unwrap_or_else(cores),
-                seed: run.seed,
-                keep: run.keep_trajectories,
                 gui,
                 zenoh_config,
                 python,
                 pool: external_workers.then_some(pool),
                 step_timeout,
-                out: run.out,
             },
+            &run.out,
         )
         .map(|_| ()),
         Command::Router { listen, config } => router(&listen, config.as_deref()),

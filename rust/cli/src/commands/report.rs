@@ -1,10 +1,15 @@
 //! `platoon report DIR`: rebuilds `report.html` from the files of a `simulate` output
 //! folder ([`crate::html`]); a co-simulation folder can be rebuilt from its recording alone
-//! ([`super::cosim::rebuild`]).
+//! ([`crate::experiments::rebuild_cosim`]).
 
 use anyhow::Result;
 use std::path::Path;
 
-pub fn run(dir: &Path) -> Result<()> {
-    crate::html::write_report(dir)
+pub fn run(dir: &Path, from_recording: bool) -> Result<()> {
+    let only_recording = !dir.join("stats.csv").exists() && dir.join("cosim.mcap").exists();
+    if from_recording || only_recording {
+        crate::experiments::rebuild_cosim(dir)
+    } else {
+        crate::html::write_report(dir)
+    }
 }

@@ -1,0 +1,247 @@
+//! Experiments as files: a Monte-Carlo ensemble or a co-simulated one run with a progress bar
+//! (the work is the libraries': [`platoon_experiment`], [`platoon_cosim`]), and its output
+//! folder written. Shared by `simulate`, `cosim`, `sweep` and `report`.
+
+use crate::files::{progress_bar, write_outputs};
+use crate::output::{ensure_dir, write_atomic};
+use crate::InputError;
+use anyhow::{Context, Result};
+use platoon_cosim::compare::{self, CosimOutcome};
+use platoon_cosim::{run_ensemble, CosimError, EnsembleOptions, Progress, RunResult};
+use platoon_experiment::{simulate_and_compare, Summary};
+use platoon_scenario::Scenario;
+use std::path::Path;
+
+/// `runs` Monte-Carlo runs of `s` (its seed) beside the prediction, the first `keep` runs'
+/// trajectories kept, written to `out`.
+pub fn simulate(s: &Scenario, runs: usize, keep: usize, out: &Path) -> Result<Summary> {
+    crate::files::check_runs(s, runs)?;
+    let keep = keep.min(runs);
+    ensure_dir(out)?;
+    let bar = progress_bar(runs, "simulate");
+    let started = std::time::Instant::now();
+    let outcome = simulate_and_compare(s, runs, keep, &|d| bar.set_position(d as u64));
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    let summary = write_outputs(out, s, &outcome, vec![])?;
+    let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
+    eprintln!(
+        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} runs, {:.1} M vehicle-steps/s; wrote {}",
+        s.name,
+        summary.conclusion,
+        summary.mean_coverage,
+        summary.variance_coverage,
+        steps as f64 / seconds / 1e6,
+        out.join("report.html").display()
+    );
+    Ok(summary)
+}
+
+/// A co-simulated ensemble of `s` (its seed) on worker bridges, recorded to `out/cosim.mcap`
+/// and compared with the prediction, the first `keep` runs' trajectories kept. A failed run
+/// ends the ensemble, but the runs completed before it are kept: recorded, compared and
+/// reported, with the failed run named, and then the error says so.
+pub fn cosim(s: &Scenario, o: &EnsembleOptions, keep: usize, out: &Path) -> Result<Summary> {
+    crate::files::check_sampling(s, o.runs)?;
+    ensure_dir(out)?;
+    let o = EnsembleOptions {
+        recording: out.join("cosim.mcap"),
+        ..o.clone()
+    };
+    let bar = progress_bar(o.runs, "cosim");
+    let ensemble = run_ensemble(s, &o, &|p| {
+        match p {
+        Progress::Done { done } => bar.set_position(done as u64),
+        Progress::Requeued { worker, run, why } => bar.suspend(|| {
+            eprintln!(
+                "warning: worker {worker} of pool {} is gone; run {run} goes back in the queue ({why})",
+                o.external_pool.as_deref().unwrap_or_default()
+            )
+        }),
+    }
+    });
+    bar.finish_and_clear();
+    let ensemble = match ensemble {
+        Ok(e) => e,
+        Err(CosimError::Scene { stderr, .. }) => {
+            return Err(InputError(format!(
+                "{}: the scene cannot be run: {stderr}",
+                s.path.display()
+            ))
+            .into())
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let platoon = s.platoon();
+    let (prediction, notes) = compare::prediction(s, &platoon, &ensemble.results);
+    compare::record_tracking(ensemble.recorder, s, &ensemble.results, &prediction)?;
+    let failure = ensemble.failure.map(|e| e.to_string());
+    let c = compare::compare(
+        s,
+        &ensemble.results,
+        prediction,
+        notes,
+        keep,
+        failure.as_deref().map(|f| (f, o.runs)),
+    );
+    let summary = write_cosim(out, s, &c, ensemble.results.len())?;
+    match failure {
+        Some(failure) => Err(anyhow::anyhow!(
+            "{failure}; the {} completed runs are kept in {} (conclusion there: {})",
+            summary.runs,
+            out.display(),
+            summary.conclusion
+        )),
+        None => Ok(summary),
+    }
+}
+
+/// `platoon report DIR` for a co-simulation: `stats.csv`, `summary.json`, `analysis.json`,
+/// `departures.json` and `report.html` rebuilt from `DIR/cosim.mcap` alone, the same files
+/// `platoon cosim` wrote. The scenario is the recorded text, read against the recorded file's
+/// folder for its network.
+pub fn rebuild_cosim(dir: &Path) -> Result<()> {
+    let path = dir.join("cosim.mcap");
+    let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bad = |why: String| InputError(format!("{}: {why}", path.display()));
+    let platoon_cosim::record::Recording { text, file, runs } =
+        platoon_cosim::record::read(&bytes).map_err(|e| bad(e.to_string()))?;
+    let s = Scenario::parse(&text, &file).map_err(|e| {
+        bad(format!(
+            "the recorded scenario cannot be read against {} (its network must be where it was): {e}",
+            file.display()
+        ))
+    })?;
+    let steps = s.steps + 1;
+    let mut results = Vec::new();
+    for (run, r) in runs {
+        if r.zeta.len() != steps {
+            continue; // a run without its tracking messages: not completed
+        }
+        let start = r.leader.get(&0).copied().unwrap_or(0.0);
+        results.push(RunResult {
+            run,
+            zeta: r.zeta.into_values().collect(),
+            rows: Vec::new(),
+            departures: r.departures,
+            states: Vec::new(),
+            commands: Vec::new(),
+            leader: (0..steps as u64)
+                .map(|k| r.leader.get(&k).map_or(f64::NAN, |p| p - start))
+                .collect(),
+            timing: None,
+        });
+    }
+    if results.is_empty() {
+        return Err(bad("no completed run in the recording".into()).into());
+    }
+    let platoon = s.platoon();
+    let (prediction, notes) = compare::prediction(&s, &platoon, &results);
+    let c = compare::compare(&s, &results, prediction, notes, 0, None);
+    write_cosim(dir, &s, &c, results.len()).map(|_| ())
+}
+
+/// The files of a co-simulated ensemble: those of `simulate`, `departures.json` and, when the
+/// bridge sent timings, `timing.json`.
+fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Result<Summary> {
+    let summary = write_outputs(out, s, &c.outcome, c.notes.clone())?;
+    write_atomic(out, "departures.json", |w| {
+        serde_json::to_writer_pretty(
+            &mut *w,
+            &serde_json::json!({
+                "what": "per run and member, each kind of SUMO event that the linear model does not have: clipped commands, collisions, teleports, missing members; vehicle 0 is the leader",
+                "events": c.events,
+            }),
+        )?;
+        writeln!(w)
+    })?;
+    if let Some(t) = &c.timing {
+        write_atomic(out, "timing.json", |w| {
+            serde_json::to_writer_pretty(&mut *w, t)?;
+            writeln!(w)
+        })?;
+        eprintln!(
+            "bridge round trip per step (Zenoh both ways and both encodings, without the SUMO step): median {:.0} µs, p99 {:.0} µs over {} steps; SUMO step median {:.0} µs; wrote {}",
+            t.round_trip_us.median,
+            t.round_trip_us.p99,
+            t.round_trip_us.steps,
+            t.sumo_step_us.median,
+            out.join("timing.json").display()
+        );
+    }
+    eprintln!(
+        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} SUMO runs; wrote {} and {}",
+        s.name,
+        summary.conclusion,
+        summary.mean_coverage,
+        summary.variance_coverage,
+        out.join("report.html").display(),
+        out.join("cosim.mcap").display()
+    );
+    Ok(summary)
+}
+
+/// How to run co-simulated ensembles: the arguments of `cosim` (and `sweep --cosim`) that are
+/// not the scenario's.
+#[derive(Debug, Clone)]
+pub struct CosimArgs {
+    pub workers: usize,
+    pub gui: bool,
+    pub zenoh_config: Option<std::path::PathBuf>,
+    pub python: Option<std::path::PathBuf>,
+    /// External workers: the pool whose workers (started by hand) take the runs; `None`
+    /// spawns `workers` local ones.
+    pub pool: Option<String>,
+    /// Longest wait for one step's state [s].
+    pub step_timeout: f64,
+}
+
+/// The ensemble options for `runs` runs of `s`, the arguments checked as bad input.
+pub fn ensemble_options(s: &Scenario, runs: usize, a: &CosimArgs) -> Result<EnsembleOptions> {
+    if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
+        return Err(InputError(format!(
+            "--step-timeout {}: expected a number of seconds > 0",
+            a.step_timeout
+        ))
+        .into());
+    }
+    if s.sumo.is_none() {
+        return Err(InputError(format!(
+            "{}: no [sumo] table: nothing to co-simulate",
+            s.path.display()
+        ))
+        .into());
+    }
+    let python = a
+        .python
+        .clone()
+        .unwrap_or_else(|| platoon_cosim::default_python(&crate::output::project_root()));
+    if !python.exists() {
+        return Err(InputError(format!(
+            "{}: no Python with the bridge; run `bash tools/setup-venv.sh`, or pass --python",
+            python.display()
+        ))
+        .into());
+    }
+    Ok(EnsembleOptions {
+        runs,
+        workers: a.workers,
+        external_pool: a.pool.clone(),
+        cosim: platoon_cosim::CosimOptions {
+            low_latency: platoon_cosim::fits_low_latency(s.vehicles.len() + 1),
+            python,
+            zenoh_config: a.zenoh_config.clone(),
+            gui: a.gui,
+            step_timeout: std::time::Duration::from_secs_f64(a.step_timeout),
+            start_timeout: std::time::Duration::from_secs(60),
+            run_prefix: format!(
+                "cosim-{}-{}",
+                std::process::id(),
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_nanos() % 1_000_000_000)
+            ),
+        },
+        recording: std::path::PathBuf::new(),
+    })
+}

@@ -1,0 +1,364 @@
+//! Co-simulated runs as an experiment: the prediction they are compared with (from the
+//! leader's recorded trajectory when SUMO drives it), the comparison of the experiment layer
+//! ([`platoon_experiment::Prediction::compare`]), the tracking errors recorded beside the
+//! prediction, and what SUMO did that the linear model does not (`departures.json`), with the
+//! bridge's timings (`timing.json`). Values only: the binary writes the files.
+
+use crate::record::Recorder;
+use crate::{RunResult, Timing};
+use platoon_experiment::{Outcome, Prediction};
+use platoon_mss::Platoon;
+use platoon_scenario::{Leader, Scenario};
+use platoon_sim::stats::Moments;
+use platoon_sim::{SimResult, TrajectoryRow};
+use std::collections::BTreeMap;
+
+/// The co-simulated ensemble beside its prediction.
+pub struct CosimOutcome {
+    pub outcome: Outcome,
+    /// Broken assumptions and what SUMO did, as sentences for `summary.json`.
+    pub notes: Vec<String>,
+    pub events: Vec<RunEvent>,
+    pub timing: Option<TimingSummary>,
+}
+
+/// The prediction for `results`: for a leader driven by SUMO, from its recorded trajectory
+/// (the mean over runs; its spread across runs is a broken assumption of the deterministic
+/// leader, said in the notes returned).
+pub fn prediction(
+    s: &Scenario,
+    platoon: &Platoon,
+    results: &[RunResult],
+) -> (Prediction, Vec<String>) {
+    let mut notes = Vec::new();
+    if !matches!(s.leader, Leader::Sumo { .. }) {
+        return (Prediction::of(s, platoon), notes);
+    }
+    let steps = s.steps + 1;
+    let runs = results.len() as f64;
+    let mean: Vec<f64> = (0..steps)
+        .map(|k| results.iter().map(|r| r.leader[k]).sum::<f64>() / runs)
+        .collect();
+    let (mut worst, mut at) = (0.0f64, 0);
+    for k in 0..steps {
+        let var = results
+            .iter()
+            .map(|r| (r.leader[k] - mean[k]).powi(2))
+            .sum::<f64>()
+            / runs;
+        if var.sqrt() > worst {
+            (worst, at) = (var.sqrt(), k);
+        }
+    }
+    notes.push("The leader is driven by SUMO: the prediction uses its recorded trajectory (the mean over runs)".to_string());
+    if worst > 1e-6 {
+        notes.push(format!(
+            "Deterministic leader (Lemma 2): the leader's trajectory differs across runs, by up to {worst:.3} m (standard deviation, step {at})"
+        ));
+    }
+    (Prediction::with_leader(s, platoon, &mean), notes)
+}
+
+/// Records each run's tracking errors beside the prediction (the same for every run), and
+/// ends the recording.
+pub fn record_tracking(
+    mut rec: Recorder,
+    s: &Scenario,
+    results: &[RunResult],
+    prediction: &Prediction,
+) -> Result<(), mcap::McapError> {
+    let n = s.vehicles.len();
+    let predicted: Vec<(Vec<f64>, Vec<f64>)> = (0..=s.steps)
+        .map(|k| {
+            (
+                (0..n).map(|i| prediction.mean(k, i)).collect(),
+                (0..n).map(|i| prediction.variance(k, i)).collect(),
+            )
+        })
+        .collect();
+    for r in results {
+        for (k, (mean, var)) in predicted.iter().enumerate() {
+            rec.tracking(r.run, k as u64, &r.zeta[k], mean, var)?;
+        }
+    }
+    rec.finish()
+}
+
+/// The co-simulated runs as the simulator's statistics, compared with `prediction`; the
+/// first `keep` runs' trajectories kept. `failure` names a run that failed and is left out,
+/// of `asked` runs.
+pub fn compare(
+    s: &Scenario,
+    results: &[RunResult],
+    prediction: Prediction,
+    mut notes: Vec<String>,
+    keep: usize,
+    failure: Option<(&str, usize)>,
+) -> CosimOutcome {
+    let (steps, n) = (s.steps + 1, s.vehicles.len());
+    let mut moments = Vec::with_capacity(steps * n);
+    let mut no_data = 0usize;
+    let mut sample = Vec::with_capacity(results.len());
+    for k in 0..steps {
+        for i in 0..n {
+            // Runs where the vehicle (or one ahead of it) went missing in SUMO have no finite
+            // ζ from then on; the statistics use the runs that do.
+            sample.clear();
+            sample.extend(
+                results
+                    .iter()
+                    .map(|r| r.zeta[k][i])
+                    .filter(|z| z.is_finite()),
+            );
+            no_data += (sample.len() < 2) as usize;
+            moments.push(Moments::of(&sample));
+        }
+    }
+    let trajectories: Vec<TrajectoryRow> = results
+        .iter()
+        .take(keep)
+        .flat_map(|r| r.rows.iter().copied())
+        .collect();
+    let outcome = prediction.compare(SimResult {
+        runs: results.len(),
+        steps,
+        vehicles: n,
+        moments,
+        trajectories,
+    });
+    if no_data > 0 {
+        notes.push(format!(
+            "{no_data} (step, vehicle) points have fewer than two runs with data (members missing in SUMO): they have no simulated statistics (empty in stats.csv) and are left out of the coverage"
+        ));
+    }
+    if let Some((why, asked)) = failure {
+        notes.push(format!(
+            "A run failed and is left out of the statistics: {why}. {} runs completed and are compared here, of {asked} asked for",
+            results.len(),
+        ));
+    }
+    notes.extend(departure_notes(results));
+    CosimOutcome {
+        outcome,
+        notes,
+        events: run_events(results),
+        timing: TimingSummary::of(results, n + 1),
+    }
+}
+
+/// One kind of SUMO event for one member in one run: `departures.json`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunEvent {
+    pub run: u64,
+    pub kind: &'static str,
+    /// 0 is the leader, i the i-th follower.
+    pub vehicle: usize,
+    pub first_step: usize,
+    pub steps: usize,
+}
+
+/// Every run's SUMO events (clipped commands, collisions, teleports, missing members), per
+/// member with the first step: the facts of each run, in run order.
+pub fn run_events(results: &[RunResult]) -> Vec<RunEvent> {
+    let mut out = Vec::new();
+    for r in results {
+        let d = &r.departures;
+        for (kind, list) in [
+            ("clipped", &d.clipped),
+            ("collided", &d.collided),
+            ("teleported", &d.teleported),
+            ("missing", &d.missing),
+        ] {
+            let mut per: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
+            for &(k, i) in list {
+                let e = per.entry(i).or_insert((k, 0));
+                e.0 = e.0.min(k);
+                e.1 += 1;
+            }
+            out.extend(
+                per.into_iter()
+                    .map(|(vehicle, (first_step, steps))| RunEvent {
+                        run: r.run,
+                        kind,
+                        vehicle,
+                        first_step,
+                        steps,
+                    }),
+            );
+        }
+    }
+    out
+}
+
+/// Sentences for what SUMO did that the linear model does not: per kind, how often and the
+/// earliest step over all runs.
+pub fn departure_notes(results: &[RunResult]) -> Vec<String> {
+    let kinds: [(&str, fn(&RunResult) -> &[(usize, usize)]); 4] = [
+        (
+            "commands clipped (a negative speed, or a vehicle limit applied)",
+            |r| &r.departures.clipped,
+        ),
+        ("collisions", |r| &r.departures.collided),
+        ("teleports", |r| &r.departures.teleported),
+        ("members missing from the simulation", |r| {
+            &r.departures.missing
+        }),
+    ];
+    let mut out = Vec::new();
+    for (what, get) in kinds {
+        let n: usize = results.iter().map(|r| get(r).len()).sum();
+        let first = results
+            .iter()
+            .flat_map(|r| get(r).iter().map(move |&(k, i)| (k, r.run, i)))
+            .min();
+        if let Some((k, run, i)) = first {
+            out.push(format!("SUMO departed from the linear model: {n} {what}; the earliest at step {k} (run {run}, vehicle {i})"));
+        }
+    }
+    out
+}
+
+/// Median and 99th percentile of a pooled set of per-step times, in µs.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Quantiles {
+    pub steps: usize,
+    pub median: f64,
+    pub p99: f64,
+}
+
+impl Quantiles {
+    fn of_ns(mut v: Vec<u64>) -> Self {
+        v.sort_unstable();
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize] as f64 / 1e3;
+        Self {
+            steps: v.len(),
+            median: q(0.5),
+            p99: q(0.99),
+        }
+    }
+}
+
+/// `timing.json`: wall-clock figures, not reproducible, so kept apart from the outputs that
+/// are byte-identical for a seed.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TimingSummary {
+    pub what: &'static str,
+    pub runs_with_timing: usize,
+    pub round_trip_us: Quantiles,
+    pub sumo_step_us: Quantiles,
+    /// The whole step as the bridge sees it: round trip plus SUMO step.
+    pub step_us: Quantiles,
+    /// Vehicles (leader included) times steps, over the summed step times.
+    pub vehicle_steps_per_second: f64,
+}
+
+impl TimingSummary {
+    /// The pooled timings of the runs that have them; `vehicles` counts the leader.
+    pub fn of(results: &[RunResult], vehicles: usize) -> Option<Self> {
+        let with: Vec<&Timing> = results.iter().filter_map(|r| r.timing.as_ref()).collect();
+        let pooled = |f: fn(&Timing) -> &Vec<u64>| -> Vec<u64> {
+            with.iter().flat_map(|t| f(t).iter().copied()).collect()
+        };
+        let (rt, st) = (pooled(|t| &t.round_trip_ns), pooled(|t| &t.sumo_step_ns));
+        let step: Vec<u64> = with
+            .iter()
+            .flat_map(|t| {
+                t.round_trip_ns
+                    .iter()
+                    .zip(&t.sumo_step_ns)
+                    .map(|(a, b)| a + b)
+            })
+            .collect();
+        if rt.is_empty() || st.is_empty() || step.is_empty() {
+            return None;
+        }
+        let total_s = step.iter().sum::<u64>() as f64 / 1e9;
+        Some(Self {
+            what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back; step: the two together. Microseconds, wall clock.",
+            runs_with_timing: with.len(),
+            vehicle_steps_per_second: (vehicles * step.len()) as f64 / total_s,
+            round_trip_us: Quantiles::of_ns(rt),
+            sumo_step_us: Quantiles::of_ns(st),
+            step_us: Quantiles::of_ns(step),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Departures;
+
+    fn result(run: u64, d: Departures) -> RunResult {
+        RunResult {
+            run,
+            zeta: vec![],
+            rows: vec![],
+            departures: d,
+            states: vec![],
+            commands: vec![],
+            leader: vec![],
+            timing: None,
+        }
+    }
+
+    #[test]
+    fn events_are_per_run_member_and_kind_with_the_first_step() {
+        let mut d = Departures::default();
+        d.add(7, &[0, platoon_wire::flags::CLIPPED, 0]);
+        d.add(
+            5,
+            &[
+                0,
+                platoon_wire::flags::CLIPPED,
+                platoon_wire::flags::COLLIDED,
+            ],
+        );
+        let e = run_events(&[result(4, d)]);
+        assert_eq!(
+            e,
+            vec![
+                RunEvent {
+                    run: 4,
+                    kind: "clipped",
+                    vehicle: 1,
+                    first_step: 5,
+                    steps: 2
+                },
+                RunEvent {
+                    run: 4,
+                    kind: "collided",
+                    vehicle: 2,
+                    first_step: 5,
+                    steps: 1
+                },
+            ]
+        );
+        let notes = departure_notes(&[
+            result(4, Departures::default()),
+            result(9, {
+                let mut d = Departures::default();
+                d.add(3, &[platoon_wire::flags::TELEPORTED]);
+                d
+            }),
+        ]);
+        assert_eq!(notes, vec!["SUMO departed from the linear model: 1 teleports; the earliest at step 3 (run 9, vehicle 0)".to_string()]);
+    }
+
+    #[test]
+    fn timing_quantiles_pool_the_runs() {
+        let mut r = result(0, Departures::default());
+        r.timing = Some(Timing {
+            round_trip_ns: (1..=100).map(|x| x * 1000).collect(),
+            sumo_step_ns: vec![1000; 100],
+        });
+        let t = TimingSummary::of(&[r, result(1, Departures::default())], 3).unwrap();
+        assert_eq!(t.runs_with_timing, 1);
+        assert_eq!(t.round_trip_us.steps, 100);
+        assert_eq!(t.round_trip_us.median, 51.0);
+        assert_eq!(t.round_trip_us.p99, 99.0);
+        assert_eq!(t.sumo_step_us.median, 1.0);
+        // 300 vehicle-steps over the summed step times (5,050 + 100 ms... in µs: 5,150 µs).
+        assert!((t.vehicle_steps_per_second - 300.0 / 5.15e-3).abs() < 1e-6);
+    }
+}
