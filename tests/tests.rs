@@ -2,6 +2,7 @@
 
 mod common;
 mod cosim;
+mod departures;
 mod distributed;
 mod edge;
 mod errors;

@@ -12,6 +12,7 @@ _CONTRACT = json.loads(resources.files(__package__).joinpath("contract.json").re
 WIRE_VERSION: int = _CONTRACT["wire_version"]
 EXIT: dict[str, int] = _CONTRACT["exit_codes"]
 FLAGS: dict[str, int] = _CONTRACT["flags"]
+MOTION: dict[str, int] = _CONTRACT["motion"]
 BRIDGE_SUMO_OPTIONS: frozenset[str] = frozenset(_CONTRACT["bridge_sumo_options"])
 
 

@@ -1,7 +1,7 @@
 """Builds SUMO networks from plain node and edge files with the packaged ``netconvert``.
 
 ``python -m platoon_bridge.nets PREFIX...`` turns ``PREFIX.nod.xml`` and ``PREFIX.edg.xml``
-into ``PREFIX.net.xml``. The generated networks are committed beside their sources; this is
+(and ``PREFIX.con.xml``, lane-to-lane connections, where there is one) into ``PREFIX.net.xml``. The generated networks are committed beside their sources; this is
 the script that regenerates them.
 """
 
@@ -37,6 +37,8 @@ def build(*, prefix: Path) -> Path:
         "--no-turnarounds",
         "true",
     ]
+    if prefix.with_suffix(".con.xml").exists():
+        cmd += ["--connection-files", str(prefix.with_suffix(".con.xml"))]
     subprocess.run(
         cmd, check=True, capture_output=True, timeout=120, env={**os.environ, "SUMO_HOME": sumo.SUMO_HOME}
     )

@@ -2,9 +2,14 @@
 
 A :class:`Scene` loads the network, background traffic and additional files, inserts the
 platoon at rest with the configured lengths and standstill gaps, disables lane changes for
-its members, applies speed commands every step and reports each member's route position
-(odometer plus start offset), speed, gap to the predecessor, the number of vehicles between
-them, and collisions, teleports and clipped commands. It computes no command itself.
+its members (or allows strategic ones only, ``lane_changes = "strategic"``), applies speed
+commands every step and reports each member's route position (odometer plus start offset),
+speed, gap to the predecessor, the number of vehicles between them, and what SUMO did that
+was not commanded: collisions, teleports, clipped commands, lane changes, and why a member's
+motion differs from its command (a lane end, an emergency stop, a vehicle-type limit, a red
+light, a vehicle ahead, the end of the route), from libsumo's own reports. It computes no
+command itself; the controller checks every member's realised displacement against ``v Ts``
+and marks any difference the bridge gave no cause for.
 
 Timing (measured, docs/research/cosim-notes.md): vehicles added with ``vehicle.add`` enter
 at the next ``simulationStep`` and do not move in it, so the state after that step is k = 0.
@@ -26,6 +31,7 @@ from typing import Any, Self
 import sumo  # first: it points SUMO_HOME at the package with bin/
 
 from . import contract, wire
+from .lanes import lane_plan
 from .nets import sumo_binary
 
 # Options the bridge sets itself; a scene's extra options must not repeat them.
@@ -34,6 +40,13 @@ BRIDGE_OPTIONS = contract.BRIDGE_SUMO_OPTIONS
 # but not the car-following safe speed (1), so the controller's behaviour shows.
 RESPECT_LIMITS_SPEED_MODE = 30
 BIG = 1e3  # accel / decel / maxSpeed of the exact vehicle type
+# Lane change modes: none, or strategic changes only (to follow the route), no cooperative,
+# speed-gain or keep-right changes.
+LANE_CHANGE_MODE = {"off": 0, "strategic": 1}
+# Why a member's motion differs from its command (bits 5-7 of its flags).
+MOTION = contract.MOTION
+# A red light or a vehicle ahead this close [m], beyond the braking distance, is the cause.
+CAUSE_RANGE_M = 30.0
 LEADER_SEARCH_M = 2000.0
 MAX_BETWEEN = 64
 
@@ -58,6 +71,7 @@ class SceneConfig:
     routes: list[str] = field(default_factory=list)
     additional: list[str] = field(default_factory=list)
     depart_lane: int = 0
+    lane_changes: str = "off"
     begin: float = 0.0
     respect_limits: bool = False
     vtype: dict[str, float] = field(default_factory=dict)
@@ -79,6 +93,7 @@ class SceneConfig:
             routes=list(d.get("routes", [])),
             additional=list(d.get("additional", [])),
             depart_lane=int(d.get("depart_lane", 0)),
+            lane_changes=str(d.get("lane_changes", "off")),
             begin=float(d.get("begin", 0.0)),
             respect_limits=bool(d.get("respect_limits", False)),
             vtype=dict(d.get("vtype", {})),
@@ -126,6 +141,13 @@ class Scene:
         self.clipped = bytearray(len(self.ids))
         self.commanded: list[float] = [math.nan] * len(self.ids)
         self.left_to_sumo: set[int] = set()  # members whose last command was NaN
+        self.speed_before = array("d", bytes(8 * len(self.ids)))  # the speeds of the last state
+        self.emergency: tuple[str, ...] = ()  # SUMO's emergency stops in the last step
+        self.arrived: set[str] = set()  # members that reached the end of the route
+        self.lane_changed = bytearray(len(self.ids))
+        self.lane = [""] * len(self.ids)
+        self._next_lanes: dict[str, set[str]] = {}
+        self._lane_ends: dict[tuple[str, str], bool] = {}
         self.seq = 0
         cmd = [
             sumo_binary("sumo-gui" if gui else "sumo"),
@@ -142,6 +164,8 @@ class Scene:
             "--no-step-log",
             "true",
         ]
+        if config.lane_changes not in LANE_CHANGE_MODE:
+            raise SceneError(f"sumo.lane_changes: {config.lane_changes!r}: expected 'off' or 'strategic'")
         if config.routes:
             cmd += ["-r", ",".join(resolve(r) for r in config.routes)]
         if config.additional:
@@ -202,7 +226,7 @@ class Scene:
                 departSpeed="0",
             )
             sim.vehicle.setLength(m.vid, m.length)
-            sim.vehicle.setLaneChangeMode(m.vid, 0)
+            sim.vehicle.setLaneChangeMode(m.vid, LANE_CHANGE_MODE[c.lane_changes])
             if i == 0 and c.leader_driven_by_sumo:
                 continue
             sim.vehicle.setSpeedMode(m.vid, RESPECT_LIMITS_SPEED_MODE if c.respect_limits else 0)
@@ -216,6 +240,8 @@ class Scene:
             math.nan if (i == 0 and c.leader_driven_by_sumo) else 0.0 for i in range(len(self.ids))
         ]
         self.left_to_sumo = {0} if c.leader_driven_by_sumo else set()
+        if c.lane_changes != "off":
+            self.lane = [sim.vehicle.getLaneID(v) for v in self.ids]
         return self.state()
 
     def _check_route(self, route: list[str]) -> None:
@@ -233,6 +259,24 @@ class Scene:
                     f"sumo.route: the route is not connected: no connection from edge {a!r} to edge {b!r}"
                     f" in the net {self.config.net}"
                 )
+        if self.config.lane_changes == "off":
+            lanes, n = self.sim.lane, self.sim.edge.getLaneNumber
+
+            def usable(e: str) -> list[int]:
+                out = []
+                for i in range(n(e)):
+                    allowed, disallowed = lanes.getAllowed(f"{e}_{i}"), lanes.getDisallowed(f"{e}_{i}")
+                    if ("passenger" in allowed) if allowed else ("passenger" not in disallowed):
+                        out.append(i)
+                return out
+
+            def links(a: str, i: int, b: str) -> list[int]:
+                to = [t[0].rsplit("_", 1) for t in lanes.getLinks(f"{a}_{i}")]
+                return [int(t[1]) for t in to if t[0] == b]
+
+            bad = lane_plan(route, self.config.depart_lane, usable, links, n)
+            if bad:
+                raise SceneError(f"{bad[0]}: {bad[1]}")
 
     def state(self) -> wire.State:
         """The state after the last step.
@@ -248,7 +292,13 @@ class Scene:
         collided = set(sim.simulation.getCollidingVehiclesIDList())
         teleported = set(sim.simulation.getStartingTeleportIDList())
         n = len(self.ids)
-        if self._all_present() and not collided and not teleported and not self.config.respect_limits:
+        if (
+            self._all_present()
+            and not collided
+            and not teleported
+            and not self.emergency
+            and not self.config.respect_limits
+        ):
             return self._state_fast()
         present = set(veh.getIDList())
         position, speed, gap = (
@@ -257,27 +307,42 @@ class Scene:
             array("d", [math.nan] * n),
         )
         between, flags = array("I", [0] * n), bytearray(n)
-        exact_speed = not self.config.respect_limits
         get_distance, get_speed = veh.getDistance, veh.getSpeed
         offset, commanded, clipped, lengths = self.start_offset, self.commanded, self.clipped, self.lengths
+        emergency = set(self.emergency)
         for i, vid in enumerate(self.ids):
-            f = clipped[i]
+            f = clipped[i] | self.lane_changed[i]
             if collided and vid in collided:
                 f |= wire.COLLIDED
             if teleported and vid in teleported:
                 f |= wire.TELEPORTED
             if vid not in present:
-                flags[i] = f | wire.MISSING
+                f |= wire.MISSING
+                if vid in self.arrived:
+                    f = wire.with_motion(f, MOTION["left_network"])
+                flags[i] = f
                 continue
             position[i] = offset[i] + get_distance(vid)
-            v = commanded[i]
-            speed[i] = v if exact_speed and not math.isnan(v) else get_speed(vid)
+            # Read back, never assumed: SUMO may have changed it.
+            speed[i] = v = get_speed(vid)
+            want = commanded[i]
+            if vid in emergency:
+                if self._at_lane_end(vid):
+                    kind = "lane_end"
+                elif self._red_light_within(vid, CAUSE_RANGE_M + v * self.config.step_length):
+                    kind = "red_light"  # braked harder than the type's decel for a light
+                else:
+                    kind = "emergency_stop"
+                f = wire.with_motion(f, MOTION[kind])
+            elif not math.isnan(want) and abs(v - want) > 1e-9:
+                f = wire.with_motion(f, MOTION[self._why_slowed(vid, i, want, v)])
             if i > 0:
                 if self.traffic:
                     gap[i], between[i] = self._gap_to(vid, self.ids[i - 1])
                 else:
                     gap[i] = position[i - 1] - position[i] - lengths[i - 1]
             flags[i] = f
+        self.speed_before = speed
         return wire.State(
             seq=self.seq,
             run=self.run,
@@ -288,6 +353,58 @@ class Scene:
             between=between,
             flags=flags,
         )
+
+    def _at_lane_end(self, vid: str) -> bool:
+        """Whether ``vid``'s lane has no connection to the next edge of its route."""
+        veh = self.sim.vehicle
+        lane, route, at = veh.getLaneID(vid), veh.getRoute(vid), veh.getRouteIndex(vid)
+        if lane.startswith(":") or at + 1 >= len(route):
+            return False
+        key = (lane, route[at + 1])
+        if key not in self._lane_ends:
+            nxt = route[at + 1]
+            to = (t[0].rsplit("_", 1)[0] for t in self.sim.lane.getLinks(lane))
+            self._lane_ends[key] = nxt not in to
+        return self._lane_ends[key]
+
+    def _why_slowed(self, vid: str, i: int, want: float, v: float) -> str:
+        """Why SUMO drove member ``i`` at ``v`` instead of the commanded ``want``, from what
+        libsumo reports, in this order: a red or yellow light close enough to brake for; the
+        vehicle type's limits (the speed changed by exactly ``accel Ts`` or ``-decel Ts``, or
+        ``v`` is the top speed); a vehicle ahead close enough to brake for, or right of way at
+        a junction; otherwise no known cause."""
+        c, ts = self.config, self.config.step_length
+        veh = self.sim.vehicle
+        accel, decel, top = BIG, BIG, BIG
+        if c.respect_limits:
+            accel, decel = c.vtype.get("accel", 2.6), c.vtype.get("decel", 4.5)
+            top = c.vtype.get("max_speed", 50.0)
+        reach = want * ts + want * want / (2.0 * decel) + CAUSE_RANGE_M
+        if v < want and self._red_light_within(vid, reach):
+            return "red_light"
+        dv = v - self.speed_before[i]
+        tol = 1e-6 * max(1.0, accel, decel)
+        at_top = want > top and abs(v - top) <= 1e-9
+        if abs(dv - accel * ts) <= tol or abs(dv + decel * ts) <= tol or at_top:
+            return "vtype_limit"
+        if v < want:
+            ahead = veh.getLeader(vid, reach)
+            if (ahead and ahead[0] and ahead[1] <= reach) or self._yields_within(vid, reach):
+                return "vehicle_ahead"
+        return "not_realised"
+
+    def _yields_within(self, vid: str, reach: float) -> bool:
+        """Whether ``vid`` is within ``reach`` of a junction where it has no right of way."""
+        veh = self.sim.vehicle
+        lane = veh.getLaneID(vid)
+        if self.sim.lane.getLength(lane) - veh.getLanePosition(vid) > reach:
+            return False
+        links = veh.getNextLinks(vid)
+        return bool(links) and not (links[0][2] and links[0][3])  # hasPriority, isOpen
+
+    def _red_light_within(self, vid: str, reach: float) -> bool:
+        tls = self.sim.vehicle.getNextTLS(vid)
+        return bool(tls) and tls[0][2] <= reach and tls[0][3] in "rRyYu"
 
     def _all_present(self) -> bool:
         """Without background traffic, every member is there when SUMO counts them all."""
@@ -301,6 +418,7 @@ class Scene:
         speed = array("d", self.commanded)
         for i in self.left_to_sumo:  # no command: SUMO's own speed
             speed[i] = sim.vehicle.getSpeed(ids[i])
+        self.speed_before = speed
         gap = array("d", [math.nan])
         gap.extend(map(_gap_ahead, position[:-1], position[1:], self.lengths[:-1]))
         return wire.State(
@@ -311,7 +429,7 @@ class Scene:
             speed=speed,
             gap=gap,
             between=array("I", bytes(4 * n)),
-            flags=bytearray(self.clipped),
+            flags=bytearray(map(operator.or_, self.clipped, self.lane_changed)),
         )
 
     def _gap_to(self, vid: str, pred: str) -> tuple[float, int]:
@@ -355,6 +473,13 @@ class Scene:
             set_speed(vid, v)
         sim.simulationStep()
         self.seq += 1
+        # libsumo's own reports of the step, not its log: emergency stops and arrivals.
+        self.emergency = sim.simulation.getEmergencyStoppingVehiclesIDList()
+        arrived = sim.simulation.getArrivedIDList()
+        if arrived:
+            self.arrived.update(v for v in arrived if v in self.ids)
+        if self.config.lane_changes != "off":
+            self._lane_changes()
         if self.config.respect_limits:
             present = set(sim.vehicle.getIDList())
             for i, vid in enumerate(self.ids):
@@ -362,6 +487,36 @@ class Scene:
                 if vid in present and not math.isnan(want) and abs(sim.vehicle.getSpeed(vid) - want) > 1e-9:
                     self.clipped[i] = wire.CLIPPED
         return self.state()
+
+    def _lane_changes(self) -> None:
+        """Marks the members whose lane is not one the last lane's connections lead to (within
+        a few junction-internal lanes): a lane change by SUMO."""
+        veh = self.sim.vehicle
+        present = set(veh.getIDList())
+        for i, vid in enumerate(self.ids):
+            self.lane_changed[i] = 0
+            if vid not in present:
+                continue
+            lane, before = veh.getLaneID(vid), self.lane[i]
+            if lane != before and before and lane not in self._reachable(before):
+                self.lane_changed[i] = wire.LANE_CHANGED
+            self.lane[i] = lane
+
+    def _reachable(self, lane: str) -> set[str]:
+        """The lanes a vehicle can be on one step after ``lane`` without changing lanes."""
+        if lane not in self._next_lanes:
+            seen, frontier = {lane}, [lane]
+            for _ in range(4):  # a step may cross a junction's internal lanes
+                nxt = []
+                for cur in frontier:
+                    for t in self.sim.lane.getLinks(cur):
+                        for to in (t[0], t[4]):
+                            if to and to not in seen:
+                                seen.add(to)
+                                nxt.append(to)
+                frontier = nxt
+            self._next_lanes[lane] = seen
+        return self._next_lanes[lane]
 
 
 def _gap_ahead(ahead: float, own: float, length_ahead: float) -> float:

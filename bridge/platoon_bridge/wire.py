@@ -30,6 +30,14 @@ COLLIDED = contract.FLAGS["collided"]
 TELEPORTED = contract.FLAGS["teleported"]
 CLIPPED = contract.FLAGS["clipped"]
 MISSING = contract.FLAGS["missing"]
+LANE_CHANGED = contract.FLAGS["lane_changed"]
+MOTION_SHIFT = contract.FLAGS["motion_shift"]
+MOTION_MASK = contract.FLAGS["motion_mask"]
+
+
+def with_motion(flags: int, kind: int) -> int:
+    """``flags`` with the motion kind ``kind`` (bits 5-7: why the motion differs from the command)."""
+    return (flags & ~MOTION_MASK & 0xFF) | ((kind << MOTION_SHIFT) & MOTION_MASK)
 
 
 class WireError(ValueError):

@@ -23,7 +23,7 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, out: &Path) -> Result<Su
     let outcome = simulate_and_compare(s, runs, keep, &|d| bar.set_position(d as u64));
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
-    let summary = write_outputs(out, s, &outcome, vec![])?;
+    let summary = write_outputs(out, s, &outcome, vec![], None)?;
     let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
     eprintln!(
         "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} runs, {:.1} M vehicle-steps/s; wrote {}",
@@ -144,12 +144,18 @@ pub fn rebuild_cosim(dir: &Path) -> Result<()> {
 /// The files of a co-simulated ensemble: those of `simulate`, `departures.json` and, when the
 /// bridge sent timings, `timing.json`.
 fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Result<Summary> {
-    let summary = write_outputs(out, s, &c.outcome, c.notes.clone())?;
+    let summary = write_outputs(
+        out,
+        s,
+        &c.outcome,
+        c.notes.clone(),
+        Some(c.departures.clone()),
+    )?;
     write_atomic(out, "departures.json", |w| {
         serde_json::to_writer_pretty(
             &mut *w,
             &serde_json::json!({
-                "what": "per run and member, each kind of SUMO event that the linear model does not have: clipped commands, collisions, teleports, missing members; vehicle 0 is the leader",
+                "what": "per run, kind and member, each SUMO event that the linear model does not have, with its first step and the number of steps: lane_end (blocked at a lane end), emergency_stop, vtype_limit (acceleration, deceleration or top speed of the vehicle type), red_light, vehicle_ahead (or right of way), left_network, not_realised (the route displacement differs from v*Ts, cause unknown), lane_change, clipped, collided, teleported, missing; vehicle 0 is the leader",
                 "events": c.events,
             }),
         )?;

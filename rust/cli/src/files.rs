@@ -24,13 +24,21 @@ pub fn progress_bar(total: usize, verb: &str) -> ProgressBar {
 }
 
 /// Writes stats.csv, trajectories.csv (when runs were kept), analysis.json, summary.json and
-/// report.html for an outcome; `extra` are broken assumptions found while running.
-pub fn write_outputs(out: &Path, s: &Scenario, o: &Outcome, extra: Vec<String>) -> Result<Summary> {
+/// report.html for an outcome; `extra` are broken assumptions found while running, and
+/// `departures` what SUMO did differently (a co-simulation).
+pub fn write_outputs(
+    out: &Path,
+    s: &Scenario,
+    o: &Outcome,
+    extra: Vec<String>,
+    departures: Option<platoon_experiment::SumoDepartures>,
+) -> Result<Summary> {
     write_stats(out, &o.cmp)?;
     if !o.sim.trajectories.is_empty() {
         write_trajectories(out, &o.sim)?;
     }
-    let summary = Summary::of(s, o, extra);
+    let mut summary = Summary::of(s, o, extra);
+    summary.sumo_departures = departures;
     let rep = &o.rep;
     write_atomic(out, "analysis.json", |w| {
         serde_json::to_writer_pretty(&mut *w, rep).map_err(std::io::Error::other)

@@ -82,8 +82,12 @@ const H: u32 = 300;
 
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
+/// The orange of the first SUMO departure marked on the plots.
+const DEPARTS: RGBColor = RGBColor(230, 120, 0);
+
 /// A line chart with an optional band, as an SVG string. `log` plots on a log scale
-/// (non-positive values are lifted to the smallest positive one).
+/// (non-positive values are lifted to the smallest positive one); `mark` draws a dashed
+/// vertical line at that x (the first step where SUMO departs from the linear model).
 fn chart(
     title: &str,
     x_label: &str,
@@ -91,6 +95,7 @@ fn chart(
     lines: &[Series],
     band: Option<(&[(f64, f64)], &[(f64, f64)])>,
     log: bool,
+    mark: Option<f64>,
 ) -> Result<String> {
     let mut svg = String::new();
     {
@@ -156,6 +161,9 @@ fn chart(
                     PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(2))
                 });
             }
+            if let Some(k) = mark {
+                draw_mark(&mut c, k, min_pos, top)?;
+            }
             c.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
@@ -180,6 +188,9 @@ fn chart(
                         PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(2))
                     });
             }
+            if let Some(k) = mark {
+                draw_mark(&mut c, k, y0 - pad, y1 + pad)?;
+            }
             c.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
@@ -188,6 +199,31 @@ fn chart(
         root.present()?;
     }
     Ok(svg)
+}
+
+/// The first SUMO departure: a dashed vertical line at step `k`, in the legend.
+fn draw_mark<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>>(
+    c: &mut ChartContext<DB, CT>,
+    k: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let dashes = 24;
+    let span = hi - lo;
+    let pieces = (0..dashes).map(|j| {
+        let a = lo + span * j as f64 / dashes as f64;
+        PathElement::new(
+            vec![(k, a), (k, a + span * 0.5 / dashes as f64)],
+            DEPARTS.stroke_width(2),
+        )
+    });
+    c.draw_series(pieces)?
+        .label(format!("SUMO departs (step {k:.0})"))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], DEPARTS.stroke_width(2)));
+    Ok(())
 }
 
 /// The 99% interval: a shaded band where it is two-sided; where it is one-sided (upper end
@@ -237,6 +273,40 @@ where
         .legend(|(x, y)| Circle::new((x + 8, y), 2, RGBColor(31, 119, 180).filled()));
     }
     Ok(())
+}
+
+/// "What SUMO did differently", for a co-simulation: from the first step where SUMO did not
+/// do what the linear model does, each kind of event with its count and first occurrence.
+/// Returns that step, to mark on the plots.
+fn write_departures(html: &mut String, d: &Value) -> Result<Option<f64>> {
+    if !d.is_object() {
+        return Ok(None);
+    }
+    let Some(first) = d["first_step"].as_u64() else {
+        html.push_str("<h3>What SUMO did differently</h3><p>Nothing: in every run SUMO realised every command exactly, with no lane change, collision, teleport or missing member.</p>");
+        return Ok(None);
+    };
+    write!(
+        html,
+        "<h3>What SUMO did differently</h3><p class=\"note\">From <b>step {first}</b> on, SUMO did not do what the linear model does \
+         (the dashed orange line on the plots): from there the simulated statistics are those of a different system, and \
+         a difference from the prediction is not evidence against the theory. Per run and member: <code>departures.json</code>.</p>\
+         <table><tr><th>what</th><th>events</th><th>runs</th><th>first step</th><th>run</th><th>vehicle</th></tr>"
+    )?;
+    for k in d["kinds"].as_array().into_iter().flatten() {
+        write!(
+            html,
+            "<tr><td style=\"text-align:left\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(k["what"].as_str().unwrap_or("")),
+            k["events"],
+            k["runs"],
+            k["first_step"],
+            k["run"],
+            if k["vehicle"] == 0 { "leader".to_string() } else { k["vehicle"].to_string() },
+        )?;
+    }
+    html.push_str("</table>");
+    Ok(Some(first as f64))
 }
 
 fn esc(s: &str) -> String {
@@ -310,6 +380,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
             fmt(a)
         )?;
     }
+    let departs_at = write_departures(&mut html, &summary["sumo_departures"])?;
     let tail = summary["tail_limited_fraction"].as_f64().unwrap_or(0.0);
     if tail > 0.0 {
         write!(
@@ -412,6 +483,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
             ],
             Some((&xs(|r| r.mlo), &xs(|r| r.mhi))),
             false,
+            departs_at,
         )?;
         let pos: Vec<f64> = mine
             .iter()
@@ -435,6 +507,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
             ],
             Some((&xs(|r| r.vlo), &xs(|r| r.vhi))),
             log,
+            departs_at,
         )?;
         write!(html, "<div>{m}</div><div>{vchart}</div>")?;
     }
@@ -459,6 +532,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
         ],
         None,
         false,
+        None,
     )?;
     let pv = chart(
         "peak variance of ζ along the string",
@@ -470,6 +544,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
         ],
         None,
         false,
+        None,
     )?;
     write!(html, "<h2>Along the string</h2><p>Peaks that grow with the vehicle index show string instability (the paper's Fig. plot:ho_string).</p><div>{pm}</div><div>{pv}</div>")?;
     html.push_str("<p style=\"color:#777;font-size:12px\">Generated by platoon report from summary.json, analysis.json and stats.csv.</p></body></html>\n");

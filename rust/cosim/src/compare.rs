@@ -18,6 +18,8 @@ pub struct CosimOutcome {
     pub outcome: Outcome,
     /// Broken assumptions and what SUMO did, as sentences for `summary.json`.
     pub notes: Vec<String>,
+    /// What SUMO did differently, per kind, from the first step on.
+    pub departures: platoon_experiment::SumoDepartures,
     pub events: Vec<RunEvent>,
     pub timing: Option<TimingSummary>,
 }
@@ -140,6 +142,7 @@ pub fn compare(
     notes.extend(departure_notes(results));
     CosimOutcome {
         outcome,
+        departures: departures_summary(results),
         notes,
         events: run_events(results),
         timing: TimingSummary::of(results, n + 1),
@@ -157,65 +160,141 @@ pub struct RunEvent {
     pub steps: usize,
 }
 
-/// Every run's SUMO events (clipped commands, collisions, teleports, missing members), per
-/// member with the first step: the facts of each run, in run order.
-pub fn run_events(results: &[RunResult]) -> Vec<RunEvent> {
+/// The kinds of SUMO event, by name in `departures.json`, with a phrase for reports.
+pub const KINDS: [(&str, &str); 12] = [
+    (
+        "lane_end",
+        "blocked at a lane end (no connection to the next edge)",
+    ),
+    ("emergency_stop", "stopped by SUMO (emergency braking)"),
+    (
+        "vtype_limit",
+        "limited by the vehicle type's acceleration, deceleration or top speed",
+    ),
+    ("red_light", "stopped or slowed at a red light"),
+    (
+        "vehicle_ahead",
+        "slowed for a vehicle ahead or for right of way",
+    ),
+    ("left_network", "left the network at the end of the route"),
+    (
+        "not_realised",
+        "commands not realised, cause unknown (the route displacement differs from v·Ts)",
+    ),
+    ("lane_change", "lane changes"),
+    (
+        "clipped",
+        "commands clipped (a negative speed, or a vehicle limit applied)",
+    ),
+    ("collided", "collisions"),
+    ("teleported", "teleports"),
+    ("missing", "members missing from the simulation"),
+];
+
+/// Each event of a run as (kind, step, vehicle), in the order of [`KINDS`].
+fn events_of(r: &RunResult) -> Vec<(&'static str, usize, usize)> {
+    let d = &r.departures;
     let mut out = Vec::new();
-    for r in results {
-        let d = &r.departures;
-        for (kind, list) in [
-            ("clipped", &d.clipped),
-            ("collided", &d.collided),
-            ("teleported", &d.teleported),
-            ("missing", &d.missing),
-        ] {
-            let mut per: BTreeMap<usize, (usize, usize)> = BTreeMap::new();
-            for &(k, i) in list {
-                let e = per.entry(i).or_insert((k, 0));
-                e.0 = e.0.min(k);
-                e.1 += 1;
-            }
+    for (kind, _) in KINDS {
+        let named = platoon_wire::motion::NAMES.iter().find(|(_, n)| *n == kind);
+        if let Some((code, _)) = named {
             out.extend(
-                per.into_iter()
-                    .map(|(vehicle, (first_step, steps))| RunEvent {
-                        run: r.run,
-                        kind,
-                        vehicle,
-                        first_step,
-                        steps,
-                    }),
+                d.motion
+                    .iter()
+                    .filter(|e| e.2 == *code)
+                    .map(|e| (kind, e.0, e.1)),
             );
+            continue;
         }
+        let list = match kind {
+            "lane_change" => &d.lane_changed,
+            "clipped" => &d.clipped,
+            "collided" => &d.collided,
+            "teleported" => &d.teleported,
+            _ => &d.missing,
+        };
+        out.extend(list.iter().map(|&(k, i)| (kind, k, i)));
     }
     out
 }
 
-/// Sentences for what SUMO did that the linear model does not: per kind, how often and the
-/// earliest step over all runs.
-pub fn departure_notes(results: &[RunResult]) -> Vec<String> {
-    let kinds: [(&str, fn(&RunResult) -> &[(usize, usize)]); 4] = [
-        (
-            "commands clipped (a negative speed, or a vehicle limit applied)",
-            |r| &r.departures.clipped,
-        ),
-        ("collisions", |r| &r.departures.collided),
-        ("teleports", |r| &r.departures.teleported),
-        ("members missing from the simulation", |r| {
-            &r.departures.missing
-        }),
-    ];
+/// Every run's SUMO events, per kind and member with the first step and the number of
+/// steps: the facts of each run, in run order.
+pub fn run_events(results: &[RunResult]) -> Vec<RunEvent> {
     let mut out = Vec::new();
-    for (what, get) in kinds {
-        let n: usize = results.iter().map(|r| get(r).len()).sum();
-        let first = results
-            .iter()
-            .flat_map(|r| get(r).iter().map(move |&(k, i)| (k, r.run, i)))
-            .min();
-        if let Some((k, run, i)) = first {
-            out.push(format!("SUMO departed from the linear model: {n} {what}; the earliest at step {k} (run {run}, vehicle {i})"));
+    for r in results {
+        let mut per: BTreeMap<(usize, usize), (usize, usize)> = BTreeMap::new();
+        for (kind, k, i) in events_of(r) {
+            let order = KINDS.iter().position(|(n, _)| *n == kind).unwrap_or(0);
+            let e = per.entry((order, i)).or_insert((k, 0));
+            e.0 = e.0.min(k);
+            e.1 += 1;
         }
+        out.extend(
+            per.into_iter()
+                .map(|((order, vehicle), (first_step, steps))| RunEvent {
+                    run: r.run,
+                    kind: KINDS[order].0,
+                    vehicle,
+                    first_step,
+                    steps,
+                }),
+        );
     }
     out
+}
+
+/// What SUMO did differently, over all runs: per kind, how often and where first, ordered by
+/// the first step (the `sumo_departures` of `summary.json`).
+pub fn departures_summary(results: &[RunResult]) -> platoon_experiment::SumoDepartures {
+    let mut kinds: Vec<platoon_experiment::DepartureKind> = Vec::new();
+    for (kind, what) in KINDS {
+        let all: Vec<(usize, u64, usize)> = results
+            .iter()
+            .flat_map(|r| {
+                events_of(r)
+                    .into_iter()
+                    .filter(move |e| e.0 == kind)
+                    .map(move |(_, k, i)| (k, r.run, i))
+            })
+            .collect();
+        if let Some(&(first_step, run, vehicle)) = all.iter().min() {
+            kinds.push(platoon_experiment::DepartureKind {
+                kind: kind.to_string(),
+                what: what.to_string(),
+                events: all.len(),
+                runs: {
+                    let mut r: Vec<u64> = all.iter().map(|e| e.1).collect();
+                    r.dedup();
+                    r.sort_unstable();
+                    r.dedup();
+                    r.len()
+                },
+                first_step,
+                run,
+                vehicle,
+            });
+        }
+    }
+    kinds.sort_by_key(|k| (k.first_step, k.run, k.vehicle));
+    platoon_experiment::SumoDepartures {
+        first_step: kinds.first().map(|k| k.first_step),
+        kinds,
+    }
+}
+
+/// Sentences for what SUMO did that the linear model does not, from the earliest kind on.
+pub fn departure_notes(results: &[RunResult]) -> Vec<String> {
+    departures_summary(results)
+        .kinds
+        .iter()
+        .map(|k| {
+            format!(
+                "SUMO departed from the linear model: {} {}; the earliest at step {} (run {}, vehicle {})",
+                k.events, k.what, k.first_step, k.run, k.vehicle
+            )
+        })
+        .collect()
 }
 
 /// Median and 99th percentile of a pooled set of per-step times, in µs.
@@ -343,6 +422,25 @@ mod tests {
             }),
         ]);
         assert_eq!(notes, vec!["SUMO departed from the linear model: 1 teleports; the earliest at step 3 (run 9, vehicle 0)".to_string()]);
+        // Motion kinds by name, ordered by their first step.
+        let mut d = Departures::default();
+        d.add(
+            9,
+            &[platoon_wire::flags::with_motion(
+                0,
+                platoon_wire::motion::LANE_END,
+            )],
+        );
+        d.add(4, &[platoon_wire::flags::LANE_CHANGED]);
+        let s = departures_summary(&[result(2, d)]);
+        assert_eq!(s.first_step, Some(4));
+        assert_eq!(
+            s.kinds
+                .iter()
+                .map(|k| (k.kind.as_str(), k.first_step))
+                .collect::<Vec<_>>(),
+            vec![("lane_change", 4), ("lane_end", 9)]
+        );
     }
 
     #[test]

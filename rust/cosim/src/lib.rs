@@ -90,7 +90,7 @@ pub fn fits_low_latency(vehicles: usize) -> bool {
     platoon_wire::state_len(vehicles) <= 60_000
 }
 
-/// What SUMO reported that the linear model does not have.
+/// What SUMO reported, or did, that the linear model does not have.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Departures {
     /// (step, vehicle) of each clipped command, collision, teleport, missing member.
@@ -98,6 +98,11 @@ pub struct Departures {
     pub collided: Vec<(usize, usize)>,
     pub teleported: Vec<(usize, usize)>,
     pub missing: Vec<(usize, usize)>,
+    /// (step, vehicle) of each lane change (`sumo.lane_changes = "strategic"`).
+    pub lane_changed: Vec<(usize, usize)>,
+    /// (step, vehicle, kind) where the realised motion over the step before differs from the
+    /// command; `kind` is a [`platoon_wire::motion`] value.
+    pub motion: Vec<(usize, usize, u8)>,
 }
 
 impl Departures {
@@ -111,13 +116,45 @@ impl Departures {
                 (COLLIDED, &mut self.collided),
                 (TELEPORTED, &mut self.teleported),
                 (MISSING, &mut self.missing),
+                (LANE_CHANGED, &mut self.lane_changed),
             ] {
                 if f & bit != 0 {
                     list.push((k, i));
                 }
             }
+            let m = motion(*f);
+            if m != 0 {
+                self.motion.push((k, i, m));
+            }
         }
     }
+
+    /// The earliest step with any event, if there is one.
+    pub fn first_step(&self) -> Option<usize> {
+        [
+            &self.clipped,
+            &self.collided,
+            &self.teleported,
+            &self.missing,
+            &self.lane_changed,
+        ]
+        .iter()
+        .flat_map(|l| l.iter().map(|e| e.0))
+        .chain(self.motion.iter().map(|e| e.0))
+        .min()
+    }
+}
+
+/// How far a member's realised route displacement over one step may differ from the
+/// commanded `v·Ts` and still count as realised: rounding only. The bridge reports the route
+/// position as start offset plus SUMO's odometer, and SUMO advances the odometer by `v·Ts` in
+/// double precision, also across lane ends (position minus lane length), so the difference of
+/// two positions carries a few rounding errors of the larger of them: bounded by `64 ε |x|`,
+/// plus 1 nm for `v·Ts` itself. On the ideal straight road it is 0 to the bit; on the SUMO
+/// package's networks we measured at most 2.3e-13 m at 1 km (`tests/departures.rs`). Any
+/// physical departure (a limit, a stop, a blocked lane) is millimetres or more.
+pub fn realised_tolerance(x0: f64, x1: f64) -> f64 {
+    1e-9 + 64.0 * f64::EPSILON * x0.abs().max(x1.abs())
 }
 
 /// One finished run.
@@ -176,6 +213,7 @@ pub fn scene_message(s: &Scenario, run: u64) -> Result<platoon_wire::SceneMessag
             route: sumo.route.clone(),
             depart_pos: sumo.depart_pos,
             depart_lane: sumo.depart_lane,
+            lane_changes: sumo.lane_changes,
             begin: sumo.begin,
             step_length: s.step_length,
             respect_limits: sumo.respect_limits,

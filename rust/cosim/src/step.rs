@@ -111,6 +111,8 @@ impl Stepper {
                 n + 1
             ));
         }
+        let mut state = state;
+        self.realised_motion(&mut state);
         self.departures.add(k, &state.flags);
         if k == 0 {
             self.start.copy_from_slice(&state.position);
@@ -185,6 +187,29 @@ impl Stepper {
         Ok(Some(command))
     }
 
+    /// The realised-motion check, every step and member: the route displacement since the
+    /// last state against the commanded `v·Ts` (a negative command counts as 0, as the bridge
+    /// clips it). A difference beyond rounding ([`crate::realised_tolerance`]) that the bridge
+    /// gave no cause for is marked [`platoon_wire::motion::NOT_REALISED`] in the state's flags,
+    /// so that it is recorded and reported like every other event. Members left to SUMO (a NaN
+    /// command) or missing are not checked.
+    fn realised_motion(&self, state: &mut State) {
+        use platoon_wire::flags::{motion, with_motion, MISSING};
+        let (Some(prev), Some(cmd)) = (self.states.last(), self.commands.last()) else {
+            return;
+        };
+        for (i, f) in state.flags.iter_mut().enumerate() {
+            let (x0, x1, v) = (prev.position[i], state.position[i], cmd.speed[i]);
+            if *f & MISSING != 0 || !(x0.is_finite() && x1.is_finite() && v.is_finite()) {
+                continue;
+            }
+            let off = (x1 - x0) - v.max(0.0) * self.ts;
+            if off.abs() > crate::realised_tolerance(x0, x1) && motion(*f) == 0 {
+                *f = with_motion(*f, platoon_wire::motion::NOT_REALISED);
+            }
+        }
+    }
+
     /// The finished run, with the bridge's timings if it sent them.
     pub fn finish(self, timing: Option<Timing>) -> RunResult {
         RunResult {
@@ -217,11 +242,24 @@ mod tests {
     /// An ideal road in place of SUMO: every member moves by exactly its commanded speed
     /// times Ts, so the step must reproduce the simulator's trajectories run by run.
     fn ideal_road(s: &Scenario, run: u64) -> RunResult {
+        road(s, run, |_, _, _, _| {})
+    }
+
+    /// A road in place of SUMO that moves every member by its command, then lets `sumo`
+    /// change step `k`'s positions and flags, as SUMO might.
+    fn road(
+        s: &Scenario,
+        run: u64,
+        sumo: impl Fn(usize, &mut Vec<f64>, &[f64], &mut Vec<u8>),
+    ) -> RunResult {
         let n = s.vehicles.len();
         let mut st = Stepper::new(s, run).unwrap();
         // Route positions: the leader ahead, each follower a length and a gap behind.
         let mut pos: Vec<f64> = (0..=n).map(|i| 500.0 - 7.0 * i as f64).collect();
+        let mut before = pos.clone();
         for k in 0..=s.steps {
+            let mut flags = vec![0; n + 1];
+            sumo(k, &mut pos, &before, &mut flags);
             let state = State {
                 seq: k as u64,
                 run: run as u32,
@@ -230,10 +268,11 @@ mod tests {
                 speed: vec![0.0; n + 1],
                 gap: vec![f64::NAN; n + 1],
                 between: vec![0; n + 1],
-                flags: vec![0; n + 1],
+                flags,
             };
             match st.step(state).unwrap() {
                 Some(c) => {
+                    before.clone_from(&pos);
                     for (p, v) in pos.iter_mut().zip(&c.speed) {
                         *p += v * s.step_length;
                     }
@@ -264,6 +303,50 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Where SUMO realises every command there is no motion event; where it holds a member
+    /// back, the event comes at the step it shows, marked "not realised" unless the bridge
+    /// said why, and a cause the bridge gave is kept.
+    #[test]
+    fn a_command_that_is_not_realised_is_an_event_at_its_step() {
+        use platoon_wire::{flags, motion};
+        let s = scene("straight");
+        let r = ideal_road(&s, 0);
+        assert!(r.departures.motion.is_empty(), "{:?}", r.departures.motion);
+        // From step 40 the leader stands still, as at a lane end; from step 45 the bridge
+        // says why.
+        let r = road(&s, 0, |k, pos, before, f| {
+            if k >= 40 {
+                pos[0] = before[0];
+            }
+            if k >= 45 {
+                f[0] = flags::with_motion(0, motion::LANE_END);
+            }
+        });
+        let leader: Vec<_> = r.departures.motion.iter().filter(|e| e.1 == 0).collect();
+        assert_eq!(leader.first(), Some(&&(40, 0, motion::NOT_REALISED)));
+        assert!(leader.iter().all(|e| e.0 >= 40));
+        assert!(leader.iter().all(|e| e.2
+            == if e.0 < 45 {
+                motion::NOT_REALISED
+            } else {
+                motion::LANE_END
+            }));
+        assert_eq!(r.departures.first_step(), Some(40));
+        // The recorded state carries the mark.
+        assert_eq!(flags::motion(r.states[40].flags[0]), motion::NOT_REALISED);
+        // A displacement off by one part in 1e12 is rounding, not an event.
+        let r = road(&s, 0, |k, pos, _, _| {
+            if k == 30 {
+                pos[1] *= 1.0 + 1e-14;
+            }
+        });
+        assert!(
+            r.departures.motion.iter().all(|e| e.1 != 1),
+            "{:?}",
+            r.departures.motion
+        );
     }
 
     /// A state for the wrong step or the wrong platoon is refused, with the step named.

@@ -9,6 +9,6 @@ pub mod sweep;
 
 pub use analysis::{report, Report};
 pub use outcome::{
-    broken_assumptions, check_runs, check_sampling, simulate_and_compare, Outcome, Prediction,
-    RunError, Summary, VehicleSummary,
+    broken_assumptions, check_runs, check_sampling, simulate_and_compare, DepartureKind, Outcome,
+    Prediction, RunError, Summary, SumoDepartures, VehicleSummary,
 };

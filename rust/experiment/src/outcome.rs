@@ -76,6 +76,37 @@ pub struct Summary {
     pub vehicles: Vec<VehicleSummary>,
     /// Assumptions of the paper the scenario breaks, as sentences; empty when none.
     pub assumptions: Vec<String>,
+    /// A co-simulation: what SUMO did differently from the linear model, from the first step
+    /// where it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sumo_departures: Option<SumoDepartures>,
+}
+
+/// What SUMO did that the linear model does not, over all runs of a co-simulation.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SumoDepartures {
+    /// The earliest step with any event (the statistics from there on are not the model's).
+    pub first_step: Option<usize>,
+    /// One entry per kind that happened, ordered by its first step.
+    pub kinds: Vec<DepartureKind>,
+}
+
+/// One kind of SUMO event over all runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DepartureKind {
+    /// As in `departures.json`: `lane_end`, `emergency_stop`, `vtype_limit`, `red_light`,
+    /// `vehicle_ahead`, `left_network`, `not_realised`, `lane_change`, `clipped`, `collided`,
+    /// `teleported`, `missing`.
+    pub kind: String,
+    pub what: String,
+    /// (step, vehicle, run) events in all.
+    pub events: usize,
+    /// Runs with at least one.
+    pub runs: usize,
+    /// The earliest, and where.
+    pub first_step: usize,
+    pub run: u64,
+    pub vehicle: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -222,6 +253,7 @@ impl Summary {
                 })
                 .collect(),
             assumptions,
+            sumo_departures: None,
         }
     }
 }

@@ -11,6 +11,7 @@
 
 mod channels;
 mod error;
+mod lanes;
 mod leader;
 pub mod overrides;
 mod raw;

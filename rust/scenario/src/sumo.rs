@@ -32,6 +32,9 @@ pub struct SumoScene {
     /// Where the leader's front starts on the first edge [m].
     pub depart_pos: f64,
     pub depart_lane: u32,
+    /// Whether SUMO may change the platoon's lanes to follow the route (`"off"` by default:
+    /// the route must then be drivable lane by lane from `depart_lane`).
+    pub lane_changes: platoon_wire::LaneChanges,
     /// SUMO time at which the platoon is inserted (warm-up for traffic) [s].
     pub begin: f64,
     /// false: commands are realised exactly; true: the vehicle type's limits apply.
@@ -71,13 +74,28 @@ pub(crate) fn sumo_file(
 }
 
 /// The route against the network: every edge is a normal edge of the net, and each one leads
-/// to the next (a `<connection>` from one to the other). A `sumo:` network is checked by SUMO
-/// itself when the bridge loads it.
-pub(crate) fn check_route(net: &Path, route: &[String]) -> Result<(), String> {
+/// to the next (a `<connection>` from one to the other); without lane changes, the lanes too
+/// ([`crate::lanes`]). A `sumo:` network is checked by the bridge when it loads it, the same
+/// way. The error is the field at fault and the message.
+pub(crate) fn check_route(
+    net: &Path,
+    route: &[String],
+    depart_lane: u32,
+    lane_changes: platoon_wire::LaneChanges,
+) -> Result<(), (&'static str, String)> {
+    let edges = |m: String| ("sumo.route", m);
     let text = std::fs::read_to_string(net)
-        .map_err(|e| format!("cannot read the net {}: {e}", net.display()))?;
+        .map_err(|e| edges(format!("cannot read the net {}: {e}", net.display())))?;
     let doc = roxmltree::Document::parse(&text)
-        .map_err(|e| format!("the net {} is not valid XML: {e}", net.display()))?;
+        .map_err(|e| edges(format!("the net {} is not valid XML: {e}", net.display())))?;
+    check_edges(&doc, net, route).map_err(edges)?;
+    if lane_changes == platoon_wire::LaneChanges::Off {
+        crate::lanes::LaneGraph::of(&doc).check(route, depart_lane)?;
+    }
+    Ok(())
+}
+
+fn check_edges(doc: &roxmltree::Document, net: &Path, route: &[String]) -> Result<(), String> {
     let mut edges = std::collections::HashSet::new();
     let mut connected = std::collections::HashSet::new();
     for node in doc.root_element().children().filter(|n| n.is_element()) {
@@ -148,9 +166,6 @@ pub(crate) fn validate_sumo(
             "expected the platoon's edges, in order",
         ));
     }
-    if let SumoFile::Path(net_path) = &net {
-        check_route(net_path, &route).map_err(|m| src.error(span(&r.route), "sumo.route", m))?;
-    }
     let depart_pos = finite(src, &r.depart_pos, "sumo.depart_pos")?;
     if depart_pos < 0.0 {
         return Err(src.error(
@@ -170,6 +185,33 @@ pub(crate) fn validate_sumo(
             ))
         }
     };
+    let lane_changes = match &r.lane_changes {
+        None => platoon_wire::LaneChanges::Off,
+        Some(l) => match l.get_ref().as_str() {
+            "off" => platoon_wire::LaneChanges::Off,
+            "strategic" => platoon_wire::LaneChanges::Strategic,
+            other => {
+                return Err(src.error(
+                    span(l),
+                    "sumo.lane_changes",
+                    format!("\"{other}\": expected \"off\" or \"strategic\""),
+                ))
+            }
+        },
+    };
+    if let SumoFile::Path(net_path) = &net {
+        check_route(net_path, &route, depart_lane, lane_changes).map_err(|(field, m)| {
+            let at = if field == "sumo.depart_lane" {
+                r.depart_lane
+                    .as_ref()
+                    .and_then(span)
+                    .or_else(|| span(&r.route))
+            } else {
+                span(&r.route)
+            };
+            src.error(at, field, m)
+        })?;
+    }
     let begin = match &r.begin {
         None => 0.0,
         Some(b) => {
@@ -229,6 +271,7 @@ pub(crate) fn validate_sumo(
         route,
         depart_pos,
         depart_lane,
+        lane_changes,
         begin,
         respect_limits: r.respect_limits.unwrap_or(false),
         accel,

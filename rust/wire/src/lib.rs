@@ -28,6 +28,13 @@ pub const VERSION: u16 = 1;
 const HEADER: usize = 16;
 
 /// Status bits of a vehicle in a [`State`].
+///
+/// Bits 0–3 are events SUMO reports; bit 4 is a lane change; bits 5–7 hold a [`motion`] kind:
+/// why the member's realised motion over the last step differs from the command. The bridge
+/// sets the kind when libsumo tells it the cause; the controller sets
+/// [`motion::NOT_REALISED`] when the realised route displacement differs from `v·Ts` and the
+/// bridge gave no cause, so that no departure is silent. Files of version 1 written before
+/// these bits existed have them zero, and read the same.
 pub mod flags {
     pub const COLLIDED: u8 = 1;
     pub const TELEPORTED: u8 = 2;
@@ -35,6 +42,54 @@ pub mod flags {
     pub const CLIPPED: u8 = 4;
     /// The vehicle is not in the simulation (not inserted yet, or removed).
     pub const MISSING: u8 = 8;
+    /// The vehicle changed lanes in the last step (only with `sumo.lane_changes =
+    /// "strategic"`; a lane change by the connection at a junction is not one).
+    pub const LANE_CHANGED: u8 = 16;
+    /// Where the [`super::motion`] kind sits.
+    pub const MOTION_SHIFT: u8 = 5;
+    pub const MOTION_MASK: u8 = 0b1110_0000;
+
+    /// The motion kind of a member's flags (0: realised as commanded).
+    pub fn motion(f: u8) -> u8 {
+        (f & MOTION_MASK) >> MOTION_SHIFT
+    }
+
+    /// `f` with the motion kind `kind`.
+    pub fn with_motion(f: u8, kind: u8) -> u8 {
+        (f & !MOTION_MASK) | ((kind << MOTION_SHIFT) & MOTION_MASK)
+    }
+}
+
+/// Why a member's realised motion over the last step differs from its command: the values
+/// of bits 5–7 of its [`flags`]. 0 is "realised as commanded".
+pub mod motion {
+    /// The realised route displacement differs from `v·Ts` and the bridge knows no cause.
+    pub const NOT_REALISED: u8 = 1;
+    /// SUMO stopped the vehicle at the end of its lane: the lane has no connection to the
+    /// next edge of the route (lane changes off, or a change that did not happen in time).
+    pub const LANE_END: u8 = 2;
+    /// SUMO stopped the vehicle with an emergency brake for another reason.
+    pub const EMERGENCY_STOP: u8 = 3;
+    /// The vehicle type's acceleration, deceleration or top speed limited the command
+    /// (`respect_limits = true`).
+    pub const VTYPE_LIMIT: u8 = 4;
+    /// The vehicle slowed for a red or yellow traffic light (`respect_limits = true`).
+    pub const RED_LIGHT: u8 = 5;
+    /// The vehicle slowed for a vehicle ahead, or for right of way at a junction.
+    pub const VEHICLE_AHEAD: u8 = 6;
+    /// The vehicle reached the end of its route and left the network.
+    pub const LEFT_NETWORK: u8 = 7;
+
+    /// The kinds by value, with their names in `departures.json` and `contract.json`.
+    pub const NAMES: [(u8, &str); 7] = [
+        (NOT_REALISED, "not_realised"),
+        (LANE_END, "lane_end"),
+        (EMERGENCY_STOP, "emergency_stop"),
+        (VTYPE_LIMIT, "vtype_limit"),
+        (RED_LIGHT, "red_light"),
+        (VEHICLE_AHEAD, "vehicle_ahead"),
+        (LEFT_NETWORK, "left_network"),
+    ];
 }
 
 /// Message kinds.
@@ -273,6 +328,9 @@ pub struct Scene {
     /// Where the leader's front starts on the first edge [m].
     pub depart_pos: f64,
     pub depart_lane: u32,
+    /// Whether SUMO may change the platoon's lanes to follow the route.
+    #[serde(default)]
+    pub lane_changes: LaneChanges,
     /// SUMO time at which the platoon is inserted [s].
     pub begin: f64,
     pub step_length: f64,
@@ -285,6 +343,19 @@ pub struct Scene {
     /// The leader first, then the followers in order.
     pub members: Vec<Member>,
     pub leader_driven_by_sumo: bool,
+}
+
+/// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LaneChanges {
+    /// No lane changes: each member drives the lane sequence that the connections give from
+    /// `depart_lane`, which must reach the end of the route.
+    #[default]
+    Off,
+    /// Strategic changes only, to follow the route (SUMO lane change mode 1); each one is
+    /// reported ([`flags::LANE_CHANGED`]).
+    Strategic,
 }
 
 /// The limits of the platoon's vehicle type in SUMO.
@@ -351,7 +422,11 @@ pub fn contract_json() -> serde_json::Value {
             "teleported": flags::TELEPORTED,
             "clipped": flags::CLIPPED,
             "missing": flags::MISSING,
+            "lane_changed": flags::LANE_CHANGED,
+            "motion_shift": flags::MOTION_SHIFT,
+            "motion_mask": flags::MOTION_MASK,
         },
+        "motion": motion::NAMES.iter().map(|(v, n)| (n.to_string(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
         "exit_codes": {
             "ok": exit::OK,
             "protocol": exit::PROTOCOL,

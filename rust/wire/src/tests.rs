@@ -74,6 +74,7 @@ fn example_scene() -> crate::SceneMessage {
             route: vec!["e1".into(), "e2".into()],
             depart_pos: 200.0,
             depart_lane: 1,
+            lane_changes: crate::LaneChanges::Strategic,
             begin: 30.0,
             step_length: 0.5,
             respect_limits: true,
