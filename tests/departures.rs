@@ -149,7 +149,10 @@ fn a_lane_that_ends_on_the_route_is_bad_input_or_driven_with_reported_lane_chang
     let f = off.to_str().unwrap();
     for (verb, args) in [
         ("analyze", vec!["analyze", f]),
-        ("cosim", vec!["cosim", f, "--runs", "2", "--out", dir.to_str().unwrap()]),
+        (
+            "cosim",
+            vec!["cosim", f, "--runs", "2", "--out", dir.to_str().unwrap()],
+        ),
     ] {
         let out = platoon(&args);
         assert_eq!(out.status.code(), Some(2), "{verb}");

@@ -1,8 +1,9 @@
 """Builds SUMO networks from plain node and edge files with the packaged ``netconvert``.
 
 ``python -m platoon_bridge.nets PREFIX...`` turns ``PREFIX.nod.xml`` and ``PREFIX.edg.xml``
-(and ``PREFIX.con.xml``, lane-to-lane connections, where there is one) into ``PREFIX.net.xml``. The generated networks are committed beside their sources; this is
-the script that regenerates them.
+(and ``PREFIX.con.xml``, lane-to-lane connections, where there is one) into
+``PREFIX.net.xml``. The generated networks are committed beside their sources; this is the
+script that regenerates them.
 """
 
 from __future__ import annotations

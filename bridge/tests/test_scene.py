@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from platoon_bridge import wire
+from platoon_bridge import contract, wire
 from platoon_bridge.scene import Member, Scene, SceneConfig, SceneError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -125,3 +125,87 @@ def test_the_traci_path_of_the_gui_gives_the_same_states():
 def test_a_route_that_does_not_connect_is_a_scene_error():
     with pytest.raises(SceneError, match="sumo.route"), Scene(config=config(route=["road", "road"])) as s:
         s.insert()
+
+
+LANE_END = str(ROOT / "sumo_scenarios" / "checks" / "lane-end" / "lane-end.net.xml")
+RAMP = "sumo:tools/game/ramp/ramp.net.xml"
+RAMP_ROUTE = ["gneE2", "offramp", "gneE3", "gneE7", "gneE8", "gneE11"]
+
+
+def test_the_lane_plan_names_the_lane_that_ends_and_the_fix():
+    """The pure rule, on a road that narrows (the same as the Rust scenario reader's)."""
+    from platoon_bridge.lanes import lane_plan
+
+    lanes = {"a": [0, 1], "b": [0, 1], "c": [0]}
+    links = {("a", 0, "b"): [0], ("a", 1, "b"): [1], ("b", 0, "c"): [0]}
+
+    def plan(route, lane):
+        def to(a, i, b):
+            return links.get((a, i, b), [])
+
+        return lane_plan(route, lane, lanes.__getitem__, to, lambda e: len(lanes[e]))
+
+    assert plan(["a", "b", "c"], 0) is None
+    field, msg = plan(["a", "b", "c"], 1)
+    assert field == "sumo.route"
+    assert 'lane "b_1" of edge "b" has no connection to edge "c"' in msg and "a_1 -> b_1" in msg
+    assert 'choose depart_lane = 0, or set sumo.lane_changes = "strategic"' in msg
+    assert plan(["a", "b"], 1) is None
+    assert plan(["a", "b"], 2)[0] == "sumo.depart_lane"
+
+
+def test_a_lane_that_ends_is_refused_before_the_run_or_reported_when_sumo_stops_a_member_there():
+    """On the committed narrowing road: lanes off from lane 1 is a scene error naming the lane.
+    With strategic changes, p1 moves to lane 0 at once (flagged), and then rides beside p0 so
+    that p0 cannot change in time: SUMO stops p0 at the end of its lane. The first step where a
+    member's displacement differs from its command carries that member's ``lane_end`` event,
+    before any collision."""
+    members = [Member(vid=f"p{i}", length=5.0, min_gap=2.0) for i in range(3)]
+    base = {"net": LANE_END, "route": ["e1", "e2", "e3"], "members": members}
+    base |= {"depart_pos": 300.0, "depart_lane": 1}
+    ends = 'lane "e2_1" of edge "e2" has no connection to edge "e3"'
+    with pytest.raises(SceneError, match=ends), Scene(config=config(**base)) as s:
+        s.insert()
+    lane_end = wire.with_motion(0, contract.MOTION["lane_end"]) & wire.MOTION_MASK
+    with Scene(config=config(**base, lane_changes="strategic", step_length=1.0)) as s:
+        st = s.insert()
+        first, changed, collided = None, set(), None
+        for k in range(1, 75):
+            before = list(st.position)
+            st = s.step(cmd(k - 1, [15.0] * 3))
+            changed |= {i for i in range(3) if st.flags[i] & wire.LANE_CHANGED}
+            if collided is None and any(f & wire.COLLIDED for f in st.flags):
+                collided = k
+            off = [i for i in range(3) if abs(st.position[i] - before[i] - 15.0) > 1e-9]
+            if off and first is None:
+                first = k
+                kinds = [st.flags[i] & wire.MOTION_MASK for i in off]
+                assert kinds == [lane_end] * len(off), (k, list(st.flags))
+        assert first is not None, "SUMO stopped nobody"
+        assert collided is None or collided > first
+        assert 1 in changed
+
+
+def test_the_gap_shortcut_without_traffic_is_the_leader_chain_gap():
+    """Without background traffic the bridge computes a gap from route positions instead of
+    SUMO's leader chain; on the ramp network from the SUMO package (junctions, lanes of
+    different lengths) the two agree wherever the chain finds the predecessor, and the fast
+    path reports speeds that the displacement confirms."""
+    members = [Member(vid=f"p{i}", length=5.0, min_gap=2.0) for i in range(4)]
+    c = config(net=RAMP, route=RAMP_ROUTE, members=members, depart_pos=300.0, depart_lane=1, step_length=1.0)
+    with Scene(config=c) as s:
+        st = s.insert()
+        found = 0
+        for k in range(100):
+            before = list(st.position)
+            st = s.step(cmd(k, [14.0] * 4))
+            for i in range(1, 4):
+                chain, between = s._gap_to(members[i].vid, members[i - 1].vid)
+                if math.isfinite(chain):
+                    found += 1
+                    assert st.gap[i] == pytest.approx(chain, abs=1e-6), (k, i)
+                    assert between == 0
+            for i in range(4):
+                assert st.speed[i] == s.sim.vehicle.getSpeed(members[i].vid) == 14.0
+                assert st.position[i] - before[i] == pytest.approx(14.0, abs=1e-9)
+        assert found >= 0.9 * 300

@@ -23,6 +23,7 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, out: &Path) -> Result<Su
     let outcome = simulate_and_compare(s, runs, keep, &|d| bar.set_position(d as u64));
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
+    remove_stale(out, &LEADER_FILES);
     let summary = write_outputs(out, s, &outcome, vec![], None)?;
     let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
     eprintln!(
@@ -78,6 +79,7 @@ pub fn cosim(s: &Scenario, o: &EnsembleOptions, keep: usize, out: &Path) -> Resu
     let failure = ensemble.failure.map(|e| e.to_string());
     let c = compare::compare(
         s,
+        &platoon,
         &ensemble.results,
         prediction,
         notes,
@@ -137,13 +139,18 @@ pub fn rebuild_cosim(dir: &Path) -> Result<()> {
     }
     let platoon = s.platoon();
     let (prediction, notes) = compare::prediction(&s, &platoon, &results);
-    let c = compare::compare(&s, &results, prediction, notes, 0, None);
+    let c = compare::compare(&s, &platoon, &results, prediction, notes, 0, None);
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
 }
 
 /// The files of a co-simulated ensemble: those of `simulate`, `departures.json` and, when the
 /// bridge sent timings, `timing.json`.
 fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Result<Summary> {
+    // Before the report, which draws them.
+    match &c.leader {
+        Some(l) => write_leader(out, l)?,
+        None => remove_stale(out, &LEADER_FILES),
+    }
     let summary = write_outputs(
         out,
         s,
@@ -185,6 +192,57 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
         out.join("cosim.mcap").display()
     );
     Ok(summary)
+}
+
+/// The files of a co-simulation whose leader departs from its profile.
+const LEADER_FILES: [&str; 2] = ["leader.csv", "prediction_realised_leader.csv"];
+
+/// Removes files a previous experiment left in `out` that this one does not write, so that
+/// the report is never built from them.
+fn remove_stale(out: &Path, names: &[&str]) {
+    for n in names {
+        let _ = std::fs::remove_file(out.join(n));
+    }
+}
+
+/// `leader.csv` (the profile beside the recorded leader) and `prediction_realised_leader.csv`
+/// (Lemma 2 from the recorded leader), for a leader SUMO did not drive as its profile says.
+/// Steps where no run has the leader have empty fields.
+fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
+    let num = |x: f64| {
+        if x.is_finite() {
+            format!("{x:e}")
+        } else {
+            String::new()
+        }
+    };
+    write_atomic(out, "leader.csv", |w| {
+        writeln!(w, "step,profile,realised_mean,realised_sd")?;
+        for k in 0..l.profile.len() {
+            writeln!(
+                w,
+                "{k},{:e},{},{}",
+                l.profile[k],
+                num(l.mean[k]),
+                num(l.sd[k])
+            )?;
+        }
+        Ok(())
+    })?;
+    write_atomic(out, "prediction_realised_leader.csv", |w| {
+        writeln!(w, "step,vehicle,predicted_mean,predicted_variance")?;
+        for (k, (m, v)) in l
+            .predicted_mean
+            .iter()
+            .zip(&l.predicted_variance)
+            .enumerate()
+        {
+            for i in 0..m.len() {
+                writeln!(w, "{k},{},{},{}", i + 1, num(m[i]), num(v[i]))?;
+            }
+        }
+        Ok(())
+    })
 }
 
 /// How to run co-simulated ensembles: the arguments of `cosim` (and `sweep --cosim`) that are

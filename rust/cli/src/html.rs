@@ -334,12 +334,30 @@ fn fmt(v: &Value) -> String {
 
 const PRED: RGBColor = RGBColor(214, 39, 40);
 const SIM: RGBColor = RGBColor(31, 119, 180);
+const REALISED: RGBColor = RGBColor(44, 160, 44);
+
+/// `prediction_realised_leader.csv`, when the co-simulation wrote one: (step, vehicle) →
+/// (mean, variance) predicted from the leader's recorded trajectory.
+fn read_realised_leader(dir: &Path) -> std::collections::BTreeMap<(usize, usize), (f64, f64)> {
+    let Ok(text) = std::fs::read_to_string(dir.join("prediction_realised_leader.csv")) else {
+        return Default::default();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let (m, v) = (f.get(2)?.parse().ok()?, f.get(3)?.parse().ok()?);
+            Some(((f[0].parse().ok()?, f[1].parse().ok()?), (m, v)))
+        })
+        .collect()
+}
 
 /// Writes `report.html` in `dir` from the output files there.
 pub fn write_report(dir: &Path) -> Result<()> {
     let summary = read_json(dir, "summary.json")?;
     let analysis = read_json(dir, "analysis.json")?;
     let rows = read_stats(dir)?;
+    let realised = read_realised_leader(dir);
     let n = rows.iter().map(|r| r.vehicle).max().unwrap_or(0);
     let mut html = String::new();
     let name = summary["name"].as_str().unwrap_or("scenario");
@@ -467,20 +485,48 @@ pub fn write_report(dir: &Path) -> Result<()> {
     let mut chosen = vec![1, n.div_ceil(2), n];
     chosen.dedup();
     chosen.retain(|&v| v >= 1);
-    html.push_str("<h2>Mean and variance over time</h2><p>Red: prediction (Lemma 2). Blue: simulated, with its 99% interval as the band.</p>");
+    html.push_str("<h2>Mean and variance over time</h2><p>Red: prediction (Lemma 2). Blue: simulated, with its 99% interval as the band.");
+    if !realised.is_empty() {
+        html.push_str(" Green: the prediction from the leader's trajectory as SUMO drove it (its profile was not realised).");
+    }
+    html.push_str("</p>");
     for v in chosen {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.vehicle == v).collect();
         let xs = |f: fn(&Row) -> f64| -> Vec<(f64, f64)> {
             mine.iter().map(|r| (r.step as f64, f(r))).collect()
         };
+        // The prediction from the leader's recorded trajectory, where SUMO did not realise
+        // the profile.
+        let from_leader = |pick: fn(&(f64, f64)) -> f64| -> Vec<(f64, f64)> {
+            mine.iter()
+                .filter_map(|r| realised.get(&(r.step, v)).map(|p| (r.step as f64, pick(p))))
+                .collect()
+        };
+        let mut mean_lines = vec![
+            ("predicted", PRED, xs(|r| r.pm)),
+            ("simulated", SIM, xs(|r| r.sm)),
+        ];
+        let mut var_lines = vec![
+            ("predicted", PRED, xs(|r| r.pv)),
+            ("simulated", SIM, xs(|r| r.sv)),
+        ];
+        if !realised.is_empty() {
+            mean_lines.push((
+                "predicted from SUMO's leader",
+                REALISED,
+                from_leader(|p| p.0),
+            ));
+            var_lines.push((
+                "predicted from SUMO's leader",
+                REALISED,
+                from_leader(|p| p.1),
+            ));
+        }
         let m = chart(
             &format!("vehicle {v}: mean of ζ"),
             "step k",
             "m",
-            &[
-                ("predicted", PRED, xs(|r| r.pm)),
-                ("simulated", SIM, xs(|r| r.sm)),
-            ],
+            &mean_lines,
             Some((&xs(|r| r.mlo), &xs(|r| r.mhi))),
             false,
             departs_at,
@@ -501,10 +547,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
             ),
             "step k",
             "m²",
-            &[
-                ("predicted", PRED, xs(|r| r.pv)),
-                ("simulated", SIM, xs(|r| r.sv)),
-            ],
+            &var_lines,
             Some((&xs(|r| r.vlo), &xs(|r| r.vhi))),
             log,
             departs_at,

@@ -13,6 +13,77 @@ use platoon_sim::stats::Moments;
 use platoon_sim::{SimResult, TrajectoryRow};
 use std::collections::BTreeMap;
 
+/// A leader on a scenario profile that SUMO did not realise: its recorded trajectory beside
+/// the profile, and the prediction computed from it (the prediction's input is the leader's
+/// real motion), to show beside the one from the profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealisedLeader {
+    /// `y0(k)` of the profile.
+    pub profile: Vec<f64>,
+    /// The recorded `y0(k)`, mean and standard deviation over the runs that have it (NaN where
+    /// none has: the leader left the network).
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+    /// The first step where the mean differs from the profile by more than 1e-6 m.
+    pub departs_at: usize,
+    /// Lemma 2 from the recorded mean trajectory, `[k][i]`; NaN where the mean is.
+    pub predicted_mean: Vec<Vec<f64>>,
+    pub predicted_variance: Vec<Vec<f64>>,
+}
+
+/// [`RealisedLeader`] for a profile leader whose recorded trajectory departs from the
+/// profile; `None` when it follows it (or SUMO drives it, and the prediction already uses
+/// the recording).
+pub fn realised_leader(
+    s: &Scenario,
+    platoon: &Platoon,
+    results: &[RunResult],
+) -> Option<RealisedLeader> {
+    if matches!(s.leader, Leader::Sumo { .. }) || results.is_empty() {
+        return None;
+    }
+    let profile = s.leader_trajectory();
+    let steps = s.steps + 1;
+    let (mut mean, mut sd) = (vec![f64::NAN; steps], vec![f64::NAN; steps]);
+    for k in 0..steps {
+        let x: Vec<f64> = results
+            .iter()
+            .map(|r| r.leader[k])
+            .filter(|v| v.is_finite())
+            .collect();
+        if !x.is_empty() {
+            let m = x.iter().sum::<f64>() / x.len() as f64;
+            mean[k] = m;
+            sd[k] = (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
+        }
+    }
+    let departs_at = (0..steps).find(|&k| !(mean[k] - profile[k]).abs().le(&1e-6))?;
+    // Held at its last recorded value where no run has it; those steps are NaN below.
+    let mut held = mean.clone();
+    for k in 1..steps {
+        if !held[k].is_finite() {
+            held[k] = held[k - 1];
+        }
+    }
+    let p = Prediction::with_leader(s, platoon, &held);
+    let n = s.vehicles.len();
+    let at = |k: usize, f: &dyn Fn(usize) -> f64| -> Vec<f64> {
+        (0..n)
+            .map(|i| if mean[k].is_finite() { f(i) } else { f64::NAN })
+            .collect()
+    };
+    let predicted_mean = (0..steps).map(|k| at(k, &|i| p.mean(k, i))).collect();
+    let predicted_variance = (0..steps).map(|k| at(k, &|i| p.variance(k, i))).collect();
+    Some(RealisedLeader {
+        profile,
+        mean,
+        sd,
+        departs_at,
+        predicted_mean,
+        predicted_variance,
+    })
+}
+
 /// The co-simulated ensemble beside its prediction.
 pub struct CosimOutcome {
     pub outcome: Outcome,
@@ -22,6 +93,8 @@ pub struct CosimOutcome {
     pub departures: platoon_experiment::SumoDepartures,
     pub events: Vec<RunEvent>,
     pub timing: Option<TimingSummary>,
+    /// A profile leader that SUMO did not realise, with the prediction from its real motion.
+    pub leader: Option<RealisedLeader>,
 }
 
 /// The prediction for `results`: for a leader driven by SUMO, from its recorded trajectory
@@ -91,6 +164,7 @@ pub fn record_tracking(
 /// of `asked` runs.
 pub fn compare(
     s: &Scenario,
+    platoon: &Platoon,
     results: &[RunResult],
     prediction: Prediction,
     mut notes: Vec<String>,
@@ -140,7 +214,15 @@ pub fn compare(
         ));
     }
     notes.extend(departure_notes(results));
+    let leader = realised_leader(s, platoon, results);
+    if let Some(l) = &leader {
+        notes.push(format!(
+            "Leader (Lemma 2's input): SUMO did not realise the leader's profile from step {}; the prediction from the leader's recorded trajectory (mean over runs) is in prediction_realised_leader.csv and drawn beside the one from the profile; leader.csv has both trajectories",
+            l.departs_at
+        ));
+    }
     CosimOutcome {
+        leader,
         outcome,
         departures: departures_summary(results),
         notes,

@@ -150,9 +150,10 @@ impl Departures {
 /// position as start offset plus SUMO's odometer, and SUMO advances the odometer by `v·Ts` in
 /// double precision, also across lane ends (position minus lane length), so the difference of
 /// two positions carries a few rounding errors of the larger of them: bounded by `64 ε |x|`,
-/// plus 1 nm for `v·Ts` itself. On the ideal straight road it is 0 to the bit; on the SUMO
-/// package's networks we measured at most 2.3e-13 m at 1 km (`tests/departures.rs`). Any
-/// physical departure (a limit, a stop, a blocked lane) is millimetres or more.
+/// plus 1 nm for `v·Ts` itself. On SUMO's highway network we measured at most 2.3e-13 m per
+/// step at about 1 km; `tests/departures.rs` finds no step beyond the tolerance on five
+/// networks of the SUMO package. Any physical departure (a limit, a stop, a blocked lane) is
+/// millimetres or more.
 pub fn realised_tolerance(x0: f64, x1: f64) -> f64 {
     1e-9 + 64.0 * f64::EPSILON * x0.abs().max(x1.abs())
 }

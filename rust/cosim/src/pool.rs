@@ -548,13 +548,22 @@ mod tests {
         assert_eq!(recorded_runs(&path), vec![0, 2, 3]);
     }
 
+    /// When a fake worker's run fails.
+    #[derive(Clone, Copy, PartialEq)]
+    enum Fail {
+        Never,
+        /// Its first run, whichever run that is.
+        FirstRun,
+        At(usize),
+    }
+
     /// A fake transport: workers that serve runs from a script, with no Zenoh and no SUMO.
     struct Fake {
         id: String,
-        /// Runs at which this worker dies (its run fails, and it is gone).
-        dies_at: Option<usize>,
-        /// Runs at which a run fails with the worker still there.
-        fails_at: Option<usize>,
+        fail: Fail,
+        /// Whether the worker is gone after its failed run (it died) or still there.
+        dies: bool,
+        started: usize,
         ran: std::sync::Arc<Mutex<Vec<(String, usize)>>>,
         gone: bool,
         finished: bool,
@@ -565,10 +574,16 @@ mod tests {
             &self.id
         }
         fn run(&mut self, r: usize) -> Result<RunResult, CosimError> {
+            self.started += 1;
             // Runs take different times, so that they finish out of order.
-            std::thread::sleep(Duration::from_millis(2 + (r as u64 * 7) % 5));
-            if self.dies_at == Some(r) || self.fails_at == Some(r) {
-                self.gone = self.dies_at == Some(r);
+            std::thread::sleep(Duration::from_millis(5 + (r as u64 * 7) % 5));
+            let fails = match self.fail {
+                Fail::Never => false,
+                Fail::FirstRun => self.started == 1,
+                Fail::At(x) => x == r,
+            };
+            if fails {
+                self.gone = self.dies;
                 return Err(CosimError::Run {
                     run: r as u64,
                     run_id: format!("x-{r}"),
@@ -605,14 +620,15 @@ mod tests {
 
     fn fake(
         id: &str,
-        dies_at: Option<usize>,
-        fails_at: Option<usize>,
+        fail: Fail,
+        dies: bool,
         ran: &std::sync::Arc<Mutex<Vec<(String, usize)>>>,
     ) -> Fake {
         Fake {
             id: id.into(),
-            dies_at,
-            fails_at,
+            fail,
+            dies,
+            started: 0,
             ran: ran.clone(),
             gone: false,
             finished: false,
@@ -631,7 +647,11 @@ mod tests {
     fn a_run_whose_worker_dies_is_requeued_and_counted_once_in_run_order() {
         let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
         let mut pool = FakePool {
-            joining: vec![fake("b", Some(3), None, &ran), fake("a", None, None, &ran)],
+            // "a" joins first, then "b", which dies during the first run it takes.
+            joining: vec![
+                fake("b", Fail::FirstRun, true, &ran),
+                fake("a", Fail::Never, false, &ran),
+            ],
             exhausted: None,
         };
         let (rec, path) = recorder("requeue");
@@ -648,27 +668,29 @@ mod tests {
             (0..8).collect::<Vec<_>>()
         );
         assert_eq!(recorded_runs(&path), (0..8).collect::<Vec<_>>());
-        // Every run completed exactly once; run 3 by the worker that stayed.
+        let events = events.into_inner().unwrap();
+        let requeued: Vec<_> = events
+            .iter()
+            .filter_map(|e| match e {
+                Progress::Requeued { worker, run, why } => Some((worker, *run, why)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(requeued.len(), 1, "{events:?}");
+        let (worker, lost, why) = requeued[0];
+        assert_eq!(worker, "b");
+        assert_eq!(
+            why,
+            &format!("run {lost} (x-{lost}): step 3: the bridge is gone")
+        );
+        // Every run completed exactly once; the lost one by the worker that stayed.
         let mut ran = ran.lock().unwrap().clone();
         ran.sort_by_key(|(_, r)| *r);
         assert_eq!(
             ran.iter().map(|(_, r)| *r).collect::<Vec<_>>(),
             (0..8).collect::<Vec<_>>()
         );
-        assert_eq!(ran[3].0, "a");
-        let events = events.into_inner().unwrap();
-        let requeued: Vec<_> = events
-            .iter()
-            .filter(|e| matches!(e, Progress::Requeued { .. }))
-            .collect();
-        assert_eq!(
-            requeued,
-            vec![&Progress::Requeued {
-                worker: "b".into(),
-                run: 3,
-                why: "run 3 (x-3): step 3: the bridge is gone".into()
-            }]
-        );
+        assert!(ran.iter().all(|(w, _)| w == "a"));
         // The progress counts each run once, up to 8.
         let counts: Vec<usize> = events
             .iter()
@@ -685,7 +707,7 @@ mod tests {
         let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
         // Without requeueing, even a worker that went away is a failure, reported.
         let mut pool = FakePool {
-            joining: vec![fake("w0", Some(2), None, &ran)],
+            joining: vec![fake("w0", Fail::At(2), true, &ran)],
             exhausted: None,
         };
         let (rec, path) = recorder("local");
@@ -703,7 +725,7 @@ mod tests {
     fn a_run_that_fails_with_its_worker_still_there_is_not_requeued() {
         let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
         let mut pool = FakePool {
-            joining: vec![fake("a", None, Some(1), &ran)],
+            joining: vec![fake("a", Fail::At(1), false, &ran)],
             exhausted: None,
         };
         let (rec, _) = recorder("stays");
