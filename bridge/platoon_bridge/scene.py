@@ -429,8 +429,14 @@ class Scene:
             speed=speed,
             gap=gap,
             between=array("I", bytes(4 * n)),
-            flags=bytearray(map(operator.or_, self.clipped, self.lane_changed)),
+            flags=self._flags_fast(),
         )
+
+    def _flags_fast(self) -> bytearray:
+        """The flags of the fast path: clipped commands, and lane changes where they may happen."""
+        if self.config.lane_changes == "off":
+            return bytearray(self.clipped)
+        return bytearray(map(operator.or_, self.clipped, self.lane_changed))
 
     def _gap_to(self, vid: str, pred: str) -> tuple[float, int]:
         """Bumper-to-bumper distance to ``pred`` along the leader chain, and the number of
