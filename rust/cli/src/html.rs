@@ -352,6 +352,92 @@ fn read_realised_leader(dir: &Path) -> std::collections::BTreeMap<(usize, usize)
         .collect()
 }
 
+/// "Mean and variance over time" for the first, middle and last vehicle: the prediction, the
+/// simulated statistics with their 99% band, the prediction from SUMO's leader where it
+/// departs from its profile, and the first SUMO departure marked.
+fn over_time(
+    html: &mut String,
+    rows: &[Row],
+    realised: &std::collections::BTreeMap<(usize, usize), (f64, f64)>,
+    n: usize,
+    departs_at: Option<f64>,
+) -> Result<()> {
+    // Selected vehicles: first, middle, last.
+    let mut chosen = vec![1, n.div_ceil(2), n];
+    chosen.dedup();
+    chosen.retain(|&v| v >= 1);
+    html.push_str("<h2>Mean and variance over time</h2><p>Red: prediction (Lemma 2). Blue: simulated, with its 99% interval as the band.");
+    if !realised.is_empty() {
+        html.push_str(" Green: the prediction from the leader's trajectory as SUMO drove it (its profile was not realised).");
+    }
+    html.push_str("</p>");
+    for v in chosen {
+        let mine: Vec<&Row> = rows.iter().filter(|r| r.vehicle == v).collect();
+        let xs = |f: fn(&Row) -> f64| -> Vec<(f64, f64)> {
+            mine.iter().map(|r| (r.step as f64, f(r))).collect()
+        };
+        // The prediction from the leader's recorded trajectory, where SUMO did not realise
+        // the profile.
+        let from_leader = |pick: fn(&(f64, f64)) -> f64| -> Vec<(f64, f64)> {
+            mine.iter()
+                .filter_map(|r| realised.get(&(r.step, v)).map(|p| (r.step as f64, pick(p))))
+                .collect()
+        };
+        let mut mean_lines = vec![
+            ("predicted", PRED, xs(|r| r.pm)),
+            ("simulated", SIM, xs(|r| r.sm)),
+        ];
+        let mut var_lines = vec![
+            ("predicted", PRED, xs(|r| r.pv)),
+            ("simulated", SIM, xs(|r| r.sv)),
+        ];
+        if !realised.is_empty() {
+            mean_lines.push((
+                "predicted from SUMO's leader",
+                REALISED,
+                from_leader(|p| p.0),
+            ));
+            var_lines.push((
+                "predicted from SUMO's leader",
+                REALISED,
+                from_leader(|p| p.1),
+            ));
+        }
+        let m = chart(
+            &format!("vehicle {v}: mean of ζ"),
+            "step k",
+            "m",
+            &mean_lines,
+            Some((&xs(|r| r.mlo), &xs(|r| r.mhi))),
+            false,
+            departs_at,
+        )?;
+        let pos: Vec<f64> = mine
+            .iter()
+            .flat_map(|r| [r.pv, r.sv])
+            .filter(|x| *x > 0.0)
+            .collect();
+        let (lo, hi) = pos
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+        let log = hi > 0.0 && hi / lo > 100.0;
+        let vchart = chart(
+            &format!(
+                "vehicle {v}: variance of ζ{}",
+                if log { " (log scale)" } else { "" }
+            ),
+            "step k",
+            "m²",
+            &var_lines,
+            Some((&xs(|r| r.vlo), &xs(|r| r.vhi))),
+            log,
+            departs_at,
+        )?;
+        write!(html, "<div>{m}</div><div>{vchart}</div>")?;
+    }
+    Ok(())
+}
+
 /// Writes `report.html` in `dir` from the output files there.
 pub fn write_report(dir: &Path) -> Result<()> {
     let summary = read_json(dir, "summary.json")?;
@@ -481,79 +567,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
     }
     html.push_str("</table>");
 
-    // Selected vehicles: first, middle, last.
-    let mut chosen = vec![1, n.div_ceil(2), n];
-    chosen.dedup();
-    chosen.retain(|&v| v >= 1);
-    html.push_str("<h2>Mean and variance over time</h2><p>Red: prediction (Lemma 2). Blue: simulated, with its 99% interval as the band.");
-    if !realised.is_empty() {
-        html.push_str(" Green: the prediction from the leader's trajectory as SUMO drove it (its profile was not realised).");
-    }
-    html.push_str("</p>");
-    for v in chosen {
-        let mine: Vec<&Row> = rows.iter().filter(|r| r.vehicle == v).collect();
-        let xs = |f: fn(&Row) -> f64| -> Vec<(f64, f64)> {
-            mine.iter().map(|r| (r.step as f64, f(r))).collect()
-        };
-        // The prediction from the leader's recorded trajectory, where SUMO did not realise
-        // the profile.
-        let from_leader = |pick: fn(&(f64, f64)) -> f64| -> Vec<(f64, f64)> {
-            mine.iter()
-                .filter_map(|r| realised.get(&(r.step, v)).map(|p| (r.step as f64, pick(p))))
-                .collect()
-        };
-        let mut mean_lines = vec![
-            ("predicted", PRED, xs(|r| r.pm)),
-            ("simulated", SIM, xs(|r| r.sm)),
-        ];
-        let mut var_lines = vec![
-            ("predicted", PRED, xs(|r| r.pv)),
-            ("simulated", SIM, xs(|r| r.sv)),
-        ];
-        if !realised.is_empty() {
-            mean_lines.push((
-                "predicted from SUMO's leader",
-                REALISED,
-                from_leader(|p| p.0),
-            ));
-            var_lines.push((
-                "predicted from SUMO's leader",
-                REALISED,
-                from_leader(|p| p.1),
-            ));
-        }
-        let m = chart(
-            &format!("vehicle {v}: mean of ζ"),
-            "step k",
-            "m",
-            &mean_lines,
-            Some((&xs(|r| r.mlo), &xs(|r| r.mhi))),
-            false,
-            departs_at,
-        )?;
-        let pos: Vec<f64> = mine
-            .iter()
-            .flat_map(|r| [r.pv, r.sv])
-            .filter(|x| *x > 0.0)
-            .collect();
-        let (lo, hi) = pos
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
-        let log = hi > 0.0 && hi / lo > 100.0;
-        let vchart = chart(
-            &format!(
-                "vehicle {v}: variance of ζ{}",
-                if log { " (log scale)" } else { "" }
-            ),
-            "step k",
-            "m²",
-            &var_lines,
-            Some((&xs(|r| r.vlo), &xs(|r| r.vhi))),
-            log,
-            departs_at,
-        )?;
-        write!(html, "<div>{m}</div><div>{vchart}</div>")?;
-    }
+    over_time(&mut html, &rows, &realised, n, departs_at)?;
     // String (in)stability: peaks against the vehicle index.
     let peak = |key: &str| -> Vec<(f64, f64)> {
         sv.iter()
