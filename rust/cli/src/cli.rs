@@ -163,6 +163,10 @@ pub struct RunArgs {
     /// Write the trajectories of the first M runs to trajectories.csv.
     #[arg(long, default_value_t = 0, value_name = "M")]
     pub keep_trajectories: usize,
+    /// Family-wise false-rejection rate of the calibrated test of the prediction: the chance
+    /// that a correct prediction is called "rejected", over all steps and vehicles at once.
+    #[arg(long, default_value_t = 0.05)]
+    pub alpha: f64,
     /// Output folder: stats.csv, summary.json, analysis.json, trajectories.csv, report.html.
     #[arg(long)]
     pub out: PathBuf,

@@ -14,13 +14,14 @@ use std::path::Path;
 
 /// `runs` Monte-Carlo runs of `s` (its seed) beside the prediction, the first `keep` runs'
 /// trajectories kept, written to `out`.
-pub fn simulate(s: &Scenario, runs: usize, keep: usize, out: &Path) -> Result<Summary> {
+pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) -> Result<Summary> {
     crate::files::check_runs(s, runs)?;
+    check_alpha(alpha)?;
     let keep = keep.min(runs);
     ensure_dir(out)?;
     let bar = progress_bar(runs, "simulate");
     let started = std::time::Instant::now();
-    let outcome = simulate_and_compare(s, runs, keep, &|d| bar.set_position(d as u64));
+    let outcome = simulate_and_compare(s, runs, keep, alpha, &|d| bar.set_position(d as u64));
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     remove_stale(out, &LEADER_FILES);
@@ -42,8 +43,15 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, out: &Path) -> Result<Su
 /// and compared with the prediction, the first `keep` runs' trajectories kept. A failed run
 /// ends the ensemble, but the runs completed before it are kept: recorded, compared and
 /// reported, with the failed run named, and then the error says so.
-pub fn cosim(s: &Scenario, o: &EnsembleOptions, keep: usize, out: &Path) -> Result<Summary> {
+pub fn cosim(
+    s: &Scenario,
+    o: &EnsembleOptions,
+    keep: usize,
+    alpha: f64,
+    out: &Path,
+) -> Result<Summary> {
     crate::files::check_sampling(s, o.runs)?;
+    check_alpha(alpha)?;
     ensure_dir(out)?;
     let o = EnsembleOptions {
         recording: out.join("cosim.mcap"),
@@ -75,6 +83,7 @@ pub fn cosim(s: &Scenario, o: &EnsembleOptions, keep: usize, out: &Path) -> Resu
     };
     let platoon = s.platoon();
     let (prediction, notes) = compare::prediction(s, &platoon, &ensemble.results);
+    let prediction = prediction.with_alpha(alpha);
     compare::record_tracking(ensemble.recorder, s, &ensemble.results, &prediction)?;
     let failure = ensemble.failure.map(|e| e.to_string());
     let c = compare::compare(
@@ -95,6 +104,18 @@ pub fn cosim(s: &Scenario, o: &EnsembleOptions, keep: usize, out: &Path) -> Resu
             summary.conclusion
         )),
         None => Ok(summary),
+    }
+}
+
+/// `--alpha` as bad input: a probability strictly between 0 and 1.
+fn check_alpha(alpha: f64) -> Result<()> {
+    if alpha > 0.0 && alpha < 1.0 {
+        Ok(())
+    } else {
+        Err(InputError(format!(
+            "--alpha {alpha}: expected a false-rejection rate strictly between 0 and 1, e.g. 0.05"
+        ))
+        .into())
     }
 }
 

@@ -9,6 +9,7 @@ use crate::{RunResult, Timing};
 use platoon_experiment::{Outcome, Prediction};
 use platoon_mss::Platoon;
 use platoon_scenario::{Leader, Scenario};
+use platoon_sim::check::GroupSums;
 use platoon_sim::stats::Moments;
 use platoon_sim::{SimResult, TrajectoryRow};
 use std::collections::BTreeMap;
@@ -195,12 +196,25 @@ pub fn compare(
         .take(keep)
         .flat_map(|r| r.rows.iter().copied())
         .collect();
+    // The calibrated test's groups: every run its own up to the limit, as in `simulate`.
+    let mut groups = GroupSums::new(
+        platoon_sim::check::groups_for(results.len(), steps * n),
+        steps * n,
+    );
+    for (r, run) in results.iter().enumerate() {
+        for (k, z) in run.zeta.iter().enumerate() {
+            for (i, v) in z.iter().enumerate() {
+                groups.add(r, k * n + i, *v);
+            }
+        }
+    }
     let outcome = prediction.compare(SimResult {
         runs: results.len(),
         steps,
         vehicles: n,
         moments,
         trajectories,
+        groups,
     });
     if no_data > 0 {
         notes.push(format!(

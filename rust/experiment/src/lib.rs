@@ -10,5 +10,5 @@ pub mod sweep;
 pub use analysis::{report, Report};
 pub use outcome::{
     broken_assumptions, check_runs, check_sampling, simulate_and_compare, DepartureKind, Outcome,
-    Prediction, RunError, Summary, SumoDepartures, VehicleSummary,
+    Prediction, RunError, Summary, SumoDepartures, VehicleSummary, DEFAULT_ALPHA,
 };

@@ -64,9 +64,20 @@ pub struct Summary {
     pub verdict: String,
     pub mean_coverage: f64,
     pub variance_coverage: f64,
-    /// "prediction confirmed" or "prediction rejected at step k for vehicle i (...)".
+    /// "prediction confirmed" or "prediction rejected at step k for vehicle i (...)", decided
+    /// by the calibrated test below.
     pub conclusion: String,
     pub confirmed: bool,
+    /// The calibrated test: its family-wise false-rejection rate, its method, the largest
+    /// studentised statistic over all points, the bootstrap critical value and p-value, and
+    /// the resamples and groups of runs it used.
+    pub alpha: f64,
+    pub test: String,
+    pub test_statistic: f64,
+    pub critical_value: f64,
+    pub p_value: f64,
+    pub bootstrap_replicates: usize,
+    pub bootstrap_groups: usize,
     /// Fraction of (step, vehicle) points whose variance was checked one-sided because the
     /// fourth moment outgrows the square of the second (heavy tails).
     pub tail_limited_fraction: f64,
@@ -148,6 +159,7 @@ pub fn simulate_and_compare(
     s: &Scenario,
     runs: usize,
     keep: usize,
+    alpha: f64,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Outcome {
     let platoon = s.platoon();
@@ -155,7 +167,7 @@ pub fn simulate_and_compare(
     // (parallel) simulation rather than after it.
     let (sim, prepared) = rayon::join(
         || simulate(s, runs, keep, progress),
-        || Prediction::of(s, &platoon),
+        || Prediction::of(s, &platoon).with_alpha(alpha),
     );
     prepared.compare(sim)
 }
@@ -166,7 +178,14 @@ pub struct Prediction {
     rep: Report,
     pred: platoon_mss::Moments,
     growth: Vec<f64>,
+    /// The calibrated test's family-wise level, and the seed of its resamples (the
+    /// scenario's, so the same seed gives the same conclusion).
+    alpha: f64,
+    seed: u64,
 }
+
+/// The calibrated test's default family-wise false-rejection rate (`--alpha`).
+pub const DEFAULT_ALPHA: f64 = 0.05;
 
 impl Prediction {
     pub fn of(s: &Scenario, platoon: &platoon_mss::Platoon) -> Self {
@@ -189,7 +208,25 @@ impl Prediction {
             .map(|v| v.is_some_and(|x| x > 0.0))
             .collect();
         let growth = tail_growth(&r2, &r4, &nonzero);
-        Self { rep, pred, growth }
+        Self {
+            rep,
+            pred,
+            growth,
+            alpha: DEFAULT_ALPHA,
+            seed: s.seed,
+        }
+    }
+
+    /// The same prediction with every variance multiplied by `factor`: a wrong prediction, for
+    /// measuring the test's power.
+    pub fn scaled_variance(mut self, factor: f64) -> Self {
+        self.pred.scale_variance(factor);
+        self
+    }
+
+    /// The same prediction, tested at family-wise level `alpha`.
+    pub fn with_alpha(self, alpha: f64) -> Self {
+        Self { alpha, ..self }
     }
 
     pub fn mean(&self, k: usize, i: usize) -> f64 {
@@ -207,6 +244,8 @@ impl Prediction {
             &|k, i| self.pred.mean(k, i),
             &|k, i| self.pred.variance(k, i),
             &self.growth,
+            self.alpha,
+            self.seed,
         );
         Outcome {
             sim,
@@ -214,6 +253,16 @@ impl Prediction {
             rep: self.rep,
             growth: self.growth,
         }
+    }
+}
+
+/// `x`, or `big` for an infinite value (a deterministic point that departs), so that
+/// `summary.json` stays JSON.
+fn finite_or(x: f64, big: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        big
     }
 }
 
@@ -240,6 +289,13 @@ impl Summary {
             variance_coverage: cmp.variance_coverage,
             conclusion: cmp.sentence(),
             confirmed: cmp.confirmed,
+            alpha: cmp.test.alpha,
+            test: platoon_sim::check::METHOD.to_string(),
+            test_statistic: finite_or(cmp.test.statistic, 1e300),
+            critical_value: cmp.test.critical,
+            p_value: cmp.test.p_value,
+            bootstrap_replicates: cmp.test.replicates,
+            bootstrap_groups: cmp.test.groups,
             tail_limited_fraction: cmp.tail_limited_fraction,
             confidence: 0.99,
             mean_floor: MEAN_FLOOR,
@@ -299,14 +355,14 @@ mod tests {
     #[test]
     fn the_summary_is_the_comparison() {
         let s = scenario("paper/to-hold");
-        let o = simulate_and_compare(&s, 200, 0, &|_| {});
+        let o = simulate_and_compare(&s, 200, 0, DEFAULT_ALPHA, &|_| {});
         let a = Summary::of(&s, &o, vec!["extra".into()]);
         assert_eq!(a.runs, 200);
         assert_eq!(a.mean_coverage, o.cmp.mean_coverage);
         assert_eq!(a.confirmed, o.cmp.confirmed);
         assert_eq!(a.vehicles.len(), s.vehicles.len());
         assert_eq!(a.assumptions.last().map(String::as_str), Some("extra"));
-        let again = simulate_and_compare(&s, 200, 0, &|_| {});
+        let again = simulate_and_compare(&s, 200, 0, DEFAULT_ALPHA, &|_| {});
         let b = Summary::of(&s, &again, vec!["extra".into()]);
         assert_eq!(
             serde_json::to_string(&a).unwrap(),

@@ -50,6 +50,14 @@ impl Moments {
     }
 
     /// `Var ζ_i(k)`.
+    /// Multiplies every variance by `factor` (a deliberately wrong prediction, to measure how
+    /// well a test of it against runs rejects it).
+    pub fn scale_variance(&mut self, factor: f64) {
+        for v in &mut self.variance {
+            *v *= factor;
+        }
+    }
+
     pub fn variance(&self, k: usize, i: usize) -> f64 {
         self.variance[k * self.vehicles + i]
     }

@@ -1,5 +1,6 @@
-//! Predicted against simulated: every `(step, vehicle)` point with its 99% intervals, and the
-//! coverage figures that decide whether the prediction is confirmed.
+//! Predicted against simulated: every `(step, vehicle)` point with its 99% intervals and the
+//! coverage figures, which describe, and the calibrated test ([`crate::check`]), which decides
+//! whether the prediction is confirmed and where it fails.
 
 use crate::stats::{mean_interval, variance_interval, Interval};
 use crate::SimResult;
@@ -8,12 +9,6 @@ use crate::SimResult;
 /// are zero in both, up to round-off of positions of order 1e4 m, count as covered.
 pub const MEAN_FLOOR: f64 = 1e-6;
 pub const VARIANCE_FLOOR: f64 = 1e-9;
-
-/// The coverage a confirmed prediction reaches at 99% intervals (the quality bar).
-pub const CONFIRM_COVERAGE: f64 = 0.95;
-
-/// Consecutive missed steps that locate a rejection.
-pub const PERSISTENT: usize = 3;
 
 /// A variance point is *tail-limited* when the kurtosis of `ζ` is predicted to have grown by
 /// more than `runs / TAIL_RUNS_PER_KURTOSIS` since the start (see [`tail_growth`]): then the
@@ -95,6 +90,8 @@ pub struct Comparison {
     pub first_miss: Option<FirstMiss>,
     /// Fraction of points whose variance was checked one-sided.
     pub tail_limited_fraction: f64,
+    /// The calibrated test ([`crate::check`]) that decides `confirmed` and `first_miss`.
+    pub test: crate::check::TestResult,
 }
 
 impl Comparison {
@@ -115,12 +112,16 @@ impl Comparison {
     }
 }
 
-/// Compares `predicted` (`mean(k, i)`, `variance(k, i)`) with the simulated moments.
+/// Compares `predicted` (`mean(k, i)`, `variance(k, i)`) with the simulated runs: the
+/// calibrated test at family-wise level `alpha` decides (its resamples drawn from `seed`), and
+/// the 99% pointwise intervals and their coverage describe.
 pub fn compare(
     sim: &SimResult,
     predicted_mean: &dyn Fn(usize, usize) -> f64,
     predicted_variance: &dyn Fn(usize, usize) -> f64,
     tail_growth: &[f64],
+    alpha: f64,
+    seed: u64,
 ) -> Comparison {
     let (steps, n) = (sim.steps, sim.vehicles);
     let limit = (sim.runs as f64 / TAIL_RUNS_PER_KURTOSIS).max(1.0).ln();
@@ -182,54 +183,31 @@ pub fn compare(
     let with_data = || points.iter().filter(|p| p.has_data);
     let mean_coverage = frac(&mut with_data().map(|p| p.mean_covered));
     let variance_coverage = frac(&mut with_data().map(|p| p.variance_covered));
-    let confirmed = mean_coverage >= CONFIRM_COVERAGE && variance_coverage >= CONFIRM_COVERAGE;
-    // Where the prediction fails: among the vehicles that fall short of the bar (or all),
-    // the earliest step that starts a run of PERSISTENT consecutive misses, so that an
-    // isolated miss (1% of points miss at 99%) is not named as the place of failure; the
-    // earliest miss when no run is that long.
-    let weak: Vec<bool> = per_vehicle
-        .iter()
-        .map(|v| v.mean_coverage < CONFIRM_COVERAGE || v.variance_coverage < CONFIRM_COVERAGE)
-        .collect();
-    let any_weak = weak.iter().any(|w| *w);
-    let missed = |k: usize, i: usize| {
-        let p = &points[k * n + i];
-        !p.mean_covered || !p.variance_covered
-    };
-    let statistic = |k: usize, i: usize| {
-        if !points[k * n + i].mean_covered {
-            "mean"
-        } else {
-            "variance"
-        }
-    };
-    let mut earliest: Option<FirstMiss> = None;
-    let mut persistent: Option<FirstMiss> = None;
-    for i in (0..n).filter(|&i| !any_weak || weak[i]) {
-        let mut run_start = None;
-        for k in 0..steps {
-            if missed(k, i) {
-                if earliest.is_none_or(|m| k < m.step) {
-                    earliest = Some(FirstMiss {
-                        step: k,
-                        vehicle: i + 1,
-                        statistic: statistic(k, i),
-                    });
-                }
-                let start = *run_start.get_or_insert(k);
-                if k + 1 - start >= PERSISTENT && persistent.is_none_or(|m| start < m.step) {
-                    persistent = Some(FirstMiss {
-                        step: start,
-                        vehicle: i + 1,
-                        statistic: statistic(start, i),
-                    });
-                }
-            } else {
-                run_start = None;
-            }
-        }
-    }
-    let first_miss = persistent.or(earliest);
+    let mean: Vec<f64> = points.iter().map(|p| p.predicted_mean).collect();
+    let variance: Vec<f64> = points.iter().map(|p| p.predicted_variance).collect();
+    let upper: Vec<bool> = points.iter().map(|p| p.tail_limited).collect();
+    let test = crate::check::test(&sim.groups, &mean, &variance, &upper, alpha, seed);
+    let confirmed = !test.rejected;
+    // Where the prediction fails: the earliest point whose statistic is above the critical
+    // value (each such point departs with family-wise probability 1 - alpha).
+    let first_miss = (!confirmed)
+        .then(|| {
+            (0..steps * n).find_map(|p| {
+                let statistic = if test.mean_departs(p) {
+                    "mean"
+                } else if test.variance_departs(p) {
+                    "variance"
+                } else {
+                    return None;
+                };
+                Some(FirstMiss {
+                    step: p / n,
+                    vehicle: p % n + 1,
+                    statistic,
+                })
+            })
+        })
+        .flatten();
     let tail_limited_fraction = frac(&mut points.iter().map(|p| p.tail_limited));
     Comparison {
         steps,
@@ -241,6 +219,7 @@ pub fn compare(
         confirmed,
         first_miss,
         tail_limited_fraction,
+        test,
     }
 }
 
@@ -262,6 +241,8 @@ mod tests {
         };
         let (steps, n, runs) = (100, 3, 2000);
         let mut moments = Vec::new();
+        let mut groups =
+            crate::check::GroupSums::new(crate::check::groups_for(runs, steps * n), steps * n);
         for k in 0..steps {
             for i in 0..n {
                 let (mu, sd) = (k as f64 * 0.1 + i as f64, 1.0 + 0.02 * k as f64);
@@ -271,6 +252,9 @@ mod tests {
                         mu + sd * (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
                     })
                     .collect();
+                for (r, z) in x.iter().enumerate() {
+                    groups.add(r, k * n + i, *z);
+                }
                 moments.push(Moments::of(&x));
             }
         }
@@ -280,10 +264,11 @@ mod tests {
             vehicles: n,
             moments,
             trajectories: vec![],
+            groups,
         };
         let mean = |k: usize, i: usize| k as f64 * 0.1 + i as f64 + shift_mean;
         let var = |k: usize, _i: usize| (1.0 + 0.02 * k as f64).powi(2) * scale_var;
-        compare(&sim, &mean, &var, &[1.0; 3])
+        compare(&sim, &mean, &var, &[1.0; 3], 0.05, 1)
     }
 
     #[test]

@@ -11,6 +11,7 @@
 //! `ζ_i = y_{i-1} - (1+h_i) y_i(k) + h_i y_i(k-1)`. The distance channel model sees the
 //! real gap `y_{i-1} - y_i + min_gap_i`.
 
+pub mod check;
 pub mod compare;
 pub mod stats;
 
@@ -46,6 +47,9 @@ pub struct SimResult {
     pub vehicles: usize,
     pub moments: Vec<Moments>,
     pub trajectories: Vec<TrajectoryRow>,
+    /// Per group of runs and point, the power sums the calibrated test resamples
+    /// ([`check::test`]).
+    pub groups: check::GroupSums,
 }
 
 impl SimResult {
@@ -112,7 +116,12 @@ struct Setup<'a> {
     scenario: &'a Scenario,
     y0: Vec<f64>,
     model: ChannelModel,
+    /// Groups of runs for the calibrated test.
+    groups: usize,
 }
+
+/// What one batch gives back: per-point moments, kept rows, the group sums of its runs.
+type BatchOut = (Vec<Moments>, Vec<TrajectoryRow>, check::GroupSums);
 
 /// Simulates `runs_in_batch` runs starting at run `first_run`; returns the per-point moments
 /// of the batch and the rows of kept runs (`run < keep`).
@@ -121,12 +130,7 @@ struct Setup<'a> {
 /// what the CPU has. None of them fuses a multiply and an add, so all three give the same
 /// bits.
 #[allow(unsafe_code)]
-fn batch(
-    setup: &Setup,
-    first_run: u64,
-    lanes: usize,
-    keep: u64,
-) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+fn batch(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchOut {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512dq") {
@@ -143,23 +147,13 @@ fn batch(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq")]
-fn batch_avx512(
-    s: &Setup,
-    first: u64,
-    lanes: usize,
-    keep: u64,
-) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+fn batch_avx512(s: &Setup, first: u64, lanes: usize, keep: u64) -> BatchOut {
     batch_lanes(s, first, lanes, keep)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn batch_avx2(
-    s: &Setup,
-    first: u64,
-    lanes: usize,
-    keep: u64,
-) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+fn batch_avx2(s: &Setup, first: u64, lanes: usize, keep: u64) -> BatchOut {
     batch_lanes(s, first, lanes, keep)
 }
 
@@ -215,12 +209,7 @@ struct VehicleOut {
 }
 
 #[inline(always)]
-fn batch_lanes(
-    setup: &Setup,
-    first_run: u64,
-    lanes: usize,
-    keep: u64,
-) -> (Vec<Moments>, Vec<TrajectoryRow>) {
+fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchOut {
     let s = setup.scenario;
     let n = s.vehicles.len();
     let steps = setup.y0.len();
@@ -241,6 +230,7 @@ fn batch_lanes(
     };
     let mut leader_now = vec![0.0; lanes];
     let mut out = Vec::with_capacity(steps * n);
+    let mut sums = check::GroupSums::new(setup.groups, steps * n);
     let mut rows = Vec::new();
     for k in 0..steps {
         leader_now.fill(setup.y0[k]);
@@ -306,6 +296,10 @@ fn batch_lanes(
                 }
             }
             out.push(Moments::of(&vo.zeta));
+            let p = out.len() - 1;
+            for (l, z) in vo.zeta.iter().enumerate() {
+                sums.add(first_run as usize + l, p, *z);
+            }
             for l in 0..kept {
                 rows.push(TrajectoryRow {
                     run: first_run + l as u64,
@@ -321,7 +315,7 @@ fn batch_lanes(
         // `pos` is rewritten at the next step: swap instead of copying.
         std::mem::swap(&mut last, &mut pos);
     }
-    (out, rows)
+    (out, rows, sums)
 }
 
 /// Runs `runs` realisations of the scenario's platoon over steps `0..=K`, keeping the
@@ -332,21 +326,24 @@ pub fn simulate(
     keep: usize,
     progress: &(dyn Fn(usize) + Sync),
 ) -> SimResult {
+    let n = scenario.vehicles.len();
+    let y0 = scenario.leader_trajectory();
+    let steps = y0.len();
     let setup = Setup {
         scenario,
-        y0: scenario.leader_trajectory(),
+        y0,
         model: scenario.channel.clone(),
+        groups: check::groups_for(runs, steps * n),
     };
-    let n = scenario.vehicles.len();
-    let steps = setup.y0.len();
     let batches = runs.div_ceil(LANES);
     let mut total = vec![Moments::default(); steps * n];
+    let mut groups = check::GroupSums::new(setup.groups, steps * n);
     let mut trajectories = Vec::new();
     // Batches in groups of a few per thread: bounded memory, merged in batch order.
     let group = 4 * rayon::current_num_threads().max(1);
     let done = std::sync::atomic::AtomicUsize::new(0);
     for g0 in (0..batches).step_by(group) {
-        let results: Vec<(Vec<Moments>, Vec<TrajectoryRow>)> = (g0..(g0 + group).min(batches))
+        let results: Vec<BatchOut> = (g0..(g0 + group).min(batches))
             .into_par_iter()
             .map(|b| {
                 let first = b * LANES;
@@ -357,10 +354,11 @@ pub fn simulate(
                 r
             })
             .collect();
-        for (m, rows) in results {
+        for (m, rows, sums) in results {
             for (t, b) in total.iter_mut().zip(&m) {
                 *t = t.merge(b);
             }
+            groups.merge(&sums);
             trajectories.extend(rows);
         }
     }
@@ -370,6 +368,7 @@ pub fn simulate(
         vehicles: n,
         moments: total,
         trajectories,
+        groups,
     }
 }
 

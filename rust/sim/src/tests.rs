@@ -35,6 +35,8 @@ fn check(s: &Scenario, runs: usize) -> Comparison {
         &|k, i| pred.mean(k, i),
         &|k, i| pred.variance(k, i),
         &growth(s),
+        0.05,
+        1,
     )
 }
 
@@ -81,6 +83,8 @@ fn a_wrong_prediction_is_rejected() {
         &|k, i| pred.mean(k, i),
         &|k, i| pred.variance(k, i),
         &growth(&s),
+        0.05,
+        1,
     );
     assert!(!c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
     assert!(c.first_miss.is_some());
@@ -121,6 +125,8 @@ fn an_optimistic_variance_prediction_is_rejected() {
         &|k, i| pred.mean(k, i),
         &|k, i| pred.variance(k, i),
         &growth(&s),
+        0.05,
+        1,
     );
     assert!(c.variance_coverage < 0.95, "{}", c.variance_coverage);
     assert!(!c.confirmed);
@@ -151,6 +157,8 @@ fn bursts_confirm_the_markov_prediction_and_reject_the_marginal_one() {
         &|k, i| exact.mean(k, i),
         &|k, i| exact.variance(k, i),
         &growth(&s),
+        0.05,
+        1,
     );
     assert!(c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
     let twin = markov.independent_in_time();
@@ -166,6 +174,8 @@ fn bursts_confirm_the_markov_prediction_and_reject_the_marginal_one() {
         &|k, i| marginal.mean(k, i),
         &|k, i| marginal.variance(k, i),
         &crate::compare::tail_growth(&r2, &r4, &vec![true; r2.len()]),
+        0.05,
+        1,
     );
     assert!(!c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
 }
@@ -269,10 +279,12 @@ fn vector_kernel_equals_portable_kernel() {
             scenario: &s,
             y0: s.leader_trajectory(),
             model: s.channel.clone(),
+            groups: 7,
         };
         let lanes = 2 * W + 5;
-        let (a, ra) = batch(&setup, 77, lanes, 80);
-        let (b, rb) = batch_lanes(&setup, 77, lanes, 80);
+        let (a, ra, ga) = batch(&setup, 77, lanes, 80);
+        let (b, rb, gb) = batch_lanes(&setup, 77, lanes, 80);
+        assert_eq!(ga, gb, "{f}");
         let bits = |m: &[Moments]| -> Vec<[u64; 5]> {
             m.iter()
                 .map(|m| [m.n, m.mean, m.m2, m.m3, m.m4].map(f64::to_bits))
@@ -283,4 +295,33 @@ fn vector_kernel_equals_portable_kernel() {
         checked += 1;
     }
     assert!(checked >= 16, "{checked}");
+}
+
+#[test]
+#[ignore]
+fn debug_top_points() {
+    let s = paper("homogeneous-p090");
+    let c = check(&s, 2000);
+    let n = c.vehicles;
+    let mut v: Vec<(f64, usize, &str)> = c
+        .test
+        .points
+        .iter()
+        .enumerate()
+        .flat_map(|(p, t)| [(t.z_mean.abs(), p, "mean"), (t.z_variance, p, "var")])
+        .collect();
+    v.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for (z, p, w) in v.iter().take(8) {
+        let pt = &c.points[*p];
+        println!(
+            "{w} k={} i={} z={z:.1} pm={:e} pv={:e} sm={:e} sv={:e}",
+            p / n,
+            p % n + 1,
+            pt.predicted_mean,
+            pt.predicted_variance,
+            pt.simulated_mean,
+            pt.simulated_variance
+        );
+    }
+    println!("critical {}", c.test.critical);
 }

@@ -14,6 +14,7 @@ pub fn run(
     runs: usize,
     seed: Option<u64>,
     keep: usize,
+    alpha: f64,
     a: &CosimArgs,
     out: &Path,
 ) -> Result<Summary> {
@@ -22,5 +23,5 @@ pub fn run(
         s.seed = seed;
     }
     let o = ensemble_options(&s, runs, a)?;
-    cosim(&s, &o, keep, out)
+    cosim(&s, &o, keep, alpha, out)
 }

@@ -27,6 +27,7 @@ pub fn run(cli: Cli) -> Result<()> {
             run.runs,
             run.seed,
             run.keep_trajectories,
+            run.alpha,
             &run.out,
         )
         .map(|_| ()),
@@ -71,6 +72,7 @@ pub fn run(cli: Cli) -> Result<()> {
             run.runs,
             run.seed,
             run.keep_trajectories,
+            run.alpha,
             &CosimArgs {
                 workers: workers.unwrap_or_else(cores),
                 gui,

@@ -13,11 +13,12 @@ pub fn run(
     runs: usize,
     seed: Option<u64>,
     keep: usize,
+    alpha: f64,
     out: &Path,
 ) -> Result<Summary> {
     let mut s = s.clone();
     if let Some(seed) = seed {
         s.seed = seed;
     }
-    crate::experiments::simulate(&s, runs, keep, out)
+    crate::experiments::simulate(&s, runs, keep, alpha, out)
 }

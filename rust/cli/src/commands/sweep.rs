@@ -67,9 +67,16 @@ pub fn run(
             let at = grid.describe(&p.values);
             eprintln!("grid point {} of {total}: {at}", j + 1);
             let summary = match &e.cosim {
-                None => crate::experiments::simulate(s, e.runs, 0, &dir),
-                Some(args) => crate::experiments::ensemble_options(s, e.runs, args)
-                    .and_then(|o| crate::experiments::cosim(s, &o, 0, &dir)),
+                None => crate::experiments::simulate(
+                    s,
+                    e.runs,
+                    0,
+                    platoon_experiment::DEFAULT_ALPHA,
+                    &dir,
+                ),
+                Some(args) => crate::experiments::ensemble_options(s, e.runs, args).and_then(|o| {
+                    crate::experiments::cosim(s, &o, 0, platoon_experiment::DEFAULT_ALPHA, &dir)
+                }),
             }
             .with_context(|| format!("at grid point {at}"))?;
             p.ensemble = Some(Checked {

@@ -1,0 +1,143 @@
+//! The calibrated test of a prediction against runs, measured: its false-rejection rate where
+//! the prediction is exact (the linear model's own runs against Lemma 2), and its power against
+//! wrong predictions. Fixed seeds, budgets that fit CI; `--ignored` runs the README's tables.
+
+use platoon_experiment::Prediction;
+use platoon_scenario::{Overrides, Scenario};
+use platoon_sim::simulate;
+use std::path::{Path, PathBuf};
+
+fn file(stem: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../sumo_scenarios")
+        .join(format!("{stem}.toml"))
+}
+
+fn with_seed(s: &Scenario, seed: u64) -> Scenario {
+    let mut s = s.clone();
+    s.seed = seed;
+    s
+}
+
+/// The fraction of `seeds` seeds at which `R` runs of `runs_of` reject the prediction made by
+/// `predict` (from the same seed's scenario).
+fn rejection_rate(
+    runs_of: &Scenario,
+    predict: &dyn Fn(&Scenario) -> Prediction,
+    runs: usize,
+    seeds: u64,
+) -> f64 {
+    let mut rejected = 0;
+    for seed in 1..=seeds {
+        let s = with_seed(runs_of, 1000 + seed);
+        let sim = simulate(&s, runs, 0, &|_| {});
+        rejected += !predict(&s).compare(sim).cmp.confirmed as usize;
+    }
+    rejected as f64 / seeds as f64
+}
+
+/// α plus three standard errors of a rate estimated from `seeds` seeds.
+fn bar(alpha: f64, seeds: u64) -> f64 {
+    alpha + 3.0 * (alpha * (1.0 - alpha) / seeds as f64).sqrt()
+}
+
+fn exact(s: &Scenario) -> Prediction {
+    Prediction::of(s, &s.platoon())
+}
+
+const CALIBRATION: [&str; 3] = [
+    "paper/to-hold",
+    "paper/homogeneous-p090",
+    "paper/common-shock-heterogeneous",
+];
+
+/// Where the prediction is exact, "rejected" comes at most at the rate α (0.05), within three
+/// standard errors: 200 seeds at R = 30 and 100 seeds at R = 300, on to-hold, the heavy-tailed
+/// p = 0.9 homogeneous case (strategy c) and a correlated heterogeneous platoon.
+#[test]
+fn a_correct_prediction_is_rejected_at_most_at_rate_alpha() {
+    for stem in CALIBRATION {
+        let s = Scenario::load(&file(stem)).unwrap();
+        for (runs, seeds) in [(30, 200), (300, 100)] {
+            let rate = rejection_rate(&s, &exact, runs, seeds);
+            assert!(
+                rate <= bar(0.05, seeds),
+                "{stem}, R = {runs}: rejected at {rate}"
+            );
+        }
+    }
+}
+
+/// Wrong predictions are rejected: the p = 0.97 prediction against p = 0.9 runs, and a
+/// leader 1% faster than the runs' leader, on the heavy-tailed p = 0.9 platoon; the variance
+/// scaled by 1.5 on to-hold, whose tails are bounded. (On the p = 0.9 platoon the variance is
+/// carried by rare bursts from step 40 or so: there only a variance above the prediction is
+/// evidence, and a prediction too large is not detectable; see `tables`.)
+#[test]
+fn wrong_predictions_are_rejected() {
+    let path = file("paper/homogeneous-p090");
+    let (base, s) = Overrides::load(&path).unwrap();
+    let hold = Scenario::load(&file("paper/to-hold")).unwrap();
+    let optimistic = move |r: &Scenario| {
+        let mut w = base.apply(&[("vehicles.1.p", 0.97)]).unwrap();
+        w.seed = r.seed;
+        Prediction::of(&w, &w.platoon())
+    };
+    let wide = |r: &Scenario| Prediction::of(r, &r.platoon()).scaled_variance(1.5);
+    let fast = |r: &Scenario| {
+        let y0: Vec<f64> = r.leader_trajectory().iter().map(|y| y * 1.01).collect();
+        Prediction::with_leader(r, &r.platoon(), &y0)
+    };
+    type Predict<'a> = &'a dyn Fn(&Scenario) -> Prediction;
+    let cases: [(&str, &Scenario, Predict, usize); 3] = [
+        ("p = 0.97 against p = 0.9", &s, &optimistic, 300),
+        ("variance x 1.5, to-hold", &hold, &wide, 1000),
+        ("leader 1% fast", &s, &fast, 100),
+    ];
+    for (what, runs_of, predict, runs) in cases {
+        let rate = rejection_rate(runs_of, predict, runs, 20);
+        assert!(rate >= 0.9, "{what}, R = {runs}: rejected at {rate} only");
+    }
+}
+
+/// The README's tables: calibration and power at R = 30, 100, 300 and 1,000.
+#[test]
+#[ignore]
+fn tables() {
+    for stem in CALIBRATION {
+        let s = Scenario::load(&file(stem)).unwrap();
+        for (runs, seeds) in [(10, 200), (30, 200), (100, 200), (300, 100), (1000, 50)] {
+            println!(
+                "calibration {stem} R={runs}: {:.3} of {seeds} seeds",
+                rejection_rate(&s, &exact, runs, seeds)
+            );
+        }
+    }
+    let path = file("paper/homogeneous-p090");
+    let (base, s) = Overrides::load(&path).unwrap();
+    let optimistic = move |r: &Scenario| {
+        let mut w = base.apply(&[("vehicles.1.p", 0.97)]).unwrap();
+        w.seed = r.seed;
+        Prediction::of(&w, &w.platoon())
+    };
+    let wide = |r: &Scenario| Prediction::of(r, &r.platoon()).scaled_variance(1.5);
+    let fast = |r: &Scenario| {
+        let y0: Vec<f64> = r.leader_trajectory().iter().map(|y| y * 1.01).collect();
+        Prediction::with_leader(r, &r.platoon(), &y0)
+    };
+    for (what, predict) in [
+        (
+            "p = 0.97 against p = 0.9",
+            &optimistic as &dyn Fn(&Scenario) -> Prediction,
+        ),
+        ("variance x 1.5", &wide),
+        ("leader 1% fast", &fast),
+    ] {
+        for runs in [30, 100, 1000] {
+            println!(
+                "power {what} R={runs}: {:.3} of 50 seeds",
+                rejection_rate(&s, predict, runs, 50)
+            );
+        }
+    }
+}

@@ -1,0 +1,474 @@
+//! The calibrated test of a prediction against runs: "prediction rejected" is a statistical
+//! test with family-wise false-rejection rate `α` over every `(step, vehicle)` point, for the
+//! mean and the variance at once.
+//!
+//! Runs are the independent unit; the points of one run are strongly correlated across steps
+//! and vehicles, and the tracking errors are skewed and heavy-tailed. The method is a
+//! studentised max-type statistic calibrated by the nonparametric bootstrap over runs
+//! (bootstrap-t, Hall 1992, ch. 3; the max over many correlated points as in Westfall and
+//! Young 1993, single-step max-T, and Chernozhukov, Chetverikov and Kato 2013/2017):
+//!
+//! - At each point `p`, under the prediction `(μ_p, σ²_p)`, the run contributions
+//!   `a = ζ − μ_p` and `b = (ζ − μ_p)² − σ²_p` have mean zero. Their studentised sums
+//!   `Z^m_p = Σa / √(N v_a)` and `Z^v_p = Σb / √(N v_b)` are the pointwise statistics.
+//! - `T = max_p max(|Z^m_p|, |Z^v_p|)`, where a *tail-limited* variance point (the predicted
+//!   kurtosis has outgrown what the runs can sample, [`crate::compare::TAIL_RUNS_PER_KURTOSIS`])
+//!   counts only `Z^v_p > 0`: there the variance is carried by rare loss bursts that the runs
+//!   rarely contain, the sample variance is usually below the truth, and only a variance above
+//!   the prediction is evidence.
+//! - The null distribution of `T` is that of the same max over bootstrap resamples of the runs,
+//!   each point re-studentised within the resample, centred at the sample (so it holds whatever
+//!   the prediction): the critical value `c` is its `1 − α` quantile over [`REPLICATES`]
+//!   resamples. "Rejected" is `T > c`; the points with a statistic above `c` are where the
+//!   prediction fails, each a real departure with family-wise probability `1 − α`.
+//!
+//! Runs are grouped into at most [`MAX_GROUPS`] groups (run `r` into group `r mod G`) and the
+//! bootstrap resamples groups: with `R ≤ MAX_GROUPS` every run is its own group; beyond, each
+//! group sum is an average of many runs. The resample sums are matrix products (groups ×
+//! points by groups × replicates), so the test costs a few GEMMs.
+//!
+//! Points with a predicted variance below [`crate::compare::VARIANCE_FLOOR`] are deterministic
+//! and checked exactly: the simulated mean within [`crate::compare::MEAN_FLOOR`] and the
+//! simulated variance within the floor.
+
+use crate::compare::{MEAN_FLOOR, VARIANCE_FLOOR};
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+
+/// The kurtosis below which a variance statistic is not scaled: the Gaussian value.
+pub const KURTOSIS_FLOOR: f64 = 3.0;
+
+/// Bootstrap resamples.
+pub const REPLICATES: usize = 1000;
+
+/// Groups of runs the bootstrap resamples.
+pub const MAX_GROUPS: usize = 64;
+
+/// The name of the method, in `summary.json`.
+pub const METHOD: &str =
+    "studentised max-type bootstrap-t over runs (family-wise, mean and variance)";
+
+/// Power sums kept at most (5 per group and point, 8 bytes each: 160 MB), so that a very long
+/// platoon gets fewer groups rather than exhausting memory.
+pub const MAX_SUMS: usize = 4_000_000;
+
+/// The groups for `runs` runs over `points` points: every run its own group up to
+/// [`MAX_GROUPS`], fewer where [`MAX_SUMS`] requires (at least 2).
+pub fn groups_for(runs: usize, points: usize) -> usize {
+    runs.clamp(1, MAX_GROUPS)
+        .min((MAX_SUMS / points.max(1)).max(2))
+        .max(1)
+}
+
+/// Per group of runs and point, the count and the power sums of `ζ` up to `ζ⁴`: row-major
+/// `groups × points`, point `p = k * N + i`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GroupSums {
+    pub groups: usize,
+    pub points: usize,
+    pub n: Vec<f64>,
+    pub s1: Vec<f64>,
+    pub s2: Vec<f64>,
+    pub s3: Vec<f64>,
+    pub s4: Vec<f64>,
+}
+
+impl GroupSums {
+    pub fn new(groups: usize, points: usize) -> Self {
+        Self {
+            groups,
+            points,
+            n: vec![0.0; groups * points],
+            s1: vec![0.0; groups * points],
+            s2: vec![0.0; groups * points],
+            s3: vec![0.0; groups * points],
+            s4: vec![0.0; groups * points],
+        }
+    }
+
+    /// Adds run `run`'s value at point `p` (non-finite values are no data).
+    #[inline(always)]
+    pub fn add(&mut self, run: usize, p: usize, z: f64) {
+        if z.is_finite() {
+            let at = (run % self.groups) * self.points + p;
+            let z2 = z * z;
+            self.n[at] += 1.0;
+            self.s1[at] += z;
+            self.s2[at] += z2;
+            self.s3[at] += z2 * z;
+            self.s4[at] += z2 * z2;
+        }
+    }
+
+    /// Adds another partial sum of the same shape (batches merged in a fixed order).
+    pub fn merge(&mut self, b: &Self) {
+        for (x, y) in [
+            (&mut self.n, &b.n),
+            (&mut self.s1, &b.s1),
+            (&mut self.s2, &b.s2),
+            (&mut self.s3, &b.s3),
+            (&mut self.s4, &b.s4),
+        ] {
+            for (u, v) in x.iter_mut().zip(y) {
+                *u += v;
+            }
+        }
+    }
+}
+
+/// Which way a point's statistic counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sides {
+    Two,
+    /// Only a value above the prediction is evidence (tail-limited variance).
+    Upper,
+}
+
+/// One point's part in the test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointTest {
+    /// Studentised statistics; 0 where there is nothing to test, infinite where a
+    /// deterministic point departs.
+    pub z_mean: f64,
+    pub z_variance: f64,
+    pub variance_sides: Sides,
+}
+
+/// The test's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TestResult {
+    pub alpha: f64,
+    /// `T`, the largest pointwise statistic.
+    pub statistic: f64,
+    /// The bootstrap `1 − α` quantile of `T`.
+    pub critical: f64,
+    /// The bootstrap p-value of `T`, `(1 + #{T* ≥ T}) / (B + 1)`.
+    pub p_value: f64,
+    pub rejected: bool,
+    pub replicates: usize,
+    pub groups: usize,
+    pub points: Vec<PointTest>,
+}
+
+impl TestResult {
+    /// Whether point `p`'s mean, or variance, departs (its statistic above the critical value).
+    pub fn mean_departs(&self, p: usize) -> bool {
+        self.points[p].z_mean.abs() > self.critical
+    }
+
+    pub fn variance_departs(&self, p: usize) -> bool {
+        let t = &self.points[p];
+        side(t.z_variance, t.variance_sides) > self.critical
+    }
+}
+
+fn side(z: f64, s: Sides) -> f64 {
+    match s {
+        Sides::Two => z.abs(),
+        Sides::Upper => z.max(0.0),
+    }
+}
+
+/// SplitMix64: the bootstrap's resampling, a pure function of the seed.
+struct Mix(u64);
+
+impl Mix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// The test of `(μ_p, σ²_p)` = (`mean[p]`, `variance[p]`) against the group sums; `upper[p]`
+/// marks the tail-limited variance points. The resamples are drawn from `seed`.
+pub fn test(
+    sums: &GroupSums,
+    mean: &[f64],
+    variance: &[f64],
+    upper: &[bool],
+    alpha: f64,
+    seed: u64,
+) -> TestResult {
+    let (g, np) = (sums.groups, sums.points);
+    // Per group and point: the centred mean contributions `a − n ā` and the moment sums
+    // `Σ (ζ − μ)²`, `Σ (ζ − μ)⁴` about the predicted mean.
+    let mut ca = vec![0.0; g * np];
+    let mut d2 = vec![0.0; g * np];
+    let mut d4 = vec![0.0; g * np];
+    let mut points = Vec::with_capacity(np);
+    let mut tested = vec![false; np];
+    // The counts of the first point; any other means data are missing somewhere.
+    let base: Vec<f64> = (0..g).map(|j| sums.n[j * np]).collect();
+    let mut missing = false;
+    for p in 0..np {
+        let (mu, s2) = (mean[p], variance[p]);
+        let sides = if upper[p] { Sides::Upper } else { Sides::Two };
+        let none = PointTest {
+            z_mean: 0.0,
+            z_variance: 0.0,
+            variance_sides: sides,
+        };
+        let at = |j: usize| j * np + p;
+        let n_p: f64 = (0..g).map(|j| sums.n[at(j)]).sum();
+        missing |= (0..g).any(|j| sums.n[at(j)] != base[j]);
+        if n_p < 2.0 || !(mu.is_finite() && s2.is_finite()) {
+            points.push(none);
+            continue;
+        }
+        let mut sa = 0.0;
+        let (mut m2, mut m4) = (0.0, 0.0);
+        for j in 0..g {
+            let (n, x1, x2, x3, x4) = (
+                sums.n[at(j)],
+                sums.s1[at(j)],
+                sums.s2[at(j)],
+                sums.s3[at(j)],
+                sums.s4[at(j)],
+            );
+            sa += x1 - n * mu;
+            let q2 = x2 - 2.0 * mu * x1 + n * mu * mu;
+            let q4 =
+                x4 - 4.0 * mu * x3 + 6.0 * mu * mu * x2 - 4.0 * mu.powi(3) * x1 + n * mu.powi(4);
+            d2[at(j)] = q2.max(0.0);
+            d4[at(j)] = q4.max(0.0);
+            m2 += d2[at(j)];
+            m4 += d4[at(j)];
+        }
+        let abar = sa / n_p;
+        let mut va = 0.0;
+        for j in 0..g {
+            let x = sums.s1[at(j)] - sums.n[at(j)] * mu - sums.n[at(j)] * abar;
+            ca[at(j)] = x;
+            va += x * x;
+        }
+        let (va, m2, m4) = (va / n_p, m2 / n_p, m4 / n_p);
+        if s2 <= VARIANCE_FLOOR {
+            // Deterministic: exact checks, no statistics.
+            let spread = (m2 - abar * abar).max(0.0) * n_p / (n_p - 1.0);
+            points.push(PointTest {
+                z_mean: if abar.abs() > MEAN_FLOOR {
+                    f64::INFINITY
+                } else {
+                    0.0
+                },
+                z_variance: if spread > VARIANCE_FLOOR + s2 {
+                    f64::INFINITY
+                } else {
+                    0.0
+                },
+                variance_sides: sides,
+            });
+            continue;
+        }
+        // The mean against the larger of its predicted and its sample standard error: the
+        // predicted one where the runs have little spread (few runs have lost a packet yet,
+        // so the sample is nearly an atom), the sample's where a rare burst in the runs
+        // dominates (heavy tails; the sum then normalises itself).
+        let z_mean = if abar.abs() > MEAN_FLOOR {
+            sa / (n_p * va.max(s2)).sqrt()
+        } else {
+            0.0
+        };
+        // The variance against its standard error under the prediction, `σ² √((κ − 1)/N)`,
+        // with the kurtosis `κ = m4/σ⁴` about the predicted mean and moments (unbiased there)
+        // and at least the Gaussian 3: a sample that misses the rare bursts has a small m4 too,
+        // and the floor keeps that from reading as strong evidence.
+        let kurt = (m4 / (s2 * s2) - 1.0).max(KURTOSIS_FLOOR - 1.0);
+        let z_variance = if (m2 - s2).abs() > VARIANCE_FLOOR {
+            (m2 / s2 - 1.0) / (kurt / n_p).sqrt()
+        } else {
+            0.0
+        };
+        points.push(PointTest {
+            z_mean,
+            z_variance,
+            variance_sides: sides,
+        });
+        tested[p] = true;
+    }
+    let statistic = points
+        .iter()
+        .map(|t| t.z_mean.abs().max(side(t.z_variance, t.variance_sides)))
+        .fold(0.0, f64::max);
+
+    // Resample counts, one column per replicate.
+    let b = REPLICATES;
+    let mut rng = Mix(seed ^ 0x5EED_C0DE_7E57_0001);
+    let mut counts = DMatrix::<f64>::zeros(g, b);
+    for r in 0..b {
+        for _ in 0..g {
+            counts[((rng.next() % g as u64) as usize, r)] += 1.0;
+        }
+    }
+    let as_matrix = |v: &[f64]| DMatrix::from_column_slice(np, g, v);
+    let sq: Vec<f64> = ca.iter().map(|x| x * x).collect();
+    let (ma, mqa, m2m, m4m) = (
+        as_matrix(&ca),
+        as_matrix(&sq),
+        as_matrix(&d2),
+        as_matrix(&d4),
+    );
+    let ((sa_star, qa_star), (d2_star, d4_star)) = rayon::join(
+        || rayon::join(|| &ma * &counts, || &mqa * &counts),
+        || rayon::join(|| &m2m * &counts, || &m4m * &counts),
+    );
+    // The resampled count at each point: the same for every point unless data are missing.
+    let n_star: Option<DMatrix<f64>> = missing.then(|| as_matrix(&sums.n) * &counts);
+    let n_const: Vec<f64> = (0..b)
+        .map(|r| (0..g).map(|j| counts[(j, r)] * base[j]).sum())
+        .collect();
+    // The sample's spread of the mean contributions: the resamples' "predicted" one.
+    let va_obs: Vec<f64> = (0..np)
+        .map(|p| {
+            let n: f64 = (0..g).map(|j| sums.n[j * np + p]).sum();
+            (0..g).map(|j| ca[j * np + p].powi(2)).sum::<f64>() / n
+        })
+        .collect();
+    // The observed second moments about the prediction: the resamples' variance.
+    let m2_obs: Vec<f64> = (0..np)
+        .map(|p| {
+            let n: f64 = (0..g).map(|j| sums.n[j * np + p]).sum();
+            (0..g).map(|j| d2[j * np + p]).sum::<f64>() / n
+        })
+        .collect();
+    let mut t_star: Vec<f64> = (0..b)
+        .into_par_iter()
+        .map(|r| {
+            let mut t = 0.0f64;
+            for p in (0..np).filter(|&p| tested[p]) {
+                let n = n_star.as_ref().map_or(n_const[r], |m| m[(p, r)]);
+                if n < 2.0 {
+                    continue;
+                }
+                // The same statistics in the resample, about the sample (the bootstrap's
+                // truth): the mean on the unit scale of the resample's spread, the variance
+                // against the sample's second moment with the same kurtosis rule.
+                let (s, q) = (sa_star[(p, r)], qa_star[(p, r)]);
+                let v = (q / n - (s / n) * (s / n)).max(va_obs[p]);
+                let zm = if v > 0.0 { s / (n * v).sqrt() } else { 0.0 };
+                let (m2, m4) = (d2_star[(p, r)] / n, d4_star[(p, r)] / n);
+                let c = m2_obs[p];
+                let kurt = (m4 / (c * c) - 1.0).max(KURTOSIS_FLOOR - 1.0);
+                let zv = (m2 / c - 1.0) / (kurt / n).sqrt();
+                t = t.max(zm.abs()).max(side(zv, points[p].variance_sides));
+            }
+            t
+        })
+        .collect();
+    t_star.sort_by(f64::total_cmp);
+    let at = (((1.0 - alpha) * b as f64).ceil() as usize).clamp(1, b) - 1;
+    let critical = t_star[at];
+    let exceed = t_star.iter().filter(|t| **t >= statistic).count();
+    TestResult {
+        alpha,
+        statistic,
+        critical,
+        p_value: (1 + exceed) as f64 / (b + 1) as f64,
+        rejected: statistic > critical,
+        replicates: b,
+        groups: g,
+        points,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tests_support::*;
+    use super::*;
+
+    #[test]
+    fn the_false_rejection_rate_is_near_alpha_on_skewed_correlated_data() {
+        for runs in [10, 30, 300] {
+            let seeds = 200;
+            let mut rejected = 0;
+            for seed in 0..seeds {
+                let (s, m, v) = sums(runs, seed, 40);
+                rejected += test(&s, &m, &v, &[false; 40], 0.05, seed).rejected as usize;
+            }
+            let rate = rejected as f64 / seeds as f64;
+            // α plus three standard errors.
+            assert!(
+                rate <= 0.05 + 3.0 * (0.05f64 * 0.95 / seeds as f64).sqrt(),
+                "R = {runs}: {rate}"
+            );
+        }
+    }
+
+    #[test]
+    fn wrong_predictions_are_rejected_where_they_are_wrong() {
+        let (s, m, v) = sums(300, 7, 40);
+        let wrong: Vec<f64> = v.iter().map(|x| x * 1.5).collect();
+        let t = test(&s, &m, &wrong, &[false; 40], 0.05, 7);
+        assert!(t.rejected, "{} vs {}", t.statistic, t.critical);
+        assert!((0..40).any(|p| t.variance_departs(p)));
+        assert!((0..40).all(|p| !t.mean_departs(p)));
+        let shifted: Vec<f64> = m.iter().map(|x| x + 0.3).collect();
+        let t = test(&s, &shifted, &v, &[false; 40], 0.05, 7);
+        assert!(t.rejected && (0..40).any(|p| t.mean_departs(p)));
+        // One-sided at tail-limited points: a prediction above the sample is not evidence.
+        let t = test(&s, &m, &wrong, &[true; 40], 0.05, 7);
+        assert!(!(0..40).any(|p| t.variance_departs(p)));
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_answer() {
+        let (s, m, v) = sums(30, 3, 20);
+        assert_eq!(
+            test(&s, &m, &v, &[false; 20], 0.05, 9),
+            test(&s, &m, &v, &[false; 20], 0.05, 9)
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests_support {
+    use super::*;
+
+    /// Skewed, heavy-tailed and correlated across points: `ζ_p = c_p (E − 1) + d_p E'` with
+    /// `E`, `E'` exponential shared by all points of a run.
+    pub fn sums(runs: usize, seed: u64, points: usize) -> (GroupSums, Vec<f64>, Vec<f64>) {
+        let mut rng = Mix(seed);
+        let mut u = || ((rng.next() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+        let mut s = GroupSums::new(groups_for(runs, points), points);
+        for r in 0..runs {
+            let (e1, e2) = (-u().ln(), -u().ln());
+            for p in 0..points {
+                let (c, d) = (1.0 + p as f64 / points as f64, 0.3);
+                s.add(r, p, c * (e1 - 1.0) + d * (e2 - 1.0));
+            }
+        }
+        let mean = vec![0.0; points];
+        let var = (0..points)
+            .map(|p| (1.0 + p as f64 / points as f64).powi(2) + 0.09)
+            .collect();
+        (s, mean, var)
+    }
+}
+
+#[cfg(test)]
+mod diagnose {
+    use super::tests_support::*;
+    use super::*;
+
+    #[test]
+    #[ignore]
+    fn rates() {
+        for runs in [10, 20, 30, 100, 300] {
+            let seeds = 200;
+            let (mut both, mut mean_only, mut var_only) = (0, 0, 0);
+            for seed in 0..seeds {
+                let (s, m, v) = sums(runs, seed, 40);
+                let t = test(&s, &m, &v, &[false; 40], 0.05, seed);
+                both += t.rejected as usize;
+                mean_only += (0..40).any(|p| t.mean_departs(p)) as usize;
+                var_only += (0..40).any(|p| t.variance_departs(p)) as usize;
+            }
+            println!(
+                "R={runs}: rejected {both}/{seeds}, by mean {mean_only}, by variance {var_only}"
+            );
+        }
+    }
+}
