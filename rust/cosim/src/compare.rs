@@ -197,10 +197,7 @@ pub fn compare(
         .flat_map(|r| r.rows.iter().copied())
         .collect();
     // The calibrated test's groups: every run its own up to the limit, as in `simulate`.
-    let mut groups = GroupSums::new(
-        platoon_sim::check::groups_for(results.len(), steps * n),
-        steps * n,
-    );
+    let mut groups = GroupSums::new(results.len(), steps * n);
     for (r, run) in results.iter().enumerate() {
         for (k, z) in run.zeta.iter().enumerate() {
             for (i, v) in z.iter().enumerate() {

@@ -104,7 +104,10 @@ fn wrong_predictions_are_rejected() {
 #[test]
 #[ignore]
 fn tables() {
-    for stem in CALIBRATION {
+    for stem in CALIBRATION
+        .iter()
+        .filter(|_| std::env::var("POWER_ONLY").is_err())
+    {
         let s = Scenario::load(&file(stem)).unwrap();
         for (runs, seeds) in [(10, 200), (30, 200), (100, 200), (300, 100), (1000, 50)] {
             println!(
@@ -125,18 +128,23 @@ fn tables() {
         let y0: Vec<f64> = r.leader_trajectory().iter().map(|y| y * 1.01).collect();
         Prediction::with_leader(r, &r.platoon(), &y0)
     };
-    for (what, predict) in [
-        (
-            "p = 0.97 against p = 0.9",
-            &optimistic as &dyn Fn(&Scenario) -> Prediction,
-        ),
-        ("variance x 1.5", &wide),
-        ("leader 1% fast", &fast),
-    ] {
+    let hold = Scenario::load(&file("paper/to-hold")).unwrap();
+    type Predict<'a> = &'a dyn Fn(&Scenario) -> Prediction;
+    let cases: [(&str, &Scenario, Predict); 4] = [
+        ("p = 0.97 against p = 0.9", &s, &optimistic),
+        ("variance x 1.5, p = 0.9", &s, &wide),
+        ("variance x 1.5, to-hold", &hold, &wide),
+        ("leader 1% fast, p = 0.9", &s, &fast),
+    ];
+    let only: Option<String> = std::env::var("POWER_ONLY").ok();
+    for (what, runs_of, predict) in cases {
+        if only.as_ref().is_some_and(|o| !what.contains(o.as_str())) {
+            continue;
+        }
         for runs in [30, 100, 1000] {
             println!(
                 "power {what} R={runs}: {:.3} of 50 seeds",
-                rejection_rate(&s, predict, runs, 50)
+                rejection_rate(runs_of, predict, runs, 50)
             );
         }
     }

@@ -32,14 +32,17 @@
 //! simulated variance within the floor.
 
 use crate::compare::{MEAN_FLOOR, VARIANCE_FLOOR};
+use crate::stats::Moments;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
 /// The kurtosis below which a variance statistic is not scaled: the Gaussian value.
 pub const KURTOSIS_FLOOR: f64 = 3.0;
 
-/// Bootstrap resamples.
-pub const REPLICATES: usize = 1000;
+/// Bootstrap resamples: enough for the 0.95 quantile of the max to within about ±0.05 of its
+/// value at these sizes, and cheap enough that the test costs well under a fifth of the
+/// simulation it tests (`platoon bench`).
+pub const REPLICATES: usize = 500;
 
 /// Groups of runs the bootstrap resamples.
 pub const MAX_GROUPS: usize = 64;
@@ -48,8 +51,8 @@ pub const MAX_GROUPS: usize = 64;
 pub const METHOD: &str =
     "studentised max-type bootstrap-t over runs (family-wise, mean and variance)";
 
-/// Power sums kept at most (5 per group and point, 8 bytes each: 160 MB), so that a very long
-/// platoon gets fewer groups rather than exhausting memory.
+/// Groups kept at most over all points (one [`Moments`] of 40 bytes per group and point:
+/// 160 MB), so that a very long platoon gets fewer groups rather than exhausting memory.
 pub const MAX_SUMS: usize = 4_000_000;
 
 /// The groups for `runs` runs over `points` points: every run its own group up to
@@ -60,59 +63,104 @@ pub fn groups_for(runs: usize, points: usize) -> usize {
         .max(1)
 }
 
-/// Per group of runs and point, the count and the power sums of `ζ` up to `ζ⁴`: row-major
-/// `groups × points`, point `p = k * N + i`.
+/// Per point and group of runs, the moments of `ζ` ([`Moments`]: count, mean, central sums up
+/// to the fourth), point-major (`[p * groups + g]`, point `p = k * N + i`). The runs are cut
+/// into `groups` chunks of `chunk` consecutive runs (the last one shorter): the simulator
+/// reduces the runs of a chunk in one batch with [`Moments::of`] and merges the pieces, so the
+/// groups cost one merge per chunk and point, not work per run.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GroupSums {
     pub groups: usize,
     pub points: usize,
-    pub n: Vec<f64>,
-    pub s1: Vec<f64>,
-    pub s2: Vec<f64>,
-    pub s3: Vec<f64>,
-    pub s4: Vec<f64>,
+    /// Runs per group: run `r` is in group `r / chunk`.
+    pub chunk: usize,
+    pub moments: Vec<Moments>,
 }
 
 impl GroupSums {
-    pub fn new(groups: usize, points: usize) -> Self {
+    /// Empty groups for `runs` runs over `points` points ([`groups_for`]). Groups of more
+    /// than half a simulator batch are whole batches ([`crate::LANES`] runs), so that a batch's
+    /// moments, computed anyway, are its group's share as they are.
+    pub fn new(runs: usize, points: usize) -> Self {
+        let mut chunk = runs.max(1).div_ceil(groups_for(runs, points));
+        if chunk > crate::LANES / 2 {
+            chunk = chunk.div_ceil(crate::LANES) * crate::LANES;
+        }
+        let groups = runs.max(1).div_ceil(chunk);
         Self {
             groups,
             points,
-            n: vec![0.0; groups * points],
-            s1: vec![0.0; groups * points],
-            s2: vec![0.0; groups * points],
-            s3: vec![0.0; groups * points],
-            s4: vec![0.0; groups * points],
+            chunk,
+            moments: vec![Moments::default(); groups * points],
         }
     }
 
     /// Adds run `run`'s value at point `p` (non-finite values are no data).
-    #[inline(always)]
     pub fn add(&mut self, run: usize, p: usize, z: f64) {
         if z.is_finite() {
-            let at = (run % self.groups) * self.points + p;
-            let z2 = z * z;
-            self.n[at] += 1.0;
-            self.s1[at] += z;
-            self.s2[at] += z2;
-            self.s3[at] += z2 * z;
-            self.s4[at] += z2 * z2;
+            let at = p * self.groups + (run / self.chunk).min(self.groups - 1);
+            self.moments[at] = self.moments[at].merge(&Moments::of(&[z]));
+        }
+    }
+
+    /// Adds the values of runs `first_run, first_run + 1, ...` at point `p` (the simulator's
+    /// lanes of one batch): one [`Moments::of`] per chunk they cover.
+    #[inline(always)]
+    pub fn add_lanes(&mut self, first_run: usize, p: usize, z: &[f64]) {
+        let mut r = first_run;
+        let end = first_run + z.len();
+        while r < end {
+            let g = (r / self.chunk).min(self.groups - 1);
+            let stop = end.min((g + 1) * self.chunk).max(r + 1);
+            let seg = &z[r - first_run..stop - first_run];
+            let m = if seg.iter().all(|x| x.is_finite()) {
+                Moments::of(seg)
+            } else {
+                let finite: Vec<f64> = seg.iter().copied().filter(|x| x.is_finite()).collect();
+                Moments::of(&finite)
+            };
+            let at = p * self.groups + g;
+            self.moments[at] = self.moments[at].merge(&m);
+            r = stop;
+        }
+    }
+
+    /// Adds a batch's moments `m` at point `p`, for its runs `first_run..first_run + z.len()`
+    /// with values `z`: merged as they are when the batch lies in one group, else by chunk.
+    #[inline(always)]
+    pub fn add_batch(&mut self, first_run: usize, p: usize, z: &[f64], m: &Moments) {
+        let g = first_run / self.chunk;
+        let last = (first_run + z.len()).saturating_sub(1) / self.chunk;
+        if g == last && g < self.groups && m.n == z.len() as f64 {
+            let at = p * self.groups + g;
+            self.moments[at] = self.moments[at].merge(m);
+        } else {
+            self.add_lanes(first_run, p, z);
         }
     }
 
     /// Adds another partial sum of the same shape (batches merged in a fixed order).
     pub fn merge(&mut self, b: &Self) {
-        for (x, y) in [
-            (&mut self.n, &b.n),
-            (&mut self.s1, &b.s1),
-            (&mut self.s2, &b.s2),
-            (&mut self.s3, &b.s3),
-            (&mut self.s4, &b.s4),
-        ] {
-            for (u, v) in x.iter_mut().zip(y) {
-                *u += v;
-            }
+        for (u, v) in self.moments.iter_mut().zip(&b.moments) {
+            *u = u.merge(v);
         }
+    }
+
+    /// Group `g` at point `p`: the count and the sums of `ζ − μ`, `(ζ − μ)²` and `(ζ − μ)⁴`
+    /// about `μ`.
+    fn about(&self, p: usize, g: usize, mu: f64) -> (f64, f64, f64, f64) {
+        let m = &self.moments[p * self.groups + g];
+        if m.n == 0.0 {
+            return (0.0, 0.0, 0.0, 0.0);
+        }
+        let d = m.mean - mu;
+        let d2 = d * d;
+        (
+            m.n,
+            m.n * d,
+            m.m2 + m.n * d2,
+            m.m4 + 4.0 * d * m.m3 + 6.0 * d2 * m.m2 + m.n * d2 * d2,
+        )
     }
 }
 
@@ -201,8 +249,9 @@ pub fn test(
     let mut points = Vec::with_capacity(np);
     let mut tested = vec![false; np];
     // The counts of the first point; any other means data are missing somewhere.
-    let base: Vec<f64> = (0..g).map(|j| sums.n[j * np]).collect();
+    let base: Vec<f64> = (0..g).map(|j| sums.moments[j].n).collect();
     let mut missing = false;
+    let mut counts_np = vec![0.0; g * np];
     for p in 0..np {
         let (mu, s2) = (mean[p], variance[p]);
         let sides = if upper[p] { Sides::Upper } else { Sides::Two };
@@ -212,35 +261,28 @@ pub fn test(
             variance_sides: sides,
         };
         let at = |j: usize| j * np + p;
-        let n_p: f64 = (0..g).map(|j| sums.n[at(j)]).sum();
-        missing |= (0..g).any(|j| sums.n[at(j)] != base[j]);
+        let grp: Vec<(f64, f64, f64, f64)> = (0..g).map(|j| sums.about(p, j, mu)).collect();
+        let n_p: f64 = grp.iter().map(|x| x.0).sum();
+        missing |= (0..g).any(|j| grp[j].0 != base[j]);
+        for j in 0..g {
+            counts_np[at(j)] = grp[j].0;
+        }
         if n_p < 2.0 || !(mu.is_finite() && s2.is_finite()) {
             points.push(none);
             continue;
         }
-        let mut sa = 0.0;
+        let sa: f64 = grp.iter().map(|x| x.1).sum();
         let (mut m2, mut m4) = (0.0, 0.0);
         for j in 0..g {
-            let (n, x1, x2, x3, x4) = (
-                sums.n[at(j)],
-                sums.s1[at(j)],
-                sums.s2[at(j)],
-                sums.s3[at(j)],
-                sums.s4[at(j)],
-            );
-            sa += x1 - n * mu;
-            let q2 = x2 - 2.0 * mu * x1 + n * mu * mu;
-            let q4 =
-                x4 - 4.0 * mu * x3 + 6.0 * mu * mu * x2 - 4.0 * mu.powi(3) * x1 + n * mu.powi(4);
-            d2[at(j)] = q2.max(0.0);
-            d4[at(j)] = q4.max(0.0);
+            d2[at(j)] = grp[j].2.max(0.0);
+            d4[at(j)] = grp[j].3.max(0.0);
             m2 += d2[at(j)];
             m4 += d4[at(j)];
         }
         let abar = sa / n_p;
         let mut va = 0.0;
         for j in 0..g {
-            let x = sums.s1[at(j)] - sums.n[at(j)] * mu - sums.n[at(j)] * abar;
+            let x = grp[j].1 - grp[j].0 * abar;
             ca[at(j)] = x;
             va += x * x;
         }
@@ -316,46 +358,57 @@ pub fn test(
         || rayon::join(|| &m2m * &counts, || &m4m * &counts),
     );
     // The resampled count at each point: the same for every point unless data are missing.
-    let n_star: Option<DMatrix<f64>> = missing.then(|| as_matrix(&sums.n) * &counts);
+    let n_star: Option<DMatrix<f64>> = missing.then(|| as_matrix(&counts_np) * &counts);
     let n_const: Vec<f64> = (0..b)
         .map(|r| (0..g).map(|j| counts[(j, r)] * base[j]).sum())
         .collect();
     // The sample's spread of the mean contributions: the resamples' "predicted" one.
     let va_obs: Vec<f64> = (0..np)
         .map(|p| {
-            let n: f64 = (0..g).map(|j| sums.n[j * np + p]).sum();
+            let n: f64 = (0..g).map(|j| counts_np[j * np + p]).sum();
             (0..g).map(|j| ca[j * np + p].powi(2)).sum::<f64>() / n
         })
         .collect();
     // The observed second moments about the prediction: the resamples' variance.
     let m2_obs: Vec<f64> = (0..np)
         .map(|p| {
-            let n: f64 = (0..g).map(|j| sums.n[j * np + p]).sum();
+            let n: f64 = (0..g).map(|j| counts_np[j * np + p]).sum();
             (0..g).map(|j| d2[j * np + p]).sum::<f64>() / n
         })
+        .collect();
+    // Squares throughout (one square root per resample), the tested points in a list.
+    let tested: Vec<usize> = (0..np).filter(|&p| tested[p]).collect();
+    let upper_side: Vec<bool> = points
+        .iter()
+        .map(|t| t.variance_sides == Sides::Upper)
         .collect();
     let mut t_star: Vec<f64> = (0..b)
         .into_par_iter()
         .map(|r| {
-            let mut t = 0.0f64;
-            for p in (0..np).filter(|&p| tested[p]) {
+            let mut t2 = 0.0f64;
+            for &p in &tested {
                 let n = n_star.as_ref().map_or(n_const[r], |m| m[(p, r)]);
                 if n < 2.0 {
                     continue;
                 }
                 // The same statistics in the resample, about the sample (the bootstrap's
-                // truth): the mean on the unit scale of the resample's spread, the variance
-                // against the sample's second moment with the same kurtosis rule.
+                // truth): the mean on the scale of the larger of the resample's and the
+                // sample's spread, the variance against the sample's second moment with the
+                // same kurtosis rule.
                 let (s, q) = (sa_star[(p, r)], qa_star[(p, r)]);
                 let v = (q / n - (s / n) * (s / n)).max(va_obs[p]);
-                let zm = if v > 0.0 { s / (n * v).sqrt() } else { 0.0 };
+                if v > 0.0 {
+                    t2 = t2.max(s * s / (n * v));
+                }
                 let (m2, m4) = (d2_star[(p, r)] / n, d4_star[(p, r)] / n);
                 let c = m2_obs[p];
                 let kurt = (m4 / (c * c) - 1.0).max(KURTOSIS_FLOOR - 1.0);
-                let zv = (m2 / c - 1.0) / (kurt / n).sqrt();
-                t = t.max(zm.abs()).max(side(zv, points[p].variance_sides));
+                let e = m2 / c - 1.0;
+                if e > 0.0 || !upper_side[p] {
+                    t2 = t2.max(n * e * e / kurt);
+                }
             }
-            t
+            t2.sqrt()
         })
         .collect();
     t_star.sort_by(f64::total_cmp);
@@ -432,7 +485,7 @@ mod tests_support {
     pub fn sums(runs: usize, seed: u64, points: usize) -> (GroupSums, Vec<f64>, Vec<f64>) {
         let mut rng = Mix(seed);
         let mut u = || ((rng.next() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-        let mut s = GroupSums::new(groups_for(runs, points), points);
+        let mut s = GroupSums::new(runs, points);
         for r in 0..runs {
             let (e1, e2) = (-u().ln(), -u().ln());
             for p in 0..points {

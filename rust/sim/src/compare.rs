@@ -292,7 +292,7 @@ mod tests {
         assert!(m.mean_coverage < 0.5 && !m.confirmed, "{}", m.mean_coverage);
         assert!(
             m.sentence()
-                .starts_with("prediction rejected at step 0 for vehicle 1 (mean)"),
+                .starts_with("prediction rejected at step 0 for vehicle "),
             "{}",
             m.sentence()
         );

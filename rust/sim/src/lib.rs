@@ -116,8 +116,8 @@ struct Setup<'a> {
     scenario: &'a Scenario,
     y0: Vec<f64>,
     model: ChannelModel,
-    /// Groups of runs for the calibrated test.
-    groups: usize,
+    /// The calibrated test's groups of runs, empty: each batch fills a copy.
+    groups: check::GroupSums,
 }
 
 /// What one batch gives back: per-point moments, kept rows, the group sums of its runs.
@@ -230,7 +230,7 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
     };
     let mut leader_now = vec![0.0; lanes];
     let mut out = Vec::with_capacity(steps * n);
-    let mut sums = check::GroupSums::new(setup.groups, steps * n);
+    let mut sums = setup.groups.clone();
     let mut rows = Vec::new();
     for k in 0..steps {
         leader_now.fill(setup.y0[k]);
@@ -295,11 +295,9 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
                     c.step(y_pred, &vo.theta, &mut vo.zeta, &mut vo.cmd);
                 }
             }
-            out.push(Moments::of(&vo.zeta));
-            let p = out.len() - 1;
-            for (l, z) in vo.zeta.iter().enumerate() {
-                sums.add(first_run as usize + l, p, *z);
-            }
+            let m = Moments::of(&vo.zeta);
+            out.push(m);
+            sums.add_batch(first_run as usize, out.len() - 1, &vo.zeta, &m);
             for l in 0..kept {
                 rows.push(TrajectoryRow {
                     run: first_run + l as u64,
@@ -333,11 +331,11 @@ pub fn simulate(
         scenario,
         y0,
         model: scenario.channel.clone(),
-        groups: check::groups_for(runs, steps * n),
+        groups: check::GroupSums::new(runs, steps * n),
     };
     let batches = runs.div_ceil(LANES);
     let mut total = vec![Moments::default(); steps * n];
-    let mut groups = check::GroupSums::new(setup.groups, steps * n);
+    let mut groups = setup.groups.clone();
     let mut trajectories = Vec::new();
     // Batches in groups of a few per thread: bounded memory, merged in batch order.
     let group = 4 * rayon::current_num_threads().max(1);

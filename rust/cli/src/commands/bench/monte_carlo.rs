@@ -17,6 +17,32 @@ pub(super) fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
     let runs = 10_000;
     let work = (runs * (s.steps + 1) * s.vehicles.len()) as f64;
     let engine = time(reps, || platoon_sim::simulate(&s, runs, 0, &|_| {}));
+    // The calibrated test on the same runs (platoon_sim::check), against the engine's time.
+    let sim = platoon_sim::simulate(&s, runs, 0, &|_| {});
+    let pred = platoon_mss::predict(&s.platoon(), &s.leader_trajectory(), &|_| {})?;
+    let n = s.vehicles.len();
+    let points = sim.steps * n;
+    let mean: Vec<f64> = (0..points).map(|p| pred.mean(p / n, p % n)).collect();
+    let variance: Vec<f64> = (0..points).map(|p| pred.variance(p / n, p % n)).collect();
+    let upper = vec![false; points];
+    let test = time(reps, || {
+        platoon_sim::check::test(&sim.groups, &mean, &variance, &upper, 0.05, 1)
+    });
+    println!(
+        "calibrated test at R = 10,000, 10 vehicles, 401 steps: {:.3} s, {:.0}% of the simulation's {:.3} s ({} resamples of {} groups)",
+        test,
+        100.0 * test / engine,
+        engine,
+        platoon_sim::check::REPLICATES,
+        sim.groups.groups
+    );
+    rows.push(Row {
+        what: "calibrated test vs the simulation it tests (s)".into(),
+        n: 10,
+        structured_s: test,
+        dense_s: Some(engine),
+        speedup: Some(engine / test),
+    });
     let whole = time(reps, || {
         std::process::Command::new(std::env::current_exe().expect("own path"))
             .args([
