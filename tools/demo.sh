@@ -19,7 +19,7 @@ import json, sys
 d, stem, link = sys.argv[1], sys.argv[2], sys.argv[3]
 s = json.load(open(f"{d}/summary.json"))
 notes = "; ".join(s["assumptions"]) or "-"
-print(f"| {stem} | {s['runs']} | {s['verdict']} | {s['conclusion']} | {s['mean_coverage']:.4f} | {s['variance_coverage']:.4f} "
+print(f"| {stem} | {s['runs']} | {s['verdict']} | {s['conclusion']} | {s['p_value']:.3f} | {s['mean_coverage']:.4f} | {s['variance_coverage']:.4f} "
       f"| {100*s['tail_limited_fraction']:.0f}% | {notes} | [report]({link}/{stem}/report.html) |")
 PY
 }
@@ -30,8 +30,8 @@ PY
   echo
   echo "## Co-simulated in SUMO ($runs runs each, headless, bridge over Zenoh; recordings in cosim.mcap)"
   echo
-  echo "| scenario | runs | analysis | conclusion | mean coverage | variance coverage | one-sided variance points | what SUMO did differently | report |"
-  echo "|---|---|---|---|---|---|---|---|---|"
+  echo "| scenario | runs | analysis | conclusion (calibrated test, α = 0.05) | p-value | mean coverage | variance coverage | one-sided variance points | what SUMO did differently | report |"
+  echo "|---|---|---|---|---|---|---|---|---|---|"
 } > "$out/REPORT.md"
 for f in sumo_scenarios/straight/straight.toml sumo_scenarios/straight/bursty.toml sumo_scenarios/straight/homogeneous-p080.toml sumo_scenarios/straight/two-follower.toml sumo_scenarios/motorway/motorway.toml \
          sumo_scenarios/urban/urban.toml sumo_scenarios/real/a10-motorway.toml; do
@@ -51,8 +51,8 @@ PY
   echo
   echo "## Predicted against simulated on the linear model (2,000 Monte-Carlo runs each)"
   echo
-  echo "| scenario | runs | analysis | conclusion | mean coverage | variance coverage | one-sided variance points | broken assumptions | report |"
-  echo "|---|---|---|---|---|---|---|---|---|"
+  echo "| scenario | runs | analysis | conclusion (calibrated test, α = 0.05) | p-value | mean coverage | variance coverage | one-sided variance points | broken assumptions | report |"
+  echo "|---|---|---|---|---|---|---|---|---|---|"
 } >> "$out/REPORT.md"
 for f in sumo_scenarios/paper/homogeneous-p090.toml sumo_scenarios/paper/homogeneous-p080.toml \
          sumo_scenarios/paper/to-hold.toml sumo_scenarios/paper/common-shock-heterogeneous.toml \

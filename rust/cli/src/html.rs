@@ -473,6 +473,24 @@ pub fn write_report(dir: &Path) -> Result<()> {
         summary["variance_floor"],
         fmt(&analysis["verdict"]),
     )?;
+    if let Some(alpha) = summary["alpha"].as_f64() {
+        write!(
+            html,
+            "<p>The decision is a calibrated test ({}): the largest studentised deviation over all points is <b>{}</b> against the bootstrap critical value \
+             <b>{:.2}</b> (p = {:.3}; {} resamples of {} groups of runs). A correct prediction is called rejected with probability at most α = {alpha} \
+             over all steps and vehicles at once. See the README, \"Checking the prediction\", for what it can and cannot see.</p>",
+            esc(summary["test"].as_str().unwrap_or("")),
+            match summary["test_statistic"].as_f64() {
+                Some(t) if t < 1e6 => format!("{t:.2}"),
+                Some(_) => "unbounded (a point the prediction makes deterministic departs)".to_string(),
+                None => "-".to_string(),
+            },
+            summary["critical_value"].as_f64().unwrap_or(f64::NAN),
+            summary["p_value"].as_f64().unwrap_or(f64::NAN),
+            summary["bootstrap_replicates"],
+            summary["bootstrap_groups"],
+        )?;
+    }
     let assumptions = summary["assumptions"]
         .as_array()
         .cloned()

@@ -68,46 +68,61 @@ fn a_correct_prediction_is_rejected_at_most_at_rate_alpha() {
     }
 }
 
+/// A wrong prediction for the runs of a scenario.
+type Wrong = Box<dyn Fn(&Scenario) -> Prediction>;
+
+/// The wrong predictions, by name, each with the scenario whose runs it is tested against:
+/// the p = 0.97 prediction against p = 0.9 runs, the variance scaled by 1.5 (on p = 0.9 and on
+/// to-hold) and a leader 1% faster than the runs' leader.
+fn wrong_predictions() -> Vec<(&'static str, Scenario, Wrong)> {
+    let (base, p090) = Overrides::load(&file("paper/homogeneous-p090")).unwrap();
+    let hold = Scenario::load(&file("paper/to-hold")).unwrap();
+    let optimistic: Wrong = Box::new(move |r: &Scenario| {
+        let mut w = base.apply(&[("vehicles.1.p", 0.97)]).unwrap();
+        w.seed = r.seed;
+        Prediction::of(&w, &w.platoon())
+    });
+    let wide = || -> Wrong {
+        Box::new(|r: &Scenario| Prediction::of(r, &r.platoon()).scaled_variance(1.5))
+    };
+    let fast: Wrong = Box::new(|r: &Scenario| {
+        let y0: Vec<f64> = r.leader_trajectory().iter().map(|y| y * 1.01).collect();
+        Prediction::with_leader(r, &r.platoon(), &y0)
+    });
+    vec![
+        ("p = 0.97 against p = 0.9", p090.clone(), optimistic),
+        ("variance x 1.5, p = 0.9", p090.clone(), wide()),
+        ("variance x 1.5, to-hold", hold, wide()),
+        ("leader 1% fast, p = 0.9", p090, fast),
+    ]
+}
+
 /// Wrong predictions are rejected: the p = 0.97 prediction against p = 0.9 runs, and a
 /// leader 1% faster than the runs' leader, on the heavy-tailed p = 0.9 platoon; the variance
 /// scaled by 1.5 on to-hold, whose tails are bounded. (On the p = 0.9 platoon the variance is
 /// carried by rare bursts from step 40 or so: there only a variance above the prediction is
-/// evidence, and a prediction too large is not detectable; see `tables`.)
+/// evidence, and a prediction too large is seen only with many runs; see `tables`.)
 #[test]
 fn wrong_predictions_are_rejected() {
-    let path = file("paper/homogeneous-p090");
-    let (base, s) = Overrides::load(&path).unwrap();
-    let hold = Scenario::load(&file("paper/to-hold")).unwrap();
-    let optimistic = move |r: &Scenario| {
-        let mut w = base.apply(&[("vehicles.1.p", 0.97)]).unwrap();
-        w.seed = r.seed;
-        Prediction::of(&w, &w.platoon())
-    };
-    let wide = |r: &Scenario| Prediction::of(r, &r.platoon()).scaled_variance(1.5);
-    let fast = |r: &Scenario| {
-        let y0: Vec<f64> = r.leader_trajectory().iter().map(|y| y * 1.01).collect();
-        Prediction::with_leader(r, &r.platoon(), &y0)
-    };
-    type Predict<'a> = &'a dyn Fn(&Scenario) -> Prediction;
-    let cases: [(&str, &Scenario, Predict, usize); 3] = [
-        ("p = 0.97 against p = 0.9", &s, &optimistic, 300),
-        ("variance x 1.5, to-hold", &hold, &wide, 1000),
-        ("leader 1% fast", &s, &fast, 100),
-    ];
-    for (what, runs_of, predict, runs) in cases {
-        let rate = rejection_rate(runs_of, predict, runs, 20);
+    for (what, runs_of, predict) in wrong_predictions() {
+        let runs = match what {
+            "p = 0.97 against p = 0.9" => 300,
+            "variance x 1.5, to-hold" => 1000,
+            "leader 1% fast, p = 0.9" => 100,
+            _ => continue,
+        };
+        let rate = rejection_rate(&runs_of, &predict, runs, 20);
         assert!(rate >= 0.9, "{what}, R = {runs}: rejected at {rate} only");
     }
 }
 
-/// The README's tables: calibration and power at R = 30, 100, 300 and 1,000.
+/// The README's tables: calibration at R = 10 to 1,000, power at R = 30, 100 and 1,000.
+/// `POWER_ONLY=<part of a name>` runs one power row only.
 #[test]
 #[ignore]
 fn tables() {
-    for stem in CALIBRATION
-        .iter()
-        .filter(|_| std::env::var("POWER_ONLY").is_err())
-    {
+    let only: Option<String> = std::env::var("POWER_ONLY").ok();
+    for stem in CALIBRATION.iter().filter(|_| only.is_none()) {
         let s = Scenario::load(&file(stem)).unwrap();
         for (runs, seeds) in [(10, 200), (30, 200), (100, 200), (300, 100), (1000, 50)] {
             println!(
@@ -116,35 +131,14 @@ fn tables() {
             );
         }
     }
-    let path = file("paper/homogeneous-p090");
-    let (base, s) = Overrides::load(&path).unwrap();
-    let optimistic = move |r: &Scenario| {
-        let mut w = base.apply(&[("vehicles.1.p", 0.97)]).unwrap();
-        w.seed = r.seed;
-        Prediction::of(&w, &w.platoon())
-    };
-    let wide = |r: &Scenario| Prediction::of(r, &r.platoon()).scaled_variance(1.5);
-    let fast = |r: &Scenario| {
-        let y0: Vec<f64> = r.leader_trajectory().iter().map(|y| y * 1.01).collect();
-        Prediction::with_leader(r, &r.platoon(), &y0)
-    };
-    let hold = Scenario::load(&file("paper/to-hold")).unwrap();
-    type Predict<'a> = &'a dyn Fn(&Scenario) -> Prediction;
-    let cases: [(&str, &Scenario, Predict); 4] = [
-        ("p = 0.97 against p = 0.9", &s, &optimistic),
-        ("variance x 1.5, p = 0.9", &s, &wide),
-        ("variance x 1.5, to-hold", &hold, &wide),
-        ("leader 1% fast, p = 0.9", &s, &fast),
-    ];
-    let only: Option<String> = std::env::var("POWER_ONLY").ok();
-    for (what, runs_of, predict) in cases {
+    for (what, runs_of, predict) in wrong_predictions() {
         if only.as_ref().is_some_and(|o| !what.contains(o.as_str())) {
             continue;
         }
         for runs in [30, 100, 1000] {
             println!(
                 "power {what} R={runs}: {:.3} of 50 seeds",
-                rejection_rate(runs_of, predict, runs, 50)
+                rejection_rate(&runs_of, &predict, runs, 50)
             );
         }
     }
