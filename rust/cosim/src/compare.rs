@@ -224,7 +224,8 @@ pub fn compare(
             results.len(),
         ));
     }
-    notes.extend(departure_notes(results));
+    let departures = departures_summary(results);
+    notes.extend(departure_notes(&departures));
     let leader = realised_leader(s, platoon, results);
     if let Some(l) = &leader {
         notes.push(format!(
@@ -235,7 +236,7 @@ pub fn compare(
     CosimOutcome {
         leader,
         outcome,
-        departures: departures_summary(results),
+        departures,
         notes,
         events: run_events(results),
         timing: TimingSummary::of(results, n + 1),
@@ -377,9 +378,8 @@ pub fn departures_summary(results: &[RunResult]) -> platoon_experiment::SumoDepa
 }
 
 /// Sentences for what SUMO did that the linear model does not, from the earliest kind on.
-pub fn departure_notes(results: &[RunResult]) -> Vec<String> {
-    departures_summary(results)
-        .kinds
+pub fn departure_notes(d: &platoon_experiment::SumoDepartures) -> Vec<String> {
+    d.kinds
         .iter()
         .map(|k| {
             format!(
@@ -506,14 +506,14 @@ mod tests {
                 },
             ]
         );
-        let notes = departure_notes(&[
+        let notes = departure_notes(&departures_summary(&[
             result(4, Departures::default()),
             result(9, {
                 let mut d = Departures::default();
                 d.add(3, &[platoon_wire::flags::TELEPORTED]);
                 d
             }),
-        ]);
+        ]));
         assert_eq!(notes, vec!["SUMO departed from the linear model: 1 teleports; the earliest at step 3 (run 9, vehicle 0)".to_string()]);
         // Motion kinds by name, ordered by their first step.
         let mut d = Departures::default();

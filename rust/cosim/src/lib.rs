@@ -128,21 +128,6 @@ impl Departures {
             }
         }
     }
-
-    /// The earliest step with any event, if there is one.
-    pub fn first_step(&self) -> Option<usize> {
-        [
-            &self.clipped,
-            &self.collided,
-            &self.teleported,
-            &self.missing,
-            &self.lane_changed,
-        ]
-        .iter()
-        .flat_map(|l| l.iter().map(|e| e.0))
-        .chain(self.motion.iter().map(|e| e.0))
-        .min()
-    }
 }
 
 /// How far a member's realised route displacement over one step may differ from the

@@ -333,7 +333,7 @@ mod tests {
             } else {
                 motion::LANE_END
             }));
-        assert_eq!(r.departures.first_step(), Some(40));
+        assert_eq!(r.departures.motion.iter().map(|e| e.0).min(), Some(40));
         // The recorded state carries the mark.
         assert_eq!(flags::motion(r.states[40].flags[0]), motion::NOT_REALISED);
         // A displacement off by one part in 1e12 is rounding, not an event.

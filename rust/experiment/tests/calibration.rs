@@ -13,12 +13,6 @@ fn file(stem: &str) -> PathBuf {
         .join(format!("{stem}.toml"))
 }
 
-fn with_seed(s: &Scenario, seed: u64) -> Scenario {
-    let mut s = s.clone();
-    s.seed = seed;
-    s
-}
-
 /// The fraction of `seeds` seeds at which `R` runs of `runs_of` reject the prediction made by
 /// `predict` (from the same seed's scenario).
 fn rejection_rate(
@@ -29,7 +23,7 @@ fn rejection_rate(
 ) -> f64 {
     let mut rejected = 0;
     for seed in 1..=seeds {
-        let s = with_seed(runs_of, 1000 + seed);
+        let s = runs_of.with_seed(Some(1000 + seed));
         let sim = simulate(&s, runs, 0, &|_| {});
         rejected += !predict(&s).compare(sim).cmp.confirmed as usize;
     }

@@ -91,6 +91,15 @@ impl Scenario {
         validate(&src, raw, path)
     }
 
+    /// The same scenario with its seed replaced by `seed` (`--seed`), when one is given.
+    pub fn with_seed(&self, seed: Option<u64>) -> Scenario {
+        let mut s = self.clone();
+        if let Some(seed) = seed {
+            s.seed = seed;
+        }
+        s
+    }
+
     /// `y_0(k)`, `k = 0..=steps`.
     pub fn leader_trajectory(&self) -> Vec<f64> {
         self.leader.trajectory(self.step_length, self.steps)

@@ -18,10 +18,7 @@ pub fn run(
     a: &CosimArgs,
     out: &Path,
 ) -> Result<Summary> {
-    let mut s = s.clone();
-    if let Some(seed) = seed {
-        s.seed = seed;
-    }
+    let s = s.with_seed(seed);
     let o = ensemble_options(&s, runs, a)?;
     cosim(&s, &o, keep, alpha, out)
 }

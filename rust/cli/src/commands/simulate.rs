@@ -16,9 +16,5 @@ pub fn run(
     alpha: f64,
     out: &Path,
 ) -> Result<Summary> {
-    let mut s = s.clone();
-    if let Some(seed) = seed {
-        s.seed = seed;
-    }
-    crate::experiments::simulate(&s, runs, keep, alpha, out)
+    crate::experiments::simulate(&s.with_seed(seed), runs, keep, alpha, out)
 }
