@@ -341,29 +341,31 @@ pub fn run_events(results: &[RunResult]) -> Vec<RunEvent> {
 /// What SUMO did differently, over all runs: per kind, how often and where first, ordered by
 /// the first step (the `sumo_departures` of `summary.json`).
 pub fn departures_summary(results: &[RunResult]) -> platoon_experiment::SumoDepartures {
+    // Every run's events once, as (kind, step, run, vehicle).
+    let events: Vec<(&str, usize, u64, usize)> = results
+        .iter()
+        .flat_map(|r| {
+            events_of(r)
+                .into_iter()
+                .map(move |(kind, k, i)| (kind, k, r.run, i))
+        })
+        .collect();
     let mut kinds: Vec<platoon_experiment::DepartureKind> = Vec::new();
     for (kind, what) in KINDS {
-        let all: Vec<(usize, u64, usize)> = results
+        let all: Vec<(usize, u64, usize)> = events
             .iter()
-            .flat_map(|r| {
-                events_of(r)
-                    .into_iter()
-                    .filter(move |e| e.0 == kind)
-                    .map(move |(_, k, i)| (k, r.run, i))
-            })
+            .filter(|e| e.0 == kind)
+            .map(|&(_, k, run, i)| (k, run, i))
             .collect();
         if let Some(&(first_step, run, vehicle)) = all.iter().min() {
+            let mut runs: Vec<u64> = all.iter().map(|e| e.1).collect();
+            runs.sort_unstable();
+            runs.dedup();
             kinds.push(platoon_experiment::DepartureKind {
                 kind: kind.to_string(),
                 what: what.to_string(),
                 events: all.len(),
-                runs: {
-                    let mut r: Vec<u64> = all.iter().map(|e| e.1).collect();
-                    r.dedup();
-                    r.sort_unstable();
-                    r.dedup();
-                    r.len()
-                },
+                runs: runs.len(),
                 first_step,
                 run,
                 vehicle,

@@ -252,6 +252,9 @@ pub fn test(
     let base: Vec<f64> = (0..g).map(|j| sums.moments[j].n).collect();
     let mut missing = false;
     let mut counts_np = vec![0.0; g * np];
+    // Per point, the sample's spread of the mean contributions and its second moment about the
+    // prediction: the resamples' "predicted" values.
+    let (mut va_obs, mut m2_obs) = (vec![0.0; np], vec![0.0; np]);
     for p in 0..np {
         let (mu, s2) = (mean[p], variance[p]);
         let sides = if upper[p] { Sides::Upper } else { Sides::Two };
@@ -287,6 +290,7 @@ pub fn test(
             va += x * x;
         }
         let (va, m2, m4) = (va / n_p, m2 / n_p, m4 / n_p);
+        (va_obs[p], m2_obs[p]) = (va, m2);
         if s2 <= VARIANCE_FLOOR {
             // Deterministic: exact checks, no statistics.
             let spread = (m2 - abar * abar).max(0.0) * n_p / (n_p - 1.0);
@@ -361,20 +365,6 @@ pub fn test(
     let n_star: Option<DMatrix<f64>> = missing.then(|| as_matrix(&counts_np) * &counts);
     let n_const: Vec<f64> = (0..b)
         .map(|r| (0..g).map(|j| counts[(j, r)] * base[j]).sum())
-        .collect();
-    // The sample's spread of the mean contributions: the resamples' "predicted" one.
-    let va_obs: Vec<f64> = (0..np)
-        .map(|p| {
-            let n: f64 = (0..g).map(|j| counts_np[j * np + p]).sum();
-            (0..g).map(|j| ca[j * np + p].powi(2)).sum::<f64>() / n
-        })
-        .collect();
-    // The observed second moments about the prediction: the resamples' variance.
-    let m2_obs: Vec<f64> = (0..np)
-        .map(|p| {
-            let n: f64 = (0..g).map(|j| counts_np[j * np + p]).sum();
-            (0..g).map(|j| d2[j * np + p]).sum::<f64>() / n
-        })
         .collect();
     // Squares throughout (one square root per resample), the tested points in a list.
     let tested: Vec<usize> = (0..np).filter(|&p| tested[p]).collect();
