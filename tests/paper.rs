@@ -163,3 +163,14 @@ fn heterogeneous_p082_prediction_grows_behind_vehicle_8() {
         }
     }
 }
+
+/// Every paper example states the paper's verdict in its `[expect]` table, which
+/// `platoon check` (run by tests/run.sh) compares with the analysis.
+#[test]
+fn every_paper_scenario_expects_the_papers_verdict() {
+    for (stem, mean, var) in VERDICTS {
+        let s = Scenario::load(&paper_dir().join(format!("{stem}.toml"))).unwrap();
+        let want = if *mean && *var { "mss" } else { "not-mss" };
+        assert_eq!(s.expect.verdict.as_deref(), Some(want), "{stem}");
+    }
+}

@@ -1,5 +1,6 @@
 //! Integration tests of the `platoon` command, one module per area.
 
+mod check;
 mod common;
 mod cosim;
 mod departures;

@@ -75,6 +75,36 @@ pub enum Command {
         #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
         step_timeout: f64,
     },
+    /// Check scenarios against their [expect] tables: the analysis verdict, and with --runs the
+    /// conclusion of the calibrated test on simulated (or, with --cosim, co-simulated) runs. One
+    /// line per check; exit code 0 when every expectation holds, 3 when one does not, 2 for bad
+    /// input.
+    Check {
+        /// Scenario files (TOML), each with an [expect] table.
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+        /// Also run R realisations of every file and check its `conclusion`.
+        #[arg(long, value_name = "R")]
+        runs: Option<usize>,
+        /// Co-simulate the runs in SUMO instead of simulating the linear model.
+        #[arg(long, requires = "runs")]
+        cosim: bool,
+        /// Seed of the channel draws and of SUMO (default: each scenario's `channels.seed`).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Family-wise false-rejection rate of the calibrated test.
+        #[arg(long, default_value_t = 0.05)]
+        alpha: f64,
+        /// Write a JUnit XML report here: one testsuite per file, one testcase per check.
+        #[arg(long, value_name = "FILE")]
+        junit: Option<PathBuf>,
+        /// Output folder: one folder per file with the files of `simulate` or `cosim`.
+        #[arg(long, default_value = "out/check")]
+        out: PathBuf,
+        /// Worker bridges for --cosim (default: the number of cores).
+        #[arg(long, requires = "cosim")]
+        workers: Option<usize>,
+    },
     /// A Zenoh router, for co-simulation ensembles spread over machines: coordinator and
     /// workers connect to it. Runs until stopped (Ctrl-C).
     Router {
@@ -127,6 +157,10 @@ pub enum Command {
         /// from DIR/cosim.mcap (the default when only the recording is there).
         #[arg(long)]
         from_recording: bool,
+        /// With --from-recording: the family-wise level of the calibrated test (the recording
+        /// does not hold the --alpha it was run with).
+        #[arg(long, default_value_t = 0.05)]
+        alpha: f64,
     },
     /// Measure the speed figures, each beside a baseline run in the same process.
     Bench {

@@ -122,8 +122,9 @@ fn check_alpha(alpha: f64) -> Result<()> {
 /// `platoon report DIR` for a co-simulation: `stats.csv`, `summary.json`, `analysis.json`,
 /// `departures.json` and `report.html` rebuilt from `DIR/cosim.mcap` alone, the same files
 /// `platoon cosim` wrote. The scenario is the recorded text, read against the recorded file's
-/// folder for its network.
-pub fn rebuild_cosim(dir: &Path) -> Result<()> {
+/// folder for its network; the calibrated test is at level `alpha`.
+pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
+    check_alpha(alpha)?;
     let path = dir.join("cosim.mcap");
     let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
     let bad = |why: String| InputError(format!("{}: {why}", path.display()));
@@ -160,6 +161,7 @@ pub fn rebuild_cosim(dir: &Path) -> Result<()> {
     }
     let platoon = s.platoon();
     let (prediction, notes) = compare::prediction(&s, &platoon, &results);
+    let prediction = prediction.with_alpha(alpha);
     let c = compare::compare(&s, &platoon, &results, prediction, notes, 0, None);
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
 }

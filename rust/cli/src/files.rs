@@ -5,18 +5,31 @@
 use crate::output::write_atomic;
 use crate::InputError;
 use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use platoon_experiment::{Outcome, Summary};
 use platoon_scenario::Scenario;
 use platoon_sim::compare::Comparison;
 use platoon_sim::SimResult;
 use std::path::Path;
 
+/// Every progress bar of the process, so that nested ones (files in `check`, runs in each)
+/// stack instead of overwriting each other.
+pub fn bars() -> &'static MultiProgress {
+    static BARS: std::sync::OnceLock<MultiProgress> = std::sync::OnceLock::new();
+    BARS.get_or_init(MultiProgress::new)
+}
+
+/// A bar over `total` runs.
 pub fn progress_bar(total: usize, verb: &str) -> ProgressBar {
-    let bar = ProgressBar::new(total as u64);
+    progress_bar_of(total, verb, "runs")
+}
+
+/// A bar over `total` things called `unit`.
+pub fn progress_bar_of(total: usize, verb: &str, unit: &str) -> ProgressBar {
+    let bar = bars().add(ProgressBar::new(total as u64));
     bar.set_style(
         ProgressStyle::with_template(&format!(
-            "{verb} {{bar:40}} {{pos}}/{{len}} runs ({{per_sec}}, {{eta}} left)"
+            "{verb} {{bar:40}} {{pos}}/{{len}} {unit} ({{per_sec}}, {{eta}} left)"
         ))
         .expect("template"),
     );

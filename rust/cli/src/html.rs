@@ -82,12 +82,29 @@ const H: u32 = 300;
 
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
-/// The orange of the first SUMO departure marked on the plots.
-const DEPARTS: RGBColor = RGBColor(230, 120, 0);
+/// A vertical marker on the plots of time: the first step of one kind of SUMO event, or where
+/// the calibrated test first finds the prediction departing.
+#[derive(Debug, Clone, PartialEq)]
+struct Mark {
+    step: f64,
+    label: String,
+    color: RGBColor,
+    dashed: bool,
+}
+
+/// The colours of the SUMO event kinds, in the order they first happened.
+const KIND_COLORS: [RGBColor; 6] = [
+    RGBColor(230, 120, 0),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
 
 /// A line chart with an optional band, as an SVG string. `log` plots on a log scale
-/// (non-positive values are lifted to the smallest positive one); `mark` draws a dashed
-/// vertical line at that x (the first step where SUMO departs from the linear model).
+/// (non-positive values are lifted to the smallest positive one); `marks` are vertical lines
+/// (the first step of each kind of SUMO event, and where the test finds a departure).
 fn chart(
     title: &str,
     x_label: &str,
@@ -95,7 +112,7 @@ fn chart(
     lines: &[Series],
     band: Option<(&[(f64, f64)], &[(f64, f64)])>,
     log: bool,
-    mark: Option<f64>,
+    marks: &[Mark],
 ) -> Result<String> {
     let mut svg = String::new();
     {
@@ -161,8 +178,8 @@ fn chart(
                     PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(2))
                 });
             }
-            if let Some(k) = mark {
-                draw_mark(&mut c, k, min_pos, top)?;
+            for m in marks {
+                draw_mark(&mut c, m, min_pos, top)?;
             }
             c.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
@@ -188,8 +205,8 @@ fn chart(
                         PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(2))
                     });
             }
-            if let Some(k) = mark {
-                draw_mark(&mut c, k, y0 - pad, y1 + pad)?;
+            for m in marks {
+                draw_mark(&mut c, m, y0 - pad, y1 + pad)?;
             }
             c.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
@@ -201,28 +218,27 @@ fn chart(
     Ok(svg)
 }
 
-/// The first SUMO departure: a dashed vertical line at step `k`, in the legend.
+/// A vertical line at the mark's step, dashed or solid, with its label in the legend.
 fn draw_mark<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>>(
     c: &mut ChartContext<DB, CT>,
-    k: f64,
+    m: &Mark,
     lo: f64,
     hi: f64,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    let dashes = 24;
+    let (k, style) = (m.step, m.color.stroke_width(2));
+    let dashes = if m.dashed { 24 } else { 1 };
     let span = hi - lo;
+    let ink = if m.dashed { 0.5 } else { 1.0 };
     let pieces = (0..dashes).map(|j| {
         let a = lo + span * j as f64 / dashes as f64;
-        PathElement::new(
-            vec![(k, a), (k, a + span * 0.5 / dashes as f64)],
-            DEPARTS.stroke_width(2),
-        )
+        PathElement::new(vec![(k, a), (k, a + span * ink / dashes as f64)], style)
     });
     c.draw_series(pieces)?
-        .label(format!("SUMO departs (step {k:.0})"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], DEPARTS.stroke_width(2)));
+        .label(format!("{} (step {k:.0})", m.label))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
     Ok(())
 }
 
@@ -277,23 +293,32 @@ where
 
 /// "What SUMO did differently", for a co-simulation: from the first step where SUMO did not
 /// do what the linear model does, each kind of event with its count and first occurrence.
-/// Returns that step, to mark on the plots.
-fn write_departures(html: &mut String, d: &Value) -> Result<Option<f64>> {
+/// Returns the first step of each kind, to mark on the plots.
+fn write_departures(html: &mut String, d: &Value) -> Result<Vec<Mark>> {
     if !d.is_object() {
-        return Ok(None);
+        return Ok(vec![]);
     }
     let Some(first) = d["first_step"].as_u64() else {
         html.push_str("<h3>What SUMO did differently</h3><p>Nothing: in every run SUMO realised every command exactly, with no lane change, collision, teleport or missing member.</p>");
-        return Ok(None);
+        return Ok(vec![]);
     };
     write!(
         html,
         "<h3>What SUMO did differently</h3><p class=\"note\">From <b>step {first}</b> on, SUMO did not do what the linear model does \
-         (the dashed orange line on the plots): from there the simulated statistics are those of a different system, and \
+         (the dashed lines on the plots mark the first step of each kind): from there the simulated statistics are those of a different system, and \
          a difference from the prediction is not evidence against the theory. Per run and member: <code>departures.json</code>.</p>\
          <table><tr><th>what</th><th>events</th><th>runs</th><th>first step</th><th>run</th><th>vehicle</th></tr>"
     )?;
-    for k in d["kinds"].as_array().into_iter().flatten() {
+    let mut marks = vec![];
+    for (j, k) in d["kinds"].as_array().into_iter().flatten().enumerate() {
+        if let (Some(step), Some(color)) = (k["first_step"].as_f64(), KIND_COLORS.get(j)) {
+            marks.push(Mark {
+                step,
+                label: k["kind"].as_str().unwrap_or("").replace('_', " "),
+                color: *color,
+                dashed: true,
+            });
+        }
         write!(
             html,
             "<tr><td style=\"text-align:left\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
@@ -306,7 +331,7 @@ fn write_departures(html: &mut String, d: &Value) -> Result<Option<f64>> {
         )?;
     }
     html.push_str("</table>");
-    Ok(Some(first as f64))
+    Ok(marks)
 }
 
 fn esc(s: &str) -> String {
@@ -360,7 +385,7 @@ fn over_time(
     rows: &[Row],
     realised: &std::collections::BTreeMap<(usize, usize), (f64, f64)>,
     n: usize,
-    departs_at: Option<f64>,
+    marks: &[Mark],
 ) -> Result<()> {
     // Selected vehicles: first, middle, last.
     let mut chosen = vec![1, n.div_ceil(2), n];
@@ -410,7 +435,7 @@ fn over_time(
             &mean_lines,
             Some((&xs(|r| r.mlo), &xs(|r| r.mhi))),
             false,
-            departs_at,
+            marks,
         )?;
         let pos: Vec<f64> = mine
             .iter()
@@ -431,7 +456,7 @@ fn over_time(
             &var_lines,
             Some((&xs(|r| r.vlo), &xs(|r| r.vhi))),
             log,
-            departs_at,
+            marks,
         )?;
         write!(html, "<div>{m}</div><div>{vchart}</div>")?;
     }
@@ -451,18 +476,22 @@ pub fn write_report(dir: &Path) -> Result<()> {
         html,
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>{t} — predicted vs simulated</title>\
          <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}table{{border-collapse:collapse;font-size:13px}}\
-         td,th{{border:1px solid #ccc;padding:3px 6px;text-align:right}}th{{background:#f3f3f3}}.ok{{color:#197a19}}.bad{{color:#b00}}\
+         td,th{{border:1px solid #ccc;padding:3px 6px;text-align:right}}th{{background:#f3f3f3}}.ok{{color:#197a19}}.bad{{color:#b00}}.unsure{{color:#a66a00}}\
          .note{{background:#fff6db;border-left:4px solid #e0a800;padding:6px 10px}}</style></head><body>\
          <h1>{t}</h1>",
         t = esc(name)
     )?;
-    let confirmed = summary["confirmed"].as_bool().unwrap_or(false);
+    let class = match summary["decision"].as_str() {
+        Some("inconclusive") => "unsure",
+        _ if summary["confirmed"].as_bool().unwrap_or(false) => "ok",
+        _ => "bad",
+    };
     write!(
         html,
         "<h2 class=\"{}\">{}</h2><p>{} runs, seed {}, channel model <b>{}</b>. Mean coverage <b>{:.4}</b>, variance coverage <b>{:.4}</b> \
          (fraction of (step, vehicle) points where the prediction lies inside the simulated 99% interval; differences below {} m and {} m² are not misses). \
          Analysis verdict: <b>{}</b>.</p>",
-        if confirmed { "ok" } else { "bad" },
+        class,
         esc(summary["conclusion"].as_str().unwrap_or("")),
         summary["runs"],
         summary["seed"],
@@ -491,6 +520,16 @@ pub fn write_report(dir: &Path) -> Result<()> {
             summary["bootstrap_groups"],
         )?;
     }
+    if let Some(d) = summary["detectable"]["sentence"].as_str() {
+        write!(
+            html,
+            "<p><b>What {} runs can see.</b> {}{}. These are the smallest errors the test would detect with probability 0.9 at the point of the \
+             largest predicted variance; below them, a wrong prediction would pass as well as a right one.</p>",
+            summary["runs"],
+            esc(&d[..1].to_uppercase()),
+            esc(&d[1..]),
+        )?;
+    }
     let assumptions = summary["assumptions"]
         .as_array()
         .cloned()
@@ -502,7 +541,15 @@ pub fn write_report(dir: &Path) -> Result<()> {
             fmt(a)
         )?;
     }
-    let departs_at = write_departures(&mut html, &summary["sumo_departures"])?;
+    let mut marks = write_departures(&mut html, &summary["sumo_departures"])?;
+    if let Some(step) = summary["first_departure"]["step"].as_f64() {
+        marks.push(Mark {
+            step,
+            label: "test: prediction departs".into(),
+            color: BLACK,
+            dashed: false,
+        });
+    }
     let tail = summary["tail_limited_fraction"].as_f64().unwrap_or(0.0);
     if tail > 0.0 {
         write!(
@@ -585,7 +632,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
     }
     html.push_str("</table>");
 
-    over_time(&mut html, &rows, &realised, n, departs_at)?;
+    over_time(&mut html, &rows, &realised, n, &marks)?;
     // String (in)stability: peaks against the vehicle index.
     let peak = |key: &str| -> Vec<(f64, f64)> {
         sv.iter()
@@ -607,7 +654,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
         ],
         None,
         false,
-        None,
+        &[],
     )?;
     let pv = chart(
         "peak variance of ζ along the string",
@@ -619,7 +666,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
         ],
         None,
         false,
-        None,
+        &[],
     )?;
     write!(html, "<h2>Along the string</h2><p>Peaks that grow with the vehicle index show string instability (the paper's Fig. plot:ho_string).</p><div>{pm}</div><div>{pv}</div>")?;
     html.push_str("<p style=\"color:#777;font-size:12px\">Generated by platoon report from summary.json, analysis.json and stats.csv.</p></body></html>\n");

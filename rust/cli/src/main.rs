@@ -38,7 +38,17 @@ fn main() -> ExitCode {
                     || e.downcast_ref::<platoon_scenario::ScenarioError>()
                         .is_some()
             });
-            ExitCode::from(if input { 2 } else { 1 })
+            let failed = err.chain().any(|e| {
+                e.downcast_ref::<commands::check::ExpectationsFailed>()
+                    .is_some()
+            });
+            ExitCode::from(if input {
+                2
+            } else if failed {
+                3
+            } else {
+                1
+            })
         }
     }
 }

@@ -5,7 +5,9 @@
 use crate::analysis::{report, Report};
 use platoon_mss::predict;
 use platoon_scenario::{Leader, Scenario};
-use platoon_sim::compare::{compare, tail_growth, Comparison, MEAN_FLOOR, VARIANCE_FLOOR};
+use platoon_sim::compare::{
+    compare, tail_growth, Comparison, Decision, Detectable, MEAN_FLOOR, VARIANCE_FLOOR,
+};
 use platoon_sim::{simulate, SimResult};
 use serde::Serialize;
 
@@ -67,7 +69,20 @@ pub struct Summary {
     /// "prediction confirmed" or "prediction rejected at step k for vehicle i (...)", decided
     /// by the calibrated test below.
     pub conclusion: String,
+    /// `decision == "confirmed"`.
     pub confirmed: bool,
+    /// `"confirmed"`, `"rejected"`, or `"inconclusive"`: not rejected, but the runs could not
+    /// tell the predicted variance from its double (see `detectable`).
+    pub decision: Decision,
+    /// A rejection: the earliest point above the critical value (0-based step, 1-based
+    /// vehicle, `"mean"` or `"variance"`); `null` otherwise.
+    pub first_departure: Option<platoon_sim::compare::FirstMiss>,
+    /// A rejection: the earliest step from which every later step departs (`null` when the
+    /// departure does not persist to the end).
+    pub persistent_from: Option<usize>,
+    /// What this run count can detect with probability 0.9, at the point of the largest
+    /// predicted variance; `null` when no point is random.
+    pub detectable: Option<DetectableSummary>,
     /// The calibrated test: its family-wise false-rejection rate, its method, the largest
     /// studentised statistic over all points, the bootstrap critical value and p-value, and
     /// the resamples and groups of runs it used.
@@ -91,6 +106,14 @@ pub struct Summary {
     /// where it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sumo_departures: Option<SumoDepartures>,
+}
+
+/// [`Detectable`] and its sentence.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DetectableSummary {
+    #[serde(flatten)]
+    pub figures: Detectable,
+    pub sentence: String,
 }
 
 /// What SUMO did that the linear model does not, over all runs of a co-simulation.
@@ -289,6 +312,13 @@ impl Summary {
             variance_coverage: cmp.variance_coverage,
             conclusion: cmp.sentence(),
             confirmed: cmp.confirmed,
+            decision: cmp.decision,
+            first_departure: cmp.first_miss,
+            persistent_from: cmp.persistent_from,
+            detectable: cmp.detectable.map(|figures| DetectableSummary {
+                figures,
+                sentence: figures.sentence(sim.runs),
+            }),
             alpha: cmp.test.alpha,
             test: platoon_sim::check::METHOD.to_string(),
             test_statistic: finite_or(cmp.test.statistic, 1e300),
@@ -297,7 +327,7 @@ impl Summary {
             bootstrap_replicates: cmp.test.replicates,
             bootstrap_groups: cmp.test.groups,
             tail_limited_fraction: cmp.tail_limited_fraction,
-            confidence: 0.99,
+            confidence: platoon_sim::stats::CONFIDENCE,
             mean_floor: MEAN_FLOOR,
             variance_floor: VARIANCE_FLOOR,
             vehicles: cmp

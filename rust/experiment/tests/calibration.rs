@@ -25,7 +25,7 @@ fn rejection_rate(
     for seed in 1..=seeds {
         let s = runs_of.with_seed(Some(1000 + seed));
         let sim = simulate(&s, runs, 0, &|_| {});
-        rejected += !predict(&s).compare(sim).cmp.confirmed as usize;
+        rejected += predict(&s).compare(sim).cmp.test.rejected as usize;
     }
     rejected as f64 / seeds as f64
 }

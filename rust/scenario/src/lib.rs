@@ -11,6 +11,7 @@
 
 mod channels;
 mod error;
+mod expect;
 mod lanes;
 mod leader;
 pub mod overrides;
@@ -21,6 +22,7 @@ mod vehicles;
 pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
 pub use error::ScenarioError;
+pub use expect::{Expect, CONCLUSIONS, VERDICTS};
 use leader::validate_leader;
 pub use leader::{Leader, Segment};
 pub use overrides::{OverrideError, Overrides};
@@ -58,6 +60,8 @@ pub struct Scenario {
     pub seed: u64,
     /// The road scene, for co-simulation.
     pub sumo: Option<SumoScene>,
+    /// What `platoon check` expects (`[expect]`; empty without the table).
+    pub expect: Expect,
 }
 
 const MAX_FOLLOWERS: usize = 1_000_000;
@@ -308,6 +312,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
             None => None,
             Some(s) => Some(validate_sumo(src, s, path)?),
         },
+        expect: expect::validate_expect(src, raw.expect.as_ref())?,
     })
 }
 

@@ -15,6 +15,15 @@ pub struct RawScenario {
     pub vehicles: Spanned<Vec<Spanned<RawVehicle>>>,
     pub channels: Option<Spanned<RawChannels>>,
     pub sumo: Option<Spanned<RawSumo>>,
+    pub expect: Option<Spanned<RawExpect>>,
+}
+
+/// The `[expect]` table: what `platoon check` compares with.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawExpect {
+    pub verdict: Option<Spanned<String>>,
+    pub conclusion: Option<Spanned<String>>,
 }
 
 /// The `[sumo]` table of a co-simulation scenario.

@@ -254,3 +254,38 @@ fn models_that_take_p_from_the_vehicles_need_it() {
     assert_eq!(e.field, "vehicles[0].p", "{e}");
     assert!(e.line.is_some());
 }
+
+/// `[expect]` is validated like every other table: allowed values, known keys, not empty.
+#[test]
+fn expectations_are_validated_with_the_field_named() {
+    let s = parse(&format!(
+        "{VALID}\n[expect]\nverdict = \"mss\"\nconclusion = \"confirmed\"\n"
+    ))
+    .unwrap();
+    assert_eq!(s.expect.verdict.as_deref(), Some("mss"));
+    assert_eq!(s.expect.conclusion.as_deref(), Some("confirmed"));
+    assert!(parse(VALID).unwrap().expect.is_empty());
+    for (table, field, says) in [
+        (
+            "verdict = \"stable\"",
+            "expect.verdict",
+            "\"mss\", \"not-mss\"",
+        ),
+        (
+            "conclusion = \"ok\"",
+            "expect.conclusion",
+            "\"confirmed\", \"rejected\"",
+        ),
+        (
+            "verdict = \"mss\"\nruns = 3",
+            "expect.runs",
+            "unknown field",
+        ),
+        ("", "expect", "at least one of"),
+    ] {
+        let e = err(&format!("{VALID}\n[expect]\n{table}\n"));
+        assert_eq!(e.field, field, "{table}: {e}");
+        assert!(e.line.is_some(), "{table}: {e}");
+        assert!(e.to_string().contains(says), "{table}: {e}");
+    }
+}

@@ -70,12 +70,166 @@ pub struct VehicleCoverage {
 }
 
 /// Where a rejected prediction first fails.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct FirstMiss {
     pub step: usize,
     /// 1-based.
     pub vehicle: usize,
     pub statistic: &'static str,
+}
+
+/// The run count could not tell the predicted variance from its double: below this relative
+/// error detected with probability [`DETECTION_PROBABILITY`], a prediction that is not rejected
+/// is *inconclusive*, not confirmed.
+pub const INCONCLUSIVE_VARIANCE_ERROR: f64 = 1.0;
+
+/// The probability with which the [`Detectable`] errors would be detected.
+pub const DETECTION_PROBABILITY: f64 = 0.9;
+
+/// `Φ⁻¹(0.9)`.
+const Z90: f64 = 1.281_551_565_544_600_5;
+
+/// What this run count can detect: the smallest errors of the prediction that the calibrated
+/// test would reject with probability [`DETECTION_PROBABILITY`].
+///
+/// At a point with `R` runs, kurtosis `κ` (the sample's, at least 3) and the test's critical
+/// value `c`, the variance statistic of a prediction `σ²` against runs of variance `(1 + δ) σ²`
+/// is about `δ / s + (1 + δ) Z`, `s = √((κ − 1)/R)`, `Z` standard normal. It exceeds `c` with
+/// probability 0.9 from `δ = (c + z₀.₉) s / (1 − z₀.₉ s)` on (none when `z₀.₉ s ≥ 1`). This
+/// is a prediction too small by `δ`, the harder direction, and the one a one-sided point sees.
+/// A variance error of the whole prediction (a wrong loss rate or gain scales it everywhere) is
+/// seen first at the point where `δ` is smallest: that point and its `δ` are reported, so a
+/// uniform error below it goes unnoticed, and an error at other points needs more.
+///
+/// The mean statistic is studentised, about `Δ √R / σ + Z`: a mean error is detected from
+/// `(c + z₀.₉) / √R` standard deviations at every point, `Δ = (c + z₀.₉) σ / √R` metres. The
+/// metres are reported at a typical point, the one of median predicted variance (the largest
+/// variance can be astronomically large where the variance diverges). These are single-point
+/// figures; an error spread over many points is detected somewhat earlier than they say.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Detectable {
+    pub probability: f64,
+    /// The smallest relative error of the predicted variance detected (a prediction too small
+    /// by this fraction), at its point (0-based step, 1-based vehicle); `None` when no error of
+    /// the variance would be.
+    pub variance_relative: Option<f64>,
+    pub variance_step: usize,
+    pub variance_vehicle: usize,
+    /// The smallest error of the predicted mean detected, in standard deviations of `ζ` (the
+    /// same at every point), and in metres at the point of median predicted variance.
+    pub mean_sigmas: f64,
+    pub mean_metres: f64,
+    pub mean_step: usize,
+    pub mean_vehicle: usize,
+    /// About how many runs would detect a variance error of 50% at the variance's point.
+    pub runs_for_half: usize,
+}
+
+/// One point's detection figures: `(δ, Δ, runs for δ = 0.5)`.
+fn detection(m: &crate::stats::Moments, variance: f64, critical: f64) -> (f64, f64, f64) {
+    let n = m.n;
+    let kurtosis = if m.m2 > 0.0 {
+        (n * m.m4 / (m.m2 * m.m2)).max(3.0)
+    } else {
+        3.0
+    };
+    let s = ((kurtosis - 1.0) / n).sqrt();
+    let delta = if Z90 * s < 1.0 {
+        (critical + Z90) * s / (1.0 - Z90 * s)
+    } else {
+        f64::INFINITY
+    };
+    let sigma = m.variance().max(variance).sqrt();
+    let s_half = 0.5 / (critical + 1.5 * Z90);
+    (
+        delta,
+        (critical + Z90) * sigma / n.sqrt(),
+        (kurtosis - 1.0) / (s_half * s_half),
+    )
+}
+
+impl Detectable {
+    /// Over the points `random` (index `k N + i`), with the simulated moments and the predicted
+    /// variances.
+    fn of(
+        random: &[usize],
+        moments: &[crate::stats::Moments],
+        variance: &dyn Fn(usize) -> f64,
+        critical: f64,
+        vehicles: usize,
+    ) -> Option<Self> {
+        let figures = |p: usize| detection(&moments[p], variance(p), critical);
+        let v = *random
+            .iter()
+            .min_by(|&&a, &&b| figures(a).0.total_cmp(&figures(b).0))?;
+        let mut by_variance = random.to_vec();
+        by_variance.sort_by(|&a, &b| variance(a).total_cmp(&variance(b)).then(a.cmp(&b)));
+        let m = by_variance[by_variance.len() / 2];
+        let (delta, _, runs) = figures(v);
+        Some(Self {
+            probability: DETECTION_PROBABILITY,
+            variance_relative: delta.is_finite().then_some(delta),
+            variance_step: v / vehicles,
+            variance_vehicle: v % vehicles + 1,
+            mean_sigmas: (critical + Z90) / moments[m].n.sqrt(),
+            mean_metres: figures(m).1,
+            mean_step: m / vehicles,
+            mean_vehicle: m % vehicles + 1,
+            runs_for_half: runs.ceil() as usize,
+        })
+    }
+
+    /// Whether the run count could not tell the variance from its double.
+    pub fn too_few_runs(&self) -> bool {
+        self.variance_relative
+            .is_none_or(|d| d >= INCONCLUSIVE_VARIANCE_ERROR)
+    }
+
+    /// "with 30 runs, a variance error below 120% (step 40, vehicle 3) or a mean error below
+    /// 0.87 standard deviations (0.3 m at step 100, vehicle 11) would go unnoticed (about 900
+    /// runs would detect a 50% variance error)".
+    pub fn sentence(&self, runs: usize) -> String {
+        let variance = match self.variance_relative {
+            Some(d) => format!("a variance error below {:.0}%", 100.0 * d),
+            None => "any variance error".to_string(),
+        };
+        let mut out = format!(
+            "with {runs} runs, {variance} (step {}, vehicle {}) or a mean error below {:.2} standard deviations ({} m at step {}, vehicle {}) would go unnoticed",
+            self.variance_step,
+            self.variance_vehicle,
+            self.mean_sigmas,
+            significant(self.mean_metres),
+            self.mean_step,
+            self.mean_vehicle
+        );
+        if self.variance_relative.is_none_or(|d| d > 0.5) {
+            out += &format!(
+                " (about {} runs would detect a 50% variance error)",
+                self.runs_for_half
+            );
+        }
+        out
+    }
+}
+
+/// Two significant digits.
+fn significant(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (1 - x.abs().log10().floor() as i32).max(0) as usize;
+    format!("{x:.digits$}")
+}
+
+/// The test's decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Decision {
+    Confirmed,
+    Rejected,
+    /// Not rejected, but the run count could not tell the variance from its double
+    /// ([`INCONCLUSIVE_VARIANCE_ERROR`]).
+    Inconclusive,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -86,8 +240,16 @@ pub struct Comparison {
     pub mean_coverage: f64,
     pub variance_coverage: f64,
     pub per_vehicle: Vec<VehicleCoverage>,
+    /// Not rejected, and the run count could detect a variance error of
+    /// [`INCONCLUSIVE_VARIANCE_ERROR`] ([`Decision::Confirmed`]).
     pub confirmed: bool,
+    pub decision: Decision,
     pub first_miss: Option<FirstMiss>,
+    /// The earliest step from which every later step has a point above the critical value:
+    /// where the departure persists (`None` when it does not persist to the end).
+    pub persistent_from: Option<usize>,
+    /// What the run count can detect; `None` when no point has a random variance.
+    pub detectable: Option<Detectable>,
     /// Fraction of points whose variance was checked one-sided.
     pub tail_limited_fraction: f64,
     /// The calibrated test ([`crate::check`]) that decides `confirmed` and `first_miss`.
@@ -99,16 +261,34 @@ impl Comparison {
         &self.points[k * self.vehicles + i]
     }
 
-    /// "prediction confirmed", or "prediction rejected at step k for vehicle i".
+    /// "prediction confirmed", "prediction rejected at step k for vehicle i (statistic)" (and
+    /// "persistently from step j" where that is later), or "inconclusive: ... too few runs".
     pub fn sentence(&self) -> String {
-        match (self.confirmed, self.first_miss) {
-            (true, _) => "prediction confirmed".to_string(),
-            (false, Some(m)) => format!(
-                "prediction rejected at step {} for vehicle {} ({})",
-                m.step, m.vehicle, m.statistic
-            ),
-            (false, None) => "prediction rejected".to_string(),
+        match (self.decision, self.first_miss) {
+            (Decision::Confirmed, _) => "prediction confirmed".to_string(),
+            (Decision::Inconclusive, _) => {
+                "inconclusive: not rejected, but too few runs to tell the variance from its double"
+                    .to_string()
+            }
+            (Decision::Rejected, Some(m)) => {
+                let mut out = format!(
+                    "prediction rejected at step {} for vehicle {} ({})",
+                    m.step, m.vehicle, m.statistic
+                );
+                if let Some(k) = self.persistent_from.filter(|&k| k > m.step) {
+                    out += &format!(", persistently from step {k}");
+                }
+                out
+            }
+            (Decision::Rejected, None) => "prediction rejected".to_string(),
         }
+    }
+
+    /// What the run count can detect, as a sentence (empty without a random point).
+    pub fn detectable_sentence(&self, runs: usize) -> String {
+        self.detectable
+            .map(|d| d.sentence(runs))
+            .unwrap_or_default()
     }
 }
 
@@ -187,10 +367,10 @@ pub fn compare(
     let variance: Vec<f64> = points.iter().map(|p| p.predicted_variance).collect();
     let upper: Vec<bool> = points.iter().map(|p| p.tail_limited).collect();
     let test = crate::check::test(&sim.groups, &mean, &variance, &upper, alpha, seed);
-    let confirmed = !test.rejected;
     // Where the prediction fails: the earliest point whose statistic is above the critical
     // value (each such point departs with family-wise probability 1 - alpha).
-    let first_miss = (!confirmed)
+    let first_miss = test
+        .rejected
         .then(|| {
             (0..steps * n).find_map(|p| {
                 let statistic = if test.mean_departs(p) {
@@ -208,6 +388,36 @@ pub fn compare(
             })
         })
         .flatten();
+    let departs_at =
+        |k: usize| (0..n).any(|i| test.mean_departs(k * n + i) || test.variance_departs(k * n + i));
+    let persistent_from = first_miss.and_then(|_| {
+        let mut from = None;
+        for k in (0..steps).rev() {
+            if !departs_at(k) {
+                break;
+            }
+            from = Some(k);
+        }
+        from
+    });
+    let random: Vec<usize> = (0..steps * n)
+        .filter(|&p| points[p].has_data && points[p].predicted_variance > VARIANCE_FLOOR)
+        .collect();
+    let detectable = Detectable::of(
+        &random,
+        &sim.moments,
+        &|p| points[p].predicted_variance,
+        test.critical,
+        n,
+    );
+    let decision = if test.rejected {
+        Decision::Rejected
+    } else if detectable.is_some_and(|d| d.too_few_runs()) {
+        Decision::Inconclusive
+    } else {
+        Decision::Confirmed
+    };
+    let confirmed = decision == Decision::Confirmed;
     let tail_limited_fraction = frac(&mut points.iter().map(|p| p.tail_limited));
     Comparison {
         steps,
@@ -217,7 +427,10 @@ pub fn compare(
         variance_coverage,
         per_vehicle,
         confirmed,
+        decision,
         first_miss,
+        persistent_from,
+        detectable,
         tail_limited_fraction,
         test,
     }
@@ -232,14 +445,29 @@ mod tests {
     /// variance at 300 points, 2000 runs each. The true values are covered at about the
     /// nominal 99% (at least the 0.95 bar); shifted ones are not.
     fn synthetic(shift_mean: f64, scale_var: f64) -> Comparison {
-        let mut state = 99u64;
+        synthetic_at(2000, 99, shift_mean, scale_var)
+    }
+
+    fn synthetic_at(runs: usize, seed: u64, shift_mean: f64, scale_var: f64) -> Comparison {
+        shifted_from(runs, seed, shift_mean, 0, scale_var)
+    }
+
+    /// The mean shifted by `shift_mean` from step `from` on.
+    fn shifted_from(
+        runs: usize,
+        seed: u64,
+        shift_mean: f64,
+        from: usize,
+        scale_var: f64,
+    ) -> Comparison {
+        let mut state = seed;
         let mut u = || {
             state = state
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         };
-        let (steps, n, runs) = (100, 3, 2000);
+        let (steps, n) = (100, 3);
         let mut moments = Vec::new();
         let mut groups =
             crate::check::GroupSums::new(crate::check::groups_for(runs, steps * n), steps * n);
@@ -266,7 +494,9 @@ mod tests {
             trajectories: vec![],
             groups,
         };
-        let mean = |k: usize, i: usize| k as f64 * 0.1 + i as f64 + shift_mean;
+        let mean = |k: usize, i: usize| {
+            k as f64 * 0.1 + i as f64 + if k >= from { shift_mean } else { 0.0 }
+        };
         let var = |k: usize, _i: usize| (1.0 + 0.02 * k as f64).powi(2) * scale_var;
         compare(&sim, &mean, &var, &[1.0; 3], 0.05, 1)
     }
@@ -303,6 +533,69 @@ mod tests {
             "{}",
             v.variance_coverage
         );
+    }
+
+    /// The detectable variance error means what it says: a prediction too small by 1.3 times
+    /// it is rejected in most of 20 seeds, one too small by a third of it in few. Gaussian
+    /// data, 300 points, R = 200.
+    #[test]
+    fn the_detectable_error_is_what_the_test_detects() {
+        let d = synthetic_at(200, 5, 0.0, 1.0)
+            .detectable
+            .unwrap()
+            .variance_relative
+            .unwrap();
+        assert!(d > 0.2 && d < 1.0, "{d}");
+        let rate = |factor: f64| {
+            (0..20)
+                .filter(|&seed| {
+                    synthetic_at(200, 1000 + seed, 0.0, 1.0 / (1.0 + factor * d))
+                        .test
+                        .rejected
+                })
+                .count()
+        };
+        let (big, small) = (rate(1.3), rate(0.33));
+        assert!(big >= 16, "δ = {d}: 1.3 δ rejected in {big} of 20");
+        assert!(small <= 6, "δ = {d}: δ/3 rejected in {small} of 20");
+    }
+
+    /// A departure from step 50 on: rejected there, and persistently from there.
+    #[test]
+    fn a_persistent_departure_is_located() {
+        let c = shifted_from(2000, 4, 0.5, 50, 1.0);
+        assert_eq!(c.decision, Decision::Rejected);
+        assert_eq!(c.first_miss.map(|m| m.step), Some(50));
+        assert_eq!(c.persistent_from, Some(50));
+        assert!(
+            c.sentence().starts_with("prediction rejected at step 50 "),
+            "{}",
+            c.sentence()
+        );
+        assert_eq!(synthetic(0.0, 1.0).persistent_from, None);
+    }
+
+    /// Not rejected with too few runs to tell the variance from its double: inconclusive, and
+    /// the summary says what would have been seen.
+    #[test]
+    fn too_few_runs_are_inconclusive_not_confirmed() {
+        let c = synthetic_at(12, 3, 0.0, 1.0);
+        assert!(!c.test.rejected);
+        assert_eq!(c.decision, Decision::Inconclusive);
+        assert!(!c.confirmed);
+        assert!(c.sentence().starts_with("inconclusive"), "{}", c.sentence());
+        let d = c.detectable.unwrap();
+        assert!(d.too_few_runs());
+        assert!(d.runs_for_half > 12, "{d:?}");
+        let text = c.detectable_sentence(12);
+        assert!(text.starts_with("with 12 runs, "), "{text}");
+        assert!(
+            text.contains("runs would detect a 50% variance error"),
+            "{text}"
+        );
+        let c = synthetic(0.0, 1.0);
+        assert_eq!(c.decision, Decision::Confirmed);
+        assert!(!c.detectable.unwrap().too_few_runs());
     }
 
     #[test]

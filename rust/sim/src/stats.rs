@@ -126,6 +126,9 @@ impl Moments {
 /// Two-sided standard normal quantile for a 99% interval.
 pub const Z99: f64 = 2.575_829_303_548_901;
 
+/// The confidence level of the pointwise intervals.
+pub const CONFIDENCE: f64 = 0.99;
+
 /// A confidence interval `[lo, hi]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Interval {
@@ -139,32 +142,90 @@ impl Interval {
     }
 }
 
-/// 99% interval for the mean: `x̄ ± z s / √n`.
+/// The two-sided Student-t quantile `t_{ν, 0.995}` of the 99% interval, `ν = n − 1` degrees of
+/// freedom: exact for `ν ≤ 60` (bisection on the closed-form distribution function of integer
+/// `ν`, Abramowitz and Stegun 26.7.3–4), and the Cornish–Fisher expansion in `1/ν` to fourth
+/// order beyond (26.7.5; error below 1e-7 there).
+pub fn t99(nu: f64) -> f64 {
+    let z = Z99;
+    if nu > 60.0 || nu.fract() != 0.0 {
+        let nu = nu.max(1.0);
+        let (z2, z3) = (z * z, z * z * z);
+        let (z5, z7, z9) = (z3 * z2, z3 * z2 * z2, z3 * z3 * z3);
+        return z
+            + (z3 + z) / (4.0 * nu)
+            + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * nu * nu)
+            + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * nu.powi(3))
+            + (79.0 * z9 + 776.0 * z7 + 1482.0 * z5 - 1920.0 * z3 - 945.0 * z)
+                / (92160.0 * nu.powi(4));
+    }
+    let nu = nu.max(1.0) as usize;
+    // A(t|ν) = P(|T| ≤ t), with θ = atan(t/√ν).
+    let central = |t: f64| {
+        let th = (t / (nu as f64).sqrt()).atan();
+        let (s, c) = th.sin_cos();
+        if nu % 2 == 1 {
+            let (mut term, mut sum) = (c, if nu > 1 { c } else { 0.0 });
+            for k in (3..nu).step_by(2) {
+                term *= (k - 1) as f64 / k as f64 * c * c;
+                sum += term;
+            }
+            2.0 / std::f64::consts::PI * (th + s * sum)
+        } else {
+            let (mut term, mut sum) = (1.0, 1.0);
+            for k in (2..nu).step_by(2) {
+                term *= (k - 1) as f64 / k as f64 * c * c;
+                sum += term;
+            }
+            s * sum
+        }
+    };
+    let (mut lo, mut hi) = (z, 100.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if central(mid) < CONFIDENCE {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// 99% interval for the mean: `x̄ ± t_{R−1} s / √R`.
 pub fn mean_interval(m: &Moments) -> Interval {
-    let half = Z99 * (m.variance() / m.n).sqrt();
+    let half = t99(m.n - 1.0) * (m.variance() / m.n).sqrt();
     Interval {
         lo: m.mean - half,
         hi: m.mean + half,
     }
 }
 
-/// 99% interval for the variance, valid for non-Gaussian data: the asymptotic normal
-/// interval of `s²` with its standard error estimated from the fourth central moment,
-/// `Var(s²) ≈ (μ4 - σ⁴ (n-3)/(n-1)) / n` (e.g. Cho, Cho and Eltinge 2005), clipped at 0.
+/// 99% interval for the variance, for non-Gaussian data at small R: Bonett's (2006)
+/// kurtosis-adjusted interval on the log scale, `exp(ln(c s²) ± z se)` with
+/// `se = c √((γ − (R−3)/R)/(R−1))`, `c = R/(R − z)` and the kurtosis `γ` estimated by the
+/// small-sample-corrected `G₂ + 3` (Joanes and Gill 1998), at least 1. (Bonett trims the mean of
+/// the kurtosis estimate; from moments alone it is the corrected estimator instead.) The log
+/// scale follows the right skew of `s²`, which the normal interval `s² ± z se(s²)` misses: at
+/// R = 30 on exponential data that interval covers 0.93 instead of 0.99 (`README.md`).
 pub fn variance_interval(m: &Moments) -> Interval {
+    let n = m.n;
     let s2 = m.variance();
-    if m.n < 4.0 {
+    if n < 4.0 || s2 <= 0.0 {
         return Interval {
             lo: 0.0,
-            hi: f64::INFINITY,
+            hi: if n < 4.0 { f64::INFINITY } else { 0.0 },
         };
     }
-    let mu4 = m.m4 / m.n;
-    let var_s2 = ((mu4 - s2 * s2 * (m.n - 3.0) / (m.n - 1.0)) / m.n).max(0.0);
-    let half = Z99 * var_s2.sqrt();
+    let z = Z99;
+    let g2 = n * m.m4 / (m.m2 * m.m2) - 3.0;
+    let kurtosis = (((n + 1.0) * g2 + 6.0) * (n - 1.0) / ((n - 2.0) * (n - 3.0)) + 3.0).max(1.0);
+    let c = n / (n - z);
+    let se = c * ((kurtosis - (n - 3.0) / n).max(0.0) / (n - 1.0)).sqrt();
+    let centre = (c * s2).ln();
     Interval {
-        lo: (s2 - half).max(0.0),
-        hi: s2 + half,
+        lo: (centre - z * se).exp(),
+        hi: (centre + z * se).exp(),
     }
 }
 
@@ -217,5 +278,127 @@ mod tests {
         assert!(var_miss <= 30, "{var_miss}");
         // And the intervals are not vacuous: some misses happen.
         assert!(mean_miss >= 1 && var_miss >= 1, "{mean_miss} {var_miss}");
+    }
+
+    /// The t quantile against scipy's `t.ppf(0.995, ν)`.
+    #[test]
+    fn t_quantiles_match_the_tables() {
+        for (nu, t) in [
+            (1.0, 63.656_741_162_871_53),
+            (2.0, 9.924_843_200_918_287),
+            (3.0, 5.840_909_309_733_355),
+            (9.0, 3.249_835_541_592_126),
+            (29.0, 2.756_385_903_670_605),
+            (60.0, 2.660_283_028_855_037),
+            (61.0, 2.658_857_126_653_926),
+            (99.0, 2.626_405_457_280_827),
+            (999.0, 2.580_759_637_267_637),
+        ] {
+            assert!(
+                (t99(nu) - t).abs() < 1e-7 * t,
+                "nu = {nu}: {} vs {t}",
+                t99(nu)
+            );
+        }
+    }
+}
+
+/// Coverage of the pointwise intervals at small R on skewed and heavy-tailed data.
+#[cfg(test)]
+pub(crate) mod coverage {
+    use super::*;
+
+    /// A deterministic uniform (0, 1) stream.
+    pub struct Lcg(pub u64);
+    impl Lcg {
+        pub fn u(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn normal(&mut self) -> f64 {
+            let (a, b) = (self.u(), self.u());
+            (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+        }
+    }
+
+    /// The test distributions, each with its mean and variance: exponential (skewness 2,
+    /// kurtosis 9); Student t with 5 degrees of freedom (symmetric, kurtosis 9); lognormal with
+    /// σ = 0.5 (skewness 1.75, kurtosis 8.9); and a burst mixture, N(0, 1) with probability
+    /// 0.95 and N(0, 5²) with 0.05 (kurtosis 17.7, like a platoon error carried by rare bursts).
+    pub const DISTRIBUTIONS: [&str; 4] = ["exponential", "t5", "lognormal", "bursts"];
+
+    pub fn draw(d: &str, g: &mut Lcg) -> f64 {
+        match d {
+            "exponential" => -g.u().ln(),
+            "t5" => {
+                let chi2: f64 = (0..5).map(|_| g.normal().powi(2)).sum();
+                g.normal() / (chi2 / 5.0).sqrt()
+            }
+            "lognormal" => (0.5 * g.normal()).exp(),
+            _ => {
+                let s = if g.u() < 0.05 { 5.0 } else { 1.0 };
+                s * g.normal()
+            }
+        }
+    }
+
+    pub fn truth(d: &str) -> (f64, f64) {
+        match d {
+            "exponential" => (1.0, 1.0),
+            "t5" => (0.0, 5.0 / 3.0),
+            "lognormal" => ((0.125f64).exp(), ((0.25f64).exp() - 1.0) * (0.25f64).exp()),
+            _ => (0.0, 0.95 + 0.05 * 25.0),
+        }
+    }
+
+    /// The fraction of `reps` samples of size `n` whose 99% intervals cover the truth, for the
+    /// mean and the variance.
+    pub fn rates(d: &str, n: usize, reps: usize, seed: u64) -> (f64, f64) {
+        let mut g = Lcg(seed);
+        let (mu, var) = truth(d);
+        let (mut hm, mut hv) = (0, 0);
+        for _ in 0..reps {
+            let x: Vec<f64> = (0..n).map(|_| draw(d, &mut g)).collect();
+            let m = Moments::of(&x);
+            hm += mean_interval(&m).contains(mu, 0.0) as usize;
+            hv += variance_interval(&m).contains(var, 0.0) as usize;
+        }
+        (hm as f64 / reps as f64, hv as f64 / reps as f64)
+    }
+
+    /// At small R on skewed and heavy-tailed data the 99% intervals cover at least 0.92 for the
+    /// variance and 0.94 for the mean (measured: 0.941 and 0.953 at worst, exponential data at
+    /// R = 30 and R = 10; 4,000 samples put the bars six standard errors below). The normal
+    /// interval of s² that these replaced covered 0.66 on exponential data at R = 10.
+    #[test]
+    fn intervals_hold_at_small_r_on_skewed_and_heavy_tailed_data() {
+        for d in ["exponential", "t5", "lognormal"] {
+            for n in [10, 30, 100] {
+                let (m, v) = rates(d, n, 4000, 11);
+                assert!(m >= 0.94, "{d}, R = {n}: mean coverage {m}");
+                assert!(v >= 0.92, "{d}, R = {n}: variance coverage {v}");
+            }
+        }
+    }
+
+    /// The README's coverage table: `cargo test --release -p platoon-sim coverage_table --
+    /// --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn coverage_table() {
+        for d in DISTRIBUTIONS {
+            let row: Vec<String> = [10, 30, 100, 1000]
+                .iter()
+                .map(|&n| {
+                    let reps = if n == 1000 { 4000 } else { 20000 };
+                    let (m, v) = rates(d, n, reps, 7);
+                    format!("{m:.3} / {v:.3}")
+                })
+                .collect();
+            println!("| {d} | {} |", row.join(" | "));
+        }
     }
 }

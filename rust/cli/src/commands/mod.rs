@@ -2,6 +2,7 @@
 
 mod analyze;
 mod bench;
+pub(crate) mod check;
 mod cosim;
 mod predict;
 mod report;
@@ -34,7 +35,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Report {
             dir,
             from_recording,
-        } => report::run(&dir, from_recording),
+            alpha,
+        } => report::run(&dir, from_recording, alpha),
         Command::Sweep {
             scenario,
             set,
@@ -84,6 +86,33 @@ pub fn run(cli: Cli) -> Result<()> {
             &run.out,
         )
         .map(|_| ()),
+        Command::Check {
+            scenarios,
+            runs,
+            cosim,
+            seed,
+            alpha,
+            junit,
+            out,
+            workers,
+        } => check::run(
+            &scenarios,
+            &check::CheckOptions {
+                runs,
+                cosim: cosim.then(|| CosimArgs {
+                    workers: workers.unwrap_or_else(cores),
+                    gui: false,
+                    zenoh_config: None,
+                    python: None,
+                    pool: None,
+                    step_timeout: 10.0,
+                }),
+                seed,
+                alpha,
+                junit,
+                out,
+            },
+        ),
         Command::Router { listen, config } => router(&listen, config.as_deref()),
         Command::Bench {
             out,
@@ -110,6 +139,6 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-fn load(path: &Path) -> Result<Scenario> {
+pub(crate) fn load(path: &Path) -> Result<Scenario> {
     Ok(Scenario::load(path)?)
 }

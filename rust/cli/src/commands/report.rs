@@ -5,10 +5,10 @@
 use anyhow::Result;
 use std::path::Path;
 
-pub fn run(dir: &Path, from_recording: bool) -> Result<()> {
+pub fn run(dir: &Path, from_recording: bool, alpha: f64) -> Result<()> {
     let only_recording = !dir.join("stats.csv").exists() && dir.join("cosim.mcap").exists();
     if from_recording || only_recording {
-        crate::experiments::rebuild_cosim(dir)
+        crate::experiments::rebuild_cosim(dir, alpha)
     } else {
         crate::html::write_report(dir)
     }

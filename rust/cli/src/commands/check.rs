@@ -1,0 +1,250 @@
+//! `platoon check SCENARIO...`: each scenario's results against its `[expect]` table. It
+//! analyses every file, and with `--runs` also simulates it (or co-simulates it with `--cosim`),
+//! prints one line per check, writes JUnit XML for CI (`--junit`), and exits 3 when an
+//! expectation does not hold (2 for bad input, before anything runs).
+
+use crate::experiments::{cosim, ensemble_options, simulate, CosimArgs};
+use crate::files::{bars, progress_bar_of};
+use crate::InputError;
+use anyhow::{Context, Result};
+use platoon_scenario::Scenario;
+use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Some expectation did not hold: exit code 3.
+#[derive(Debug)]
+pub struct ExpectationsFailed(pub usize);
+
+impl std::fmt::Display for ExpectationsFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} expectation(s) did not hold", self.0)
+    }
+}
+
+impl std::error::Error for ExpectationsFailed {}
+
+/// How the files are run.
+pub struct CheckOptions {
+    pub runs: Option<usize>,
+    /// Co-simulate instead of simulating (needs `runs`).
+    pub cosim: Option<CosimArgs>,
+    pub seed: Option<u64>,
+    pub alpha: f64,
+    pub junit: Option<PathBuf>,
+    pub out: PathBuf,
+}
+
+/// One check's result.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    Pass,
+    Fail,
+    Skip,
+}
+
+#[derive(Debug, Clone)]
+pub struct Check {
+    /// `verdict`, `conclusion`, or `expect` (no table).
+    pub name: &'static str,
+    pub status: Status,
+    /// One line: what was expected, what came, and the numbers behind it.
+    pub message: String,
+    pub seconds: f64,
+}
+
+pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
+    // Every file and option is checked before anything runs or is written.
+    let scenarios: Vec<Scenario> = files
+        .iter()
+        .map(|f| crate::commands::load(f).map(|s| s.with_seed(o.seed)))
+        .collect::<Result<_>>()?;
+    if files.is_empty() {
+        return Err(InputError("no scenario file given".into()).into());
+    }
+    if let Some(runs) = o.runs {
+        for s in &scenarios {
+            if o.cosim.is_some() {
+                crate::files::check_sampling(s, runs)?;
+            } else {
+                crate::files::check_runs(s, runs)?;
+            }
+        }
+    }
+    if let Some(a) = &o.cosim {
+        for s in &scenarios {
+            ensemble_options(s, o.runs.unwrap_or(2), a)?;
+        }
+    }
+    let folders = folders(&scenarios, &o.out);
+    let bar = progress_bar_of(scenarios.len(), "check", "files");
+    let mut report = Report::new("platoon check");
+    let mut failed = 0;
+    for (s, dir) in scenarios.iter().zip(&folders) {
+        let checks = check_one(s, o, dir)?;
+        let mut suite = TestSuite::new(s.path.display().to_string());
+        for c in &checks {
+            failed += (c.status == Status::Fail) as usize;
+            let word = match c.status {
+                Status::Pass => "PASS",
+                Status::Fail => "FAIL",
+                Status::Skip => "SKIP",
+            };
+            let line = format!("{word} {} {}: {}\n", s.path.display(), c.name, c.message);
+            bars().suspend(|| crate::output::print(&line))?;
+            suite.add_test_case(junit_case(s, c));
+        }
+        report.add_test_suite(suite);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if let Some(path) = &o.junit {
+        let xml = report
+            .to_string()
+            .context("cannot serialise the JUnit report")?;
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        crate::output::ensure_dir(dir)?;
+        crate::output::write_atomic(
+            dir,
+            &path
+                .file_name()
+                .map_or("junit.xml".into(), |n| n.to_string_lossy().into_owned()),
+            |w| w.write_all(xml.as_bytes()),
+        )?;
+    }
+    if failed > 0 {
+        return Err(ExpectationsFailed(failed).into());
+    }
+    Ok(())
+}
+
+/// One output folder per file under `out`, named by its stem (`-2`, `-3`, ... on a repeat).
+fn folders(scenarios: &[Scenario], out: &Path) -> Vec<PathBuf> {
+    let mut seen = std::collections::BTreeMap::<String, usize>::new();
+    scenarios
+        .iter()
+        .map(|s| {
+            let stem = s
+                .path
+                .file_stem()
+                .map_or("scenario".into(), |x| x.to_string_lossy().into_owned());
+            let n = seen.entry(stem.clone()).or_default();
+            *n += 1;
+            out.join(if *n == 1 { stem } else { format!("{stem}-{n}") })
+        })
+        .collect()
+}
+
+fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
+    let e = &s.expect;
+    let mut checks = vec![];
+    if e.is_empty() {
+        checks.push(Check {
+            name: "expect",
+            status: Status::Skip,
+            message: "no [expect] table: nothing to check".into(),
+            seconds: 0.0,
+        });
+        return Ok(checks);
+    }
+    if let Some(want) = &e.verdict {
+        let started = Instant::now();
+        let (rep, ..) = platoon_experiment::report(s);
+        let got = rep.verdict;
+        let mut numbers = format!(
+            "rho(A) = {}, rho(A kron A + Delta) = {}",
+            num(rep.rho_mean),
+            num(rep.rho_variance)
+        );
+        for why in &rep.failed {
+            numbers += &format!("; {why}");
+        }
+        checks.push(Check {
+            name: "verdict",
+            status: if got == want {
+                Status::Pass
+            } else {
+                Status::Fail
+            },
+            message: format!("expected {want}, got {got} ({numbers})"),
+            seconds: started.elapsed().as_secs_f64(),
+        });
+    }
+    if let Some(want) = &e.conclusion {
+        let Some(runs) = o.runs else {
+            checks.push(Check {
+                name: "conclusion",
+                status: Status::Skip,
+                message: format!("expected {want}: not run (give --runs R to simulate, with --cosim to co-simulate)"),
+                seconds: 0.0,
+            });
+            return Ok(checks);
+        };
+        let started = Instant::now();
+        let summary = match &o.cosim {
+            Some(a) => {
+                let options = ensemble_options(s, runs, a)?;
+                cosim(s, &options, 0, o.alpha, dir)?
+            }
+            None => simulate(s, runs, 0, o.alpha, dir)?,
+        };
+        let got = serde_json::to_value(summary.decision)?;
+        let got = got.as_str().unwrap_or("");
+        let mut message = format!(
+            "expected {want}, got {got} (\"{}\"; p = {:.3}, critical value {:.2}, alpha = {})",
+            summary.conclusion, summary.p_value, summary.critical_value, summary.alpha
+        );
+        if let Some(d) = &summary.detectable {
+            message += &format!("; {}", d.sentence);
+        }
+        message += &format!(
+            "; {runs} {} runs in {}",
+            if o.cosim.is_some() {
+                "SUMO"
+            } else {
+                "Monte-Carlo"
+            },
+            dir.display()
+        );
+        checks.push(Check {
+            name: "conclusion",
+            status: if got == want {
+                Status::Pass
+            } else {
+                Status::Fail
+            },
+            message,
+            seconds: started.elapsed().as_secs_f64(),
+        });
+    }
+    Ok(checks)
+}
+
+fn num(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.5}"))
+}
+
+fn junit_case(s: &Scenario, c: &Check) -> TestCase {
+    let status = match c.status {
+        Status::Pass => TestCaseStatus::success(),
+        Status::Fail => {
+            let mut st = TestCaseStatus::non_success(NonSuccessKind::Failure);
+            st.set_message(c.message.clone())
+                .set_type("expectation")
+                .set_description(c.message.clone());
+            st
+        }
+        Status::Skip => {
+            let mut st = TestCaseStatus::skipped();
+            st.set_message(c.message.clone());
+            st
+        }
+    };
+    let mut case = TestCase::new(c.name, status);
+    case.set_classname(s.name.clone())
+        .set_time(std::time::Duration::from_secs_f64(c.seconds));
+    case
+}
