@@ -14,6 +14,17 @@ pub fn root() -> PathBuf {
         .unwrap()
 }
 
+/// The project's Python (`.venv`, with the bridge and the test readers).
+pub fn python() -> PathBuf {
+    let py = root().join(".venv/bin/python");
+    assert!(
+        py.exists(),
+        "{} is missing: run `bash tools/setup-venv.sh` (tests/run.sh does)",
+        py.display()
+    );
+    py
+}
+
 /// `platoon ARGS...`, run from the repository root.
 pub fn platoon(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_platoon"))

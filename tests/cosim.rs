@@ -2,19 +2,9 @@
 //! `.venv` (made by `bash tools/setup-venv.sh`), a real headless SUMO and a real Zenoh session
 //! on loopback.
 
-use crate::common::{platoon, root, run_ok, run_scene, scratch};
+use crate::common::{platoon, python, root, run_ok, run_scene, scratch};
 use std::path::Path;
 use std::process::Command;
-
-fn python() -> std::path::PathBuf {
-    let py = root().join(".venv/bin/python");
-    assert!(
-        py.exists(),
-        "{} is missing: run `bash tools/setup-venv.sh` (tests/run.sh does)",
-        py.display()
-    );
-    py
-}
 
 fn rows(path: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(path)
@@ -149,6 +139,9 @@ print(json.dumps({"counts": counts, "encodings": sorted(encodings)}))
     assert_eq!(c["/platoon/state"], 2 * 201);
     assert_eq!(c["/platoon/tracking"], 2 * 201);
     assert_eq!(c["/platoon/command"], 2 * 200);
+    assert_eq!(c["/ensemble/statistics"], 201);
+    // No kept run: no per-run topics and no world views.
+    assert_eq!(c.as_object().unwrap().len(), 5, "{c}");
     assert_eq!(v["encodings"], serde_json::json!([["jsonschema", "json"]]));
 }
 

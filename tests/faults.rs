@@ -3,16 +3,10 @@
 //! noticed, named with its run and step, and loses no completed run. Real SUMO, real Zenoh on
 //! loopback; every wait is bounded.
 
-use crate::common::{cosim_straight, root, scratch};
+use crate::common::{cosim_straight, python, root, scratch};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn python() -> std::path::PathBuf {
-    let p = root().join(".venv/bin/python");
-    assert!(p.exists(), "run tools/setup-venv.sh first");
-    p
-}
 
 /// `platoon cosim straight --runs R --workers 1 ...` with the bridge fault `fault`.
 fn cosim_with_fault(fault: &str, dir: &Path, runs: &str) -> Output {

@@ -12,5 +12,6 @@ cargo clippy --workspace --all-targets --release --quiet -- -D warnings
 cargo test --workspace --release
 .venv/bin/python -m pytest -q bridge/tests
 # The paper's examples against the verdicts the paper states ([expect] in each file), with a
-# JUnit report as a CI system would read it.
-cargo run --release --quiet -p platoon-cli -- check sumo_scenarios/paper/*.toml --junit out/check/junit.xml
+# JUnit report as a CI system would read it. The binary is the one `cargo test` built (a
+# `cargo run -p` would resolve other features and rebuild zenoh).
+target/release/platoon check sumo_scenarios/paper/*.toml --junit out/check/junit.xml

@@ -8,6 +8,7 @@ mod distributed;
 mod edge;
 mod errors;
 mod faults;
+mod foxglove;
 mod isolation;
 mod markov;
 mod paper;

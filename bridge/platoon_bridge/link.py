@@ -140,6 +140,8 @@ class Link:
             publisher = session.declare_publisher(wire.state_key(self.run_id))
             with Scene(config=config, gui=gui, run=run) as scene:
                 state = scene.insert()
+                # The geometry goes first: the controller has it once the first state is there.
+                session.put(wire.geometry_key(self.run_id), json.dumps(scene.geometry()))
                 token = session.liveliness().declare_token(wire.bridge_alive_key(self.run_id))
                 round_trip_ns: list[int] = []
                 sumo_step_ns: list[int] = []

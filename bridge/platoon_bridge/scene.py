@@ -7,7 +7,10 @@ commands every step and reports each member's route position (odometer plus star
 speed, gap to the predecessor, the number of vehicles between them, and what SUMO did that
 was not commanded: collisions, teleports, clipped commands, lane changes, and why a member's
 motion differs from its command (a lane end, an emergency stop, a vehicle-type limit, a red
-light, a vehicle ahead, the end of the route), from libsumo's own reports. It computes no
+light, a vehicle ahead, the end of the route), from libsumo's own reports. It also reports the
+world geometry: every member's network position and heading each step (and its longitude and
+latitude, by SUMO's own projection, where the net is geo-referenced), and once per run the
+lane shapes of the route, the members' sizes and the net's geo-reference (:meth:`geometry`). It computes no
 command itself; the controller checks every member's realised displacement against ``v Ts``
 and marks any difference the bridge gave no cause for.
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 import math
 import operator
 import os
+import re
 from array import array
 from dataclasses import dataclass, field
 from itertools import pairwise
@@ -77,6 +81,8 @@ class SceneConfig:
     vtype: dict[str, float] = field(default_factory=dict)
     options: list[str] = field(default_factory=list)
     leader_driven_by_sumo: bool = False
+    # Report the world geometry (version-2 states and the geometry message).
+    world: bool = False
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> SceneConfig:
@@ -99,6 +105,7 @@ class SceneConfig:
             vtype=dict(d.get("vtype", {})),
             options=list(d.get("options", [])),
             leader_driven_by_sumo=bool(d.get("leader_driven_by_sumo", False)),
+            world=bool(d.get("world", False)),
         )
 
 
@@ -175,6 +182,7 @@ class Scene:
         cmd += list(config.options)
         self.sim.start(cmd)
         self._closed = False
+        self.geo = _geo_reference(resolve(config.net))
 
     def close(self) -> None:
         if not self._closed:
@@ -307,6 +315,7 @@ class Scene:
             array("d", [math.nan] * n),
         )
         between, flags = array("I", [0] * n), bytearray(n)
+        world = {name: array("d", [math.nan]) * n for name in wire.WORLD} if self.config.world else {}
         get_distance, get_speed = veh.getDistance, veh.getSpeed
         offset, commanded, clipped, lengths = self.start_offset, self.commanded, self.clipped, self.lengths
         emergency = set(self.emergency)
@@ -323,6 +332,8 @@ class Scene:
                 flags[i] = f
                 continue
             position[i] = offset[i] + get_distance(vid)
+            if self.config.world:
+                self._world_at(world, i, vid)
             # Read back, never assumed: SUMO may have changed it.
             speed[i] = v = get_speed(vid)
             want = commanded[i]
@@ -352,7 +363,54 @@ class Scene:
             gap=gap,
             between=between,
             flags=flags,
+            **world,
         )
+
+    def _world_at(self, world: dict[str, array], i: int, vid: str) -> None:
+        """Member ``i``'s world geometry into ``world``: the centre of its footprint on its lane
+        (the lane's shape at half a length behind the front, so on curves and in junctions too
+        it lies on the lane), its heading (SUMO's angle, back to front) and, on geo-referenced
+        nets, the centre's longitude and latitude by SUMO's own projection."""
+        sim = self.sim
+        lane = sim.vehicle.getLaneID(vid)
+        edge, index = lane.rsplit("_", 1)
+        back = max(0.0, sim.vehicle.getLanePosition(vid) - 0.5 * self.lengths[i])
+        x, y = sim.simulation.convert2D(edge, back, int(index))
+        world["x"][i], world["y"][i] = x, y
+        world["heading"][i] = math.radians(90.0 - sim.vehicle.getAngle(vid))
+        if self.geo is not None:
+            world["lon"][i], world["lat"][i] = sim.simulation.convertGeo(x, y)
+
+    def _world(self) -> dict[str, array]:
+        """:meth:`_world_at` for every member, all present (the fast path)."""
+        world = {name: array("d", [math.nan]) * len(self.ids) for name in wire.WORLD}
+        for i, vid in enumerate(self.ids):
+            self._world_at(world, i, vid)
+        return world
+
+    def geometry(self) -> dict[str, Any]:
+        """The road and the platoon for the recording's views (``wire.geometry_key``): every
+        lane of the route's edges and the junction lanes between them (centre line and width),
+        the members' length and width, and the net's geo-reference (or ``None``)."""
+        lane = self.sim.lane
+        route = self.config.route
+        ids: list[str] = []
+        for a, b in zip(route, [*route[1:], None]):
+            own = [f"{a}_{i}" for i in range(self.sim.edge.getLaneNumber(a))]
+            ids += own
+            if b is None:
+                continue
+            for lid in own:
+                for link in lane.getLinks(lid):
+                    to, via = link[0], link[4]
+                    if via and lane.getEdgeID(to) == b and via not in ids:
+                        ids.append(via)
+        return {
+            "lanes": [{"id": i, "width": lane.getWidth(i), "shape": lane.getShape(i)} for i in ids],
+            "length": list(self.lengths),
+            "width": [self.sim.vehicle.getWidth(v) for v in self.ids],
+            "geo": self.geo,
+        }
 
     def _at_lane_end(self, vid: str) -> bool:
         """Whether ``vid``'s lane has no connection to the next edge of its route."""
@@ -430,6 +488,7 @@ class Scene:
             gap=gap,
             between=array("I", bytes(4 * n)),
             flags=self._flags_fast(),
+            **(self._world() if self.config.world else {}),
         )
 
     def _flags_fast(self) -> bytearray:
@@ -523,6 +582,30 @@ class Scene:
                 frontier = nxt
             self._next_lanes[lane] = seen
         return self._next_lanes[lane]
+
+
+_LOCATION = re.compile(r"<location\s([^>]*)/?>", re.DOTALL)
+_ATTR = re.compile(r'(\w+)="([^"]*)"')
+
+
+def _geo_reference(net: str) -> dict[str, Any] | None:
+    """The net's ``<location>`` when it has a projection (``projParameter`` other than "!"):
+    the PROJ string, the network offset and the WGS84 bounding box. Read from the head of the
+    file, where netconvert writes it."""
+    with open(net, encoding="utf-8", errors="replace") as f:
+        head = f.read(1 << 16)
+    m = _LOCATION.search(head)
+    if not m:
+        return None
+    attrs = dict(_ATTR.findall(m.group(1)))
+    proj = attrs.get("projParameter", "!")
+    if proj == "!":
+        return None
+    return {
+        "proj": proj,
+        "net_offset": [float(v) for v in attrs.get("netOffset", "0,0").split(",")],
+        "bounds": [float(v) for v in attrs.get("origBoundary", "0,0,0,0").split(",")],
+    }
 
 
 def _gap_ahead(ahead: float, own: float, length_ahead: float) -> float:

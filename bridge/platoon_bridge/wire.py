@@ -1,16 +1,23 @@
-"""The wire contract, version 1: the mirror of ``rust/wire/src/lib.rs``.
+"""The wire contract, version 2: the mirror of ``rust/wire/src/lib.rs``.
 
 All little-endian. Arrays are decoded with :meth:`array.array.frombytes`, with no per-field
 work::
 
     header   16 bytes  magic "PLTN" | version u16 | kind u16 | seq u64
     State    n u32 | run u32 | time f64 | position f64[n] | speed f64[n] | gap f64[n]
+             | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]   (version 2)
              | between u32[n] | flags u8[n] | zero padding to a multiple of 8
     Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
+
+Version 2 adds the world geometry: network coordinates of the centre of each member's
+footprint on its lane, the heading (radians, counter-clockwise from the x axis) and the
+centre's WGS84 longitude and latitude where the net is geo-referenced (NaN otherwise).
+Version 1 messages still decode, with those arrays empty, and encode as version 1 again.
 """
 
 from __future__ import annotations
 
+import math
 import struct
 import sys
 from array import array
@@ -20,6 +27,8 @@ from . import contract
 
 MAGIC = b"PLTN"
 VERSION = contract.WIRE_VERSION
+OLDEST_VERSION = 1
+WORLD = ("x", "y", "heading", "lon", "lat")
 KIND_STATE = 1
 KIND_COMMAND = 2
 _HEADER = struct.Struct("<4sHHQ")
@@ -48,12 +57,17 @@ def _pad8(x: int) -> int:
     return (x + 7) // 8 * 8
 
 
-def state_len(n: int) -> int:
-    return 16 + _pad8(8 + 8 + n * (8 + 8 + 8 + 4 + 1))
+def state_len(n: int, version: int = VERSION) -> int:
+    world = 5 * 8 if version >= 2 else 0
+    return 16 + _pad8(8 + 8 + n * (8 + 8 + 8 + world + 4 + 1))
 
 
-def command_len(n: int) -> int:
+def command_len(n: int, version: int = VERSION) -> int:
     return 16 + _pad8(8 + n * (8 + 1))
+
+
+def _nan(n: int) -> array:
+    return array("d", [math.nan]) * n
 
 
 def _array(typecode: str, data: bytes | memoryview) -> array:
@@ -84,44 +98,55 @@ class State:
     gap: array = field(default_factory=lambda: array("d"))
     between: array = field(default_factory=lambda: array("I"))
     flags: bytearray = field(default_factory=bytearray)
+    # Version 2: the world geometry (NaN where unknown; empty means all NaN).
+    x: array = field(default_factory=lambda: array("d"))
+    y: array = field(default_factory=lambda: array("d"))
+    heading: array = field(default_factory=lambda: array("d"))
+    lon: array = field(default_factory=lambda: array("d"))
+    lat: array = field(default_factory=lambda: array("d"))
 
     def encode(self) -> bytes:
+        """Version 2 when the state carries the world geometry (any world array non-empty;
+        the empty ones are NaN), else version 1, which is smaller."""
         n = len(self.position)
         if {len(self.speed), len(self.gap), len(self.between), len(self.flags)} != {n}:
             raise WireError("arrays of different lengths")
+        version = 2 if any(len(getattr(self, name)) for name in WORLD) else 1
+        world = [getattr(self, name) if len(getattr(self, name)) else _nan(n) for name in WORLD]
+        if version == 2 and any(len(w) != n for w in world):
+            raise WireError("arrays of different lengths")
         body = b"".join(
             (
-                _HEADER.pack(MAGIC, VERSION, KIND_STATE, self.seq),
+                _HEADER.pack(MAGIC, version, KIND_STATE, self.seq),
                 _COUNTS.pack(n, self.run),
                 struct.pack("<d", self.time),
                 _bytes(array("d", self.position)),
                 _bytes(array("d", self.speed)),
                 _bytes(array("d", self.gap)),
+                *(_bytes(array("d", w)) for w in world if version == 2),
                 _bytes(array("I", self.between)),
                 bytes(self.flags),
             )
         )
-        return body + bytes(state_len(n) - len(body))
+        return body + bytes(state_len(n, version) - len(body))
 
     @classmethod
     def decode(cls, data: bytes | memoryview) -> State:
-        seq, n, run = _open(data, KIND_STATE, state_len)
+        version, seq, n, run = _open(data, KIND_STATE, state_len)
         m = memoryview(data)
         at = 24
         (time,) = struct.unpack_from("<d", m, at)
         at += 8
-        position = _array("d", m[at : at + 8 * n])
-        at += 8 * n
-        speed = _array("d", m[at : at + 8 * n])
-        at += 8 * n
-        gap = _array("d", m[at : at + 8 * n])
-        at += 8 * n
+        arrays = {}
+        for name in ("position", "speed", "gap", *(WORLD if version >= 2 else ())):
+            arrays[name] = _array("d", m[at : at + 8 * n])
+            at += 8 * n
+        for name in WORLD if version < 2 else ():
+            arrays[name] = array("d")  # none: encodes as version 1 again
         between = _array("I", m[at : at + 4 * n])
         at += 4 * n
         flags = bytearray(m[at : at + n])
-        return cls(
-            seq=seq, run=run, time=time, position=position, speed=speed, gap=gap, between=between, flags=flags
-        )
+        return cls(seq=seq, run=run, time=time, between=between, flags=flags, **arrays)
 
 
 @dataclass
@@ -149,30 +174,30 @@ class Command:
 
     @classmethod
     def decode(cls, data: bytes | memoryview) -> Command:
-        seq, n, run = _open(data, KIND_COMMAND, command_len)
+        _, seq, n, run = _open(data, KIND_COMMAND, command_len)
         m = memoryview(data)
         speed = _array("d", m[24 : 24 + 8 * n])
         theta = bytearray(m[24 + 8 * n : 24 + 9 * n])
         return cls(seq=seq, run=run, speed=speed, theta=theta)
 
 
-def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int]:
+def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int, int]:
     if len(data) < 24:
         raise WireError(f"message of {len(data)} bytes is shorter than its 24-byte header")
     magic, version, k, seq = _HEADER.unpack_from(data, 0)
     if magic != MAGIC:
         raise WireError(f"bad magic {magic!r}: not a platoon message")
-    if version != VERSION:
-        raise WireError(f"wire version {version}, this bridge speaks version {VERSION}")
+    if not OLDEST_VERSION <= version <= VERSION:
+        raise WireError(f"wire version {version}, this bridge speaks versions {OLDEST_VERSION} to {VERSION}")
     if k != kind:
         raise WireError(f"message kind {k}, expected {kind}")
     n, run = _COUNTS.unpack_from(data, 16)
     if n > 1_000_000:
         raise WireError(f"vehicle count {n} exceeds the limit of 1,000,000")
-    need = layout(n)
+    need = layout(n, version)
     if len(data) != need:
         raise WireError(f"message of {len(data)} bytes, but its layout for n = {n} takes {need}")
-    return seq, n, run
+    return version, seq, n, run
 
 
 def state_key(run_id: str) -> str:
@@ -210,6 +235,12 @@ def pool_next_key(pool: str, worker_id: str) -> str:
     """Worker to coordinator, a query before each run: the reply is the next run id, or empty
     when there is no more work."""
     return contract.key("pool_next", pool=pool, worker=worker_id)
+
+
+def geometry_key(run_id: str) -> str:
+    """Bridge to controller, once before the first state: the route's lane shapes, the members'
+    sizes and the net's geo-reference (JSON)."""
+    return contract.key("geometry", run=run_id)
 
 
 def timing_key(run_id: str) -> str:

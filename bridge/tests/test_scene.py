@@ -1,7 +1,9 @@
 """The SUMO side against a real, headless SUMO from the pip package: the straight road
 realises commanded speeds exactly, and the bridge reports what differs from the model."""
 
+import dataclasses
 import math
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -209,3 +211,44 @@ def test_the_gap_shortcut_without_traffic_is_the_leader_chain_gap():
                 assert st.speed[i] == s.sim.vehicle.getSpeed(members[i].vid) == 14.0
                 assert st.position[i] - before[i] == pytest.approx(14.0, abs=1e-9)
         assert found >= 0.9 * 300
+
+
+def test_the_world_geometry_is_reported_only_when_asked_and_lies_on_the_lanes():
+    """With ``world`` the states are of wire version 2: every member's footprint centre lies on
+    the centre line of a lane the geometry message lists (junction lanes included, on the ramp
+    network's junctions), and its heading is SUMO's angle; the straight net has no
+    geo-reference, so longitude and latitude stay NaN. Without ``world`` the states are of
+    version 1, as before."""
+    members = [Member(vid=f"p{i}", length=5.0, min_gap=2.0) for i in range(4)]
+    c = config(net=RAMP, route=RAMP_ROUTE, members=members, depart_pos=300.0, depart_lane=1, step_length=1.0)
+    with Scene(config=dataclasses.replace(c, world=True)) as s:
+        st = s.insert()
+        geometry = s.geometry()
+        shapes = {lane["id"]: lane["shape"] for lane in geometry["lanes"]}
+        assert geometry["length"] == [5.0] * 4 and len(geometry["width"]) == 4
+        assert any(lane.startswith(":") for lane in shapes), "junction lanes are part of the road"
+        used = set()
+        for k in range(100):
+            st = s.step(cmd(k, [14.0] * 4))
+            raw = st.encode()
+            assert wire.State.decode(raw).x == st.x and raw[4] == 2  # version 2 on the wire
+            for i, m in enumerate(members):
+                lane = s.sim.vehicle.getLaneID(m.vid)
+                used.add(lane)
+                assert lane in shapes, lane
+                pts = shapes[lane]
+                d = min(_segment_distance(st.x[i], st.y[i], a, b) for a, b in pairwise(pts))
+                assert d < 1e-6, (k, i, lane, d)
+                assert st.heading[i] == pytest.approx(math.radians(90 - s.sim.vehicle.getAngle(m.vid)))
+                assert math.isnan(st.lon[i]) and math.isnan(st.lat[i])
+        assert any(lane.startswith(":") for lane in used), "the run crosses a junction"
+    with Scene(config=c) as s:
+        st = s.insert()
+        assert st.encode()[4] == 1 and len(st.x) == 0
+
+
+def _segment_distance(x, y, a, b):
+    (ax, ay), (bx, by) = a, b
+    dx, dy = bx - ax, by - ay
+    t = 0.0 if dx == dy == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
+    return math.hypot(x - (ax + t * dx), y - (ay + t * dy))

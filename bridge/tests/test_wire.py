@@ -21,20 +21,33 @@ def _same(a, b):
 
 
 def test_state_fixture():
-    raw = (FIXTURES / "state-v1.bin").read_bytes()
-    want = json.loads((FIXTURES / "state-v1.json").read_text())
+    raw = (FIXTURES / "state-v2.bin").read_bytes()
+    want = json.loads((FIXTURES / "state-v2.json").read_text())
     s = wire.State.decode(raw)
     assert (s.seq, s.run, s.time) == (want["seq"], want["run"], want["time"])
-    for name in ("position", "speed", "gap"):
+    for name in ("position", "speed", "gap", *wire.WORLD):
         assert _same(list(getattr(s, name)), _floats(want[name])), name
     assert list(s.between) == want["between"]
     assert list(s.flags) == want["flags"]
     assert s.encode() == raw
 
 
+def test_version_1_fixtures_still_decode():
+    """Messages of version 1 (no world geometry) decode, the geometry NaN."""
+    s = wire.State.decode((FIXTURES / "state-v1.bin").read_bytes())
+    want = json.loads((FIXTURES / "state-v1.json").read_text())
+    for name in ("position", "speed", "gap"):
+        assert _same(list(getattr(s, name)), _floats(want[name])), name
+    assert list(s.flags) == want["flags"]
+    assert all(len(getattr(s, name)) == 0 for name in wire.WORLD)
+    assert s.encode() == (FIXTURES / "state-v1.bin").read_bytes()
+    c = wire.Command.decode((FIXTURES / "command-v1.bin").read_bytes())
+    assert list(c.theta) == json.loads((FIXTURES / "command-v1.json").read_text())["theta"]
+
+
 def test_command_fixture():
-    raw = (FIXTURES / "command-v1.bin").read_bytes()
-    want = json.loads((FIXTURES / "command-v1.json").read_text())
+    raw = (FIXTURES / "command-v2.bin").read_bytes()
+    want = json.loads((FIXTURES / "command-v2.json").read_text())
     c = wire.Command.decode(raw)
     assert (c.seq, c.run) == (want["seq"], want["run"])
     assert _same(list(c.speed), _floats(want["speed"]))
@@ -52,7 +65,7 @@ def test_command_fixture():
     ],
 )
 def test_malformed_messages_are_rejected(mutate, message):
-    raw = (FIXTURES / "state-v1.bin").read_bytes()
+    raw = (FIXTURES / "state-v2.bin").read_bytes()
     with pytest.raises(wire.WireError, match=message):
         wire.State.decode(mutate(raw))
     with pytest.raises(wire.WireError, match="kind"):

@@ -74,6 +74,15 @@ pub enum Command {
         /// named with its step. Raise it on a machine that runs many co-simulations at once.
         #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
         step_timeout: f64,
+        /// Serve the kept runs (--keep-trajectories M) as they are computed over the Foxglove
+        /// WebSocket protocol, on ADDR (default 127.0.0.1:8765; port 0 picks a free one, which
+        /// is printed). Open it in Foxglove with "Open connection". The recording is the same
+        /// with or without it.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        live: Option<String>,
+        /// With --live: wait up to this long for a viewer to subscribe before the first run.
+        #[arg(long, default_value_t = 0.0, value_name = "SECONDS", requires = "live")]
+        live_wait: f64,
     },
     /// Check scenarios against their [expect] tables: the analysis verdict, and with --runs the
     /// conclusion of the calibrated test on simulated (or, with --cosim, co-simulated) runs. One

@@ -57,6 +57,18 @@ pub fn cosim(
         recording: out.join("cosim.mcap"),
         ..o.clone()
     };
+    if let Some(live) = &o.cosim.live {
+        eprintln!(
+            "live view on ws://{}:{} (in Foxglove: Open connection, Foxglove WebSocket): runs 0..{} as they are computed",
+            live.host, live.port, o.cosim.views
+        );
+        if !live.wait.is_zero() && !live.wait_for_viewer(live.wait) {
+            eprintln!(
+                "no viewer subscribed within {:.0} s: running anyway",
+                live.wait.as_secs_f64()
+            );
+        }
+    }
     let bar = progress_bar(o.runs, "cosim");
     let ensemble = run_ensemble(s, &o, &|p| {
         match p {
@@ -70,6 +82,9 @@ pub fn cosim(
     }
     });
     bar.finish_and_clear();
+    if let Some(live) = &o.cosim.live {
+        live.stop();
+    }
     let ensemble = match ensemble {
         Ok(e) => e,
         Err(CosimError::Scene { stderr, .. }) => {
@@ -154,6 +169,7 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
                 .map(|k| r.leader.get(&k).map_or(f64::NAN, |p| p - start))
                 .collect(),
             timing: None,
+            geometry: None,
         });
     }
     if results.is_empty() {
@@ -281,10 +297,20 @@ pub struct CosimArgs {
     pub pool: Option<String>,
     /// Longest wait for one step's state [s].
     pub step_timeout: f64,
+    /// `--live HOST:PORT`: serve the kept runs' views over the Foxglove WebSocket protocol.
+    pub live: Option<String>,
+    /// With `live`: wait this long for a viewer before the first run [s].
+    pub live_wait: f64,
 }
 
-/// The ensemble options for `runs` runs of `s`, the arguments checked as bad input.
-pub fn ensemble_options(s: &Scenario, runs: usize, a: &CosimArgs) -> Result<EnsembleOptions> {
+/// The ensemble options for `runs` runs of `s`, the first `keep` with world views (recorded,
+/// and streamed with `--live`), the arguments checked as bad input.
+pub fn ensemble_options(
+    s: &Scenario,
+    runs: usize,
+    keep: usize,
+    a: &CosimArgs,
+) -> Result<EnsembleOptions> {
     if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
         return Err(InputError(format!(
             "--step-timeout {}: expected a number of seconds > 0",
@@ -310,12 +336,45 @@ pub fn ensemble_options(s: &Scenario, runs: usize, a: &CosimArgs) -> Result<Ense
         ))
         .into());
     }
+    let views = keep.min(runs);
+    let live = match &a.live {
+        None => None,
+        Some(_) if views == 0 => {
+            return Err(InputError(
+                "--live shows the kept runs: give --keep-trajectories M (M >= 1)".into(),
+            )
+            .into())
+        }
+        Some(addr) => {
+            let (host, port) = addr
+                .rsplit_once(':')
+                .and_then(|(h, p)| Some((h, p.parse::<u16>().ok()?)))
+                .ok_or_else(|| {
+                    InputError(format!(
+                        "--live {addr}: expected HOST:PORT, e.g. 127.0.0.1:8765 (port 0 picks a free one)"
+                    ))
+                })?;
+            if !(a.live_wait.is_finite() && a.live_wait >= 0.0) {
+                return Err(InputError(format!(
+                    "--live-wait {}: expected a number of seconds >= 0",
+                    a.live_wait
+                ))
+                .into());
+            }
+            let wait = std::time::Duration::from_secs_f64(a.live_wait);
+            let live =
+                platoon_cosim::world::Live::start(host, port, views, wait).map_err(InputError)?;
+            Some(std::sync::Arc::new(live))
+        }
+    };
     Ok(EnsembleOptions {
         runs,
         workers: a.workers,
         external_pool: a.pool.clone(),
         cosim: platoon_cosim::CosimOptions {
-            low_latency: platoon_cosim::fits_low_latency(s.vehicles.len() + 1),
+            low_latency: platoon_cosim::fits_low_latency(s.vehicles.len() + 1, views > 0),
+            views,
+            live,
             python,
             zenoh_config: a.zenoh_config.clone(),
             gui: a.gui,

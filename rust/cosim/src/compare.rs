@@ -157,6 +157,32 @@ pub fn record_tracking(
             rec.tracking(r.run, k as u64, &r.zeta[k], mean, var)?;
         }
     }
+    let views = rec.views;
+    for r in results.iter().filter(|r| (r.run as usize) < views) {
+        for (k, z) in r.zeta.iter().enumerate() {
+            rec.run_tracking(r.run, k as u64, z)?;
+        }
+    }
+    // The ensemble beside the prediction, step by step: the simulated mean and variance over
+    // the runs with a finite ζ there.
+    for (k, (mean, var)) in predicted.iter().enumerate() {
+        let (mut m, mut v) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+        for i in 0..n {
+            let z: Vec<f64> = results
+                .iter()
+                .map(|r| r.zeta[k][i])
+                .filter(|z| z.is_finite())
+                .collect();
+            let mo = platoon_sim::stats::Moments::of(&z);
+            if mo.n >= 1.0 {
+                m[i] = mo.mean;
+            }
+            if mo.n >= 2.0 {
+                v[i] = mo.variance();
+            }
+        }
+        rec.ensemble(k as u64, results.len(), mean, var, (&m, &v))?;
+    }
     rec.finish()
 }
 
@@ -473,6 +499,7 @@ mod tests {
             commands: vec![],
             leader: vec![],
             timing: None,
+            geometry: None,
         }
     }
 

@@ -27,6 +27,7 @@ pub mod lockstep;
 pub mod pool;
 pub mod record;
 pub mod step;
+pub mod world;
 
 pub use mcap;
 pub use platoon_wire;
@@ -82,12 +83,18 @@ pub struct CosimOptions {
     /// Zenoh's low-latency unicast transport on the default loopback session (both ends).
     /// It does not fragment, so a message must fit in one batch: see [`fits_low_latency`].
     pub low_latency: bool,
+    /// Runs `0..views` report the world geometry and get the recording's 3D and map views
+    /// (`--keep-trajectories`).
+    pub views: usize,
+    /// `cosim --live`: the Foxglove WebSocket server the views of runs `0..views` stream to.
+    pub live: Option<std::sync::Arc<world::Live>>,
 }
 
 /// Whether the state of a platoon of `vehicles` (leader included) fits in one Zenoh batch
-/// (64 KiB, with room for the transport's own framing), as the low-latency transport needs.
-pub fn fits_low_latency(vehicles: usize) -> bool {
-    platoon_wire::state_len(vehicles) <= 60_000
+/// (64 KiB, with room for the transport's own framing), as the low-latency transport needs;
+/// `world`: with the world geometry (wire version 2), else version 1.
+pub fn fits_low_latency(vehicles: usize, world: bool) -> bool {
+    platoon_wire::state_len_in(if world { 2 } else { 1 }, vehicles) <= 60_000
 }
 
 /// What SUMO reported, or did, that the linear model does not have.
@@ -158,6 +165,8 @@ pub struct RunResult {
     /// The bridge's wall-clock timings, when it sent them. Not reproducible: kept out of the
     /// byte-identical outputs.
     pub timing: Option<Timing>,
+    /// The road and the members' sizes as SUMO had them (the bridge sends them once per run).
+    pub geometry: Option<platoon_wire::Geometry>,
 }
 
 /// Wall-clock timings measured by the bridge, one entry per step, in ns.
@@ -171,7 +180,12 @@ pub struct Timing {
 }
 
 /// The scene as the bridge takes it (`bridge/platoon_bridge/scene.py`, `SceneConfig`).
-pub fn scene_message(s: &Scenario, run: u64) -> Result<platoon_wire::SceneMessage, CosimError> {
+/// `world`: the bridge reports the world geometry for this run.
+pub fn scene_message(
+    s: &Scenario,
+    run: u64,
+    world: bool,
+) -> Result<platoon_wire::SceneMessage, CosimError> {
     use platoon_wire::{Member, Scene, SceneMessage, VehicleType};
     let sumo = s.sumo.as_ref().ok_or_else(|| {
         CosimError::Setup(format!(
@@ -212,6 +226,7 @@ pub fn scene_message(s: &Scenario, run: u64) -> Result<platoon_wire::SceneMessag
             seed: s.seed,
             members,
             leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
+            world,
         },
     })
 }

@@ -309,7 +309,8 @@ pub fn run_on(
     };
     let mut stepper = step::Stepper::new(s, run)?;
 
-    let scene = serde_json::to_vec(&scene_message(s, run)?).expect("JSON");
+    let views = (run as usize) < opts.views;
+    let scene = serde_json::to_vec(&scene_message(s, run, views)?).expect("JSON");
     let queryable = z(session
         .declare_queryable(keys::scene(&run_id))
         .callback(move |q| {
@@ -318,6 +319,7 @@ pub fn run_on(
         .wait())?;
     let states = z(session.declare_subscriber(keys::state(&run_id)).wait())?;
     let timings = z(session.declare_subscriber(keys::timing(&run_id)).wait())?;
+    let geometry = z(session.declare_subscriber(keys::geometry(&run_id)).wait())?;
     let bridge_alive = z(session
         .liveliness()
         .declare_subscriber(keys::bridge_alive(&run_id))
@@ -329,6 +331,7 @@ pub fn run_on(
         .declare_token(keys::controller_alive(&run_id))
         .wait())?;
 
+    let mut geom: Option<platoon_wire::Geometry> = None;
     // Everything for the run is declared: now the worker may start it.
     *worker.next.lock().expect("lock") = Next::Run(run_id.clone());
 
@@ -381,7 +384,25 @@ pub fn run_on(
         };
         let state = State::decode(&sample.payload().to_bytes())
             .map_err(|e| fail(k as u64, format!("bad state message: {e}")))?;
-        let Some(command) = stepper.step(state).map_err(|e| fail(k as u64, e))? else {
+        let command = stepper.step(state).map_err(|e| fail(k as u64, e))?;
+        if let (true, Some(live)) = (views, &opts.live) {
+            // The geometry came before state 0; the views of this step as it is computed.
+            if geom.is_none() {
+                geom = geometry.try_recv().ok().flatten().and_then(|g| {
+                    serde_json::from_slice::<platoon_wire::Geometry>(&g.payload().to_bytes()).ok()
+                });
+            }
+            if let (Some(g), Some((st, zeta, cmd))) = (&geom, stepper.last()) {
+                let theta = cmd.map(|c| c.theta.as_slice());
+                let mut views = crate::world::step_views(run, st, theta, zeta, g, s.step_length);
+                views.push(crate::world::run_tracking(run, st.seq, zeta));
+                live.log(
+                    &views,
+                    crate::world::timestamp(st.seq, s.step_length).total_nanos(),
+                );
+            }
+        }
+        let Some(command) = command else {
             break;
         };
         z(commands
@@ -401,7 +422,13 @@ pub fn run_on(
             )
         })?;
     let timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
+    // Sent before the first state, so here long ago (only runs with views get one).
+    let geometry = geom.or_else(|| {
+        geometry.try_recv().ok().flatten().and_then(|g| {
+            serde_json::from_slice::<platoon_wire::Geometry>(&g.payload().to_bytes()).ok()
+        })
+    });
     drop(token);
     drop(queryable);
-    Ok(stepper.finish(timing))
+    Ok(stepper.finish(timing, geometry))
 }

@@ -310,6 +310,7 @@ pub fn run_ensemble(
     let opts = &o.cosim;
     let (session, endpoint) = open_session(opts)?;
     let rec = Recorder::create(&o.recording, &s.source, &s.path, s.step_length)
+        .map(|r| r.with_views(o.cosim.views))
         .map_err(|e| CosimError::Setup(format!("cannot write {}: {e}", o.recording.display())))?;
     let pool = o
         .external_pool
@@ -449,6 +450,13 @@ fn record(rec: &mut Recorder, r: &RunResult) -> Result<(), mcap::McapError> {
             rec.command(r.run, c)?;
         }
     }
+    if (r.run as usize) < rec.views {
+        if let Some(g) = &r.geometry {
+            for m in crate::world::run_views(r, g, rec.step_length()) {
+                rec.view(m.0, &m.1)?;
+            }
+        }
+    }
     Ok(())
 }
 
@@ -467,8 +475,7 @@ mod tests {
             position: vec![id as f64, 0.0],
             speed: vec![0.0; 2],
             gap: vec![0.0; 2],
-            between: vec![0; 2],
-            flags: vec![0; 2],
+            ..State::blank(2)
         };
         RunResult {
             run: id,
@@ -484,6 +491,7 @@ mod tests {
             }],
             leader: vec![0.0; 2],
             timing: None,
+            geometry: None,
         }
     }
 

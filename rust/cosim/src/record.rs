@@ -1,10 +1,14 @@
-//! Recording of co-simulation runs to MCAP: chunked, zstd-compressed, JSON messages with
-//! JSON-schema channels, which Foxglove plots without plugins.
+//! Recording of co-simulation runs to MCAP: chunked, zstd-compressed.
 //!
-//! Topics: `/platoon/scenario` (the scenario text, once), `/platoon/state` (what the bridge
-//! reported), `/platoon/command` (speeds and channel outcomes), `/platoon/tracking` (the
-//! tracking errors with the prediction for that step). Log times are simulation times, so
-//! the same scenario and seed give the same payloads. States and commands are recorded run by
+//! Topics, JSON with JSON-schema channels: `/platoon/scenario` (the scenario text, once),
+//! `/platoon/state` (what the bridge reported), `/platoon/command` (speeds and channel
+//! outcomes), `/platoon/tracking` (the tracking errors with the prediction for that step).
+//! For Foxglove, beside them: the world views of the kept runs in Foxglove's protobuf schemas
+//! (`/run/<r>/scene`, `/run/<r>/tf`, `/run/<r>/vehicle/<i>/fix`, [`crate::world`]), each kept
+//! run's tracking errors on its own topic (`/run/<r>/tracking`, so that one run plots
+//! cleanly), and `/ensemble/statistics`: per step, the predicted mean with its ±2σ band and the
+//! simulated mean and variance over the runs. Log times are simulation times, so the same
+//! scenario and seed give the same payloads. States and commands are recorded run by
 //! run, the chunk ended after each whole run ([`crate::pool::InOrder`]), so a crash of this
 //! process leaves whole runs; the tracking messages, written at the end, end a chunk every
 //! [`FLUSH_EVERY`] messages, so a crash loses at most the last chunk of them.
@@ -26,8 +30,16 @@ pub const TOPIC_STATE: &str = "/platoon/state";
 pub const TOPIC_COMMAND: &str = "/platoon/command";
 /// Tracking errors with the prediction for the step.
 pub const TOPIC_TRACKING: &str = "/platoon/tracking";
+/// Per step, for every vehicle: the prediction with its ±2σ band and the simulated statistics.
+pub const TOPIC_ENSEMBLE: &str = "/ensemble/statistics";
+/// Kept run `r`'s tracking errors.
+pub fn topic_run_tracking(run: u64) -> String {
+    format!("/run/{run}/tracking")
+}
 
-fn schema(title: &str, props: &[(&str, &str)]) -> Vec<u8> {
+/// A JSON schema of an object with the given `(property, type)` pairs (`"number[]"` and
+/// `"integer[]"` for arrays).
+pub(crate) fn schema(title: &str, props: &[(&str, &str)]) -> Vec<u8> {
     let mut properties = serde_json::Map::new();
     for (name, ty) in props {
         let v: serde_json::Value = match *ty {
@@ -52,6 +64,23 @@ pub struct Recorder {
     tracking: u16,
     count: u64,
     step_length: f64,
+    /// Runs `0..views` get the world views and their own tracking topic.
+    pub views: usize,
+    /// Schemas and channels added as their first message comes, by name and topic.
+    schemas: BTreeMap<String, u16>,
+    channels: BTreeMap<String, u16>,
+}
+
+#[derive(Serialize)]
+struct EnsembleMsg<'a> {
+    step: u64,
+    runs: usize,
+    predicted_mean: &'a [f64],
+    predicted_variance: &'a [f64],
+    predicted_lo: &'a [f64],
+    predicted_hi: &'a [f64],
+    simulated_mean: &'a [f64],
+    simulated_variance: &'a [f64],
 }
 
 #[derive(Serialize)]
@@ -179,7 +208,117 @@ impl Recorder {
             tracking,
             count: 0,
             step_length,
+            views: 0,
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
         })
+    }
+
+    /// The step length [s]: log times are `step × step_length`.
+    pub fn step_length(&self) -> f64 {
+        self.step_length
+    }
+
+    /// The recording with the world views of runs `0..views`.
+    pub fn with_views(self, views: usize) -> Self {
+        Self { views, ..self }
+    }
+
+    /// The channel of `topic`, added with its schema on first use.
+    fn channel_for(
+        &mut self,
+        topic: &str,
+        schema: (&str, &str, &[u8]),
+        encoding: &str,
+    ) -> McapResult<u16> {
+        if let Some(c) = self.channels.get(topic) {
+            return Ok(*c);
+        }
+        let sid = match self.schemas.get(schema.0) {
+            Some(id) => *id,
+            None => {
+                let id = self.w.add_schema(schema.0, schema.1, schema.2)?;
+                self.schemas.insert(schema.0.to_string(), id);
+                id
+            }
+        };
+        let c = self.w.add_channel(sid, topic, encoding, &BTreeMap::new())?;
+        self.channels.insert(topic.to_string(), c);
+        Ok(c)
+    }
+
+    /// A world view message ([`crate::world`]) of step `step`. Not flushed mid-run, like the
+    /// states: a crash leaves whole runs.
+    pub fn view(&mut self, step: u64, m: &crate::world::ViewMessage) -> McapResult<()> {
+        self.put_message(step, m, false)
+    }
+
+    fn put_message(
+        &mut self,
+        step: u64,
+        m: &crate::world::ViewMessage,
+        periodic: bool,
+    ) -> McapResult<()> {
+        let c = self.channel_for(
+            &m.topic,
+            (&m.schema.name, &m.schema.encoding, &m.schema.data),
+            m.encoding,
+        )?;
+        self.put(c, step, &m.data, periodic)
+    }
+
+    /// Kept run `run`'s tracking errors at step `step`, on its own topic.
+    pub fn run_tracking(&mut self, run: u64, step: u64, zeta: &[f64]) -> McapResult<()> {
+        self.put_message(step, &crate::world::run_tracking(run, step, zeta), true)
+    }
+
+    /// The ensemble's statistics at step `step`: the prediction (`mean`, `variance`) and the
+    /// simulated mean and variance over `runs` runs.
+    pub fn ensemble(
+        &mut self,
+        step: u64,
+        runs: usize,
+        mean: &[f64],
+        variance: &[f64],
+        simulated: (&[f64], &[f64]),
+    ) -> McapResult<()> {
+        let schema = schema(
+            "platoon.EnsembleStatistics",
+            &[
+                ("step", "integer"),
+                ("runs", "integer"),
+                ("predicted_mean", "number[]"),
+                ("predicted_variance", "number[]"),
+                ("predicted_lo", "number[]"),
+                ("predicted_hi", "number[]"),
+                ("simulated_mean", "number[]"),
+                ("simulated_variance", "number[]"),
+            ],
+        );
+        let c = self.channel_for(
+            TOPIC_ENSEMBLE,
+            ("platoon.EnsembleStatistics", "jsonschema", &schema),
+            "json",
+        )?;
+        let band = |sign: f64| -> Vec<f64> {
+            mean.iter()
+                .zip(variance)
+                .map(|(m, v)| m + sign * 2.0 * v.max(0.0).sqrt())
+                .collect()
+        };
+        let (lo, hi) = (band(-1.0), band(1.0));
+        let data = serde_json::to_vec(&EnsembleMsg {
+            step,
+            runs,
+            predicted_mean: mean,
+            predicted_variance: variance,
+            predicted_lo: &lo,
+            predicted_hi: &hi,
+            simulated_mean: simulated.0,
+            simulated_variance: simulated.1,
+        })
+        .expect("JSON");
+        self.put(c, step, &data, true)
     }
 
     /// Writes one message; `periodic`: also end the chunk every [`FLUSH_EVERY`] messages.
@@ -302,6 +441,10 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReadError> {
     let stream = mcap::MessageStream::new(bytes).map_err(|e| ReadError::NotMcap(e.to_string()))?;
     for m in stream {
         let m = m.map_err(|e| ReadError::Record(e.to_string()))?;
+        // The views and the per-run and ensemble topics are for viewers: not read back.
+        if ![TOPIC_SCENARIO, TOPIC_TRACKING, TOPIC_STATE].contains(&m.channel.topic.as_str()) {
+            continue;
+        }
         let v: serde_json::Value =
             serde_json::from_slice(&m.data).map_err(|e| ReadError::NotJson(e.to_string()))?;
         let (run, step) = (
@@ -371,8 +514,8 @@ mod tests {
                     position: vec![10.0 * step as f64 + run as f64, 1.0, 2.0],
                     speed: vec![1.0; 3],
                     gap: vec![0.0; 3],
-                    between: vec![0; 3],
                     flags: f,
+                    ..State::blank(3)
                 };
                 rec.state(run, &st).unwrap();
                 let cmd = Command {

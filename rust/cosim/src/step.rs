@@ -96,6 +96,15 @@ impl Stepper {
         self.k
     }
 
+    /// The last state taken, its followers' tracking errors and the command answered (for the
+    /// live views).
+    pub fn last(&self) -> Option<(&State, &[f64], Option<&Command>)> {
+        let st = self.states.last()?;
+        let zeta = self.zeta.last().map_or(&[][..], |z| z.as_slice());
+        let cmd = self.commands.get(st.seq as usize);
+        Some((st, zeta, cmd))
+    }
+
     /// Takes the state of the current step: records it, computes every follower's tracking
     /// error and command. Returns the command for the bridge, or `None` after the last step.
     /// A state for another step or another platoon size is an error (lockstep broken).
@@ -211,9 +220,14 @@ impl Stepper {
     }
 
     /// The finished run, with the bridge's timings if it sent them.
-    pub fn finish(self, timing: Option<Timing>) -> RunResult {
+    pub fn finish(
+        self,
+        timing: Option<Timing>,
+        geometry: Option<platoon_wire::Geometry>,
+    ) -> RunResult {
         RunResult {
             timing,
+            geometry,
             run: self.run,
             zeta: self.zeta,
             rows: self.rows,
@@ -266,9 +280,8 @@ mod tests {
                 time: k as f64 * s.step_length,
                 position: pos.clone(),
                 speed: vec![0.0; n + 1],
-                gap: vec![f64::NAN; n + 1],
-                between: vec![0; n + 1],
                 flags,
+                ..State::blank(n + 1)
             };
             match st.step(state).unwrap() {
                 Some(c) => {
@@ -280,7 +293,7 @@ mod tests {
                 None => break,
             }
         }
-        st.finish(None)
+        st.finish(None, None)
     }
 
     #[test]
@@ -356,13 +369,10 @@ mod tests {
         let n = s.vehicles.len();
         let state = |seq: u64, m: usize| State {
             seq,
-            run: 0,
-            time: 0.0,
             position: vec![0.0; m],
             speed: vec![0.0; m],
             gap: vec![0.0; m],
-            between: vec![0; m],
-            flags: vec![0; m],
+            ..State::blank(m)
         };
         let mut st = Stepper::new(&s, 0).unwrap();
         let e = st.step(state(1, n + 1)).unwrap_err();

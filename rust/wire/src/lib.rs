@@ -6,12 +6,13 @@
 //! number: the bridge publishes [`State`] of step `k`; the controller answers with
 //! [`Command`] of step `k`; the bridge applies it and steps SUMO.
 //!
-//! Encoding (version 1), all little-endian, so Python decodes the arrays with
+//! Encoding (version 2), all little-endian, so Python decodes the arrays with
 //! `array('d').frombytes` and no per-field work:
 //!
 //! ```text
 //! header   16 bytes  magic "PLTN" | version u16 | kind u16 | seq u64
 //! State    n u32 | run u32 | time f64 | position f64[n] | speed f64[n] | gap f64[n]
+//!          | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]      (version 2)
 //!          | between u32[n] | flags u8[n] | zero padding to a multiple of 8
 //! Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
 //! ```
@@ -20,11 +21,20 @@
 //! plus start offset) [m], `gap` the bumper-to-bumper distance to the predecessor [m] (NaN
 //! for the leader or when unknown), `between` the number of other vehicles between the
 //! predecessor and the vehicle. A command speed of NaN leaves the vehicle to SUMO.
+//!
+//! Version 2 adds the world geometry from SUMO: the network coordinates `x`, `y` [m] of the
+//! centre of each member's footprint on its lane (the lane's shape half a length behind the
+//! front), the `heading` [rad, counter-clockwise from the x axis], and the centre's WGS84
+//! longitude and latitude [deg] where the net is geo-referenced (NaN where it is not, or the
+//! member is missing). Version 1 messages (and recordings) still decode, with those arrays NaN;
+//! commands are the same in both versions.
 
 use serde::{Deserialize, Serialize};
 
 pub const MAGIC: [u8; 4] = *b"PLTN";
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
+/// The oldest version this build decodes.
+pub const OLDEST_VERSION: u16 = 1;
 const HEADER: usize = 16;
 
 /// Status bits of a vehicle in a [`State`].
@@ -110,6 +120,15 @@ pub struct State {
     pub position: Vec<f64>,
     pub speed: Vec<f64>,
     pub gap: Vec<f64>,
+    /// Network coordinates of the centre of the footprint on its lane [m] (version 2; NaN when
+    /// unknown).
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// Heading [rad], counter-clockwise from the network's x axis (version 2).
+    pub heading: Vec<f64>,
+    /// WGS84 longitude and latitude [deg] where the net is geo-referenced (version 2).
+    pub lon: Vec<f64>,
+    pub lat: Vec<f64>,
     pub between: Vec<u32>,
     pub flags: Vec<u8>,
 }
@@ -132,7 +151,7 @@ pub enum WireError {
     Short { len: usize, need: usize },
     #[error("bad magic {0:?}: not a platoon message")]
     Magic([u8; 4]),
-    #[error("wire version {got}, this build speaks version {VERSION}")]
+    #[error("wire version {got}, this build speaks versions {OLDEST_VERSION} to {VERSION}")]
     Version { got: u16 },
     #[error("message kind {got}, expected {expected}")]
     Kind { got: u16, expected: u16 },
@@ -150,10 +169,20 @@ fn pad8(x: usize) -> usize {
 
 /// The encoded size of a [`State`] for `n` vehicles [bytes].
 pub fn state_len(n: usize) -> usize {
-    HEADER + pad8(8 + 8 + n * (8 + 8 + 8 + 4 + 1))
+    state_len_of(VERSION, n)
 }
 
-fn command_len(n: usize) -> usize {
+/// [`state_len`] in wire version `version`.
+pub fn state_len_in(version: u16, n: usize) -> usize {
+    state_len_of(version, n)
+}
+
+fn state_len_of(version: u16, n: usize) -> usize {
+    let world = if version >= 2 { 5 * 8 } else { 0 };
+    HEADER + pad8(8 + 8 + n * (8 + 8 + 8 + world + 4 + 1))
+}
+
+fn command_len(_version: u16, n: usize) -> usize {
     HEADER + pad8(8 + n * (8 + 1))
 }
 
@@ -164,8 +193,12 @@ fn header(out: &mut Vec<u8>, kind: Kind, seq: u64) {
     out.extend_from_slice(&seq.to_le_bytes());
 }
 
-/// Checks the header and the length; returns `(seq, n, run)`.
-fn open(b: &[u8], kind: Kind, layout: fn(usize) -> usize) -> Result<(u64, usize, u32), WireError> {
+/// Checks the header and the length; returns `(version, seq, n, run)`.
+fn open(
+    b: &[u8],
+    kind: Kind,
+    layout: fn(u16, usize) -> usize,
+) -> Result<(u16, u64, usize, u32), WireError> {
     if b.len() < HEADER + 8 {
         return Err(WireError::Short {
             len: b.len(),
@@ -177,7 +210,7 @@ fn open(b: &[u8], kind: Kind, layout: fn(usize) -> usize) -> Result<(u64, usize,
         return Err(WireError::Magic(magic));
     }
     let version = u16::from_le_bytes([b[4], b[5]]);
-    if version != VERSION {
+    if !(OLDEST_VERSION..=VERSION).contains(&version) {
         return Err(WireError::Version { got: version });
     }
     let k = u16::from_le_bytes([b[6], b[7]]);
@@ -193,7 +226,7 @@ fn open(b: &[u8], kind: Kind, layout: fn(usize) -> usize) -> Result<(u64, usize,
         return Err(WireError::TooMany(n));
     }
     let run = u32::from_le_bytes(b[20..24].try_into().expect("4 bytes"));
-    let need = layout(n as usize);
+    let need = layout(version, n as usize);
     if b.len() != need {
         return Err(WireError::Length {
             len: b.len(),
@@ -201,7 +234,7 @@ fn open(b: &[u8], kind: Kind, layout: fn(usize) -> usize) -> Result<(u64, usize,
             need,
         });
     }
-    Ok((seq, n as usize, run))
+    Ok((version, seq, n as usize, run))
 }
 
 fn f64s(b: &[u8], at: &mut usize, n: usize) -> Vec<f64> {
@@ -214,11 +247,38 @@ fn f64s(b: &[u8], at: &mut usize, n: usize) -> Vec<f64> {
 }
 
 impl State {
+    /// A state of `n` members at step 0 with nothing known: positions, speeds, gaps and the
+    /// world geometry NaN, no flags. For building states field by field
+    /// (`State { seq, position, ..State::blank(n) }`).
+    pub fn blank(n: usize) -> Self {
+        let nan = || vec![f64::NAN; n];
+        Self {
+            seq: 0,
+            run: 0,
+            time: 0.0,
+            position: nan(),
+            speed: nan(),
+            gap: nan(),
+            x: nan(),
+            y: nan(),
+            heading: nan(),
+            lon: nan(),
+            lat: nan(),
+            between: vec![0; n],
+            flags: vec![0; n],
+        }
+    }
+
     pub fn encode(&self) -> Result<Vec<u8>, WireError> {
         let n = self.position.len();
         if [
             self.speed.len(),
             self.gap.len(),
+            self.x.len(),
+            self.y.len(),
+            self.heading.len(),
+            self.lon.len(),
+            self.lat.len(),
             self.between.len(),
             self.flags.len(),
         ]
@@ -232,7 +292,16 @@ impl State {
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.run.to_le_bytes());
         out.extend_from_slice(&self.time.to_le_bytes());
-        for arr in [&self.position, &self.speed, &self.gap] {
+        for arr in [
+            &self.position,
+            &self.speed,
+            &self.gap,
+            &self.x,
+            &self.y,
+            &self.heading,
+            &self.lon,
+            &self.lat,
+        ] {
             for x in arr.iter() {
                 out.extend_from_slice(&x.to_le_bytes());
             }
@@ -246,13 +315,21 @@ impl State {
     }
 
     pub fn decode(b: &[u8]) -> Result<Self, WireError> {
-        let (seq, n, run) = open(b, Kind::State, state_len)?;
+        let (version, seq, n, run) = open(b, Kind::State, state_len_of)?;
         let mut at = HEADER + 8;
         let time = f64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"));
         at += 8;
         let position = f64s(b, &mut at, n);
         let speed = f64s(b, &mut at, n);
         let gap = f64s(b, &mut at, n);
+        let mut world = || {
+            if version >= 2 {
+                f64s(b, &mut at, n)
+            } else {
+                vec![f64::NAN; n]
+            }
+        };
+        let (x, y, heading, lon, lat) = (world(), world(), world(), world(), world());
         let between = b[at..at + 4 * n]
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
@@ -266,6 +343,11 @@ impl State {
             position,
             speed,
             gap,
+            x,
+            y,
+            heading,
+            lon,
+            lat,
             between,
             flags,
         })
@@ -278,7 +360,7 @@ impl Command {
         if self.theta.len() != n {
             return Err(WireError::Ragged);
         }
-        let mut out = Vec::with_capacity(command_len(n));
+        let mut out = Vec::with_capacity(command_len(VERSION, n));
         header(&mut out, Kind::Command, self.seq);
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.run.to_le_bytes());
@@ -286,12 +368,12 @@ impl Command {
             out.extend_from_slice(&x.to_le_bytes());
         }
         out.extend_from_slice(&self.theta);
-        out.resize(command_len(n), 0);
+        out.resize(command_len(VERSION, n), 0);
         Ok(out)
     }
 
     pub fn decode(b: &[u8]) -> Result<Self, WireError> {
-        let (seq, n, run) = open(b, Kind::Command, command_len)?;
+        let (_, seq, n, run) = open(b, Kind::Command, command_len)?;
         let mut at = HEADER + 8;
         let speed = f64s(b, &mut at, n);
         let theta = b[at..at + n].to_vec();
@@ -343,6 +425,11 @@ pub struct Scene {
     /// The leader first, then the followers in order.
     pub members: Vec<Member>,
     pub leader_driven_by_sumo: bool,
+    /// Report the world geometry: the geometry message before the first state, and states of
+    /// wire version 2 with every member's world position and heading. Without, the bridge
+    /// sends version-1 states, smaller and cheaper (only runs with views need it).
+    #[serde(default)]
+    pub world: bool,
 }
 
 /// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.
@@ -442,6 +529,7 @@ pub fn contract_json() -> serde_json::Value {
             "controller_alive": keys::controller_alive("{run}"),
             "scene": keys::scene("{run}"),
             "timing": keys::timing("{run}"),
+            "geometry": keys::geometry("{run}"),
             "pool_worker": keys::pool_worker("{pool}", "{worker}"),
             "pool_coordinator": keys::pool_coordinator("{pool}"),
             "pool_next": keys::pool_next("{pool}", "{worker}"),
@@ -493,6 +581,41 @@ pub mod keys {
     pub fn timing(run_id: &str) -> String {
         format!("platoon/{run_id}/timing")
     }
+    /// Bridge to controller, once before the first state: [`super::Geometry`] (JSON).
+    pub fn geometry(run_id: &str) -> String {
+        format!("platoon/{run_id}/geometry")
+    }
+}
+
+/// The road and the platoon as SUMO has them, bridge to controller once per run (JSON under
+/// [`keys::geometry`], sent before the first state), for the recording's 3D and map views.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Geometry {
+    /// Every lane of the route's edges, and the junction lanes that connect them.
+    pub lanes: Vec<LaneShape>,
+    /// The members' length and width [m], leader first.
+    pub length: Vec<f64>,
+    pub width: Vec<f64>,
+    /// The net's geo-reference, where it has one (OSM nets do).
+    pub geo: Option<GeoReference>,
+}
+
+/// A lane's centre line in network coordinates [m], and its width [m].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LaneShape {
+    pub id: String,
+    pub width: f64,
+    pub shape: Vec<[f64; 2]>,
+}
+
+/// The net's `<location>`: its projection (PROJ string), the offset from projected to network
+/// coordinates, and its WGS84 bounding box `[lon_min, lat_min, lon_max, lat_max]`. The bridge
+/// converts member positions with SUMO's own projection (`simulation.convertGeo`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GeoReference {
+    pub proj: String,
+    pub net_offset: [f64; 2],
+    pub bounds: [f64; 4],
 }
 
 #[cfg(test)]

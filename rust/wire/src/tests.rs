@@ -15,8 +15,26 @@ fn example_state() -> State {
         position: vec![1234.5, 1190.25, -3.0],
         speed: vec![35.0, 34.5, 0.0],
         gap: vec![f64::NAN, 39.25, 1e-3],
+        x: vec![2025.75, 2029.5, f64::NAN],
+        y: vec![2470.25, 2459.5, f64::NAN],
+        heading: vec![-1.25, 0.5, f64::NAN],
+        lon: vec![13.582467605236126, 13.618022986957952, f64::NAN],
+        lat: vec![52.29134505508259, 52.32030343335384, f64::NAN],
         between: vec![0, 0, 2],
         flags: vec![0, flags::CLIPPED, flags::COLLIDED | flags::TELEPORTED],
+    }
+}
+
+/// The state of the version-1 fixture: [`example_state`] without the world geometry.
+fn example_state_v1() -> State {
+    let e = example_state();
+    State {
+        x: vec![f64::NAN; 3],
+        y: vec![f64::NAN; 3],
+        heading: vec![f64::NAN; 3],
+        lon: vec![f64::NAN; 3],
+        lat: vec![f64::NAN; 3],
+        ..e
     }
 }
 
@@ -39,26 +57,43 @@ fn same_state(a: &State, b: &State) -> bool {
         && eq(&a.position, &b.position)
         && eq(&a.speed, &b.speed)
         && eq(&a.gap, &b.gap)
+        && eq(&a.x, &b.x)
+        && eq(&a.y, &b.y)
+        && eq(&a.heading, &b.heading)
+        && eq(&a.lon, &b.lon)
+        && eq(&a.lat, &b.lat)
         && a.between == b.between
         && a.flags == b.flags
 }
 
 #[test]
 fn fixtures_decode_to_the_documented_messages() {
-    let s = State::decode(&std::fs::read(fixtures().join("state-v1.bin")).unwrap()).unwrap();
+    let s = State::decode(&std::fs::read(fixtures().join("state-v2.bin")).unwrap()).unwrap();
     assert!(same_state(&s, &example_state()), "{s:?}");
-    let c = Command::decode(&std::fs::read(fixtures().join("command-v1.bin")).unwrap()).unwrap();
+    let c = Command::decode(&std::fs::read(fixtures().join("command-v2.bin")).unwrap()).unwrap();
     assert_eq!(c.theta, example_command().theta);
     assert!(c.speed[0].is_nan() && c.speed[1..] == example_command().speed[1..]);
     // And encoding is byte-stable: the fixtures are what this build writes.
     assert_eq!(
         example_state().encode().unwrap(),
-        std::fs::read(fixtures().join("state-v1.bin")).unwrap()
+        std::fs::read(fixtures().join("state-v2.bin")).unwrap()
     );
     assert_eq!(
         example_command().encode().unwrap(),
-        std::fs::read(fixtures().join("command-v1.bin")).unwrap()
+        std::fs::read(fixtures().join("command-v2.bin")).unwrap()
     );
+}
+
+/// Version-1 messages (and recordings) still decode: the same fields, the world geometry NaN.
+#[test]
+fn version_1_fixtures_still_decode() {
+    let s = State::decode(&std::fs::read(fixtures().join("state-v1.bin")).unwrap()).unwrap();
+    assert!(same_state(&s, &example_state_v1()), "{s:?}");
+    let c = Command::decode(&std::fs::read(fixtures().join("command-v1.bin")).unwrap()).unwrap();
+    assert_eq!(c.theta, example_command().theta);
+    let mut v3 = std::fs::read(fixtures().join("state-v2.bin")).unwrap();
+    v3[4..6].copy_from_slice(&3u16.to_le_bytes());
+    assert_eq!(State::decode(&v3), Err(WireError::Version { got: 3 }));
 }
 
 /// The scene message of the fixture: a two-follower platoon on a package network.
@@ -103,6 +138,7 @@ fn example_scene() -> crate::SceneMessage {
                 },
             ],
             leader_driven_by_sumo: false,
+            world: true,
         },
     }
 }
@@ -134,10 +170,13 @@ fn the_bridge_contract_file_is_current() {
     assert_eq!(crate::keys::state("r7"), "platoon/r7/state");
 }
 
-/// `cargo test -p platoon-wire -- --ignored regenerate_fixtures` rewrites the fixtures.
+/// `cargo test -p platoon-wire -- --ignored regenerate_fixtures` rewrites the fixtures of this
+/// version. The version-1 fixtures (`state-v1.*`, `command-v1.*`) were written by the version-1
+/// build and stay as they are: they are what old recordings and bridges hold.
 #[test]
 #[ignore]
 fn regenerate_fixtures() {
+    std::fs::create_dir_all(fixtures()).unwrap();
     std::fs::write(
         fixtures().join("scene-v1.json"),
         serde_json::to_string_pretty(&example_scene()).unwrap() + "\n",
@@ -148,24 +187,23 @@ fn regenerate_fixtures() {
         serde_json::to_string_pretty(&crate::contract_json()).unwrap() + "\n",
     )
     .unwrap();
-    std::fs::create_dir_all(fixtures()).unwrap();
     std::fs::write(
-        fixtures().join("state-v1.bin"),
+        fixtures().join("state-v2.bin"),
         example_state().encode().unwrap(),
     )
     .unwrap();
     std::fs::write(
-        fixtures().join("command-v1.bin"),
+        fixtures().join("command-v2.bin"),
         example_command().encode().unwrap(),
     )
     .unwrap();
     std::fs::write(
-        fixtures().join("state-v1.json"),
+        fixtures().join("state-v2.json"),
         serde_json::to_string_pretty(&example_state()).unwrap(),
     )
     .unwrap();
     std::fs::write(
-        fixtures().join("command-v1.json"),
+        fixtures().join("command-v2.json"),
         serde_json::to_string_pretty(&example_command()).unwrap(),
     )
     .unwrap();
@@ -205,6 +243,11 @@ proptest! {
             position: (0..n).map(|i| seed[i % 120]).collect(),
             speed: (0..n).map(|i| seed[(i + 40) % 120]).collect(),
             gap: (0..n).map(|i| seed[(i + 80) % 120]).collect(),
+            x: (0..n).map(|i| seed[(i + 7) % 120]).collect(),
+            y: (0..n).map(|i| seed[(i + 17) % 120]).collect(),
+            heading: (0..n).map(|i| seed[(i + 27) % 120]).collect(),
+            lon: (0..n).map(|i| seed[(i + 37) % 120]).collect(),
+            lat: (0..n).map(|i| seed[(i + 47) % 120]).collect(),
             between: (0..n as u32).collect(),
             flags: vec![f; n],
         };

@@ -73,7 +73,7 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
     }
     if let Some(a) = &o.cosim {
         for s in &scenarios {
-            ensemble_options(s, o.runs.unwrap_or(2), a)?;
+            ensemble_options(s, o.runs.unwrap_or(2), 0, a)?;
         }
     }
     let folders = folders(&scenarios, &o.out);
@@ -186,7 +186,7 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
         let started = Instant::now();
         let summary = match &o.cosim {
             Some(a) => {
-                let options = ensemble_options(s, runs, a)?;
+                let options = ensemble_options(s, runs, 0, a)?;
                 cosim(s, &options, 0, o.alpha, dir)?
             }
             None => simulate(s, runs, 0, o.alpha, dir)?,

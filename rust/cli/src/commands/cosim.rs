@@ -19,6 +19,6 @@ pub fn run(
     out: &Path,
 ) -> Result<Summary> {
     let s = s.with_seed(seed);
-    let o = ensemble_options(&s, runs, a)?;
+    let o = ensemble_options(&s, runs, keep, a)?;
     cosim(&s, &o, keep, alpha, out)
 }

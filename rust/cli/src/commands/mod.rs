@@ -56,6 +56,8 @@ pub fn run(cli: Cli) -> Result<()> {
                     python: None,
                     pool: None,
                     step_timeout: 10.0,
+                    live: None,
+                    live_wait: 0.0,
                 }),
             });
             sweep::run(&scenario, &set, &out, ensemble, skip_invalid)
@@ -69,6 +71,8 @@ pub fn run(cli: Cli) -> Result<()> {
             external_workers,
             pool,
             step_timeout,
+            live,
+            live_wait,
         } => cosim::run(
             &load(&run.scenario)?,
             run.runs,
@@ -82,6 +86,8 @@ pub fn run(cli: Cli) -> Result<()> {
                 python,
                 pool: external_workers.then_some(pool),
                 step_timeout,
+                live,
+                live_wait,
             },
             &run.out,
         )
@@ -106,6 +112,8 @@ pub fn run(cli: Cli) -> Result<()> {
                     python: None,
                     pool: None,
                     step_timeout: 10.0,
+                    live: None,
+                    live_wait: 0.0,
                 }),
                 seed,
                 alpha,

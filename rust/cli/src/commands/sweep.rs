@@ -74,9 +74,11 @@ pub fn run(
                     platoon_experiment::DEFAULT_ALPHA,
                     &dir,
                 ),
-                Some(args) => crate::experiments::ensemble_options(s, e.runs, args).and_then(|o| {
-                    crate::experiments::cosim(s, &o, 0, platoon_experiment::DEFAULT_ALPHA, &dir)
-                }),
+                Some(args) => {
+                    crate::experiments::ensemble_options(s, e.runs, 0, args).and_then(|o| {
+                        crate::experiments::cosim(s, &o, 0, platoon_experiment::DEFAULT_ALPHA, &dir)
+                    })
+                }
             }
             .with_context(|| format!("at grid point {at}"))?;
             p.ensemble = Some(Checked {
