@@ -291,6 +291,14 @@ impl PoolWatch {
     }
 }
 
+/// The run's geometry message, if it has come (it is sent once, before state 0).
+fn received_geometry(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+) -> Option<platoon_wire::Geometry> {
+    let g = sub.try_recv().ok().flatten()?;
+    serde_json::from_slice(&g.payload().to_bytes()).ok()
+}
+
 /// One co-simulation run on a worker bridge of a pool, which serves run after run: the run's
 /// keys are declared, the worker is handed the run id, and the lockstep goes to the end.
 pub fn run_on(
@@ -388,9 +396,7 @@ pub fn run_on(
         if let (true, Some(live)) = (views, &opts.live) {
             // The geometry came before state 0; the views of this step as it is computed.
             if geom.is_none() {
-                geom = geometry.try_recv().ok().flatten().and_then(|g| {
-                    serde_json::from_slice::<platoon_wire::Geometry>(&g.payload().to_bytes()).ok()
-                });
+                geom = received_geometry(&geometry);
             }
             if let (Some(g), Some((st, zeta, cmd))) = (&geom, stepper.last()) {
                 let theta = cmd.map(|c| c.theta.as_slice());
@@ -423,11 +429,7 @@ pub fn run_on(
         })?;
     let timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
     // Sent before the first state, so here long ago (only runs with views get one).
-    let geometry = geom.or_else(|| {
-        geometry.try_recv().ok().flatten().and_then(|g| {
-            serde_json::from_slice::<platoon_wire::Geometry>(&g.payload().to_bytes()).ok()
-        })
-    });
+    let geometry = geom.or_else(|| received_geometry(&geometry));
     drop(token);
     drop(queryable);
     Ok(stepper.finish(timing, geometry))

@@ -159,9 +159,10 @@ impl Detectable {
         vehicles: usize,
     ) -> Option<Self> {
         let figures = |p: usize| detection(&moments[p], variance(p), critical);
-        let v = *random
+        let (_, v) = random
             .iter()
-            .min_by(|&&a, &&b| figures(a).0.total_cmp(&figures(b).0))?;
+            .map(|&p| (figures(p).0, p))
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
         let mut by_variance = random.to_vec();
         by_variance.sort_by(|&a, &b| variance(a).total_cmp(&variance(b)).then(a.cmp(&b)));
         let m = by_variance[by_variance.len() / 2];
@@ -230,6 +231,17 @@ pub enum Decision {
     /// Not rejected, but the run count could not tell the variance from its double
     /// ([`INCONCLUSIVE_VARIANCE_ERROR`]).
     Inconclusive,
+}
+
+impl Decision {
+    /// As in `summary.json` and `[expect] conclusion`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Decision::Confirmed => "confirmed",
+            Decision::Rejected => "rejected",
+            Decision::Inconclusive => "inconclusive",
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -43,6 +43,17 @@ pub enum Status {
     Skip,
 }
 
+impl Status {
+    /// Pass when the expectation holds, else fail.
+    fn of(holds: bool) -> Self {
+        if holds {
+            Status::Pass
+        } else {
+            Status::Fail
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Check {
     /// `verdict`, `conclusion`, or `expect` (no table).
@@ -164,11 +175,7 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
         }
         checks.push(Check {
             name: "verdict",
-            status: if got == want {
-                Status::Pass
-            } else {
-                Status::Fail
-            },
+            status: Status::of(got == want),
             message: format!("expected {want}, got {got} ({numbers})"),
             seconds: started.elapsed().as_secs_f64(),
         });
@@ -191,8 +198,7 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
             }
             None => simulate(s, runs, 0, o.alpha, dir)?,
         };
-        let got = serde_json::to_value(summary.decision)?;
-        let got = got.as_str().unwrap_or("");
+        let got = summary.decision.as_str();
         let mut message = format!(
             "expected {want}, got {got} (\"{}\"; p = {:.3}, critical value {:.2}, alpha = {})",
             summary.conclusion, summary.p_value, summary.critical_value, summary.alpha
@@ -211,11 +217,7 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
         );
         checks.push(Check {
             name: "conclusion",
-            status: if got == want {
-                Status::Pass
-            } else {
-                Status::Fail
-            },
+            status: Status::of(got == want),
             message,
             seconds: started.elapsed().as_secs_f64(),
         });
