@@ -2,7 +2,7 @@
 """The co-simulation baselines of `platoon bench`: the same scene and control law as
 `platoon cosim`, coupled to SUMO the usual ways, timed per step.
 
-    python tools/cosim_baselines.py SCENARIO.toml --loop traci|traci-subscribe|libsumo [--steps K]
+    python tools/cosim_baselines.py SCENARIO.toml --loop traci|traci-subscribe|libsumo [--steps K] [--runs R]
 
 - traci: a Python controller drives `sumo` through the `traci` package, one call per vehicle
   command and per position read, as Plexe, Veins, Flow and OpenCDA do.
@@ -19,6 +19,12 @@ Bernoulli(p) from numpy. Per step the clock covers: reading the positions, the c
 the speed commands and `simulationStep`.
 
 Prints one line of JSON: loop, vehicles, steps, median_us, p99_us, vehicle_steps_per_second.
+
+With ``--runs R`` it is an ensemble: R runs one after another in one SUMO, each after a
+``load`` of the scene (``traci.load`` or ``libsumo.load``: the careful way to reuse one SUMO),
+with fresh controller states and channel draws per run, timed as a whole (set-up, loads and
+insertion included). Prints loop, vehicles, runs, steps, seconds, run_steps_per_second and
+vehicle_steps_per_second.
 """
 import argparse
 import json
@@ -39,7 +45,7 @@ from platoon_bridge.scene import Member, Scene, SceneConfig  # noqa: E402
 class Law:
     """The scenario's strategy and controller for the followers, vectorised over them."""
 
-    def __init__(self, sc):
+    def __init__(self, sc, seed=1):
         v0 = sc["vehicles"][0]
         for v in sc["vehicles"]:
             if (v["strategy"], v["h"], v["p"]) != (v0["strategy"], v0["h"], v0["p"]) or \
@@ -54,7 +60,7 @@ class Law:
         self.Ak, self.Ck, self.Dk = tf2ss(*v0["K"])
         self.xk = np.zeros((self.Ak.shape[0], n))
         self.yold, self.m1, self.m2 = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.rng = np.random.default_rng(1)
+        self.rng = np.random.default_rng(seed)
 
     def speeds(self, y):
         """Positions of leader and followers (paper frame) -> the followers' speed commands."""
@@ -110,10 +116,11 @@ def main(argv=None):
     ap.add_argument("scenario")
     ap.add_argument("--loop", choices=("traci", "traci-subscribe", "libsumo"), required=True)
     ap.add_argument("--steps", type=int, default=None, help="default: the scenario's")
+    ap.add_argument("--runs", type=int, default=1, help="an ensemble of R runs in one SUMO")
     a = ap.parse_args(argv)
     try:
         sc = load_scenario(a.scenario)
-        law = Law(sc)
+        Law(sc)  # checks the platoon
         cfg = scene_config(a.scenario)
     except (ScenarioError, OSError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -121,40 +128,59 @@ def main(argv=None):
     steps = a.steps or sc["steps"]
     leader_v = sc["leader"][1] if sc["leader"][0] == "speed" else 0.0
     scene = Scene(config=cfg, traci=a.loop != "libsumo")
+    t_start = time.perf_counter()
     try:
-        scene.insert()
-        sim, ids = scene.sim, scene.ids
-        offset = np.array(scene.start_offset)
-        start = None
-        veh = sim.vehicle
-        if a.loop == "traci-subscribe":
-            import traci.constants as tc
-            for v in ids:
-                veh.subscribe(v, [tc.VAR_DISTANCE])
-        lat = []
-        for _ in range(steps):
-            t0 = time.perf_counter_ns()
-            if a.loop == "traci-subscribe":
-                res = veh.getAllSubscriptionResults()
-                d = np.array([res[v][tc.VAR_DISTANCE] for v in ids])
-            else:
-                d = np.array([veh.getDistance(v) for v in ids])
-            pos = offset + d
-            if start is None:
-                start = pos.copy()
-            speeds = law.speeds(pos - start)
-            veh.setSpeed(ids[0], leader_v)
-            for v, s in zip(ids[1:], speeds.tolist()):
-                veh.setSpeed(v, s)
-            sim.simulationStep()
-            lat.append(time.perf_counter_ns() - t0)
+        for r in range(a.runs):
+            if r:
+                scene.reload()
+            law = Law(sc, seed=1 + r)
+            lat = drive(scene, law, steps, leader_v, subscribe=a.loop == "traci-subscribe")
     finally:
         scene.close()
+    seconds = time.perf_counter() - t_start
+    n = len(scene.ids)
+    if a.runs > 1:
+        print(json.dumps(dict(loop=a.loop, vehicles=n, runs=a.runs, steps=steps, seconds=seconds,
+                              run_steps_per_second=a.runs * steps / seconds,
+                              vehicle_steps_per_second=n * a.runs * steps / seconds)))
+        return 0
     lat = np.array(lat[1:], dtype=float)  # the first step warms caches
-    print(json.dumps(dict(loop=a.loop, vehicles=len(ids), steps=int(lat.size), median_us=float(np.median(lat)) / 1e3,
+    print(json.dumps(dict(loop=a.loop, vehicles=n, steps=int(lat.size), median_us=float(np.median(lat)) / 1e3,
                           p99_us=float(np.percentile(lat, 99)) / 1e3,
-                          vehicle_steps_per_second=len(ids) * lat.size / (lat.sum() / 1e9))))
+                          vehicle_steps_per_second=n * lat.size / (lat.sum() / 1e9))))
     return 0
+
+
+def drive(scene, law, steps, leader_v, subscribe):
+    """One run: the platoon inserted at rest, then `steps` steps of the control law. Returns
+    the time of each step [ns]."""
+    scene.insert()
+    sim, ids = scene.sim, scene.ids
+    offset = np.array(scene.start_offset)
+    start = None
+    veh = sim.vehicle
+    if subscribe:
+        import traci.constants as tc
+        for v in ids:
+            veh.subscribe(v, [tc.VAR_DISTANCE])
+    lat = []
+    for _ in range(steps):
+        t0 = time.perf_counter_ns()
+        if subscribe:
+            res = veh.getAllSubscriptionResults()
+            d = np.array([res[v][tc.VAR_DISTANCE] for v in ids])
+        else:
+            d = np.array([veh.getDistance(v) for v in ids])
+        pos = offset + d
+        if start is None:
+            start = pos.copy()
+        speeds = law.speeds(pos - start)
+        veh.setSpeed(ids[0], leader_v)
+        for v, s in zip(ids[1:], speeds.tolist()):
+            veh.setSpeed(v, s)
+        sim.simulationStep()
+        lat.append(time.perf_counter_ns() - t0)
+    return lat
 
 
 if __name__ == "__main__":

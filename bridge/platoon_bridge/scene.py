@@ -144,18 +144,7 @@ class Scene:
         self.lengths = [m.length for m in config.members]
         # Background traffic can come between members (state() reads the leader chain then).
         self.traffic = bool(config.routes or config.additional)
-        self.start_offset = [0.0] * len(self.ids)
-        self.clipped = bytearray(len(self.ids))
-        self.commanded: list[float] = [math.nan] * len(self.ids)
-        self.left_to_sumo: set[int] = set()  # members whose last command was NaN
-        self.speed_before = array("d", bytes(8 * len(self.ids)))  # the speeds of the last state
-        self.emergency: tuple[str, ...] = ()  # SUMO's emergency stops in the last step
-        self.arrived: set[str] = set()  # members that reached the end of the route
-        self.lane_changed = bytearray(len(self.ids))
-        self.lane = [""] * len(self.ids)
-        self._next_lanes: dict[str, set[str]] = {}
-        self._lane_ends: dict[tuple[str, str], bool] = {}
-        self.seq = 0
+        self._new_run()
         cmd = [
             sumo_binary("sumo-gui" if gui else "sumo"),
             "-n",
@@ -180,9 +169,31 @@ class Scene:
         if gui:
             cmd += ["--start", "true", "--quit-on-end", "true"]
         cmd += list(config.options)
+        self._cmd = cmd
         self.sim.start(cmd)
         self._closed = False
         self.geo = _geo_reference(resolve(config.net))
+
+    def reload(self) -> None:
+        """The same scene again in the running SUMO (``load``, as TraCI ensembles reuse one
+        SUMO), ready for :meth:`insert`."""
+        self.sim.load(self._cmd[1:])
+        self._new_run()
+
+    def _new_run(self) -> None:
+        """The per-run state, before :meth:`insert`."""
+        self.start_offset = [0.0] * len(self.ids)
+        self.clipped = bytearray(len(self.ids))
+        self.commanded: list[float] = [math.nan] * len(self.ids)
+        self.left_to_sumo: set[int] = set()  # members whose last command was NaN
+        self.speed_before = array("d", bytes(8 * len(self.ids)))  # the speeds of the last state
+        self.emergency: tuple[str, ...] = ()  # SUMO's emergency stops in the last step
+        self.arrived: set[str] = set()  # members that reached the end of the route
+        self.lane_changed = bytearray(len(self.ids))
+        self.lane = [""] * len(self.ids)
+        self._next_lanes: dict[str, set[str]] = {}
+        self._lane_ends: dict[tuple[str, str], bool] = {}
+        self.seq = 0
 
     def close(self) -> None:
         if not self._closed:

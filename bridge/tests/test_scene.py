@@ -252,3 +252,25 @@ def _segment_distance(x, y, a, b):
     dx, dy = bx - ax, by - ay
     t = 0.0 if dx == dy == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
     return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
+
+
+def test_reload_runs_the_same_scene_again_in_the_same_sumo():
+    """``reload`` (``load`` in the running SUMO, as an ensemble that reuses one SUMO does) gives
+    a run identical to the first: the same insertion and the same states under the same
+    commands."""
+
+    def run(s):
+        states = [s.insert()]
+        for k in range(20):
+            states.append(s.step(cmd(k, [10.0 + k, 9.0 + k, 8.0 + k])))
+
+        def same(a):  # NaN (the leader's gap) compares equal to itself here
+            return [None if math.isnan(v) else v for v in a]
+
+        return [(list(st.position), list(st.speed), same(st.gap), bytes(st.flags)) for st in states]
+
+    with Scene(config=config()) as s:
+        first = run(s)
+        s.reload()
+        assert s.seq == 0 and s.sim.simulation.getTime() == 0.0
+        assert run(s) == first

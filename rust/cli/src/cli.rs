@@ -186,8 +186,9 @@ pub enum Command {
         /// One repetition per figure instead of the median of three.
         #[arg(long)]
         quick: bool,
-        /// Only these parts (repeat or comma-separate): monte-carlo, cosim, analysis, markov.
-        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "analysis", "markov"])]
+        /// Only these parts (repeat or comma-separate): monte-carlo, cosim, ensemble, analysis,
+        /// markov.
+        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov"])]
         only: Vec<String>,
     },
 }

@@ -523,8 +523,8 @@ pub fn write_report(dir: &Path) -> Result<()> {
     if let Some(d) = summary["detectable"]["sentence"].as_str() {
         write!(
             html,
-            "<p><b>What {} runs can see.</b> {}{}. These are the smallest errors the test would detect with probability 0.9 at the point of the \
-             largest predicted variance; below them, a wrong prediction would pass as well as a right one.</p>",
+            "<p><b>What {} runs can see.</b> {}{}. These are the smallest errors the test would detect with probability 0.9, at the points named \
+             (the variance where the runs see it best, the mean at a typical point); below them, a wrong prediction would pass as well as a right one.</p>",
             summary["runs"],
             esc(&d[..1].to_uppercase()),
             esc(&d[1..]),

@@ -168,11 +168,43 @@ impl Drop for BridgeProcess {
 /// What a worker's `next` query is answered with.
 #[derive(Debug, Clone, PartialEq)]
 enum Next {
-    /// No run ready yet: no reply, the worker asks again.
+    /// No run ready yet: the query is held until one is (or until a newer query replaces it,
+    /// when the worker's own timeout has passed), so that the worker starts the run at once.
     Wait,
     Run(String),
     /// No more runs: an empty reply.
     Done,
+}
+
+/// The worker's `next` state, and its query held while no run is ready.
+struct Handoff {
+    next: Next,
+    pending: Option<zenoh::query::Query>,
+}
+
+impl Handoff {
+    /// Answers `q` from the current state, or holds it while there is nothing to say.
+    fn answer(&mut self, q: zenoh::query::Query) {
+        let reply = match &self.next {
+            Next::Wait => {
+                self.pending = Some(q); // an older one is dropped: the worker has asked again
+                return;
+            }
+            Next::Run(run_id) => run_id.clone(),
+            Next::Done => String::new(),
+        };
+        if q.reply(q.key_expr().clone(), reply).wait().is_ok() && self.next != Next::Done {
+            self.next = Next::Wait;
+        }
+    }
+
+    /// A new state; a held query is answered with it at once.
+    fn set(&mut self, next: Next) {
+        self.next = next;
+        if let Some(q) = self.pending.take() {
+            self.answer(q);
+        }
+    }
 }
 
 /// The coordinator's end of one worker bridge of a pool (`python -m platoon_bridge --worker`),
@@ -182,7 +214,7 @@ enum Next {
 pub struct WorkerHandle {
     pub id: String,
     pool: String,
-    next: std::sync::Arc<std::sync::Mutex<Next>>,
+    next: std::sync::Arc<std::sync::Mutex<Handoff>>,
     _queryable: zenoh::query::Queryable<()>,
     alive: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     gone: bool,
@@ -191,21 +223,14 @@ pub struct WorkerHandle {
 impl WorkerHandle {
     /// The coordinator's end for worker `id` of `pool`.
     pub fn new(session: &zenoh::Session, pool: &str, id: &str) -> Result<Self, CosimError> {
-        let next = std::sync::Arc::new(std::sync::Mutex::new(Next::Wait));
+        let next = std::sync::Arc::new(std::sync::Mutex::new(Handoff {
+            next: Next::Wait,
+            pending: None,
+        }));
         let answer = next.clone();
         let queryable = z(session
             .declare_queryable(keys::pool_next(pool, id))
-            .callback(move |q| {
-                let mut n = answer.lock().expect("lock");
-                let reply = match &*n {
-                    Next::Wait => return,
-                    Next::Run(run_id) => run_id.clone(),
-                    Next::Done => String::new(),
-                };
-                if q.reply(q.key_expr().clone(), reply).wait().is_ok() && *n != Next::Done {
-                    *n = Next::Wait;
-                }
-            })
+            .callback(move |q| answer.lock().expect("lock").answer(q))
             .wait())?;
         let alive = z(session
             .liveliness()
@@ -232,7 +257,7 @@ impl WorkerHandle {
 
     /// Tells the worker there are no more runs (a local worker exits on that).
     pub fn finish(&self) {
-        *self.next.lock().expect("lock") = Next::Done;
+        self.next.lock().expect("lock").set(Next::Done);
     }
 
     pub fn pool(&self) -> &str {
@@ -341,7 +366,11 @@ pub fn run_on(
 
     let mut geom: Option<platoon_wire::Geometry> = None;
     // Everything for the run is declared: now the worker may start it.
-    *worker.next.lock().expect("lock") = Next::Run(run_id.clone());
+    worker
+        .next
+        .lock()
+        .expect("lock")
+        .set(Next::Run(run_id.clone()));
 
     for k in 0..=s.steps {
         let timeout = if k == 0 {

@@ -7,6 +7,7 @@
 
 mod analysis;
 mod cosim;
+mod ensemble;
 mod monte_carlo;
 
 use anyhow::Result;
@@ -150,6 +151,9 @@ pub fn run(
     }
     if part("cosim") {
         cosim::cosim_four_ways(&mut rows, &[11, 100, 1000])?;
+    }
+    if part("ensemble") {
+        ensemble::ensemble(&mut rows, if quick { 30 } else { 300 })?;
     }
     if part("analysis") {
         analysis::analysis(&mut rows, reps, dense_max, numpy_max);
