@@ -185,3 +185,50 @@ fn a_bad_expect_table_is_bad_input_and_nothing_is_written() {
     );
     assert!(!junit.exists());
 }
+
+/// `--cosim`: the conclusion is checked on SUMO runs (real SUMO and Zenoh), here 30 runs of the
+/// straight road, which the calibrated test calls inconclusive at that count.
+#[test]
+fn a_conclusion_is_checked_on_co_simulated_runs() {
+    let dir = scratch("check-cosim");
+    let text = std::fs::read_to_string(root().join("sumo_scenarios/straight/straight.toml"))
+        .unwrap()
+        .replace(
+            "net = \"straight.net.xml\"",
+            &format!(
+                "net = {:?}",
+                root()
+                    .join("sumo_scenarios/straight/straight.net.xml")
+                    .display()
+                    .to_string()
+            ),
+        );
+    let file = dir.join("straight.toml");
+    std::fs::write(
+        &file,
+        text + "\n[expect]\nverdict = \"mss\"\nconclusion = \"inconclusive\"\n",
+    )
+    .unwrap();
+    let out = platoon(&[
+        "check",
+        file.to_str().unwrap(),
+        "--runs",
+        "30",
+        "--cosim",
+        "--out",
+        dir.join("runs").to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("conclusion: expected inconclusive, got inconclusive")
+            && stdout.contains("30 SUMO runs"),
+        "{stdout}"
+    );
+    assert!(dir.join("runs/straight/cosim.mcap").exists());
+}
