@@ -112,9 +112,11 @@ class State:
         if {len(self.speed), len(self.gap), len(self.between), len(self.flags)} != {n}:
             raise WireError("arrays of different lengths")
         version = 2 if any(len(getattr(self, name)) for name in WORLD) else 1
-        world = [getattr(self, name) if len(getattr(self, name)) else _nan(n) for name in WORLD]
-        if version == 2 and any(len(w) != n for w in world):
-            raise WireError("arrays of different lengths")
+        world = []
+        if version == 2:  # the common version-1 path builds nothing
+            world = [getattr(self, name) if len(getattr(self, name)) else _nan(n) for name in WORLD]
+            if any(len(w) != n for w in world):
+                raise WireError("arrays of different lengths")
         body = b"".join(
             (
                 _HEADER.pack(MAGIC, version, KIND_STATE, self.seq),
@@ -123,7 +125,7 @@ class State:
                 _bytes(array("d", self.position)),
                 _bytes(array("d", self.speed)),
                 _bytes(array("d", self.gap)),
-                *(_bytes(array("d", w)) for w in world if version == 2),
+                *(_bytes(array("d", w)) for w in world),
                 _bytes(array("I", self.between)),
                 bytes(self.flags),
             )

@@ -282,22 +282,24 @@ impl Recorder {
         variance: &[f64],
         simulated: (&[f64], &[f64]),
     ) -> McapResult<()> {
-        let schema = schema(
-            "platoon.EnsembleStatistics",
-            &[
-                ("step", "integer"),
-                ("runs", "integer"),
-                ("predicted_mean", "number[]"),
-                ("predicted_variance", "number[]"),
-                ("predicted_lo", "number[]"),
-                ("predicted_hi", "number[]"),
-                ("simulated_mean", "number[]"),
-                ("simulated_variance", "number[]"),
-            ],
-        );
+        static SCHEMA: std::sync::LazyLock<Vec<u8>> = std::sync::LazyLock::new(|| {
+            schema(
+                "platoon.EnsembleStatistics",
+                &[
+                    ("step", "integer"),
+                    ("runs", "integer"),
+                    ("predicted_mean", "number[]"),
+                    ("predicted_variance", "number[]"),
+                    ("predicted_lo", "number[]"),
+                    ("predicted_hi", "number[]"),
+                    ("simulated_mean", "number[]"),
+                    ("simulated_variance", "number[]"),
+                ],
+            )
+        });
         let c = self.channel_for(
             TOPIC_ENSEMBLE,
-            ("platoon.EnsembleStatistics", "jsonschema", &schema),
+            ("platoon.EnsembleStatistics", "jsonschema", &SCHEMA),
             "json",
         )?;
         let band = |sign: f64| -> Vec<f64> {

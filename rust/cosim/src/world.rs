@@ -71,13 +71,16 @@ struct RunTracking<'a> {
 /// Kept run `run`'s tracking errors at step `step`, JSON on `/run/<r>/tracking`: recorded, and
 /// streamed live.
 pub fn run_tracking(run: u64, step: u64, zeta: &[f64]) -> ViewMessage {
-    let schema = crate::record::schema(
-        "platoon.RunTracking",
-        &[("step", "integer"), ("zeta", "number[]")],
-    );
+    // Built once: it goes with every message, for the channel made on first use.
+    static SCHEMA: std::sync::LazyLock<Vec<u8>> = std::sync::LazyLock::new(|| {
+        crate::record::schema(
+            "platoon.RunTracking",
+            &[("step", "integer"), ("zeta", "number[]")],
+        )
+    });
     ViewMessage {
         topic: crate::record::topic_run_tracking(run),
-        schema: foxglove::Schema::new("platoon.RunTracking", "jsonschema", schema),
+        schema: foxglove::Schema::new("platoon.RunTracking", "jsonschema", SCHEMA.as_slice()),
         encoding: "json",
         data: serde_json::to_vec(&RunTracking { step, zeta }).expect("JSON"),
     }

@@ -19,42 +19,38 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
     let (steps, vehicles) = (s.steps, s.vehicles.len() + 1);
     let tmp = std::env::temp_dir().join(format!("platoon-bench-ensemble-{}", std::process::id()));
     let exe = std::env::current_exe()?;
-    // This project, end to end: the process, its bridges, every run, the files written.
-    let ours = |workers: usize| -> Option<f64> {
-        let dir = tmp.join(format!("w{workers}"));
+    // Wall clock of a command from start to end; `None` (with its error printed) on failure.
+    let timed = |mut cmd: std::process::Command, what: &str| -> Option<f64> {
         let started = std::time::Instant::now();
-        let o = std::process::Command::new(&exe)
-            .args(["cosim", scene.to_str()?, "--runs", &runs.to_string()])
-            .args(["--workers", &workers.to_string(), "--out"])
-            .arg(&dir)
-            .output()
-            .ok()?;
+        let o = cmd.output().ok()?;
         let t = started.elapsed().as_secs_f64();
         if !o.status.success() {
             eprintln!(
-                "ensemble ({workers} workers): {}",
+                "ensemble ({what}): {}",
                 String::from_utf8_lossy(&o.stderr).trim()
             );
             return None;
         }
         Some(t)
     };
+    // This project, end to end: the process, its bridges, every run, the files written.
+    let ours = |workers: usize| -> Option<f64> {
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["cosim", scene.to_str()?, "--runs", &runs.to_string()])
+            .args(["--workers", &workers.to_string(), "--out"])
+            .arg(tmp.join(format!("w{workers}")));
+        timed(cmd, &format!("{workers} workers"))
+    };
     let baseline = |lp: &str| -> Option<f64> {
-        let started = std::time::Instant::now();
-        let o = std::process::Command::new(&py)
-            .arg(root.join("tools/cosim_baselines.py"))
-            .args([scene.to_str()?, "--loop", lp, "--runs", &runs.to_string()])
-            .output()
-            .ok()?;
-        let t = started.elapsed().as_secs_f64();
-        if !o.status.success() {
-            eprintln!(
-                "ensemble baseline {lp}: {}",
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-            return None;
-        }
-        Some(t)
+        let mut cmd = std::process::Command::new(&py);
+        cmd.arg(root.join("tools/cosim_baselines.py")).args([
+            scene.to_str()?,
+            "--loop",
+            lp,
+            "--runs",
+            &runs.to_string(),
+        ]);
+        timed(cmd, &format!("baseline {lp}"))
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let measured = [
