@@ -203,30 +203,74 @@ fn motorway_reports_its_departures_from_the_model() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-/// Concurrent bridges change nothing: the same scenario and seed give byte-identical
-/// statistics, summary and recording with one worker and with three.
+/// Neither the batch size nor the worker count changes anything on the ideal road: the same
+/// scenario and seed give byte-identical statistics, summary, recording, report and kept
+/// trajectories run alone (`--batch 1`, the scene's own net), in batches of 3 or 5 runs per
+/// SUMO on tiled copies of the net, and in the default batch, with one to three workers. So
+/// batched trajectories equal the unbatched ones exactly (bit for bit, well within 1e-9 m).
+/// The timings show the batches were really used.
 #[test]
-fn results_do_not_depend_on_the_worker_count() {
+fn results_do_not_depend_on_the_batch_or_the_worker_count() {
     let _ = python();
-    let (one, three) = (scratch("cosim-workers-1"), scratch("cosim-workers-3"));
-    run_ok(
-        "cosim",
-        "sumo_scenarios/straight/straight.toml",
-        &one,
-        &["--runs", "3", "--workers", "1"],
-    );
-    run_ok(
-        "cosim",
-        "sumo_scenarios/straight/straight.toml",
-        &three,
-        &["--runs", "3", "--workers", "3"],
-    );
-    for name in ["stats.csv", "summary.json", "cosim.mcap", "report.html"] {
-        assert_eq!(
-            std::fs::read(one.join(name)).unwrap(),
-            std::fs::read(three.join(name)).unwrap(),
-            "{name}"
+    let configs = [("1", "1"), ("3", "2"), ("5", "1"), ("", "3")];
+    let dirs: Vec<_> = configs
+        .iter()
+        .map(|(b, w)| {
+            let dir = scratch(&format!("cosim-batch-{b}-workers-{w}"));
+            let mut args = vec!["--runs", "7", "--workers", w, "--keep-trajectories", "2"];
+            if !b.is_empty() {
+                args.extend(["--batch", b]);
+            }
+            run_ok("cosim", "sumo_scenarios/straight/straight.toml", &dir, &args);
+            dir
+        })
+        .collect();
+    for dir in &dirs[1..] {
+        for name in [
+            "stats.csv",
+            "summary.json",
+            "cosim.mcap",
+            "report.html",
+            "trajectories.csv",
+        ] {
+            assert!(
+                std::fs::read(dirs[0].join(name)).unwrap() == std::fs::read(dir.join(name)).unwrap(),
+                "{name} of {} differs from the unbatched run",
+                dir.display()
+            );
+        }
+    }
+    // Runs 0 and 1 (kept, with views) alone; the other five in batches of B.
+    for (dir, largest) in dirs.iter().zip([1, 3, 5, 5]) {
+        let t: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("timing.json")).unwrap()).unwrap();
+        assert_eq!(t["largest_batch"], largest, "{}", dir.display());
+        assert_eq!(t["runs_with_timing"], 7, "{}", dir.display());
+    }
+}
+
+/// With background traffic a run's traffic depends on the batch it is in (SUMO draws every
+/// vehicle's randomness from streams the copies share: README, "Batched ensembles"), so the
+/// files are reproducible for a seed and a batch size, whatever the workers, and differ
+/// between batch sizes. Checked so that the README stays true.
+#[test]
+fn with_traffic_the_files_depend_on_the_batch_size_not_the_workers() {
+    let _ = python();
+    let run = |b: &str, w: &str| {
+        let dir = scratch(&format!("cosim-motorway-batch-{b}-workers-{w}"));
+        run_ok(
+            "cosim",
+            "sumo_scenarios/motorway/motorway.toml",
+            &dir,
+            &["--runs", "6", "--batch", b, "--workers", w],
         );
+        dir
+    };
+    let (a, b, c) = (run("3", "1"), run("3", "2"), run("1", "2"));
+    for name in ["stats.csv", "summary.json", "cosim.mcap"] {
+        let read = |d: &Path| std::fs::read(d.join(name)).unwrap();
+        assert!(read(&a) == read(&b), "{name}: batches of 3, one worker or two");
+        assert!(read(&a) != read(&c), "{name}: batches of 3 against runs alone");
     }
 }
 

@@ -47,7 +47,8 @@ fn router_ensemble_survives_a_killed_worker() {
     let out_dir = dir.join("out");
     let mut coordinator = Killed(
         cosim_straight()
-            .args(["--runs", runs, "--external-workers", "--pool", &pool])
+            // Batches of four: the killed worker loses the four runs of its batch.
+            .args(["--runs", runs, "--batch", "4", "--external-workers", "--pool", &pool])
             .args([
                 "--zenoh-config",
                 cfg.to_str().unwrap(),
@@ -82,12 +83,14 @@ fn router_ensemble_survives_a_killed_worker() {
     let said: Vec<String> = coord_err.try_iter().collect();
     assert!(status.success(), "{}", said.join("\n"));
     assert!(
-        said.iter()
-            .any(|l| l.contains("worker w0") && l.contains("goes back in the queue")),
-        "the killed worker's run was requeued: {said:?}"
+        said.iter().any(|l| l.contains("worker w0")
+            && l.contains("its batch of runs")
+            && l.contains("goes back in the queue")),
+        "the killed worker's batch was requeued: {said:?}"
     );
 
-    // Every run once, and the same numbers as an undisturbed local run with the same seed.
+    // Every run once, and the same numbers as an undisturbed local run with the same seed
+    // (in its default batches, all 36 runs in one SUMO).
     let local = dir.join("local");
     run_ok(
         "cosim",

@@ -8,12 +8,14 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// `platoon cosim straight --runs R --workers 1 ...` with the bridge fault `fault`.
-fn cosim_with_fault(fault: &str, dir: &Path, runs: &str) -> Output {
+/// `platoon cosim straight --runs R --workers 1 --batch B ...` with the bridge fault `fault`.
+fn cosim_with_fault(fault: &str, dir: &Path, runs: &str, batch: &str) -> Output {
     cosim_straight()
         .args([
             "--runs",
             runs,
+            "--batch",
+            batch,
             "--workers",
             "1",
             "--step-timeout",
@@ -61,14 +63,24 @@ print(json.dumps({"counts": counts, "clean": clean}))
 
 /// The bridge SIGKILLs itself in run 2 at step 50. Its liveliness token goes, so the controller
 /// notices at once (not by the step timeout), fails naming the run and the step, and keeps the
-/// two completed runs: recorded, compared and reported, with the failed run stated.
+/// two completed runs: recorded, compared and reported, with the failed run stated. Alone
+/// (`--batch 1`) and in batches of two, where run 2's batch (runs 2 and 3) is lost with it.
 #[test]
 fn a_killed_bridge_fails_the_run_and_keeps_the_others() {
-    let dir = scratch("fault-kill");
-    let out = cosim_with_fault("kill:2:50", &dir, "5");
+    for batch in ["1", "2"] {
+        let dir = scratch(&format!("fault-kill-{batch}"));
+        killed_bridge(&dir, batch);
+    }
+}
+
+fn killed_bridge(dir: &Path, batch: &str) {
+    let out = cosim_with_fault("kill:2:50", dir, "5", batch);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");
     assert!(err.contains("run 2 (") && err.contains("step 50"), "{err}");
+    if batch == "2" {
+        assert!(err.contains("batch of runs 2..3"), "{err}");
+    }
     assert!(
         err.contains("the bridge is gone"),
         "noticed through liveliness: {err}"
@@ -90,9 +102,36 @@ fn a_killed_bridge_fails_the_run_and_keeps_the_others() {
 }
 
 /// A lost, a duplicated and a reordered state message: the sequence numbers catch each one, and
-/// the run fails loudly with its run and step.
+/// the run fails loudly with its run and step; alone, and in batches of two (run 1 then
+/// shares its batch message with run 0, and both are lost: the run before the batch is kept).
 #[test]
 fn lost_duplicated_and_reordered_messages_fail_loudly() {
+    for (fault, says) in [
+        (
+            "drop:2:30",
+            "step 30: batch of runs 2..3: no state from the bridge within 2.0 s",
+        ),
+        (
+            "duplicate:2:30",
+            "step 31: batch of runs 2..3: states for step 30 arrived at step 31: lockstep broken",
+        ),
+        (
+            "reorder:2:30",
+            "step 30: batch of runs 2..3: states for step 29 arrived at step 30: lockstep broken",
+        ),
+    ] {
+        let dir = scratch(&format!("fault-b2-{}", fault.replace(':', "-")));
+        let out = cosim_with_fault(fault, &dir, "5", "2");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{fault}: {err}");
+        assert!(
+            err.contains("run 2 (") && err.contains(says),
+            "{fault}: {err}"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["runs"], 2, "{fault}: the batch before is kept");
+    }
     for (fault, says) in [
         (
             "drop:1:30",
@@ -108,7 +147,7 @@ fn lost_duplicated_and_reordered_messages_fail_loudly() {
         ),
     ] {
         let dir = scratch(&format!("fault-{}", fault.replace(':', "-")));
-        let out = cosim_with_fault(fault, &dir, "3");
+        let out = cosim_with_fault(fault, &dir, "3", "1");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{fault}: {err}");
         assert!(

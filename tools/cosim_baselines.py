@@ -100,15 +100,23 @@ def scene_config(path):
     with open(path, "rb") as fh:
         doc = tomllib.load(fh)
     sumo = doc["sumo"]
-    net = os.path.join(os.path.dirname(os.path.abspath(path)), sumo["net"])
+    here = os.path.dirname(os.path.abspath(path))
+    net = os.path.join(here, sumo["net"])
     members = [Member("leader", 5.0, 0.0)]
     k = 1
     for v in doc["vehicles"]:
         for _ in range(v.get("count", 1)):
             members.append(Member(f"f{k}", float(v.get("length", 5.0)), float(v.get("min_gap", 2.0))))
             k += 1
+    vt = sumo.get("vtype", {})
     return SceneConfig(net=net, route=list(sumo["route"]), members=members, step_length=float(doc["step_length"]),
-                       depart_pos=float(sumo["depart_pos"]), seed=1)
+                       depart_pos=float(sumo["depart_pos"]), seed=int(doc.get("channels", {}).get("seed", 1)),
+                       routes=[os.path.join(here, r) for r in sumo.get("routes", [])],
+                       additional=[os.path.join(here, a) for a in sumo.get("additional", [])],
+                       depart_lane=int(sumo.get("depart_lane", 0)),
+                       respect_limits=bool(sumo.get("respect_limits", False)),
+                       vtype={k: float(v) for k, v in vt.items()},
+                       leader_driven_by_sumo=doc["leader"].get("driven_by") == "sumo")
 
 
 def main(argv=None):
@@ -126,7 +134,8 @@ def main(argv=None):
         print(f"error: {exc}", file=sys.stderr)
         return 2
     steps = a.steps or sc["steps"]
-    leader_v = sc["leader"][1] if sc["leader"][0] == "speed" else 0.0
+    # A leader driven by SUMO gets no command (NaN: the bridge's convention).
+    leader_v = None if cfg.leader_driven_by_sumo else (sc["leader"][1] if sc["leader"][0] == "speed" else 0.0)
     scene = Scene(config=cfg, traci=a.loop != "libsumo")
     t_start = time.perf_counter()
     try:
@@ -175,7 +184,8 @@ def drive(scene, law, steps, leader_v, subscribe):
         if start is None:
             start = pos.copy()
         speeds = law.speeds(pos - start)
-        veh.setSpeed(ids[0], leader_v)
+        if leader_v is not None:
+            veh.setSpeed(ids[0], leader_v)
         for v, s in zip(ids[1:], speeds.tolist()):
             veh.setSpeed(v, s)
         sim.simulationStep()

@@ -51,8 +51,10 @@ python3 - "$out/cosim/straight/timing.json" >> "$out/REPORT.md" <<'PY'
 import json, sys
 t = json.load(open(sys.argv[1]))
 print()
+batch = t.get("largest_batch", 1)
 print(f"Bridge round trip per step on the straight scene (Zenoh both ways and both encodings, without the "
-      f"SUMO step; wall clock, so not part of the reproducible files): median {t['round_trip_us']['median']:.0f} µs, "
+      f"SUMO step; wall clock, so not part of the reproducible files; one step moves a batch of up to {batch} runs "
+      f"in one SUMO): median {t['round_trip_us']['median']:.0f} µs, "
       f"p99 {t['round_trip_us']['p99']:.0f} µs; SUMO step median {t['sumo_step_us']['median']:.0f} µs.")
 PY
 {

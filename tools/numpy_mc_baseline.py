@@ -167,7 +167,8 @@ def load_scenario(path):
     ld = doc["leader"]; wl = w + ": [leader]"
     if not isinstance(ld, dict):
         raise ScenarioError("%s: must be a table" % wl)
-    _check_keys(ld, ("speed", "initial_speed", "segments"), wl)
+    # driven_by = "sumo" (co-simulation only): the linear model keeps the nominal speed.
+    _check_keys(ld, ("speed", "initial_speed", "segments", "driven_by"), wl)
     if "speed" in ld:
         if "segments" in ld or "initial_speed" in ld:
             raise ScenarioError("%s: give either 'speed' or 'initial_speed'/'segments'" % wl)

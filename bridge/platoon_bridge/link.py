@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import zenoh
 
 from . import contract, wire
-from .scene import Scene, SceneConfig, SceneError
+from .scene import Batch, Scene, SceneConfig, SceneError
 
 EXIT_OK = contract.EXIT["ok"]
 EXIT_PROTOCOL = contract.EXIT["protocol"]
@@ -82,18 +82,22 @@ class Fault:
     last: bytes = b""
 
     @classmethod
-    def from_env(cls, run: int) -> Fault:
+    def from_env(cls, runs: list[int]) -> Fault:
+        """The fault of ``PLATOON_BRIDGE_FAULT`` if its run is one of ``runs`` (a batch's: the
+        fault is then on the batch's message, which holds the run's state)."""
         spec = os.environ.get("PLATOON_BRIDGE_FAULT", "")
         if not spec:
             return cls()
         kind, r, k = spec.split(":")
         if kind not in ("drop", "duplicate", "reorder", "kill"):
             raise ValueError(f"PLATOON_BRIDGE_FAULT: unknown kind {kind!r}")
-        return cls(kind=kind, run=int(r), step=int(k)) if int(r) == run else cls()
+        return cls(kind=kind, run=int(r), step=int(k)) if int(r) in runs else cls()
 
     def publish(self, publisher, state: wire.State) -> None:
-        payload = state.encode()
-        if state.seq == self.step:
+        self.put(publisher, state.encode(), state.seq)
+
+    def put(self, publisher, payload: bytes, seq: int) -> None:
+        if seq == self.step:
             if self.kind == "kill":
                 os.kill(os.getpid(), signal.SIGKILL)
             if self.kind == "drop":
@@ -138,6 +142,8 @@ class Link:
             run = int(scene_json.get("run", 0))
             config = SceneConfig.from_json(scene_json["scene"])
             publisher = session.declare_publisher(wire.state_key(self.run_id))
+            if scene_json.get("batch"):
+                return self._run_batch(session, inbox, publisher, config, steps, list(scene_json["batch"]))
             with Scene(config=config, gui=gui, run=run) as scene:
                 state = scene.insert()
                 # The geometry goes first: the controller has it once the first state is there.
@@ -148,7 +154,7 @@ class Link:
                 try:
                     t_state = time.perf_counter_ns()
                     publisher.put(state.encode())
-                    fault = Fault.from_env(run)
+                    fault = Fault.from_env([run])
                     for k in range(steps):
                         command = self._next_command(inbox, k)
                         t_command = time.perf_counter_ns()
@@ -165,6 +171,55 @@ class Link:
         finally:
             watch.undeclare()
             sub.undeclare()
+
+    def _run_batch(self, session, inbox, publisher, config: SceneConfig, steps: int, runs: list[int]) -> int:
+        """The runs of a batch in one SUMO: one batch message of states per step, one of
+        commands back (each run's message whole, in the batch's order)."""
+        with Batch(config=config, runs=runs) as batch:
+            states = batch.insert()
+            token = session.liveliness().declare_token(wire.bridge_alive_key(self.run_id))
+            round_trip_ns: list[int] = []
+            sumo_step_ns: list[int] = []
+            try:
+                t_state = time.perf_counter_ns()
+                publisher.put(wire.encode_batch(0, [s.encode() for s in states]))
+                fault = Fault.from_env(runs)
+                for k in range(steps):
+                    commands = self._next_batch(inbox, k, runs)
+                    t_command = time.perf_counter_ns()
+                    round_trip_ns.append(t_command - t_state)
+                    states = batch.step(commands)
+                    t_state = time.perf_counter_ns()
+                    sumo_step_ns.append(t_state - t_command)
+                    fault.put(publisher, wire.encode_batch(k + 1, [s.encode() for s in states]), k + 1)
+                timing = {"round_trip_ns": round_trip_ns, "sumo_step_ns": sumo_step_ns}
+                session.put(wire.timing_key(self.run_id), json.dumps(timing))
+            finally:
+                token.undeclare()
+        return EXIT_OK
+
+    def _next_batch(self, inbox: queue.Queue, k: int, runs: list[int]) -> list[wire.Command]:
+        """The batch of commands of step ``k``, one per run of the batch, in order."""
+        payload = self._next_payload(inbox, k)
+        try:
+            seq, parts = wire.decode_batch(payload)
+            commands = [wire.Command.decode(p) for p in parts]
+        except wire.WireError as e:
+            raise LinkError(
+                f"run {self.run_id}: bad batch of commands at step {k}: {e}", EXIT_PROTOCOL
+            ) from None
+        if seq != k or any(c.seq != k for c in commands):
+            raise LinkError(
+                f"run {self.run_id}: commands for step {seq} arrived at step {k}: lockstep broken "
+                "(a message was lost, repeated or reordered)",
+                EXIT_PROTOCOL,
+            )
+        if [c.run for c in commands] != runs:
+            got = [c.run for c in commands]
+            raise LinkError(
+                f"run {self.run_id}: commands for runs {got}, the batch has {runs}", EXIT_PROTOCOL
+            )
+        return commands
 
     def _scene(self, session: zenoh.Session, inbox: queue.Queue) -> dict:
         """The scene of the run, asked for until it comes. Each query waits at most a second,
@@ -187,6 +242,21 @@ class Link:
         )
 
     def _next_command(self, inbox: queue.Queue, k: int) -> wire.Command:
+        payload = self._next_payload(inbox, k)
+        try:
+            command = wire.Command.decode(payload)
+        except wire.WireError as e:
+            raise LinkError(f"run {self.run_id}: bad command at step {k}: {e}", EXIT_PROTOCOL) from None
+        if command.seq != k:
+            raise LinkError(
+                f"run {self.run_id}: command for step {command.seq} arrived at step {k}: lockstep broken "
+                "(a message was lost, repeated or reordered)",
+                EXIT_PROTOCOL,
+            )
+        return command
+
+    def _next_payload(self, inbox: queue.Queue, k: int) -> bytes:
+        """The next message from the controller, for step ``k``."""
         deadline = time.monotonic() + self.timeout
         while True:
             left = deadline - time.monotonic()
@@ -203,17 +273,7 @@ class Link:
                     raise LinkError(gone, EXIT_GONE) from None
         if kind == "gone":
             raise LinkError(f"run {self.run_id}: the controller is gone at step {k}", EXIT_GONE)
-        try:
-            command = wire.Command.decode(payload)
-        except wire.WireError as e:
-            raise LinkError(f"run {self.run_id}: bad command at step {k}: {e}", EXIT_PROTOCOL) from None
-        if command.seq != k:
-            raise LinkError(
-                f"run {self.run_id}: command for step {command.seq} arrived at step {k}: lockstep broken "
-                "(a message was lost, repeated or reordered)",
-                EXIT_PROTOCOL,
-            )
-        return command
+        return payload
 
 
 def next_run(

@@ -27,7 +27,9 @@ import math
 import operator
 import os
 import re
+import xml.etree.ElementTree as ET
 from array import array
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from itertools import pairwise
 from typing import Any, Self
@@ -37,6 +39,8 @@ import sumo  # first: it points SUMO_HOME at the package with bin/
 from . import contract, wire
 from .lanes import lane_plan
 from .nets import sumo_binary
+from .tiles import prefix as tile_prefix
+from .tiles import prefixed, tiled
 
 # Options the bridge sets itself; a scene's extra options must not repeat them.
 BRIDGE_OPTIONS = contract.BRIDGE_SUMO_OPTIONS
@@ -53,6 +57,28 @@ MOTION = contract.MOTION
 CAUSE_RANGE_M = 30.0
 LEADER_SEARCH_M = 2000.0
 MAX_BETWEEN = 64
+
+
+@dataclass(frozen=True)
+class StepEvents:
+    """libsumo's reports of the last step that concern every vehicle."""
+
+    time: float
+    collided: frozenset[str]
+    teleported: frozenset[str]
+    emergency: tuple[str, ...]
+    arrived: tuple[str, ...]
+
+    @classmethod
+    def of(cls, sim: Any) -> StepEvents:
+        s = sim.simulation
+        return cls(
+            time=s.getTime(),
+            collided=frozenset(s.getCollidingVehiclesIDList()),
+            teleported=frozenset(s.getStartingTeleportIDList()),
+            emergency=tuple(s.getEmergencyStoppingVehiclesIDList()),
+            arrived=tuple(s.getArrivedIDList()),
+        )
 
 
 @dataclass(frozen=True)
@@ -124,53 +150,91 @@ def resolve(path: str) -> str:
     return full
 
 
-class Scene:
-    """One SUMO run of a platoon."""
+def _sumo_command(
+    config: SceneConfig, *, gui: bool, net: str, routes: list[str], additional: list[str]
+) -> list[str]:
+    """The SUMO command line of a scene: the bridge's own options, the files, the scene's options."""
+    for opt in config.options:
+        if opt.split("=")[0] in BRIDGE_OPTIONS:
+            raise SceneError(f"SUMO option {opt} is set by the bridge itself")
+    if config.lane_changes not in LANE_CHANGE_MODE:
+        raise SceneError(f"sumo.lane_changes: {config.lane_changes!r}: expected 'off' or 'strategic'")
+    cmd = [
+        sumo_binary("sumo-gui" if gui else "sumo"),
+        "-n",
+        net,
+        "--step-length",
+        repr(config.step_length),
+        "--seed",
+        str(config.seed),
+        "--time-to-teleport",
+        "-1",
+        "--collision.action",
+        "warn",
+        "--no-step-log",
+        "true",
+    ]
+    if routes:
+        cmd += ["-r", ",".join(routes)]
+    if additional:
+        cmd += ["-a", ",".join(additional)]
+    if gui:
+        cmd += ["--start", "true", "--quit-on-end", "true"]
+    return cmd + list(config.options)
 
-    def __init__(self, *, config: SceneConfig, gui: bool = False, run: int = 0, traci: bool = False) -> None:
+
+class Scene:
+    """One SUMO run of a platoon; or, in a batch (:class:`Batch`), one copy of the scene in a
+    SUMO that several runs share."""
+
+    def __init__(
+        self,
+        *,
+        config: SceneConfig,
+        gui: bool = False,
+        run: int = 0,
+        traci: bool = False,
+        shared: tuple[object, str] | None = None,
+    ) -> None:
         """``gui`` runs ``sumo-gui`` through TraCI; ``traci`` runs headless ``sumo`` through
-        TraCI's socket instead of in-process libsumo (the benchmark's baseline loops)."""
-        for opt in config.options:
-            if opt.split("=")[0] in BRIDGE_OPTIONS:
-                raise SceneError(f"SUMO option {opt} is set by the bridge itself")
+        TraCI's socket instead of in-process libsumo (the benchmark's baseline loops).
+        ``shared = (sim, prefix)``: the copy of prefix ``prefix`` in a SUMO already running
+        (a batch's), whose ids all carry the prefix."""
         self.config = config
         self.run = run
+        self.prefix = shared[1] if shared else ""
+        p = self.prefix
+        self.ids = [p + m.vid for m in config.members]
+        self.route = [prefixed(p, e) for e in config.route]
+        self.vtype = p + "platoon"
+        self.lengths = [m.length for m in config.members]
+        # Background traffic can come between members (state() reads the leader chain then).
+        self.traffic = bool(config.routes or config.additional)
+        # How many vehicles SUMO has when every member is there and nothing else is.
+        self.population = len(self.ids)
+        self.present_now: set[str] | None = None
+        self.count_now: int | None = None
+        self.events_now: StepEvents | None = None
+        self._new_run()
+        if shared:
+            self.sim = shared[0]
+            self._cmd: list[str] = []
+            self._closed = True  # the batch closes its SUMO
+            self.geo = None
+            return
         if gui or traci:
             import traci as sim  # sumo-gui needs a socket; the API is the same
         else:
             import libsumo as sim
         self.sim = sim
-        self.ids = [m.vid for m in config.members]
-        self.lengths = [m.length for m in config.members]
-        # Background traffic can come between members (state() reads the leader chain then).
-        self.traffic = bool(config.routes or config.additional)
-        self._new_run()
-        cmd = [
-            sumo_binary("sumo-gui" if gui else "sumo"),
-            "-n",
-            resolve(config.net),
-            "--step-length",
-            repr(config.step_length),
-            "--seed",
-            str(config.seed),
-            "--time-to-teleport",
-            "-1",
-            "--collision.action",
-            "warn",
-            "--no-step-log",
-            "true",
-        ]
-        if config.lane_changes not in LANE_CHANGE_MODE:
-            raise SceneError(f"sumo.lane_changes: {config.lane_changes!r}: expected 'off' or 'strategic'")
-        if config.routes:
-            cmd += ["-r", ",".join(resolve(r) for r in config.routes)]
-        if config.additional:
-            cmd += ["-a", ",".join(resolve(a) for a in config.additional)]
-        if gui:
-            cmd += ["--start", "true", "--quit-on-end", "true"]
-        cmd += list(config.options)
-        self._cmd = cmd
-        self.sim.start(cmd)
+        self._cmd = _sumo_command(
+            config,
+            gui=gui,
+            net=resolve(config.net),
+            routes=[resolve(r) for r in config.routes],
+            additional=[resolve(a) for a in config.additional],
+        )
+        self.sim.start(self._cmd)
         self._closed = False
         self.geo = _geo_reference(resolve(config.net))
 
@@ -208,17 +272,29 @@ class Scene:
 
     def insert(self) -> wire.State:
         """Warms up until ``begin``, inserts the platoon at rest and returns the state k = 0."""
-        sim, c = self.sim, self.config
-        while sim.simulation.getTime() + 1e-9 < c.begin:
+        self.warm_up()
+        self.add()
+        self.sim.simulationStep()
+        return self._after_step(self.inserted)
+
+    def warm_up(self) -> None:
+        """SUMO's time up to ``begin``, the background traffic on its way."""
+        sim = self.sim
+        while sim.simulation.getTime() + 1e-9 < self.config.begin:
             sim.simulationStep()
+
+    def add(self) -> None:
+        """Adds the platoon at rest: it enters at the next step."""
+        sim, c = self.sim, self.config
         self._check_route(c.route)
-        sim.route.add("platoon_route", c.route)
-        sim.vehicletype.copy("DEFAULT_VEHTYPE", "platoon")
-        sim.vehicletype.setMinGap("platoon", 0.0)  # insertion and getLeader use the real gaps
+        route_id, vtype = self.prefix + "platoon_route", self.vtype
+        sim.route.add(route_id, self.route)
+        sim.vehicletype.copy("DEFAULT_VEHTYPE", vtype)
+        sim.vehicletype.setMinGap(vtype, 0.0)  # insertion and getLeader use the real gaps
         if c.respect_limits:
-            sim.vehicletype.setAccel("platoon", c.vtype.get("accel", 2.6))
-            sim.vehicletype.setDecel("platoon", c.vtype.get("decel", 4.5))
-            sim.vehicletype.setMaxSpeed("platoon", c.vtype.get("max_speed", 50.0))
+            sim.vehicletype.setAccel(vtype, c.vtype.get("accel", 2.6))
+            sim.vehicletype.setDecel(vtype, c.vtype.get("decel", 4.5))
+            sim.vehicletype.setMaxSpeed(vtype, c.vtype.get("max_speed", 50.0))
         else:
             for setter in (
                 sim.vehicletype.setAccel,
@@ -226,9 +302,9 @@ class Scene:
                 sim.vehicletype.setEmergencyDecel,
                 sim.vehicletype.setMaxSpeed,
             ):
-                setter("platoon", BIG)
+                setter(vtype, BIG)
         pos = c.depart_pos
-        for i, m in enumerate(c.members):
+        for i, (m, vid) in enumerate(zip(c.members, self.ids)):
             if i:
                 prev = c.members[i - 1]
                 pos -= prev.length + m.min_gap
@@ -236,23 +312,27 @@ class Scene:
                 raise SceneError(f"{m.vid} would start {-pos:.1f} m before the route: increase depart_pos")
             self.start_offset[i] = pos
             sim.vehicle.add(
-                m.vid,
-                "platoon_route",
-                typeID="platoon",
+                vid,
+                route_id,
+                typeID=vtype,
                 depart="now",
                 departLane=str(c.depart_lane),
                 departPos=repr(pos),
                 departSpeed="0",
             )
-            sim.vehicle.setLength(m.vid, m.length)
-            sim.vehicle.setLaneChangeMode(m.vid, LANE_CHANGE_MODE[c.lane_changes])
+            sim.vehicle.setLength(vid, m.length)
+            sim.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE[c.lane_changes])
             if i == 0 and c.leader_driven_by_sumo:
                 continue
-            sim.vehicle.setSpeedMode(m.vid, RESPECT_LIMITS_SPEED_MODE if c.respect_limits else 0)
-        sim.simulationStep()
+            sim.vehicle.setSpeedMode(vid, RESPECT_LIMITS_SPEED_MODE if c.respect_limits else 0)
+
+    def inserted(self) -> wire.State:
+        """After the step that inserted the platoon: the state k = 0."""
+        sim, c = self.sim, self.config
         pending = [v for v in self.ids if v in set(sim.simulation.getPendingVehicles())]
         if pending:
-            raise SceneError(f"SUMO could not insert {', '.join(pending)}: the route start is blocked")
+            names = ", ".join(v[len(self.prefix) :] for v in pending)
+            raise SceneError(f"SUMO could not insert {names}: the route start is blocked")
         self.seq = 0
         # At rest; the leader driven by SUMO has no commanded speed.
         self.commanded = [
@@ -268,12 +348,13 @@ class Scene:
         (The controller checks local networks when it reads the scenario; this also covers
         networks from the SUMO package, ``sumo:`` paths.)"""
         edges = set(self.sim.edge.getIDList())
+        p = self.prefix
         for e in route:
-            if e not in edges:
+            if prefixed(p, e) not in edges:
                 raise SceneError(f"sumo.route: edge {e!r} is not in the net {self.config.net}")
         for a, b in pairwise(route):
-            found = self.sim.simulation.findRoute(a, b)
-            if tuple(found.edges) != (a, b):
+            found = self.sim.simulation.findRoute(prefixed(p, a), prefixed(p, b))
+            if tuple(found.edges) != (prefixed(p, a), prefixed(p, b)):
                 raise SceneError(
                     f"sumo.route: the route is not connected: no connection from edge {a!r} to edge {b!r}"
                     f" in the net {self.config.net}"
@@ -282,7 +363,7 @@ class Scene:
             lanes, n = self.sim.lane, self.sim.edge.getLaneNumber
 
             def usable(e: str) -> list[int]:
-                out = []
+                out, e = [], prefixed(p, e)
                 for i in range(n(e)):
                     allowed, disallowed = lanes.getAllowed(f"{e}_{i}"), lanes.getDisallowed(f"{e}_{i}")
                     if ("passenger" in allowed) if allowed else ("passenger" not in disallowed):
@@ -290,10 +371,10 @@ class Scene:
                 return out
 
             def links(a: str, i: int, b: str) -> list[int]:
-                to = [t[0].rsplit("_", 1) for t in lanes.getLinks(f"{a}_{i}")]
-                return [int(t[1]) for t in to if t[0] == b]
+                to = [t[0].rsplit("_", 1) for t in lanes.getLinks(f"{prefixed(p, a)}_{i}")]
+                return [int(t[1]) for t in to if t[0] == prefixed(p, b)]
 
-            bad = lane_plan(route, self.config.depart_lane, usable, links, n)
+            bad = lane_plan(route, self.config.depart_lane, usable, links, lambda e: n(prefixed(p, e)))
             if bad:
                 raise SceneError(f"{bad[0]}: {bad[1]}")
 
@@ -308,8 +389,8 @@ class Scene:
         from the leader chain and the speed from SUMO."""
         sim = self.sim
         veh = sim.vehicle
-        collided = set(sim.simulation.getCollidingVehiclesIDList())
-        teleported = set(sim.simulation.getStartingTeleportIDList())
+        events = self._events()
+        collided, teleported = events.collided, events.teleported
         n = len(self.ids)
         if (
             self._all_present()
@@ -319,7 +400,7 @@ class Scene:
             and not self.config.respect_limits
         ):
             return self._state_fast()
-        present = set(veh.getIDList())
+        present = self._present()
         position, speed, gap = (
             array("d", [math.nan] * n),
             array("d", [math.nan] * n),
@@ -368,7 +449,7 @@ class Scene:
         return wire.State(
             seq=self.seq,
             run=self.run,
-            time=sim.simulation.getTime(),
+            time=self._events().time,
             position=position,
             speed=speed,
             gap=gap,
@@ -404,7 +485,7 @@ class Scene:
         lane of the route's edges and the junction lanes between them (centre line and width),
         the members' length and width, and the net's geo-reference (or ``None``)."""
         lane = self.sim.lane
-        route = self.config.route
+        route = self.route
         ids: list[str] = []
         for a, b in zip(route, [*route[1:], None]):
             own = [f"{a}_{i}" for i in range(self.sim.edge.getLaneNumber(a))]
@@ -477,13 +558,17 @@ class Scene:
 
     def _all_present(self) -> bool:
         """Without background traffic, every member is there when SUMO counts them all."""
-        return not self.traffic and self.sim.vehicle.getIDCount() == len(self.ids)
+        if self.traffic:
+            return False
+        # libsumo lists every vehicle to count them: a batch counts once per step for all copies.
+        count = self.sim.vehicle.getIDCount() if self.count_now is None else self.count_now
+        return count == self.population
 
     def _state_fast(self) -> wire.State:
         """:meth:`state` for the common case, whole arrays at a time: no background traffic,
         every member present, no collision or teleport, the limits off."""
         sim, ids, n = self.sim, self.ids, len(self.ids)
-        position = array("d", map(operator.add, self.start_offset, map(sim.vehicle.getDistance, ids)))
+        position = array("d", map(operator.add, self.start_offset, map(_raw(sim, "getDistance"), ids)))
         speed = array("d", self.commanded)
         for i in self.left_to_sumo:  # no command: SUMO's own speed
             speed[i] = sim.vehicle.getSpeed(ids[i])
@@ -493,7 +578,7 @@ class Scene:
         return wire.State(
             seq=self.seq,
             run=self.run,
-            time=sim.simulation.getTime(),
+            time=self._events().time,
             position=position,
             speed=speed,
             gap=gap,
@@ -526,14 +611,47 @@ class Scene:
 
     def step(self, command: wire.Command) -> wire.State:
         """Applies the commands of step k and steps SUMO: returns the state k+1."""
+        self.apply(command)
+        self.sim.simulationStep()
+        return self._after_step(self.stepped)
+
+    def _after_step(self, then: Callable[[], wire.State]) -> wire.State:
+        """``then()`` with the step's events asked of SUMO once."""
+        self.events_now = StepEvents.of(self.sim)
+        try:
+            return then()
+        finally:
+            self.events_now = None
+
+    def _events(self) -> StepEvents:
+        """What SUMO reports of the last step (in a batch, asked once for every copy)."""
+        return self.events_now if self.events_now is not None else StepEvents.of(self.sim)
+
+    def _present(self) -> set[str]:
+        """The vehicles in SUMO now (in a batch, listed once per step for every copy)."""
+        if self.present_now is not None:
+            return self.present_now
+        return set(self.sim.vehicle.getIDList())
+
+    def apply(self, command: wire.Command) -> None:
+        """Sets the speeds of command k, for the next SUMO step."""
         if command.seq != self.seq:
             raise SceneError(f"command for step {command.seq} while at step {self.seq}: lockstep broken")
         if len(command.speed) != len(self.ids):
             raise SceneError(f"command for {len(command.speed)} vehicles, the platoon has {len(self.ids)}")
         sim = self.sim
-        present = None if self._all_present() else set(sim.vehicle.getIDList())
-        set_speed, clipped, commanded = sim.vehicle.setSpeed, self.clipped, self.commanded
-        for i, (vid, v) in enumerate(zip(self.ids, command.speed)):
+        present = None if self._all_present() else self._present()
+        set_speed, clipped, commanded = _raw(sim, "setSpeed"), self.clipped, self.commanded
+        speeds = command.speed
+        if present is None and not self.left_to_sumo and all(v >= 0.0 for v in speeds):
+            # The common case, at once: everyone there, every speed a number >= 0 (NaN fails
+            # the comparison), nobody left to SUMO before.
+            self.clipped[:] = bytes(len(clipped))
+            self.commanded = list(speeds)
+            for vid, v in zip(self.ids, speeds):
+                set_speed(vid, v)
+            return
+        for i, (vid, v) in enumerate(zip(self.ids, speeds)):
             clipped[i] = 0
             if present is not None and vid not in present:
                 continue
@@ -547,17 +665,21 @@ class Scene:
                 clipped[i] = wire.CLIPPED
             commanded[i] = v
             set_speed(vid, v)
-        sim.simulationStep()
+
+    def stepped(self) -> wire.State:
+        """After the SUMO step of the last :meth:`apply`: the state k+1."""
+        sim = self.sim
         self.seq += 1
         # libsumo's own reports of the step, not its log: emergency stops and arrivals.
-        self.emergency = sim.simulation.getEmergencyStoppingVehiclesIDList()
-        arrived = sim.simulation.getArrivedIDList()
+        events = self._events()
+        self.emergency = events.emergency
+        arrived = events.arrived
         if arrived:
             self.arrived.update(v for v in arrived if v in self.ids)
         if self.config.lane_changes != "off":
             self._lane_changes()
         if self.config.respect_limits:
-            present = set(sim.vehicle.getIDList())
+            present = self._present()
             for i, vid in enumerate(self.ids):
                 want = self.commanded[i]
                 if vid in present and not math.isnan(want) and abs(sim.vehicle.getSpeed(vid) - want) > 1e-9:
@@ -568,7 +690,7 @@ class Scene:
         """Marks the members whose lane is not one the last lane's connections lead to (within
         a few junction-internal lanes): a lane change by SUMO."""
         veh = self.sim.vehicle
-        present = set(veh.getIDList())
+        present = self._present()
         for i, vid in enumerate(self.ids):
             self.lane_changed[i] = 0
             if vid not in present:
@@ -619,9 +741,96 @@ def _geo_reference(net: str) -> dict[str, Any] | None:
     }
 
 
+def _raw(sim: Any, name: str) -> Callable:
+    """``sim.vehicle.<name>``, as libsumo's compiled function where there is one (the Python
+    wrapper around it costs a third of each call, which the per-vehicle loops feel); TraCI's
+    method otherwise."""
+    raw = getattr(getattr(sim, "_libsumo", None), f"vehicle_{name}", None)
+    return raw if raw is not None else getattr(sim.vehicle, name)
+
+
 def _gap_ahead(ahead: float, own: float, length_ahead: float) -> float:
     return ahead - own - length_ahead
 
 
 def env_for_children() -> dict[str, str]:
     return {**os.environ, "SUMO_HOME": sumo.SUMO_HOME}
+
+
+class Batch:
+    """The runs of a batch in one SUMO (``platoon cosim --batch B``): run ``runs[j]`` drives
+    copy ``j`` of the scene (:mod:`.tiles`: the network, routes and additional files with every
+    id prefixed ``r<j>_`` and the copies apart), each copy a :class:`Scene` on the shared SUMO.
+    One SUMO step moves every copy; the states and commands go as one batch message."""
+
+    def __init__(self, *, config: SceneConfig, runs: list[int]) -> None:
+        if config.world:
+            raise SceneError("a batch reports no world geometry: runs with views run alone")
+        import libsumo as sim
+
+        self.sim = sim
+        self.config = config
+        self.runs = list(runs)
+        try:
+            t = tiled(
+                resolve(config.net),
+                [resolve(r) for r in config.routes],
+                [resolve(a) for a in config.additional],
+                len(runs),
+            )
+        except (OSError, RuntimeError, ET.ParseError) as e:
+            raise SceneError(f"cannot tile the scene for a batch of {len(runs)}: {e}") from None
+        self._cmd = _sumo_command(config, gui=False, net=t.net, routes=t.routes, additional=t.additional)
+        sim.start(self._cmd)
+        self._closed = False
+        self.copies = [
+            Scene(config=config, run=r, shared=(sim, tile_prefix(j))) for j, r in enumerate(self.runs)
+        ]
+        total = sum(len(c.ids) for c in self.copies)
+        for c in self.copies:
+            c.population = total
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.sim.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _share(self, *, stepped: bool) -> None:
+        """What every copy asks SUMO about all vehicles, asked once for all: their count, the
+        set of them where a copy needs it, and (``stepped``: after a step) the step's events."""
+        c, first = self.config, self.copies[0]
+        count = self.sim.vehicle.getIDCount()
+        needed = first.traffic or count != first.population
+        if stepped:
+            needed |= c.respect_limits or c.lane_changes != "off"
+        present = set(self.sim.vehicle.getIDList()) if needed else None
+        events = StepEvents.of(self.sim) if stepped else None
+        for copy in self.copies:
+            copy.present_now, copy.count_now, copy.events_now = present, count, events
+
+    def insert(self) -> list[wire.State]:
+        """Warms up, inserts every copy's platoon and returns their states k = 0."""
+        self.copies[0].warm_up()
+        for c in self.copies:
+            c.add()
+        self.sim.simulationStep()
+        self._share(stepped=True)
+        return [c.inserted() for c in self.copies]
+
+    def step(self, commands: list[wire.Command]) -> list[wire.State]:
+        """Applies every copy's command of step k, steps SUMO once: the states k+1."""
+        if [c.run for c in commands] != self.runs:
+            got = [c.run for c in commands]
+            raise SceneError(f"commands for runs {got}, the batch has runs {self.runs}: lockstep broken")
+        self._share(stepped=False)
+        for c, command in zip(self.copies, commands):
+            c.apply(command)
+        self.sim.simulationStep()
+        self._share(stepped=True)
+        return [c.stepped() for c in self.copies]

@@ -8,6 +8,11 @@ work::
              | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]   (version 2)
              | between u32[n] | flags u8[n] | zero padding to a multiple of 8
     Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
+    Batch    count u32 | zero u32 | count x (len u32 | zero u32 | one State or Command)
+
+A batch (kind 3) carries the states, or the commands, of the runs one SUMO steps together on
+disjoint copies of the network, each run's message whole, in the batch's run order; its ``seq``
+is the step. A single run's messages are not wrapped.
 
 Version 2 adds the world geometry: network coordinates of the centre of each member's
 footprint on its lane, the heading (radians, counter-clockwise from the x axis) and the
@@ -31,6 +36,7 @@ OLDEST_VERSION = 1
 WORLD = ("x", "y", "heading", "lon", "lat")
 KIND_STATE = 1
 KIND_COMMAND = 2
+KIND_BATCH = 3
 _HEADER = struct.Struct("<4sHHQ")
 _COUNTS = struct.Struct("<II")
 _LITTLE = sys.byteorder == "little"
@@ -200,6 +206,45 @@ def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int, i
     if len(data) != need:
         raise WireError(f"message of {len(data)} bytes, but its layout for n = {n} takes {need}")
     return version, seq, n, run
+
+
+_PART = struct.Struct("<II")
+
+
+def encode_batch(seq: int, parts: list[bytes]) -> bytes:
+    """The batch of step ``seq``: the encoded messages ``parts``, in the batch's run order."""
+    out = [_HEADER.pack(MAGIC, VERSION, KIND_BATCH, seq), _PART.pack(len(parts), 0)]
+    for p in parts:
+        out.append(_PART.pack(len(p), 0))
+        out.append(p)
+    return b"".join(out)
+
+
+def decode_batch(data: bytes | memoryview) -> tuple[int, list[memoryview]]:
+    """The step and the (undecoded) messages of a batch."""
+    if len(data) < 24:
+        raise WireError(f"message of {len(data)} bytes is shorter than its 24-byte header")
+    magic, version, k, seq = _HEADER.unpack_from(data, 0)
+    if magic != MAGIC:
+        raise WireError(f"bad magic {magic!r}: not a platoon message")
+    if not OLDEST_VERSION <= version <= VERSION:
+        raise WireError(f"wire version {version}, this bridge speaks versions {OLDEST_VERSION} to {VERSION}")
+    if k != KIND_BATCH:
+        raise WireError(f"message kind {k}, expected {KIND_BATCH}")
+    (count, _) = _PART.unpack_from(data, 16)
+    m, at, parts = memoryview(data), 24, []
+    for i in range(count):
+        if at + 8 > len(m):
+            raise WireError(f"batch of {count} messages: ends before message {i}")
+        (n, _) = _PART.unpack_from(m, at)
+        at += 8
+        if at + n > len(m):
+            raise WireError(f"batch of {count} messages: message {i} of {n} bytes runs past the end")
+        parts.append(m[at : at + n])
+        at += n
+    if at != len(m):
+        raise WireError(f"batch of {count} messages: {len(m) - at} bytes after the last message")
+    return seq, parts
 
 
 def state_key(run_id: str) -> str:

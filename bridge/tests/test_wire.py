@@ -70,3 +70,21 @@ def test_malformed_messages_are_rejected(mutate, message):
         wire.State.decode(mutate(raw))
     with pytest.raises(wire.WireError, match="kind"):
         wire.Command.decode(raw)
+
+
+def test_batch_fixture():
+    """A batch holds each run's message whole, in order: the state fixture for run 3 (version 2)
+    and the same state without the world geometry for run 4 (version 1)."""
+    raw = (FIXTURES / "batch-v2.bin").read_bytes()
+    seq, parts = wire.decode_batch(raw)
+    assert seq == 42 and len(parts) == 2
+    first, second = (wire.State.decode(p) for p in parts)
+    assert bytes(parts[0]) == (FIXTURES / "state-v2.bin").read_bytes()
+    assert (first.run, second.run) == (3, 4)
+    assert len(second.x) == 0 and list(second.flags) == list(first.flags)
+    assert wire.encode_batch(seq, [first.encode(), second.encode()]) == raw
+    for cut in (len(raw) - 1, 30):
+        with pytest.raises(wire.WireError, match="batch of 2"):
+            wire.decode_batch(raw[:cut])
+    with pytest.raises(wire.WireError, match="kind"):
+        wire.decode_batch((FIXTURES / "state-v2.bin").read_bytes())

@@ -52,6 +52,12 @@ pub enum Command {
         /// not depend on it.
         #[arg(long)]
         workers: Option<usize>,
+        /// Runs that one SUMO steps together, each on its own copy of the network, in one
+        /// message per step and direction (default: about 1,000 vehicles per SUMO, in even
+        /// batches; 1 runs every run alone on the scene's own net). With background traffic
+        /// the runs' traffic depends on it (README, "Batched ensembles").
+        #[arg(long, value_name = "B")]
+        batch: Option<usize>,
         /// Show SUMO's window (sumo-gui).
         #[arg(long)]
         gui: bool,
@@ -113,6 +119,9 @@ pub enum Command {
         /// Worker bridges for --cosim (default: the number of cores).
         #[arg(long, requires = "cosim")]
         workers: Option<usize>,
+        /// Runs one SUMO steps together for --cosim (default: about 1,000 vehicles per SUMO).
+        #[arg(long, value_name = "B", requires = "cosim")]
+        batch: Option<usize>,
     },
     /// A Zenoh router, for co-simulation ensembles spread over machines: coordinator and
     /// workers connect to it. Runs until stopped (Ctrl-C).
@@ -149,6 +158,9 @@ pub enum Command {
         /// Worker bridges for --cosim (default: the number of cores).
         #[arg(long, requires = "cosim")]
         workers: Option<usize>,
+        /// Runs one SUMO steps together for --cosim (default: about 1,000 vehicles per SUMO).
+        #[arg(long, value_name = "B", requires = "cosim")]
+        batch: Option<usize>,
         /// A Zenoh configuration file (JSON5) for --cosim.
         #[arg(long, requires = "cosim")]
         zenoh_config: Option<PathBuf>,

@@ -73,9 +73,14 @@ pub fn cosim(
     let ensemble = run_ensemble(s, &o, &|p| {
         match p {
         Progress::Done { done } => bar.set_position(done as u64),
-        Progress::Requeued { worker, run, why } => bar.suspend(|| {
+        Progress::Requeued { worker, runs, why } => bar.suspend(|| {
+            let what = match runs.as_slice() {
+                [run] => format!("run {run} goes"),
+                [first, .., last] => format!("its batch of runs {first}..={last} goes"),
+                [] => "nothing goes".into(),
+            };
             eprintln!(
-                "warning: worker {worker} of pool {} is gone; run {run} goes back in the queue ({why})",
+                "warning: worker {worker} of pool {} is gone; {what} back in the queue ({why})",
                 o.external_pool.as_deref().unwrap_or_default()
             )
         }),
@@ -212,8 +217,13 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
             serde_json::to_writer_pretty(&mut *w, t)?;
             writeln!(w)
         })?;
+        let batches = if t.largest_batch > 1 {
+            format!(" of batches of up to {} runs", t.largest_batch)
+        } else {
+            String::new()
+        };
         eprintln!(
-            "bridge round trip per step (Zenoh both ways and both encodings, without the SUMO step): median {:.0} µs, p99 {:.0} µs over {} steps; SUMO step median {:.0} µs; wrote {}",
+            "bridge round trip per step (Zenoh both ways and both encodings, without the SUMO step): median {:.0} µs, p99 {:.0} µs over {} steps{batches}; SUMO step median {:.0} µs; wrote {}",
             t.round_trip_us.median,
             t.round_trip_us.p99,
             t.round_trip_us.steps,
@@ -289,6 +299,8 @@ fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
 #[derive(Debug, Clone)]
 pub struct CosimArgs {
     pub workers: usize,
+    /// `--batch B`: runs one SUMO steps together; `None`: [`platoon_cosim::pool::default_batch`].
+    pub batch: Option<usize>,
     pub gui: bool,
     pub zenoh_config: Option<std::path::PathBuf>,
     pub python: Option<std::path::PathBuf>,
@@ -302,6 +314,19 @@ pub struct CosimArgs {
     /// With `live`: wait this long for a viewer before the first run [s].
     pub live_wait: f64,
 }
+
+/// The background vehicles one copy of the scene of `s` holds at most, for the default batch
+/// size: what its route files put on the road by the end of the run, or, for files only the
+/// bridge can read (`sumo:`), [`ASSUMED_BACKGROUND`].
+pub fn background(s: &Scenario) -> usize {
+    let Some(sumo) = &s.sumo else { return 0 };
+    let until = sumo.begin + s.steps as f64 * s.step_length;
+    platoon_scenario::background_vehicles(sumo, until).unwrap_or(ASSUMED_BACKGROUND)
+}
+
+/// Background vehicles assumed per copy when the route files cannot be read here: about the
+/// motorway scene's 150.
+pub const ASSUMED_BACKGROUND: usize = 150;
 
 /// The ensemble options for `runs` runs of `s`, the first `keep` with world views (recorded,
 /// and streamed with `--live`), the arguments checked as bad input.
@@ -337,6 +362,12 @@ pub fn ensemble_options(
         .into());
     }
     let views = keep.min(runs);
+    let members = s.vehicles.len() + 1;
+    let batch = match a.batch {
+        Some(0) => return Err(InputError("--batch 0: expected a batch size >= 1".into()).into()),
+        Some(b) => b,
+        None => platoon_cosim::pool::default_batch(members + background(s), runs),
+    };
     let live = match &a.live {
         None => None,
         Some(_) if views == 0 => {
@@ -369,10 +400,11 @@ pub fn ensemble_options(
     };
     Ok(EnsembleOptions {
         runs,
+        batch,
         workers: a.workers,
         external_pool: a.pool.clone(),
         cosim: platoon_cosim::CosimOptions {
-            low_latency: platoon_cosim::fits_low_latency(s.vehicles.len() + 1, views > 0),
+            low_latency: platoon_cosim::fits_low_latency(members, views > 0, batch),
             views,
             live,
             python,

@@ -443,7 +443,11 @@ impl Quantiles {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TimingSummary {
     pub what: &'static str,
+    /// The runs the timings cover (a batch's timings cover its runs).
     pub runs_with_timing: usize,
+    /// The most runs one SUMO stepped at once (`--batch`): a step's figures are those of a
+    /// step of every run of its batch.
+    pub largest_batch: usize,
     pub round_trip_us: Quantiles,
     pub sumo_step_us: Quantiles,
     /// The whole step as the bridge sees it: round trip plus SUMO step.
@@ -473,10 +477,12 @@ impl TimingSummary {
             return None;
         }
         let total_s = step.iter().sum::<u64>() as f64 / 1e9;
+        let run_steps: usize = with.iter().map(|t| t.runs * t.round_trip_ns.len()).sum();
         Some(Self {
-            what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back; step: the two together. Microseconds, wall clock.",
-            runs_with_timing: with.len(),
-            vehicle_steps_per_second: (vehicles * step.len()) as f64 / total_s,
+            what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back; step: the two together. Microseconds, wall clock. A step of a batch moves all its runs (largest_batch).",
+            runs_with_timing: with.iter().map(|t| t.runs).sum(),
+            largest_batch: with.iter().map(|t| t.runs).max().unwrap_or(1),
+            vehicle_steps_per_second: (vehicles * run_steps) as f64 / total_s,
             round_trip_us: Quantiles::of_ns(rt),
             sumo_step_us: Quantiles::of_ns(st),
             step_us: Quantiles::of_ns(step),
@@ -571,14 +577,20 @@ mod tests {
         r.timing = Some(Timing {
             round_trip_ns: (1..=100).map(|x| x * 1000).collect(),
             sumo_step_ns: vec![1000; 100],
+            runs: 1,
         });
-        let t = TimingSummary::of(&[r, result(1, Departures::default())], 3).unwrap();
-        assert_eq!(t.runs_with_timing, 1);
+        let t = TimingSummary::of(&[r.clone(), result(1, Departures::default())], 3).unwrap();
+        assert_eq!((t.runs_with_timing, t.largest_batch), (1, 1));
         assert_eq!(t.round_trip_us.steps, 100);
         assert_eq!(t.round_trip_us.median, 51.0);
         assert_eq!(t.round_trip_us.p99, 99.0);
         assert_eq!(t.sumo_step_us.median, 1.0);
         // 300 vehicle-steps over the summed step times (5,050 + 100 ms... in µs: 5,150 µs).
         assert!((t.vehicle_steps_per_second - 300.0 / 5.15e-3).abs() < 1e-6);
+        // A batch of four runs: the same step times moved four times the vehicles.
+        r.timing.as_mut().unwrap().runs = 4;
+        let t = TimingSummary::of(&[r], 3).unwrap();
+        assert_eq!((t.runs_with_timing, t.largest_batch), (4, 4));
+        assert!((t.vehicle_steps_per_second - 1200.0 / 5.15e-3).abs() < 1e-6);
     }
 }

@@ -34,7 +34,8 @@ pub use platoon_wire;
 pub use zenoh;
 
 pub use lockstep::{
-    declare_coordinator, open_router, open_session, run_on, BridgeProcess, PoolWatch, WorkerHandle,
+    declare_coordinator, open_router, open_session, run_batch_on, run_on, BridgeProcess,
+    PoolWatch, WorkerHandle,
 };
 use platoon_scenario::Scenario;
 /// One row of a co-simulated trajectory, in the paper's frame: the simulator's row type, so
@@ -90,11 +91,15 @@ pub struct CosimOptions {
     pub live: Option<std::sync::Arc<world::Live>>,
 }
 
-/// Whether the state of a platoon of `vehicles` (leader included) fits in one Zenoh batch
-/// (64 KiB, with room for the transport's own framing), as the low-latency transport needs;
-/// `world`: with the world geometry (wire version 2), else version 1.
-pub fn fits_low_latency(vehicles: usize, world: bool) -> bool {
-    platoon_wire::state_len_in(if world { 2 } else { 1 }, vehicles) <= 60_000
+/// Whether the state messages of a platoon of `vehicles` (leader included) fit in one Zenoh
+/// batch (64 KiB, with room for the transport's own framing), as the low-latency transport
+/// needs: a run with the world geometry (`world`, wire version 2) alone, and `batch` runs
+/// without it in one batch message.
+pub fn fits_low_latency(vehicles: usize, world: bool, batch: usize) -> bool {
+    let alone = platoon_wire::state_len_in(if world { 2 } else { 1 }, vehicles);
+    let batched = 24 + batch * (8 + platoon_wire::state_len_in(1, vehicles));
+    // Measured: batches of 48,264 bytes went through, of 50,424 not (the bridge gave up).
+    alone <= 60_000 && (batch <= 1 || batched <= 40_000)
 }
 
 /// What SUMO reported, or did, that the linear model does not have.
@@ -177,6 +182,14 @@ pub struct Timing {
     pub round_trip_ns: Vec<u64>,
     /// The SUMO step with applying the commands and reading the state back.
     pub sumo_step_ns: Vec<u64>,
+    /// The runs these steps moved at once: a batch's (its first run carries the batch's
+    /// timings, the others none); 1 for a run alone.
+    #[serde(default = "one")]
+    pub runs: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// The scene as the bridge takes it (`bridge/platoon_bridge/scene.py`, `SceneConfig`).
@@ -228,6 +241,7 @@ pub fn scene_message(
             leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
             world,
         },
+        batch: Vec::new(),
     })
 }
 

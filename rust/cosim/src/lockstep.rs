@@ -316,12 +316,100 @@ impl PoolWatch {
     }
 }
 
+type Fifo = zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>;
+
+/// The next state message of a run or batch, waiting up to `timeout`; the reason when none
+/// comes (the bridge's or the worker's liveliness token gone, or the time up).
+fn next_state(
+    states: &zenoh::pubsub::Subscriber<Fifo>,
+    bridge_alive: &zenoh::pubsub::Subscriber<Fifo>,
+    worker: &mut WorkerHandle,
+    timeout: Duration,
+) -> Result<zenoh::sample::Sample, String> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        // A state already here comes first: the bridge publishes its last state and then
+        // drops its token, and the two arrive on different queues.
+        if let Ok(Some(sample)) = states.try_recv() {
+            return Ok(sample);
+        }
+        // The bridge's token: gone means the bridge died (after a last look for a state
+        // that may still be in flight).
+        let mut gone = false;
+        while let Ok(Some(tok)) = bridge_alive.try_recv() {
+            gone |= tok.kind() == SampleKind::Delete;
+        }
+        // The worker's own token too (it goes before a run's token is declared if the
+        // worker dies while starting the run).
+        gone |= worker.is_gone();
+        if gone {
+            if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
+                return Ok(sample);
+            }
+            return Err("the bridge is gone (its liveliness token was dropped)".into());
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Err(format!(
+                "no state from the bridge within {:.1} s",
+                timeout.as_secs_f64()
+            ));
+        }
+        match states.recv_timeout(left.min(Duration::from_millis(100))) {
+            Ok(Some(sample)) => return Ok(sample),
+            Ok(None) => continue,
+            Err(e) => return Err(format!("state subscriber closed: {e}")),
+        }
+    }
+}
+
 /// The run's geometry message, if it has come (it is sent once, before state 0).
 fn received_geometry(
     sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
 ) -> Option<platoon_wire::Geometry> {
     let g = sub.try_recv().ok().flatten()?;
     serde_json::from_slice(&g.payload().to_bytes()).ok()
+}
+
+/// What the controller declares for a run, or a batch, under its id.
+struct Declared {
+    /// Answers the bridge's scene query.
+    queryable: zenoh::query::Queryable<()>,
+    states: zenoh::pubsub::Subscriber<Fifo>,
+    timings: zenoh::pubsub::Subscriber<Fifo>,
+    geometry: zenoh::pubsub::Subscriber<Fifo>,
+    bridge_alive: zenoh::pubsub::Subscriber<Fifo>,
+    commands: zenoh::pubsub::Publisher<'static>,
+    token: zenoh::liveliness::LivelinessToken,
+}
+
+fn declare(
+    session: &zenoh::Session,
+    id: &str,
+    scene: &platoon_wire::SceneMessage,
+) -> Result<Declared, CosimError> {
+    let scene = serde_json::to_vec(scene).expect("JSON");
+    Ok(Declared {
+        queryable: z(session
+            .declare_queryable(keys::scene(id))
+            .callback(move |q| {
+                let _ = q.reply(q.key_expr().clone(), scene.clone()).wait();
+            })
+            .wait())?,
+        states: z(session.declare_subscriber(keys::state(id)).wait())?,
+        timings: z(session.declare_subscriber(keys::timing(id)).wait())?,
+        geometry: z(session.declare_subscriber(keys::geometry(id)).wait())?,
+        bridge_alive: z(session
+            .liveliness()
+            .declare_subscriber(keys::bridge_alive(id))
+            .history(true)
+            .wait())?,
+        commands: z(session.declare_publisher(keys::command(id)).wait())?,
+        token: z(session
+            .liveliness()
+            .declare_token(keys::controller_alive(id))
+            .wait())?,
+    })
 }
 
 /// One co-simulation run on a worker bridge of a pool, which serves run after run: the run's
@@ -343,26 +431,16 @@ pub fn run_on(
     let mut stepper = step::Stepper::new(s, run)?;
 
     let views = (run as usize) < opts.views;
-    let scene = serde_json::to_vec(&scene_message(s, run, views)?).expect("JSON");
-    let queryable = z(session
-        .declare_queryable(keys::scene(&run_id))
-        .callback(move |q| {
-            let _ = q.reply(q.key_expr().clone(), scene.clone()).wait();
-        })
-        .wait())?;
-    let states = z(session.declare_subscriber(keys::state(&run_id)).wait())?;
-    let timings = z(session.declare_subscriber(keys::timing(&run_id)).wait())?;
-    let geometry = z(session.declare_subscriber(keys::geometry(&run_id)).wait())?;
-    let bridge_alive = z(session
-        .liveliness()
-        .declare_subscriber(keys::bridge_alive(&run_id))
-        .history(true)
-        .wait())?;
-    let commands = z(session.declare_publisher(keys::command(&run_id)).wait())?;
-    let token = z(session
-        .liveliness()
-        .declare_token(keys::controller_alive(&run_id))
-        .wait())?;
+    let scene = scene_message(s, run, views)?;
+    let Declared {
+        queryable,
+        states,
+        timings,
+        geometry,
+        bridge_alive,
+        commands,
+        token,
+    } = declare(session, &run_id, &scene)?;
 
     let mut geom: Option<platoon_wire::Geometry> = None;
     // Everything for the run is declared: now the worker may start it.
@@ -378,47 +456,8 @@ pub fn run_on(
         } else {
             opts.step_timeout
         };
-        let deadline = Instant::now() + timeout;
-        let sample = loop {
-            // A state already here comes first: the bridge publishes its last state and then
-            // drops its token, and the two arrive on different queues.
-            if let Ok(Some(sample)) = states.try_recv() {
-                break sample;
-            }
-            // The bridge's token: gone means the bridge died (after a last look for a state
-            // that may still be in flight).
-            let mut gone = false;
-            while let Ok(Some(tok)) = bridge_alive.try_recv() {
-                gone |= tok.kind() == SampleKind::Delete;
-            }
-            // The worker's own token too (it goes before a run's token is declared if the
-            // worker dies while starting the run).
-            gone |= worker.is_gone();
-            if gone {
-                if let Ok(Some(sample)) = states.recv_timeout(Duration::from_millis(200)) {
-                    break sample;
-                }
-                return Err(fail(
-                    k as u64,
-                    "the bridge is gone (its liveliness token was dropped)".into(),
-                ));
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(fail(
-                    k as u64,
-                    format!(
-                        "no state from the bridge within {:.1} s",
-                        timeout.as_secs_f64()
-                    ),
-                ));
-            }
-            match states.recv_timeout(left.min(Duration::from_millis(100))) {
-                Ok(Some(sample)) => break sample,
-                Ok(None) => continue,
-                Err(e) => return Err(fail(k as u64, format!("state subscriber closed: {e}"))),
-            }
-        };
+        let sample = next_state(&states, &bridge_alive, worker, timeout)
+            .map_err(|m| fail(k as u64, m))?;
         let state = State::decode(&sample.payload().to_bytes())
             .map_err(|e| fail(k as u64, format!("bad state message: {e}")))?;
         let command = stepper.step(state).map_err(|e| fail(k as u64, e))?;
@@ -462,4 +501,123 @@ pub fn run_on(
     drop(token);
     drop(queryable);
     Ok(stepper.finish(timing, geometry))
+}
+
+/// The runs of a batch on a worker bridge of a pool (`cosim --batch B`): one SUMO steps them
+/// together on disjoint copies of the network, and each step is one batch message per
+/// direction ([`platoon_wire::encode_batch`]) with every run's state or command whole. Each
+/// run has its own [`step::Stepper`], exactly as alone.
+///
+/// `Err` when the batch as a whole fails (the bridge gone, a timeout, a malformed batch):
+/// every run of it is lost. A run that fails on its own (its stepper rejects a state) is
+/// that run's `Err`; its vehicles are left to SUMO and the other runs go on to the end.
+pub fn run_batch_on(
+    s: &Scenario,
+    runs: &[u64],
+    session: &zenoh::Session,
+    opts: &CosimOptions,
+    worker: &mut WorkerHandle,
+) -> Result<Vec<Result<RunResult, CosimError>>, CosimError> {
+    let first = runs.first().copied().unwrap_or(0);
+    let batch_id = format!("{}-{first}x{}", opts.run_prefix, runs.len());
+    let fail_all = |step: u64, message: String| CosimError::Run {
+        run: first,
+        run_id: batch_id.clone(),
+        step,
+        message: format!("batch of runs {first}..{}: {message}", first + runs.len() as u64 - 1),
+    };
+    let mut steppers = runs
+        .iter()
+        .map(|&r| step::Stepper::new(s, r))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut failed: Vec<Option<CosimError>> = runs.iter().map(|_| None).collect();
+    let mut scene = scene_message(s, first, false)?;
+    scene.batch = runs.to_vec();
+    let d = declare(session, &batch_id, &scene)?;
+    worker
+        .next
+        .lock()
+        .expect("lock")
+        .set(Next::Run(batch_id.clone()));
+
+    let n = s.vehicles.len() + 1;
+    for k in 0..=s.steps {
+        let timeout = if k == 0 {
+            opts.start_timeout
+        } else {
+            opts.step_timeout
+        };
+        let sample = next_state(&d.states, &d.bridge_alive, worker, timeout)
+            .map_err(|m| fail_all(k as u64, m))?;
+        let bytes = sample.payload().to_bytes();
+        let (seq, parts) = platoon_wire::decode_batch(&bytes)
+            .map_err(|e| fail_all(k as u64, format!("bad batch of states: {e}")))?;
+        if seq != k as u64 {
+            let why = format!("states for step {seq} arrived at step {k}: lockstep broken");
+            return Err(fail_all(k as u64, why));
+        }
+        if parts.len() != runs.len() {
+            let why = format!("{} states in a batch of {} runs", parts.len(), runs.len());
+            return Err(fail_all(k as u64, why));
+        }
+        let last = k == s.steps;
+        let mut out = Vec::with_capacity(runs.len());
+        for (j, part) in parts.iter().enumerate() {
+            let run = runs[j];
+            let state = State::decode(part)
+                .map_err(|e| fail_all(k as u64, format!("run {run}: bad state message: {e}")))?;
+            if state.run as u64 != run {
+                let why = format!("the state of run {} where run {run} belongs", state.run);
+                return Err(fail_all(k as u64, why));
+            }
+            let command = match &failed[j] {
+                None => steppers[j].step(state).unwrap_or_else(|e| {
+                    failed[j] = Some(CosimError::Run {
+                        run,
+                        run_id: format!("{batch_id}/{run}"),
+                        step: k as u64,
+                        message: e,
+                    });
+                    None
+                }),
+                Some(_) => None,
+            };
+            if last {
+                continue; // the final states: nothing to command
+            }
+            // A failed run's vehicles are left to SUMO (NaN), to the end of the batch.
+            let command = command.unwrap_or_else(|| platoon_wire::Command {
+                seq: k as u64,
+                run: run as u32,
+                speed: vec![f64::NAN; n],
+                theta: vec![1; n],
+            });
+            out.push(command.encode().expect("consistent lengths"));
+        }
+        if last {
+            break;
+        }
+        z(d.commands.put(platoon_wire::encode_batch(k as u64, &out)).wait())
+            .map_err(|e| fail_all(k as u64, e.to_string()))?;
+    }
+    let t = d
+        .timings
+        .recv_timeout(opts.step_timeout)
+        .ok()
+        .flatten()
+        .ok_or_else(|| fail_all(s.steps as u64, "the worker bridge did not finish the batch".into()))?;
+    let mut timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
+    if let Some(t) = &mut timing {
+        t.runs = runs.len();
+    }
+    drop(d);
+    Ok(steppers
+        .into_iter()
+        .zip(failed)
+        .map(|(st, f)| match f {
+            Some(e) => Err(e),
+            // The batch's timings once, with its first run.
+            None => Ok(st.finish(timing.take(), None)),
+        })
+        .collect())
 }

@@ -1,16 +1,18 @@
 //! The pool room: the runs of an ensemble handed to worker bridges and back in run order.
 //!
-//! - [`schedule`] is the policy, with no transport: a queue of runs, one driver per worker as
-//!   workers join, a run whose worker dies put back in the queue and done again elsewhere
-//!   (counted once), and a failure that ends the ensemble with the runs completed so far kept.
-//!   It is unit-tested with a fake transport.
+//! - [`schedule`] is the policy, with no transport: a queue of batches of runs ([`batches`]),
+//!   one driver per worker as workers join, a batch whose worker dies put back in the queue
+//!   and done again elsewhere (each run counted once), a run that fails on its own reported
+//!   without losing the other runs of its batch, and a failure that ends the ensemble with
+//!   the runs completed so far kept. It is unit-tested with a fake transport.
 //! - [`InOrder`]: runs that finish in any order are recorded and returned in run order, so the
 //!   files do not depend on the workers.
 //! - [`run_ensemble`]: the same policy over Zenoh workers: spawned here (`workers` local
 //!   bridges), or external ones that join the pool through a router.
 
 use crate::lockstep::{
-    declare_coordinator, open_session, run_on, BridgeProcess, PoolWatch, WorkerHandle,
+    declare_coordinator, open_session, run_batch_on, run_on, BridgeProcess, PoolWatch,
+    WorkerHandle,
 };
 use crate::record::Recorder;
 use crate::{CosimError, CosimOptions, RunResult};
@@ -24,10 +26,11 @@ use std::time::{Duration, Instant};
 /// One worker of a pool, as the scheduler sees it.
 pub trait Worker: Send {
     fn id(&self) -> &str;
-    /// Runs run `run` (0-based position in the ensemble) to its end.
-    fn run(&mut self, run: usize) -> Result<RunResult, CosimError>;
-    /// After a failed run: whether the worker itself went away (then the run goes back in the
-    /// queue), given a moment to tell.
+    /// Runs the batch `runs` (0-based positions in the ensemble) to its end: each run's
+    /// result, in order, or `Err` when the batch as a whole failed.
+    fn run(&mut self, runs: &[usize]) -> Result<Vec<Result<RunResult, CosimError>>, CosimError>;
+    /// After a failed batch: whether the worker itself went away (then the batch goes back in
+    /// the queue), given a moment to tell.
     fn went_away(&mut self) -> bool;
     /// There is no more work for this worker. It is kept until the ensemble ends, so that it
     /// gets the answer.
@@ -60,25 +63,53 @@ pub struct Policy {
 pub enum Progress {
     /// One more run is done: `done` of the ensemble's runs in all.
     Done { done: usize },
-    /// `worker` went away during `run`, which goes back in the queue.
+    /// `worker` went away during the batch `runs`, which goes back in the queue.
     Requeued {
         worker: String,
-        run: usize,
+        runs: Vec<usize>,
         why: String,
     },
 }
 
-/// Hands runs `0..runs` to the workers of `pool` as they join, each worker on its own
+/// The runs `0..runs` in batches of `batch` for one SUMO each, in run order: the first `views`
+/// runs (those with world views, which report their own net's coordinates) alone, the others
+/// in consecutive groups of `batch` (the last one smaller). A batch's composition depends on
+/// `batch` only, never on the workers.
+pub fn batches(runs: usize, views: usize, batch: usize) -> Vec<Vec<usize>> {
+    let views = views.min(runs);
+    let mut out: Vec<Vec<usize>> = (0..views).map(|r| vec![r]).collect();
+    let rest: Vec<usize> = (views..runs).collect();
+    out.extend(rest.chunks(batch.max(1)).map(<[usize]>::to_vec));
+    out
+}
+
+/// How many vehicles one SUMO should step at once by default: about where the one round
+/// trip per step stops dominating (README, "Ensembles").
+pub const VEHICLES_PER_SUMO: usize = 1000;
+
+/// The default batch size for `runs` runs of a scene of `members` vehicles per run (the
+/// platoon, leader included, and the background traffic of one copy): as many runs as fill
+/// [`VEHICLES_PER_SUMO`], spread evenly over the batches that takes (so 300 runs of 11 vehicles go in 4 batches of 75, not 90, 90, 90 and 30). It
+/// depends on the scenario and the run count only, so the files are the same on any machine
+/// and with any number of workers.
+pub fn default_batch(members: usize, runs: usize) -> usize {
+    let most = (VEHICLES_PER_SUMO / members.max(1)).max(1);
+    let count = runs.div_ceil(most).max(1);
+    runs.div_ceil(count).max(1)
+}
+
+/// Hands the batches of runs to the workers of `pool` as they join, each worker on its own
 /// thread, until every run is done or one fails. Finished runs go to `ordered`. Returns the
 /// failure that ended the ensemble, if one did.
 pub fn schedule<P: Workers>(
     pool: &mut P,
-    runs: usize,
+    batches: Vec<Vec<usize>>,
     policy: &Policy,
     ordered: &Mutex<InOrder>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Option<CosimError> {
-    let queue: Mutex<VecDeque<usize>> = Mutex::new((0..runs).collect());
+    let runs = batches.iter().map(Vec::len).sum::<usize>();
+    let queue: Mutex<VecDeque<Vec<usize>>> = Mutex::new(batches.into());
     let done = AtomicUsize::new(0);
     let active = AtomicUsize::new(0);
     let failed: Mutex<Option<CosimError>> = Mutex::new(None);
@@ -145,12 +176,12 @@ pub fn schedule<P: Workers>(
     failed.into_inner().expect("lock")
 }
 
-/// Drives one worker: runs from the queue until every run is done or one fails.
+/// Drives one worker: batches from the queue until every run is done or one fails.
 #[allow(clippy::too_many_arguments)]
 fn drive<W: Worker>(
     worker: &mut W,
     policy: &Policy,
-    queue: &Mutex<VecDeque<usize>>,
+    queue: &Mutex<VecDeque<Vec<usize>>>,
     ordered: &Mutex<InOrder>,
     done: &AtomicUsize,
     progress: &(dyn Fn(Progress) + Sync),
@@ -158,18 +189,33 @@ fn drive<W: Worker>(
     over: &(dyn Fn() -> bool + Sync),
 ) {
     while !over() {
-        let Some(run) = queue.lock().expect("lock").pop_front() else {
+        let Some(batch) = queue.lock().expect("lock").pop_front() else {
             // Every run is out; one may come back from a worker that dies.
             std::thread::sleep(Duration::from_millis(10));
             continue;
         };
-        match worker.run(run) {
-            Ok(r) => {
-                if let Err(e) = ordered.lock().expect("lock").add(run, r) {
-                    fail(CosimError::Setup(format!("recording: {e}")));
+        match worker.run(&batch) {
+            Ok(results) => {
+                let mut own_failure = false;
+                for (&run, r) in batch.iter().zip(results) {
+                    match r {
+                        Ok(r) => {
+                            if let Err(e) = ordered.lock().expect("lock").add(run, r) {
+                                fail(CosimError::Setup(format!("recording: {e}")));
+                            }
+                            let done = done.fetch_add(1, Ordering::SeqCst) + 1;
+                            progress(Progress::Done { done });
+                        }
+                        // A run that failed on its own: reported, the others of its batch kept.
+                        Err(e) => {
+                            own_failure = true;
+                            fail(e);
+                        }
+                    }
                 }
-                let done = done.fetch_add(1, Ordering::SeqCst) + 1;
-                progress(Progress::Done { done });
+                if own_failure {
+                    return;
+                }
             }
             Err(e) if !policy.requeue => {
                 fail(e);
@@ -179,10 +225,10 @@ fn drive<W: Worker>(
                 if worker.went_away() {
                     progress(Progress::Requeued {
                         worker: worker.id().to_string(),
-                        run,
+                        runs: batch.clone(),
                         why: e.to_string(),
                     });
-                    queue.lock().expect("lock").push_front(run);
+                    queue.lock().expect("lock").push_front(batch);
                 } else {
                     fail(e);
                 }
@@ -196,6 +242,9 @@ fn drive<W: Worker>(
 #[derive(Debug, Clone)]
 pub struct EnsembleOptions {
     pub runs: usize,
+    /// Runs one SUMO steps together (`--batch B`, [`default_batch`] unless given); 1 runs
+    /// every run alone on the scene's own net.
+    pub batch: usize,
     /// Local worker bridges to spawn (at most `runs`); ignored with `external_pool`.
     pub workers: usize,
     /// The pool whose workers (started by hand, reached through the Zenoh configuration) take
@@ -217,6 +266,7 @@ pub struct Ensemble {
 
 /// The Zenoh pool: local bridges spawned for it, or external workers that join it.
 struct ZenohPool<'a> {
+    batched: bool,
     s: &'a Scenario,
     session: &'a zenoh::Session,
     opts: &'a CosimOptions,
@@ -230,6 +280,9 @@ struct ZenohWorker<'a> {
     session: &'a zenoh::Session,
     opts: &'a CosimOptions,
     handle: WorkerHandle,
+    /// Batches of the ensemble go to one SUMO on copies of the net (`batch > 1`), even a
+    /// last batch of one run, so that every run sees the same copies whatever the run count.
+    batched: bool,
 }
 
 impl Worker for ZenohWorker<'_> {
@@ -237,14 +290,20 @@ impl Worker for ZenohWorker<'_> {
         &self.handle.id
     }
 
-    fn run(&mut self, run: usize) -> Result<RunResult, CosimError> {
-        run_on(
-            self.s,
-            run as u64,
-            self.session,
-            self.opts,
-            &mut self.handle,
-        )
+    fn run(&mut self, runs: &[usize]) -> Result<Vec<Result<RunResult, CosimError>>, CosimError> {
+        match runs {
+            [run] if !self.batched || *run < self.opts.views => Ok(vec![run_on(
+                self.s,
+                *run as u64,
+                self.session,
+                self.opts,
+                &mut self.handle,
+            )]),
+            _ => {
+                let ids: Vec<u64> = runs.iter().map(|&r| r as u64).collect();
+                run_batch_on(self.s, &ids, self.session, self.opts, &mut self.handle)
+            }
+        }
     }
 
     fn went_away(&mut self) -> bool {
@@ -270,6 +329,7 @@ impl<'a> Workers for ZenohPool<'a> {
             .into_iter()
             .map(|id| {
                 Ok(ZenohWorker {
+                    batched: self.batched,
                     s: self.s,
                     session: self.session,
                     opts: self.opts,
@@ -335,6 +395,7 @@ pub fn run_ensemble(
         pool: pool.clone(),
     };
     let mut zp = ZenohPool {
+        batched: o.batch > 1,
         s,
         session: &session,
         opts,
@@ -343,7 +404,8 @@ pub fn run_ensemble(
         local,
     };
     let ordered = Mutex::new(InOrder::new(rec, o.runs));
-    let failure = schedule(&mut zp, o.runs, &policy, &ordered, progress);
+    let work = batches(o.runs, opts.views, o.batch);
+    let failure = schedule(&mut zp, work, &policy, &ordered, progress);
     // Local workers exit once told there is no more work.
     let t = Instant::now();
     while zp.local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < Duration::from_secs(5)
@@ -560,9 +622,12 @@ mod tests {
     #[derive(Clone, Copy, PartialEq)]
     enum Fail {
         Never,
-        /// Its first run, whichever run that is.
+        /// Its first batch, whichever batch that is.
         FirstRun,
+        /// The batch with this run, as a whole.
         At(usize),
+        /// This run alone, the rest of its batch done.
+        OnItsOwn(usize),
     }
 
     /// A fake transport: workers that serve runs from a script, with no Zenoh and no SUMO.
@@ -581,14 +646,15 @@ mod tests {
         fn id(&self) -> &str {
             &self.id
         }
-        fn run(&mut self, r: usize) -> Result<RunResult, CosimError> {
+        fn run(&mut self, runs: &[usize]) -> Result<Vec<Result<RunResult, CosimError>>, CosimError> {
             self.started += 1;
-            // Runs take different times, so that they finish out of order.
+            let r = runs[0];
+            // Batches take different times, so that they finish out of order.
             std::thread::sleep(Duration::from_millis(5 + (r as u64 * 7) % 5));
             let fails = match self.fail {
-                Fail::Never => false,
+                Fail::Never | Fail::OnItsOwn(_) => false,
                 Fail::FirstRun => self.started == 1,
-                Fail::At(x) => x == r,
+                Fail::At(x) => runs.contains(&x),
             };
             if fails {
                 self.gone = self.dies;
@@ -599,8 +665,21 @@ mod tests {
                     message: "the bridge is gone".into(),
                 });
             }
-            self.ran.lock().unwrap().push((self.id.clone(), r));
-            Ok(run(r as u64))
+            Ok(runs
+                .iter()
+                .map(|&r| {
+                    if self.fail == Fail::OnItsOwn(r) {
+                        return Err(CosimError::Run {
+                            run: r as u64,
+                            run_id: format!("x-{r}"),
+                            step: 5,
+                            message: "bad state message".into(),
+                        });
+                    }
+                    self.ran.lock().unwrap().push((self.id.clone(), r));
+                    Ok(run(r as u64))
+                })
+                .collect())
         }
         fn went_away(&mut self) -> bool {
             self.gone
@@ -665,7 +744,8 @@ mod tests {
         let (rec, path) = recorder("requeue");
         let ordered = Mutex::new(InOrder::new(rec, 8));
         let events = Mutex::new(Vec::new());
-        let failure = schedule(&mut pool, 8, &policy(true), &ordered, &|p| {
+        // In batches of two: the dying worker loses both runs of its batch.
+        let failure = schedule(&mut pool, batches(8, 0, 2), &policy(true), &ordered, &|p| {
             events.lock().unwrap().push(p)
         });
         assert!(failure.is_none(), "{failure:?}");
@@ -680,16 +760,18 @@ mod tests {
         let requeued: Vec<_> = events
             .iter()
             .filter_map(|e| match e {
-                Progress::Requeued { worker, run, why } => Some((worker, *run, why)),
+                Progress::Requeued { worker, runs, why } => Some((worker, runs, why)),
                 _ => None,
             })
             .collect();
         assert_eq!(requeued.len(), 1, "{events:?}");
-        let (worker, lost, why) = requeued[0];
-        assert_eq!(worker, "b");
+        let (worker, lost, why) = &requeued[0];
+        assert_eq!(*worker, "b");
+        assert_eq!(lost.len(), 2);
+        assert_eq!(lost[1], lost[0] + 1);
         assert_eq!(
-            why,
-            &format!("run {lost} (x-{lost}): step 3: the bridge is gone")
+            *why,
+            &format!("run {} (x-{}): step 3: the bridge is gone", lost[0], lost[0])
         );
         // Every run completed exactly once; the lost one by the worker that stayed.
         let mut ran = ran.lock().unwrap().clone();
@@ -720,13 +802,49 @@ mod tests {
         };
         let (rec, path) = recorder("local");
         let ordered = Mutex::new(InOrder::new(rec, 6));
-        let failure = schedule(&mut pool, 6, &policy(false), &ordered, &|_| {});
+        let failure = schedule(&mut pool, batches(6, 0, 1), &policy(false), &ordered, &|_| {});
         let failure = failure.expect("the run failed");
         assert!(failure.to_string().starts_with("run 2 "), "{failure}");
         let (done, rec) = ordered.into_inner().unwrap().into_completed().unwrap();
         rec.finish().unwrap();
         assert_eq!(done.iter().map(|r| r.run).collect::<Vec<_>>(), vec![0, 1]);
         assert_eq!(recorded_runs(&path), vec![0, 1]);
+    }
+
+    #[test]
+    fn a_run_that_fails_on_its_own_keeps_the_other_runs_of_its_batch() {
+        let ran = std::sync::Arc::new(Mutex::new(Vec::new()));
+        let mut pool = FakePool {
+            joining: vec![fake("w0", Fail::OnItsOwn(3), false, &ran)],
+            exhausted: None,
+        };
+        let (rec, path) = recorder("own");
+        let ordered = Mutex::new(InOrder::new(rec, 6));
+        let failure = schedule(&mut pool, batches(6, 0, 2), &policy(true), &ordered, &|_| {});
+        let failure = failure.expect("run 3 failed");
+        assert!(failure.to_string().starts_with("run 3 "), "{failure}");
+        let (done, rec) = ordered.into_inner().unwrap().into_completed().unwrap();
+        rec.finish().unwrap();
+        // Run 2, in the same batch as 3, is kept; nothing is requeued.
+        assert_eq!(done.iter().map(|r| r.run).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(recorded_runs(&path), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn batches_are_consecutive_runs_after_the_runs_with_views() {
+        assert_eq!(batches(7, 2, 3), vec![vec![0], vec![1], vec![2, 3, 4], vec![5, 6]]);
+        assert_eq!(batches(3, 0, 1), vec![vec![0], vec![1], vec![2]]);
+        assert_eq!(batches(2, 5, 4), vec![vec![0], vec![1]]);
+        assert_eq!(batches(0, 0, 4), Vec::<Vec<usize>>::new());
+        // About 1,000 vehicles a SUMO, the batches even.
+        assert_eq!(default_batch(11, 300), 75);
+        assert_eq!(default_batch(11, 30), 30);
+        assert_eq!(default_batch(1001, 10), 1);
+        assert_eq!(default_batch(6, 1000), 143);
+        for (m, r) in [(3, 17), (11, 300), (50, 999), (2, 1)] {
+            let b = default_batch(m, r);
+            assert!(b * m <= VEHICLES_PER_SUMO.max(m) && b <= r.max(1), "{m} {r} {b}");
+        }
     }
 
     #[test]
@@ -738,7 +856,7 @@ mod tests {
         };
         let (rec, _) = recorder("stays");
         let ordered = Mutex::new(InOrder::new(rec, 4));
-        let failure = schedule(&mut pool, 4, &policy(true), &ordered, &|_| {});
+        let failure = schedule(&mut pool, batches(4, 0, 1), &policy(true), &ordered, &|_| {});
         assert!(failure.expect("fails").to_string().starts_with("run 1 "));
     }
 
@@ -750,7 +868,8 @@ mod tests {
             joining: vec![],
             exhausted: Some("ModuleNotFoundError: libsumo".into()),
         };
-        let e = schedule(&mut pool, 3, &policy(false), &ordered, &|_| {}).expect("fails");
+        let e = schedule(&mut pool, batches(3, 0, 1), &policy(false), &ordered, &|_| {})
+            .expect("fails");
         assert_eq!(
             e.to_string(),
             "every worker bridge exited before the runs were done: ModuleNotFoundError: libsumo"
@@ -765,7 +884,7 @@ mod tests {
             start_timeout: Duration::from_millis(200),
             ..policy(true)
         };
-        let e = schedule(&mut pool, 3, &p, &ordered, &|_| {}).expect("fails");
+        let e = schedule(&mut pool, batches(3, 0, 1), &p, &ordered, &|_| {}).expect("fails");
         assert!(
             e.to_string()
                 .starts_with("no worker in pool 'p' for 0 s (0 of 3 runs done)"),

@@ -280,3 +280,45 @@ pub(crate) fn validate_sumo(
         options,
     })
 }
+
+/// How many background vehicles a scene's route files put on the road up to SUMO time
+/// `until` [s] (each copy of the scene has as many in a batch): explicit vehicles and trips
+/// departing by then, and what each flow emits by then (`number`, `vehsPerHour`/`perHour`,
+/// `period`, or `probability` per second). An upper bound on the vehicles there at once. `None`
+/// when a file cannot be read here (a `sumo:` file of the SUMO package, which only the
+/// bridge resolves, or unreadable XML).
+pub fn background_vehicles(scene: &SumoScene, until: f64) -> Option<usize> {
+    let mut total = 0.0;
+    for f in &scene.routes {
+        let SumoFile::Path(path) = f else {
+            return None;
+        };
+        let text = std::fs::read_to_string(path).ok()?;
+        let doc = roxmltree::Document::parse(&text).ok()?;
+        for el in doc.descendants().filter(|e| e.is_element()) {
+            let num = |name: &str| el.attribute(name).and_then(|v| v.trim().parse::<f64>().ok());
+            match el.tag_name().name() {
+                "vehicle" | "trip" if num("depart").is_none_or(|d| d <= until) => total += 1.0,
+                "flow" => {
+                    let begin = num("begin").unwrap_or(0.0);
+                    let end = num("end").unwrap_or(f64::INFINITY).min(until);
+                    let span = (end - begin).max(0.0);
+                    let by_rate = num("vehsPerHour")
+                        .or_else(|| num("perHour"))
+                        .map(|r| r * span / 3600.0)
+                        .or_else(|| num("period").filter(|p| *p > 0.0).map(|p| span / p))
+                        .or_else(|| num("probability").map(|p| p * span));
+                    let emitted = match (num("number"), by_rate) {
+                        (Some(n), Some(r)) => n.min(r),
+                        (Some(n), None) => n,
+                        (None, Some(r)) => r,
+                        (None, None) => 0.0,
+                    };
+                    total += emitted.ceil();
+                }
+                _ => {}
+            }
+        }
+    }
+    Some(total as usize)
+}

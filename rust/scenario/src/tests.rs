@@ -289,3 +289,20 @@ fn expectations_are_validated_with_the_field_named() {
         assert!(e.to_string().contains(says), "{table}: {e}");
     }
 }
+
+/// The background traffic of the committed scenes, as the default batch size counts it: the
+/// motorway's two flows (1,800 and 500 veh/h) over its 240 s, the urban arterial's four
+/// 400 veh/h side streets; none on the straight road; `None` for a file of the SUMO package.
+#[test]
+fn background_traffic_is_counted_from_the_route_files() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sumo_scenarios");
+    let count = |file: &str| {
+        let s = Scenario::load(&dir.join(file)).unwrap();
+        let sumo = s.sumo.as_ref().unwrap();
+        background_vehicles(sumo, sumo.begin + s.steps as f64 * s.step_length)
+    };
+    assert_eq!(count("motorway/motorway.toml"), Some(120 + 34));
+    assert_eq!(count("urban/urban.toml"), Some(4 * 27));
+    assert_eq!(count("straight/straight.toml"), Some(0));
+    assert_eq!(count("real/a10-motorway.toml"), None);
+}

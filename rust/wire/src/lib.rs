@@ -15,7 +15,13 @@
 //!          | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]      (version 2)
 //!          | between u32[n] | flags u8[n] | zero padding to a multiple of 8
 //! Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
+//! Batch    count u32 | zero u32 | count × (len u32 | zero u32 | one State or Command, len bytes)
 //! ```
+//!
+//! A batch (kind 3) carries the states, or the commands, of the B runs that one SUMO steps
+//! together (`cosim --batch B`): B × N members, each run's message whole with its own run id,
+//! in the order of the batch's runs; its header's `seq` is the step. A single run's messages
+//! are not wrapped: B = 1 is the plain State and Command.
 //!
 //! Vehicle 0 is the leader, 1..N the followers. `position` is the route position (odometer
 //! plus start offset) [m], `gap` the bumper-to-bumper distance to the predecessor [m] (NaN
@@ -108,6 +114,8 @@ pub mod motion {
 pub enum Kind {
     State = 1,
     Command = 2,
+    /// The messages of the runs of a batch ([`encode_batch`]).
+    Batch = 3,
 }
 
 /// The SUMO side of step `seq`, bridge to controller.
@@ -161,6 +169,8 @@ pub enum WireError {
     TooMany(u32),
     #[error("arrays of different lengths")]
     Ragged,
+    #[error("batch of {count} messages: {why}")]
+    Batch { count: usize, why: String },
 }
 
 fn pad8(x: usize) -> usize {
@@ -386,6 +396,71 @@ impl Command {
     }
 }
 
+/// A batch of step `seq`: the encoded messages `parts` (states or commands, each a multiple of
+/// 8 bytes long), in the order of the batch's runs.
+pub fn encode_batch(seq: u64, parts: &[Vec<u8>]) -> Vec<u8> {
+    let len = HEADER + 8 + parts.iter().map(|p| 8 + p.len()).sum::<usize>();
+    let mut out = Vec::with_capacity(len);
+    header(&mut out, Kind::Batch, seq);
+    out.extend_from_slice(&(parts.len() as u32).to_le_bytes());
+    out.extend_from_slice(&0u32.to_le_bytes());
+    for p in parts {
+        out.extend_from_slice(&(p.len() as u32).to_le_bytes());
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(p);
+    }
+    out
+}
+
+/// The step and the messages of a batch ([`encode_batch`]), undecoded: each is checked when
+/// it is decoded as a [`State`] or a [`Command`].
+pub fn decode_batch(b: &[u8]) -> Result<(u64, Vec<&[u8]>), WireError> {
+    if b.len() < HEADER + 8 {
+        return Err(WireError::Short {
+            len: b.len(),
+            need: HEADER + 8,
+        });
+    }
+    let magic: [u8; 4] = b[0..4].try_into().expect("4 bytes");
+    if magic != MAGIC {
+        return Err(WireError::Magic(magic));
+    }
+    let version = u16::from_le_bytes([b[4], b[5]]);
+    if !(OLDEST_VERSION..=VERSION).contains(&version) {
+        return Err(WireError::Version { got: version });
+    }
+    let k = u16::from_le_bytes([b[6], b[7]]);
+    if k != Kind::Batch as u16 {
+        return Err(WireError::Kind {
+            got: k,
+            expected: Kind::Batch as u16,
+        });
+    }
+    let seq = u64::from_le_bytes(b[8..16].try_into().expect("8 bytes"));
+    let count = u32::from_le_bytes(b[16..20].try_into().expect("4 bytes")) as usize;
+    let mut parts = Vec::with_capacity(count.min(1 << 16));
+    let mut at = HEADER + 8;
+    for i in 0..count {
+        let Some(head) = b.get(at..at + 8) else {
+            let why = format!("ends before message {i}");
+            return Err(WireError::Batch { count, why });
+        };
+        let len = u32::from_le_bytes(head[0..4].try_into().expect("4 bytes")) as usize;
+        at += 8;
+        let Some(part) = b.get(at..at + len) else {
+            let why = format!("message {i} of {len} bytes runs past the end");
+            return Err(WireError::Batch { count, why });
+        };
+        parts.push(part);
+        at += len;
+    }
+    if at != b.len() {
+        let why = format!("{} bytes after the last message", b.len() - at);
+        return Err(WireError::Batch { count, why });
+    }
+    Ok((seq, parts))
+}
+
 /// The scene the controller hands the bridge once per run, as JSON under
 /// [`keys::scene`]: what SUMO must load and whom to insert. Read by
 /// `bridge/platoon_bridge/scene.py` (`SceneConfig.from_json`); both sides are tested on
@@ -396,6 +471,11 @@ pub struct SceneMessage {
     pub steps: usize,
     pub run: u64,
     pub scene: Scene,
+    /// A batch's runs, in order, when this is the scene of a batch (`cosim --batch B`): one
+    /// SUMO steps them together on as many disjoint copies of the network, run `batch[j]` on
+    /// copy `j`. Empty for a single run (`run`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub batch: Vec<u64>,
 }
 
 /// The road scene and the platoon, for SUMO.

@@ -140,6 +140,7 @@ fn example_scene() -> crate::SceneMessage {
             leader_driven_by_sumo: false,
             world: true,
         },
+        batch: vec![],
     }
 }
 
@@ -197,6 +198,7 @@ fn regenerate_fixtures() {
         example_command().encode().unwrap(),
     )
     .unwrap();
+    std::fs::write(fixtures().join("batch-v2.bin"), example_batch()).unwrap();
     std::fs::write(
         fixtures().join("state-v2.json"),
         serde_json::to_string_pretty(&example_state()).unwrap(),
@@ -207,6 +209,58 @@ fn regenerate_fixtures() {
         serde_json::to_string_pretty(&example_command()).unwrap(),
     )
     .unwrap();
+}
+
+/// The batch fixture: the state fixture's message for runs 3 and 4 (version 2 and 1), in
+/// that order.
+fn example_batch() -> Vec<u8> {
+    let second = State {
+        run: 4,
+        ..example_state_v1()
+    };
+    let parts = [example_state().encode().unwrap(), second.encode_v1()];
+    encode_batch(42, &parts)
+}
+
+impl State {
+    /// This state in wire version 1 (what the bridge sends for runs without views).
+    fn encode_v1(&self) -> Vec<u8> {
+        let v2 = self.encode().unwrap();
+        let n = self.position.len();
+        let mut out = v2[..HEADER + 16 + 24 * n].to_vec();
+        out[4..6].copy_from_slice(&1u16.to_le_bytes());
+        let tail = HEADER + 16 + 64 * n;
+        out.extend_from_slice(&v2[tail..tail + 5 * n]);
+        out.resize(state_len_in(1, n), 0);
+        out
+    }
+}
+
+#[test]
+fn batches_carry_each_runs_message_whole_and_in_order() {
+    let b = std::fs::read(fixtures().join("batch-v2.bin")).unwrap();
+    assert_eq!(b, example_batch(), "the fixture is what this build writes");
+    let (seq, parts) = decode_batch(&b).unwrap();
+    assert_eq!((seq, parts.len()), (42, 2));
+    assert!(same_state(&State::decode(parts[0]).unwrap(), &example_state()));
+    let second = State::decode(parts[1]).unwrap();
+    assert!(same_state(&second, &State { run: 4, ..example_state_v1() }));
+    // Commands too, and the empty batch.
+    let c = example_command().encode().unwrap();
+    let two = encode_batch(7, &[c.clone(), c.clone()]);
+    let (_, parts) = decode_batch(&two).unwrap();
+    assert_eq!(Command::decode(parts[1]).unwrap().theta, example_command().theta);
+    let empty = encode_batch(9, &[]);
+    assert_eq!(decode_batch(&empty).unwrap(), (9, vec![]));
+    // Truncated, padded or of another kind: a reason, never a panic.
+    for cut in [b.len() - 1, b.len() - 200, 30, 24] {
+        assert!(matches!(decode_batch(&b[..cut]), Err(WireError::Batch { .. })), "{cut}");
+    }
+    let mut long = b.clone();
+    long.extend_from_slice(&[0; 8]);
+    assert!(matches!(decode_batch(&long), Err(WireError::Batch { .. })));
+    assert!(matches!(decode_batch(&c), Err(WireError::Kind { .. })));
+    assert!(matches!(State::decode(&b), Err(WireError::Kind { .. })));
 }
 
 #[test]
@@ -266,5 +320,10 @@ proptest! {
         }
         let _ = State::decode(&b);
         let _ = Command::decode(&b);
+        let _ = decode_batch(&b);
+        if b.len() >= 8 {
+            b[6..8].copy_from_slice(&(Kind::Batch as u16).to_le_bytes());
+        }
+        let _ = decode_batch(&b);
     }
 }

@@ -44,6 +44,7 @@ pub fn run(cli: Cli) -> Result<()> {
             runs,
             cosim,
             workers,
+            batch,
             zenoh_config,
             skip_invalid,
         } => {
@@ -51,6 +52,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 runs,
                 cosim: cosim.then(|| CosimArgs {
                     workers: workers.unwrap_or_else(cores),
+                    batch,
                     gui: false,
                     zenoh_config,
                     python: None,
@@ -65,6 +67,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Cosim {
             run,
             workers,
+            batch,
             gui,
             zenoh_config,
             python,
@@ -81,6 +84,7 @@ pub fn run(cli: Cli) -> Result<()> {
             run.alpha,
             &CosimArgs {
                 workers: workers.unwrap_or_else(cores),
+                batch,
                 gui,
                 zenoh_config,
                 python,
@@ -101,12 +105,14 @@ pub fn run(cli: Cli) -> Result<()> {
             junit,
             out,
             workers,
+            batch,
         } => check::run(
             &scenarios,
             &check::CheckOptions {
                 runs,
                 cosim: cosim.then(|| CosimArgs {
                     workers: workers.unwrap_or_else(cores),
+                    batch,
                     gui: false,
                     zenoh_config: None,
                     python: None,

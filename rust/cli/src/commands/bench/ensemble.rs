@@ -1,10 +1,17 @@
 //! `platoon bench --only ensemble`: whole co-simulated ensembles, the figure a user compares
-//! when choosing a tool. R runs of the 11-vehicle paper platoon on the straight road, timed
-//! end to end, in run-steps and vehicle-steps per second: this project (`platoon cosim`, one
-//! worker bridge and the default number), a TraCI ensemble that reuses one `sumo` through
-//! `traci.load` with subscriptions, and an in-process libsumo ensemble with the control law in
-//! Python, one run after another (`tools/cosim_baselines.py --runs R`). The baselines use one
-//! core; this project's one-worker figure is the per-core comparison.
+//! when choosing a tool. R runs of the 11-vehicle paper platoon on the straight road and of
+//! the motorway scene (6 vehicles, background traffic, limits on), timed end to end, in
+//! run-steps and vehicle-steps per second:
+//!
+//! 1. this project unbatched (`platoon cosim --batch 1 --workers 1`: every run alone in its SUMO
+//!    of a worker bridge);
+//! 2. this project batched (the default `--batch`: about 1,000 vehicles per SUMO), one worker,
+//!    and with as many workers as cores;
+//! 3. a TraCI ensemble that reuses one `sumo` through `traci.load` with subscriptions;
+//! 4. an in-process libsumo ensemble with the control law in Python, one run after another
+//!    (`tools/cosim_baselines.py --runs R`).
+//!
+//! The baselines use one core; this project's one-worker figures are the per-core comparison.
 
 use super::*;
 
@@ -14,9 +21,29 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
         eprintln!("ensemble: skipped (no .venv with the bridge)");
         return Ok(());
     };
-    let scene = root.join("sumo_scenarios/straight/straight.toml");
-    let s = platoon_scenario::Scenario::load(&scene)?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for (name, file) in [
+        ("straight road", "sumo_scenarios/straight/straight.toml"),
+        ("motorway with traffic", "sumo_scenarios/motorway/motorway.toml"),
+    ] {
+        scene(rows, runs, cores, &py, &root.join(file), name)?;
+    }
+    Ok(())
+}
+
+fn scene(
+    rows: &mut Vec<Row>,
+    runs: usize,
+    cores: usize,
+    py: &std::path::Path,
+    scene: &std::path::Path,
+    name: &str,
+) -> Result<()> {
+    let root = crate::output::project_root();
+    let s = platoon_scenario::Scenario::load(scene)?;
     let (steps, vehicles) = (s.steps, s.vehicles.len() + 1);
+    let batch =
+        platoon_cosim::pool::default_batch(vehicles + crate::experiments::background(&s), runs);
     let tmp = std::env::temp_dir().join(format!("platoon-bench-ensemble-{}", std::process::id()));
     let exe = std::env::current_exe()?;
     // Wall clock of a command from start to end; `None` (with its error printed) on failure.
@@ -26,7 +53,7 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
         let t = started.elapsed().as_secs_f64();
         if !o.status.success() {
             eprintln!(
-                "ensemble ({what}): {}",
+                "ensemble ({name}, {what}): {}",
                 String::from_utf8_lossy(&o.stderr).trim()
             );
             return None;
@@ -34,15 +61,16 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
         Some(t)
     };
     // This project, end to end: the process, its bridges, every run, the files written.
-    let ours = |workers: usize| -> Option<f64> {
+    let ours = |workers: usize, batch: usize| -> Option<f64> {
         let mut cmd = std::process::Command::new(&exe);
         cmd.args(["cosim", scene.to_str()?, "--runs", &runs.to_string()])
-            .args(["--workers", &workers.to_string(), "--out"])
-            .arg(tmp.join(format!("w{workers}")));
-        timed(cmd, &format!("{workers} workers"))
+            .args(["--workers", &workers.to_string()])
+            .args(["--batch", &batch.to_string(), "--out"])
+            .arg(tmp.join(format!("w{workers}-b{batch}")));
+        timed(cmd, &format!("{workers} workers, batches of {batch}"))
     };
     let baseline = |lp: &str| -> Option<f64> {
-        let mut cmd = std::process::Command::new(&py);
+        let mut cmd = std::process::Command::new(py);
         cmd.arg(root.join("tools/cosim_baselines.py")).args([
             scene.to_str()?,
             "--loop",
@@ -52,10 +80,13 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
         ]);
         timed(cmd, &format!("baseline {lp}"))
     };
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let measured = [
-        ("this project, 1 worker".to_string(), ours(1)),
-        (format!("this project, {cores} workers"), ours(cores)),
+        ("this project unbatched, 1 worker".to_string(), ours(1, 1)),
+        (format!("this project, batches of {batch}, 1 worker"), ours(1, batch)),
+        (
+            format!("this project, batches of {batch}, {cores} workers"),
+            ours(cores, batch),
+        ),
         (
             "TraCI ensemble (traci.load, subscriptions)".to_string(),
             baseline("traci-subscribe"),
@@ -68,28 +99,34 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
     let _ = std::fs::remove_dir_all(&tmp);
     let run_steps = (runs * steps) as f64;
     println!(
-        "ensemble: {runs} runs x {steps} steps of {vehicles} vehicles on the straight road, wall clock from start to end"
+        "ensemble, {name}: {runs} runs x {steps} steps of {vehicles} vehicles, wall clock from start to end"
     );
     println!(
-        "{:<46} {:>9} {:>16} {:>18}",
+        "{:<52} {:>9} {:>16} {:>18}",
         "", "seconds", "run-steps/s", "vehicle-steps/s"
     );
     for (what, t) in &measured {
         match t {
             Some(t) => println!(
-                "{what:<46} {t:>9.2} {:>16.0} {:>18.0}",
+                "{what:<52} {t:>9.2} {:>16.0} {:>18.0}",
                 run_steps / t,
                 run_steps * vehicles as f64 / t
             ),
-            None => println!("{what:<46} {:>9}", "-"),
+            None => println!("{what:<52} {:>9}", "-"),
         }
     }
-    let one = measured[0].1;
-    for (i, what) in [(2, "TraCI ensemble"), (3, "in-process libsumo ensemble")] {
-        if let Some(m) = one {
-            let b = measured[i].1;
+    // Per core: this project's one-worker figures against the one-core baselines and each
+    // other (`speedup` = baseline seconds / ours).
+    for (ours_at, base_at, what) in [
+        (1, 0, "batched vs unbatched"),
+        (1, 3, "batched vs TraCI ensemble"),
+        (1, 4, "batched vs in-process libsumo ensemble"),
+        (0, 3, "unbatched vs TraCI ensemble"),
+    ] {
+        if let Some(m) = measured[ours_at].1 {
+            let b = measured[base_at].1;
             rows.push(Row {
-                what: format!("ensemble of {runs}, this project (1 worker) vs {what} (s)"),
+                what: format!("ensemble of {runs}, {name}, 1 worker, {what} (s)"),
                 n: vehicles,
                 structured_s: m,
                 dense_s: b,
