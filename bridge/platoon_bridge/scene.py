@@ -183,7 +183,25 @@ def _sumo_command(
     return cmd + list(config.options)
 
 
-class Scene:
+class _Simulation:
+    """A SUMO this object started (``self.sim``) and closes, once, also as a context manager."""
+
+    sim: Any
+    _closed: bool
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.sim.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Scene(_Simulation):
     """One SUMO run of a platoon; or, in a batch (:class:`Batch`), one copy of the scene in a
     SUMO that several runs share."""
 
@@ -258,17 +276,6 @@ class Scene:
         self._next_lanes: dict[str, set[str]] = {}
         self._lane_ends: dict[tuple[str, str], bool] = {}
         self.seq = 0
-
-    def close(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self.sim.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def insert(self) -> wire.State:
         """Warms up until ``begin``, inserts the platoon at rest and returns the state k = 0."""
@@ -757,7 +764,7 @@ def env_for_children() -> dict[str, str]:
     return {**os.environ, "SUMO_HOME": sumo.SUMO_HOME}
 
 
-class Batch:
+class Batch(_Simulation):
     """The runs of a batch in one SUMO (``platoon cosim --batch B``): run ``runs[j]`` drives
     copy ``j`` of the scene (:mod:`.tiles`: the network, routes and additional files with every
     id prefixed ``r<j>_`` and the copies apart), each copy a :class:`Scene` on the shared SUMO.
@@ -789,17 +796,6 @@ class Batch:
         total = sum(len(c.ids) for c in self.copies)
         for c in self.copies:
             c.population = total
-
-    def close(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self.sim.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def _share(self, *, stepped: bool) -> None:
         """What every copy asks SUMO about all vehicles, asked once for all: their count, the

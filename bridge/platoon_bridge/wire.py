@@ -189,7 +189,8 @@ class Command:
         return cls(seq=seq, run=run, speed=speed, theta=theta)
 
 
-def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int, int]:
+def _open_header(data: bytes | memoryview, kind: int) -> tuple[int, int]:
+    """The header checked (and the counts after it there): ``(version, seq)``."""
     if len(data) < 24:
         raise WireError(f"message of {len(data)} bytes is shorter than its 24-byte header")
     magic, version, k, seq = _HEADER.unpack_from(data, 0)
@@ -199,6 +200,11 @@ def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int, i
         raise WireError(f"wire version {version}, this bridge speaks versions {OLDEST_VERSION} to {VERSION}")
     if k != kind:
         raise WireError(f"message kind {k}, expected {kind}")
+    return version, seq
+
+
+def _open(data: bytes | memoryview, kind: int, layout) -> tuple[int, int, int, int]:
+    version, seq = _open_header(data, kind)
     n, run = _COUNTS.unpack_from(data, 16)
     if n > 1_000_000:
         raise WireError(f"vehicle count {n} exceeds the limit of 1,000,000")
@@ -222,15 +228,7 @@ def encode_batch(seq: int, parts: list[bytes]) -> bytes:
 
 def decode_batch(data: bytes | memoryview) -> tuple[int, list[memoryview]]:
     """The step and the (undecoded) messages of a batch."""
-    if len(data) < 24:
-        raise WireError(f"message of {len(data)} bytes is shorter than its 24-byte header")
-    magic, version, k, seq = _HEADER.unpack_from(data, 0)
-    if magic != MAGIC:
-        raise WireError(f"bad magic {magic!r}: not a platoon message")
-    if not OLDEST_VERSION <= version <= VERSION:
-        raise WireError(f"wire version {version}, this bridge speaks versions {OLDEST_VERSION} to {VERSION}")
-    if k != KIND_BATCH:
-        raise WireError(f"message kind {k}, expected {KIND_BATCH}")
+    _, seq = _open_header(data, KIND_BATCH)
     (count, _) = _PART.unpack_from(data, 16)
     m, at, parts = memoryview(data), 24, []
     for i in range(count):

@@ -203,12 +203,8 @@ fn header(out: &mut Vec<u8>, kind: Kind, seq: u64) {
     out.extend_from_slice(&seq.to_le_bytes());
 }
 
-/// Checks the header and the length; returns `(version, seq, n, run)`.
-fn open(
-    b: &[u8],
-    kind: Kind,
-    layout: fn(u16, usize) -> usize,
-) -> Result<(u16, u64, usize, u32), WireError> {
+/// Checks the header (and that the counts after it are there); returns `(version, seq)`.
+fn open_header(b: &[u8], kind: Kind) -> Result<(u16, u64), WireError> {
     if b.len() < HEADER + 8 {
         return Err(WireError::Short {
             len: b.len(),
@@ -230,7 +226,16 @@ fn open(
             expected: kind as u16,
         });
     }
-    let seq = u64::from_le_bytes(b[8..16].try_into().expect("8 bytes"));
+    Ok((version, u64::from_le_bytes(b[8..16].try_into().expect("8 bytes"))))
+}
+
+/// Checks the header and the length; returns `(version, seq, n, run)`.
+fn open(
+    b: &[u8],
+    kind: Kind,
+    layout: fn(u16, usize) -> usize,
+) -> Result<(u16, u64, usize, u32), WireError> {
+    let (version, seq) = open_header(b, kind)?;
     let n = u32::from_le_bytes(b[16..20].try_into().expect("4 bytes"));
     if n > 1_000_000 {
         return Err(WireError::TooMany(n));
@@ -415,28 +420,7 @@ pub fn encode_batch(seq: u64, parts: &[Vec<u8>]) -> Vec<u8> {
 /// The step and the messages of a batch ([`encode_batch`]), undecoded: each is checked when
 /// it is decoded as a [`State`] or a [`Command`].
 pub fn decode_batch(b: &[u8]) -> Result<(u64, Vec<&[u8]>), WireError> {
-    if b.len() < HEADER + 8 {
-        return Err(WireError::Short {
-            len: b.len(),
-            need: HEADER + 8,
-        });
-    }
-    let magic: [u8; 4] = b[0..4].try_into().expect("4 bytes");
-    if magic != MAGIC {
-        return Err(WireError::Magic(magic));
-    }
-    let version = u16::from_le_bytes([b[4], b[5]]);
-    if !(OLDEST_VERSION..=VERSION).contains(&version) {
-        return Err(WireError::Version { got: version });
-    }
-    let k = u16::from_le_bytes([b[6], b[7]]);
-    if k != Kind::Batch as u16 {
-        return Err(WireError::Kind {
-            got: k,
-            expected: Kind::Batch as u16,
-        });
-    }
-    let seq = u64::from_le_bytes(b[8..16].try_into().expect("8 bytes"));
+    let (_, seq) = open_header(b, Kind::Batch)?;
     let count = u32::from_le_bytes(b[16..20].try_into().expect("4 bytes")) as usize;
     let mut parts = Vec::with_capacity(count.min(1 << 16));
     let mut at = HEADER + 8;
