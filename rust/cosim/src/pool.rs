@@ -83,15 +83,16 @@ pub fn batches(runs: usize, views: usize, batch: usize) -> Vec<Vec<usize>> {
     out
 }
 
-/// How many vehicles one SUMO should step at once by default: about where the one round
-/// trip per step stops dominating (README, "Ensembles").
+/// How many vehicles one SUMO should step at once by default, background traffic included:
+/// about where the round trip per step stops dominating and SUMO's own step per vehicle has
+/// not yet grown (README, "Batched ensembles", for the measured optimum).
 pub const VEHICLES_PER_SUMO: usize = 1000;
 
 /// The default batch size for `runs` runs of a scene of `members` vehicles per run (the
 /// platoon, leader included, and the background traffic of one copy): as many runs as fill
-/// [`VEHICLES_PER_SUMO`], spread evenly over the batches that takes (so 300 runs of 11 vehicles go in 4 batches of 75, not 90, 90, 90 and 30). It
-/// depends on the scenario and the run count only, so the files are the same on any machine
-/// and with any number of workers.
+/// [`VEHICLES_PER_SUMO`], spread evenly over the batches that takes (so 300 runs of 11
+/// vehicles go in 4 batches of 75, not 90, 90, 90 and 30). It depends on the scenario and the
+/// run count only, so the files are the same on any machine and with any number of workers.
 pub fn default_batch(members: usize, runs: usize) -> usize {
     let most = (VEHICLES_PER_SUMO / members.max(1)).max(1);
     let count = runs.div_ceil(most).max(1);
