@@ -221,7 +221,12 @@ fn results_do_not_depend_on_the_batch_or_the_worker_count() {
             if !b.is_empty() {
                 args.extend(["--batch", b]);
             }
-            run_ok("cosim", "sumo_scenarios/straight/straight.toml", &dir, &args);
+            run_ok(
+                "cosim",
+                "sumo_scenarios/straight/straight.toml",
+                &dir,
+                &args,
+            );
             dir
         })
         .collect();
@@ -234,7 +239,8 @@ fn results_do_not_depend_on_the_batch_or_the_worker_count() {
             "trajectories.csv",
         ] {
             assert!(
-                std::fs::read(dirs[0].join(name)).unwrap() == std::fs::read(dir.join(name)).unwrap(),
+                std::fs::read(dirs[0].join(name)).unwrap()
+                    == std::fs::read(dir.join(name)).unwrap(),
                 "{name} of {} differs from the unbatched run",
                 dir.display()
             );
@@ -269,8 +275,14 @@ fn with_traffic_the_files_depend_on_the_batch_size_not_the_workers() {
     let (a, b, c) = (run("3", "1"), run("3", "2"), run("1", "2"));
     for name in ["stats.csv", "summary.json", "cosim.mcap"] {
         let read = |d: &Path| std::fs::read(d.join(name)).unwrap();
-        assert!(read(&a) == read(&b), "{name}: batches of 3, one worker or two");
-        assert!(read(&a) != read(&c), "{name}: batches of 3 against runs alone");
+        assert!(
+            read(&a) == read(&b),
+            "{name}: batches of 3, one worker or two"
+        );
+        assert!(
+            read(&a) != read(&c),
+            "{name}: batches of 3 against runs alone"
+        );
     }
 }
 

@@ -48,7 +48,15 @@ fn router_ensemble_survives_a_killed_worker() {
     let mut coordinator = Killed(
         cosim_straight()
             // Batches of four: the killed worker loses the four runs of its batch.
-            .args(["--runs", runs, "--batch", "4", "--external-workers", "--pool", &pool])
+            .args([
+                "--runs",
+                runs,
+                "--batch",
+                "4",
+                "--external-workers",
+                "--pool",
+                &pool,
+            ])
             .args([
                 "--zenoh-config",
                 cfg.to_str().unwrap(),

@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 bash tools/setup-venv.sh
 # Lints first: they take a minute and fail fast.
 cargo clippy --workspace --all-targets --release --quiet -- -D warnings
+cargo fmt --all -- --check
 .venv/bin/ruff check bridge
 .venv/bin/ruff format --check bridge
 cargo test --workspace --release

@@ -821,9 +821,8 @@ class Batch(_Simulation):
 
     def step(self, commands: list[wire.Command]) -> list[wire.State]:
         """Applies every copy's command of step k, steps SUMO once: the states k+1."""
-        if [c.run for c in commands] != self.runs:
-            got = [c.run for c in commands]
-            raise SceneError(f"commands for runs {got}, the batch has runs {self.runs}: lockstep broken")
+        if len(commands) != len(self.copies):
+            raise SceneError(f"{len(commands)} commands for a batch of {len(self.copies)} runs")
         self._share(stepped=False)
         for c, command in zip(self.copies, commands):
             c.apply(command)

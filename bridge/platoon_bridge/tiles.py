@@ -154,17 +154,17 @@ def tiled(net: str, routes: list[str], additional: list[str], copies: int) -> Ti
 
     parts = [str(copy(j)) for j in range(copies)]
     merged = _atomic(base / f"tiled-{copies}.net.xml", lambda tmp: _netconvert(["-s", ",".join(parts)], tmp))
-    return Tiles(
-        net=str(merged),
-        routes=[_rewritten(f, j) for j in range(copies) for f in routes],
-        additional=[_rewritten(f, j) for j in range(copies) for f in additional],
-        spacing=gap,
-    )
+
+    def rewritten(files: list[str]) -> list[str]:
+        keys = [_digest(f) for f in files]  # each file read once, whatever the copies
+        return [_rewritten(f, key, j) for j in range(copies) for f, key in zip(files, keys)]
+
+    return Tiles(net=str(merged), routes=rewritten(routes), additional=rewritten(additional), spacing=gap)
 
 
-def _rewritten(path: str, j: int) -> str:
-    """The route or additional file ``path`` for copy ``j`` (cached)."""
-    out = cache_dir() / _digest(path) / f"{prefix(j)}{Path(path).name}"
+def _rewritten(path: str, key: str, j: int) -> str:
+    """The route or additional file ``path`` (of content digest ``key``) for copy ``j``, cached."""
+    out = cache_dir() / key / f"{prefix(j)}{Path(path).name}"
     return str(_atomic(out, lambda tmp: rewrite(path, prefix(j), tmp)))
 
 

@@ -70,8 +70,7 @@ pub fn cosim(
         }
     }
     let bar = progress_bar(o.runs, "cosim");
-    let ensemble = run_ensemble(s, &o, &|p| {
-        match p {
+    let ensemble = run_ensemble(s, &o, &|p| match p {
         Progress::Done { done } => bar.set_position(done as u64),
         Progress::Requeued { worker, runs, why } => bar.suspend(|| {
             let what = match runs.as_slice() {
@@ -84,7 +83,6 @@ pub fn cosim(
                 o.external_pool.as_deref().unwrap_or_default()
             )
         }),
-    }
     });
     bar.finish_and_clear();
     if let Some(live) = &o.cosim.live {

@@ -34,8 +34,8 @@ pub use platoon_wire;
 pub use zenoh;
 
 pub use lockstep::{
-    declare_coordinator, open_router, open_session, run_batch_on, run_on, BridgeProcess,
-    PoolWatch, WorkerHandle,
+    declare_coordinator, open_router, open_session, run_batch_on, run_on, BridgeProcess, PoolWatch,
+    WorkerHandle,
 };
 use platoon_scenario::Scenario;
 /// One row of a co-simulated trajectory, in the paper's frame: the simulator's row type, so

@@ -456,8 +456,8 @@ pub fn run_on(
         } else {
             opts.step_timeout
         };
-        let sample = next_state(&states, &bridge_alive, worker, timeout)
-            .map_err(|m| fail(k as u64, m))?;
+        let sample =
+            next_state(&states, &bridge_alive, worker, timeout).map_err(|m| fail(k as u64, m))?;
         let state = State::decode(&sample.payload().to_bytes())
             .map_err(|e| fail(k as u64, format!("bad state message: {e}")))?;
         let command = stepper.step(state).map_err(|e| fail(k as u64, e))?;
@@ -524,7 +524,10 @@ pub fn run_batch_on(
         run: first,
         run_id: batch_id.clone(),
         step,
-        message: format!("batch of runs {first}..{}: {message}", first + runs.len() as u64 - 1),
+        message: format!(
+            "batch of runs {first}..{}: {message}",
+            first + runs.len() as u64 - 1
+        ),
     };
     let mut steppers = runs
         .iter()
@@ -597,15 +600,22 @@ pub fn run_batch_on(
         if last {
             break;
         }
-        z(d.commands.put(platoon_wire::encode_batch(k as u64, &out)).wait())
-            .map_err(|e| fail_all(k as u64, e.to_string()))?;
+        z(d.commands
+            .put(platoon_wire::encode_batch(k as u64, &out))
+            .wait())
+        .map_err(|e| fail_all(k as u64, e.to_string()))?;
     }
     let t = d
         .timings
         .recv_timeout(opts.step_timeout)
         .ok()
         .flatten()
-        .ok_or_else(|| fail_all(s.steps as u64, "the worker bridge did not finish the batch".into()))?;
+        .ok_or_else(|| {
+            fail_all(
+                s.steps as u64,
+                "the worker bridge did not finish the batch".into(),
+            )
+        })?;
     let mut timing = serde_json::from_slice::<Timing>(&t.payload().to_bytes()).ok();
     if let Some(t) = &mut timing {
         t.runs = runs.len();

@@ -11,8 +11,7 @@
 //!   bridges), or external ones that join the pool through a router.
 
 use crate::lockstep::{
-    declare_coordinator, open_session, run_batch_on, run_on, BridgeProcess, PoolWatch,
-    WorkerHandle,
+    declare_coordinator, open_session, run_batch_on, run_on, BridgeProcess, PoolWatch, WorkerHandle,
 };
 use crate::record::Recorder;
 use crate::{CosimError, CosimOptions, RunResult};
@@ -647,7 +646,10 @@ mod tests {
         fn id(&self) -> &str {
             &self.id
         }
-        fn run(&mut self, runs: &[usize]) -> Result<Vec<Result<RunResult, CosimError>>, CosimError> {
+        fn run(
+            &mut self,
+            runs: &[usize],
+        ) -> Result<Vec<Result<RunResult, CosimError>>, CosimError> {
             self.started += 1;
             let r = runs[0];
             // Batches take different times, so that they finish out of order.
@@ -772,7 +774,10 @@ mod tests {
         assert_eq!(lost[1], lost[0] + 1);
         assert_eq!(
             *why,
-            &format!("run {} (x-{}): step 3: the bridge is gone", lost[0], lost[0])
+            &format!(
+                "run {} (x-{}): step 3: the bridge is gone",
+                lost[0], lost[0]
+            )
         );
         // Every run completed exactly once; the lost one by the worker that stayed.
         let mut ran = ran.lock().unwrap().clone();
@@ -803,7 +808,13 @@ mod tests {
         };
         let (rec, path) = recorder("local");
         let ordered = Mutex::new(InOrder::new(rec, 6));
-        let failure = schedule(&mut pool, batches(6, 0, 1), &policy(false), &ordered, &|_| {});
+        let failure = schedule(
+            &mut pool,
+            batches(6, 0, 1),
+            &policy(false),
+            &ordered,
+            &|_| {},
+        );
         let failure = failure.expect("the run failed");
         assert!(failure.to_string().starts_with("run 2 "), "{failure}");
         let (done, rec) = ordered.into_inner().unwrap().into_completed().unwrap();
@@ -821,19 +832,31 @@ mod tests {
         };
         let (rec, path) = recorder("own");
         let ordered = Mutex::new(InOrder::new(rec, 6));
-        let failure = schedule(&mut pool, batches(6, 0, 2), &policy(true), &ordered, &|_| {});
+        let failure = schedule(
+            &mut pool,
+            batches(6, 0, 2),
+            &policy(true),
+            &ordered,
+            &|_| {},
+        );
         let failure = failure.expect("run 3 failed");
         assert!(failure.to_string().starts_with("run 3 "), "{failure}");
         let (done, rec) = ordered.into_inner().unwrap().into_completed().unwrap();
         rec.finish().unwrap();
         // Run 2, in the same batch as 3, is kept; nothing is requeued.
-        assert_eq!(done.iter().map(|r| r.run).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(
+            done.iter().map(|r| r.run).collect::<Vec<_>>(),
+            vec![0, 1, 2]
+        );
         assert_eq!(recorded_runs(&path), vec![0, 1, 2]);
     }
 
     #[test]
     fn batches_are_consecutive_runs_after_the_runs_with_views() {
-        assert_eq!(batches(7, 2, 3), vec![vec![0], vec![1], vec![2, 3, 4], vec![5, 6]]);
+        assert_eq!(
+            batches(7, 2, 3),
+            vec![vec![0], vec![1], vec![2, 3, 4], vec![5, 6]]
+        );
         assert_eq!(batches(3, 0, 1), vec![vec![0], vec![1], vec![2]]);
         assert_eq!(batches(2, 5, 4), vec![vec![0], vec![1]]);
         assert_eq!(batches(0, 0, 4), Vec::<Vec<usize>>::new());
@@ -844,7 +867,10 @@ mod tests {
         assert_eq!(default_batch(6, 1000), 143);
         for (m, r) in [(3, 17), (11, 300), (50, 999), (2, 1)] {
             let b = default_batch(m, r);
-            assert!(b * m <= VEHICLES_PER_SUMO.max(m) && b <= r.max(1), "{m} {r} {b}");
+            assert!(
+                b * m <= VEHICLES_PER_SUMO.max(m) && b <= r.max(1),
+                "{m} {r} {b}"
+            );
         }
     }
 
@@ -857,7 +883,13 @@ mod tests {
         };
         let (rec, _) = recorder("stays");
         let ordered = Mutex::new(InOrder::new(rec, 4));
-        let failure = schedule(&mut pool, batches(4, 0, 1), &policy(true), &ordered, &|_| {});
+        let failure = schedule(
+            &mut pool,
+            batches(4, 0, 1),
+            &policy(true),
+            &ordered,
+            &|_| {},
+        );
         assert!(failure.expect("fails").to_string().starts_with("run 1 "));
     }
 
@@ -869,8 +901,14 @@ mod tests {
             joining: vec![],
             exhausted: Some("ModuleNotFoundError: libsumo".into()),
         };
-        let e = schedule(&mut pool, batches(3, 0, 1), &policy(false), &ordered, &|_| {})
-            .expect("fails");
+        let e = schedule(
+            &mut pool,
+            batches(3, 0, 1),
+            &policy(false),
+            &ordered,
+            &|_| {},
+        )
+        .expect("fails");
         assert_eq!(
             e.to_string(),
             "every worker bridge exited before the runs were done: ModuleNotFoundError: libsumo"

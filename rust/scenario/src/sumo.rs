@@ -296,7 +296,10 @@ pub fn background_vehicles(scene: &SumoScene, until: f64) -> Option<usize> {
         let text = std::fs::read_to_string(path).ok()?;
         let doc = roxmltree::Document::parse(&text).ok()?;
         for el in doc.descendants().filter(|e| e.is_element()) {
-            let num = |name: &str| el.attribute(name).and_then(|v| v.trim().parse::<f64>().ok());
+            let num = |name: &str| {
+                el.attribute(name)
+                    .and_then(|v| v.trim().parse::<f64>().ok())
+            };
             match el.tag_name().name() {
                 "vehicle" | "trip" if num("depart").is_none_or(|d| d <= until) => total += 1.0,
                 "flow" => {

@@ -226,7 +226,10 @@ fn open_header(b: &[u8], kind: Kind) -> Result<(u16, u64), WireError> {
             expected: kind as u16,
         });
     }
-    Ok((version, u64::from_le_bytes(b[8..16].try_into().expect("8 bytes"))))
+    Ok((
+        version,
+        u64::from_le_bytes(b[8..16].try_into().expect("8 bytes")),
+    ))
 }
 
 /// Checks the header and the length; returns `(version, seq, n, run)`.

@@ -242,19 +242,34 @@ fn batches_carry_each_runs_message_whole_and_in_order() {
     assert_eq!(b, example_batch(), "the fixture is what this build writes");
     let (seq, parts) = decode_batch(&b).unwrap();
     assert_eq!((seq, parts.len()), (42, 2));
-    assert!(same_state(&State::decode(parts[0]).unwrap(), &example_state()));
+    assert!(same_state(
+        &State::decode(parts[0]).unwrap(),
+        &example_state()
+    ));
     let second = State::decode(parts[1]).unwrap();
-    assert!(same_state(&second, &State { run: 4, ..example_state_v1() }));
+    assert!(same_state(
+        &second,
+        &State {
+            run: 4,
+            ..example_state_v1()
+        }
+    ));
     // Commands too, and the empty batch.
     let c = example_command().encode().unwrap();
     let two = encode_batch(7, &[c.clone(), c.clone()]);
     let (_, parts) = decode_batch(&two).unwrap();
-    assert_eq!(Command::decode(parts[1]).unwrap().theta, example_command().theta);
+    assert_eq!(
+        Command::decode(parts[1]).unwrap().theta,
+        example_command().theta
+    );
     let empty = encode_batch(9, &[]);
     assert_eq!(decode_batch(&empty).unwrap(), (9, vec![]));
     // Truncated, padded or of another kind: a reason, never a panic.
     for cut in [b.len() - 1, b.len() - 200, 30, 24] {
-        assert!(matches!(decode_batch(&b[..cut]), Err(WireError::Batch { .. })), "{cut}");
+        assert!(
+            matches!(decode_batch(&b[..cut]), Err(WireError::Batch { .. })),
+            "{cut}"
+        );
     }
     let mut long = b.clone();
     long.extend_from_slice(&[0; 8]);

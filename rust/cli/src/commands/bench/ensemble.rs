@@ -24,7 +24,10 @@ pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     for (name, file) in [
         ("straight road", "sumo_scenarios/straight/straight.toml"),
-        ("motorway with traffic", "sumo_scenarios/motorway/motorway.toml"),
+        (
+            "motorway with traffic",
+            "sumo_scenarios/motorway/motorway.toml",
+        ),
     ] {
         scene(rows, runs, cores, &py, &root.join(file), name)?;
     }
@@ -82,7 +85,10 @@ fn scene(
     };
     let measured = [
         ("this project unbatched, 1 worker".to_string(), ours(1, 1)),
-        (format!("this project, batches of {batch}, 1 worker"), ours(1, batch)),
+        (
+            format!("this project, batches of {batch}, 1 worker"),
+            ours(1, batch),
+        ),
         (
             format!("this project, batches of {batch}, {cores} workers"),
             ours(cores, batch),
