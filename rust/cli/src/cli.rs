@@ -98,7 +98,8 @@ pub enum Command {
         /// Scenario files (TOML), each with an [expect] table.
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
-        /// Also run R realisations of every file and check its `conclusion`.
+        /// Also run R realisations of every file and check its `conclusion` (at least 12 for a
+        /// platoon of 10 over 200 steps, or the conclusion is "inconclusive": see `simulate`).
         #[arg(long, value_name = "R")]
         runs: Option<usize>,
         /// Co-simulate the runs in SUMO instead of simulating the linear model.
@@ -210,7 +211,11 @@ pub enum Command {
 pub struct RunArgs {
     /// The scenario file (TOML); `cosim` needs a [sumo] table.
     pub scenario: PathBuf,
-    /// Number of independent realisations.
+    /// Number of independent realisations. The calibrated test needs enough runs for the
+    /// number of points it tests: 12 for the paper's 10 followers over 200 steps, 14 over 800
+    /// (the bootstrap over R runs cannot reach the critical value of a max over more points:
+    /// README, "Very few runs"); with fewer, the conclusion is "inconclusive: too few runs to
+    /// test", and summary.json's `min_runs` gives the number.
     #[arg(long)]
     pub runs: usize,
     /// Seed of the channel draws, and of SUMO (default: the scenario's `channels.seed`).

@@ -142,17 +142,18 @@ impl Departures {
     }
 }
 
-/// How far a member's realised route displacement over one step may differ from the
-/// commanded `v·Ts` and still count as realised: rounding only. The bridge reports the route
-/// position as start offset plus SUMO's odometer, and SUMO advances the odometer by `v·Ts` in
-/// double precision, also across lane ends (position minus lane length), so the difference of
-/// two positions carries a few rounding errors of the larger of them: bounded by `64 ε |x|`,
-/// plus 1 nm for `v·Ts` itself. On SUMO's highway network we measured at most 2.3e-13 m per
-/// step at about 1 km; `tests/departures.rs` finds no step beyond the tolerance on five
-/// networks of the SUMO package. Any physical departure (a limit, a stop, a blocked lane) is
-/// millimetres or more.
-pub fn realised_tolerance(x0: f64, x1: f64) -> f64 {
-    1e-9 + 64.0 * f64::EPSILON * x0.abs().max(x1.abs())
+/// How far a member's realised route displacement over one step, from `x0` to `x1`, may differ
+/// from the commanded `step = v·Ts` and still count as realised: rounding only. The bridge
+/// reports the route position as start offset plus SUMO's odometer, and SUMO advances the
+/// odometer by `v·Ts` in double precision, also across lane ends (position minus lane length),
+/// so the difference of two positions carries a few rounding errors of the larger of them, and
+/// `v·Ts` one of its own: bounded by `64 ε (|x| + |v·Ts|)`, relative to the numbers involved
+/// and never an absolute length, so that it means the same at any scale. On SUMO's highway
+/// network we measured at most 2.3e-13 m per step at about 1 km (about 1 ε |x|);
+/// `tests/departures.rs` finds no step beyond the tolerance on five networks of the SUMO
+/// package. Any physical departure (a limit, a stop, a blocked lane) is millimetres or more.
+pub fn realised_tolerance(x0: f64, x1: f64, step: f64) -> f64 {
+    64.0 * f64::EPSILON * (x0.abs().max(x1.abs()) + step.abs())
 }
 
 /// One finished run.

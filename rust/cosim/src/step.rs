@@ -212,8 +212,9 @@ impl Stepper {
             if *f & MISSING != 0 || !(x0.is_finite() && x1.is_finite() && v.is_finite()) {
                 continue;
             }
-            let off = (x1 - x0) - v.max(0.0) * self.ts;
-            if off.abs() > crate::realised_tolerance(x0, x1) && motion(*f) == 0 {
+            let step = v.max(0.0) * self.ts;
+            let off = (x1 - x0) - step;
+            if off.abs() > crate::realised_tolerance(x0, x1, step) && motion(*f) == 0 {
                 *f = with_motion(*f, platoon_wire::motion::NOT_REALISED);
             }
         }

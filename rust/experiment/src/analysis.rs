@@ -6,7 +6,7 @@ use platoon_scenario::Scenario;
 use serde::Serialize;
 
 /// The JSON report (`--json`). Keys are a contract: other tools read them.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Report {
     pub name: String,
     /// `true`, `false`, or `null` when undetermined at the numerical tolerance.
@@ -35,7 +35,7 @@ pub struct Report {
 /// are the radii of the per-mode moment operators of the Markov jump linear system
 /// (`max_i ρ(Λ1_i)`, `max_i ρ(Λ2_i)`), and so are the per-vehicle `rho_alpha` and
 /// `rho_second_moment`.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Bursty {
     /// `true`: one chain drives every link; `false`: one independent chain per link.
     pub shared: bool,
@@ -46,7 +46,7 @@ pub struct Bursty {
 }
 
 /// The verdict of the paper's theory (Assumption 2) at the same marginals.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Twin {
     pub verdict: &'static str,
     pub mss: Option<bool>,
@@ -54,7 +54,7 @@ pub struct Twin {
     pub rho_variance: Option<f64>,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Tolerances {
     /// Radii within this of 1 are undetermined.
     pub unit_circle: f64,
@@ -62,7 +62,7 @@ pub struct Tolerances {
     pub zero: f64,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct VehicleReport {
     pub index: usize,
     pub strategy: String,

@@ -6,7 +6,7 @@ use crate::analysis::{report, Report};
 use platoon_mss::predict;
 use platoon_scenario::{Leader, Scenario};
 use platoon_sim::compare::{
-    compare, tail_growth, Comparison, Decision, Detectable, MEAN_FLOOR, VARIANCE_FLOOR,
+    compare, tail_growth, Comparison, Decision, Detectable, ROUNDOFF_RELATIVE,
 };
 use platoon_sim::{simulate, SimResult};
 use serde::Serialize;
@@ -93,12 +93,26 @@ pub struct Summary {
     pub p_value: f64,
     pub bootstrap_replicates: usize,
     pub bootstrap_groups: usize,
+    /// Whether the runs can calibrate the test at all: the bootstrap over `bootstrap_groups`
+    /// units can reach the critical value of a max over `test_statistics` statistics
+    /// (`platoon_sim::check::calibration_floor`). `false`: "inconclusive: too few runs to
+    /// test", never "rejected" (except by a deterministic point off its prediction).
+    pub test_calibrated: bool,
+    /// The pointwise statistics in the max (mean and variance at every random point).
+    pub test_statistics: usize,
+    /// The fewest runs that can calibrate a test of this many statistics.
+    pub min_runs: usize,
     /// Fraction of (step, vehicle) points whose variance was checked one-sided because the
     /// fourth moment outgrows the square of the second (heavy tails).
     pub tail_limited_fraction: f64,
     pub confidence: f64,
+    /// The largest round-off tolerance of a mean [m] and of a variance [m²] at any point:
+    /// differences below a point's tolerance are rounding, not misses. Each point's tolerance
+    /// is relative to the size of the terms its prediction was computed from
+    /// (`roundoff_relative` times it; `platoon_sim::compare::Roundoff`).
     pub mean_floor: f64,
     pub variance_floor: f64,
+    pub roundoff_relative: f64,
     pub vehicles: Vec<VehicleSummary>,
     /// Assumptions of the paper the scenario breaks, as sentences; empty when none.
     pub assumptions: Vec<String>,
@@ -197,6 +211,7 @@ pub fn simulate_and_compare(
 
 /// Everything the comparison needs from the theory: the analysis, the Lemma 2 curves and
 /// the kurtosis growth per vehicle.
+#[derive(Clone)]
 pub struct Prediction {
     rep: Report,
     pred: platoon_mss::Moments,
@@ -247,6 +262,12 @@ impl Prediction {
         self
     }
 
+    /// The same prediction, its test's resamples drawn from `seed` (a scenario's seed, for
+    /// the runs of that seed).
+    pub fn with_seed(self, seed: u64) -> Self {
+        Self { seed, ..self }
+    }
+
     /// The same prediction, tested at family-wise level `alpha`.
     pub fn with_alpha(self, alpha: f64) -> Self {
         Self { alpha, ..self }
@@ -264,8 +285,7 @@ impl Prediction {
     pub fn compare(self, sim: SimResult) -> Outcome {
         let cmp = compare(
             &sim,
-            &|k, i| self.pred.mean(k, i),
-            &|k, i| self.pred.variance(k, i),
+            &|k, i| *self.pred.point(k, i),
             &self.growth,
             self.alpha,
             self.seed,
@@ -326,10 +346,22 @@ impl Summary {
             p_value: cmp.test.p_value,
             bootstrap_replicates: cmp.test.replicates,
             bootstrap_groups: cmp.test.groups,
+            test_calibrated: cmp.test.calibrated,
+            test_statistics: cmp.test.statistics,
+            min_runs: cmp.test.min_runs,
             tail_limited_fraction: cmp.tail_limited_fraction,
             confidence: platoon_sim::stats::CONFIDENCE,
-            mean_floor: MEAN_FLOOR,
-            variance_floor: VARIANCE_FLOOR,
+            mean_floor: cmp
+                .points
+                .iter()
+                .map(|p| p.roundoff.mean)
+                .fold(0.0, f64::max),
+            variance_floor: cmp
+                .points
+                .iter()
+                .map(|p| p.roundoff.variance)
+                .fold(0.0, f64::max),
+            roundoff_relative: ROUNDOFF_RELATIVE,
             vehicles: cmp
                 .per_vehicle
                 .iter()

@@ -30,7 +30,7 @@ pub use conditions::{
     analyze, fourth_moment_radii, Analysis, Decision, VehicleConditions, VehicleVerdict,
 };
 pub use markov::MarkovError;
-pub use moments::{check_predictable, predict, Moments};
+pub use moments::{check_predictable, predict, predict_each, Moments, Point};
 pub use platoon::{Platoon, PlatoonError};
 pub use stationary::{stationary, Stationary};
 pub use vehicle::{ModelError, Strategy, VehicleBlocks, VehicleModel};

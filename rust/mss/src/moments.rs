@@ -12,54 +12,79 @@
 
 use crate::blocks::{Kernel, PositionCov, Scratch, SymBlocks};
 use crate::platoon::Platoon;
-use crate::stationary::zeta_variance;
+use crate::stationary::zeta_variance_and_scale;
 use nalgebra::DVector;
 use rayon::prelude::*;
 
 /// Platoon length from which the covariance step runs on several threads.
 const PARALLEL_FROM: usize = 24;
 
+/// One predicted point: `E ζ_i(k)`, `Var ζ_i(k)`, and the sizes of the terms each was
+/// computed from. A computed mean or variance is exact up to round-off relative to those sizes,
+/// not to its own value, because the terms cancel: `ζ` is a difference of positions of order
+/// `|y|`, and its variance a difference of position covariances. So the sizes say where a
+/// mean is zero "up to round-off" and a variance is zero, that is, the point deterministic
+/// (`platoon_sim::compare::Roundoff`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Point {
+    pub mean: f64,
+    pub variance: f64,
+    /// `|C_ζi| (|E x_i| + sd x_i) + |D_ζi| (|E y_{i-1}| + sd y_{i-1})`, entrywise, with the
+    /// standard deviations from the diagonal of the covariance: the size of the states and
+    /// positions that `ζ_i(k)` is computed from, in the prediction and (to a few standard
+    /// deviations) in every run.
+    pub mean_scale: f64,
+    /// The sum of the absolute values of the terms of `Var ζ_i(k)` (`C_ζ P C_ζ'` and the
+    /// position covariances, entrywise).
+    pub variance_scale: f64,
+}
+
 /// Predicted statistics of `ζ_i(k)`, `k = 0..steps-1`, stored step-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Moments {
     pub vehicles: usize,
     pub steps: usize,
-    mean: Vec<f64>,
-    variance: Vec<f64>,
+    points: Vec<Point>,
 }
 
 impl Moments {
-    /// From step-major `mean[k * vehicles + i]` and `variance[..]`.
-    pub(crate) fn from_parts(
+    /// Collects the rows of [`predict_each`].
+    fn collect(
         vehicles: usize,
         steps: usize,
-        mean: Vec<f64>,
-        variance: Vec<f64>,
+        each: impl FnOnce(&mut dyn FnMut(usize, &[Point])),
     ) -> Self {
+        let mut points = Vec::with_capacity(steps * vehicles);
+        each(&mut |_, row| points.extend_from_slice(row));
         Self {
             vehicles,
-            steps,
-            mean,
-            variance,
+            steps: points.len() / vehicles.max(1),
+            points,
         }
     }
 
     /// `E ζ_i(k)`, vehicle `i` 0-based.
     pub fn mean(&self, k: usize, i: usize) -> f64 {
-        self.mean[k * self.vehicles + i]
+        self.points[k * self.vehicles + i].mean
     }
 
     /// `Var ζ_i(k)`.
+    pub fn variance(&self, k: usize, i: usize) -> f64 {
+        self.points[k * self.vehicles + i].variance
+    }
+
+    /// The whole point, with its round-off scales.
+    pub fn point(&self, k: usize, i: usize) -> &Point {
+        &self.points[k * self.vehicles + i]
+    }
+
     /// Multiplies every variance by `factor` (a deliberately wrong prediction, to measure how
     /// well a test of it against runs rejects it).
     pub fn scale_variance(&mut self, factor: f64) {
-        for v in &mut self.variance {
-            *v *= factor;
+        for p in &mut self.points {
+            p.variance *= factor;
+            p.variance_scale *= factor;
         }
-    }
-
-    pub fn variance(&self, k: usize, i: usize) -> f64 {
-        self.variance[k * self.vehicles + i]
     }
 }
 
@@ -71,10 +96,29 @@ pub fn predict(
     y0: &[f64],
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Moments, crate::markov::MarkovError> {
+    check_predictable(platoon)?;
+    Ok(Moments::collect(platoon.len(), y0.len(), |sink| {
+        predict_each(platoon, &mut y0.iter().copied(), &mut |k, row| {
+            sink(k, row);
+            progress(k + 1);
+        })
+        .expect("checked above")
+    }))
+}
+
+/// Lemma 2 step by step: `sink(k, points)` gets step `k`'s points, vehicles in order, as soon
+/// as they are computed, for the leader positions `y0` (one per step, as many steps as it
+/// gives). Memory does not grow with the steps.
+pub fn predict_each(
+    platoon: &Platoon,
+    y0: &mut dyn Iterator<Item = f64>,
+    sink: &mut dyn FnMut(usize, &[Point]),
+) -> Result<(), crate::markov::MarkovError> {
     if let Some(links) = platoon.markov_links() {
-        return crate::markov::predict(platoon, links, y0, progress);
+        return crate::markov::predict_each(platoon, links, y0, sink);
     }
-    Ok(predict_bernoulli(platoon, y0, progress))
+    predict_bernoulli(platoon, y0, sink);
+    Ok(())
 }
 
 /// Whether [`predict`] can give the exact moments of this platoon (always, for Bernoulli
@@ -85,17 +129,28 @@ pub fn check_predictable(platoon: &Platoon) -> Result<(), crate::markov::MarkovE
         .map_or(Ok(()), crate::markov::check_exact)
 }
 
-fn predict_bernoulli(platoon: &Platoon, y0: &[f64], progress: &(dyn Fn(usize) + Sync)) -> Moments {
+/// `Σ_j |c_j| (|m_j| + sd_j)` over a state mean `m` and covariance `p`: the size of `c · x`'s
+/// terms ([`Point::mean_scale`]).
+pub(crate) fn abs_scale(c: &[f64], m: &[f64], p: &nalgebra::DMatrix<f64>) -> f64 {
+    c.iter()
+        .enumerate()
+        .map(|(j, cj)| cj.abs() * (m[j].abs() + p[(j, j)].max(0.0).sqrt()))
+        .sum()
+}
+
+fn predict_bernoulli(
+    platoon: &Platoon,
+    y0: &mut dyn Iterator<Item = f64>,
+    sink: &mut dyn FnMut(usize, &[Point]),
+) {
     let n = platoon.len();
-    let steps = y0.len();
     let kernel = Kernel::new(platoon);
     let dims: Vec<usize> = (0..n).map(|i| platoon.vehicle(i).n_x()).collect();
     let mut p = SymBlocks::zeros(&dims);
     let mut next = SymBlocks::zeros(&dims);
     let mut pos = PositionCov::zeros(&dims);
     let mut m: Vec<DVector<f64>> = dims.iter().map(|&d| DVector::zeros(d)).collect();
-    let mut mean = vec![f64::NAN; steps * n];
-    let mut variance = vec![f64::NAN; steps * n];
+    let mut row = vec![Point::default(); n];
     let mut y_prev = vec![0.0; n];
     let mut g: Vec<Vec<f64>> = dims.iter().map(|&d| vec![0.0; d]).collect();
     let p_theta = platoon.p_theta();
@@ -103,16 +158,18 @@ fn predict_bernoulli(platoon: &Platoon, y0: &[f64], progress: &(dyn Fn(usize) + 
     // result is the same either way (each block is computed by the same code).
     let parallel = n >= PARALLEL_FROM;
 
-    for k in 0..steps {
+    let mut y0 = y0.peekable();
+    let mut k = 0;
+    while let Some(y0k) = y0.next() {
         // Means at step k: ȳ_{i-1}, μ_ζ, and g_i = B_i μ_vi.
         for i in 0..n {
             let f = platoon.vehicle(i);
             y_prev[i] = if i == 0 {
-                y0[k]
+                y0k
             } else {
                 platoon.vehicle(i - 1).c_y.dot(&m[i - 1].transpose())
             };
-            mean[k * n + i] = f.c_zeta.dot(&m[i].transpose()) + f.d_zeta * y_prev[i];
+            row[i].mean = f.c_zeta.dot(&m[i].transpose()) + f.d_zeta * y_prev[i];
             let mu_v = &f.c_v * &m[i] + &f.d_v * y_prev[i];
             g[i].copy_from_slice((&f.b * mu_v).as_slice());
         }
@@ -143,10 +200,19 @@ fn predict_bernoulli(platoon: &Platoon, y0: &[f64], progress: &(dyn Fn(usize) + 
                 .for_each(position_row);
         }
         for i in 0..n {
-            variance[k * n + i] = zeta_variance(&kernel, platoon, &p, &pos, i);
+            let f = platoon.vehicle(i);
+            (row[i].variance, row[i].variance_scale) =
+                zeta_variance_and_scale(&kernel, platoon, &p, &pos, i);
+            let sd_prev = if i == 0 {
+                0.0
+            } else {
+                pos.sigma(&kernel, i, i).max(0.0).sqrt()
+            };
+            row[i].mean_scale = abs_scale(f.c_zeta.as_slice(), m[i].as_slice(), p.upper(i, i))
+                + f.d_zeta.abs() * (y_prev[i].abs() + sd_prev);
         }
-        if k + 1 == steps {
-            progress(k + 1);
+        sink(k, &row);
+        if y0.peek().is_none() {
             break;
         }
         // Covariance at step k+1, rows in parallel.
@@ -176,12 +242,6 @@ fn predict_bernoulli(platoon: &Platoon, y0: &[f64], progress: &(dyn Fn(usize) + 
             let t = platoon.terms(i);
             m[i] = &t.alpha * &m[i] + &t.beta * y_prev[i];
         }
-        progress(k + 1);
-    }
-    Moments {
-        vehicles: n,
-        steps,
-        mean,
-        variance,
+        k += 1;
     }
 }

@@ -151,13 +151,42 @@ pub(crate) fn zeta_variance(
     pos: &PositionCov,
     i: usize,
 ) -> f64 {
+    zeta_variance_and_scale(kernel, platoon, p, pos, i).0
+}
+
+/// [`zeta_variance`] and the size of the terms it sums, `|C_ζi| |P_ii| |C_ζi|' + 2 |D_ζi|
+/// |C_ζi| |Cov(x_i, y_{i-1})| + D_ζi² Var y_{i-1}` (absolute values entrywise): the scale of
+/// its round-off, since the terms cancel where the positions move together.
+pub(crate) fn zeta_variance_and_scale(
+    kernel: &Kernel,
+    platoon: &Platoon,
+    p: &SymBlocks,
+    pos: &PositionCov,
+    i: usize,
+) -> (f64, f64) {
     let f = platoon.vehicle(i);
     let cz = f.c_zeta.transpose();
-    let mut var = cz.dot(&(p.upper(i, i) * &cz));
-    if i > 0 {
-        var += 2.0 * f.d_zeta * cz.dot(pos.s(i, i)) + f.d_zeta * f.d_zeta * pos.sigma(kernel, i, i);
+    let pii = p.upper(i, i);
+    let mut var = cz.dot(&(pii * &cz));
+    let mut scale = 0.0;
+    for c in 0..cz.len() {
+        for r in 0..cz.len() {
+            scale += (cz[r] * pii[(r, c)] * cz[c]).abs();
+        }
     }
-    var.max(0.0)
+    if i > 0 {
+        let s = pos.s(i, i);
+        let sigma = pos.sigma(kernel, i, i);
+        var += 2.0 * f.d_zeta * cz.dot(s) + f.d_zeta * f.d_zeta * sigma;
+        scale += 2.0
+            * f.d_zeta.abs()
+            * cz.iter()
+                .zip(s.iter())
+                .map(|(a, b)| (a * b).abs())
+                .sum::<f64>()
+            + f.d_zeta * f.d_zeta * sigma.abs();
+    }
+    (var.max(0.0), scale)
 }
 
 /// The stationary covariance blocks of the first `count` vehicles, solved in lexicographic

@@ -27,11 +27,15 @@
 //! group sum is an average of many runs. The resample sums are matrix products (groups ×
 //! points by groups × replicates), so the test costs a few GEMMs.
 //!
-//! Points with a predicted variance below [`crate::compare::VARIANCE_FLOOR`] are deterministic
-//! and checked exactly: the simulated mean within [`crate::compare::MEAN_FLOOR`] and the
-//! simulated variance within the floor.
+//! Points whose predicted variance is zero up to round-off ([`crate::compare::Roundoff`]:
+//! relative to the size of the terms it was computed from, never an absolute number of metres)
+//! are deterministic and checked exactly: the simulated mean within the round-off of `ζ`, and
+//! the simulated spread within the round-off of the variance. Everywhere else, the part of a
+//! difference that rounding can explain is taken off before it is studentised
+//! ([`crate::compare::beyond`]), so a point whose spread is near the round-off is not read as a
+//! departure either.
 
-use crate::compare::{MEAN_FLOOR, VARIANCE_FLOOR};
+use crate::compare::{beyond, Roundoff};
 use crate::stats::Moments;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -185,6 +189,14 @@ pub struct PointTest {
 /// The test's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TestResult {
+    /// Whether the run count can calibrate the test at all ([`calibration_floor`]). Without,
+    /// only a deterministic point's certain departure rejects.
+    pub calibrated: bool,
+    /// The fewest bootstrap units (runs, up to [`MAX_GROUPS`]) that can calibrate a max over
+    /// this many statistics ([`min_units`]).
+    pub min_runs: usize,
+    /// The number of pointwise statistics in the max (two per random point).
+    pub statistics: usize,
     pub alpha: f64,
     /// `T`, the largest pointwise statistic.
     pub statistic: f64,
@@ -199,15 +211,60 @@ pub struct TestResult {
 }
 
 impl TestResult {
+    /// The value a point's statistic must exceed to depart: the critical value, or only an
+    /// infinite statistic (a deterministic point off its prediction) when the test cannot be
+    /// calibrated.
+    fn bar(&self) -> f64 {
+        if self.calibrated {
+            self.critical
+        } else {
+            f64::MAX
+        }
+    }
+
     /// Whether point `p`'s mean, or variance, departs (its statistic above the critical value).
     pub fn mean_departs(&self, p: usize) -> bool {
-        self.points[p].z_mean.abs() > self.critical
+        self.points[p].z_mean.abs() > self.bar()
     }
 
     pub fn variance_departs(&self, p: usize) -> bool {
         let t = &self.points[p];
-        side(t.z_variance, t.variance_sides) > self.critical
+        side(t.z_variance, t.variance_sides) > self.bar()
     }
+}
+
+/// The largest critical value a bootstrap over `units` units can give at level `alpha`, and
+/// the smallest one that is valid for a max over `statistics` studentised statistics.
+///
+/// A resample's studentised sum at a point is `⟨w − 1, a_p⟩ / ‖a_p‖` (the weights `w` of the
+/// units, the centred contributions `a_p`; the resample's own spread, when larger, only lowers
+/// it), so by Cauchy–Schwarz every point's statistic, and their max, is at most `‖w − 1‖`. With
+/// multinomial weights `‖w − 1‖²` is about `χ²` on `units − 1` degrees of freedom, so the
+/// bootstrap's `1 − α` quantile of the max can never exceed about `√χ²_{units−1, 1−α}`, however
+/// many points there are: with few runs it is capped below what a max over many nearly
+/// independent points reaches, and the test over-rejects (measured: 0.21 at R = 8 on to-hold
+/// over 801 steps, 1.0 at R = 2). Bonferroni bounds what a valid critical value may need,
+/// `Φ⁻¹(1 − α/(2m))` for `m` two-sided statistics. The bootstrap is trusted only where its cap
+/// reaches that bound, so that the critical value is the bootstrap's own, never the cap's.
+pub fn calibration_floor(units: usize, statistics: usize, alpha: f64) -> (f64, f64) {
+    use crate::stats::{chi_square_quantile, normal_quantile};
+    let cap = if units < 2 {
+        0.0
+    } else {
+        chi_square_quantile((units - 1) as f64, 1.0 - alpha).sqrt()
+    };
+    let bound = normal_quantile(1.0 - alpha / (2.0 * statistics.max(1) as f64));
+    (cap, bound)
+}
+
+/// The fewest bootstrap units at which [`calibration_floor`]'s cap reaches its bound.
+pub fn min_units(statistics: usize, alpha: f64) -> usize {
+    (2..)
+        .find(|&u| {
+            let (cap, bound) = calibration_floor(u, statistics, alpha);
+            cap >= bound
+        })
+        .expect("the cap grows without bound")
 }
 
 fn side(z: f64, s: Sides) -> f64 {
@@ -230,16 +287,39 @@ impl Mix {
     }
 }
 
-/// The test of `(μ_p, σ²_p)` = (`mean[p]`, `variance[p]`) against the group sums; `upper[p]`
-/// marks the tail-limited variance points. The resamples are drawn from `seed`.
-pub fn test(
-    sums: &GroupSums,
-    mean: &[f64],
-    variance: &[f64],
-    upper: &[bool],
-    alpha: f64,
-    seed: u64,
-) -> TestResult {
+/// The variance statistic of `n` values with second and fourth moments `m2`, `m4` about the
+/// tested mean, against the variance `reference`: `(m2/σ² − 1) / √((κ − 1)/n)` with the
+/// kurtosis `κ = m4/σ⁴` about the reference, at least [`KURTOSIS_FLOOR`]. The observed points
+/// take the prediction as the reference, the resamples the sample's `m2`.
+///
+/// Where it over-rejects, and why it stays: on exponential data (kurtosis 9) the variance part
+/// rejects a true prediction at 0.09–0.12 at R = 30 to 300 (`diagnose::rates`), and every one
+/// of those rejections is of a sample variance *below* the prediction: the sample missed part
+/// of the upper tail, so its second and fourth moments are both small and read as precise, and
+/// the bootstrap, which resamples that sample, cannot restore a tail it does not contain
+/// (Bahadur and Savage 1956). The log scale (with the kurtosis about the reference, or about
+/// the sample), a sample-studentised `t`, the resamples scaled by the sample's fixed kurtosis,
+/// and mixed normalisations were measured on the same data (README): none removed the excess
+/// (the best was lower by 0.005 to 0.02, within the noise of 200 seeds), and the log scale
+/// multiplied the rate at R = 10 by eight. Only a bound on the tail from outside the sample would
+/// help; the theory gives one where the tails grow ([`crate::compare::TAIL_RUNS_PER_KURTOSIS`]:
+/// those points are one-sided), not a fourth moment at every point.
+fn variance_z(n: f64, m2: f64, m4: f64, reference: f64) -> f64 {
+    let kurt = (m4 / (reference * reference) - 1.0).max(KURTOSIS_FLOOR - 1.0);
+    (m2 / reference - 1.0) / (kurt / n).sqrt()
+}
+
+/// What the test checks at every point `p`: the prediction `(μ_p, σ²_p)`, its round-off, and
+/// whether the variance is tail-limited (one-sided).
+pub struct Predictions<'a> {
+    pub mean: &'a [f64],
+    pub variance: &'a [f64],
+    pub roundoff: &'a [Roundoff],
+    pub upper: &'a [bool],
+}
+
+/// The test of the predictions against the group sums; the resamples are drawn from `seed`.
+pub fn test(sums: &GroupSums, pred: &Predictions, alpha: f64, seed: u64) -> TestResult {
     let (g, np) = (sums.groups, sums.points);
     // Per group and point: the centred mean contributions `a − n ā` and the moment sums
     // `Σ (ζ − μ)²`, `Σ (ζ − μ)⁴` about the predicted mean.
@@ -256,8 +336,12 @@ pub fn test(
     // prediction: the resamples' "predicted" values.
     let (mut va_obs, mut m2_obs) = (vec![0.0; np], vec![0.0; np]);
     for p in 0..np {
-        let (mu, s2) = (mean[p], variance[p]);
-        let sides = if upper[p] { Sides::Upper } else { Sides::Two };
+        let (mu, s2, tol) = (pred.mean[p], pred.variance[p], pred.roundoff[p]);
+        let sides = if pred.upper[p] {
+            Sides::Upper
+        } else {
+            Sides::Two
+        };
         let none = PointTest {
             z_mean: 0.0,
             z_variance: 0.0,
@@ -291,20 +375,15 @@ pub fn test(
         }
         let (va, m2, m4) = (va / n_p, m2 / n_p, m4 / n_p);
         (va_obs[p], m2_obs[p]) = (va, m2);
-        if s2 <= VARIANCE_FLOOR {
-            // Deterministic: exact checks, no statistics.
+        if tol.deterministic(s2) {
+            // Deterministic: exact checks, no statistics. Every run's ζ is the predicted one up
+            // to its round-off, so the mean is within it and the spread within its square
+            // (twice, for the n/(n-1) of a sample of two).
             let spread = (m2 - abar * abar).max(0.0) * n_p / (n_p - 1.0);
+            let certain = |departs: bool| if departs { f64::INFINITY } else { 0.0 };
             points.push(PointTest {
-                z_mean: if abar.abs() > MEAN_FLOOR {
-                    f64::INFINITY
-                } else {
-                    0.0
-                },
-                z_variance: if spread > VARIANCE_FLOOR + s2 {
-                    f64::INFINITY
-                } else {
-                    0.0
-                },
+                z_mean: certain(abar.abs() > tol.mean),
+                z_variance: certain(spread > s2 + tol.variance + 2.0 * tol.mean * tol.mean),
                 variance_sides: sides,
             });
             continue;
@@ -312,22 +391,14 @@ pub fn test(
         // The mean against the larger of its predicted and its sample standard error: the
         // predicted one where the runs have little spread (few runs have lost a packet yet,
         // so the sample is nearly an atom), the sample's where a rare burst in the runs
-        // dominates (heavy tails; the sum then normalises itself).
-        let z_mean = if abar.abs() > MEAN_FLOOR {
-            sa / (n_p * va.max(s2)).sqrt()
-        } else {
-            0.0
-        };
+        // dominates (heavy tails; the sum then normalises itself). The difference is taken
+        // less its round-off.
+        let z_mean = n_p * beyond(abar, tol.mean) / (n_p * va.max(s2)).sqrt();
         // The variance against its standard error under the prediction, `σ² √((κ − 1)/N)`,
         // with the kurtosis `κ = m4/σ⁴` about the predicted mean and moments (unbiased there)
         // and at least the Gaussian 3: a sample that misses the rare bursts has a small m4 too,
         // and the floor keeps that from reading as strong evidence.
-        let kurt = (m4 / (s2 * s2) - 1.0).max(KURTOSIS_FLOOR - 1.0);
-        let z_variance = if (m2 - s2).abs() > VARIANCE_FLOOR {
-            (m2 / s2 - 1.0) / (kurt / n_p).sqrt()
-        } else {
-            0.0
-        };
+        let z_variance = variance_z(n_p, s2 + beyond(m2 - s2, tol.variance), m4, s2);
         points.push(PointTest {
             z_mean,
             z_variance,
@@ -392,10 +463,9 @@ pub fn test(
                 }
                 let (m2, m4) = (d2_star[(p, r)] / n, d4_star[(p, r)] / n);
                 let c = m2_obs[p];
-                let kurt = (m4 / (c * c) - 1.0).max(KURTOSIS_FLOOR - 1.0);
-                let e = m2 / c - 1.0;
-                if e > 0.0 || !upper_side[p] {
-                    t2 = t2.max(n * e * e / kurt);
+                let z = variance_z(n, m2, m4, c);
+                if z > 0.0 || !upper_side[p] {
+                    t2 = t2.max(z * z);
                 }
             }
             t2.sqrt()
@@ -405,12 +475,18 @@ pub fn test(
     let at = (((1.0 - alpha) * b as f64).ceil() as usize).clamp(1, b) - 1;
     let critical = t_star[at];
     let exceed = t_star.iter().filter(|t| **t >= statistic).count();
+    let statistics = 2 * tested.len();
+    let (cap, bound) = calibration_floor(g, statistics, alpha);
+    let calibrated = statistics == 0 || cap >= bound;
     TestResult {
+        calibrated,
+        min_runs: min_units(statistics, alpha),
+        statistics,
         alpha,
         statistic,
         critical,
         p_value: (1 + exceed) as f64 / (b + 1) as f64,
-        rejected: statistic > critical,
+        rejected: statistic == f64::INFINITY || (calibrated && statistic > critical),
         replicates: b,
         groups: g,
         points,
@@ -420,7 +496,6 @@ pub fn test(
 #[cfg(test)]
 mod tests {
     use super::tests_support::*;
-    use super::*;
 
     /// Calibration on skewed data correlated across points, 200 seeds at each R. The mean part
     /// holds on exponential data (kurtosis 9); the whole test, variance included, on data of
@@ -434,10 +509,10 @@ mod tests {
             let (mut by_mean, mut whole) = (0, 0);
             for seed in 0..200 {
                 let (s, m, v) = sums(runs, seed, 40, 1);
-                let t = test(&s, &m, &v, &[false; 40], 0.05, seed);
+                let t = tested(&s, &m, &v, &[false; 40], 0.05, seed);
                 by_mean += (0..40).any(|p| t.mean_departs(p)) as usize;
                 let (s, m, v) = sums(runs, seed, 40, 4);
-                whole += test(&s, &m, &v, &[false; 40], 0.05, seed).rejected as usize;
+                whole += tested(&s, &m, &v, &[false; 40], 0.05, seed).rejected as usize;
             }
             let (a, b) = (by_mean as f64 / 200.0, whole as f64 / 200.0);
             assert!(a <= bar, "R = {runs}, exponential, mean part: {a}");
@@ -449,15 +524,15 @@ mod tests {
     fn wrong_predictions_are_rejected_where_they_are_wrong() {
         let (s, m, v) = sums(300, 7, 40, 1);
         let wrong: Vec<f64> = v.iter().map(|x| x * 1.5).collect();
-        let t = test(&s, &m, &wrong, &[false; 40], 0.05, 7);
+        let t = tested(&s, &m, &wrong, &[false; 40], 0.05, 7);
         assert!(t.rejected, "{} vs {}", t.statistic, t.critical);
         assert!((0..40).any(|p| t.variance_departs(p)));
         assert!((0..40).all(|p| !t.mean_departs(p)));
         let shifted: Vec<f64> = m.iter().map(|x| x + 0.3).collect();
-        let t = test(&s, &shifted, &v, &[false; 40], 0.05, 7);
+        let t = tested(&s, &shifted, &v, &[false; 40], 0.05, 7);
         assert!(t.rejected && (0..40).any(|p| t.mean_departs(p)));
         // One-sided at tail-limited points: a prediction above the sample is not evidence.
-        let t = test(&s, &m, &wrong, &[true; 40], 0.05, 7);
+        let t = tested(&s, &m, &wrong, &[true; 40], 0.05, 7);
         assert!(!(0..40).any(|p| t.variance_departs(p)));
     }
 
@@ -465,15 +540,38 @@ mod tests {
     fn the_same_seed_gives_the_same_answer() {
         let (s, m, v) = sums(30, 3, 20, 1);
         assert_eq!(
-            test(&s, &m, &v, &[false; 20], 0.05, 9),
-            test(&s, &m, &v, &[false; 20], 0.05, 9)
+            tested(&s, &m, &v, &[false; 20], 0.05, 9),
+            tested(&s, &m, &v, &[false; 20], 0.05, 9)
         );
     }
 }
 
 #[cfg(test)]
 mod tests_support {
-    use super::*;
+    pub use super::*;
+
+    /// [`test`] of a prediction without round-off (synthetic data are exact).
+    pub fn tested(
+        s: &GroupSums,
+        mean: &[f64],
+        variance: &[f64],
+        upper: &[bool],
+        alpha: f64,
+        seed: u64,
+    ) -> TestResult {
+        let roundoff = vec![Roundoff::default(); mean.len()];
+        test(
+            s,
+            &Predictions {
+                mean,
+                variance,
+                roundoff: &roundoff,
+                upper,
+            },
+            alpha,
+            seed,
+        )
+    }
 
     /// Skewed, heavy-tailed and correlated across points: `ζ_p = c_p (E − 1) + d (E' − 1)` with
     /// `E`, `E'` shared by all points of a run, exponential (`shape = 1`) or means of `shape`
@@ -509,7 +607,6 @@ mod tests_support {
 #[cfg(test)]
 mod diagnose {
     use super::tests_support::*;
-    use super::*;
 
     #[test]
     #[ignore]
@@ -519,16 +616,18 @@ mod diagnose {
             .flat_map(|k| [10, 30, 100, 300].map(|r| (k, r)))
         {
             let seeds = 200;
-            let (mut both, mut mean_only, mut var_only) = (0, 0, 0);
+            let (mut both, mut mean_only, mut var_only, mut var_low) = (0, 0, 0, 0);
             for seed in 0..seeds {
                 let (s, m, v) = sums(runs, seed, 40, shape);
-                let t = test(&s, &m, &v, &[false; 40], 0.05, seed);
+                let t = tested(&s, &m, &v, &[false; 40], 0.05, seed);
                 both += t.rejected as usize;
                 mean_only += (0..40).any(|p| t.mean_departs(p)) as usize;
                 var_only += (0..40).any(|p| t.variance_departs(p)) as usize;
+                var_low +=
+                    (0..40).any(|p| t.variance_departs(p) && t.points[p].z_variance < 0.0) as usize;
             }
             println!(
-                "R={runs}: rejected {both}/{seeds}, by mean {mean_only}, by variance {var_only}"
+                "shape {shape} R={runs}: rejected {both}/{seeds}, by mean {mean_only}, by variance {var_only} ({var_low} below)"
             );
         }
     }

@@ -4,11 +4,67 @@
 
 use crate::stats::{mean_interval, variance_interval, Interval};
 use crate::SimResult;
+use platoon_mss::Point as Predicted;
 
-/// Differences below a micrometre (mean) or 1e-9 m² (variance) are not misses: points that
-/// are zero in both, up to round-off of positions of order 1e4 m, count as covered.
-pub const MEAN_FLOOR: f64 = 1e-6;
-pub const VARIANCE_FLOOR: f64 = 1e-9;
+/// The round-off of `ζ` relative to the size of the positions and states it is computed from
+/// ([`platoon_mss::Point::mean_scale`]), and of `Var ζ` relative to the size of its terms
+/// ([`platoon_mss::Point::variance_scale`]): `2¹² ε ≈ 9.1e-13`.
+///
+/// Derivation. `ζ_i = y_{i-1} - (1+h) y_i + h y_i(k-1)` (or `C_ζ x + D_ζ y_{i-1}`) is a
+/// difference of positions of size `|y|`, so a computed `ζ` carries an absolute error of a few
+/// rounding errors of `|y|` however small `ζ` is: each of its 4 operations rounds once, and
+/// each position carries the rounding of the plant's last update. Errors of earlier steps are
+/// corrected by the loop like any disturbance and add at most the loop's ℓ1 gain from an input
+/// to `ζ` times one rounding per step; for the paper's loops that gain is below 10 (the
+/// impulse responses decay within about 30 steps with peaks near 1). So `|ζ_computed - ζ| ≤
+/// c ε S` with `c` of order `4 + 2·10`; the simulator, the co-simulation and Lemma 2 each
+/// carry such an error, independently. `2¹²` leaves a factor of about 100 above that sum, and
+/// is still below `1e-12 S`: a hundred thousand times below the spread of any point whose
+/// variance the runs can measure. Measured: the largest `|mean_sim - mean_pred| / (ε S)` over
+/// every deterministic point of the paper's examples with perfect links, also at 4 times their
+/// horizon and with the geometry scaled by 1e±3, is in `tests::roundoff_is_within_its_bound`.
+///
+/// The variance: `Var ζ` is a sum of position covariances that cancel where the positions move
+/// together, so its round-off is relative to the sum of their absolute values. Each covariance
+/// entry carries the rounding of the recursion that computed it, which contracts for an MSS
+/// platoon (errors of earlier steps decay at `ρ(A ⊗ A + Δ)`) and grows only as fast as the
+/// entries themselves otherwise. Beside it, a computed `ζ` off by `e ≤ ε_ζ` shifts the second
+/// moment about the prediction by at most `2 σ e + e²`.
+pub const ROUNDOFF_RELATIVE: f64 = 4096.0 * f64::EPSILON;
+
+/// The round-off tolerances of one point: how far a simulated mean may differ from the
+/// predicted one, and a simulated variance from the predicted one, by rounding alone.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Roundoff {
+    /// `ε_ζ = ROUNDOFF_RELATIVE · mean_scale` [m].
+    pub mean: f64,
+    /// `ROUNDOFF_RELATIVE · variance_scale + 2 σ ε_ζ + ε_ζ²` [m²].
+    pub variance: f64,
+}
+
+impl Roundoff {
+    /// The tolerances of a predicted point ([`ROUNDOFF_RELATIVE`]).
+    pub fn of(p: &platoon_mss::Point) -> Self {
+        let mean = ROUNDOFF_RELATIVE * p.mean_scale;
+        let sd = p.variance.max(0.0).sqrt();
+        Self {
+            mean,
+            variance: ROUNDOFF_RELATIVE * p.variance_scale + 2.0 * sd * mean + mean * mean,
+        }
+    }
+
+    /// Whether a predicted variance `variance` is zero up to round-off: the point is
+    /// deterministic, and the runs must agree with it exactly, up to [`Self::mean`].
+    pub fn deterministic(&self, variance: f64) -> bool {
+        variance <= self.variance
+    }
+}
+
+/// `|x|` less the round-off tolerance `tol`, with the sign of `x` (0 within the tolerance): the
+/// part of a difference that rounding cannot explain.
+pub fn beyond(x: f64, tol: f64) -> f64 {
+    x.signum() * (x.abs() - tol).max(0.0)
+}
 
 /// A variance point is *tail-limited* when the kurtosis of `ζ` is predicted to have grown by
 /// more than `runs / TAIL_RUNS_PER_KURTOSIS` since the start (see [`tail_growth`]): then the
@@ -56,6 +112,8 @@ pub struct Point {
     /// At least two runs have a finite `ζ` here. Without (members missing in SUMO), the point
     /// has no simulated statistics and is left out of the coverage, neither hit nor miss.
     pub has_data: bool,
+    /// The point's round-off tolerances.
+    pub roundoff: Roundoff,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -228,7 +286,8 @@ fn significant(x: f64) -> String {
 pub enum Decision {
     Confirmed,
     Rejected,
-    /// Not rejected, but the run count could not tell the variance from its double
+    /// Not rejected, but too few runs to calibrate the test at all
+    /// ([`crate::check::calibration_floor`]), or to tell the variance from its double
     /// ([`INCONCLUSIVE_VARIANCE_ERROR`]).
     Inconclusive,
 }
@@ -278,6 +337,10 @@ impl Comparison {
     pub fn sentence(&self) -> String {
         match (self.decision, self.first_miss) {
             (Decision::Confirmed, _) => "prediction confirmed".to_string(),
+            (Decision::Inconclusive, _) if !self.test.calibrated => format!(
+                "inconclusive: too few runs to test ({} runs can calibrate a max over {} statistics, at least {} are needed)",
+                self.test.groups, self.test.statistics, self.test.min_runs
+            ),
             (Decision::Inconclusive, _) => {
                 "inconclusive: not rejected, but too few runs to tell the variance from its double"
                     .to_string()
@@ -304,13 +367,12 @@ impl Comparison {
     }
 }
 
-/// Compares `predicted` (`mean(k, i)`, `variance(k, i)`) with the simulated runs: the
-/// calibrated test at family-wise level `alpha` decides (its resamples drawn from `seed`), and
-/// the 99% pointwise intervals and their coverage describe.
+/// Compares `predicted(k, i)` (the mean, the variance and their round-off scales) with the
+/// simulated runs: the calibrated test at family-wise level `alpha` decides (its resamples
+/// drawn from `seed`), and the 99% pointwise intervals and their coverage describe.
 pub fn compare(
     sim: &SimResult,
-    predicted_mean: &dyn Fn(usize, usize) -> f64,
-    predicted_variance: &dyn Fn(usize, usize) -> f64,
+    predicted: &dyn Fn(usize, usize) -> Predicted,
     tail_growth: &[f64],
     alpha: f64,
     seed: u64,
@@ -321,7 +383,9 @@ pub fn compare(
     for k in 0..steps {
         for i in 0..n {
             let m = sim.at(k, i);
-            let (pm, pv) = (predicted_mean(k, i), predicted_variance(k, i));
+            let pred = predicted(k, i);
+            let (pm, pv) = (pred.mean, pred.variance);
+            let roundoff = Roundoff::of(&pred);
             let (mean_ci, mut variance_ci) = (mean_interval(m), variance_interval(m));
             let has_data = m.n >= 2.0 && m.mean.is_finite() && m.m2.is_finite();
             let tail_limited = k as f64 * tail_growth[i].ln() > limit;
@@ -335,10 +399,11 @@ pub fn compare(
                 simulated_variance: m.variance(),
                 mean_ci,
                 variance_ci,
-                mean_covered: !has_data || mean_ci.contains(pm, MEAN_FLOOR),
-                variance_covered: !has_data || variance_ci.contains(pv, VARIANCE_FLOOR),
+                mean_covered: !has_data || mean_ci.contains(pm, roundoff.mean),
+                variance_covered: !has_data || variance_ci.contains(pv, roundoff.variance),
                 tail_limited,
                 has_data,
+                roundoff,
             });
         }
     }
@@ -378,7 +443,18 @@ pub fn compare(
     let mean: Vec<f64> = points.iter().map(|p| p.predicted_mean).collect();
     let variance: Vec<f64> = points.iter().map(|p| p.predicted_variance).collect();
     let upper: Vec<bool> = points.iter().map(|p| p.tail_limited).collect();
-    let test = crate::check::test(&sim.groups, &mean, &variance, &upper, alpha, seed);
+    let roundoff: Vec<Roundoff> = points.iter().map(|p| p.roundoff).collect();
+    let test = crate::check::test(
+        &sim.groups,
+        &crate::check::Predictions {
+            mean: &mean,
+            variance: &variance,
+            roundoff: &roundoff,
+            upper: &upper,
+        },
+        alpha,
+        seed,
+    );
     // Where the prediction fails: the earliest point whose statistic is above the critical
     // value (each such point departs with family-wise probability 1 - alpha).
     let first_miss = test
@@ -413,7 +489,10 @@ pub fn compare(
         from
     });
     let random: Vec<usize> = (0..steps * n)
-        .filter(|&p| points[p].has_data && points[p].predicted_variance > VARIANCE_FLOOR)
+        .filter(|&p| {
+            let pt = &points[p];
+            pt.has_data && !pt.roundoff.deterministic(pt.predicted_variance)
+        })
         .collect();
     let detectable = Detectable::of(
         &random,
@@ -424,7 +503,7 @@ pub fn compare(
     );
     let decision = if test.rejected {
         Decision::Rejected
-    } else if detectable.is_some_and(|d| d.too_few_runs()) {
+    } else if !test.calibrated || detectable.is_some_and(|d| d.too_few_runs()) {
         Decision::Inconclusive
     } else {
         Decision::Confirmed
@@ -506,11 +585,18 @@ mod tests {
             trajectories: vec![],
             groups,
         };
-        let mean = |k: usize, i: usize| {
-            k as f64 * 0.1 + i as f64 + if k >= from { shift_mean } else { 0.0 }
+        // Round-off scales as of positions of the size of the means.
+        let predicted = |k: usize, i: usize| {
+            let mean = k as f64 * 0.1 + i as f64 + if k >= from { shift_mean } else { 0.0 };
+            let variance = (1.0 + 0.02 * k as f64).powi(2) * scale_var;
+            Predicted {
+                mean,
+                variance,
+                mean_scale: mean.abs() + variance.sqrt(),
+                variance_scale: variance,
+            }
         };
-        let var = |k: usize, _i: usize| (1.0 + 0.02 * k as f64).powi(2) * scale_var;
-        compare(&sim, &mean, &var, &[1.0; 3], 0.05, 1)
+        compare(&sim, &predicted, &[1.0; 3], 0.05, 1)
     }
 
     #[test]

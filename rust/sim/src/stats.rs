@@ -192,6 +192,64 @@ pub fn t99(nu: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// The standard normal quantile `Φ⁻¹(p)`, `0 < p < 1`: Acklam's rational approximation
+/// (relative error below 1.2e-9 over the whole range, tails included, which is where the test
+/// uses it: `p` down to 1e-12).
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let tail = |q: f64| {
+        let r = (-2.0 * q.ln()).sqrt();
+        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5])
+            / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
+    };
+    if p < 0.02425 {
+        tail(p)
+    } else if p > 1.0 - 0.02425 {
+        -tail(1.0 - p)
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+/// The chi-square quantile `χ²_{k, p}` by the Wilson–Hilferty cube (Johnson, Kotz and
+/// Balakrishnan 1994, 18.24): relative error below 1% from `k = 3`, and within a few percent
+/// below, where the test only compares it with values several times larger.
+pub fn chi_square_quantile(k: f64, p: f64) -> f64 {
+    let c = 2.0 / (9.0 * k);
+    k * (1.0 - c + normal_quantile(p) * c.sqrt()).max(0.0).powi(3)
+}
+
 /// 99% interval for the mean: `x̄ ± t_{R−1} s / √R`.
 pub fn mean_interval(m: &Moments) -> Interval {
     let half = t99(m.n - 1.0) * (m.variance() / m.n).sqrt();
@@ -233,6 +291,36 @@ pub fn variance_interval(m: &Moments) -> Interval {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// The quantiles against published values (Abramowitz and Stegun table 26.1 and scipy's
+    /// `norm.ppf`, `chi2.ppf`).
+    #[test]
+    fn quantiles_match_the_tables() {
+        for (p, z) in [
+            (0.975, 1.959_963_984_540_054),
+            (0.995, 2.575_829_303_548_901),
+            (1e-6, -4.753_424_308_822_899),
+            (1e-12, -7.034_483_825_011_074),
+            (0.5, 0.0),
+        ] {
+            let got = normal_quantile(p);
+            assert!(
+                (got - z).abs() <= 1e-8 * z.abs().max(1.0),
+                "Φ⁻¹({p}) = {got}, not {z}"
+            );
+        }
+        for (k, x) in [
+            (11.0, 19.675_137_572_682_5),
+            (30.0, 43.772_971_825_742_19),
+            (63.0, 82.528_727_169_654_34),
+        ] {
+            let got = chi_square_quantile(k, 0.95);
+            assert!(
+                (got / x - 1.0).abs() < 0.005,
+                "χ²({k}, 0.95) = {got}, not {x}"
+            );
+        }
+    }
 
     proptest! {
         /// Merging the moments of two parts gives the moments of the whole.

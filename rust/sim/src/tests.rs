@@ -30,14 +30,7 @@ fn growth(s: &Scenario) -> Vec<f64> {
 fn check(s: &Scenario, runs: usize) -> Comparison {
     let sim = simulate(s, runs, 0, &|_| {});
     let pred = predict(&s.platoon(), &s.leader_trajectory(), &|_| {}).expect("Bernoulli links");
-    compare(
-        &sim,
-        &|k, i| pred.mean(k, i),
-        &|k, i| pred.variance(k, i),
-        &growth(s),
-        0.05,
-        1,
-    )
+    compare(&sim, &|k, i| *pred.point(k, i), &growth(s), 0.05, 1)
 }
 
 #[test]
@@ -81,14 +74,7 @@ fn a_wrong_prediction_is_rejected() {
     let wrong = paper("homogeneous-p080");
     let pred =
         predict(&wrong.platoon(), &wrong.leader_trajectory(), &|_| {}).expect("Bernoulli links");
-    let c = compare(
-        &sim,
-        &|k, i| pred.mean(k, i),
-        &|k, i| pred.variance(k, i),
-        &growth(&s),
-        0.05,
-        1,
-    );
+    let c = compare(&sim, &|k, i| *pred.point(k, i), &growth(&s), 0.05, 1);
     assert!(!c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
     assert!(c.first_miss.is_some());
 }
@@ -123,14 +109,7 @@ fn an_optimistic_variance_prediction_is_rejected() {
     let better = Scenario::parse(&text, &s.path).unwrap();
     let pred =
         predict(&better.platoon(), &better.leader_trajectory(), &|_| {}).expect("Bernoulli links");
-    let c = compare(
-        &sim,
-        &|k, i| pred.mean(k, i),
-        &|k, i| pred.variance(k, i),
-        &growth(&s),
-        0.05,
-        1,
-    );
+    let c = compare(&sim, &|k, i| *pred.point(k, i), &growth(&s), 0.05, 1);
     assert!(c.variance_coverage < 0.95, "{}", c.variance_coverage);
     assert!(!c.confirmed);
     // The honest statement is there: most late points were checked one-sided.
@@ -155,14 +134,7 @@ fn bursts_confirm_the_markov_prediction_and_reject_the_marginal_one() {
     let markov = s.platoon();
     assert!(markov.markov_links().is_some());
     let exact = predict(&markov, &y0, &|_| {}).unwrap();
-    let c = compare(
-        &sim,
-        &|k, i| exact.mean(k, i),
-        &|k, i| exact.variance(k, i),
-        &growth(&s),
-        0.05,
-        1,
-    );
+    let c = compare(&sim, &|k, i| *exact.point(k, i), &growth(&s), 0.05, 1);
     assert!(c.confirmed, "{} {}", c.mean_coverage, c.variance_coverage);
     let twin = markov.independent_in_time();
     let marginal = predict(&twin, &y0, &|_| {}).unwrap();
@@ -174,8 +146,7 @@ fn bursts_confirm_the_markov_prediction_and_reject_the_marginal_one() {
     let r4 = platoon_mss::fourth_moment_radii(&twin);
     let c = compare(
         &sim,
-        &|k, i| marginal.mean(k, i),
-        &|k, i| marginal.variance(k, i),
+        &|k, i| *marginal.point(k, i),
         &crate::compare::tail_growth(&r2, &r4, &vec![true; r2.len()]),
         0.05,
         1,
@@ -327,4 +298,77 @@ fn debug_top_points() {
         );
     }
     println!("critical {}", c.test.critical);
+}
+
+/// A paper example as a deterministic platoon: every link perfect (`p = 1`, independent),
+/// `steps` times `horizon`, the leader's speeds (so every position) times `scale`.
+fn deterministic(stem: &str, horizon: usize, scale: f64) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../sumo_scenarios/paper")
+        .join(format!("{stem}.toml"));
+    let mut text = String::new();
+    for line in std::fs::read_to_string(&path).unwrap().lines() {
+        let l = line.trim_start();
+        let mut out = line.to_string();
+        if l.starts_with("p = ") {
+            out = "p = 1.0".into();
+        } else if l.starts_with("model = ") {
+            out = "model = \"independent\"".into();
+        } else if l.starts_with("shock = ") || l.starts_with("gain_schedule_window") {
+            continue;
+        } else if let Some(v) = l.strip_prefix("speed = ") {
+            let v: f64 = v.split('#').next().unwrap().trim().parse().unwrap();
+            out = format!("speed = {:?}", v * scale);
+        } else if let Some(v) = l.strip_prefix("steps = ") {
+            out = format!("steps = {}", v.trim().parse::<usize>().unwrap() * horizon);
+        }
+        text.push_str(&out);
+        text.push('\n');
+    }
+    Scenario::parse(&text, &path).unwrap()
+}
+
+/// The largest `|mean_sim - mean_pred| / (ε S)` over the points of a deterministic platoon,
+/// with `S` the point's [`platoon_mss::Point::mean_scale`]; every run's `ζ` equal.
+fn roundoff_ratio(s: &Scenario) -> f64 {
+    let sim = simulate(s, 3, 0, &|_| {});
+    let pred = predict(&s.platoon(), &s.leader_trajectory(), &|_| {}).unwrap();
+    let mut worst = 0.0f64;
+    for k in 0..sim.steps {
+        for i in 0..sim.vehicles {
+            let (m, p) = (sim.at(k, i), pred.point(k, i));
+            assert_eq!(p.variance, 0.0, "perfect links: zero variance");
+            // Every run the same: the spread is the rounding of the sample mean only.
+            let d = (m.mean - p.mean).abs() + (m.m2 / m.n).sqrt();
+            if d > 0.0 {
+                worst = worst.max(d / (f64::EPSILON * p.mean_scale));
+            }
+        }
+    }
+    worst
+}
+
+/// The round-off model of [`crate::compare::ROUNDOFF_RELATIVE`] holds with room to spare: on
+/// the paper's examples with perfect links, at their horizon and 4 times it, with every position
+/// scaled by 1e-3, 1 and 1e3, the simulated means differ from Lemma 2's by at most a few
+/// rounding errors of the positions they are computed from (3.4 ε S measured), far below
+/// the tolerance (4096 ε S); and the scaled platoons agree with each other in ulps.
+#[test]
+fn roundoff_is_within_its_bound() {
+    let bound = crate::compare::ROUNDOFF_RELATIVE / f64::EPSILON / 64.0;
+    for stem in [
+        "homogeneous-p090",
+        "to-hold",
+        "to-zero",
+        "heterogeneous-p090",
+        "two-follower-lab",
+        "arrival-rates-case1-p050-p050",
+    ] {
+        for horizon in [1, 4] {
+            for scale in [1e-3, 1.0, 1e3] {
+                let r = roundoff_ratio(&deterministic(stem, horizon, scale));
+                assert!(r <= bound, "{stem} x{horizon} scale {scale}: {r} ε S");
+            }
+        }
+    }
 }

@@ -38,7 +38,7 @@ use crate::zeros::{factor_i_minus, ZeroCount, ZERO_TOL};
 use nalgebra::{DMatrix, DVector, RowDVector};
 use platoon_channel::{MarkovChain, MarkovLinks};
 
-pub use moments::{check_exact, predict, stationary, MarkovError};
+pub use moments::{check_exact, predict_each, stationary, MarkovError};
 
 /// `Λ1 = (P' ⊗ I) diag_s(A + a(s) B C_v)`, coordinates `q(s)` stacked by state.
 pub fn first_moment_operator(

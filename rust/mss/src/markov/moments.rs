@@ -27,7 +27,7 @@
 use super::{cascade_rows, vehicle_ids, CascadeRow};
 use crate::blocks::{known_terms, self_terms, KernelVehicle, Scratch};
 use crate::conditions::{Analysis, Decision};
-use crate::moments::Moments;
+use crate::moments::Point;
 use crate::platoon::Platoon;
 use crate::stationary::Stationary;
 use crate::zeros::ZeroCount;
@@ -746,8 +746,11 @@ impl<'a> Engine<'a> {
         }
     }
 
-    /// `Var ζ_i` from the moments of `e` (whose mean is zero up to round-off, subtracted).
-    fn zeta_variance(&self, st: &State, pos: &Positions, i: usize) -> f64 {
+    /// `Var ζ_i` from the moments of `e` (whose mean is zero up to round-off, subtracted),
+    /// the size of the terms it sums ([`crate::moments::Point::variance_scale`]), and the
+    /// standard deviations' part of [`crate::moments::Point::mean_scale`],
+    /// `|C_ζ| sd x_i + |D_ζ| sd y_{i-1}`.
+    fn zeta_variance(&self, st: &State, pos: &Positions, i: usize) -> (f64, f64, f64) {
         let f = self.platoon.vehicle(i);
         let n = self.dims[i];
         let cz: Vec<f64> = f.c_zeta.iter().copied().collect();
@@ -761,18 +764,26 @@ impl<'a> Engine<'a> {
             out
         };
         let p = sum(&st.x[i][0], n * n);
-        let mut second = 0.0;
+        let (mut second, mut scale, mut sd) = (0.0, 0.0, 0.0);
         for c in 0..n {
             second += cz[c] * dot(&cz, &p[c * n..(c + 1) * n]);
+            for r in 0..n {
+                scale += (cz[c] * p[c * n + r] * cz[r]).abs();
+            }
+            sd += cz[c].abs() * p[c * n + c].max(0.0).sqrt();
         }
         let mut mean = dot(&cz, &self.expectation(st, i));
         if i > 0 {
             let s = sum(&pos.cp[i - 1][1], n);
             let yy: f64 = pos.yy[i - 1][0].iter().sum();
             second += 2.0 * f.d_zeta * dot(&cz, &s) + f.d_zeta * f.d_zeta * yy;
+            scale +=
+                2.0 * f.d_zeta.abs() * cz.iter().zip(&s).map(|(a, b)| (a * b).abs()).sum::<f64>()
+                    + f.d_zeta * f.d_zeta * yy.abs();
+            sd += f.d_zeta.abs() * yy.max(0.0).sqrt();
             mean += f.d_zeta * dot(&self.kv[i - 1][0].c_y, &self.expectation(st, i - 1));
         }
-        (second - mean * mean).max(0.0)
+        ((second - mean * mean).max(0.0), scale + mean * mean, sd)
     }
 }
 
@@ -823,8 +834,16 @@ impl<'a> MeanCascade<'a> {
         }
     }
 
-    /// `E ζ_v` and the additive terms `g_v`, `f_v` at this step.
-    fn outputs(&self, y0: f64, zeta: &mut [f64], fo: &mut Forcing, sc: &mut Scratch) {
+    /// `E ζ_v`, the size of its terms (`|C_ζ| |E x_v| + |D_ζ| |E y_{v-1}|`) and the additive
+    /// terms `g_v`, `f_v` at this step.
+    fn outputs(
+        &self,
+        y0: f64,
+        zeta: &mut [f64],
+        scale: &mut [f64],
+        fo: &mut Forcing,
+        sc: &mut Scratch,
+    ) {
         for v in 0..self.kv.len() {
             let f = self.platoon.vehicle(v);
             let n = f.n_x();
@@ -838,6 +857,13 @@ impl<'a> MeanCascade<'a> {
             }
             let ey: f64 = yhat.iter().sum();
             zeta[v] = dot(f.c_zeta.as_slice(), &mean) + f.d_zeta * ey;
+            scale[v] = f
+                .c_zeta
+                .iter()
+                .zip(&mean)
+                .map(|(c, m)| (c * m).abs())
+                .sum::<f64>()
+                + (f.d_zeta * ey).abs();
             // g = B (C_v E x + D_v E y), f = -Σ_s a(s) B (C_v q(s) + D_v E[y 1{s}]).
             let mut g = vec![0.0; n];
             self.kv[v][0].input_step(&mean, ey, sc, &mut g);
@@ -906,19 +932,18 @@ pub fn check_exact(links: &MarkovLinks) -> Result<(), MarkovError> {
     Ok(())
 }
 
-/// Lemma 2 for Markov-modulated links: `E ζ_i(k)` and `Var ζ_i(k)` for the leader trajectory
-/// `y0[k]`, all states zero and the chains stationary at `k = 0`. `progress` is called with
-/// the number of completed steps.
-pub fn predict(
+/// Lemma 2 for Markov-modulated links, step by step ([`crate::moments::predict_each`]):
+/// `E ζ_i(k)` and `Var ζ_i(k)` for the leader positions `y0`, all states zero and the chains
+/// stationary at `k = 0`.
+pub fn predict_each(
     platoon: &Platoon,
     links: &MarkovLinks,
-    y0: &[f64],
-    progress: &(dyn Fn(usize) + Sync),
-) -> Result<Moments, MarkovError> {
+    y0: &mut dyn Iterator<Item = f64>,
+    sink: &mut dyn FnMut(usize, &[Point]),
+) -> Result<(), MarkovError> {
     check_exact(links)?;
     let n = platoon.len();
     let eng = Engine::new(platoon, links, n);
-    let steps = y0.len();
     let mut mc = MeanCascade {
         platoon,
         links,
@@ -936,24 +961,31 @@ pub fn predict(
     };
     let mut sc = Scratch::default();
     let mut tmp = Vec::new();
-    let mut mean = vec![f64::NAN; steps * n];
-    let mut variance = vec![f64::NAN; steps * n];
-    let mut zeta = vec![0.0; n];
-    for k in 0..steps {
-        mc.outputs(y0[k], &mut zeta, &mut fo, &mut sc);
+    let mut row = vec![Point::default(); n];
+    let (mut zeta, mut scale) = (vec![0.0; n], vec![0.0; n]);
+    let mut y0 = y0.peekable();
+    let mut k = 0;
+    while let Some(y0k) = y0.next() {
+        mc.outputs(y0k, &mut zeta, &mut scale, &mut fo, &mut sc);
         eng.refresh_positions(&st, &mut pos);
         for i in 0..n {
-            mean[k * n + i] = zeta[i];
-            variance[k * n + i] = eng.zeta_variance(&st, &pos, i);
+            let (variance, variance_scale, sd) = eng.zeta_variance(&st, &pos, i);
+            row[i] = Point {
+                mean: zeta[i],
+                variance,
+                mean_scale: scale[i] + sd,
+                variance_scale,
+            };
         }
-        if k + 1 < steps {
+        sink(k, &row);
+        if y0.peek().is_some() {
             eng.step(&st, &fo, &pos, &mut next);
             std::mem::swap(&mut st, &mut next);
-            mc.advance(y0[k], &mut tmp);
+            mc.advance(y0k, &mut tmp);
         }
-        progress(k + 1);
+        k += 1;
     }
-    Ok(Moments::from_parts(n, steps, mean, variance))
+    Ok(())
 }
 
 /// Corollary 1 for Markov-modulated links, for a leader that converges to a ramp of slope
@@ -1031,7 +1063,7 @@ pub fn stationary(
         if let Some(st) = eng.solve_stationary(&fo, &vehicle_ids(platoon, links)) {
             let pos = eng.positions(&st);
             for i in 0..count {
-                variance[i] = Some(eng.zeta_variance(&st, &pos, i));
+                variance[i] = Some(eng.zeta_variance(&st, &pos, i).0);
             }
         }
     }

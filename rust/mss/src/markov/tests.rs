@@ -113,7 +113,7 @@ proptest! {
             let k = k as f64;
             if k < 10.0 { 0.05 * k * k } else { 5.0 + (k - 10.0) }
         }).collect();
-        let got = predict(&pl, &links, &y0, &|_| {}).unwrap();
+        let got = crate::predict(&pl, &y0, &|_| {}).unwrap();
         let (mean, var) = DenseMjls::new(&pl, &links).moments(&y0);
         let n = pl.len();
         let top = var.iter().cloned().fold(1.0, f64::max);

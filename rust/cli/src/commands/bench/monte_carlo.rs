@@ -25,8 +25,21 @@ pub(super) fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
     let mean: Vec<f64> = (0..points).map(|p| pred.mean(p / n, p % n)).collect();
     let variance: Vec<f64> = (0..points).map(|p| pred.variance(p / n, p % n)).collect();
     let upper = vec![false; points];
+    let roundoff: Vec<_> = (0..points)
+        .map(|p| platoon_sim::compare::Roundoff::of(pred.point(p / n, p % n)))
+        .collect();
     let test = time(reps, || {
-        platoon_sim::check::test(&sim.groups, &mean, &variance, &upper, 0.05, 1)
+        platoon_sim::check::test(
+            &sim.groups,
+            &platoon_sim::check::Predictions {
+                mean: &mean,
+                variance: &variance,
+                roundoff: &roundoff,
+                upper: &upper,
+            },
+            0.05,
+            1,
+        )
     });
     println!(
         "calibrated test at R = 10,000, 10 vehicles, 401 steps: {:.3} s, {:.0}% of the simulation's {:.3} s ({} resamples of {} groups)",
