@@ -338,8 +338,8 @@ impl Comparison {
         match (self.decision, self.first_miss) {
             (Decision::Confirmed, _) => "prediction confirmed".to_string(),
             (Decision::Inconclusive, _) if !self.test.calibrated => format!(
-                "inconclusive: too few runs to test ({} runs can calibrate a max over {} statistics, at least {} are needed)",
-                self.test.groups, self.test.statistics, self.test.min_runs
+                "inconclusive: too few runs to test (a max over {} statistics needs at least {} runs; {} given)",
+                self.test.statistics, self.test.min_runs, self.test.groups
             ),
             (Decision::Inconclusive, _) => {
                 "inconclusive: not rejected, but too few runs to tell the variance from its double"
