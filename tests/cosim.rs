@@ -376,3 +376,45 @@ fn the_recording_alone_rebuilds_the_report() {
         }
     }
 }
+
+/// A platoon longer than the exact Markov prediction reaches (independent two-state chains
+/// per link, 14 followers): SUMO drives all 14, the first 11 are tested against the exact
+/// prediction, and the summary says which vehicles were simulated only.
+#[test]
+fn a_long_bursty_platoon_is_tested_on_its_predicted_vehicles() {
+    let _ = python();
+    let dir = scratch("cosim-long-bursty");
+    let net = root().join("sumo_scenarios/straight/straight.net.xml");
+    let text = std::fs::read_to_string(root().join("sumo_scenarios/straight/bursty.toml"))
+        .unwrap()
+        .replace("count = 10", "count = 14")
+        .replace(
+            "\"straight.net.xml\"",
+            &format!("{:?}", net.to_str().unwrap()),
+        );
+    let start = text.find("[channels]").unwrap();
+    let end = text.find("[sumo]").unwrap();
+    let text = format!(
+        "{}[channels]\nmodel = \"gilbert-elliott\"\np_good_to_bad = 0.01\np_bad_to_good = 0.05\n\
+         loss_good = 0.0\nloss_bad = 0.6\nseed = 1\n\n{}",
+        &text[..start],
+        &text[end..]
+    );
+    let file = dir.join("long.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("out");
+    run_ok("cosim", file.to_str().unwrap(), &out, &["--runs", "3"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["tested_vehicles"], 11, "{s}");
+    assert!(
+        s["simulated_only"]
+            .as_str()
+            .unwrap()
+            .contains("vehicles 12 to 14"),
+        "{s}"
+    );
+    let stats = rows(&out.join("stats.csv"));
+    assert!(stats.iter().any(|r| r[1] == "14" && r[2] == "NaN"));
+    assert!(stats.iter().any(|r| r[1] == "11" && r[2] != "NaN"));
+}

@@ -3,7 +3,6 @@
 //! refused where exact moments would be too large.
 
 use crate::common::{analyze_json, platoon, root, run_ok, scratch};
-use std::path::Path;
 
 fn check(stem: &str) -> std::path::PathBuf {
     root()
@@ -112,10 +111,11 @@ fn bursty_predictions_are_confirmed_by_simulation() {
     }
 }
 
-/// Beyond the exact size for independent per-link chains, moments over time are refused
-/// (exit 2, saying what is possible and writing nothing); the verdict is still given.
+/// Beyond the exact size for independent per-link chains, the moments are predicted for
+/// the first vehicles only (the exact ones), and the rest are simulated but not tested:
+/// the verdict is still given for all, every output says which vehicles were predicted.
 #[test]
-fn long_per_link_platoons_get_the_verdict_but_no_moments() {
+fn long_per_link_platoons_are_predicted_for_their_first_vehicles() {
     let dir = scratch("markov-long");
     let text = std::fs::read_to_string(check("gilbert-elliott-bursts"))
         .unwrap()
@@ -125,27 +125,49 @@ fn long_per_link_platoons_get_the_verdict_but_no_moments() {
     let a = analyze_json(&file);
     assert_eq!(a["vehicles"].as_array().unwrap().len(), 14);
     assert_eq!(a["verdict"], "not-mss");
-    for verb in ["predict", "simulate"] {
-        let out_dir = dir.join(verb);
-        let mut args = vec![
-            verb,
-            file.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-        ];
-        if verb == "simulate" {
-            args.extend(["--runs", "10"]);
-        }
-        let out = platoon(&args);
-        assert_eq!(out.status.code(), Some(2), "{verb}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains("at most 11 followers") && err.contains("shared = true"),
-            "{verb}: {err}"
-        );
-        assert!(!Path::new(&out_dir).join("stats.csv").exists());
-        assert!(!Path::new(&out_dir).join("prediction.csv").exists());
-    }
+    let said = "the prediction is exact for vehicles 1 to 11 only; vehicles 12 to 14";
+    // predict: the first 11 vehicles, every step, and the reason on stderr.
+    let out_dir = dir.join("predict");
+    let out = platoon(&[
+        "predict",
+        file.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(said));
+    let csv = std::fs::read_to_string(out_dir.join("prediction.csv")).unwrap();
+    let vehicles: std::collections::BTreeSet<u32> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(vehicles, (1..=11).collect());
+    // simulate: all 14 simulated, the first 11 tested, the summary names the rest.
+    let out_dir = dir.join("simulate");
+    run_ok(
+        "simulate",
+        file.to_str().unwrap(),
+        &out_dir,
+        &["--runs", "200"],
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(s["tested_vehicles"], 11);
+    assert!(
+        s["simulated_only"].as_str().unwrap().contains(said),
+        "{}",
+        s["simulated_only"]
+    );
+    assert_eq!(s["confirmed"], true, "{}", s["conclusion"]);
+    let stats = std::fs::read_to_string(out_dir.join("stats.csv")).unwrap();
+    let header: Vec<&str> = stats.lines().next().unwrap().split(',').collect();
+    let vehicle = header.iter().position(|h| *h == "vehicle").unwrap();
+    assert!(stats
+        .lines()
+        .skip(1)
+        .any(|l| l.split(',').nth(vehicle) == Some("14")));
     // One shared chain has no such limit.
     let shared = std::fs::read_to_string(check("bursty-shared-chain"))
         .unwrap()

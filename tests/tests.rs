@@ -1,5 +1,6 @@
 //! Integration tests of the `platoon` command, one module per area.
 
+mod bench;
 mod check;
 mod common;
 mod cosim;
@@ -9,6 +10,7 @@ mod edge;
 mod errors;
 mod faults;
 mod foxglove;
+mod fuzz;
 mod isolation;
 mod markov;
 mod paper;

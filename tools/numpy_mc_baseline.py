@@ -152,7 +152,10 @@ def load_scenario(path):
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("%s: TOML error: %s" % (path, exc))
     w = path
-    _check_keys(doc, ("name", "description", "step_length", "steps", "leader", "vehicles", "channels", "sumo"), w)
+    # `expect` (what `platoon check` compares with) and `sumo` (the road scene) do not change the
+    # linear model this script simulates: read as they are and set aside.
+    _check_keys(doc, ("name", "description", "step_length", "steps", "leader", "vehicles", "channels", "sumo",
+                      "expect"), w)
     for key in ("name", "step_length", "steps", "leader", "vehicles"):
         if key not in doc:
             raise ScenarioError("%s: missing field '%s'" % (w, key))

@@ -12,9 +12,11 @@
 //!   (Nakagami-m fading over log-distance path loss). The outcome depends on the state, so
 //!   the theory is run at the nominal gaps.
 
+pub mod covariance;
 pub mod markov;
 pub mod rng;
 
+pub use covariance::Covariance;
 pub use markov::{ChainError, MarkovChain, MarkovLinks};
 
 use nalgebra::DMatrix;
@@ -149,7 +151,7 @@ pub enum ChannelModel {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Declared {
     pub mean: Vec<f64>,
-    pub p_theta: DMatrix<f64>,
+    pub p_theta: Covariance,
     /// Plain sentences: each assumption of the paper the model breaks, and what the theory
     /// does instead. Empty when none.
     pub broken_assumptions: Vec<String>,
@@ -188,15 +190,7 @@ impl ChannelModel {
 
     /// The means, `P_Θ` and broken assumptions.
     pub fn declared(&self) -> Declared {
-        let diag = |p: &[f64]| {
-            DMatrix::from_fn(p.len(), p.len(), |i, j| {
-                if i == j {
-                    p[i] * (1.0 - p[i])
-                } else {
-                    0.0
-                }
-            })
-        };
+        let diag = |p: &[f64]| Covariance::Diagonal(p.iter().map(|x| x * (1.0 - x)).collect());
         match self {
             ChannelModel::Independent { p } => Declared {
                 mean: p.clone(),
@@ -205,18 +199,16 @@ impl ChannelModel {
             },
             ChannelModel::CommonShock { p, shock } => Declared {
                 mean: p.clone(),
-                p_theta: DMatrix::from_fn(p.len(), p.len(), |i, j| {
-                    if i == j {
-                        p[i] * (1.0 - p[i])
-                    } else {
-                        p[i] * p[j] * (1.0 / shock - 1.0)
-                    }
-                }),
+                p_theta: Covariance::CommonShock {
+                    diag: p.iter().map(|x| x * (1.0 - x)).collect(),
+                    p: p.clone(),
+                    scale: 1.0 / shock - 1.0,
+                },
                 broken_assumptions: vec![],
             },
             ChannelModel::Covariance { p, p_theta } => Declared {
                 mean: p.clone(),
-                p_theta: p_theta.clone(),
+                p_theta: Covariance::Dense(p_theta.clone()),
                 broken_assumptions: vec![],
             },
             // Exact: the analysis runs on the chains themselves, not on these marginals.

@@ -231,22 +231,20 @@ impl MarkovLinks {
     /// The stationary covariance of `Θ(k)` (one step, marginally): `p_i (1 - p_i)` on the
     /// diagonal; for a shared chain `Σ_s π_s a_i(s) a_j(s) - p_i p_j` off it (independent
     /// chains are uncorrelated).
-    pub fn marginal_covariance(&self) -> DMatrix<f64> {
+    pub fn marginal_covariance(&self) -> crate::Covariance {
         let n = self.links();
         let p: Vec<f64> = (0..n).map(|i| self.marginal(i)).collect();
-        DMatrix::from_fn(n, n, |i, j| {
-            if i == j {
-                p[i] * (1.0 - p[i])
-            } else if self.shared {
-                let pi = self.chains[0].stationary();
-                let both: f64 = (0..pi.len())
-                    .map(|s| pi[s] * self.arrival[i][s] * self.arrival[j][s])
-                    .sum();
-                both - p[i] * p[j]
-            } else {
-                0.0
+        let diag = p.iter().map(|x| x * (1.0 - x)).collect();
+        if self.shared {
+            crate::Covariance::SharedChain {
+                diag,
+                pi: self.chains[0].stationary().iter().copied().collect(),
+                arrival: self.arrival.clone(),
+                p,
             }
-        })
+        } else {
+            crate::Covariance::Diagonal(diag)
+        }
     }
 
     /// Whether every link's arrival probability is the same in all states: then `θ` is

@@ -47,9 +47,9 @@ fn check(model: &ChannelModel, runs: usize, steps: u64) {
             let var_prod = d.mean[i] * (1.0 - d.mean[i]);
             let se = (var_prod / total).sqrt();
             assert!(
-                (cov - d.p_theta[(i, j)]).abs() <= Z * se + 1e-12,
+                (cov - d.p_theta.get(i, j)).abs() <= Z * se + 1e-12,
                 "cov [{i}][{j}]: {cov} vs {}",
-                d.p_theta[(i, j)]
+                d.p_theta.get(i, j)
             );
         }
     }
@@ -74,7 +74,7 @@ fn common_shock_matches_its_declared_correlation() {
     };
     check(&m, 20_000, 20);
     // The correlation is really there: Cov = p_i p_j (1/shock - 1) = 0.0626 for (0, 1).
-    assert!(m.declared().p_theta[(0, 1)] > 0.06);
+    assert!(m.declared().p_theta.get(0, 1) > 0.06);
 }
 
 /// Gilbert–Elliott parameters as the scenario gives them.
@@ -136,8 +136,8 @@ fn shared_chain_matches_its_marginal_covariance() {
     };
     let cov = links.marginal_covariance();
     assert!(
-        cov[(0, 1)] > 0.05,
-        "the shared state correlates the links: {cov}"
+        cov.get(0, 1) > 0.05,
+        "the shared state correlates the links: {cov:?}"
     );
     let m = ChannelModel::Markov {
         links,

@@ -29,6 +29,11 @@ pub enum Command {
         /// List every vehicle in the text report, even for long platoons.
         #[arg(long)]
         all: bool,
+        /// Which stationary variances to compute: "all", "none" or "first K". They need every
+        /// pair of vehicles, O(N²); by default as many as 5 s allow, the rest reported as not
+        /// computed with the time they would take. The verdict is always given first.
+        #[arg(long, value_name = "all|none|first K")]
+        stationary: Option<String>,
     },
     /// Write the predicted mean and variance of every tracking error over time (Lemma 2).
     Predict {
@@ -203,6 +208,14 @@ pub enum Command {
         /// markov.
         #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov"])]
         only: Vec<String>,
+        /// The Monte-Carlo part's scenario (default: the paper's homogeneous p = 0.9 example over
+        /// 400 steps); its numpy baseline reads the same file.
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Compare every ratio with a reference bench.json (for example the committed
+        /// docs/bench/reference.json): print those that fell by more than 25%, and fail if one did.
+        #[arg(long, value_name = "FILE")]
+        compare: Option<PathBuf>,
     },
 }
 

@@ -18,6 +18,7 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) 
     crate::files::check_runs(s, runs)?;
     check_alpha(alpha)?;
     let keep = keep.min(runs);
+    crate::files::check_memory(s, runs, keep, false)?;
     ensure_dir(out)?;
     let bar = progress_bar(runs, "simulate");
     let started = std::time::Instant::now();
@@ -52,6 +53,7 @@ pub fn cosim(
 ) -> Result<Summary> {
     crate::files::check_sampling(s, o.runs)?;
     check_alpha(alpha)?;
+    crate::files::check_memory(s, o.runs, keep, true)?;
     ensure_dir(out)?;
     let o = EnsembleOptions {
         recording: out.join("cosim.mcap"),

@@ -68,6 +68,17 @@ pub fn check_runs(s: &Scenario, runs: usize) -> Result<()> {
     platoon_experiment::check_runs(s, runs).map_err(|e| InputError(e.to_string()).into())
 }
 
+/// [`platoon_experiment::check_memory`], as bad input; says which vehicles are simulated
+/// only when the prediction covers the leading ones.
+pub fn check_memory(s: &Scenario, runs: usize, keep: usize, runs_held: bool) -> Result<()> {
+    let prefix = platoon_experiment::check_memory(s, runs, keep, runs_held)
+        .map_err(|e| InputError(e.to_string()))?;
+    if !prefix.complete() {
+        eprintln!("{}: {}", s.name, prefix.sentence());
+    }
+    Ok(())
+}
+
 /// [`platoon_experiment::check_sampling`], as bad input.
 pub fn check_sampling(s: &Scenario, runs: usize) -> Result<()> {
     platoon_experiment::check_sampling(s, runs).map_err(|e| InputError(e.to_string()).into())

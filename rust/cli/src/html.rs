@@ -147,6 +147,10 @@ fn chart(
         if x1 <= x0 {
             x1 = x0 + 1.0;
         }
+        // A log axis shows at most 40 decades below the top: a settled platoon's variance
+        // decays to round-off (1e-300 and below, subnormal even), where plotters' key
+        // points would take minutes, and nothing that far below the top is visible anyway.
+        let min_pos = min_pos.max(y1 * 1e-40);
         let lift = |y: f64| if log { y.max(min_pos.min(1e300)) } else { y };
         let caption = (title, ("sans-serif", 16));
         let mut b = ChartBuilder::on(&root);
@@ -334,6 +338,16 @@ fn write_departures(html: &mut String, d: &Value) -> Result<Vec<Mark>> {
     Ok(marks)
 }
 
+/// A number in three significant digits, scientific where it is far from 1.
+fn sci(v: &Value) -> String {
+    match v.as_f64() {
+        Some(0.0) => "0".into(),
+        Some(x) if (1e-3..1e4).contains(&x.abs()) => format!("{x:.3}"),
+        Some(x) => format!("{x:.2e}"),
+        None => "-".into(),
+    }
+}
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -389,6 +403,17 @@ fn over_time(
 ) -> Result<()> {
     // Selected vehicles: first, middle, last.
     let mut chosen = vec![1, n.div_ceil(2), n];
+    // Where only the first vehicles are predicted, the last predicted one too.
+    if let Some(last) = rows
+        .iter()
+        .filter(|r| r.pm.is_finite())
+        .map(|r| r.vehicle)
+        .max()
+        .filter(|&v| v < n)
+    {
+        chosen.insert(2, last);
+        chosen.sort_unstable();
+    }
     chosen.dedup();
     chosen.retain(|&v| v >= 1);
     html.push_str("<h2>Mean and variance over time</h2><p>Red: prediction (Lemma 2). Blue: simulated, with its 99% interval as the band.");
@@ -489,7 +514,7 @@ pub fn write_report(dir: &Path) -> Result<()> {
     write!(
         html,
         "<h2 class=\"{}\">{}</h2><p>{} runs, seed {}, channel model <b>{}</b>. Mean coverage <b>{:.4}</b>, variance coverage <b>{:.4}</b> \
-         (fraction of (step, vehicle) points where the prediction lies inside the simulated 99% interval; differences below {} m and {} m² are not misses). \
+         (fraction of (step, vehicle) points where the prediction lies inside the simulated 99% interval; differences within the round-off of a point, 2<sup>12</sup> ε of the scale it was computed from and here at most {} m and {} m², are not misses). \
          Analysis verdict: <b>{}</b>.</p>",
         class,
         esc(summary["conclusion"].as_str().unwrap_or("")),
@@ -498,8 +523,8 @@ pub fn write_report(dir: &Path) -> Result<()> {
         fmt(&summary["channel_model"]),
         summary["mean_coverage"].as_f64().unwrap_or(f64::NAN),
         summary["variance_coverage"].as_f64().unwrap_or(f64::NAN),
-        summary["mean_floor"],
-        summary["variance_floor"],
+        sci(&summary["mean_floor"]),
+        sci(&summary["variance_floor"]),
         fmt(&analysis["verdict"]),
     )?;
     if let Some(alpha) = summary["alpha"].as_f64() {
@@ -539,6 +564,15 @@ pub fn write_report(dir: &Path) -> Result<()> {
             html,
             "<p class=\"note\"><b>Broken assumption.</b> {}</p>",
             fmt(a)
+        )?;
+    }
+    if let Some(only) = summary["simulated_only"].as_str() {
+        write!(
+            html,
+            "<p class=\"note\"><b>Partly predicted.</b> {}{}; the vehicles behind are simulated and shown, \
+             but not tested (their predicted columns in <code>stats.csv</code> are NaN).</p>",
+            esc(&only[..1].to_uppercase()),
+            esc(&only[1..]),
         )?;
     }
     let mut marks = write_departures(&mut html, &summary["sumo_departures"])?;

@@ -1,7 +1,10 @@
 //! The analysis report: the MSS verdict of a scenario and the numbers behind it, as
 //! `analyze --json` prints them and `analysis.json` stores them.
 
-use platoon_mss::{analyze, stationary, Analysis, Decision, Stationary};
+use platoon_mss::{
+    analyze, stationary_within, Analysis, Decision, LimitReason, Platoon, Stationary,
+    StationaryBudget,
+};
 use platoon_scenario::Scenario;
 use serde::Serialize;
 
@@ -28,7 +31,24 @@ pub struct Report {
     /// the losses were independent in time at the same marginal rates and correlation.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bursty: Option<Bursty>,
+    /// How far the stationary variances were computed (they cost `O(N²)` pair blocks; the
+    /// verdict and the means `O(N)`).
+    pub stationary: StationaryCoverage,
     pub vehicles: Vec<VehicleReport>,
+}
+
+/// Which stationary variances a report holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct StationaryCoverage {
+    /// The budget asked for: `"all"`, `"none"`, `"first K"` or `"default (S s)"`.
+    pub budget: String,
+    /// 1-based: the first vehicle whose variance converges but was not computed; `null` when
+    /// every converging variance is there.
+    pub not_computed_from: Option<usize>,
+    /// Why not: `"budget"` (the rest would take about `estimated_seconds` more) or `"modes"`
+    /// (exact values need the joint state of too many independent chains).
+    pub reason: Option<&'static str>,
+    pub estimated_seconds: Option<f64>,
 }
 
 /// The Markov-channel part of the report. With bursty links `rho_mean` and `rho_variance`
@@ -82,7 +102,11 @@ pub struct VehicleReport {
     pub mean_converges: Option<bool>,
     pub variance_converges: Option<bool>,
     pub stationary_mean: Option<f64>,
+    /// `null` where the variance diverges or was not computed: `stationary_variance_status`
+    /// says which.
     pub stationary_variance: Option<f64>,
+    /// `"computed"`, `"diverges"`, or `"not computed"` (see the report's `stationary`).
+    pub stationary_variance_status: &'static str,
 }
 
 /// The verdict as a word: `"mss"`, `"not-mss"` or `"undetermined"`.
@@ -94,12 +118,46 @@ pub fn verdict_word(d: Decision) -> &'static str {
     }
 }
 
-/// Everything `analyze` reports: the report, and the analysis and stationary values behind it.
+/// The stationary budget of a report that does not ask for one: every vehicle whose variance
+/// takes no more than 5 s in all, the rest reported as not computed with the time they would
+/// take. A platoon of a few hundred vehicles is always complete.
+pub const DEFAULT_STATIONARY: StationaryBudget = StationaryBudget {
+    vehicles: usize::MAX,
+    seconds: 5.0,
+};
+
+/// Everything `analyze` reports: the report, and the analysis and stationary values behind it,
+/// the stationary variances within [`DEFAULT_STATIONARY`].
 pub fn report(s: &Scenario) -> (Report, Analysis, Stationary) {
     let platoon = s.platoon();
     let an = analyze(&platoon);
+    let (rep, st) = report_of(s, &platoon, &an, &DEFAULT_STATIONARY);
+    (rep, an, st)
+}
+
+/// The budget as the report names it.
+fn budget_name(b: &StationaryBudget) -> String {
+    if *b == StationaryBudget::ALL {
+        "all".into()
+    } else if b.vehicles == 0 {
+        "none".into()
+    } else if b.seconds.is_infinite() {
+        format!("first {}", b.vehicles)
+    } else {
+        format!("default ({} s)", b.seconds)
+    }
+}
+
+/// The report of an analysis already made, with the stationary variances within `budget`.
+pub fn report_of(
+    s: &Scenario,
+    platoon: &Platoon,
+    an: &Analysis,
+    budget: &StationaryBudget,
+) -> (Report, Stationary) {
     let m0 = s.leader.final_slope(s.step_length);
-    let st = stationary(&platoon, &an, m0);
+    let st = stationary_within(platoon, an, m0, budget);
+    let limit = st.variance_limit;
     let vehicles = s
         .vehicles
         .iter()
@@ -123,10 +181,54 @@ pub fn report(s: &Scenario) -> (Report, Analysis, Stationary) {
                 variance_converges: ver.variance.as_bool(),
                 stationary_mean: st.mean[i],
                 stationary_variance: st.variance[i],
+                stationary_variance_status: if st.variance[i].is_some() {
+                    "computed"
+                } else if limit.is_some_and(|l| i >= l.from) && ver.variance == Decision::Holds {
+                    "not computed"
+                } else {
+                    "diverges"
+                },
             }
         })
         .collect();
-    let bursty = platoon.markov_links().map(|links| {
+    let bursty = bursty_of(platoon);
+    let report = Report {
+        name: s.name.clone(),
+        mss: an.mss.as_bool(),
+        mean_converges: an.mean.as_bool(),
+        variance_converges: an.variance.as_bool(),
+        verdict: verdict_word(an.mss),
+        rho_mean: an.rho_mean,
+        rho_variance: an.rho_variance,
+        failed: an.failed.clone(),
+        channels: s.channel.name(),
+        leader_final_slope: m0,
+        tolerance: Tolerances {
+            unit_circle: platoon_mss::conditions::UNIT_TOL,
+            zero: platoon_mss::zeros::ZERO_TOL,
+        },
+        bursty,
+        stationary: StationaryCoverage {
+            budget: budget_name(budget),
+            not_computed_from: limit.map(|l| l.from + 1),
+            reason: limit.map(|l| match l.reason {
+                LimitReason::Budget { .. } => "budget",
+                LimitReason::MarkovModes => "modes",
+            }),
+            estimated_seconds: limit.and_then(|l| match l.reason {
+                LimitReason::Budget { estimated_seconds } => Some(estimated_seconds),
+                LimitReason::MarkovModes => None,
+            }),
+        },
+        vehicles,
+    };
+    (report, st)
+}
+
+/// The Markov-channel part of the report: the chains, and the verdict at the same marginals
+/// independent in time (`O(N)`). `None` for Bernoulli links.
+pub fn bursty_of(platoon: &Platoon) -> Option<Bursty> {
+    platoon.markov_links().map(|links| {
         let twin = analyze(&platoon.independent_in_time());
         let longest_burst = (0..links.links())
             .map(|i| {
@@ -149,24 +251,5 @@ pub fn report(s: &Scenario) -> (Report, Analysis, Stationary) {
                 rho_variance: twin.rho_variance,
             },
         }
-    });
-    let report = Report {
-        name: s.name.clone(),
-        mss: an.mss.as_bool(),
-        mean_converges: an.mean.as_bool(),
-        variance_converges: an.variance.as_bool(),
-        verdict: verdict_word(an.mss),
-        rho_mean: an.rho_mean,
-        rho_variance: an.rho_variance,
-        failed: an.failed.clone(),
-        channels: s.channel.name(),
-        leader_final_slope: m0,
-        tolerance: Tolerances {
-            unit_circle: platoon_mss::conditions::UNIT_TOL,
-            zero: platoon_mss::zeros::ZERO_TOL,
-        },
-        bursty,
-        vehicles,
-    };
-    (report, an, st)
+    })
 }

@@ -4,11 +4,13 @@
 //! files are written here and nothing is printed: the `platoon` binary does that.
 
 pub mod analysis;
+pub mod budget;
 pub mod outcome;
 pub mod sweep;
 
 pub use analysis::{report, Report};
 pub use outcome::{
-    broken_assumptions, check_runs, check_sampling, simulate_and_compare, DepartureKind, Outcome,
-    Prediction, RunError, Summary, SumoDepartures, VehicleSummary, DEFAULT_ALPHA,
+    broken_assumptions, check_memory, check_runs, check_sampling, simulate_and_compare,
+    DepartureKind, Outcome, Prediction, RunError, Summary, SumoDepartures, VehicleSummary,
+    DEFAULT_ALPHA,
 };

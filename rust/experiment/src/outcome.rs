@@ -3,6 +3,7 @@
 //! the contract other tools read.
 
 use crate::analysis::{report, Report};
+use crate::budget::{check_run, memory_budget, run_prefix, time_budget, BudgetError, Prefix};
 use platoon_mss::predict;
 use platoon_scenario::{Leader, Scenario};
 use platoon_sim::compare::{
@@ -20,15 +21,13 @@ pub enum RunError {
     NoSampler { file: String, model: String },
     #[error("{0}: the leader is driven by SUMO (leader.driven_by = \"sumo\"): only `platoon cosim` can run it")]
     SumoLeader(String),
-    #[error("{file}: {error}")]
-    NotPredictable {
-        file: String,
-        error: platoon_mss::MarkovError,
-    },
+    #[error(transparent)]
+    Budget(#[from] crate::budget::BudgetError),
 }
 
-/// The checks `simulate` and `cosim` share: enough runs, a channel model that samples, and
-/// a prediction that can be computed exactly.
+/// The checks `simulate` and `cosim` share: enough runs and a channel model that samples.
+/// The prediction is exact for every vehicle, or for the leading ones the budget and the
+/// channel allow ([`check_memory`]); the others are simulated only.
 pub fn check_sampling(s: &Scenario, runs: usize) -> Result<(), RunError> {
     let file = s.path.display().to_string();
     if runs < 2 {
@@ -40,8 +39,34 @@ pub fn check_sampling(s: &Scenario, runs: usize) -> Result<(), RunError> {
             model: s.channel.name().to_string(),
         });
     }
-    platoon_mss::check_predictable(&s.platoon())
-        .map_err(|error| RunError::NotPredictable { file, error })
+    Ok(())
+}
+
+/// What a run of `runs` runs (keeping `keep` trajectories; `runs_held`: every run's record
+/// kept until the end, as `cosim` does) will hold, against the memory budget: the vehicles
+/// whose prediction is exact, or the error that names the field.
+pub fn check_memory(
+    s: &Scenario,
+    runs: usize,
+    keep: usize,
+    runs_held: bool,
+) -> Result<Prefix, RunError> {
+    let budget = memory_budget()?;
+    time_budget()?;
+    let platoon = s.platoon();
+    let prefix = run_prefix(&platoon, s.steps + 1);
+    if prefix.vehicles == 0 {
+        return Err(BudgetError::TooLarge {
+            file: s.path.display().to_string(),
+            field: "steps",
+            needed: platoon_mss::memory_bytes(&platoon, 1),
+            budget,
+            way_out: "not even the first vehicle's prediction fits the memory and time budgets; give fewer steps, or raise PLATOON_MEMORY or PLATOON_TIME".into(),
+        }
+        .into());
+    }
+    check_run(s, &platoon, runs, keep, prefix.vehicles, runs_held, budget)?;
+    Ok(prefix)
 }
 
 /// `simulate` needs the checks of [`check_sampling`] and a leader it can compute.
@@ -114,6 +139,11 @@ pub struct Summary {
     pub variance_floor: f64,
     pub roundoff_relative: f64,
     pub vehicles: Vec<VehicleSummary>,
+    /// The vehicles whose prediction is exact, so compared and tested: 1 to `tested_vehicles`
+    /// (all, unless a channel or the memory budget limits the exact moments).
+    pub tested_vehicles: usize,
+    /// Why the vehicles behind `tested_vehicles` are simulated only; `null` when none is.
+    pub simulated_only: Option<String>,
     /// Assumptions of the paper the scenario breaks, as sentences; empty when none.
     pub assumptions: Vec<String>,
     /// A co-simulation: what SUMO did differently from the linear model, from the first step
@@ -188,6 +218,9 @@ pub struct Outcome {
     pub rep: Report,
     /// Per-vehicle kurtosis growth factor ([`tail_growth`]).
     pub growth: Vec<f64>,
+    /// The vehicles compared and tested (those whose prediction is exact); the others are
+    /// simulated only.
+    pub prefix: Prefix,
 }
 
 /// Simulation and comparison. `progress` is called with the number of runs done. The
@@ -214,6 +247,9 @@ pub fn simulate_and_compare(
 #[derive(Clone)]
 pub struct Prediction {
     rep: Report,
+    /// The vehicles whose moments are exact (all, or the leading ones: [`Prefix`]); `pred`
+    /// holds those.
+    prefix: Prefix,
     pred: platoon_mss::Moments,
     growth: Vec<f64>,
     /// The calibrated test's family-wise level, and the seed of its resamples (the
@@ -234,7 +270,9 @@ impl Prediction {
     /// driven by SUMO).
     pub fn with_leader(s: &Scenario, platoon: &platoon_mss::Platoon, y0: &[f64]) -> Self {
         let (mut rep, an, st) = report(s);
-        let pred = predict(platoon, y0, &|_| {}).expect("checked by check_sampling");
+        let prefix = run_prefix(platoon, y0.len());
+        let exact = platoon.prefix(prefix.vehicles.max(1));
+        let pred = predict(&exact, y0, &|_| {}).expect("within the exact prefix");
         let r2: Vec<_> = an.vehicles.iter().map(|v| v.rho_second_moment).collect();
         let r4 = platoon_mss::fourth_moment_radii(platoon);
         for (v, r) in rep.vehicles.iter_mut().zip(&r4) {
@@ -248,6 +286,7 @@ impl Prediction {
         let growth = tail_growth(&r2, &r4, &nonzero);
         Self {
             rep,
+            prefix,
             pred,
             growth,
             alpha: DEFAULT_ALPHA,
@@ -273,19 +312,38 @@ impl Prediction {
         Self { alpha, ..self }
     }
 
+    /// The predicted point, NaN beyond the exact prefix ([`Self::prefix`]).
+    pub fn point(&self, k: usize, i: usize) -> platoon_mss::Point {
+        if i < self.prefix.vehicles {
+            *self.pred.point(k, i)
+        } else {
+            platoon_mss::Point {
+                mean: f64::NAN,
+                variance: f64::NAN,
+                mean_scale: f64::NAN,
+                variance_scale: f64::NAN,
+            }
+        }
+    }
+
     pub fn mean(&self, k: usize, i: usize) -> f64 {
-        self.pred.mean(k, i)
+        self.point(k, i).mean
     }
 
     pub fn variance(&self, k: usize, i: usize) -> f64 {
-        self.pred.variance(k, i)
+        self.point(k, i).variance
+    }
+
+    /// The vehicles whose prediction is exact.
+    pub fn prefix(&self) -> &Prefix {
+        &self.prefix
     }
 
     /// The simulated statistics (linear model or SUMO) against this prediction.
     pub fn compare(self, sim: SimResult) -> Outcome {
         let cmp = compare(
             &sim,
-            &|k, i| *self.pred.point(k, i),
+            &|k, i| self.point(k, i),
             &self.growth,
             self.alpha,
             self.seed,
@@ -295,6 +353,7 @@ impl Prediction {
             cmp,
             rep: self.rep,
             growth: self.growth,
+            prefix: self.prefix,
         }
     }
 }
@@ -317,6 +376,7 @@ impl Summary {
             cmp,
             rep,
             growth,
+            prefix,
         } = o;
         let mut assumptions = broken_assumptions(s, rep);
         assumptions.extend(extra);
@@ -370,6 +430,8 @@ impl Summary {
                     kurtosis_growth: growth[v.index - 1],
                 })
                 .collect(),
+            tested_vehicles: prefix.vehicles,
+            simulated_only: (!prefix.complete()).then(|| prefix.sentence()),
             assumptions,
             sumo_departures: None,
         }
@@ -399,6 +461,7 @@ mod tests {
             matches!(check_runs(&leader, 10), Err(RunError::SumoLeader(f)) if f.contains("motorway"))
         );
         assert_eq!(check_sampling(&leader, 10), Ok(()));
+        // Per-link bursty chains behind 14 followers: runnable, the first 11 exactly.
         let long = Scenario::parse(
             &std::fs::read_to_string(scenario("checks/gilbert-elliott-bursts").path)
                 .unwrap()
@@ -406,10 +469,13 @@ mod tests {
             Path::new("long.toml"),
         )
         .unwrap();
-        assert!(matches!(
-            check_runs(&long, 10),
-            Err(RunError::NotPredictable { file, .. }) if file == "long.toml"
-        ));
+        assert_eq!(check_runs(&long, 10), Ok(()));
+        let prefix = check_memory(&long, 10, 0, false).unwrap();
+        assert_eq!((prefix.vehicles, prefix.of), (11, 14));
+        assert_eq!(
+            prefix.reason,
+            Some(crate::budget::PrefixReason::MarkovModes)
+        );
     }
 
     /// `summary.json` is built from the outcome alone: the same runs give the same summary,

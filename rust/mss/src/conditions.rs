@@ -127,7 +127,7 @@ pub struct Analysis {
 pub fn vehicle_conditions(platoon: &Platoon, i: usize) -> VehicleConditions {
     let f = platoon.vehicle(i);
     let t = platoon.terms(i);
-    let q = platoon.p_theta()[(i, i)];
+    let q = platoon.p_theta().get(i, i);
     let rho_alpha = spectral_radius(&t.alpha).ok();
     let rho_second_moment = second_moment_radius(&t.alpha, &t.bcv, q).ok();
     let rho_ideal = spectral_radius(&(&f.a + &t.bcv)).ok();
@@ -289,7 +289,7 @@ pub(crate) fn combine(
         let mean = Decision::all([mean_ahead, Decision::has_zero(row.m11_zeros)]);
         // A link that never drops (`[P_Θ]_ii = 0`) injects no noise, so its M_21 row is
         // irrelevant to the variance.
-        let noisy = platoon.p_theta()[(i, i)] > 0.0;
+        let noisy = platoon.p_theta().get(i, i) > 0.0;
         let var_zero = if noisy {
             Decision::has_zero(row.m21_zeros)
         } else {
@@ -390,7 +390,7 @@ pub(crate) fn combine(
         },
     );
     group(
-        &|i| (platoon.p_theta()[(i, i)] > 0.0).then(|| Decision::has_zero(verdicts[i].m21_zeros)),
+        &|i| (platoon.p_theta().get(i, i) > 0.0).then(|| Decision::has_zero(verdicts[i].m21_zeros)),
         &|idx| {
             let i = idx[0];
             let vals: Vec<String> = verdicts[i].m21_at_1.iter().map(|x| fmt_opt(*x)).collect();

@@ -77,7 +77,7 @@ pub fn lemma1(platoon: &Platoon) -> Lemma1 {
                 .copy_from(&(&f.d_v * cy));
         }
         for j in 0..n {
-            let q = platoon.p_theta()[(i, j)];
+            let q = platoon.p_theta().get(i, j);
             p_theta_v.view_mut((ov[i], ov[j]), (nv[i], nv[j])).fill(q);
         }
     }

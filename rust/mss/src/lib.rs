@@ -30,8 +30,13 @@ pub use conditions::{
     analyze, fourth_moment_radii, Analysis, Decision, VehicleConditions, VehicleVerdict,
 };
 pub use markov::MarkovError;
-pub use moments::{check_predictable, predict, predict_each, Moments, Point};
+pub use moments::{
+    check_predictable, cost_each, memory_bytes, predict, predict_each, predictable_vehicles,
+    step_work, Moments, Point,
+};
 pub use platoon::{Platoon, PlatoonError};
-pub use stationary::{stationary, Stationary};
+pub use stationary::{
+    stationary, stationary_within, LimitReason, Stationary, StationaryBudget, VarianceLimit,
+};
 pub use vehicle::{ModelError, Strategy, VehicleBlocks, VehicleModel};
 pub use zeros::ZeroCount;

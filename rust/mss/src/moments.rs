@@ -129,6 +129,122 @@ pub fn check_predictable(platoon: &Platoon) -> Result<(), crate::markov::MarkovE
         .map_or(Ok(()), crate::markov::check_exact)
 }
 
+/// About how many bytes [`predict`] holds for the first `k` vehicles of `platoon`, whatever
+/// the horizon (the steps stream): the pair blocks of the covariance at two steps, their
+/// position covariances, per mode of the channel where the links are bursty (one shared chain:
+/// its `S` states; independent per-link chains: the joint states of the links between the
+/// pair, `S^(j-i+1)`), their allocations' overhead, and the first moments. `O(k²)`: a
+/// prefix is what a memory budget can always give exactly ([`Platoon::prefix`]).
+pub fn memory_bytes(platoon: &Platoon, k: usize) -> f64 {
+    nth_cost(platoon, k).bytes
+}
+
+/// About how much arithmetic one step of [`predict`] does for the first `k` vehicles of
+/// `platoon`, in units of `d_i d_j (d_i + d_j)` multiply-adds summed over the pair blocks
+/// (`d_i` the state dimension of vehicle `i`; a pair block's update is two products of its
+/// `d_i × d_j` block with the loops' matrices) plus a fixed cost per block
+/// (`BLOCK_WORK`), per mode as in [`memory_bytes`]. A budget turns it into seconds with a
+/// measured rate.
+pub fn step_work(platoon: &Platoon, k: usize) -> f64 {
+    nth_cost(platoon, k).work
+}
+
+/// What [`predict`] holds and does per step for a prefix of the platoon.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Cost {
+    /// [`memory_bytes`].
+    pub bytes: f64,
+    /// [`step_work`].
+    pub work: f64,
+}
+
+fn nth_cost(platoon: &Platoon, k: usize) -> Cost {
+    let k = k.min(platoon.len());
+    if k == 0 {
+        return Cost::default();
+    }
+    cost_each(platoon).nth(k - 1).unwrap_or_default()
+}
+
+/// The bytes a pair block holds besides its numbers: its two matrices (two steps) and two
+/// position vectors each carry a 40- or 32-byte header in their row and a heap allocation
+/// with about 16 bytes of allocator bookkeeping, 208 bytes in all. With it the estimate is
+/// what the process holds: `predict` of 1,000 six-state followers peaked at 443 MB, estimated
+/// 444 MB.
+const BLOCK_OVERHEAD: f64 = 208.0;
+
+/// The fixed cost of a pair block's step in [`step_work`]'s units: its position covariances,
+/// the variance terms and the bookkeeping, which do not grow with `d_i d_j (d_i + d_j)`.
+/// Fitted to `platoon predict` of 440 followers over 201 steps on this project's 2-core
+/// machines: per pair and step 0.24 µs for four-state loops (128 units), 0.30 µs for five
+/// (250) and 0.54 µs for seven (686), a line of 5.4e-10 s per unit through 0.17 µs, that is
+/// 330 units at the budget's 6e-10 s per unit (`platoon_experiment::budget`).
+const BLOCK_WORK: f64 = 330.0;
+
+/// [`Cost`] for `k = 1, 2, …` in turn, one vehicle's cost added at each step: `O(1)` per
+/// vehicle where the modes of a pair do not depend on its distance (Bernoulli links, one
+/// shared chain; the pair sums come from running sums of the dimensions), `O(k)` for
+/// independent per-link chains (whose exact prefix is short anyway).
+pub fn cost_each(platoon: &Platoon) -> impl Iterator<Item = Cost> + '_ {
+    let links = platoon.markov_links();
+    let per_link = links
+        .filter(|l| !l.shared)
+        .map(|l| l.chains[0].states() as f64);
+    let common = links.map_or(1.0, |l| l.chains[0].states() as f64);
+    let mut dims: Vec<f64> = Vec::new();
+    let (mut numbers, mut pair_blocks, mut work, mut sum, mut sum2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    (0..platoon.len()).map(move |k| {
+        let d = platoon.vehicle(k).n_x() as f64;
+        sum += d;
+        sum2 += d * d;
+        let (pairs, blocks, pair_work) = match per_link {
+            // Σ_{i≤k} S^(k-i+1) (2 d_i d + d_i + d + 1), with d_k = d.
+            Some(states) => {
+                dims.push(d);
+                dims.iter()
+                    .enumerate()
+                    .fold((0.0, 0.0, 0.0), |(n, b, w), (i, di)| {
+                        let m = states.powi((k - i + 1) as i32);
+                        (
+                            n + m * (2.0 * di * d + di + d + 1.0),
+                            b + m,
+                            w + m * di * d * (di + d),
+                        )
+                    })
+            }
+            // Σ_{i≤k} (2 d_i d + d_i + d + 1) = (2d + 1) Σ_{i≤k} d_i + (k + 1)(d + 1), and
+            // Σ_{i≤k} d_i d (d_i + d) = d Σ d_i² + d² Σ d_i.
+            None => (
+                common * ((2.0 * d + 1.0) * sum + (k as f64 + 1.0) * (d + 1.0)),
+                common * (k as f64 + 1.0),
+                common * (d * sum2 + d * d * sum),
+            ),
+        };
+        let own = per_link.unwrap_or(common);
+        numbers += pairs + 4.0 * d * own;
+        pair_blocks += blocks;
+        work += pair_work + BLOCK_WORK * blocks;
+        Cost {
+            bytes: 8.0 * numbers + BLOCK_OVERHEAD * pair_blocks + 4096.0 * (k as f64 + 1.0),
+            work,
+        }
+    })
+}
+
+/// The most leading vehicles whose exact moments fit `bytes` ([`memory_bytes`]) and `work`
+/// per step ([`step_work`]), and, for independent per-link chains, the joint-state limit
+/// ([`crate::markov::check_exact`]).
+pub fn predictable_vehicles(platoon: &Platoon, bytes: f64, work: f64) -> usize {
+    let exact = platoon
+        .markov_links()
+        .map_or(platoon.len(), crate::markov::moments::max_exact_vehicles)
+        .min(platoon.len());
+    cost_each(platoon)
+        .take(exact)
+        .take_while(|c| c.bytes <= bytes && c.work <= work)
+        .count()
+}
+
 /// `Σ_j |c_j| (|m_j| + sd_j)` over a state mean `m` and covariance `p`: the size of `c · x`'s
 /// terms ([`Point::mean_scale`]).
 pub(crate) fn abs_scale(c: &[f64], m: &[f64], p: &nalgebra::DMatrix<f64>) -> f64 {
@@ -219,7 +335,7 @@ fn predict_bernoulli(
         let step_row = |sc: &mut Scratch, (i, row): (usize, &mut Vec<nalgebra::DMatrix<f64>>)| {
             for (off, out) in row.iter_mut().enumerate() {
                 let j = i + off;
-                let q = p_theta[(i, j)];
+                let q = p_theta.get(i, j);
                 kernel.self_terms(i, j, q, p.upper(i, j).as_slice(), sc, out.as_mut_slice());
                 kernel.add_known(i, j, q, Some(&pos), &g[i], &g[j], sc, out.as_mut_slice());
             }

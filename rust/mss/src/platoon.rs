@@ -7,7 +7,7 @@
 
 use crate::vehicle::VehicleModel;
 use nalgebra::{DMatrix, DVector, RowDVector};
-use platoon_channel::MarkovLinks;
+use platoon_channel::{Covariance, MarkovLinks};
 use std::collections::HashMap;
 
 /// Why a set of vehicles and channel statistics is not a platoon.
@@ -45,7 +45,7 @@ pub struct VehicleTerms {
 pub struct Platoon {
     vehicles: Vec<VehicleModel>,
     p: Vec<f64>,
-    p_theta: DMatrix<f64>,
+    p_theta: Covariance,
     terms: Vec<VehicleTerms>,
     /// Vehicles with the same id have identical `F_i`, `p_i` and `[P_Θ]_ii`, so per-vehicle
     /// results can be shared (long homogeneous platoons cost one vehicle).
@@ -63,8 +63,9 @@ impl Platoon {
     pub fn new(
         vehicles: Vec<VehicleModel>,
         p: Vec<f64>,
-        p_theta: DMatrix<f64>,
+        p_theta: impl Into<Covariance>,
     ) -> Result<Self, PlatoonError> {
+        let p_theta = p_theta.into();
         let n = vehicles.len();
         if n == 0 {
             return Err(PlatoonError::Empty);
@@ -83,21 +84,15 @@ impl Platoon {
                 });
             }
         }
-        if p_theta.nrows() != n || p_theta.ncols() != n {
-            return Err(PlatoonError::CovarianceShape {
-                n,
-                rows: p_theta.nrows(),
-                cols: p_theta.ncols(),
-            });
+        let (rows, cols) = match &p_theta {
+            Covariance::Dense(m) => (m.nrows(), m.ncols()),
+            other => (other.len(), other.len()),
+        };
+        if rows != n || cols != n {
+            return Err(PlatoonError::CovarianceShape { n, rows, cols });
         }
-        for i in 0..n {
-            for j in 0..n {
-                let v = p_theta[(i, j)];
-                let sym = (v - p_theta[(j, i)]).abs() <= 1e-12 * (1.0 + v.abs());
-                if !v.is_finite() || !sym {
-                    return Err(PlatoonError::CovarianceEntry { i, j, value: v });
-                }
-            }
+        if let Some((i, j, value)) = p_theta.first_bad_entry() {
+            return Err(PlatoonError::CovarianceEntry { i, j, value });
         }
         let terms = vehicles
             .iter()
@@ -112,7 +107,7 @@ impl Platoon {
         let mut ids: HashMap<Vec<u64>, usize> = HashMap::new();
         let mut model_id = Vec::with_capacity(n);
         for (i, f) in vehicles.iter().enumerate() {
-            let key = model_key(f, p[i], p_theta[(i, i)]);
+            let key = model_key(f, p[i], p_theta.get(i, i));
             let next = ids.len();
             model_id.push(*ids.entry(key).or_insert(next));
         }
@@ -158,8 +153,31 @@ impl Platoon {
 
     /// Independent channels: `P_Θ = diag(p_i (1 - p_i))` (Assumption 4).
     pub fn independent(vehicles: Vec<VehicleModel>, p: Vec<f64>) -> Result<Self, PlatoonError> {
-        let d = DVector::from_iterator(p.len(), p.iter().map(|x| x * (1.0 - x)));
-        Self::new(vehicles, p, DMatrix::from_diagonal(&d))
+        let d = Covariance::Diagonal(p.iter().map(|x| x * (1.0 - x)).collect());
+        Self::new(vehicles, p, d)
+    }
+
+    /// The first `k` followers alone: their moments are those they have in the whole platoon,
+    /// since a vehicle's tracking error depends only on the vehicles and links ahead of it.
+    pub fn prefix(&self, k: usize) -> Self {
+        let k = k.clamp(1, self.len());
+        let vehicles = self.vehicles[..k].to_vec();
+        match &self.markov {
+            Some(links) => {
+                let links = MarkovLinks {
+                    chains: if links.shared {
+                        links.chains.clone()
+                    } else {
+                        links.chains[..k].to_vec()
+                    },
+                    shared: links.shared,
+                    arrival: links.arrival[..k].to_vec(),
+                };
+                Self::markov(vehicles, links).expect("a prefix of a valid platoon")
+            }
+            None => Self::new(vehicles, self.p[..k].to_vec(), self.p_theta.prefix(k))
+                .expect("a prefix of a valid platoon"),
+        }
     }
 
     /// Number of followers `N`.
@@ -187,7 +205,8 @@ impl Platoon {
         &self.p
     }
 
-    pub fn p_theta(&self) -> &DMatrix<f64> {
+    /// `P_Θ`, in the structure of its channel model (`[P_Θ]_ij` is `p_theta().get(i, j)`).
+    pub fn p_theta(&self) -> &Covariance {
         &self.p_theta
     }
 

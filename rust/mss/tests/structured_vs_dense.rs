@@ -133,7 +133,7 @@ proptest! {
         let q = pl.p_theta();
         let l = |i: usize, j: usize| {
             let (ti, tj) = (pl.terms(i), pl.terms(j));
-            spectral_radius(&(tj.alpha.kronecker(&ti.alpha) + tj.bcv.kronecker(&ti.bcv) * q[(i, j)])).unwrap()
+            spectral_radius(&(tj.alpha.kronecker(&ti.alpha) + tj.bcv.kronecker(&ti.bcv) * q.get(i, j))).unwrap()
         };
         let bound = l(0, 0).max(l(1, 1));
         prop_assert!(l(0, 1) <= bound * (1.0 + 1e-9), "{} > {}", l(0, 1), bound);

@@ -47,14 +47,19 @@ impl Leader {
 
     /// `y_0(k)` for `k = 0..=steps` [m].
     pub fn trajectory(&self, ts: f64, steps: usize) -> Vec<f64> {
-        let mut y = Vec::with_capacity(steps + 1);
+        self.positions(ts, steps).collect()
+    }
+
+    /// [`Self::trajectory`] one step at a time, without holding it: for horizons too long to
+    /// keep (`predict` over 10⁷ steps).
+    pub fn positions(&self, ts: f64, steps: usize) -> impl Iterator<Item = f64> + '_ {
         let (mut pos, mut v) = (0.0, self.initial_speed());
-        for k in 0..=steps {
-            y.push(pos);
+        (0..=steps).map(move |k| {
+            let y = pos;
             pos += v * ts;
             v = (v + self.accel(k as f64 * ts) * ts).max(0.0);
-        }
-        y
+            y
+        })
     }
 
     /// The slope `m_0` [m/step] of the ramp the leader converges to (Assumption 3.3).

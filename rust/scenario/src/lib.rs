@@ -64,7 +64,12 @@ pub struct Scenario {
     pub expect: Expect,
 }
 
-const MAX_FOLLOWERS: usize = 1_000_000;
+/// The longest platoon a file may describe. The model alone holds about 4 kB per follower
+/// (the parsed vehicle and its `F_i` terms, measured at 3.9 kB for the paper's seven-state
+/// loops), so 200,000 followers (about 1,000 km of road) stay within 1 GB before any
+/// computation, and every longer computation is budgeted from there
+/// (`platoon_experiment::budget`).
+pub const MAX_FOLLOWERS: usize = 200_000;
 const MAX_STEPS: usize = 100_000_000;
 
 impl Scenario {
@@ -110,7 +115,7 @@ impl Scenario {
     }
 
     /// `P_Θ` as the analysis needs it: the model's declared covariance.
-    pub fn p_theta(&self) -> DMatrix<f64> {
+    pub fn p_theta(&self) -> platoon_channel::Covariance {
         self.channel.declared().p_theta
     }
 

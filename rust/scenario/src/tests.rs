@@ -50,7 +50,7 @@ fn valid_scenario_expands_and_converts_units() {
     assert!((y[4] - 10.0 * 0.5 * 4.0).abs() < 1e-12);
     assert!((s.leader.final_slope(0.5) - 5.0).abs() < 1e-12);
     let pt = s.p_theta();
-    assert!((pt[(0, 1)] - 0.81 * (1.0 / 0.97 - 1.0)).abs() < 1e-15);
+    assert!((pt.get(0, 1) - 0.81 * (1.0 / 0.97 - 1.0)).abs() < 1e-15);
 }
 
 #[test]

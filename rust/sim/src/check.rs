@@ -51,6 +51,10 @@ pub const REPLICATES: usize = 500;
 /// Groups of runs the bootstrap resamples.
 pub const MAX_GROUPS: usize = 64;
 
+/// Tested points whose resample sums are formed at once: 4 products of this many points by
+/// [`REPLICATES`] are 260 MB at most.
+pub const POINT_CHUNK: usize = 16_384;
+
 /// The name of the method, in `summary.json`.
 pub const METHOD: &str =
     "studentised max-type bootstrap-t over runs (family-wise, mean and variance)";
@@ -107,46 +111,52 @@ impl GroupSums {
         }
     }
 
-    /// Adds the values of runs `first_run, first_run + 1, ...` at point `p` (the simulator's
-    /// lanes of one batch): one [`Moments::of`] per chunk they cover.
-    #[inline(always)]
-    pub fn add_lanes(&mut self, first_run: usize, p: usize, z: &[f64]) {
-        let mut r = first_run;
-        let end = first_run + z.len();
-        while r < end {
-            let g = (r / self.chunk).min(self.groups - 1);
-            let stop = end.min((g + 1) * self.chunk).max(r + 1);
-            let seg = &z[r - first_run..stop - first_run];
-            let m = if seg.iter().all(|x| x.is_finite()) {
-                Moments::of(seg)
+    /// The same grouping without the sums: what a batch needs to find its share
+    /// ([`Self::for_batch`]).
+    pub fn layout(&self) -> Self {
+        Self {
+            groups: self.groups,
+            points: self.points,
+            chunk: self.chunk,
+            moments: Vec::new(),
+        }
+    }
+
+    /// The empty share of the groups that runs `first_run..first_run + lanes` (one simulator
+    /// batch) fall in: only those groups, so that a batch neither copies nor merges the others.
+    pub fn for_batch(&self, first_run: usize, lanes: usize) -> BatchGroups {
+        let first = (first_run / self.chunk).min(self.groups - 1);
+        let last = ((first_run + lanes.max(1) - 1) / self.chunk).min(self.groups - 1);
+        let count = last - first + 1;
+        BatchGroups {
+            first,
+            count,
+            chunk: self.chunk,
+            // One group: the batch's own moments are its share, nothing to keep.
+            moments: if count == 1 {
+                Vec::new()
             } else {
-                let finite: Vec<f64> = seg.iter().copied().filter(|x| x.is_finite()).collect();
-                Moments::of(&finite)
-            };
-            let at = p * self.groups + g;
-            self.moments[at] = self.moments[at].merge(&m);
-            r = stop;
+                vec![Moments::default(); count * self.points]
+            },
         }
     }
 
-    /// Adds a batch's moments `m` at point `p`, for its runs `first_run..first_run + z.len()`
-    /// with values `z`: merged as they are when the batch lies in one group, else by chunk.
-    #[inline(always)]
-    pub fn add_batch(&mut self, first_run: usize, p: usize, z: &[f64], m: &Moments) {
-        let g = first_run / self.chunk;
-        let last = (first_run + z.len()).saturating_sub(1) / self.chunk;
-        if g == last && g < self.groups && m.n == z.len() as f64 {
-            let at = p * self.groups + g;
-            self.moments[at] = self.moments[at].merge(m);
-        } else {
-            self.add_lanes(first_run, p, z);
+    /// Merges a batch's share of the groups; `batch` holds the batch's moments per point,
+    /// which are its group's share when it lies in one group.
+    pub fn merge_batch(&mut self, share: &BatchGroups, batch: &[Moments]) {
+        let g = self.groups;
+        if share.count == 1 {
+            for (p, m) in batch.iter().enumerate() {
+                let at = p * g + share.first;
+                self.moments[at] = self.moments[at].merge(m);
+            }
+            return;
         }
-    }
-
-    /// Adds another partial sum of the same shape (batches merged in a fixed order).
-    pub fn merge(&mut self, b: &Self) {
-        for (u, v) in self.moments.iter_mut().zip(&b.moments) {
-            *u = u.merge(v);
+        for p in 0..self.points {
+            for j in 0..share.count {
+                let at = p * g + share.first + j;
+                self.moments[at] = self.moments[at].merge(&share.moments[p * share.count + j]);
+            }
         }
     }
 
@@ -165,6 +175,44 @@ impl GroupSums {
             m.m2 + m.n * d2,
             m.m4 + 4.0 * d * m.m3 + 6.0 * d2 * m.m2 + m.n * d2 * d2,
         )
+    }
+}
+
+/// One simulator batch's share of [`GroupSums`]: the groups its runs fall in, `first..first +
+/// count`, point-major. A batch of one group keeps nothing: its per-point moments are the share
+/// ([`GroupSums::merge_batch`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BatchGroups {
+    first: usize,
+    count: usize,
+    chunk: usize,
+    moments: Vec<Moments>,
+}
+
+impl BatchGroups {
+    /// Adds the values of runs `first_run, first_run + 1, ...` at point `p` (a batch's lanes),
+    /// one [`Moments::of`] per group they cover; nothing when the batch lies in one group.
+    #[inline(always)]
+    pub fn add_lanes(&mut self, first_run: usize, p: usize, z: &[f64]) {
+        if self.count == 1 {
+            return;
+        }
+        let mut r = first_run;
+        let end = first_run + z.len();
+        while r < end {
+            let g = (r / self.chunk).clamp(self.first, self.first + self.count - 1);
+            let stop = end.min((g + 1) * self.chunk).max(r + 1);
+            let seg = &z[r - first_run..stop - first_run];
+            let m = if seg.iter().all(|x| x.is_finite()) {
+                Moments::of(seg)
+            } else {
+                let finite: Vec<f64> = seg.iter().copied().filter(|x| x.is_finite()).collect();
+                Moments::of(&finite)
+            };
+            let at = p * self.count + (g - self.first);
+            self.moments[at] = self.moments[at].merge(&m);
+            r = stop;
+        }
     }
 }
 
@@ -420,20 +468,7 @@ pub fn test(sums: &GroupSums, pred: &Predictions, alpha: f64, seed: u64) -> Test
             counts[((rng.next() % g as u64) as usize, r)] += 1.0;
         }
     }
-    let as_matrix = |v: &[f64]| DMatrix::from_column_slice(np, g, v);
-    let sq: Vec<f64> = ca.iter().map(|x| x * x).collect();
-    let (ma, mqa, m2m, m4m) = (
-        as_matrix(&ca),
-        as_matrix(&sq),
-        as_matrix(&d2),
-        as_matrix(&d4),
-    );
-    let ((sa_star, qa_star), (d2_star, d4_star)) = rayon::join(
-        || rayon::join(|| &ma * &counts, || &mqa * &counts),
-        || rayon::join(|| &m2m * &counts, || &m4m * &counts),
-    );
-    // The resampled count at each point: the same for every point unless data are missing.
-    let n_star: Option<DMatrix<f64>> = missing.then(|| as_matrix(&counts_np) * &counts);
+    // The resampled count at each point is the same for every point unless data are missing.
     let n_const: Vec<f64> = (0..b)
         .map(|r| (0..g).map(|j| counts[(j, r)] * base[j]).sum())
         .collect();
@@ -443,34 +478,44 @@ pub fn test(sums: &GroupSums, pred: &Predictions, alpha: f64, seed: u64) -> Test
         .iter()
         .map(|t| t.variance_sides == Sides::Upper)
         .collect();
-    let mut t_star: Vec<f64> = (0..b)
-        .into_par_iter()
-        .map(|r| {
-            let mut t2 = 0.0f64;
-            for &p in &tested {
-                let n = n_star.as_ref().map_or(n_const[r], |m| m[(p, r)]);
+    // The resample sums are products (points x groups by groups x replicates), taken over
+    // [`POINT_CHUNK`] tested points at a time, so that the products' memory is bounded however
+    // long the platoon and the horizon (a platoon's usual few thousand points are one chunk).
+    let mut t2_star = vec![0.0f64; b];
+    let sq: Vec<f64> = ca.iter().map(|x| x * x).collect();
+    for chunk in tested.chunks(POINT_CHUNK) {
+        let rows = chunk.len();
+        let gather = |v: &[f64]| DMatrix::from_fn(rows, g, |q, j| v[j * np + chunk[q]]);
+        let (ma, mqa, m2m, m4m) = (gather(&ca), gather(&sq), gather(&d2), gather(&d4));
+        let ((sa_star, qa_star), (d2_star, d4_star)) = rayon::join(
+            || rayon::join(|| &ma * &counts, || &mqa * &counts),
+            || rayon::join(|| &m2m * &counts, || &m4m * &counts),
+        );
+        let n_star: Option<DMatrix<f64>> = missing.then(|| gather(&counts_np) * &counts);
+        t2_star.par_iter_mut().enumerate().for_each(|(r, t2)| {
+            for (q, &p) in chunk.iter().enumerate() {
+                let n = n_star.as_ref().map_or(n_const[r], |m| m[(q, r)]);
                 if n < 2.0 {
                     continue;
                 }
                 // The same statistics in the resample, about the sample (the bootstrap's
                 // truth): the mean on the scale of the larger of the resample's and the
-                // sample's spread, the variance against the sample's second moment with the
-                // same kurtosis rule.
-                let (s, q) = (sa_star[(p, r)], qa_star[(p, r)]);
-                let v = (q / n - (s / n) * (s / n)).max(va_obs[p]);
+                // sample's spread, the variance against the sample's second moment with
+                // the same kurtosis rule.
+                let (s, qs) = (sa_star[(q, r)], qa_star[(q, r)]);
+                let v = (qs / n - (s / n) * (s / n)).max(va_obs[p]);
                 if v > 0.0 {
-                    t2 = t2.max(s * s / (n * v));
+                    *t2 = t2.max(s * s / (n * v));
                 }
-                let (m2, m4) = (d2_star[(p, r)] / n, d4_star[(p, r)] / n);
-                let c = m2_obs[p];
-                let z = variance_z(n, m2, m4, c);
+                let (m2, m4) = (d2_star[(q, r)] / n, d4_star[(q, r)] / n);
+                let z = variance_z(n, m2, m4, m2_obs[p]);
                 if z > 0.0 || !upper_side[p] {
-                    t2 = t2.max(z * z);
+                    *t2 = t2.max(z * z);
                 }
             }
-            t2.sqrt()
-        })
-        .collect();
+        });
+    }
+    let mut t_star: Vec<f64> = t2_star.iter().map(|t2| t2.sqrt()).collect();
     t_star.sort_by(f64::total_cmp);
     let at = (((1.0 - alpha) * b as f64).ceil() as usize).clamp(1, b) - 1;
     let critical = t_star[at];

@@ -112,6 +112,8 @@ pub struct Point {
     /// At least two runs have a finite `ζ` here. Without (members missing in SUMO), the point
     /// has no simulated statistics and is left out of the coverage, neither hit nor miss.
     pub has_data: bool,
+    /// The prediction is there (a vehicle beyond the exact prefix is simulated only).
+    pub has_prediction: bool,
     /// The point's round-off tolerances.
     pub roundoff: Roundoff,
 }
@@ -388,6 +390,9 @@ pub fn compare(
             let roundoff = Roundoff::of(&pred);
             let (mean_ci, mut variance_ci) = (mean_interval(m), variance_interval(m));
             let has_data = m.n >= 2.0 && m.mean.is_finite() && m.m2.is_finite();
+            // A vehicle beyond the exact prefix has no prediction: simulated only, and left
+            // out of the coverage like a point without data.
+            let has_prediction = pm.is_finite() && pv.is_finite();
             let tail_limited = k as f64 * tail_growth[i].ln() > limit;
             if tail_limited {
                 variance_ci.hi = f64::INFINITY;
@@ -399,10 +404,12 @@ pub fn compare(
                 simulated_variance: m.variance(),
                 mean_ci,
                 variance_ci,
-                mean_covered: !has_data || mean_ci.contains(pm, roundoff.mean),
-                variance_covered: !has_data || variance_ci.contains(pv, roundoff.variance),
+                mean_covered: !(has_data && has_prediction) || mean_ci.contains(pm, roundoff.mean),
+                variance_covered: !(has_data && has_prediction)
+                    || variance_ci.contains(pv, roundoff.variance),
                 tail_limited,
                 has_data,
+                has_prediction,
                 roundoff,
             });
         }
@@ -423,9 +430,24 @@ pub fn compare(
         .map(|i| {
             let pts: Vec<&Point> = (0..steps)
                 .map(|k| &points[k * n + i])
-                .filter(|p| p.has_data)
+                .filter(|p| p.has_data && p.has_prediction)
                 .collect();
-            let peak = |f: fn(&Point) -> f64| pts.iter().map(|p| f(p)).fold(0.0, f64::max);
+            // No point with a prediction and data: the vehicle's figures are NaN (null in
+            // summary.json), not a perfect coverage.
+            let peak = |f: fn(&Point) -> f64| {
+                if pts.is_empty() {
+                    f64::NAN
+                } else {
+                    pts.iter().map(|p| f(p)).fold(0.0, f64::max)
+                }
+            };
+            let frac = |it: &mut dyn Iterator<Item = bool>| {
+                if pts.is_empty() {
+                    f64::NAN
+                } else {
+                    frac(it)
+                }
+            };
             VehicleCoverage {
                 index: i + 1,
                 mean_coverage: frac(&mut pts.iter().map(|p| p.mean_covered)),
@@ -437,7 +459,7 @@ pub fn compare(
             }
         })
         .collect();
-    let with_data = || points.iter().filter(|p| p.has_data);
+    let with_data = || points.iter().filter(|p| p.has_data && p.has_prediction);
     let mean_coverage = frac(&mut with_data().map(|p| p.mean_covered));
     let variance_coverage = frac(&mut with_data().map(|p| p.variance_covered));
     let mean: Vec<f64> = points.iter().map(|p| p.predicted_mean).collect();

@@ -116,12 +116,12 @@ struct Setup<'a> {
     scenario: &'a Scenario,
     y0: Vec<f64>,
     model: ChannelModel,
-    /// The calibrated test's groups of runs, empty: each batch fills a copy.
+    /// The calibrated test's grouping of runs (no sums): each batch fills its share.
     groups: check::GroupSums,
 }
 
 /// What one batch gives back: per-point moments, kept rows, the group sums of its runs.
-type BatchOut = (Vec<Moments>, Vec<TrajectoryRow>, check::GroupSums);
+type BatchOut = (Vec<Moments>, Vec<TrajectoryRow>, check::BatchGroups);
 
 /// Simulates `runs_in_batch` runs starting at run `first_run`; returns the per-point moments
 /// of the batch and the rows of kept runs (`run < keep`).
@@ -230,7 +230,7 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
     };
     let mut leader_now = vec![0.0; lanes];
     let mut out = Vec::with_capacity(steps * n);
-    let mut sums = setup.groups.clone();
+    let mut sums = setup.groups.for_batch(first_run as usize, lanes);
     let mut rows = Vec::new();
     for k in 0..steps {
         leader_now.fill(setup.y0[k]);
@@ -297,7 +297,7 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
             }
             let m = Moments::of(&vo.zeta);
             out.push(m);
-            sums.add_batch(first_run as usize, out.len() - 1, &vo.zeta, &m);
+            sums.add_lanes(first_run as usize, out.len() - 1, &vo.zeta);
             for l in 0..kept {
                 rows.push(TrajectoryRow {
                     run: first_run + l as u64,
@@ -327,15 +327,15 @@ pub fn simulate(
     let n = scenario.vehicles.len();
     let y0 = scenario.leader_trajectory();
     let steps = y0.len();
+    let mut groups = check::GroupSums::new(runs, steps * n);
     let setup = Setup {
         scenario,
         y0,
         model: scenario.channel.clone(),
-        groups: check::GroupSums::new(runs, steps * n),
+        groups: groups.layout(),
     };
     let batches = runs.div_ceil(LANES);
     let mut total = vec![Moments::default(); steps * n];
-    let mut groups = setup.groups.clone();
     let mut trajectories = Vec::new();
     // Batches in groups of a few per thread: bounded memory, merged in batch order.
     let group = 4 * rayon::current_num_threads().max(1);
@@ -356,7 +356,7 @@ pub fn simulate(
             for (t, b) in total.iter_mut().zip(&m) {
                 *t = t.merge(b);
             }
-            groups.merge(&sums);
+            groups.merge_batch(&sums, &m);
             trajectories.extend(rows);
         }
     }

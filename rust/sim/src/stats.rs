@@ -159,7 +159,15 @@ pub fn t99(nu: f64) -> f64 {
             + (79.0 * z9 + 776.0 * z7 + 1482.0 * z5 - 1920.0 * z3 - 945.0 * z)
                 / (92160.0 * nu.powi(4));
     }
-    let nu = nu.max(1.0) as usize;
+    // Every interval of a run has the same ν: the 60 exact values are computed once.
+    static EXACT: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
+    EXACT.get_or_init(|| (0..=60).map(t99_exact).collect())[nu.max(1.0) as usize]
+}
+
+/// [`t99`] for integer `ν ≤ 60`, by bisection on the distribution function.
+fn t99_exact(nu: usize) -> f64 {
+    let z = Z99;
+    let nu = nu.max(1);
     // A(t|ν) = P(|T| ≤ t), with θ = atan(t/√ν).
     let central = |t: f64| {
         let th = (t / (nu as f64).sqrt()).atan();

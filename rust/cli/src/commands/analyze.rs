@@ -1,8 +1,10 @@
 //! `platoon analyze`: the MSS verdict and the numbers behind it, printed.
 
 use anyhow::Result;
-use platoon_experiment::analysis::report;
-use platoon_mss::{Decision, ZeroCount};
+use platoon_experiment::analysis::{bursty_of, report_of, Report, DEFAULT_STATIONARY};
+use platoon_mss::{
+    analyze, Analysis, Decision, LimitReason, Platoon, Stationary, StationaryBudget, ZeroCount,
+};
 use platoon_scenario::Scenario;
 use std::fmt::Write as _;
 
@@ -26,13 +28,58 @@ fn yes_no(d: Decision) -> &'static str {
     }
 }
 
-pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
-    let (rep, an, st) = report(s);
+/// `--stationary`: `all`, `none`, `first K`, or (none given) the default budget.
+pub fn budget(arg: Option<&str>) -> Result<StationaryBudget> {
+    let Some(a) = arg else {
+        return Ok(DEFAULT_STATIONARY);
+    };
+    let words: Vec<&str> = a.split_whitespace().collect();
+    match words.as_slice() {
+        ["all"] => Ok(StationaryBudget::ALL),
+        ["none"] => Ok(StationaryBudget {
+            vehicles: 0,
+            seconds: f64::INFINITY,
+        }),
+        ["first", k] => k
+            .parse::<usize>()
+            .map(|vehicles| StationaryBudget {
+                vehicles,
+                seconds: f64::INFINITY,
+            })
+            .map_err(|_| {
+                crate::InputError(format!(
+                    "--stationary: \"first {k}\": K must be a number of vehicles"
+                ))
+                .into()
+            }),
+        _ => Err(crate::InputError(format!(
+            "--stationary: expected \"all\", \"none\" or \"first K\", got {a:?}"
+        ))
+        .into()),
+    }
+}
+
+pub fn run(s: &Scenario, json: bool, all: bool, budget: &StationaryBudget) -> Result<()> {
+    // The verdict first: it costs O(N), the stationary variances O(N²).
+    let platoon = s.platoon();
+    let an = analyze(&platoon);
     let mut o = String::new();
+    if !json {
+        verdict(&mut o, s, &platoon, &an)?;
+        crate::output::print(&o)?;
+        o.clear();
+    }
+    let (rep, st) = report_of(s, &platoon, &an, budget);
     if json {
         writeln!(o, "{}", serde_json::to_string_pretty(&rep)?)?;
         return crate::output::print(&o);
     }
+    table(&mut o, s, &rep, &an, &st, all)?;
+    crate::output::print(&o)
+}
+
+/// The headline: the verdict, its radii and zeros, and why it fails.
+fn verdict(o: &mut String, s: &Scenario, platoon: &Platoon, an: &Analysis) -> Result<()> {
     let n = s.vehicles.len();
     writeln!(
         o,
@@ -40,7 +87,7 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         s.name,
         n,
         if n == 1 { "" } else { "s" },
-        rep.channels
+        s.channel.name()
     )?;
     let headline = match an.mss {
         Decision::Holds => "MEAN-SQUARE STABLE",
@@ -53,7 +100,8 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         yes_no(an.mean),
         yes_no(an.variance)
     )?;
-    if rep.bursty.is_some() {
+    let bursty = bursty_of(platoon);
+    if bursty.is_some() {
         writeln!(
             o,
             "  rho(Lambda_mean)      = {}   (max over vehicles of rho(Lambda1_i), per-mode first moment; < 1 needed)",
@@ -88,7 +136,7 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         if m11_ok { "yes" } else { "no" },
         if m21_ok { "yes" } else { "no" }
     )?;
-    if let Some(b) = &rep.bursty {
+    if let Some(b) = &bursty {
         writeln!(
             o,
             "bursty losses: {} {}-state Markov chain{} (mean burst up to {:.1} steps), analysed exactly as a Markov jump linear system",
@@ -108,7 +156,7 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
             },
             num(t.rho_mean),
             num(t.rho_variance),
-            if t.mss != rep.mss { "  <- burstiness alone changes the verdict" } else { "" }
+            if t.mss != an.mss.as_bool() { "  <- burstiness alone changes the verdict" } else { "" }
         )?;
     }
     if !an.failed.is_empty() {
@@ -118,6 +166,19 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         }
     }
     writeln!(o)?;
+    Ok(())
+}
+
+/// The per-vehicle table, with the stationary values as far as they were computed.
+fn table(
+    o: &mut String,
+    s: &Scenario,
+    rep: &Report,
+    an: &Analysis,
+    st: &Stationary,
+    all: bool,
+) -> Result<()> {
+    let n = s.vehicles.len();
     writeln!(
         o,
         "{:>5}  {:<24} {:>6} {:>10} {:>10} {:>10} {:>4} {:>4} {:>14} {:>14}",
@@ -143,16 +204,11 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
             continue;
         }
         let c = &an.vehicles[i];
-        let limited = st.variance_limited_from.is_some_and(|from| i >= from)
-            && an.verdicts[i].variance == Decision::Holds;
         let fmt_stat =
             |x: Option<f64>| x.map_or_else(|| "diverges".to_string(), |v| format!("{v:.6}"));
-        let fmt_var = |x: Option<f64>| {
-            if limited {
-                "n/a (modes)".to_string()
-            } else {
-                fmt_stat(x)
-            }
+        let fmt_var = |x: Option<f64>| match v.stationary_variance_status {
+            "not computed" => "not computed".to_string(),
+            _ => fmt_stat(x),
         };
         writeln!(
             o,
@@ -169,11 +225,21 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
             fmt_var(st.variance[i]),
         )?;
     }
-    if let Some(from) = st.variance_limited_from {
-        writeln!(
-            o,
-            "n/a (modes): the exact stationary variance behind vehicle {from} needs the joint state of more than {from} independent chains; use shared = true for longer bursty platoons."
-        )?;
+    if let Some(l) = st.variance_limit {
+        match l.reason {
+            LimitReason::MarkovModes => writeln!(
+                o,
+                "not computed: the exact stationary variance behind vehicle {} needs the joint state of more than {} independent chains; use shared = true for longer bursty platoons.",
+                l.from, l.from
+            )?,
+            LimitReason::Budget { estimated_seconds } => writeln!(
+                o,
+                "not computed: the stationary variances from vehicle {} on ({}; they need every pair of vehicles ahead, O(N²)): about {} more with --stationary all, or --stationary first K for the first K.",
+                l.from + 1,
+                rep.stationary.budget,
+                duration(estimated_seconds)
+            )?,
+        }
     }
     writeln!(o)?;
     writeln!(
@@ -181,5 +247,16 @@ pub fn run(s: &Scenario, json: bool, all: bool) -> Result<()> {
         "stationary values for a leader ramp of {:.4} m/step; M_a, M_b: zeros at z=1 (Corollary 1: >= 2 gives zero).",
         rep.leader_final_slope
     )?;
-    crate::output::print(&o)
+    Ok(())
+}
+
+/// Seconds as a person reads them.
+fn duration(s: f64) -> String {
+    if s < 120.0 {
+        format!("{s:.0} s")
+    } else if s < 7200.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }

@@ -163,7 +163,14 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
     }
     if let Some(want) = &e.verdict {
         let started = Instant::now();
-        let (rep, ..) = platoon_experiment::report(s);
+        // The verdict alone: no stationary values.
+        let platoon = s.platoon();
+        let an = platoon_mss::analyze(&platoon);
+        let none = platoon_mss::StationaryBudget {
+            vehicles: 0,
+            seconds: 0.0,
+        };
+        let (rep, _) = platoon_experiment::analysis::report_of(s, &platoon, &an, &none);
         let got = rep.verdict;
         let mut numbers = format!(
             "rho(A) = {}, rho(A kron A + Delta) = {}",

@@ -21,7 +21,11 @@ pub fn run(cli: Cli) -> Result<()> {
             scenario,
             json,
             all,
-        } => analyze::run(&load(&scenario)?, json, all),
+            stationary,
+        } => {
+            let budget = analyze::budget(stationary.as_deref())?;
+            analyze::run(&load(&scenario)?, json, all, &budget)
+        }
         Command::Predict { scenario, out } => predict::run(&load(&scenario)?, &out),
         Command::Simulate { run } => simulate::run(
             &load(&run.scenario)?,
@@ -134,7 +138,19 @@ pub fn run(cli: Cli) -> Result<()> {
             numpy_max,
             quick,
             only,
-        } => bench::run(&out, dense_max, numpy_max, quick, &only),
+            scenario,
+            compare,
+        } => bench::run(
+            &out,
+            &bench::Options {
+                dense_max,
+                numpy_max,
+                quick,
+                only,
+                scenario,
+                compare,
+            },
+        ),
     }
 }
 

@@ -29,7 +29,7 @@ use crate::blocks::{known_terms, self_terms, KernelVehicle, Scratch};
 use crate::conditions::{Analysis, Decision};
 use crate::moments::Point;
 use crate::platoon::Platoon;
-use crate::stationary::Stationary;
+use crate::stationary::{LimitReason, Stationary, StationaryBudget, VarianceLimit};
 use crate::zeros::ZeroCount;
 use nalgebra::{DMatrix, DVector};
 use platoon_channel::MarkovLinks;
@@ -998,6 +998,7 @@ pub fn stationary(
     links: &MarkovLinks,
     analysis: &Analysis,
     m0: f64,
+    budget: &StationaryBudget,
 ) -> Stationary {
     let n = platoon.len();
     let rows = cascade_rows(platoon, links);
@@ -1035,44 +1036,93 @@ pub fn stationary(
         .count();
     let exact = max_exact_vehicles(links).min(n);
     let count = n_var.min(exact);
+    let target = count.min(budget.vehicles);
     let mut variance = vec![None; n];
-    if count > 0 {
-        let eng = Engine::new(platoon, links, count);
-        // The additive terms at their limits: g = B Σ_s v̂(s), f = -Σ_s a(s) B v̂(s).
-        let mut fo = Forcing {
-            g: Vec::new(),
-            f0: Vec::new(),
-        };
-        for v in 0..count {
-            let f = platoon.vehicle(v);
-            let hat = v_hat[v].as_ref().expect("checked above");
-            let bv = |x: &[f64]| (&f.b * DVector::from_column_slice(x)).as_slice().to_vec();
-            let total: Vec<f64> = (0..f.n_v())
-                .map(|c| hat.iter().map(|st| st[c]).sum())
-                .collect();
-            fo.g.push(bv(&total));
-            let mut f0 = vec![0.0; f.n_x()];
-            for (st, h) in hat.iter().enumerate() {
-                let a = links.arrival[v][st];
-                for (x, y) in f0.iter_mut().zip(bv(h)) {
-                    *x -= a * y;
-                }
-            }
-            fo.f0.push(f0);
-        }
-        if let Some(st) = eng.solve_stationary(&fo, &vehicle_ids(platoon, links)) {
-            let pos = eng.positions(&st);
-            for i in 0..count {
-                variance[i] = Some(eng.zeta_variance(&st, &pos, i).0);
+    // The fixed point is solved for the first `k` vehicles at once; within the time budget,
+    // `k` grows from a first 32 to what the time of the last solve says fits (the cost grows
+    // as `k²` pair blocks), so the budget is kept to about twice its length.
+    let started = std::time::Instant::now();
+    let mut k = target.min(32);
+    let mut done = 0;
+    let mut per_block = 0.0;
+    while k > done {
+        let t0 = std::time::Instant::now();
+        if let Some(v) = stationary_variances(platoon, links, &v_hat, k) {
+            for (i, x) in v.into_iter().enumerate() {
+                variance[i] = Some(x);
             }
         }
+        done = k;
+        per_block = t0.elapsed().as_secs_f64() / (k * (k + 1) / 2) as f64;
+        let left = budget.seconds - started.elapsed().as_secs_f64();
+        if k == target || left <= 0.0 {
+            break;
+        }
+        let fits = (2.0 * left / per_block.max(1e-12)).sqrt() as usize;
+        k = target.min(fits.max(k));
     }
+    let pairs = |k: usize| (k * (k + 1) / 2) as f64;
+    let variance_limit = if count < n_var {
+        Some(VarianceLimit {
+            from: count,
+            reason: LimitReason::MarkovModes,
+        })
+    } else if done < n_var {
+        Some(VarianceLimit {
+            from: done,
+            reason: LimitReason::Budget {
+                estimated_seconds: (pairs(n_var) - pairs(done)) * per_block,
+            },
+        })
+    } else {
+        None
+    };
     Stationary {
         mean,
         variance,
         mean_v,
-        variance_limited_from: (count < n_var).then_some(count),
+        variance_limit,
     }
+}
+
+/// The stationary variances of the first `count` vehicles (each must converge, with a settling
+/// mean channel input `v_hat`).
+fn stationary_variances(
+    platoon: &Platoon,
+    links: &MarkovLinks,
+    v_hat: &[Option<Vec<Vec<f64>>>],
+    count: usize,
+) -> Option<Vec<f64>> {
+    let eng = Engine::new(platoon, links, count);
+    // The additive terms at their limits: g = B Σ_s v̂(s), f = -Σ_s a(s) B v̂(s).
+    let mut fo = Forcing {
+        g: Vec::new(),
+        f0: Vec::new(),
+    };
+    for v in 0..count {
+        let f = platoon.vehicle(v);
+        let hat = v_hat[v].as_ref().expect("checked by the caller");
+        let bv = |x: &[f64]| (&f.b * DVector::from_column_slice(x)).as_slice().to_vec();
+        let total: Vec<f64> = (0..f.n_v())
+            .map(|c| hat.iter().map(|st| st[c]).sum())
+            .collect();
+        fo.g.push(bv(&total));
+        let mut f0 = vec![0.0; f.n_x()];
+        for (st, h) in hat.iter().enumerate() {
+            let a = links.arrival[v][st];
+            for (x, y) in f0.iter_mut().zip(bv(h)) {
+                *x -= a * y;
+            }
+        }
+        fo.f0.push(f0);
+    }
+    let st = eng.solve_stationary(&fo, &vehicle_ids(platoon, links))?;
+    let pos = eng.positions(&st);
+    Some(
+        (0..count)
+            .map(|i| eng.zeta_variance(&st, &pos, i).0)
+            .collect(),
+    )
 }
 
 impl Engine<'_> {

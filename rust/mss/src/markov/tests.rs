@@ -130,6 +130,40 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// The running sums of `memory_bytes` and `step_work` against the double sum over pairs it stands for,
+    /// for every prefix, with per-link and shared chains (and, with one state, the Bernoulli
+    /// count): the pair blocks' numbers are integers below 2^53, so the two are equal.
+    #[test]
+    fn memory_bytes_is_the_sum_over_pairs(c in case(6)) {
+        let (pl, links) = build(&c);
+        let states = links.chains[0].states() as f64;
+        for k in 0..=pl.len() {
+            let dims: Vec<f64> = (0..k).map(|i| pl.vehicle(i).n_x() as f64).collect();
+            let modes = |i: usize, j: usize| if links.shared { states } else { states.powi((j - i + 1) as i32) };
+            let (mut numbers, mut work) = (0.0, 0.0);
+            for i in 0..k {
+                for j in i..k {
+                    numbers += modes(i, j) * (2.0 * dims[i] * dims[j] + dims[i] + dims[j] + 1.0);
+                    work += modes(i, j) * dims[i] * dims[j] * (dims[i] + dims[j]);
+                }
+                numbers += 4.0 * dims[i] * modes(i, i);
+            }
+            let blocks: f64 = (0..k).flat_map(|i| (i..k).map(move |j| (i, j))).map(|(i, j)| modes(i, j)).sum();
+            let direct = 8.0 * numbers + 208.0 * blocks + 4096.0 * k as f64;
+            let work = work + 330.0 * blocks;
+            prop_assert_eq!(crate::memory_bytes(&pl, k), direct, "k = {}", k);
+            prop_assert_eq!(crate::step_work(&pl, k), work, "k = {}", k);
+        }
+        let budget = crate::memory_bytes(&pl, pl.len() / 2) + 1.0;
+        let fits = crate::predictable_vehicles(&pl, budget, f64::INFINITY);
+        prop_assert!(crate::memory_bytes(&pl, fits) <= budget);
+        prop_assert!(fits == max_exact_vehicles(&links).min(pl.len()) || crate::memory_bytes(&pl, fits + 1) > budget);
+    }
+}
+
 /// The symmetric restriction of `Λ2_i` has the radius of the full Kronecker form.
 #[test]
 fn symmetric_restriction_keeps_the_markov_radius() {
@@ -324,7 +358,13 @@ fn too_many_per_link_modes_are_refused() {
     let an = crate::analyze(&pl);
     let st = crate::stationary(&pl, &an, 1.0);
     if an.variance == Decision::Holds {
-        assert_eq!(st.variance_limited_from, Some(11));
+        assert_eq!(
+            st.variance_limit,
+            Some(crate::stationary::VarianceLimit {
+                from: 11,
+                reason: crate::stationary::LimitReason::MarkovModes
+            })
+        );
         assert!(st.variance[10].is_some() && st.variance[11].is_none());
     }
 }

@@ -8,13 +8,10 @@ use super::*;
 /// Python loops of `tools/cosim_baselines.py`: TraCI with one call per command and per read,
 /// TraCI with subscriptions, and in-process libsumo with the control law in Python. Also the
 /// round trip on Zenoh's low-latency transport against its default one, at 11 vehicles.
-/// Skipped without the bridge's `.venv`.
+/// Every process must succeed and print its figures, or the bench fails naming it.
 pub(super) fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()> {
     let root = crate::output::project_root();
-    let Some(py) = venv_python() else {
-        eprintln!("co-simulation: skipped (no .venv with the bridge)");
-        return Ok(());
-    };
+    let py = venv_python()?;
     let tmp = std::env::temp_dir().join(format!("platoon-bench-cosim-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let base = std::fs::read_to_string(root.join("sumo_scenarios/straight/straight.toml"))?;
@@ -22,46 +19,30 @@ pub(super) fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()
         .join("sumo_scenarios/straight/straight.net.xml")
         .canonicalize()?;
     let exe = std::env::current_exe()?;
-    let timing = |scene: &Path, name: &str, extra: &[&str]| -> Option<serde_json::Value> {
+    let timing = |scene: &Path, name: &str, extra: &[&str]| -> Result<serde_json::Value> {
         let dir = tmp.join(name);
-        let o = std::process::Command::new(&exe)
-            .args([
-                "cosim",
-                scene.to_str()?,
-                "--runs",
-                "3",
-                "--workers",
-                "1",
-                "--out",
-            ])
-            .arg(&dir)
-            .args(extra)
-            .output()
-            .ok()?;
-        if !o.status.success() {
-            eprintln!(
-                "co-simulation ({name}): {}",
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-            return None;
-        }
-        serde_json::from_str(&std::fs::read_to_string(dir.join("timing.json")).ok()?).ok()
+        run_checked(
+            &format!("platoon cosim ({name})"),
+            std::process::Command::new(&exe)
+                .arg("cosim")
+                .arg(scene)
+                .args(["--runs", "3", "--workers", "1", "--out"])
+                .arg(&dir)
+                .args(extra),
+        )?;
+        let file = dir.join("timing.json");
+        let text = std::fs::read_to_string(&file)
+            .map_err(|e| anyhow::anyhow!("platoon cosim ({name}): no {}: {e}", file.display()))?;
+        Ok(serde_json::from_str(&text)?)
     };
-    let baseline = |scene: &Path, lp: &str, steps: usize| -> Option<serde_json::Value> {
-        let o = std::process::Command::new(&py)
-            .arg(root.join("tools/cosim_baselines.py"))
-            .args([scene.to_str()?, "--loop", lp, "--steps", &steps.to_string()])
-            .output()
-            .ok()?;
-        if !o.status.success() {
-            eprintln!(
-                "baseline {lp}: {}",
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-            return None;
-        }
-        let text = String::from_utf8_lossy(&o.stdout);
-        serde_json::from_str(text.lines().last()?).ok()
+    let baseline = |scene: &Path, lp: &str, steps: usize| -> Result<serde_json::Value> {
+        baseline_json(
+            &format!("tools/cosim_baselines.py --loop {lp}"),
+            std::process::Command::new(&py)
+                .arg(root.join("tools/cosim_baselines.py"))
+                .arg(scene)
+                .args(["--loop", lp, "--steps", &steps.to_string()]),
+        )
     };
     println!(
         "{:<10} {:>22} {:>22} {:>22} {:>22} {:>9} {:>9}",
@@ -94,94 +75,79 @@ pub(super) fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()
             );
         let scene = tmp.join(format!("straight-{n}.toml"));
         std::fs::write(&scene, text)?;
-        let ours = timing(&scene, &format!("ours-{n}"), &[]);
+        let ours = timing(&scene, &format!("ours-{n}"), &[])?;
         let traci_steps = if n >= 1000 { 15 } else { steps };
-        let loops: Vec<Option<serde_json::Value>> = ["traci", "traci-subscribe", "libsumo"]
-            .iter()
-            .map(|lp| {
-                baseline(
-                    &scene,
-                    lp,
-                    if lp.starts_with("traci") {
-                        traci_steps
-                    } else {
-                        steps
-                    },
-                )
-            })
-            .collect();
-        let med =
-            |v: &Option<serde_json::Value>, key: &str| v.as_ref().and_then(|v| v[key].as_f64());
-        let ours_med = ours.as_ref().and_then(|t| t["step_us"]["median"].as_f64());
-        let ours_p99 = ours.as_ref().and_then(|t| t["step_us"]["p99"].as_f64());
-        let cell = |m: Option<f64>, p: Option<f64>| match (m, p) {
-            (Some(m), Some(p)) => format!("{m:.0} (p99 {p:.0})"),
-            _ => "-".into(),
+        let mut loops = Vec::new();
+        for lp in ["traci", "traci-subscribe", "libsumo"] {
+            let k = if lp.starts_with("traci") {
+                traci_steps
+            } else {
+                steps
+            };
+            loops.push((lp, baseline(&scene, lp, k)?));
+        }
+        let med = |(lp, v): &(&str, serde_json::Value), key: &str| {
+            figure(v, &[key], &format!("tools/cosim_baselines.py --loop {lp}"))
         };
-        let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
+        let ours_name = format!("platoon cosim ({n} vehicles)");
+        let ours_med = figure(&ours, &["step_us", "median"], &ours_name)?;
+        let ours_p99 = figure(&ours, &["step_us", "p99"], &ours_name)?;
+        let cell = |m: f64, p: f64| format!("{m:.0} (p99 {p:.0})");
         println!(
             "{:<10} {:>22} {:>22} {:>22} {:>22} {:>9} {:>9}",
             n,
             cell(ours_med, ours_p99),
-            cell(med(&loops[0], "median_us"), med(&loops[0], "p99_us")),
-            cell(med(&loops[1], "median_us"), med(&loops[1], "p99_us")),
-            cell(med(&loops[2], "median_us"), med(&loops[2], "p99_us")),
-            ratio(med(&loops[0], "median_us"), ours_med).map_or("-".into(), |r| format!("{r:.1}x")),
-            ratio(ours_med, med(&loops[2], "median_us")).map_or("-".into(), |r| format!("{r:.1}x")),
+            cell(med(&loops[0], "median_us")?, med(&loops[0], "p99_us")?),
+            cell(med(&loops[1], "median_us")?, med(&loops[1], "p99_us")?),
+            cell(med(&loops[2], "median_us")?, med(&loops[2], "p99_us")?),
+            format!("{:.1}x", med(&loops[0], "median_us")? / ours_med),
+            format!("{:.1}x", ours_med / med(&loops[2], "median_us")?),
         );
-        if let Some(m) = ours_med {
-            for (lp, what) in [
-                (0, "TraCI loop"),
-                (1, "TraCI subscriptions"),
-                (2, "in-process libsumo loop"),
-            ] {
-                let b = med(&loops[lp], "median_us");
-                rows.push(Row {
-                    what: format!("cosim step, this project vs {what} (s)"),
-                    n,
-                    structured_s: m * 1e-6,
-                    dense_s: b.map(|b| b * 1e-6),
-                    speedup: b.map(|b| b / m),
-                });
-            }
+        for (lp, what) in [
+            (0, "TraCI loop"),
+            (1, "TraCI subscriptions"),
+            (2, "in-process libsumo loop"),
+        ] {
+            rows.push(Row::vs(
+                format!("cosim step, this project vs {what} (s)"),
+                n,
+                ours_med * 1e-6,
+                med(&loops[lp], "median_us")? * 1e-6,
+            ));
         }
-        if let Some(t) = &ours {
-            println!(
-                "           this project: round trip {:.0} µs + SUMO step {:.0} µs (medians), {:.0} vehicle-steps/s; libsumo loop {} vehicle-steps/s",
-                t["round_trip_us"]["median"].as_f64().unwrap_or(f64::NAN),
-                t["sumo_step_us"]["median"].as_f64().unwrap_or(f64::NAN),
-                t["vehicle_steps_per_second"].as_f64().unwrap_or(f64::NAN),
-                med(&loops[2], "vehicle_steps_per_second").map_or("-".into(), |v| format!("{v:.0}"))
-            );
-        }
+        println!(
+            "           this project: round trip {:.0} µs + SUMO step {:.0} µs (medians), {:.0} vehicle-steps/s; libsumo loop {:.0} vehicle-steps/s",
+            figure(&ours, &["round_trip_us", "median"], &ours_name)?,
+            figure(&ours, &["sumo_step_us", "median"], &ours_name)?,
+            figure(&ours, &["vehicle_steps_per_second"], &ours_name)?,
+            med(&loops[2], "vehicle_steps_per_second")?
+        );
         if n == 11 {
             let plain = tmp.join("default-transport.json5");
             std::fs::write(
                 &plain,
                 r#"{ mode: "peer", scouting: { multicast: { enabled: false } }, listen: { endpoints: ["tcp/127.0.0.1:0"] } }"#,
             )?;
-            let fast = ours
-                .as_ref()
-                .and_then(|t| t["round_trip_us"]["median"].as_f64());
+            let fast = figure(&ours, &["round_trip_us", "median"], &ours_name)?;
             let slow = timing(
                 &scene,
                 "default-transport",
                 &["--zenoh-config", plain.to_str().unwrap()],
-            )
-            .and_then(|t| t["round_trip_us"]["median"].as_f64());
-            if let Some(f) = fast {
-                println!(
-                    "           round trip without the SUMO step: {f:.0} µs on the low-latency transport, {} on Zenoh's default",
-                    slow.map_or("-".into(), |s| format!("{s:.0} µs"))
-                );
-                rows.push(Row {
-                    what: "cosim round trip/step, low-latency vs default (s)".into(),
-                    n,
-                    structured_s: f * 1e-6,
-                    dense_s: slow.map(|s| s * 1e-6),
-                    speedup: slow.map(|s| s / f),
-                });
-            }
+            )?;
+            let slow = figure(
+                &slow,
+                &["round_trip_us", "median"],
+                "platoon cosim (Zenoh's default transport)",
+            )?;
+            println!(
+                "           round trip without the SUMO step: {fast:.0} µs on the low-latency transport, {slow:.0} µs on Zenoh's default"
+            );
+            rows.push(Row::vs(
+                "cosim round trip/step, low-latency vs default (s)",
+                n,
+                fast * 1e-6,
+                slow * 1e-6,
+            ));
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);

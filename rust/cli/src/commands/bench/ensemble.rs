@@ -17,10 +17,7 @@ use super::*;
 
 pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
     let root = crate::output::project_root();
-    let Some(py) = venv_python() else {
-        eprintln!("ensemble: skipped (no .venv with the bridge)");
-        return Ok(());
-    };
+    let py = venv_python()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     for (name, file) in [
         ("straight road", "sumo_scenarios/straight/straight.toml"),
@@ -49,57 +46,50 @@ fn scene(
         platoon_cosim::pool::default_batch(vehicles + crate::experiments::background(&s), runs);
     let tmp = std::env::temp_dir().join(format!("platoon-bench-ensemble-{}", std::process::id()));
     let exe = std::env::current_exe()?;
-    // Wall clock of a command from start to end; `None` (with its error printed) on failure.
-    let timed = |mut cmd: std::process::Command, what: &str| -> Option<f64> {
+    // Wall clock of a command from start to end; an error naming it when it fails.
+    let timed = |mut cmd: std::process::Command, what: &str| -> Result<f64> {
         let started = std::time::Instant::now();
-        let o = cmd.output().ok()?;
-        let t = started.elapsed().as_secs_f64();
-        if !o.status.success() {
-            eprintln!(
-                "ensemble ({name}, {what}): {}",
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-            return None;
-        }
-        Some(t)
+        run_checked(&format!("{what} ({name})"), &mut cmd)?;
+        Ok(started.elapsed().as_secs_f64())
     };
     // This project, end to end: the process, its bridges, every run, the files written.
-    let ours = |workers: usize, batch: usize| -> Option<f64> {
+    let ours = |workers: usize, batch: usize| -> Result<f64> {
         let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["cosim", scene.to_str()?, "--runs", &runs.to_string()])
+        cmd.arg("cosim")
+            .arg(scene)
+            .args(["--runs", &runs.to_string()])
             .args(["--workers", &workers.to_string()])
             .args(["--batch", &batch.to_string(), "--out"])
             .arg(tmp.join(format!("w{workers}-b{batch}")));
-        timed(cmd, &format!("{workers} workers, batches of {batch}"))
+        timed(
+            cmd,
+            &format!("platoon cosim, {workers} workers, batches of {batch}"),
+        )
     };
-    let baseline = |lp: &str| -> Option<f64> {
+    let baseline = |lp: &str| -> Result<f64> {
         let mut cmd = std::process::Command::new(py);
-        cmd.arg(root.join("tools/cosim_baselines.py")).args([
-            scene.to_str()?,
-            "--loop",
-            lp,
-            "--runs",
-            &runs.to_string(),
-        ]);
-        timed(cmd, &format!("baseline {lp}"))
+        cmd.arg(root.join("tools/cosim_baselines.py"))
+            .arg(scene)
+            .args(["--loop", lp, "--runs", &runs.to_string()]);
+        timed(cmd, &format!("tools/cosim_baselines.py --loop {lp}"))
     };
     let measured = [
-        ("this project unbatched, 1 worker".to_string(), ours(1, 1)),
+        ("this project unbatched, 1 worker".to_string(), ours(1, 1)?),
         (
             format!("this project, batches of {batch}, 1 worker"),
-            ours(1, batch),
+            ours(1, batch)?,
         ),
         (
             format!("this project, batches of {batch}, {cores} workers"),
-            ours(cores, batch),
+            ours(cores, batch)?,
         ),
         (
             "TraCI ensemble (traci.load, subscriptions)".to_string(),
-            baseline("traci-subscribe"),
+            baseline("traci-subscribe")?,
         ),
         (
             "in-process libsumo ensemble, law in Python".to_string(),
-            baseline("libsumo"),
+            baseline("libsumo")?,
         ),
     ];
     let _ = std::fs::remove_dir_all(&tmp);
@@ -112,14 +102,11 @@ fn scene(
         "", "seconds", "run-steps/s", "vehicle-steps/s"
     );
     for (what, t) in &measured {
-        match t {
-            Some(t) => println!(
-                "{what:<52} {t:>9.2} {:>16.0} {:>18.0}",
-                run_steps / t,
-                run_steps * vehicles as f64 / t
-            ),
-            None => println!("{what:<52} {:>9}", "-"),
-        }
+        println!(
+            "{what:<52} {t:>9.2} {:>16.0} {:>18.0}",
+            run_steps / t,
+            run_steps * vehicles as f64 / t
+        );
     }
     // Per core: this project's one-worker figures against the one-core baselines and each
     // other (`speedup` = baseline seconds / ours).
@@ -129,16 +116,12 @@ fn scene(
         (1, 4, "batched vs in-process libsumo ensemble"),
         (0, 3, "unbatched vs TraCI ensemble"),
     ] {
-        if let Some(m) = measured[ours_at].1 {
-            let b = measured[base_at].1;
-            rows.push(Row {
-                what: format!("ensemble of {runs}, {name}, 1 worker, {what} (s)"),
-                n: vehicles,
-                structured_s: m,
-                dense_s: b,
-                speedup: b.map(|b| b / m),
-            });
-        }
+        rows.push(Row::vs(
+            format!("ensemble of {runs}, {name}, 1 worker, {what} (s)"),
+            vehicles,
+            measured[ours_at].1,
+            measured[base_at].1,
+        ));
     }
     Ok(())
 }

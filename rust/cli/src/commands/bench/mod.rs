@@ -106,70 +106,218 @@ fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> f64 {
     t[t.len() / 2]
 }
 
-#[derive(Debug, Serialize)]
+/// One figure: this project's seconds, and its baseline's measured in the same run.
+#[derive(Debug, Serialize, serde::Deserialize)]
 struct Row {
     what: String,
     n: usize,
     structured_s: f64,
     dense_s: Option<f64>,
+    /// Baseline seconds over ours: the figure that holds across machines.
     speedup: Option<f64>,
+    /// Whether the row has a baseline and it ran (a baseline that fails fails the bench, so a
+    /// row with a baseline always has it); `false`: a figure of this project alone.
+    #[serde(default)]
+    baseline_ran: bool,
 }
 
-#[derive(Debug, Serialize)]
+impl Row {
+    /// Ours against a baseline that ran.
+    fn vs(what: impl Into<String>, n: usize, ours: f64, baseline: f64) -> Self {
+        Self {
+            what: what.into(),
+            n,
+            structured_s: ours,
+            dense_s: Some(baseline),
+            speedup: Some(baseline / ours),
+            baseline_ran: true,
+        }
+    }
+
+    /// A figure without a baseline (sizes where no baseline can run).
+    fn alone(what: impl Into<String>, n: usize, ours: f64) -> Self {
+        Self {
+            what: what.into(),
+            n,
+            structured_s: ours,
+            dense_s: None,
+            speedup: None,
+            baseline_ran: false,
+        }
+    }
+}
+
+/// A `bench.json` read back (`--compare`).
+#[derive(Debug, serde::Deserialize)]
 struct BenchJson {
-    machine: String,
     rows: Vec<Row>,
+}
+
+/// Runs a baseline (or one of this project's own processes timed as a figure) to its end:
+/// its output, or an error that names it, with its exit status and what it printed. A
+/// baseline that fails never becomes a figure.
+fn run_checked(name: &str, cmd: &mut std::process::Command) -> Result<std::process::Output> {
+    let o = cmd
+        .output()
+        .map_err(|e| anyhow::anyhow!("baseline {name}: could not start {cmd:?}: {e}"))?;
+    if !o.status.success() {
+        anyhow::bail!(
+            "baseline {name} failed ({}): {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr).trim()
+        );
+    }
+    Ok(o)
+}
+
+/// The JSON object a baseline prints on the last line of its standard output.
+fn baseline_json(name: &str, cmd: &mut std::process::Command) -> Result<serde_json::Value> {
+    let o = run_checked(name, cmd)?;
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("");
+    serde_json::from_str(line).map_err(|e| {
+        anyhow::anyhow!("baseline {name} printed no JSON figure ({e}); its output: {text:?}")
+    })
+}
+
+/// The finite number `key` (a path of object keys) of a baseline's JSON, or an error naming
+/// the baseline.
+fn figure(v: &serde_json::Value, path: &[&str], name: &str) -> Result<f64> {
+    let mut at = v;
+    for key in path {
+        at = &at[*key];
+    }
+    at.as_f64()
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| anyhow::anyhow!("baseline {name} printed no figure {}", path.join(".")))
 }
 
 fn ramp(steps: usize, slope: f64) -> Vec<f64> {
     (0..=steps).map(|k| slope * k as f64).collect()
 }
 
-/// The Python of the project's virtual environment, where numpy baselines run.
-fn venv_python() -> Option<std::path::PathBuf> {
+/// The Python of the project's virtual environment, where the baselines run; an error, not
+/// a skipped figure, without it.
+fn venv_python() -> Result<std::path::PathBuf> {
     let root = crate::output::project_root();
     let py = root.join(".venv/bin/python");
-    let ok = std::process::Command::new(&py)
-        .args(["-c", "import numpy"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    ok.then_some(py)
+    run_checked(
+        "python (the project's .venv, with numpy and the bridge: bash tools/setup-venv.sh)",
+        std::process::Command::new(&py).args(["-c", "import numpy, platoon_bridge"]),
+    )?;
+    Ok(py)
 }
 
-pub fn run(
-    out: &Path,
-    dense_max: usize,
-    numpy_max: usize,
-    quick: bool,
-    only: &[String],
-) -> Result<()> {
+/// What `platoon bench` measures.
+pub struct Options {
+    pub dense_max: usize,
+    pub numpy_max: usize,
+    pub quick: bool,
+    pub only: Vec<String>,
+    pub scenario: Option<std::path::PathBuf>,
+    pub compare: Option<std::path::PathBuf>,
+}
+
+pub fn run(out: &Path, o: &Options) -> Result<()> {
+    // Read the reference first: a bad file is bad input, before minutes of measuring.
+    let reference = o.compare.as_deref().map(read_reference).transpose()?;
     let mut rows = Vec::new();
-    let reps = if quick { 1 } else { 3 };
-    let part = |p: &str| only.is_empty() || only.iter().any(|o| o == p);
+    let reps = if o.quick { 1 } else { 3 };
+    let part = |p: &str| o.only.is_empty() || o.only.iter().any(|x| x == p);
     if part("monte-carlo") {
-        monte_carlo::monte_carlo(&mut rows, reps)?;
+        monte_carlo::monte_carlo(&mut rows, reps, o.scenario.as_deref())?;
     }
     if part("cosim") {
         cosim::cosim_four_ways(&mut rows, &[11, 100, 1000])?;
     }
     if part("ensemble") {
-        ensemble::ensemble(&mut rows, if quick { 30 } else { 300 })?;
+        ensemble::ensemble(&mut rows, if o.quick { 30 } else { 300 })?;
     }
     if part("analysis") {
-        analysis::analysis(&mut rows, reps, dense_max, numpy_max);
+        analysis::analysis(&mut rows, reps, o.dense_max, o.numpy_max)?;
     }
     if part("markov") {
         analysis::markov(&mut rows, reps);
     }
-    print_and_write(out, rows)
+    print_and_write(out, &rows)?;
+    match reference {
+        Some(r) => compare(&rows, &r),
+        None => Ok(()),
+    }
 }
 
-fn print_and_write(out: &Path, rows: Vec<Row>) -> Result<()> {
+/// The largest fall of a ratio against the reference that `--compare` lets pass.
+pub const ALLOWED_FALL: f64 = 0.25;
+
+fn read_reference(path: &Path) -> Result<BenchJson> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| crate::InputError(format!("--compare {}: {e}", path.display())))?;
+    serde_json::from_str(&text).map_err(|e| {
+        crate::InputError(format!(
+            "--compare {}: not a bench.json: {e}",
+            path.display()
+        ))
+        .into()
+    })
+}
+
+/// `--compare`: every ratio of this run against the reference's row of the same name and N.
+/// Ratios, not seconds: both sides of a ratio are measured in the same run, so it holds across
+/// machines much better than a time does.
+fn compare(rows: &[Row], reference: &BenchJson) -> Result<()> {
+    let (mut fell, mut compared) = (Vec::new(), 0);
+    for r in rows {
+        let Some(now) = r.speedup else { continue };
+        let Some(then) = reference
+            .rows
+            .iter()
+            .find(|x| x.what == r.what && x.n == r.n)
+            .and_then(|x| x.speedup)
+        else {
+            continue;
+        };
+        compared += 1;
+        if now < (1.0 - ALLOWED_FALL) * then {
+            fell.push(format!(
+                "  {} (N = {}): {now:.2}x, against {then:.2}x in the reference ({:+.0}%)",
+                r.what,
+                r.n,
+                100.0 * (now / then - 1.0)
+            ));
+        }
+    }
+    if fell.is_empty() {
+        println!(
+            "--compare: {compared} ratios against the reference, none fell by more than {:.0}%",
+            100.0 * ALLOWED_FALL
+        );
+        return Ok(());
+    }
+    println!(
+        "--compare: {} of {compared} ratios fell by more than {:.0}% against the reference:",
+        fell.len(),
+        100.0 * ALLOWED_FALL
+    );
+    for line in &fell {
+        println!("{line}");
+    }
+    anyhow::bail!(
+        "{} ratios fell by more than {:.0}% against the reference",
+        fell.len(),
+        100.0 * ALLOWED_FALL
+    )
+}
+
+fn print_and_write(out: &Path, rows: &[Row]) -> Result<()> {
     println!(
         "{:<56} {:>6} {:>14} {:>12} {:>10}",
         "what", "N", "structured [s]", "dense [s]", "speed-up"
     );
-    for r in &rows {
+    for r in rows {
         println!(
             "{:<56} {:>6} {:>14.6} {:>12} {:>10}",
             r.what,
@@ -184,11 +332,23 @@ fn print_and_write(out: &Path, rows: Vec<Row>) -> Result<()> {
         );
     }
     crate::output::ensure_dir(out)?;
-    let json = BenchJson {
+    #[derive(Serialize)]
+    struct Out<'a> {
+        machine: String,
+        /// When it ran (seconds since 1970) and how, to date the figures quoted from it.
+        unix_time: u64,
+        command: String,
+        rows: &'a [Row],
+    }
+    let json = Out {
         machine: format!(
             "{} cores",
             std::thread::available_parallelism().map_or(1, |n| n.get())
         ),
+        unix_time: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+        command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
         rows,
     };
     crate::output::write_atomic(out, "bench.json", |w| {

@@ -4,23 +4,30 @@ use super::*;
 
 /// Monte Carlo: the simulation engine, and the whole `platoon simulate` process (analysis,
 /// prediction, statistics, report), each against the numpy script vectorised over runs
-/// (`tools/numpy_mc_baseline.py`) on the same work: 10,000 runs x 10 vehicles x 401 steps.
-pub(super) fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
+/// (`tools/numpy_mc_baseline.py`) on the same work: 10,000 runs x N vehicles x 401 steps of
+/// `scenario` (default: the paper's homogeneous p = 0.9 example, `steps` doubled to 400). The
+/// numpy script reads the same file; if it cannot, the bench fails with its error.
+pub(super) fn monte_carlo(rows: &mut Vec<Row>, reps: usize, scenario: Option<&Path>) -> Result<()> {
     let root = crate::output::project_root();
-    let file = root.join("sumo_scenarios/paper/homogeneous-p090.toml");
-    let text = std::fs::read_to_string(&file)?.replace("steps = 200", "steps = 400");
+    let default = root.join("sumo_scenarios/paper/homogeneous-p090.toml");
+    let file = scenario.unwrap_or(&default);
+    let mut text = std::fs::read_to_string(file)?;
+    if scenario.is_none() {
+        text = text.replace("steps = 200", "steps = 400");
+    }
     let tmp = std::env::temp_dir().join(format!("platoon-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
-    let scenario_file = tmp.join("homogeneous-p090-400.toml");
+    let scenario_file = tmp.join("monte-carlo.toml");
     std::fs::write(&scenario_file, &text)?;
     let s = platoon_scenario::Scenario::parse(&text, &scenario_file)?;
+    let n = s.vehicles.len();
     let runs = 10_000;
-    let work = (runs * (s.steps + 1) * s.vehicles.len()) as f64;
+    let work = (runs * (s.steps + 1) * n) as f64;
+    let py = venv_python()?;
     let engine = time(reps, || platoon_sim::simulate(&s, runs, 0, &|_| {}));
     // The calibrated test on the same runs (platoon_sim::check), against the engine's time.
     let sim = platoon_sim::simulate(&s, runs, 0, &|_| {});
     let pred = platoon_mss::predict(&s.platoon(), &s.leader_trajectory(), &|_| {})?;
-    let n = s.vehicles.len();
     let points = sim.steps * n;
     let mean: Vec<f64> = (0..points).map(|p| pred.mean(p / n, p % n)).collect();
     let variance: Vec<f64> = (0..points).map(|p| pred.variance(p / n, p % n)).collect();
@@ -42,79 +49,89 @@ pub(super) fn monte_carlo(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
         )
     });
     println!(
-        "calibrated test at R = 10,000, 10 vehicles, 401 steps: {:.3} s, {:.0}% of the simulation's {:.3} s ({} resamples of {} groups)",
+        "calibrated test at R = 10,000, {n} vehicles, {} steps: {:.3} s, {:.0}% of the simulation's {:.3} s ({} resamples of {} groups)",
+        s.steps + 1,
         test,
         100.0 * test / engine,
         engine,
         platoon_sim::check::REPLICATES,
         sim.groups.groups
     );
-    rows.push(Row {
-        what: "calibrated test vs the simulation it tests (s)".into(),
-        n: 10,
-        structured_s: test,
-        dense_s: Some(engine),
-        speedup: Some(engine / test),
-    });
+    rows.push(Row::vs(
+        "calibrated test vs the simulation it tests (s)",
+        n,
+        test,
+        engine,
+    ));
+    let mut whole_err = None;
     let whole = time(reps, || {
-        std::process::Command::new(std::env::current_exe().expect("own path"))
-            .args([
+        let r = run_checked(
+            "platoon simulate (this project's whole process)",
+            std::process::Command::new(std::env::current_exe().expect("own path")).args([
                 "simulate",
                 scenario_file.to_str().unwrap(),
                 "--runs",
                 "10000",
                 "--out",
                 tmp.join("sim").to_str().unwrap(),
-            ])
-            .output()
-            .expect("platoon simulate runs")
-    });
-    // The numpy script in both of its styles (tools/numpy_mc_baseline.py): tuned, with
-    // in-place operations, and plain, the equations as they read.
-    for style in ["tuned", "plain"] {
-        let (mut np_engine, mut np_whole) = (None, None);
-        if let Some(py) = venv_python() {
-            let script = root.join("tools/numpy_mc_baseline.py");
-            let mut inner = Vec::new();
-            let w = time(reps, || {
-                let o = std::process::Command::new(&py)
-                    .args([
-                        script.to_str().unwrap(),
-                        scenario_file.to_str().unwrap(),
-                        "--runs",
-                        "10000",
-                        "--style",
-                        style,
-                    ])
-                    .output()
-                    .expect("numpy baseline runs");
-                if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&o.stdout) {
-                    inner.push(v["seconds"].as_f64().unwrap_or(f64::NAN));
-                }
-            });
-            inner.sort_by(f64::total_cmp);
-            np_engine = inner.get(inner.len() / 2).copied();
-            np_whole = Some(w);
-        }
-        println!(
-            "Monte Carlo, homogeneous 10 vehicles, 10,000 runs x 401 steps: engine {:.1} M vehicle-steps/s, numpy ({style}) {} M vehicle-steps/s",
-            work / engine / 1e6,
-            np_engine.map_or("-".to_string(), |t| format!("{:.1}", work / t / 1e6))
+            ]),
         );
-        rows.push(Row {
-            what: format!("Monte Carlo engine vs numpy loop, {style} (s)"),
-            n: 10,
-            structured_s: engine,
-            dense_s: np_engine,
-            speedup: np_engine.map(|t| t / engine),
+        if let Err(e) = r {
+            whole_err = Some(e);
+        }
+    });
+    if let Some(e) = whole_err {
+        return Err(e);
+    }
+    // The numpy script in both of its styles (tools/numpy_mc_baseline.py): tuned, with
+    // in-place operations, and plain, the equations as they read. Its own timing of the loop
+    // is the engine's baseline, the process's wall clock the whole process's.
+    let script = root.join("tools/numpy_mc_baseline.py");
+    for style in ["tuned", "plain"] {
+        let name = format!("numpy Monte Carlo ({style}), tools/numpy_mc_baseline.py");
+        let mut inner = Vec::new();
+        let mut failure = None;
+        let np_whole = time(reps, || {
+            let r = baseline_json(
+                &name,
+                std::process::Command::new(&py).args([
+                    script.to_str().unwrap(),
+                    scenario_file.to_str().unwrap(),
+                    "--runs",
+                    "10000",
+                    "--style",
+                    style,
+                ]),
+            )
+            .and_then(|v| figure(&v, &["seconds"], &name));
+            match r {
+                Ok(t) => inner.push(t),
+                Err(e) => failure = Some(e),
+            }
         });
-        rows.push(Row {
-            what: format!("whole simulate process vs numpy script, {style} (s)"),
-            n: 10,
-            structured_s: whole,
-            dense_s: np_whole,
-            speedup: np_whole.map(|t| t / whole),
-        });
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        inner.sort_by(f64::total_cmp);
+        let np_engine = inner[inner.len() / 2];
+        println!(
+            "Monte Carlo, {n} vehicles, 10,000 runs x {} steps: engine {:.1} M vehicle-steps/s, numpy ({style}) {:.1} M vehicle-steps/s",
+            s.steps + 1,
+            work / engine / 1e6,
+            work / np_engine / 1e6
+        );
+        rows.push(Row::vs(
+            format!("Monte Carlo engine vs numpy loop, {style} (s)"),
+            n,
+            engine,
+            np_engine,
+        ));
+        rows.push(Row::vs(
+            format!("whole simulate process vs numpy script, {style} (s)"),
+            n,
+            whole,
+            np_whole,
+        ));
     }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(())
