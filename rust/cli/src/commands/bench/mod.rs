@@ -8,6 +8,7 @@
 mod analysis;
 mod cosim;
 mod ensemble;
+mod long;
 mod monte_carlo;
 
 use anyhow::Result;
@@ -242,6 +243,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("markov") {
         analysis::markov(&mut rows, reps);
+    }
+    if part("long") {
+        long::long(&mut rows, out, if o.quick { 100_000 } else { 10_000_000 })?;
     }
     print_and_write(out, &rows)?;
     match reference {
