@@ -2,6 +2,7 @@
 
 use anyhow::Result;
 use platoon_experiment::analysis::{bursty_of, report_of, Report, DEFAULT_STATIONARY};
+use platoon_experiment::budget::duration;
 use platoon_mss::{
     analyze, Analysis, Decision, LimitReason, Platoon, Stationary, StationaryBudget, ZeroCount,
 };
@@ -248,15 +249,4 @@ fn table(
         rep.leader_final_slope
     )?;
     Ok(())
-}
-
-/// Seconds as a person reads them.
-fn duration(s: f64) -> String {
-    if s < 120.0 {
-        format!("{s:.0} s")
-    } else if s < 7200.0 {
-        format!("{:.0} min", s / 60.0)
-    } else {
-        format!("{:.1} h", s / 3600.0)
-    }
 }
