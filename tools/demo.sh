@@ -105,6 +105,8 @@ for f in sumo_scenarios/checks/*.toml; do
   python3 - "$out/analysis/$stem.json" "$stem" >> "$out/REPORT.md" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
+if "bursty" not in r:  # the settling checks of the calibrated test: Bernoulli links
+    sys.exit(0)
 b = r["bursty"]
 t = b["independent_in_time"]
 links = f"one shared {b['states']}-state chain" if b["shared"] else f"a {b['states']}-state chain per link"
