@@ -174,3 +174,66 @@ fn every_paper_scenario_expects_the_papers_verdict() {
         assert_eq!(s.expect.verdict.as_deref(), Some(want), "{stem}");
     }
 }
+
+/// `--stationary`: `first K` computes the first K stationary variances and reports the rest
+/// as not computed, with the reason and an estimate; their values are those of `all`; `none`
+/// computes none (the means and the verdict are always given); a bad value is exit 2.
+#[test]
+fn the_stationary_budget_says_what_it_left_out() {
+    let dir = crate::common::scratch("stationary-budget");
+    let text = std::fs::read_to_string(paper_dir().join("to-hold.toml"))
+        .unwrap()
+        .replace("count = 10\n", "count = 60\n");
+    let file = dir.join("to-hold-60.toml");
+    std::fs::write(&file, text).unwrap();
+    let run = |budget: &str| -> Value {
+        let out = crate::common::platoon(&[
+            "analyze",
+            file.to_str().unwrap(),
+            "--json",
+            "--stationary",
+            budget,
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let (first, all, none) = (run("first 5"), run("all"), run("none"));
+    assert_eq!(vehicles(&all).len(), 60);
+    assert_eq!(first["stationary"]["not_computed_from"], 6);
+    assert_eq!(first["stationary"]["reason"], "budget");
+    assert!(first["stationary"]["estimated_seconds"].as_f64().unwrap() > 0.0);
+    assert_eq!(all["stationary"]["not_computed_from"], Value::Null);
+    for (i, (f, a)) in vehicles(&first).iter().zip(vehicles(&all)).enumerate() {
+        assert_eq!(
+            a["stationary_variance_status"],
+            "computed",
+            "vehicle {}",
+            i + 1
+        );
+        assert!(a["stationary_variance"].as_f64().unwrap() > 0.0);
+        if i < 5 {
+            assert_eq!(
+                f["stationary_variance"],
+                a["stationary_variance"],
+                "vehicle {}",
+                i + 1
+            );
+        } else {
+            assert_eq!(f["stationary_variance_status"], "not computed");
+            assert_eq!(f["stationary_variance"], Value::Null);
+        }
+        // The means and the verdict do not depend on the budget.
+        assert_eq!(f["stationary_mean"], a["stationary_mean"]);
+    }
+    assert!(vehicles(&none).iter().all(
+        |v| v["stationary_variance_status"] == "not computed" && v["stationary_mean"].is_f64()
+    ));
+    assert_eq!(none["verdict"], all["verdict"]);
+    let out = crate::common::platoon(&["analyze", file.to_str().unwrap(), "--stationary", "later"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--stationary"));
+}

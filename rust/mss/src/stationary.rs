@@ -297,10 +297,14 @@ fn stationary_variances(
     let mut solved = 0usize;
     let mut rhs = Vec::new();
     let mut block = DMatrix::zeros(0, 0);
+    // The time and blocks of the last column swept: the estimate of the rest, once the
+    // factorisations the later columns share are cached (the first columns pay for them).
+    let mut last_column = (0.0f64, 0usize);
     for j in first.min(want)..want {
         if j > first && started.elapsed().as_secs_f64() > budget.seconds {
             break;
         }
+        let column_started = std::time::Instant::now();
         std::mem::swap(&mut prev_pc, &mut cur_pc);
         let mut diag = DMatrix::zeros(dims[j], dims[j]);
         for i in first..=j {
@@ -392,12 +396,17 @@ fn stationary_variances(
             var += 2.0 * f.d_zeta * cz.dot(&s) + f.d_zeta * f.d_zeta * var_prev;
         }
         variances.push(var.max(0.0));
+        last_column = (column_started.elapsed().as_secs_f64(), j + 1 - first);
     }
-    // The rest at the measured time per solved block (columns left, rows below `first` free).
+    // The rest at the measured time per block of the last column (columns left, rows below
+    // `first` free); before any column, the time so far per solved block stands in.
     let done = variances.len();
-    // Without a solve yet, the time of the blocks swept so far stands in.
     let swept: usize = (first.min(done)..done).map(|j| j + 1 - first).sum();
-    let per_block = started.elapsed().as_secs_f64() / solved.max(swept).max(1) as f64;
+    let per_block = if last_column.1 > 0 {
+        last_column.0 / last_column.1 as f64
+    } else {
+        started.elapsed().as_secs_f64() / solved.max(swept).max(1) as f64
+    };
     let rest: usize = (done..count).map(|j| (j + 1).saturating_sub(first)).sum();
     Sweep {
         variances,
