@@ -262,17 +262,43 @@ fn results_do_not_depend_on_the_batch_or_the_worker_count() {
 #[test]
 fn with_traffic_the_files_depend_on_the_batch_size_not_the_workers() {
     let _ = python();
-    let run = |b: &str, w: &str| {
-        let dir = scratch(&format!("cosim-motorway-batch-{b}-workers-{w}"));
+    // `traffic = "per-run"`: each copy of a batch draws its own traffic from the batch's SUMO.
+    let dir = scratch("cosim-motorway-per-run");
+    let base = root().join("sumo_scenarios/motorway");
+    let text = std::fs::read_to_string(base.join("motorway.toml"))
+        .unwrap()
+        .replace(
+            "net = \"motorway.net.xml\"",
+            &format!(
+                "net = {:?}",
+                base.join("motorway.net.xml").to_str().unwrap()
+            ),
+        )
+        .replace(
+            "routes = [\"traffic.rou.xml\"]",
+            &format!(
+                "routes = [{:?}]\ntraffic = \"per-run\"",
+                base.join("traffic.rou.xml").to_str().unwrap()
+            ),
+        );
+    let per_run = dir.join("motorway-per-run.toml");
+    std::fs::write(&per_run, text).unwrap();
+    let run = |scene: &Path, b: &str, w: &str| {
+        let tag = scene.file_stem().unwrap().to_string_lossy();
+        let dir = scratch(&format!("cosim-{tag}-batch-{b}-workers-{w}"));
         run_ok(
             "cosim",
-            "sumo_scenarios/motorway/motorway.toml",
+            scene.to_str().unwrap(),
             &dir,
             &["--runs", "6", "--batch", b, "--workers", w],
         );
         dir
     };
-    let (a, b, c) = (run("3", "1"), run("3", "2"), run("1", "2"));
+    let (a, b, c) = (
+        run(&per_run, "3", "1"),
+        run(&per_run, "3", "2"),
+        run(&per_run, "1", "2"),
+    );
     for name in ["stats.csv", "summary.json", "cosim.mcap"] {
         let read = |d: &Path| std::fs::read(d.join(name)).unwrap();
         assert!(
@@ -282,6 +308,26 @@ fn with_traffic_the_files_depend_on_the_batch_size_not_the_workers() {
         assert!(
             read(&a) != read(&c),
             "{name}: batches of 3 against runs alone"
+        );
+    }
+    // `traffic = "same"` (the default): every run alone in its SUMO with the scenario's
+    // seed, whatever --batch says, so the files do not depend on it.
+    let same = root().join("sumo_scenarios/motorway/motorway.toml");
+    let (d, e) = (run(&same, "3", "1"), run(&same, "1", "1"));
+    let traffic = |x: &Path| -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(
+            &std::fs::read_to_string(x.join("summary.json")).unwrap(),
+        )
+        .unwrap()["traffic"]
+            .clone()
+    };
+    assert_eq!(traffic(&a), "per-run");
+    assert_eq!(traffic(&d), "same");
+    for name in ["stats.csv", "summary.json", "cosim.mcap"] {
+        let read = |x: &Path| std::fs::read(x.join(name)).unwrap();
+        assert!(
+            read(&d) == read(&e),
+            "{name}: same traffic, batches of 3 or 1"
         );
     }
 }

@@ -368,6 +368,21 @@ pub fn ensemble_options(
         Some(b) => b,
         None => platoon_cosim::pool::default_batch(members + background(s), runs),
     };
+    // Tiled copies in one SUMO share its random stream: with background traffic they cannot
+    // all see the same traffic, so `traffic = "same"` runs one run per SUMO.
+    let same_traffic = s
+        .sumo
+        .as_ref()
+        .is_some_and(|sumo| sumo.traffic == platoon_scenario::Traffic::Same);
+    let batch = if batch > 1 && same_traffic && background(s) > 0 {
+        eprintln!(
+            "{}: sumo.traffic = \"same\" with background traffic: every run sees the same SUMO draws only alone in its SUMO, so the runs are not batched (sumo.traffic = \"per-run\" batches them, each copy with its own traffic)",
+            s.name
+        );
+        1
+    } else {
+        batch
+    };
     let live = match &a.live {
         None => None,
         Some(_) if views == 0 => {

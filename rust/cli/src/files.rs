@@ -51,6 +51,9 @@ pub fn write_outputs(
         write_trajectories(out, &o.sim)?;
     }
     let mut summary = Summary::of(s, o, extra);
+    if departures.is_some() {
+        summary.traffic = s.sumo.as_ref().map(|sumo| sumo.traffic.name());
+    }
     summary.sumo_departures = departures;
     let rep = &o.rep;
     write_atomic(out, "analysis.json", |w| {

@@ -566,6 +566,15 @@ pub fn write_report(dir: &Path) -> Result<()> {
             fmt(a)
         )?;
     }
+    match summary["traffic"].as_str() {
+        Some("same") => html.push_str(
+            "<p>Traffic: <b>same</b> in every run (sumo.traffic): the runs see the same SUMO draws and differ only through the channel.</p>",
+        ),
+        Some("per-run") => html.push_str(
+            "<p>Traffic: <b>per run</b> (sumo.traffic): each run draws its own background traffic, so the ensemble spans the traffic's randomness too.</p>",
+        ),
+        _ => {}
+    }
     if let Some(only) = summary["simulated_only"].as_str() {
         write!(
             html,

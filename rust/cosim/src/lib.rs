@@ -237,7 +237,7 @@ pub fn scene_message(
                 max_speed: sumo.max_speed,
             },
             options: sumo.options.clone(),
-            seed: s.seed,
+            seed: sumo.traffic.sumo_seed(s.seed, run),
             members,
             leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
             world,

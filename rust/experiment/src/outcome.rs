@@ -150,6 +150,10 @@ pub struct Summary {
     /// where it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sumo_departures: Option<SumoDepartures>,
+    /// A co-simulation: which background traffic the runs saw, `"same"` (every run the same
+    /// SUMO draws) or `"per-run"` (each run its own), from `sumo.traffic`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub traffic: Option<&'static str>,
 }
 
 /// [`Detectable`] and its sentence.
@@ -434,6 +438,7 @@ impl Summary {
             simulated_only: (!prefix.complete()).then(|| prefix.sentence()),
             assumptions,
             sumo_departures: None,
+            traffic: None,
         }
     }
 }

@@ -37,6 +37,7 @@ pub struct RawSumo {
     pub depart_pos: Spanned<f64>,
     pub depart_lane: Option<Spanned<i64>>,
     pub lane_changes: Option<Spanned<String>>,
+    pub traffic: Option<Spanned<String>>,
     pub begin: Option<Spanned<f64>>,
     pub respect_limits: Option<bool>,
     pub vtype: Option<Spanned<RawVtype>>,

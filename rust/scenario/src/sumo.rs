@@ -35,6 +35,8 @@ pub struct SumoScene {
     /// Whether SUMO may change the platoon's lanes to follow the route (`"off"` by default:
     /// the route must then be drivable lane by lane from `depart_lane`).
     pub lane_changes: platoon_wire::LaneChanges,
+    /// Which background traffic the runs of an ensemble see (`"same"` by default).
+    pub traffic: Traffic,
     /// SUMO time at which the platoon is inserted (warm-up for traffic) [s].
     pub begin: f64,
     /// false: commands are realised exactly; true: the vehicle type's limits apply.
@@ -44,6 +46,46 @@ pub struct SumoScene {
     pub max_speed: f64,
     /// Extra SUMO options, passed as argv (never through a shell).
     pub options: Vec<String>,
+}
+
+/// `sumo.traffic`: which SUMO random draws (departures, driver imperfection, routing) the runs
+/// of an ensemble share.
+///
+/// `Same` (the default) gives every run the scenario's SUMO seed, so the runs differ only
+/// through the channel: the ensemble answers "what do the losses do in this traffic", which is
+/// the question a Monte-Carlo check of the channel theory asks. `PerRun` gives run `r` its own
+/// seed, derived from `(seed, r)`, so the ensemble also spans the traffic's randomness. Tiled
+/// copies of a scene in one SUMO share one random stream and cannot see the same traffic, so
+/// a batched ensemble with background traffic and `Same` runs unbatched.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Traffic {
+    #[default]
+    Same,
+    PerRun,
+}
+
+impl Traffic {
+    /// The name in the scenario file and in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Traffic::Same => "same",
+            Traffic::PerRun => "per-run",
+        }
+    }
+
+    /// SUMO's `--seed` for run `run` of an ensemble seeded `seed`: the scenario's own for
+    /// `Same`; for `PerRun` a SplitMix64 mix of both, within SUMO's non-negative 31-bit seeds.
+    pub fn sumo_seed(self, seed: u64, run: u64) -> u64 {
+        match self {
+            Traffic::Same => seed,
+            Traffic::PerRun => {
+                let mut z = seed ^ run.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                (z ^ (z >> 31)) & 0x7FFF_FFFF
+            }
+        }
+    }
 }
 
 /// SUMO options that the bridge sets itself; a scene may not give them (the wire contract).
@@ -199,6 +241,20 @@ pub(crate) fn validate_sumo(
             }
         },
     };
+    let traffic = match &r.traffic {
+        None => Traffic::Same,
+        Some(t) => match t.get_ref().as_str() {
+            "same" => Traffic::Same,
+            "per-run" => Traffic::PerRun,
+            other => {
+                return Err(src.error(
+                    span(t),
+                    "sumo.traffic",
+                    format!("\"{other}\": expected \"same\" or \"per-run\""),
+                ))
+            }
+        },
+    };
     if let SumoFile::Path(net_path) = &net {
         check_route(net_path, &route, depart_lane, lane_changes).map_err(|(field, m)| {
             let at = if field == "sumo.depart_lane" {
@@ -272,6 +328,7 @@ pub(crate) fn validate_sumo(
         depart_pos,
         depart_lane,
         lane_changes,
+        traffic,
         begin,
         respect_limits: r.respect_limits.unwrap_or(false),
         accel,
