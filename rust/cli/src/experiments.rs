@@ -363,10 +363,12 @@ pub fn ensemble_options(
     }
     let views = keep.min(runs);
     let members = s.vehicles.len() + 1;
+    // Read once: it parses the route files (450 kB of them on the A10).
+    let background = background(s);
     let batch = match a.batch {
         Some(0) => return Err(InputError("--batch 0: expected a batch size >= 1".into()).into()),
         Some(b) => b,
-        None => platoon_cosim::pool::default_batch(members + background(s), runs),
+        None => platoon_cosim::pool::default_batch(members + background, runs),
     };
     // Tiled copies in one SUMO share its random stream: with background traffic they cannot
     // all see the same traffic, so `traffic = "same"` runs one run per SUMO.
@@ -374,7 +376,7 @@ pub fn ensemble_options(
         .sumo
         .as_ref()
         .is_some_and(|sumo| sumo.traffic == platoon_scenario::Traffic::Same);
-    let batch = if batch > 1 && same_traffic && background(s) > 0 {
+    let batch = if batch > 1 && same_traffic && background > 0 {
         eprintln!(
             "{}: sumo.traffic = \"same\" with background traffic: every run sees the same SUMO draws only alone in its SUMO, so the runs are not batched (sumo.traffic = \"per-run\" batches them, each copy with its own traffic)",
             s.name
