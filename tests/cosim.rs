@@ -104,6 +104,50 @@ fn straight_road_cosim_equals_simulate() {
     assert!(median > 0.0 && p99 >= median, "{t}");
 }
 
+/// A platoon formed in motion (`[platoon] start = "cruise"`): SUMO inserts every follower at
+/// the leader's 35 m/s with the spacing policy's gaps, the controllers start at equilibrium,
+/// and the co-simulation is the simulator within 1e-6 m, as from rest; with perfect links at
+/// step 0 no follower has a tracking error, and SUMO departs from nothing.
+#[test]
+fn straight_road_cruise_cosim_equals_simulate() {
+    let _ = python();
+    let dir = scratch("cosim-cruise-file");
+    let net = root().join("sumo_scenarios/straight/straight.net.xml");
+    let text = std::fs::read_to_string(root().join("sumo_scenarios/straight/straight.toml"))
+        .unwrap()
+        .replace(
+            "\"straight.net.xml\"",
+            &format!("{:?}", net.to_str().unwrap()),
+        )
+        .replace("depart_pos = 200.0", "depart_pos = 1600.0")
+        + "\n[platoon]\nstart = \"cruise\"\n";
+    let file = dir.join("cruise.toml");
+    std::fs::write(&file, text).unwrap();
+    let (c, worst) = cosim_against_simulate(file.to_str().unwrap(), "cruise");
+    assert!(worst < 1e-6, "largest difference {worst} m");
+    let traj = rows(&c.join("trajectories.csv"));
+    // Moving from the start: every follower's first command is the cruise's, not zero.
+    for r in traj.iter().filter(|r| r[1] == "0") {
+        assert!(
+            r[4].parse::<f64>().unwrap().abs() < 1e-6,
+            "ζ at k = 0: {r:?}"
+        );
+        assert!(
+            r[6].parse::<f64>().unwrap() > 1.0,
+            "command at k = 0: {r:?}"
+        );
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(c.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        s["sumo_departures"]["first_step"],
+        serde_json::Value::Null,
+        "{s}"
+    );
+    assert_eq!(s["linear_until"]["first_step"], 201, "{s}");
+    assert_eq!(s["leader_conditional"], false, "{s}");
+}
+
 /// The MCAP file is read by the Python `mcap` package: the topics, and one message per step
 /// and run (commands: one fewer, none after the last state).
 #[test]

@@ -10,8 +10,10 @@
 - libsumo: in-process libsumo, the control law in Python inside the same process: the limit
   for any out-of-process design.
 
-The scene is set up by the bridge's own `Scene` (same network, insertion at rest, speed mode,
-lane changes off). The control law is the scenario's, written with numpy over the followers
+The scene is set up by the bridge's own `Scene` (same network, insertion at rest or, for a
+platoon formed in motion, at the leader's speed with the equilibrium gaps; speed mode, lane
+changes off). The baselines' controller starts from zero states either way: they time a step,
+whose cost does not depend on the states. The control law is the scenario's, written with numpy over the followers
 (a homogeneous platoon: every follower the same plant, controller and strategy; plant
 G = g/(z-1), so the speed command is g û / Ts): the strategy equations of section 2.2.1 and
 K in controllable canonical form, as in tools/numpy_mc_baseline.py. Channel outcomes are
@@ -102,11 +104,18 @@ def scene_config(path):
     sumo = doc["sumo"]
     here = os.path.dirname(os.path.abspath(path))
     net = os.path.join(here, sumo["net"])
+    # Formed in motion (`[platoon] start = "cruise"`): inserted at the leader's speed with the
+    # spacing policy's gaps min_gap + h v, as `platoon cosim` does.
+    cruise = doc.get("platoon", {}).get("start", "rest") == "cruise"
+    ld = doc["leader"]
+    v0 = float(ld.get("speed", ld.get("initial_speed", 0.0))) if cruise else 0.0
     members = [Member("leader", 5.0, 0.0)]
     k = 1
     for v in doc["vehicles"]:
         for _ in range(v.get("count", 1)):
-            members.append(Member(f"f{k}", float(v.get("length", 5.0)), float(v.get("min_gap", 2.0))))
+            gap = float(v.get("min_gap", 2.0))
+            start_gap = gap + float(v.get("headway", 0.0)) * v0 if cruise else None
+            members.append(Member(f"f{k}", float(v.get("length", 5.0)), gap, start_gap))
             k += 1
     vt = sumo.get("vtype", {})
     return SceneConfig(net=net, route=list(sumo["route"]), members=members, step_length=float(doc["step_length"]),
@@ -116,7 +125,7 @@ def scene_config(path):
                        depart_lane=int(sumo.get("depart_lane", 0)),
                        respect_limits=bool(sumo.get("respect_limits", False)),
                        vtype={k: float(v) for k, v in vt.items()},
-                       leader_driven_by_sumo=doc["leader"].get("driven_by") == "sumo")
+                       leader_driven_by_sumo=doc["leader"].get("driven_by") == "sumo", depart_speed=v0)
 
 
 def main(argv=None):

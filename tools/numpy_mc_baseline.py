@@ -155,7 +155,14 @@ def load_scenario(path):
     # `expect` (what `platoon check` compares with) and `sumo` (the road scene) do not change the
     # linear model this script simulates: read as they are and set aside.
     _check_keys(doc, ("name", "description", "step_length", "steps", "leader", "vehicles", "channels", "sumo",
-                      "expect"), w)
+                      "expect", "platoon"), w)
+    # `[platoon] start`: read here; this script simulates the start from rest only (main refuses
+    # a cruise start, whose equilibrium states it does not compute).
+    pl = doc.get("platoon", {})
+    _check_keys(pl, ("start",), w + ": [platoon]")
+    start = pl.get("start", "rest")
+    if start not in ("rest", "cruise"):
+        raise ScenarioError('%s: [platoon] start must be "rest" or "cruise", got %r' % (w, start))
     for key in ("name", "step_length", "steps", "leader", "vehicles"):
         if key not in doc:
             raise ScenarioError("%s: missing field '%s'" % (w, key))
@@ -246,7 +253,7 @@ def load_scenario(path):
     else:
         raise ScenarioError("%s: unknown model '%s'" % (wc, model))
     return dict(name=doc["name"], ts=ts, steps=steps, leader=leader, vehicles=vehicles,
-                model=model, shock=shock, seed=seed)
+                model=model, shock=shock, seed=seed, start=start)
 
 
 def leader_trajectory(leader, ts, steps):
@@ -453,6 +460,10 @@ def main(argv=None):
         sc = load_scenario(a.scenario)
     except (ScenarioError, OSError) as exc:
         print("error: %s" % exc, file=sys.stderr)
+        return 2
+    if sc["start"] != "rest":
+        print('error: %s: [platoon] start = "%s": this baseline simulates the start from rest only'
+              % (a.scenario, sc["start"]), file=sys.stderr)
         return 2
     steps = sc["steps"] if a.steps is None else a.steps
     seed = sc["seed"] if a.seed is None else a.seed

@@ -86,6 +86,8 @@ class Member:
     vid: str
     length: float
     min_gap: float
+    # The gap to the member ahead at insertion: min_gap at rest, min_gap + h v in motion.
+    start_gap: float | None = None
 
 
 @dataclass(frozen=True)
@@ -109,11 +111,19 @@ class SceneConfig:
     leader_driven_by_sumo: bool = False
     # Report the world geometry (version-2 states and the geometry message).
     world: bool = False
+    # Every member's speed at insertion: 0 at rest, the leader's initial speed in motion.
+    depart_speed: float = 0.0
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> SceneConfig:
         members = [
-            Member(vid=m["id"], length=float(m["length"]), min_gap=float(m["min_gap"])) for m in d["members"]
+            Member(
+                vid=m["id"],
+                length=float(m["length"]),
+                min_gap=float(m["min_gap"]),
+                start_gap=None if m.get("start_gap") is None else float(m["start_gap"]),
+            )
+            for m in d["members"]
         ]
         return cls(
             net=d["net"],
@@ -132,6 +142,7 @@ class SceneConfig:
             options=list(d.get("options", [])),
             leader_driven_by_sumo=bool(d.get("leader_driven_by_sumo", False)),
             world=bool(d.get("world", False)),
+            depart_speed=float(d.get("depart_speed", 0.0)),
         )
 
 
@@ -314,7 +325,7 @@ class Scene(_Simulation):
         for i, (m, vid) in enumerate(zip(c.members, self.ids)):
             if i:
                 prev = c.members[i - 1]
-                pos -= prev.length + m.min_gap
+                pos -= prev.length + (m.min_gap if m.start_gap is None else m.start_gap)
             if pos < 0:
                 raise SceneError(f"{m.vid} would start {-pos:.1f} m before the route: increase depart_pos")
             self.start_offset[i] = pos
@@ -325,7 +336,7 @@ class Scene(_Simulation):
                 depart="now",
                 departLane=str(c.depart_lane),
                 departPos=repr(pos),
-                departSpeed="0",
+                departSpeed=repr(c.depart_speed),
             )
             sim.vehicle.setLength(vid, m.length)
             sim.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE[c.lane_changes])
@@ -341,9 +352,10 @@ class Scene(_Simulation):
             names = ", ".join(v[len(self.prefix) :] for v in pending)
             raise SceneError(f"SUMO could not insert {names}: the route start is blocked")
         self.seq = 0
-        # At rest; the leader driven by SUMO has no commanded speed.
+        # At rest or cruising at the insertion speed; the leader driven by SUMO has no
+        # commanded speed.
         self.commanded = [
-            math.nan if (i == 0 and c.leader_driven_by_sumo) else 0.0 for i in range(len(self.ids))
+            math.nan if (i == 0 and c.leader_driven_by_sumo) else c.depart_speed for i in range(len(self.ids))
         ]
         self.left_to_sumo = {0} if c.leader_driven_by_sumo else set()
         if c.lane_changes != "off":

@@ -102,9 +102,16 @@ pub fn cosim(
         Err(e) => return Err(e.into()),
     };
     let platoon = s.platoon();
-    let (prediction, notes) = compare::prediction(s, &platoon, &ensemble.results);
+    let mut rec = ensemble.recorder;
+    let mut recorded = Ok(());
+    let (prediction, notes) = compare::prediction(s, &platoon, &ensemble.results, &mut |r, p| {
+        if recorded.is_ok() {
+            recorded = compare::record_run(&mut rec, r, p);
+        }
+    });
+    recorded?;
     let prediction = prediction.with_alpha(alpha);
-    compare::record_tracking(ensemble.recorder, s, &ensemble.results, &prediction)?;
+    compare::record_ensemble(rec, s, &ensemble.results, &prediction)?;
     let failure = ensemble.failure.map(|e| e.to_string());
     let c = compare::compare(
         s,
@@ -181,7 +188,7 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
         return Err(bad("no completed run in the recording".into()).into());
     }
     let platoon = s.platoon();
-    let (prediction, notes) = compare::prediction(&s, &platoon, &results);
+    let (prediction, notes) = compare::prediction(&s, &platoon, &results, &mut |_, _| {});
     let prediction = prediction.with_alpha(alpha);
     let c = compare::compare(&s, &platoon, &results, prediction, notes, 0, None);
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
@@ -200,7 +207,7 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
         s,
         &c.outcome,
         c.notes.clone(),
-        Some(c.departures.clone()),
+        Some((c.departures.clone(), c.linear_until.clone())),
     )?;
     write_atomic(out, "departures.json", |w| {
         serde_json::to_writer_pretty(
@@ -244,7 +251,11 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
 }
 
 /// The files of a co-simulation whose leader departs from its profile.
-const LEADER_FILES: [&str; 2] = ["leader.csv", "prediction_realised_leader.csv"];
+const LEADER_FILES: [&str; 3] = [
+    "leader.csv",
+    "prediction_profile.csv",
+    "prediction_realised_leader.csv",
+];
 
 /// Removes files a previous experiment left in `out` that this one does not write, so that
 /// the report is never built from them.
@@ -254,8 +265,9 @@ fn remove_stale(out: &Path, names: &[&str]) {
     }
 }
 
-/// `leader.csv` (the profile beside the recorded leader) and `prediction_realised_leader.csv`
-/// (Lemma 2 from the recorded leader), for a leader SUMO did not drive as its profile says.
+/// `leader.csv` (the profile beside the recorded leader) and `prediction_profile.csv` (Lemma 2
+/// from the profile, which the runs did not have), for a leader SUMO did not drive as its
+/// profile says.
 /// Steps where no run has the leader have empty fields.
 fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
     let num = |x: f64| {
@@ -278,7 +290,8 @@ fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
         }
         Ok(())
     })?;
-    write_atomic(out, "prediction_realised_leader.csv", |w| {
+    remove_stale(out, &LEADER_FILES[2..]);
+    write_atomic(out, "prediction_profile.csv", |w| {
         writeln!(w, "step,vehicle,predicted_mean,predicted_variance")?;
         for (k, (m, v)) in l
             .predicted_mean

@@ -38,23 +38,28 @@ pub fn progress_bar_of(total: usize, verb: &str, unit: &str) -> ProgressBar {
 
 /// Writes stats.csv, trajectories.csv (when runs were kept), analysis.json, summary.json and
 /// report.html for an outcome; `extra` are broken assumptions found while running, and
-/// `departures` what SUMO did differently (a co-simulation).
+/// `cosim` what SUMO did differently and up to which step each run was the linear model (a
+/// co-simulation).
 pub fn write_outputs(
     out: &Path,
     s: &Scenario,
     o: &Outcome,
     extra: Vec<String>,
-    departures: Option<platoon_experiment::SumoDepartures>,
+    cosim: Option<(
+        platoon_experiment::SumoDepartures,
+        platoon_experiment::LinearUntil,
+    )>,
 ) -> Result<Summary> {
     write_stats(out, &o.cmp)?;
     if !o.sim.trajectories.is_empty() {
         write_trajectories(out, &o.sim)?;
     }
     let mut summary = Summary::of(s, o, extra);
-    if departures.is_some() {
+    if let Some((departures, linear)) = cosim {
         summary.traffic = s.sumo.as_ref().map(|sumo| sumo.traffic.name());
+        summary.sumo_departures = Some(departures);
+        summary.linear_until = Some(linear);
     }
-    summary.sumo_departures = departures;
     let rep = &o.rep;
     write_atomic(out, "analysis.json", |w| {
         serde_json::to_writer_pretty(&mut *w, rep).map_err(std::io::Error::other)

@@ -371,14 +371,71 @@ fn fmt(v: &Value) -> String {
     }
 }
 
+/// "The linear model, run by run": up to which step each run was the linear model given its
+/// leader (`summary.json`, `linear_until`), and what a rejection before or after that step
+/// means; the step marked on the plots.
+fn write_linear_until(html: &mut String, summary: &Value) -> Result<Option<Mark>> {
+    let l = &summary["linear_until"];
+    let Some(first) = l["first_step"].as_u64() else {
+        return Ok(None);
+    };
+    let per_run: Vec<u64> = l["per_run"]
+        .as_array()
+        .map(|a| a.iter().filter_map(Value::as_u64).collect())
+        .unwrap_or_default();
+    let steps = summary["steps"].as_u64().unwrap_or(0);
+    let whole = per_run.iter().filter(|&&u| u >= steps).count();
+    let mut list: Vec<String> = per_run
+        .iter()
+        .enumerate()
+        .take(12)
+        .map(|(r, &u)| {
+            if u >= steps {
+                format!("run {r}: throughout")
+            } else {
+                format!("run {r}: until step {u}")
+            }
+        })
+        .collect();
+    if per_run.len() > 12 {
+        list.push(format!("… ({} runs in summary.json)", per_run.len()));
+    }
+    write!(
+        html,
+        "<h3>The linear model, run by run</h3><p>Every run was the linear model given its leader up to step <b>{first}</b>: before it, no run had          a SUMO event on a follower (the leader's own motion is the model's input, not a departure), so there the prediction is exact.          {whole} of {} runs were linear throughout",
+        per_run.len()
+    )?;
+    if let Some(f) = l["fraction_after"].as_f64() {
+        write!(
+            html,
+            "; from step {first} on, {:.0}% of the run-steps still were",
+            100.0 * f
+        )?;
+    }
+    write!(html, ". {}.</p>", esc(&list.join("; ")))?;
+    if let Some(step) = summary["first_departure"]["step"].as_u64() {
+        html.push_str(&if step < first {
+            format!("<p class=\"note\"><b>Rejected before any run left the linear model</b> (step {step} &lt; {first}): with a correct theory, this happens with probability at most α.</p>")
+        } else {
+            format!("<p>The test rejects at step {step}, where runs had left the linear model (from step {first}): the rejection measures what SUMO did there, not an error of the theory before it.</p>")
+        });
+    }
+    Ok(Some(Mark {
+        step: first as f64,
+        label: "linear model until".into(),
+        color: RGBColor(120, 120, 120),
+        dashed: true,
+    }))
+}
+
 const PRED: RGBColor = RGBColor(214, 39, 40);
 const SIM: RGBColor = RGBColor(31, 119, 180);
 const REALISED: RGBColor = RGBColor(44, 160, 44);
 
-/// `prediction_realised_leader.csv`, when the co-simulation wrote one: (step, vehicle) →
-/// (mean, variance) predicted from the leader's recorded trajectory.
+/// `prediction_profile.csv`, when the co-simulation wrote one: (step, vehicle) → (mean,
+/// variance) predicted from the leader's profile, which SUMO did not realise.
 fn read_realised_leader(dir: &Path) -> std::collections::BTreeMap<(usize, usize), (f64, f64)> {
-    let Ok(text) = std::fs::read_to_string(dir.join("prediction_realised_leader.csv")) else {
+    let Ok(text) = std::fs::read_to_string(dir.join("prediction_profile.csv")) else {
         return Default::default();
     };
     text.lines()
@@ -392,12 +449,13 @@ fn read_realised_leader(dir: &Path) -> std::collections::BTreeMap<(usize, usize)
 }
 
 /// "Mean and variance over time" for the first, middle and last vehicle: the prediction, the
-/// simulated statistics with their 99% band, the prediction from SUMO's leader where it
-/// departs from its profile, and the first SUMO departure marked.
+/// simulated statistics with their 99% band, the prediction from the profile where SUMO's
+/// leader departs from it, and the first SUMO departure marked.
 fn over_time(
     html: &mut String,
     rows: &[Row],
     realised: &std::collections::BTreeMap<(usize, usize), (f64, f64)>,
+    conditional: bool,
     n: usize,
     marks: &[Mark],
 ) -> Result<()> {
@@ -416,9 +474,17 @@ fn over_time(
     }
     chosen.dedup();
     chosen.retain(|&v| v >= 1);
-    html.push_str("<h2>Mean and variance over time</h2><p>Red: prediction (Lemma 2). Blue: simulated, with its 99% interval as the band.");
+    html.push_str("<h2>Mean and variance over time</h2><p>");
+    html.push_str(if conditional {
+        "Red: prediction given each run's recorded leader (Lemma 2 per run), as the ensemble's mixture: the mean of the runs' means, and the mean of their variances plus the spread of their means."
+    } else {
+        "Red: prediction (Lemma 2)."
+    });
+    html.push_str(" Blue: simulated, with its 99% interval as the band.");
     if !realised.is_empty() {
-        html.push_str(" Green: the prediction from the leader's trajectory as SUMO drove it (its profile was not realised).");
+        html.push_str(
+            " Green: the prediction from the leader's profile, which SUMO did not realise.",
+        );
     }
     html.push_str("</p>");
     for v in chosen {
@@ -426,8 +492,7 @@ fn over_time(
         let xs = |f: fn(&Row) -> f64| -> Vec<(f64, f64)> {
             mine.iter().map(|r| (r.step as f64, f(r))).collect()
         };
-        // The prediction from the leader's recorded trajectory, where SUMO did not realise
-        // the profile.
+        // The prediction from the profile, where SUMO did not realise it.
         let from_leader = |pick: fn(&(f64, f64)) -> f64| -> Vec<(f64, f64)> {
             mine.iter()
                 .filter_map(|r| realised.get(&(r.step, v)).map(|p| (r.step as f64, pick(p))))
@@ -442,16 +507,8 @@ fn over_time(
             ("simulated", SIM, xs(|r| r.sv)),
         ];
         if !realised.is_empty() {
-            mean_lines.push((
-                "predicted from SUMO's leader",
-                REALISED,
-                from_leader(|p| p.0),
-            ));
-            var_lines.push((
-                "predicted from SUMO's leader",
-                REALISED,
-                from_leader(|p| p.1),
-            ));
+            mean_lines.push(("predicted from the profile", REALISED, from_leader(|p| p.0)));
+            var_lines.push(("predicted from the profile", REALISED, from_leader(|p| p.1)));
         }
         let m = chart(
             &format!("vehicle {v}: mean of ζ"),
@@ -585,6 +642,9 @@ pub fn write_report(dir: &Path) -> Result<()> {
         )?;
     }
     let mut marks = write_departures(&mut html, &summary["sumo_departures"])?;
+    if let Some(m) = write_linear_until(&mut html, &summary)? {
+        marks.push(m);
+    }
     if let Some(step) = summary["first_departure"]["step"].as_f64() {
         marks.push(Mark {
             step,
@@ -675,7 +735,14 @@ pub fn write_report(dir: &Path) -> Result<()> {
     }
     html.push_str("</table>");
 
-    over_time(&mut html, &rows, &realised, n, &marks)?;
+    over_time(
+        &mut html,
+        &rows,
+        &realised,
+        summary["leader_conditional"].as_bool() == Some(true),
+        n,
+        &marks,
+    )?;
     // String (in)stability: peaks against the vehicle index.
     let peak = |key: &str| -> Vec<(f64, f64)> {
         sv.iter()

@@ -100,6 +100,16 @@ impl BlockBank {
         self.x.fill(0.0);
     }
 
+    /// Every lane at the state `x` (one entry per state of the block): a start away from
+    /// rest.
+    pub fn set_state(&mut self, x: &[f64]) {
+        let l = self.lanes;
+        assert_eq!(x.len() * l, self.x.len(), "one value per state");
+        for (j, v) in x.iter().enumerate() {
+            self.x[j * l..(j + 1) * l].fill(*v);
+        }
+    }
+
     /// `y = C x + D u` for every lane.
     pub fn output(&self, u: &[f64], y: &mut [f64]) {
         let l = self.lanes;
@@ -241,6 +251,15 @@ impl ControllerBank {
 
     pub fn strategy(&self) -> Strategy {
         self.strategy
+    }
+
+    /// Every lane at the state `x` of `F_i`, split as the runtime holds it (a platoon formed
+    /// in motion: [`platoon_mss::Platoon::cruising`]).
+    pub fn set_state(&mut self, x: &platoon_mss::RuntimeState) {
+        self.controller.set_state(&x.controller);
+        self.y_prev.fill(x.y_prev);
+        self.m1.fill(x.memories.first().copied().unwrap_or(0.0));
+        self.m2.fill(x.memories.get(1).copied().unwrap_or(0.0));
     }
 
     /// Back to the initial state: every state and memory zero (`y_i(-1) = y_i(0) = 0`).

@@ -6,7 +6,8 @@
 
 use crate::record::Recorder;
 use crate::{RunResult, Timing};
-use platoon_experiment::{Outcome, Prediction};
+use platoon_experiment::conditional::RecordedRun;
+use platoon_experiment::{LinearUntil, Outcome, Prediction};
 use platoon_mss::Platoon;
 use platoon_scenario::{Leader, Scenario};
 use platoon_sim::check::GroupSums;
@@ -15,8 +16,8 @@ use platoon_sim::{SimResult, TrajectoryRow};
 use std::collections::BTreeMap;
 
 /// A leader on a scenario profile that SUMO did not realise: its recorded trajectory beside
-/// the profile, and the prediction computed from it (the prediction's input is the leader's
-/// real motion), to show beside the one from the profile.
+/// the profile, and the prediction from the profile, drawn beside the leader-conditional one
+/// that the runs are tested against.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RealisedLeader {
     /// `y0(k)` of the profile.
@@ -25,24 +26,41 @@ pub struct RealisedLeader {
     /// none has: the leader left the network).
     pub mean: Vec<f64>,
     pub sd: Vec<f64>,
-    /// The first step where the mean differs from the profile by more than 1e-6 m.
+    /// The first step where the mean differs from the profile by more than its round-off.
     pub departs_at: usize,
-    /// Lemma 2 from the recorded mean trajectory, `[k][i]`; NaN where the mean is.
+    /// Lemma 2 from the profile, `[k][i]`: what the scenario asked about, which SUMO did not
+    /// drive.
     pub predicted_mean: Vec<Vec<f64>>,
     pub predicted_variance: Vec<Vec<f64>>,
 }
 
+/// The first step at which any run's recorded leader departs from the profile; `None` when
+/// every run realised it (or SUMO drives the leader). A departure is a difference beyond the
+/// round-off of positions on the profile's scale: SUMO keeps positions in doubles and the
+/// bridge reports them relative to the start, a few ulps of the largest position, bounded by
+/// `platoon_sim::compare::ROUNDOFF_RELATIVE` (2^12 ε) of it as every other round-off here.
+fn profile_departs_at(s: &Scenario, results: &[RunResult]) -> Option<usize> {
+    if matches!(s.leader, Leader::Sumo { .. }) {
+        return None;
+    }
+    let profile = s.leader_trajectory();
+    let scale = profile.iter().fold(0.0f64, |a, y| a.max(y.abs()));
+    let tol = platoon_sim::compare::ROUNDOFF_RELATIVE * scale;
+    (0..=s.steps).find(|&k| {
+        results
+            .iter()
+            .any(|r| r.leader[k].is_finite() && (r.leader[k] - profile[k]).abs() > tol)
+    })
+}
+
 /// [`RealisedLeader`] for a profile leader whose recorded trajectory departs from the
-/// profile; `None` when it follows it (or SUMO drives it, and the prediction already uses
-/// the recording).
+/// profile; `None` when it follows it (or SUMO drives the leader).
 pub fn realised_leader(
     s: &Scenario,
     platoon: &Platoon,
     results: &[RunResult],
 ) -> Option<RealisedLeader> {
-    if matches!(s.leader, Leader::Sumo { .. }) || results.is_empty() {
-        return None;
-    }
+    let departs_at = profile_departs_at(s, results)?;
     let profile = s.leader_trajectory();
     let steps = s.steps + 1;
     let (mut mean, mut sd) = (vec![f64::NAN; steps], vec![f64::NAN; steps]);
@@ -58,30 +76,20 @@ pub fn realised_leader(
             sd[k] = (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
         }
     }
-    let departs_at = (0..steps).find(|&k| !(mean[k] - profile[k]).abs().le(&1e-6))?;
-    // Held at its last recorded value where no run has it; those steps are NaN below.
-    let mut held = mean.clone();
-    for k in 1..steps {
-        if !held[k].is_finite() {
-            held[k] = held[k - 1];
-        }
-    }
-    let p = Prediction::with_leader(s, platoon, &held);
+    let p = Prediction::of(s, platoon);
     let n = s.vehicles.len();
-    let at = |k: usize, f: &dyn Fn(usize) -> f64| -> Vec<f64> {
-        (0..n)
-            .map(|i| if mean[k].is_finite() { f(i) } else { f64::NAN })
+    let at = |f: &dyn Fn(usize, usize) -> f64| -> Vec<Vec<f64>> {
+        (0..steps)
+            .map(|k| (0..n).map(|i| f(k, i)).collect())
             .collect()
     };
-    let predicted_mean = (0..steps).map(|k| at(k, &|i| p.mean(k, i))).collect();
-    let predicted_variance = (0..steps).map(|k| at(k, &|i| p.variance(k, i))).collect();
     Some(RealisedLeader {
+        predicted_mean: at(&|k, i| p.mean(k, i)),
+        predicted_variance: at(&|k, i| p.variance(k, i)),
         profile,
         mean,
         sd,
         departs_at,
-        predicted_mean,
-        predicted_variance,
     })
 }
 
@@ -92,71 +100,109 @@ pub struct CosimOutcome {
     pub notes: Vec<String>,
     /// What SUMO did differently, per kind, from the first step on.
     pub departures: platoon_experiment::SumoDepartures,
+    /// Per run, up to which step it was the linear model given its leader.
+    pub linear_until: LinearUntil,
     pub events: Vec<RunEvent>,
     pub timing: Option<TimingSummary>,
-    /// A profile leader that SUMO did not realise, with the prediction from its real motion.
+    /// A profile leader that SUMO did not realise, with the prediction from its profile.
     pub leader: Option<RealisedLeader>,
 }
 
-/// The prediction for `results`: for a leader driven by SUMO, from its recorded trajectory
-/// (the mean over runs; its spread across runs is a broken assumption of the deterministic
-/// leader, said in the notes returned).
+/// The prediction for `results`. Where the leader is recorded and is not the profile (driven
+/// by SUMO, or a profile SUMO did not realise), each run is predicted given its own leader
+/// ([`Prediction::given_leaders`], `docs/leader-conditional.md`); otherwise every run has the
+/// profile's. `each(run, point)` gets every run with its own prediction, `point(k, i)` the
+/// predicted mean and variance (for recording them beside the run), in run order. The notes
+/// returned say which prediction it is.
 pub fn prediction(
     s: &Scenario,
     platoon: &Platoon,
     results: &[RunResult],
+    each: &mut dyn FnMut(&RunResult, &dyn Fn(usize, usize) -> (f64, f64)),
 ) -> (Prediction, Vec<String>) {
     let mut notes = Vec::new();
-    if !matches!(s.leader, Leader::Sumo { .. }) {
-        return (Prediction::of(s, platoon), notes);
-    }
-    let steps = s.steps + 1;
-    let runs = results.len() as f64;
-    let mean: Vec<f64> = (0..steps)
-        .map(|k| results.iter().map(|r| r.leader[k]).sum::<f64>() / runs)
-        .collect();
-    let (mut worst, mut at) = (0.0f64, 0);
-    for k in 0..steps {
-        let var = results
-            .iter()
-            .map(|r| (r.leader[k] - mean[k]).powi(2))
-            .sum::<f64>()
-            / runs;
-        if var.sqrt() > worst {
-            (worst, at) = (var.sqrt(), k);
+    let sumo = matches!(s.leader, Leader::Sumo { .. });
+    let unrealised = profile_departs_at(s, results);
+    if !sumo && unrealised.is_none() {
+        let p = Prediction::of(s, platoon);
+        for r in results {
+            each(r, &|k, i| (p.mean(k, i), p.variance(k, i)));
         }
+        return (p, notes);
     }
-    notes.push("The leader is driven by SUMO: the prediction uses its recorded trajectory (the mean over runs)".to_string());
-    if worst > 1e-6 {
-        notes.push(format!(
-            "Deterministic leader (Lemma 2): the leader's trajectory differs across runs, by up to {worst:.3} m (standard deviation, step {at})"
-        ));
-    }
-    (Prediction::with_leader(s, platoon, &mean), notes)
+    // Each run's leader, held at its last recorded value where it has none (the run has no
+    // data there either).
+    let steps = s.steps + 1;
+    let held: Vec<Vec<f64>> = results
+        .iter()
+        .map(|r| {
+            let mut y = r.leader.clone();
+            y.resize(steps, f64::NAN);
+            let mut last = 0.0;
+            for v in &mut y {
+                if v.is_finite() {
+                    last = *v;
+                } else {
+                    *v = last;
+                }
+            }
+            y
+        })
+        .collect();
+    let runs: Vec<RecordedRun> = results
+        .iter()
+        .zip(&held)
+        .map(|(r, y)| RecordedRun {
+            leader: y,
+            zeta: &r.zeta,
+        })
+        .collect();
+    let p = Prediction::given_leaders(s, platoon, &runs, &mut |r, m| {
+        let n = m.vehicles;
+        each(&results[r], &|k, i| {
+            if i < n {
+                (m.mean(k, i), m.variance(k, i))
+            } else {
+                (f64::NAN, f64::NAN)
+            }
+        })
+    });
+    let why = match unrealised {
+        Some(k) => {
+            format!("the leader follows its profile until step {k}, where SUMO departs from it")
+        }
+        None => "the leader is driven by SUMO".to_string(),
+    };
+    notes.push(format!(
+        "Leader-conditional prediction: {why}, so each run is predicted given its own recorded leader (Lemma 2 with that leader as the input), and the test centres each run on its own prediction; the curves are the mixture over the runs (mean of the runs' means; mean of their variances plus the spread of their means). Exact while the leader's motion is independent of the platoon's channel draws (docs/leader-conditional.md)"
+    ));
+    (p, notes)
 }
 
-/// Records each run's tracking errors beside the prediction (the same for every run), and
-/// ends the recording.
-pub fn record_tracking(
+/// Records one run's tracking errors beside its own prediction, `point(k, i)` = (mean,
+/// variance).
+pub fn record_run(
+    rec: &mut Recorder,
+    r: &RunResult,
+    point: &dyn Fn(usize, usize) -> (f64, f64),
+) -> Result<(), mcap::McapError> {
+    let n = r.zeta.first().map_or(0, Vec::len);
+    for (k, z) in r.zeta.iter().enumerate() {
+        let (mean, var): (Vec<f64>, Vec<f64>) = (0..n).map(|i| point(k, i)).unzip();
+        rec.tracking(r.run, k as u64, z, &mean, &var)?;
+    }
+    Ok(())
+}
+
+/// Records the kept runs' own tracking topics and the ensemble beside its prediction, and
+/// ends the recording (after every run's [`record_run`]).
+pub fn record_ensemble(
     mut rec: Recorder,
     s: &Scenario,
     results: &[RunResult],
     prediction: &Prediction,
 ) -> Result<(), mcap::McapError> {
     let n = s.vehicles.len();
-    let predicted: Vec<(Vec<f64>, Vec<f64>)> = (0..=s.steps)
-        .map(|k| {
-            (
-                (0..n).map(|i| prediction.mean(k, i)).collect(),
-                (0..n).map(|i| prediction.variance(k, i)).collect(),
-            )
-        })
-        .collect();
-    for r in results {
-        for (k, (mean, var)) in predicted.iter().enumerate() {
-            rec.tracking(r.run, k as u64, &r.zeta[k], mean, var)?;
-        }
-    }
     let views = rec.views;
     for r in results.iter().filter(|r| (r.run as usize) < views) {
         for (k, z) in r.zeta.iter().enumerate() {
@@ -165,7 +211,9 @@ pub fn record_tracking(
     }
     // The ensemble beside the prediction, step by step: the simulated mean and variance over
     // the runs with a finite ζ there.
-    for (k, (mean, var)) in predicted.iter().enumerate() {
+    for k in 0..=s.steps {
+        let mean: Vec<f64> = (0..n).map(|i| prediction.mean(k, i)).collect();
+        let var: Vec<f64> = (0..n).map(|i| prediction.variance(k, i)).collect();
         let (mut m, mut v) = (vec![f64::NAN; n], vec![f64::NAN; n]);
         for i in 0..n {
             let z: Vec<f64> = results
@@ -181,9 +229,26 @@ pub fn record_tracking(
                 v[i] = mo.variance();
             }
         }
-        rec.ensemble(k as u64, results.len(), mean, var, (&m, &v))?;
+        rec.ensemble(k as u64, results.len(), &mean, &var, (&m, &v))?;
     }
     rec.finish()
+}
+
+/// Each run's first step at which SUMO did to a follower something the linear model does not
+/// (or the leader went missing): [`LinearUntil`]. The leader's own events are its motion, the
+/// model's input.
+pub fn linear_until(results: &[RunResult], steps: usize) -> LinearUntil {
+    let firsts: Vec<Option<usize>> = results
+        .iter()
+        .map(|r| {
+            events_of(r)
+                .into_iter()
+                .filter(|&(kind, _, i)| i > 0 || kind == "missing" || kind == "left_network")
+                .map(|e| e.1)
+                .min()
+        })
+        .collect();
+    LinearUntil::of(&firsts, steps)
 }
 
 /// The co-simulated runs as the simulator's statistics, compared with `prediction`; the
@@ -222,9 +287,14 @@ pub fn compare(
         .take(keep)
         .flat_map(|r| r.rows.iter().copied())
         .collect();
-    // The calibrated test's groups: every run its own up to the limit, as in `simulate`.
+    // The calibrated test's groups: every run its own up to the limit, as in `simulate`
+    // (given each run's leader, the prediction holds the runs centred on their own).
     let mut groups = GroupSums::new(results.len(), steps * n);
-    for (r, run) in results.iter().enumerate() {
+    for (r, run) in results
+        .iter()
+        .enumerate()
+        .filter(|_| !prediction.leader_conditional())
+    {
         for (k, z) in run.zeta.iter().enumerate() {
             for (i, v) in z.iter().enumerate() {
                 groups.add(r, k * n + i, *v);
@@ -255,11 +325,12 @@ pub fn compare(
     let leader = realised_leader(s, platoon, results);
     if let Some(l) = &leader {
         notes.push(format!(
-            "Leader (Lemma 2's input): SUMO did not realise the leader's profile from step {}; the prediction from the leader's recorded trajectory (mean over runs) is in prediction_realised_leader.csv and drawn beside the one from the profile; leader.csv has both trajectories",
+            "Leader (Lemma 2's input): SUMO did not realise the leader's profile from step {}; the runs are predicted from their recorded leaders, and the prediction from the profile is in prediction_profile.csv and drawn beside; leader.csv has both trajectories",
             l.departs_at
         ));
     }
     CosimOutcome {
+        linear_until: linear_until(results, steps),
         leader,
         outcome,
         departures,

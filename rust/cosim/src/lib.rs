@@ -211,11 +211,18 @@ pub fn scene_message(
         id: "leader".into(),
         length: platoon_scenario::DEFAULT_LENGTH,
         min_gap: 0.0,
+        start_gap: None,
     }];
-    members.extend(s.vehicles.iter().map(|v| Member {
-        id: format!("f{}", v.index),
-        length: v.length,
-        min_gap: v.min_gap,
+    let y = s.start_positions();
+    members.extend(s.vehicles.iter().map(|v| {
+        Member {
+            id: format!("f{}", v.index),
+            length: v.length,
+            min_gap: v.min_gap,
+            // Formed in motion: the paper frame's spacing plus the standstill gap.
+            start_gap: (s.start == platoon_scenario::Start::Cruise)
+                .then(|| v.min_gap + y[v.index - 1] - y[v.index]),
+        }
     }));
     Ok(SceneMessage {
         steps: s.steps,
@@ -241,6 +248,10 @@ pub fn scene_message(
             members,
             leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
             world,
+            depart_speed: match s.start {
+                platoon_scenario::Start::Rest => 0.0,
+                platoon_scenario::Start::Cruise => s.leader.initial_speed(),
+            },
         },
         batch: Vec::new(),
     })

@@ -256,7 +256,7 @@ pub struct EnsembleOptions {
 }
 
 /// The runs of an ensemble, in run order, recorded (states and commands; the recorder is
-/// still open for the tracking errors beside the prediction, [`crate::compare::record_tracking`]).
+/// still open for the tracking errors beside the prediction, [`crate::compare::record_run`] and [`crate::compare::record_ensemble`]).
 pub struct Ensemble {
     pub results: Vec<RunResult>,
     pub recorder: Recorder,

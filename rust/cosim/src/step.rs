@@ -11,7 +11,7 @@
 use crate::{CosimError, Departures, Row, RunResult, Timing};
 use platoon_channel::{ChannelModel, ChannelSampler};
 use platoon_control::{BlockBank, ControllerBank};
-use platoon_scenario::{Leader, Scenario, VehicleKind};
+use platoon_scenario::{Leader, Scenario, Start, VehicleKind};
 use platoon_wire::{Command, State};
 
 /// One run's controllers, channel draws and records, stepped one state at a time.
@@ -28,6 +28,8 @@ pub struct Stepper {
     remainder: Vec<BlockBank>,
     sampler: ChannelSampler,
     start: Vec<f64>,
+    /// Every member's position at `k = 0` in the paper's frame ([`Scenario::start_positions`]).
+    base: Vec<f64>,
     y_last: Vec<f64>,
     theta: Vec<f64>,
     gaps: Vec<f64>,
@@ -46,6 +48,10 @@ impl Stepper {
     pub fn new(s: &Scenario, run: u64) -> Result<Self, CosimError> {
         let n = s.vehicles.len();
         let (mut ctrl, mut remainder, mut h) = (Vec::new(), Vec::new(), Vec::new());
+        // Formed in motion: every follower's state at the cruise equilibrium.
+        let platoon = (s.start == Start::Cruise).then(|| s.platoon());
+        let base = s.start_positions();
+        let mut y_last = vec![0.0; n + 1];
         for v in &s.vehicles {
             let VehicleKind::Blocks { plant, blocks, .. } = &v.kind else {
                 return Err(CosimError::Setup(format!("follower {}: a custom F_i has no plant to hand to SUMO; co-simulation needs plant and controller", v.index)));
@@ -61,8 +67,25 @@ impl Stepper {
             let ss = g_prime
                 .realize()
                 .map_err(|e| CosimError::Setup(format!("follower {}: G'(z): {e}", v.index)))?;
-            ctrl.push(ControllerBank::new(blocks, 1));
-            remainder.push(BlockBank::new(&ss, 1));
+            let mut c = ControllerBank::new(blocks, 1);
+            let mut r = BlockBank::new(&ss, 1);
+            if let Some(p) = &platoon {
+                let x = platoon_mss::RuntimeState::split(blocks, &p.initial_state(v.index - 1));
+                c.set_state(&x);
+                y_last[v.index] = x.y_prev;
+                // SUMO integrates: G' holds the constant command that moves the vehicle by
+                // v·Ts per step, at its own equilibrium (it has no pole at 1).
+                let (_, gain) = ss.equilibrium(1.0).ok_or_else(|| {
+                    CosimError::Setup(format!(
+                        "follower {}: G'(z) has a pole at z=1, so the plant cannot cruise",
+                        v.index
+                    ))
+                })?;
+                let (xr, _) = ss.equilibrium(s.cruise_step() / gain).expect("as above");
+                r.set_state(xr.as_slice());
+            }
+            ctrl.push(c);
+            remainder.push(r);
             h.push(blocks.h);
         }
         Ok(Self {
@@ -78,7 +101,8 @@ impl Stepper {
             remainder,
             sampler: ChannelSampler::new(&s.channel, s.seed, run, 1),
             start: vec![0.0; n + 1],
-            y_last: vec![0.0; n + 1],
+            base,
+            y_last,
             theta: vec![0.0; n],
             gaps: vec![0.0; n],
             k: 0,
@@ -126,12 +150,14 @@ impl Stepper {
         if k == 0 {
             self.start.copy_from_slice(&state.position);
         }
-        // Paper frame: y_i(k) = route position minus start position.
+        // Paper frame: y_i(k) = route position minus start position, plus the start's
+        // position in the frame (0 at rest).
         let y: Vec<f64> = state
             .position
             .iter()
             .zip(&self.start)
-            .map(|(p, s0)| p - s0)
+            .zip(&self.base)
+            .map(|((p, s0), b)| p - s0 + b)
             .collect();
         for i in 0..n {
             let g = state.gap[i + 1];
@@ -297,10 +323,26 @@ mod tests {
         st.finish(None, None)
     }
 
+    /// The scene formed in motion (`[platoon] start = "cruise"`).
+    fn cruising(s: &Scenario) -> Scenario {
+        let text = format!("{}\n[platoon]\nstart = \"cruise\"\n", s.source);
+        Scenario::parse(&text, &s.path).unwrap()
+    }
+
     #[test]
     fn on_an_ideal_road_the_step_is_the_simulator() {
-        for stem in ["straight", "bursty"] {
-            let s = scene(stem);
+        for (stem, cruise) in [
+            ("straight", false),
+            ("bursty", false),
+            ("straight", true),
+            ("bursty", true),
+        ] {
+            let s = if cruise {
+                cruising(&scene(stem))
+            } else {
+                scene(stem)
+            };
+            let stem = format!("{stem}{}", if cruise { " (cruise)" } else { "" });
             let sim = platoon_sim::simulate(&s, 3, 3, &|_| {});
             for run in 0..3u64 {
                 let r = ideal_road(&s, run);

@@ -5,12 +5,13 @@
 
 pub mod analysis;
 pub mod budget;
+pub mod conditional;
 pub mod outcome;
 pub mod sweep;
 
 pub use analysis::{report, Report};
 pub use outcome::{
     broken_assumptions, check_memory, check_runs, check_sampling, simulate_and_compare,
-    DepartureKind, Outcome, Prediction, RunError, Summary, SumoDepartures, VehicleSummary,
-    DEFAULT_ALPHA,
+    DepartureKind, LinearUntil, Outcome, Prediction, RunError, Summary, SumoDepartures,
+    VehicleSummary, DEFAULT_ALPHA,
 };

@@ -7,7 +7,7 @@ use crate::budget::{check_run, memory_budget, run_prefix, time_budget, BudgetErr
 use platoon_mss::predict;
 use platoon_scenario::{Leader, Scenario};
 use platoon_sim::compare::{
-    compare, tail_growth, Comparison, Decision, Detectable, ROUNDOFF_RELATIVE,
+    compare, compare_tested, tail_growth, Comparison, Decision, Detectable, ROUNDOFF_RELATIVE,
 };
 use platoon_sim::{simulate, SimResult};
 use serde::Serialize;
@@ -154,6 +154,51 @@ pub struct Summary {
     /// SUMO draws) or `"per-run"` (each run its own), from `sumo.traffic`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub traffic: Option<&'static str>,
+    /// Whether each run was predicted given its own recorded leader (a leader driven by SUMO,
+    /// or a profile SUMO did not realise): the curves are then the mixture over the runs, and
+    /// the test centres each run on its own prediction (`docs/leader-conditional.md`).
+    pub leader_conditional: bool,
+    /// A co-simulation: per run, up to which step it was the linear model given its leader.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub linear_until: Option<LinearUntil>,
+}
+
+/// Per run, the first step at which SUMO did something to a follower that the linear model
+/// does not (any kind of `sumo_departures` on vehicles 1..N, or the leader going missing):
+/// before it, the run is the linear model given its leader, and the prediction is exact there.
+/// The leader's own events are not departures: it is the model's input.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinearUntil {
+    /// `steps` (the horizon plus one) for a run that was linear throughout.
+    pub per_run: Vec<usize>,
+    /// The earliest over the runs: every run is the linear model before it.
+    pub first_step: usize,
+    /// Of the run-steps before `first_step`, and from it on, the fraction that were linear.
+    pub fraction_before: f64,
+    pub fraction_after: f64,
+}
+
+impl LinearUntil {
+    /// From each run's first non-linear step (`None`: linear throughout) over `steps` steps.
+    pub fn of(firsts: &[Option<usize>], steps: usize) -> Self {
+        let per_run: Vec<usize> = firsts
+            .iter()
+            .map(|f| f.unwrap_or(steps).min(steps))
+            .collect();
+        let first_step = per_run.iter().copied().min().unwrap_or(steps);
+        let after = ((steps - first_step) * per_run.len()) as f64;
+        let linear_after: usize = per_run.iter().map(|&u| u - first_step).sum();
+        Self {
+            fraction_before: if first_step == 0 { f64::NAN } else { 1.0 },
+            fraction_after: if after == 0.0 {
+                f64::NAN
+            } else {
+                linear_after as f64 / after
+            },
+            per_run,
+            first_step,
+        }
+    }
 }
 
 /// [`Detectable`] and its sentence.
@@ -225,6 +270,8 @@ pub struct Outcome {
     /// The vehicles compared and tested (those whose prediction is exact); the others are
     /// simulated only.
     pub prefix: Prefix,
+    /// Whether each run was predicted given its own recorded leader ([`crate::conditional`]).
+    pub leader_conditional: bool,
 }
 
 /// Simulation and comparison. `progress` is called with the number of runs done. The
@@ -250,16 +297,21 @@ pub fn simulate_and_compare(
 /// the kurtosis growth per vehicle.
 #[derive(Clone)]
 pub struct Prediction {
-    rep: Report,
+    pub(crate) rep: Report,
     /// The vehicles whose moments are exact (all, or the leading ones: [`Prefix`]); `pred`
     /// holds those.
-    prefix: Prefix,
-    pred: platoon_mss::Moments,
-    growth: Vec<f64>,
+    pub(crate) prefix: Prefix,
+    /// The ensemble's curves: Lemma 2 for one leader, or the mixture over the runs of their
+    /// leader-conditional predictions ([`crate::conditional`]).
+    pub(crate) pred: platoon_mss::Moments,
+    pub(crate) growth: Vec<f64>,
     /// The calibrated test's family-wise level, and the seed of its resamples (the
     /// scenario's, so the same seed gives the same conclusion).
-    alpha: f64,
-    seed: u64,
+    pub(crate) alpha: f64,
+    pub(crate) seed: u64,
+    /// Given each run's recorded leader: the runs centred on their own predictions, which the
+    /// test decides on, in place of the moments about `pred`.
+    pub(crate) conditional: Option<std::sync::Arc<crate::conditional::Centred>>,
 }
 
 /// The calibrated test's default family-wise false-rejection rate (`--alpha`).
@@ -270,13 +322,19 @@ impl Prediction {
         Self::with_leader(s, platoon, &s.leader_trajectory())
     }
 
-    /// The prediction for a given leader trajectory `y0(k)` (a recorded one, for a leader
-    /// driven by SUMO).
+    /// The prediction for a given leader trajectory `y0(k)`, the same for every run.
     pub fn with_leader(s: &Scenario, platoon: &platoon_mss::Platoon, y0: &[f64]) -> Self {
+        let mut p = Self::theory(s, platoon, y0.len());
+        let exact = platoon.prefix(p.prefix.vehicles.max(1));
+        p.pred = predict(&exact, y0, &|_| {}).expect("within the exact prefix");
+        p
+    }
+
+    /// Everything but the curves: the analysis, the exact prefix for `steps` steps and the
+    /// kurtosis growth.
+    pub(crate) fn theory(s: &Scenario, platoon: &platoon_mss::Platoon, steps: usize) -> Self {
         let (mut rep, an, st) = report(s);
-        let prefix = run_prefix(platoon, y0.len());
-        let exact = platoon.prefix(prefix.vehicles.max(1));
-        let pred = predict(&exact, y0, &|_| {}).expect("within the exact prefix");
+        let prefix = run_prefix(platoon, steps);
         let r2: Vec<_> = an.vehicles.iter().map(|v| v.rho_second_moment).collect();
         let r4 = platoon_mss::fourth_moment_radii(platoon);
         for (v, r) in rep.vehicles.iter_mut().zip(&r4) {
@@ -291,11 +349,18 @@ impl Prediction {
         Self {
             rep,
             prefix,
-            pred,
+            pred: platoon_mss::Moments::from_points(platoon.len(), Vec::new()),
             growth,
             alpha: DEFAULT_ALPHA,
             seed: s.seed,
+            conditional: None,
         }
+    }
+
+    /// Whether the test centres each run on its own prediction given its recorded leader
+    /// ([`Self::given_leaders`]).
+    pub fn leader_conditional(&self) -> bool {
+        self.conditional.is_some()
     }
 
     /// The same prediction with every variance multiplied by `factor`: a wrong prediction, for
@@ -344,17 +409,32 @@ impl Prediction {
     }
 
     /// The simulated statistics (linear model or SUMO) against this prediction.
-    pub fn compare(self, sim: SimResult) -> Outcome {
-        let cmp = compare(
-            &sim,
-            &|k, i| self.point(k, i),
-            &self.growth,
-            self.alpha,
-            self.seed,
-        );
+    pub fn compare(self, mut sim: SimResult) -> Outcome {
+        let cmp = match &self.conditional {
+            None => compare(
+                &sim,
+                &|k, i| self.point(k, i),
+                &self.growth,
+                self.alpha,
+                self.seed,
+            ),
+            Some(c) => {
+                // The test decides on the runs centred on their own predictions.
+                sim.groups = c.groups.clone();
+                compare_tested(
+                    &sim,
+                    &|k, i| self.point(k, i),
+                    &|k, i| c.point(k, i, self.prefix.vehicles),
+                    &self.growth,
+                    self.alpha,
+                    self.seed,
+                )
+            }
+        };
         Outcome {
             sim,
             cmp,
+            leader_conditional: self.conditional.is_some(),
             rep: self.rep,
             growth: self.growth,
             prefix: self.prefix,
@@ -381,6 +461,7 @@ impl Summary {
             rep,
             growth,
             prefix,
+            leader_conditional,
         } = o;
         let mut assumptions = broken_assumptions(s, rep);
         assumptions.extend(extra);
@@ -439,6 +520,8 @@ impl Summary {
             assumptions,
             sumo_departures: None,
             traffic: None,
+            leader_conditional: *leader_conditional,
+            linear_until: None,
         }
     }
 }

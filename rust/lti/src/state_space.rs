@@ -21,6 +21,20 @@ impl StateSpace {
         self.c.dot(&x.transpose()) + self.d * u
     }
 
+    /// The equilibrium under the constant input `u`, `x = (I − A)^-1 B u`, and its output
+    /// `C x + D u`; `None` when `A` has an eigenvalue at 1 (no such equilibrium).
+    pub fn equilibrium(&self, u: f64) -> Option<(DVector<f64>, f64)> {
+        let n = self.order();
+        if n == 0 {
+            return Some((DVector::zeros(0), self.d * u));
+        }
+        let x = (DMatrix::<f64>::identity(n, n) - &self.a)
+            .lu()
+            .solve(&(&self.b * u))?;
+        let y = self.output(&x, u);
+        Some((x, y))
+    }
+
     /// Advance the state by one step in place.
     pub fn advance(&self, x: &mut DVector<f64>, u: f64) {
         let next = &self.a * &*x + &self.b * u;

@@ -22,6 +22,8 @@ pub struct Lemma1 {
     pub d_v: DVector<f64>,
     /// `P_Θ` expanded to the stacked channel input.
     pub p_theta_v: DMatrix<f64>,
+    /// The stacked deterministic initial state `x(0)` (zero at rest).
+    pub x0: DVector<f64>,
 }
 
 /// Where each block starts when blocks of sizes `dims` are stacked.
@@ -81,6 +83,11 @@ pub fn lemma1(platoon: &Platoon) -> Lemma1 {
             p_theta_v.view_mut((ov[i], ov[j]), (nv[i], nv[j])).fill(q);
         }
     }
+    let mut x0 = DVector::zeros(tx);
+    for i in 0..n {
+        x0.rows_mut(ox[i], nx[i])
+            .copy_from(&platoon.initial_state(i));
+    }
     Lemma1 {
         a,
         b,
@@ -90,6 +97,7 @@ pub fn lemma1(platoon: &Platoon) -> Lemma1 {
         c_v,
         d_v,
         p_theta_v,
+        x0,
     }
 }
 
@@ -146,7 +154,7 @@ impl Lemma1 {
     /// Lemma 2 with full matrices: `(E ζ(k), diag P_ζ(k))` for `k = 0..y0.len()-1`.
     pub fn moments(&self, y0: &[f64]) -> Vec<(DVector<f64>, DVector<f64>)> {
         let n = self.a.nrows();
-        let mut mu = DVector::zeros(n);
+        let mut mu = self.x0.clone();
         let mut p = DMatrix::zeros(n, n);
         let mut out = Vec::with_capacity(y0.len());
         for &y in y0 {

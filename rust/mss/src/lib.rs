@@ -38,5 +38,5 @@ pub use platoon::{Platoon, PlatoonError};
 pub use stationary::{
     stationary, stationary_within, LimitReason, Stationary, StationaryBudget, VarianceLimit,
 };
-pub use vehicle::{ModelError, Strategy, VehicleBlocks, VehicleModel};
+pub use vehicle::{ModelError, RuntimeState, Strategy, VehicleBlocks, VehicleModel};
 pub use zeros::ZeroCount;

@@ -63,6 +63,16 @@ impl Moments {
         }
     }
 
+    /// Moments from their points, step-major (`points[k * vehicles + i]`): predictions
+    /// assembled from others, such as the mixture over runs of the leader-conditional ones.
+    pub fn from_points(vehicles: usize, points: Vec<Point>) -> Self {
+        Self {
+            vehicles,
+            steps: points.len() / vehicles.max(1),
+            points,
+        }
+    }
+
     /// `E ζ_i(k)`, vehicle `i` 0-based.
     pub fn mean(&self, k: usize, i: usize) -> f64 {
         self.points[k * self.vehicles + i].mean
@@ -265,7 +275,8 @@ fn predict_bernoulli(
     let mut p = SymBlocks::zeros(&dims);
     let mut next = SymBlocks::zeros(&dims);
     let mut pos = PositionCov::zeros(&dims);
-    let mut m: Vec<DVector<f64>> = dims.iter().map(|&d| DVector::zeros(d)).collect();
+    // The initial state is deterministic: the mean at it, the covariance zero.
+    let mut m: Vec<DVector<f64>> = (0..n).map(|i| platoon.initial_state(i)).collect();
     let mut row = vec![Point::default(); n];
     let mut y_prev = vec![0.0; n];
     let mut g: Vec<Vec<f64>> = dims.iter().map(|&d| vec![0.0; d]).collect();

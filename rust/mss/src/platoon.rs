@@ -25,6 +25,8 @@ pub enum PlatoonError {
     CovarianceEntry { i: usize, j: usize, value: f64 },
     #[error("{expected} vehicles but Markov chains for {got} links")]
     ChainCount { expected: usize, got: usize },
+    #[error("vehicle {vehicle}'s loop has no equilibrium at a constant speed (it cannot follow a predecessor at constant speed with zero tracking error even with perfect links), so it cannot start cruising")]
+    NoCruise { vehicle: usize },
 }
 
 /// Per-vehicle terms that every structured computation uses.
@@ -55,6 +57,9 @@ pub struct Platoon {
     /// marginals, and every result is computed for the Markov jump linear system
     /// ([`crate::markov`]).
     markov: Option<MarkovLinks>,
+    /// The deterministic initial state `x_i(0)` of every follower; `None`: all zero (the
+    /// platoon at rest, the paper's start).
+    initial: Option<Vec<DVector<f64>>>,
 }
 
 impl Platoon {
@@ -120,6 +125,7 @@ impl Platoon {
             model_id,
             n_models,
             markov: None,
+            initial: None,
         })
     }
 
@@ -161,6 +167,12 @@ impl Platoon {
     /// since a vehicle's tracking error depends only on the vehicles and links ahead of it.
     pub fn prefix(&self, k: usize) -> Self {
         let k = k.clamp(1, self.len());
+        let mut out = self.prefix_models(k);
+        out.initial = self.initial.as_ref().map(|x| x[..k].to_vec());
+        out
+    }
+
+    fn prefix_models(&self, k: usize) -> Self {
         let vehicles = self.vehicles[..k].to_vec();
         match &self.markov {
             Some(links) => {
@@ -178,6 +190,39 @@ impl Platoon {
             None => Self::new(vehicles, self.p[..k].to_vec(), self.p_theta.prefix(k))
                 .expect("a prefix of a valid platoon"),
         }
+    }
+
+    /// The same platoon formed in motion: every follower starts at the ideal loop's cruise
+    /// equilibrium ([`VehicleModel::cruise_state`]) behind a leader at `y_0(k) = s k` from
+    /// `y_0(0) = 0` (`s = v Ts`, the leader's initial displacement per step), each behind its
+    /// predecessor's equilibrium position. Lemma 2 then starts from this deterministic state:
+    /// the mean at `x̄`, the covariance at zero.
+    pub fn cruising(mut self, s: f64) -> Result<Self, PlatoonError> {
+        let mut c = 0.0;
+        let mut states = Vec::with_capacity(self.len());
+        for (i, f) in self.vehicles.iter().enumerate() {
+            let x = f
+                .cruise_state(c, s)
+                .ok_or(PlatoonError::NoCruise { vehicle: i + 1 })?;
+            c = f.c_y.dot(&x.transpose());
+            states.push(x);
+        }
+        self.initial = Some(states);
+        Ok(self)
+    }
+
+    /// `x_i(0)` of follower `i` (0-based): zero at rest, the cruise equilibrium for a platoon
+    /// formed in motion ([`Self::cruising`]).
+    pub fn initial_state(&self, i: usize) -> DVector<f64> {
+        match &self.initial {
+            Some(x) => x[i].clone(),
+            None => DVector::zeros(self.vehicles[i].n_x()),
+        }
+    }
+
+    /// Whether the platoon starts away from rest ([`Self::cruising`]).
+    pub fn starts_cruising(&self) -> bool {
+        self.initial.is_some()
     }
 
     /// Number of followers `N`.

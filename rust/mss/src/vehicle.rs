@@ -449,6 +449,79 @@ impl VehicleModel {
     pub fn beta(&self, p: f64) -> DVector<f64> {
         (&self.b * &self.d_v) * p
     }
+
+    /// The state at which the ideal loop (every packet arrives: `α_i`, `β_i` at `p = 1`)
+    /// cruises behind a predecessor at `y_{i-1}(k) = c + s k`: the `x̄` of the affine
+    /// solution `x(k) = x̄ + k w` with `ζ_i ≡ 0` and `y_i(k) = C_y x(k)` advancing by `s` per
+    /// step (docs/leader-conditional.md, "Platoons formed in motion"). Substituting into
+    /// `x(k+1) = α x(k) + β y_{i-1}(k)` for every `k`:
+    ///
+    /// ```text
+    /// (I − α) w = β s,   (I − α) x̄ + w = β c,   C_ζ w + D_ζ s = 0,   C_ζ x̄ + D_ζ c = 0,   C_y w = s
+    /// ```
+    ///
+    /// solved together (least squares, minimum norm: `α` has eigenvalues at 1, the
+    /// integrators). `None` when no exact solution exists (the residual exceeds the round-off
+    /// of the terms: `2^12 ε` of `‖M‖ ‖z‖ + ‖r‖`): the loop cannot hold a constant speed with
+    /// zero tracking error.
+    pub fn cruise_state(&self, c: f64, s: f64) -> Option<DVector<f64>> {
+        let n = self.n_x();
+        let alpha = self.alpha(1.0);
+        let beta = self.beta(1.0);
+        let i_a = DMatrix::<f64>::identity(n, n) - &alpha;
+        let rows = 2 * n + 3;
+        let mut m = DMatrix::<f64>::zeros(rows, 2 * n);
+        let mut r = DVector::<f64>::zeros(rows);
+        m.view_mut((0, n), (n, n)).copy_from(&i_a);
+        r.rows_mut(0, n).copy_from(&(&beta * s));
+        m.view_mut((n, 0), (n, n)).copy_from(&i_a);
+        m.view_mut((n, n), (n, n))
+            .copy_from(&DMatrix::<f64>::identity(n, n));
+        r.rows_mut(n, n).copy_from(&(&beta * c));
+        for j in 0..n {
+            m[(2 * n, n + j)] = self.c_zeta[j];
+            m[(2 * n + 1, j)] = self.c_zeta[j];
+            m[(2 * n + 2, n + j)] = self.c_y[j];
+        }
+        r[2 * n] = -self.d_zeta * s;
+        r[2 * n + 1] = -self.d_zeta * c;
+        r[2 * n + 2] = s;
+        let svd = m.clone().svd(true, true);
+        let z = svd.solve(&r, f64::EPSILON * 4.0 * rows as f64).ok()?;
+        let residual = (&m * &z - &r).norm();
+        let scale = m.norm() * z.norm() + r.norm();
+        (residual <= ROUNDOFF * scale).then(|| z.rows(0, n).into_owned())
+    }
+}
+
+/// The relative round-off an equilibrium's residual may have: `2^12 ε`, the bound the whole
+/// project uses for a computed quantity against the size of the terms it came from
+/// (`platoon_sim::compare::ROUNDOFF_RELATIVE`).
+const ROUNDOFF: f64 = 4096.0 * f64::EPSILON;
+
+/// A named strategy's state `x` of `F_i` split as the runtime controller holds it: the plant
+/// state `x_G`, the own previous position `y_i(k-1)`, the controller state `x_K` and the
+/// strategy's memories (`ŷ(k-1)`, `ŷ(k-2)` or `ê(k-1)`, `u(k-1)`, in that order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RuntimeState {
+    pub plant: Vec<f64>,
+    pub y_prev: f64,
+    pub controller: Vec<f64>,
+    pub memories: Vec<f64>,
+}
+
+impl RuntimeState {
+    /// `x` in the layout `[x_G, y(k-1), x_K, memories]` of [`VehicleModel::from_blocks`].
+    pub fn split(blocks: &VehicleBlocks, x: &DVector<f64>) -> Self {
+        let l = Layout::new(blocks);
+        assert_eq!(x.len(), l.n, "a state of this vehicle's F_i");
+        Self {
+            plant: x.rows(0, l.ng).iter().copied().collect(),
+            y_prev: x[l.my],
+            controller: x.rows(l.xk, l.nk).iter().copied().collect(),
+            memories: x.rows(l.mem, l.n - l.mem).iter().copied().collect(),
+        }
+    }
 }
 
 #[cfg(test)]

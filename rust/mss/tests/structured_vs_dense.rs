@@ -183,6 +183,58 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    /// A platoon formed in motion: Lemma 2 from the cruise equilibrium, block recursion
+    /// against the dense one started at the same stacked `x(0)`, for a leader that cruises and
+    /// then brakes. Tolerances as for the start from rest.
+    #[test]
+    fn cruise_start_moments_match_dense(pars in prop::collection::vec(params(), 2..4), gap in 0.0f64..1.0, v in 5.0f64..35.0) {
+        let pl = platoon(&pars, gap).cruising(v).unwrap();
+        let steps = 80;
+        let mut y0 = vec![0.0; steps];
+        let mut speed = v;
+        for k in 1..steps {
+            y0[k] = y0[k - 1] + speed;
+            if k > 30 {
+                speed = (speed - 0.8f64).max(0.0);
+            }
+        }
+        let got = predict(&pl, &y0, &|_| {}).expect("Bernoulli links");
+        let want = lemma1(&pl).moments(&y0);
+        let scale_m = want.iter().map(|(m, _)| m.amax()).fold(1.0, f64::max);
+        let scale_v = want.iter().map(|(_, v)| v.amax()).fold(1.0, f64::max);
+        for (k, (m, var)) in want.iter().enumerate() {
+            for i in 0..pl.len() {
+                prop_assert!((got.mean(k, i) - m[i]).abs() <= 1e-9 * scale_m, "mean k={k} i={i}");
+                prop_assert!((got.variance(k, i) - var[i]).abs() <= 1e-8 * scale_v, "var k={k} i={i}: {} vs {}", got.variance(k, i), var[i]);
+            }
+        }
+    }
+
+    /// The cruise equilibrium is one: with every packet arriving (`p = 1`) and the leader at
+    /// constant speed, the platoon stays there, `ζ_i(k) = 0` to the round-off of its terms
+    /// (`mean_scale`, 2^12 ε of it) and no variance; at scales 1e-3 to 1e3 of the speed.
+    #[test]
+    fn a_cruising_platoon_with_perfect_links_stays_at_equilibrium(mut pars in prop::collection::vec(params(), 1..4), v in 5.0f64..35.0, scale in prop::sample::select(vec![1e-3, 1.0, 1e3])) {
+        for x in &mut pars {
+            x.p = 1.0;
+        }
+        let s = v * scale;
+        let pl = platoon(&pars, 0.0).cruising(s).unwrap();
+        let y0: Vec<f64> = (0..120).map(|k| s * k as f64).collect();
+        let got = predict(&pl, &y0, &|_| {}).unwrap();
+        for k in 0..y0.len() {
+            for i in 0..pl.len() {
+                let p = got.point(k, i);
+                prop_assert!(p.mean.abs() <= 4096.0 * f64::EPSILON * p.mean_scale, "k={k} i={i}: {} (scale {})", p.mean, p.mean_scale);
+                prop_assert!(p.variance == 0.0);
+            }
+        }
+    }
+}
+
 /// The homogeneous example of section 5.2 with the corrected controller (NOTES.md item 1):
 /// per vehicle `ρ(α) = 0.85541`, `ρ(α ⊗ α + δ) = 0.84905`, two zeros at 1 in `M_a` and `M_b`.
 #[test]

@@ -37,7 +37,8 @@ impl Leader {
         }
     }
 
-    fn initial_speed(&self) -> f64 {
+    /// The leader's speed at `k = 0` [m/s]: a cruise start's speed ([`crate::Start`]).
+    pub fn initial_speed(&self) -> f64 {
         match self {
             Leader::Constant { speed } => *speed,
             Leader::Sumo { nominal_speed } => *nominal_speed,

@@ -62,6 +62,30 @@ pub struct Scenario {
     pub sumo: Option<SumoScene>,
     /// What `platoon check` expects (`[expect]`; empty without the table).
     pub expect: Expect,
+    /// How the platoon starts (`[platoon] start`).
+    pub start: Start,
+}
+
+/// `[platoon] start`: how the platoon is formed at `k = 0`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Start {
+    /// Every follower standing at its standstill gap, every state zero: the paper's start.
+    #[default]
+    Rest,
+    /// Formed in motion, as real platoons (and Plexe) are: every follower at the leader's
+    /// initial speed `v`, at the equilibrium gap of the spacing policy (`min_gap + h v`), its
+    /// controller at equilibrium ([`platoon_mss::Platoon::cruising`]).
+    Cruise,
+}
+
+impl Start {
+    /// The name in the scenario file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Start::Rest => "rest",
+            Start::Cruise => "cruise",
+        }
+    }
 }
 
 /// The longest platoon a file may describe. The model alone holds about 4 kB per follower
@@ -121,7 +145,39 @@ impl Scenario {
 
     /// The platoon of Lemma 1; over Markov-modulated links, the Markov jump linear system
     /// (its `p_i` and `P_Θ` are the chains' stationary marginals).
+    /// Formed in motion (`[platoon] start = "cruise"`), it starts at the cruise equilibrium
+    /// for the leader's initial speed.
     pub fn platoon(&self) -> Platoon {
+        let p = self.platoon_at_rest();
+        match self.start {
+            Start::Rest => p,
+            Start::Cruise => p
+                .cruising(self.cruise_step())
+                .expect("validated scenarios can start cruising"),
+        }
+    }
+
+    /// Every member's position at `k = 0` in the paper's frame, the leader first at 0: all
+    /// zero at rest; formed in motion, each follower `h_i v Ts` behind its predecessor's
+    /// (the cruise equilibrium's `C_y x̄_i`), so that the real gap at insertion is
+    /// `min_gap + h v`.
+    pub fn start_positions(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.vehicles.len() + 1];
+        if self.start == Start::Cruise {
+            let p = self.platoon();
+            for (i, v) in self.vehicles.iter().enumerate() {
+                out[i + 1] = v.model.c_y.dot(&p.initial_state(i).transpose());
+            }
+        }
+        out
+    }
+
+    /// The leader's displacement per step at `k = 0`, `v Ts`: what a cruise start holds.
+    pub fn cruise_step(&self) -> f64 {
+        self.leader.initial_speed() * self.step_length
+    }
+
+    fn platoon_at_rest(&self) -> Platoon {
         let models = || self.vehicles.iter().map(|v| v.model.clone()).collect();
         if let ChannelModel::Markov { links, .. } = &self.channel {
             return Platoon::markov(models(), links.clone())
@@ -302,7 +358,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         cache = Some((*e, tau, veh.clone()));
         vehicles.push(veh);
     }
-    Ok(Scenario {
+    Scenario {
         name,
         description: raw.description,
         path: path.to_path_buf(),
@@ -318,7 +374,70 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
             Some(s) => Some(validate_sumo(src, s, path)?),
         },
         expect: expect::validate_expect(src, raw.expect.as_ref())?,
-    })
+        start: Start::Rest,
+    }
+    .with_start(
+        src,
+        raw.platoon.as_ref(),
+        raw.sumo
+            .as_ref()
+            .and_then(|s| span(&s.get_ref().depart_pos)),
+    )
+}
+
+impl Scenario {
+    /// `[platoon] start`, checked: a cruise start needs every loop to have a cruise
+    /// equilibrium.
+    fn with_start(
+        mut self,
+        src: &Source,
+        raw: Option<&Spanned<raw::RawPlatoon>>,
+        depart_pos: Option<std::ops::Range<usize>>,
+    ) -> Result<Self, ScenarioError> {
+        let Some(start) = raw.and_then(|p| p.get_ref().start.as_ref()) else {
+            return Ok(self);
+        };
+        self.start = match start.get_ref().as_str() {
+            "rest" => Start::Rest,
+            "cruise" => Start::Cruise,
+            other => {
+                return Err(src.error(
+                    span(start),
+                    "platoon.start",
+                    format!("\"{other}\": expected \"rest\" or \"cruise\""),
+                ))
+            }
+        };
+        if self.start == Start::Cruise {
+            if let Err(e) = self.platoon_at_rest().cruising(self.cruise_step()) {
+                return Err(src.error(span(start), "platoon.start", e.to_string()));
+            }
+            if let Some(sumo) = &self.sumo {
+                // Formed in motion, the platoon is inserted with the spacing policy's gaps:
+                // its last follower must still be on the route.
+                let y = self.start_positions();
+                let mut back = 0.0;
+                let mut ahead = DEFAULT_LENGTH;
+                for v in &self.vehicles {
+                    back += ahead + v.min_gap + y[v.index - 1] - y[v.index];
+                    ahead = v.length;
+                }
+                if back > sumo.depart_pos {
+                    return Err(src.error(
+                        depart_pos,
+                        "sumo.depart_pos",
+                        format!(
+                            "the platoon formed in motion (platoon.start = \"cruise\") is {back:.1} m long at insertion, with the spacing policy's gaps min_gap + h v at v = {:.2} m/s, but sumo.depart_pos = {} puts the leader's front only {} m into the route: set depart_pos to at least {back:.1}",
+                            self.leader.initial_speed(),
+                            sumo.depart_pos,
+                            sumo.depart_pos
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(self)
+    }
 }
 
 fn matrix(

@@ -16,6 +16,14 @@ pub struct RawScenario {
     pub channels: Option<Spanned<RawChannels>>,
     pub sumo: Option<Spanned<RawSumo>>,
     pub expect: Option<Spanned<RawExpect>>,
+    pub platoon: Option<Spanned<RawPlatoon>>,
+}
+
+/// The `[platoon]` table: how the platoon starts.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlatoon {
+    pub start: Option<Spanned<String>>,
 }
 
 /// The `[expect]` table: what `platoon check` compares with.

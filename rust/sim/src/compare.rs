@@ -379,6 +379,22 @@ pub fn compare(
     alpha: f64,
     seed: u64,
 ) -> Comparison {
+    compare_tested(sim, predicted, predicted, tail_growth, alpha, seed)
+}
+
+/// [`compare`] where the calibrated test's group sums (`sim.groups`) are of values other than
+/// the ones `predicted` describes, and `tested(k, i)` is their prediction: runs centred each on
+/// its own prediction given its leader (`ζ_r − μ_r`, tested against mean 0 and the average of
+/// the runs' variances), while `predicted` is the ensemble's (the mixture over the runs), which
+/// the simulated moments, the intervals and the coverage are compared with.
+pub fn compare_tested(
+    sim: &SimResult,
+    predicted: &dyn Fn(usize, usize) -> Predicted,
+    tested: &dyn Fn(usize, usize) -> Predicted,
+    tail_growth: &[f64],
+    alpha: f64,
+    seed: u64,
+) -> Comparison {
     let (steps, n) = (sim.steps, sim.vehicles);
     let limit = (sim.runs as f64 / TAIL_RUNS_PER_KURTOSIS).max(1.0).ln();
     let mut points = Vec::with_capacity(steps * n);
@@ -462,10 +478,11 @@ pub fn compare(
     let with_data = || points.iter().filter(|p| p.has_data && p.has_prediction);
     let mean_coverage = frac(&mut with_data().map(|p| p.mean_covered));
     let variance_coverage = frac(&mut with_data().map(|p| p.variance_covered));
-    let mean: Vec<f64> = points.iter().map(|p| p.predicted_mean).collect();
-    let variance: Vec<f64> = points.iter().map(|p| p.predicted_variance).collect();
+    let at: Vec<Predicted> = (0..steps * n).map(|p| tested(p / n, p % n)).collect();
+    let mean: Vec<f64> = at.iter().map(|p| p.mean).collect();
+    let variance: Vec<f64> = at.iter().map(|p| p.variance).collect();
     let upper: Vec<bool> = points.iter().map(|p| p.tail_limited).collect();
-    let roundoff: Vec<Roundoff> = points.iter().map(|p| p.roundoff).collect();
+    let roundoff: Vec<Roundoff> = at.iter().map(Roundoff::of).collect();
     let test = crate::check::test(
         &sim.groups,
         &crate::check::Predictions {

@@ -118,6 +118,8 @@ struct Setup<'a> {
     model: ChannelModel,
     /// The calibrated test's grouping of runs (no sums): each batch fills its share.
     groups: check::GroupSums,
+    /// Every follower's `x_i(0)` where the platoon starts away from rest.
+    initial: Option<Vec<DVector<f64>>>,
 }
 
 /// What one batch gives back: per-point moments, kept rows, the group sums of its runs.
@@ -221,6 +223,26 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
     let mut sampler = ChannelSampler::new(&setup.model, s.seed, first_run, lanes);
     let mut pos = vec![0.0; n * lanes];
     let mut last = vec![0.0; n * lanes];
+    if let Some(x0) = &setup.initial {
+        for (i, (d, x)) in dyn_.iter_mut().zip(x0).enumerate() {
+            match (d, &s.vehicles[i].kind) {
+                (
+                    Dynamics::Blocks {
+                        controller, plant, ..
+                    },
+                    VehicleKind::Blocks { blocks, .. },
+                ) => {
+                    let rs = platoon_mss::RuntimeState::split(blocks, x);
+                    controller.set_state(&rs);
+                    plant.set_state(&rs.plant);
+                    last[i * lanes..(i + 1) * lanes].fill(rs.y_prev);
+                }
+                // A given F_i computes ζ from its own state.
+                (Dynamics::Custom(c), _) => c.x.iter_mut().for_each(|xl| xl.copy_from(x)),
+                _ => unreachable!("a vehicle's dynamics follow its kind"),
+            }
+        }
+    }
     let kept = keep.saturating_sub(first_run).min(lanes as u64) as usize;
     let mut vo = VehicleOut {
         keep: kept > 0,
@@ -328,11 +350,20 @@ pub fn simulate(
     let y0 = scenario.leader_trajectory();
     let steps = y0.len();
     let mut groups = check::GroupSums::new(runs, steps * n);
+    // A platoon formed in motion starts every run at its cruise equilibrium.
+    let initial = match scenario.start {
+        platoon_scenario::Start::Rest => None,
+        platoon_scenario::Start::Cruise => {
+            let platoon = scenario.platoon();
+            Some((0..n).map(|i| platoon.initial_state(i)).collect())
+        }
+    };
     let setup = Setup {
         scenario,
         y0,
         model: scenario.channel.clone(),
         groups: groups.layout(),
+        initial,
     };
     let batches = runs.div_ceil(LANES);
     let mut total = vec![Moments::default(); steps * n];

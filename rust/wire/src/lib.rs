@@ -497,6 +497,10 @@ pub struct Scene {
     /// sends version-1 states, smaller and cheaper (only runs with views need it).
     #[serde(default)]
     pub world: bool,
+    /// Every member's speed at insertion [m/s]: 0 at rest, the leader's initial speed for a
+    /// platoon formed in motion.
+    #[serde(default)]
+    pub depart_speed: f64,
 }
 
 /// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.
@@ -528,6 +532,10 @@ pub struct Member {
     pub length: f64,
     /// Standstill gap to the vehicle ahead [m].
     pub min_gap: f64,
+    /// The gap to the vehicle ahead at insertion [m]: `min_gap` for a platoon at rest, the
+    /// spacing policy's `min_gap + h v` for one formed in motion. Absent: `min_gap`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_gap: Option<f64>,
 }
 
 /// The bridge process's exit codes, which the controller reads to tell a scene SUMO cannot

@@ -30,6 +30,8 @@ pub struct DenseMjls {
     pub d_zeta: f64,
     /// `arrival[link][state]`.
     pub arrival: Vec<Vec<f64>>,
+    /// The stacked deterministic initial state (zero at rest).
+    pub x0: DVector<f64>,
 }
 
 impl DenseMjls {
@@ -101,7 +103,13 @@ impl DenseMjls {
                 .collect();
             (modes, t, pi)
         };
+        let mut x0 = DVector::zeros(total);
+        for i in 0..n {
+            x0.rows_mut(off[i], dims[i])
+                .copy_from(&platoon.initial_state(i));
+        }
         Self {
+            x0,
             modes,
             transition,
             stationary,
@@ -167,7 +175,7 @@ impl DenseMjls {
     }
 
     /// Lemma 2 on the product chain, raw per-mode moments: `(mean, variance)` of `ζ_i(k)`,
-    /// step-major. All states zero, chains stationary at `k = 0`.
+    /// step-major. The states at `x0`, chains stationary at `k = 0`.
     pub fn moments(&self, y0: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let (m, d) = (self.modes.len(), self.a0.nrows());
         let n = self.c_zeta.nrows();
@@ -195,8 +203,9 @@ impl DenseMjls {
             (a, noise)
         };
         let ops: Vec<_> = (0..m).map(aug).collect();
-        let mut q: Vec<DVector<f64>> = vec![DVector::zeros(d); m];
-        let mut big: Vec<DMatrix<f64>> = vec![DMatrix::zeros(d, d); m];
+        let mut q: Vec<DVector<f64>> = (0..m).map(|s| &self.x0 * self.stationary[s]).collect();
+        let xx = &self.x0 * self.x0.transpose();
+        let mut big: Vec<DMatrix<f64>> = (0..m).map(|s| &xx * self.stationary[s]).collect();
         let mut cz = DMatrix::zeros(n, d + 1);
         cz.view_mut((0, 0), (n, d)).copy_from(&self.c_zeta);
         cz[(0, d)] = self.d_zeta;

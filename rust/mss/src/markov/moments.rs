@@ -948,8 +948,18 @@ pub fn predict_each(
         platoon,
         links,
         kv: &eng.kv,
+        // A deterministic initial state, the chains at their stationary law:
+        // `q_v(s) = π_s x_v(0)`, and the deviation's moments zero.
         q: (0..n)
-            .map(|v| vec![0.0; eng.dims[v] * links.chain_of(v).states()])
+            .map(|v| {
+                let x0 = platoon.initial_state(v);
+                links
+                    .chain_of(v)
+                    .stationary()
+                    .iter()
+                    .flat_map(|p| x0.iter().map(move |x| p * x))
+                    .collect()
+            })
             .collect(),
     };
     let mut st = eng.zero_state();
