@@ -211,8 +211,8 @@ fn cosim_input_errors() {
 }
 
 /// The motorway scene: background traffic, an on-ramp, the leader driven by SUMO and the
-/// vehicle limits on. The run completes, and the report states how SUMO differs from the
-/// linear model.
+/// vehicle limits on, the platoon formed in motion. The run completes, predicted given each
+/// run's leader, and the report says up to which step each run was the linear model.
 #[test]
 fn motorway_reports_its_departures_from_the_model() {
     let _ = python();
@@ -226,15 +226,17 @@ fn motorway_reports_its_departures_from_the_model() {
     let file = root().join("sumo_scenarios/motorway/motorway.toml");
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    let a: Vec<&str> = s["assumptions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_str().unwrap())
-        .collect();
-    assert!(a.iter().any(|x| x.contains("driven by SUMO")), "{a:?}");
+    // SUMO drives the leader: each run is predicted given its own, and the report says so,
+    // with up to which step each run was the linear model.
+    assert_eq!(s["leader_conditional"], true, "{s}");
+    assert_eq!(
+        s["linear_until"]["per_run"].as_array().unwrap().len(),
+        2,
+        "{s}"
+    );
     let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
-    assert!(html.contains("Broken assumption"));
+    assert!(html.contains("Predicted given each run's leader"));
+    assert!(html.contains("The linear model, run by run"));
     // `simulate` cannot run a leader that only SUMO drives.
     let out = platoon(&[
         "simulate",

@@ -275,6 +275,28 @@ fn a_red_light_is_reported_at_the_step_it_holds_the_leader_back() {
         .map(|k| k["kind"].as_str().unwrap())
         .collect();
     assert!(kinds.contains(&"red_light"), "{kinds:?}");
+    // The profile was not realised: each run is predicted given its recorded leader, the
+    // leader's events are its motion (not the followers' departures), and the profile's
+    // prediction is kept beside for the report.
+    assert_eq!(summary["leader_conditional"], true, "{summary}");
+    assert!(dir.join("prediction_profile.csv").exists());
+    assert!(dir.join("leader.csv").exists());
+    // Per run, the first follower event: the leader's red light does not end the linear model.
+    let steps = summary["steps"].as_u64().unwrap();
+    for (r, until) in summary["linear_until"]["per_run"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        let follower = events
+            .iter()
+            .filter(|e| e["run"] == r as u64 && e["vehicle"] != 0)
+            .filter_map(|e| e["first_step"].as_u64())
+            .min()
+            .unwrap_or(steps + 1);
+        assert_eq!(until.as_u64(), Some(follower), "run {r}: {summary}");
+    }
 }
 
 /// The invariant on networks shipped with SUMO, limits off and no traffic: for every run,

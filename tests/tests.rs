@@ -3,6 +3,7 @@
 mod bench;
 mod check;
 mod common;
+mod conditional;
 mod cosim;
 mod departures;
 mod distributed;

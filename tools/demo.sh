@@ -23,8 +23,15 @@ d, stem, link = sys.argv[1], sys.argv[2], sys.argv[3]
 s = json.load(open(f"{d}/summary.json"))
 notes = "; ".join(s["assumptions"]) or "-"
 seen = (s.get("detectable") or {}).get("sentence", "-")
+extra = ""
+if link == "cosim":
+    # Up to which step every run was the linear model given its leader, and the prediction.
+    lu = s["linear_until"]
+    held = "throughout" if lu["first_step"] > s["steps"] else f"until step {lu['first_step']}"
+    given = "each run's own leader" if s["leader_conditional"] else "the profile"
+    extra = f"| {held} | {given} "
 print(f"| {stem} | {s['runs']} | {s['verdict']} | {s['conclusion']} | {s['p_value']:.3f} | {seen} | {s['mean_coverage']:.4f} | {s['variance_coverage']:.4f} "
-      f"| {100*s['tail_limited_fraction']:.0f}% | {notes} | [report]({link}/{stem}/report.html) |")
+      f"| {100*s['tail_limited_fraction']:.0f}% {extra}| {notes} | [report]({link}/{stem}/report.html) |")
 PY
 }
 {
@@ -36,8 +43,10 @@ PY
   echo
   echo "## Co-simulated in SUMO ($confirm_runs runs on the straight road, $runs on the other scenes; headless, bridge over Zenoh; recordings in cosim.mcap)"
   echo
-  echo "| scenario | runs | analysis | conclusion (calibrated test, α = 0.05) | p-value | what the runs can detect (probability 0.9) | mean coverage | variance coverage | one-sided variance points | what SUMO did differently | report |"
-  echo "|---|---|---|---|---|---|---|---|---|---|---|"
+  echo "Realistic scenes: the platoon is formed in motion, and where SUMO drives the leader each run is predicted given its own leader. \"Linear model\" says up to which step every run was the linear model given its leader (before the first SUMO event on a follower: there the prediction is exact, and a rejection would be a false one); a rejection after it measures what SUMO did. See docs/leader-conditional.md."
+  echo
+  echo "| scenario | runs | analysis | conclusion (calibrated test, α = 0.05) | p-value | what the runs can detect (probability 0.9) | mean coverage | variance coverage | one-sided variance points | linear model | predicted from | what SUMO did differently | report |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 } > "$out/REPORT.md"
 for f in sumo_scenarios/straight/straight.toml sumo_scenarios/straight/bursty.toml sumo_scenarios/straight/homogeneous-p080.toml sumo_scenarios/straight/two-follower.toml sumo_scenarios/motorway/motorway.toml \
          sumo_scenarios/urban/urban.toml sumo_scenarios/real/a10-motorway.toml; do

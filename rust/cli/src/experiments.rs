@@ -104,7 +104,7 @@ pub fn cosim(
     let platoon = s.platoon();
     let mut rec = ensemble.recorder;
     let mut recorded = Ok(());
-    let (prediction, notes) = compare::prediction(s, &platoon, &ensemble.results, &mut |r, p| {
+    let prediction = compare::prediction(s, &platoon, &ensemble.results, &mut |r, p| {
         if recorded.is_ok() {
             recorded = compare::record_run(&mut rec, r, p);
         }
@@ -118,7 +118,7 @@ pub fn cosim(
         &platoon,
         &ensemble.results,
         prediction,
-        notes,
+        Vec::new(),
         keep,
         failure.as_deref().map(|f| (f, o.runs)),
     );
@@ -188,9 +188,8 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
         return Err(bad("no completed run in the recording".into()).into());
     }
     let platoon = s.platoon();
-    let (prediction, notes) = compare::prediction(&s, &platoon, &results, &mut |_, _| {});
-    let prediction = prediction.with_alpha(alpha);
-    let c = compare::compare(&s, &platoon, &results, prediction, notes, 0, None);
+    let prediction = compare::prediction(&s, &platoon, &results, &mut |_, _| {}).with_alpha(alpha);
+    let c = compare::compare(&s, &platoon, &results, prediction, Vec::new(), 0, None);
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
 }
 

@@ -400,6 +400,11 @@ fn write_linear_until(html: &mut String, summary: &Value) -> Result<Option<Mark>
     if per_run.len() > 12 {
         list.push(format!("… ({} runs in summary.json)", per_run.len()));
     }
+    if summary["leader_conditional"].as_bool() == Some(true) {
+        html.push_str(
+            "<p><b>Predicted given each run's leader.</b> The leader's motion is recorded and is not its profile (SUMO drives it, or did not realise the profile),              so every run is predicted by Lemma 2 with its own leader as the input, and the test centres each run on its own prediction.              The curves are the ensemble's mixture: the mean of the runs' means, and the mean of their variances plus the spread of their means.              Exact while the leader's motion does not depend on the platoon's packet losses (docs/leader-conditional.md).</p>",
+        );
+    }
     write!(
         html,
         "<h3>The linear model, run by run</h3><p>Every run was the linear model given its leader up to step <b>{first}</b>: before it, no run had          a SUMO event on a follower (the leader's own motion is the model's input, not a departure), so there the prediction is exact.          {whole} of {} runs were linear throughout",

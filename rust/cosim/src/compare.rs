@@ -112,15 +112,14 @@ pub struct CosimOutcome {
 /// by SUMO, or a profile SUMO did not realise), each run is predicted given its own leader
 /// ([`Prediction::given_leaders`], `docs/leader-conditional.md`); otherwise every run has the
 /// profile's. `each(run, point)` gets every run with its own prediction, `point(k, i)` the
-/// predicted mean and variance (for recording them beside the run), in run order. The notes
-/// returned say which prediction it is.
+/// predicted mean and variance (for recording them beside the run), in run order.
+/// `summary.json`'s `leader_conditional` and the report say which prediction it is.
 pub fn prediction(
     s: &Scenario,
     platoon: &Platoon,
     results: &[RunResult],
     each: &mut dyn FnMut(&RunResult, &dyn Fn(usize, usize) -> (f64, f64)),
-) -> (Prediction, Vec<String>) {
-    let mut notes = Vec::new();
+) -> Prediction {
     let sumo = matches!(s.leader, Leader::Sumo { .. });
     let unrealised = profile_departs_at(s, results);
     if !sumo && unrealised.is_none() {
@@ -128,7 +127,7 @@ pub fn prediction(
         for r in results {
             each(r, &|k, i| (p.mean(k, i), p.variance(k, i)));
         }
-        return (p, notes);
+        return p;
     }
     // Each run's leader, held at its last recorded value where it has none (the run has no
     // data there either).
@@ -157,7 +156,7 @@ pub fn prediction(
             zeta: &r.zeta,
         })
         .collect();
-    let p = Prediction::given_leaders(s, platoon, &runs, &mut |r, m| {
+    Prediction::given_leaders(s, platoon, &runs, &mut |r, m| {
         let n = m.vehicles;
         each(&results[r], &|k, i| {
             if i < n {
@@ -166,17 +165,7 @@ pub fn prediction(
                 (f64::NAN, f64::NAN)
             }
         })
-    });
-    let why = match unrealised {
-        Some(k) => {
-            format!("the leader follows its profile until step {k}, where SUMO departs from it")
-        }
-        None => "the leader is driven by SUMO".to_string(),
-    };
-    notes.push(format!(
-        "Leader-conditional prediction: {why}, so each run is predicted given its own recorded leader (Lemma 2 with that leader as the input), and the test centres each run on its own prediction; the curves are the mixture over the runs (mean of the runs' means; mean of their variances plus the spread of their means). Exact while the leader's motion is independent of the platoon's channel draws (docs/leader-conditional.md)"
-    ));
-    (p, notes)
+    })
 }
 
 /// Records one run's tracking errors beside its own prediction, `point(k, i)` = (mean,

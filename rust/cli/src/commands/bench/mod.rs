@@ -6,6 +6,7 @@
 //! are wall-clock medians of repeated runs; the headline figures are ratios.
 
 mod analysis;
+mod conditional;
 mod cosim;
 mod ensemble;
 mod long;
@@ -243,6 +244,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("markov") {
         analysis::markov(&mut rows, reps);
+    }
+    if part("conditional") {
+        conditional::conditional(&mut rows, if o.quick { 30 } else { 300 })?;
     }
     if part("long") {
         long::long(&mut rows, out, if o.quick { 100_000 } else { 10_000_000 })?;
