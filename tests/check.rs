@@ -46,7 +46,7 @@ fn the_papers_examples_pass_with_a_valid_junit_report() {
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .map(|p| p.display().to_string())
         .collect();
-    assert_eq!(files.len(), 19);
+    assert_eq!(files.len(), 20);
     let mut args = vec!["check", "--junit", junit.to_str().unwrap()];
     args.extend(files.iter().map(String::as_str));
     let out = platoon(&args);
@@ -59,14 +59,14 @@ fn the_papers_examples_pass_with_a_valid_junit_report() {
     );
     assert_eq!(
         stdout.lines().filter(|l| l.starts_with("PASS ")).count(),
-        19,
+        21,
         "{stdout}"
     );
-    assert_eq!(stdout.lines().count(), 19, "{stdout}");
+    assert_eq!(stdout.lines().count(), 21, "{stdout}");
     assert_eq!(junit_errors(&junit), None);
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert_eq!(xml.matches("<testsuite ").count(), 19);
-    assert!(xml.contains("tests=\"19\" failures=\"0\""), "{xml}");
+    assert_eq!(xml.matches("<testsuite ").count(), 20);
+    assert!(xml.contains("tests=\"21\" failures=\"0\""), "{xml}");
     // The schema is not vacuous: the same report without a case's name is refused.
     let broken = dir.join("broken.xml");
     std::fs::write(
@@ -89,7 +89,7 @@ fn an_expectation_that_does_not_hold_fails_with_exit_code_3() {
         &wrong,
         text.replace(
             "verdict = \"mss\"",
-            "verdict = \"not-mss\"\nconclusion = \"rejected\"",
+            "verdict = \"not-mss\"\nconclusion = \"rejected\"\nstring_stable = true",
         ),
     )
     .unwrap();
@@ -141,13 +141,19 @@ fn an_expectation_that_does_not_hold_fails_with_exit_code_3() {
         conclusion.contains("expected rejected, got confirmed") && conclusion.contains("p = "),
         "{conclusion}"
     );
+    let string = line(&format!("FAIL {} string_stable", wrong.display()));
+    assert!(
+        string.contains("expected string_stable = true, got false")
+            && string.contains("largest ||T_i|| = 1.0006"),
+        "{string}"
+    );
     assert!(line(&format!("SKIP {} expect", plain.display())).contains("no [expect] table"));
     assert!(line(&format!("PASS {} conclusion", right.display())).contains("400 Monte-Carlo runs"));
     assert!(dir.join("runs/right/summary.json").exists());
     assert_eq!(junit_errors(&junit), None);
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert!(xml.contains("tests=\"5\" failures=\"2\""), "{xml}");
-    assert_eq!(xml.matches("<failure ").count(), 2, "{xml}");
+    assert!(xml.contains("tests=\"6\" failures=\"3\""), "{xml}");
+    assert_eq!(xml.matches("<failure ").count(), 3, "{xml}");
     assert_eq!(xml.matches("<skipped").count(), 1, "{xml}");
     assert!(xml.contains("message=\"expected not-mss, got mss"), "{xml}");
 }

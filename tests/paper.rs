@@ -34,6 +34,8 @@ const VERDICTS: &[(&str, bool, bool)] = &[
     // Section 5.4: to-zero cannot track the ramp; to-hold converges to non-zero values.
     ("to-zero", false, false),
     ("to-hold", true, true),
+    // Section 5.5: N = 15, p = 0.95, h = 3 is MSS, yet string unstable.
+    ("string-unstable-h3", true, true),
 ];
 
 fn paper_dir() -> std::path::PathBuf {
@@ -96,6 +98,44 @@ fn homogeneous_p090_reproduces_the_reference_numbers() {
         assert_eq!(veh["stationary_mean"].as_f64(), Some(0.0));
         assert_eq!(veh["stationary_variance"].as_f64(), Some(0.0));
     }
+}
+
+/// Section 5.5 beside section 5.2: `analyze --json` has `string_stability` with every
+/// follower's norms. The h = 3 platoon is not string stable with perfect links nor in the mean
+/// (the growth per vehicle and the doubling length are given and consistent); the h = 4 one is
+/// above 1 by less (0.069% per vehicle with the printed coefficients) and peaks at a lower
+/// frequency. The norms themselves are checked against the blocks' own transfer in
+/// `platoon_mss::string` and against a brute force in `platoon_lti::hinf`.
+#[test]
+fn string_stability_of_sections_5_2_and_5_5() {
+    let h3 = analyze_json(&paper_dir().join("string-unstable-h3.toml"));
+    let h4 = analyze_json(&paper_dir().join("homogeneous-p090.toml"));
+    let s3 = &h3["string_stability"];
+    let s4 = &h4["string_stability"];
+    assert_eq!(s3["ideal_string_stable"], Value::Bool(false), "{s3}");
+    assert_eq!(s3["mean_string_stable"], Value::Bool(false), "{s3}");
+    let vs = s3["vehicles"].as_array().unwrap();
+    assert_eq!(vs.len(), 15);
+    let n3 = vs[0]["ideal_hinf"].as_f64().unwrap();
+    let n4 = s4["vehicles"][0]["ideal_hinf"].as_f64().unwrap();
+    assert!(n3 > n4 && n4 > 1.0 + 1e-9, "{n3} {n4}");
+    assert!(
+        vs[0]["ideal_hinf_frequency"].as_f64().unwrap()
+            > s4["vehicles"][0]["ideal_hinf_frequency"].as_f64().unwrap()
+    );
+    let g = s3["growth_per_vehicle"].as_f64().unwrap();
+    let mean = vs[0]["mean_hinf"].as_f64().unwrap();
+    assert!((g - (mean - 1.0)).abs() < 1e-15);
+    let d = s3["doubling_vehicles"].as_f64().unwrap();
+    assert!((mean.powf(d) - 2.0).abs() < 1e-9, "{d}");
+    let product = s3["ideal_product"].as_f64().unwrap();
+    assert!((product - n3.powi(15)).abs() < 1e-9 * product);
+    // Bursty links: the mean is not a cascade of per-vehicle transfers, and says so.
+    let ge = analyze_json(&root().join("sumo_scenarios/checks/gilbert-elliott-bursts.toml"));
+    let sg = &ge["string_stability"];
+    assert!(sg["mean_string_stable"].is_null(), "{sg}");
+    assert!(sg["mean_unavailable"].as_str().unwrap().contains("Markov"));
+    assert_eq!(sg["ideal_string_stable"], Value::Bool(false));
 }
 
 /// Section 5.3 at p = 0.82: vehicle 8 is the first to lose the variance, and every vehicle

@@ -206,9 +206,10 @@ pub enum Command {
         quick: bool,
         /// Only these parts (repeat or comma-separate): monte-carlo, cosim, ensemble, analysis,
         /// markov, conditional (the leader-conditional prediction of 300 recorded leaders against
-        /// the dense Lemma 2 per run), long (analyze at N = 10,000 and 100,000 and predict over
-        /// 10^7 steps, with their peak memory).
-        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov", "conditional", "long"])]
+        /// the dense Lemma 2 per run), string (the string-stability norms against a frequency
+        /// grid, and at N = 10,000 distinct loops), long (analyze at N = 10,000 and 100,000 and
+        /// predict over 10^7 steps, with their peak memory).
+        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov", "conditional", "string", "long"])]
         only: Vec<String>,
         /// The Monte-Carlo part's scenario (default: the paper's homogeneous p = 0.9 example over
         /// 400 steps); its numpy baseline reads the same file.

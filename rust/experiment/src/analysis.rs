@@ -35,6 +35,77 @@ pub struct Report {
     /// verdict and the means `O(N)`).
     pub stationary: StationaryCoverage,
     pub vehicles: Vec<VehicleReport>,
+    /// Whether disturbances grow along the string (the paper's section 5.5): the H∞ norms of
+    /// every follower's ideal-link and mean loops ([`platoon_mss::string`]).
+    pub string_stability: StringReport,
+}
+
+/// `string_stability` of the analysis report.
+#[derive(Debug, Clone, Serialize)]
+pub struct StringReport {
+    /// `true` when every follower's ideal-link loop has `‖T_i‖∞ ≤ 1` (within the round-off of
+    /// the structural unit gain at ω = 0), `false` when one exceeds `1 + 1e-9`, `null` in
+    /// between or where a loop is unstable.
+    pub ideal_string_stable: Option<bool>,
+    /// The same for the mean dynamics under the losses (`α_i`, `β_i`); `null` over Markov
+    /// links (`mean_unavailable` says why).
+    pub mean_string_stable: Option<bool>,
+    /// Where the mean is string unstable: the largest `‖T̄_i‖∞ − 1`, the fraction by which a
+    /// disturbance at its frequency grows per vehicle.
+    pub growth_per_vehicle: Option<f64>,
+    /// `ln 2 / ln ‖T̄‖∞`: after how many vehicles such a disturbance has doubled.
+    pub doubling_vehicles: Option<f64>,
+    /// `Π_i ‖T_i‖∞` and `Π_i ‖T̄_i‖∞`: bounds on the amplification from the leader to the last.
+    pub ideal_product: Option<f64>,
+    pub mean_product: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_unavailable: Option<String>,
+    /// The verdict's tolerance (relative to 1).
+    pub tolerance: f64,
+    pub vehicles: Vec<StringVehicle>,
+}
+
+/// One follower's string-stability figures: the H∞ norms and their frequencies [rad per
+/// sample]; `null` where the loop is not stable (or, for the mean, not a cascade).
+#[derive(Debug, Clone, Serialize)]
+pub struct StringVehicle {
+    pub index: usize,
+    pub ideal_hinf: Option<f64>,
+    pub ideal_hinf_frequency: Option<f64>,
+    pub mean_hinf: Option<f64>,
+    pub mean_hinf_frequency: Option<f64>,
+}
+
+impl StringReport {
+    pub fn of(platoon: &Platoon) -> Self {
+        let s = platoon_mss::string_stability(platoon);
+        let worst = s
+            .vehicles
+            .iter()
+            .filter_map(|v| v.mean.map(|p| p.value))
+            .fold(f64::NAN, f64::max);
+        Self {
+            ideal_string_stable: s.ideal_string_stable,
+            mean_string_stable: s.mean_string_stable,
+            growth_per_vehicle: s.growth_per_vehicle,
+            doubling_vehicles: s.growth_per_vehicle.map(|_| 2f64.ln() / worst.ln()),
+            ideal_product: s.ideal_product,
+            mean_product: s.mean_product,
+            mean_unavailable: s.mean_unavailable,
+            tolerance: platoon_mss::string::TOL,
+            vehicles: s
+                .vehicles
+                .iter()
+                .map(|v| StringVehicle {
+                    index: v.index,
+                    ideal_hinf: v.ideal.map(|p| p.value),
+                    ideal_hinf_frequency: v.ideal.map(|p| p.omega),
+                    mean_hinf: v.mean.map(|p| p.value),
+                    mean_hinf_frequency: v.mean.map(|p| p.omega),
+                })
+                .collect(),
+        }
+    }
 }
 
 /// Which stationary variances a report holds.
@@ -208,6 +279,7 @@ pub fn report_of(
             zero: platoon_mss::zeros::ZERO_TOL,
         },
         bursty,
+        string_stability: StringReport::of(platoon),
         stationary: StationaryCoverage {
             budget: budget_name(budget),
             not_computed_from: limit.map(|l| l.from + 1),

@@ -9,6 +9,7 @@
 //! controller `K_i`) and of the runtime controller that a vehicle executes, so both are built
 //! from the same realisation and cannot disagree.
 
+pub mod hinf;
 mod poly;
 mod state_space;
 mod tf;

@@ -23,6 +23,7 @@ pub mod moments;
 pub mod platoon;
 pub mod spectral;
 pub mod stationary;
+pub mod string;
 pub mod vehicle;
 pub mod zeros;
 
@@ -38,5 +39,6 @@ pub use platoon::{Platoon, PlatoonError};
 pub use stationary::{
     stationary, stationary_within, LimitReason, Stationary, StationaryBudget, VarianceLimit,
 };
+pub use string::{string_stability, StringStability, VehicleString};
 pub use vehicle::{ModelError, RuntimeState, Strategy, VehicleBlocks, VehicleModel};
 pub use zeros::ZeroCount;

@@ -12,12 +12,16 @@ pub struct Expect {
     /// The calibrated test's decision, when simulated or co-simulated: `"confirmed"`,
     /// `"rejected"` or `"inconclusive"`.
     pub conclusion: Option<String>,
+    /// String stability: with perfect links and, under Bernoulli links, for the mean under
+    /// the losses (`analyze`'s `string_stability`: both `true` for `true`, one `false` for
+    /// `false`).
+    pub string_stable: Option<bool>,
 }
 
 impl Expect {
     /// No expectation at all (no `[expect]` table).
     pub fn is_empty(&self) -> bool {
-        self.verdict.is_none() && self.conclusion.is_none()
+        self.verdict.is_none() && self.conclusion.is_none() && self.string_stable.is_none()
     }
 }
 
@@ -54,12 +58,13 @@ pub(crate) fn validate_expect(
     let e = Expect {
         verdict: one_of(&r.verdict, "expect.verdict", &VERDICTS)?,
         conclusion: one_of(&r.conclusion, "expect.conclusion", &CONCLUSIONS)?,
+        string_stable: r.string_stable.as_ref().map(|b| *b.get_ref()),
     };
     if e.is_empty() {
         return Err(src.error(
             Some(raw.span()),
             "expect",
-            "expected at least one of `verdict` and `conclusion`",
+            "expected at least one of `verdict`, `conclusion` and `string_stable`",
         ));
     }
     Ok(e)

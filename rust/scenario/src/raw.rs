@@ -32,6 +32,7 @@ pub struct RawPlatoon {
 pub struct RawExpect {
     pub verdict: Option<Spanned<String>>,
     pub conclusion: Option<Spanned<String>>,
+    pub string_stable: Option<Spanned<bool>>,
 }
 
 /// The `[sumo]` table of a co-simulation scenario.

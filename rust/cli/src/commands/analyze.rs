@@ -75,8 +75,66 @@ pub fn run(s: &Scenario, json: bool, all: bool, budget: &StationaryBudget) -> Re
         writeln!(o, "{}", serde_json::to_string_pretty(&rep)?)?;
         return crate::output::print(&o);
     }
+    string_stability(&mut o, &rep.string_stability)?;
     table(&mut o, s, &rep, &an, &st, all)?;
     crate::output::print(&o)
+}
+
+/// The string-stability section, after the verdict: the largest H∞ norms along the string,
+/// with where they peak and what they mean per vehicle.
+fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringReport) -> Result<()> {
+    let word = |v: Option<bool>| match v {
+        Some(true) => "string stable",
+        Some(false) => "NOT string stable",
+        None => "undetermined",
+    };
+    let worst =
+        |f: fn(&platoon_experiment::analysis::StringVehicle) -> (Option<f64>, Option<f64>)| {
+            r.vehicles
+                .iter()
+                .filter_map(|v| match f(v) {
+                    (Some(x), Some(w)) => Some((x, w, v.index)),
+                    _ => None,
+                })
+                .reduce(|a, b| if b.0 > a.0 { b } else { a })
+        };
+    writeln!(o, "string stability (H-infinity norm of each follower's transfer from its predecessor's position to its own; <= 1 needed):")?;
+    match worst(|v| (v.ideal_hinf, v.ideal_hinf_frequency)) {
+        Some((x, w, i)) => writeln!(
+            o,
+            "  perfect links: {} (largest ||T_i|| = {x:.9} at {w:.5} rad/step, vehicle {i}; product along the string {:.6})",
+            word(r.ideal_string_stable),
+            r.ideal_product.unwrap_or(f64::NAN)
+        )?,
+        None => writeln!(o, "  perfect links: undetermined (a loop is unstable even with perfect links)")?,
+    }
+    match (
+        &r.mean_unavailable,
+        worst(|v| (v.mean_hinf, v.mean_hinf_frequency)),
+    ) {
+        (Some(why), _) => writeln!(o, "  the mean under losses: not computed ({why})")?,
+        (None, Some((x, w, i))) => {
+            write!(
+                o,
+                "  the mean under losses: {} (largest ||T-bar_i|| = {x:.9} at {w:.5} rad/step, vehicle {i})",
+                word(r.mean_string_stable)
+            )?;
+            if let (Some(g), Some(d)) = (r.growth_per_vehicle, r.doubling_vehicles) {
+                write!(
+                    o,
+                    ": a mean disturbance at that frequency grows by {:.3}% per vehicle, doubling after {d:.0} vehicles",
+                    100.0 * g
+                )?;
+            }
+            writeln!(o)?;
+        }
+        (None, None) => writeln!(
+            o,
+            "  the mean under losses: undetermined (the mean loop is unstable)"
+        )?,
+    }
+    writeln!(o)?;
+    Ok(())
 }
 
 /// The headline: the verdict, its radii and zeros, and why it fails.

@@ -128,6 +128,41 @@ proptest! {
             }
         }
     }
+
+    /// The same from a platoon formed in motion (`Platoon::cruising`): the per-mode means start
+    /// at `π_s x̄`, the product chain's raw moments at `π_s x̄` and `π_s x̄ x̄ᵀ`; a leader that
+    /// cruises at the start's speed, then brakes. The reference's variance is a difference of
+    /// raw second moments of states the size of the positions `Y` (up to 900 m here, not 25 m
+    /// as from rest), so its round-off is about `ε Y²` times the steps and the norms of `C_ζ`
+    /// (a few hundred): `1e-13 Y²` is added to the tolerance from rest.
+    #[test]
+    fn moments_from_a_cruise_start_match_the_product_chain(c in case(3), v in 5.0f64..30.0) {
+        let (pl, links) = build(&c);
+        let pl = pl.cruising(v).unwrap();
+        let mut y0 = vec![0.0; 30];
+        let mut speed = v;
+        for k in 1..30 {
+            y0[k] = y0[k - 1] + speed;
+            if k > 12 {
+                speed = (speed - 1.5f64).max(0.0);
+            }
+        }
+        let got = crate::predict(&pl, &y0, &|_| {}).unwrap();
+        let (mean, var) = DenseMjls::new(&pl, &links).moments(&y0);
+        let n = pl.len();
+        let y = y0.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let top = var.iter().cloned().fold(1.0, f64::max) + 1e-4 * y * y;
+        let mtop = mean.iter().map(|x| x.abs()).fold(1.0, f64::max);
+        for k in 0..y0.len() {
+            for i in 0..n {
+                let (m, va) = (got.mean(k, i), got.variance(k, i));
+                prop_assert!((m - mean[k * n + i]).abs() <= 1e-10 * mtop,
+                    "mean k={k} i={i}: {m} vs {}", mean[k * n + i]);
+                prop_assert!((va - var[k * n + i]).abs() <= 1e-9 * top,
+                    "variance k={k} i={i}: {va} vs {}", var[k * n + i]);
+            }
+        }
+    }
 }
 
 proptest! {

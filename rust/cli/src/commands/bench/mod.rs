@@ -11,6 +11,7 @@ mod cosim;
 mod ensemble;
 mod long;
 mod monte_carlo;
+mod string;
 
 use anyhow::Result;
 use nalgebra::DMatrix;
@@ -247,6 +248,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("conditional") {
         conditional::conditional(&mut rows, if o.quick { 30 } else { 300 })?;
+    }
+    if part("string") {
+        string::string(&mut rows, reps)?;
     }
     if part("long") {
         long::long(&mut rows, out, if o.quick { 100_000 } else { 10_000_000 })?;

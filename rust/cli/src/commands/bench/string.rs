@@ -1,0 +1,81 @@
+//! `platoon bench --only string`: the string-stability figures (issue 23) of heterogeneous
+//! platoons, every follower its own loop ([`synthetic_platoon`]): at N = 100 beside the brute
+//! force a researcher would write (each H∞ norm as the maximum of `|T(e^{jω})|` over a grid of
+//! 20,000 frequencies, evaluated on the same state space), and at N = 10,000 alone (the issue's
+//! target: the verdict in under 2 s).
+
+use super::*;
+use nalgebra::{Complex, DMatrix};
+
+/// The brute force: `max_j |C (e^{jω_j} I − A)^{-1} B|` over a uniform grid of `points`.
+fn grid_norm(
+    a: &DMatrix<f64>,
+    b: &nalgebra::DVector<f64>,
+    c: &nalgebra::RowDVector<f64>,
+    points: usize,
+) -> f64 {
+    let n = a.nrows();
+    let ac = a.map(|x| Complex::new(x, 0.0));
+    let bc = b.map(|x| Complex::new(x, 0.0));
+    let cc = c.map(|x| Complex::new(x, 0.0));
+    (0..=points)
+        .map(|j| {
+            let w = std::f64::consts::PI * j as f64 / points as f64;
+            let m = DMatrix::<Complex<f64>>::identity(n, n) * Complex::new(w.cos(), w.sin()) - &ac;
+            m.lu()
+                .solve(&bc)
+                .map_or(f64::INFINITY, |x| (&cc * x)[0].norm())
+        })
+        .fold(0.0, f64::max)
+}
+
+pub(super) fn string(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
+    let small = synthetic_platoon(100, Strategy::HoldErrorAndControl, 23);
+    let ours = time(reps, || platoon_mss::string_stability(&small));
+    let brute = time(1, || {
+        (0..small.len())
+            .map(|i| {
+                let (f, t) = (small.vehicle(i), small.terms(i));
+                grid_norm(&f.alpha(1.0), &f.beta(1.0), &f.c_y, 20_000)
+                    .max(grid_norm(&t.alpha, &t.beta, &f.c_y, 20_000))
+            })
+            .fold(0.0, f64::max)
+    });
+    // The same figures, or the comparison means nothing: the grid can only fall short.
+    let s = platoon_mss::string_stability(&small);
+    let exact = s
+        .vehicles
+        .iter()
+        .flat_map(|v| [v.ideal, v.mean])
+        .flatten()
+        .map(|p| p.value)
+        .fold(0.0, f64::max);
+    let grid = (0..small.len())
+        .map(|i| {
+            let f = small.vehicle(i);
+            grid_norm(&f.alpha(1.0), &f.beta(1.0), &f.c_y, 20_000)
+        })
+        .fold(0.0, f64::max);
+    if grid > exact * (1.0 + 1e-9) {
+        anyhow::bail!("the grid found a larger norm ({grid}) than the certified one ({exact}): the comparison is void");
+    }
+    println!(
+        "string stability N = 100: certified {:.3} ms, grid of 20,000 frequencies {brute:.2} s",
+        ours * 1e3
+    );
+    rows.push(Row::vs(
+        "string stability (H-inf per loop) vs a 20,000-frequency grid",
+        100,
+        ours,
+        brute,
+    ));
+    let big = synthetic_platoon(10_000, Strategy::HoldErrorAndControl, 24);
+    let t = time(reps, || platoon_mss::string_stability(&big));
+    println!("string stability N = 10,000 distinct loops: {t:.3} s");
+    rows.push(Row::alone(
+        "string stability (H-inf per loop), every loop distinct",
+        10_000,
+        t,
+    ));
+    Ok(())
+}

@@ -1,0 +1,282 @@
+//! String stability along the platoon (the paper's section 5.5, "String Stability
+//! discussion"): whether a disturbance grows from vehicle to vehicle, beyond mean-square
+//! stability, which says only that the errors converge in time.
+//!
+//! Two figures per follower, each the H∞ norm of a transfer from the predecessor's position
+//! `y_{i-1}` to the own `y_i`, computed without a grid ([`platoon_lti::hinf::peak`]: every
+//! stationary point of `|T(e^{jω})|²` as a root of one polynomial, so no narrow peak and no peak
+//! near `ω = 0` is missed; accurate to the round-off of evaluating `T`):
+//!
+//! - **ideal**: `T_i(z) = C_y (zI − α_i(1))^{-1} β_i(1)`, the loop with every packet arriving
+//!   (Lemma 1 at `p_i = 1`). `‖T_i‖∞ ≤ 1` for every `i` is the deterministic string stability of
+//!   Ploeg, van de Wouw and Nijmeijer (IEEE TCST 2014, L2 string stability of a cascade of
+//!   identical or heterogeneous SISO loops), and the product along the string bounds the
+//!   amplification from the leader to vehicle `i`.
+//! - **mean**: `T̄_i(z) = C_y (zI − α_i)^{-1} β_i` with `α_i = A_i + p_i B_i C_vi` and
+//!   `β_i = p_i B_i D_vi`: the exact dynamics of the mean `E x_i(k+1) = α_i E x_i + β_i E y_{i-1}`
+//!   under Bernoulli links, spatially correlated or not (the first moment sees only `p_i`,
+//!   since `θ_i(k)` is independent of `x_i(k)`), so the means form a cascade of these transfers
+//!   and `‖T̄_i‖∞ ≤ 1` is the string stability of the mean (the first half of the paper's
+//!   requirement that "both the mean and variance of the tracking error must be required to
+//!   behave in string stable fashion"). Over Markov links the mean is not a cascade of `T̄_i`:
+//!   the first moments are per mode (`Λ1`), and with one chain shared by all links the modes
+//!   couple the vehicles; not computed here (`mean_unavailable` says so).
+//!
+//! Integrating loops have `T(1) = 1` exactly, so the norm is at least 1 and a string-stable
+//! loop has its peak of exactly 1 at `ω = 0`. A verdict compares the largest norm with 1: above
+//! `1 + TOL` string unstable, within the round-off of 1 (or below) stable, undetermined in
+//! between.
+
+use crate::platoon::Platoon;
+use crate::spectral::spectral_radius;
+use nalgebra::{Complex, DMatrix, DVector, RowDVector};
+use platoon_lti::hinf::{characteristic_polynomial, peak, Peak};
+
+/// The relative accuracy a verdict is decided at (the issue's 1e-9): the norms are computed
+/// to the round-off of evaluating `T` on the unit circle, far below it.
+pub const TOL: f64 = 1e-9;
+
+/// One follower's figures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleString {
+    /// 1-based.
+    pub index: usize,
+    /// `‖T_i‖∞` with every packet arriving, and its frequency [rad per sample]; `None` where the
+    /// ideal loop is not stable (no finite norm).
+    pub ideal: Option<Peak>,
+    /// `‖T̄_i‖∞` of the mean dynamics under losses; `None` where the mean loop is not stable
+    /// or (Markov links) not a cascade.
+    pub mean: Option<Peak>,
+}
+
+/// The string-stability figures of a platoon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StringStability {
+    pub vehicles: Vec<VehicleString>,
+    pub ideal_string_stable: Option<bool>,
+    pub mean_string_stable: Option<bool>,
+    /// `Π_i ‖T_i‖∞` and `Π_i ‖T̄_i‖∞` over the string: bounds on the leader-to-last amplification.
+    pub ideal_product: Option<f64>,
+    pub mean_product: Option<f64>,
+    /// The largest mean norm less 1 where it exceeds 1: a disturbance at its frequency grows
+    /// by this fraction per vehicle.
+    pub growth_per_vehicle: Option<f64>,
+    /// Why the mean figures are not given, where they are not.
+    pub mean_unavailable: Option<String>,
+}
+
+/// `‖C (zI − A)^{-1} B‖∞` (SISO) with its frequency; `None` when `ρ(A) ≥ 1`.
+pub fn hinf(a: &DMatrix<f64>, b: &DVector<f64>, c: &RowDVector<f64>) -> Option<Peak> {
+    if !spectral_radius(a).is_ok_and(|r| r < 1.0) {
+        return None;
+    }
+    let n = a.nrows();
+    let den = characteristic_polynomial(a);
+    // Matrix determinant lemma: det(zI − A + B C) = det(zI − A) (1 + C (zI − A)^{-1} B).
+    let num = characteristic_polynomial(&(a - b * c)).add(&den.scale(-1.0));
+    let ac = a.map(|x| Complex::new(x, 0.0));
+    let bc = b.map(|x| Complex::new(x, 0.0));
+    let cc = c.map(|x| Complex::new(x, 0.0));
+    let eval_sq = |w: f64| -> f64 {
+        let z = Complex::new(w.cos(), w.sin());
+        let m = DMatrix::<Complex<f64>>::identity(n, n) * z - &ac;
+        match m.lu().solve(&bc) {
+            Some(x) => (&cc * x)[0].norm_sqr(),
+            None => f64::INFINITY,
+        }
+    };
+    Some(peak(&num, &den, &eval_sq))
+}
+
+/// The round-off of a norm: `2^12 ε` of it, the project's bound for a computed quantity
+/// against the size of its terms. A norm within it of 1 is the structural unit gain at `ω = 0`.
+const ROUNDOFF: f64 = 4096.0 * f64::EPSILON;
+
+/// Stable when every norm is at most `1 + ROUNDOFF`, unstable when one exceeds `1 + TOL`,
+/// undetermined in between (or where a norm does not exist).
+fn verdict(peaks: &[Option<Peak>]) -> Option<bool> {
+    let mut stable = true;
+    for p in peaks {
+        let p = (*p)?;
+        if p.value > 1.0 + TOL {
+            return Some(false);
+        }
+        if p.value > 1.0 + ROUNDOFF {
+            stable = false;
+        }
+    }
+    stable.then_some(true)
+}
+
+/// The figures of every follower, computed once per distinct loop (a homogeneous platoon of
+/// any length costs one vehicle).
+pub fn string_stability(platoon: &Platoon) -> StringStability {
+    use rayon::prelude::*;
+    let n = platoon.len();
+    let markov = platoon.markov_links().is_some();
+    // The first vehicle of every distinct loop, computed in parallel.
+    let mut first = vec![usize::MAX; platoon.n_models()];
+    for i in (0..n).rev() {
+        first[platoon.model_id(i)] = i;
+    }
+    let by_model: Vec<(Option<Peak>, Option<Peak>)> = first
+        .par_iter()
+        .map(|&i| {
+            let f = platoon.vehicle(i);
+            let t = platoon.terms(i);
+            let ideal = hinf(&f.alpha(1.0), &f.beta(1.0), &f.c_y);
+            let mean = (!markov).then(|| hinf(&t.alpha, &t.beta, &f.c_y)).flatten();
+            (ideal, mean)
+        })
+        .collect();
+    let vehicles: Vec<VehicleString> = (0..n)
+        .map(|i| {
+            let (ideal, mean) = by_model[platoon.model_id(i)];
+            VehicleString {
+                index: i + 1,
+                ideal,
+                mean,
+            }
+        })
+        .collect();
+    let ideal: Vec<Option<Peak>> = vehicles.iter().map(|v| v.ideal).collect();
+    let mean: Vec<Option<Peak>> = vehicles.iter().map(|v| v.mean).collect();
+    let product = |ps: &[Option<Peak>]| -> Option<f64> {
+        ps.iter()
+            .try_fold(0.0f64, |acc, p| p.map(|p| acc + p.value.ln()))
+            .map(f64::exp)
+    };
+    let worst_mean = mean
+        .iter()
+        .flatten()
+        .map(|p| p.value)
+        .fold(f64::NAN, f64::max);
+    StringStability {
+        ideal_string_stable: verdict(&ideal),
+        mean_string_stable: if markov { None } else { verdict(&mean) },
+        ideal_product: product(&ideal),
+        mean_product: if markov { None } else { product(&mean) },
+        growth_per_vehicle: (worst_mean > 1.0 + TOL).then_some(worst_mean - 1.0),
+        mean_unavailable: markov.then(|| {
+            "bursty (Markov) links: the mean is per mode of the chains (Λ1), not a cascade of per-vehicle transfers; not computed".to_string()
+        }),
+        vehicles,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dense::lemma1;
+    use crate::vehicle::{paper_family, Strategy, VehicleModel};
+
+    fn paper(h: f64, p: f64, n: usize) -> Platoon {
+        let b = paper_family(1.0, 1.35, -0.88, 0.79, h, Strategy::HoldErrorAndControl).unwrap();
+        let m = VehicleModel::from_blocks(&b);
+        Platoon::independent(vec![m; n], vec![p; n]).unwrap()
+    }
+
+    /// `|T(e^{jω})|` of the paper's family from its blocks, `T = G K / (1 + G K H)` with
+    /// `H(z) = (1 + h) − h z^{-1}` (section 2): independent of `F_i`'s state space.
+    fn from_blocks(h: f64, w: f64) -> f64 {
+        let z = Complex::new(w.cos(), w.sin());
+        let one = Complex::new(1.0, 0.0);
+        let (k, c, lam) = (1.35, -0.88, 0.79);
+        let g = one / (z - one);
+        let kk = z * (z + c) * (k / (1.0 + h)) / ((z - one) * (z + lam) * (z - h / (1.0 + h)));
+        let hh = one * (1.0 + h) - one * h / z;
+        (g * kk / (one + g * kk * hh)).norm()
+    }
+
+    /// The paper's loops of sections 5.2 (h = 4) and 5.5 (h = 3): the ideal norm against the
+    /// blocks' own transfer, maximised on a grid of 200,000 frequencies refined by golden
+    /// section, to 1e-9. Both peak just above ω = 0 and slightly above 1: with perfect links
+    /// neither is string stable in the H∞ sense (by 0.069% and 1.9% per vehicle).
+    #[test]
+    fn the_papers_examples() {
+        for (h, p, n) in [(4.0, 0.9, 10), (3.0, 0.95, 15)] {
+            let s = string_stability(&paper(h, p, n));
+            let ideal = s.vehicles[0].ideal.unwrap();
+            let f = |w: f64| from_blocks(h, w);
+            let pts = 200_000;
+            let (mut best, mut at) = (0.0, 0.0);
+            for j in 1..=pts {
+                let w = std::f64::consts::PI * j as f64 / pts as f64;
+                if f(w) > best {
+                    (best, at) = (f(w), w);
+                }
+            }
+            let step = std::f64::consts::PI / pts as f64;
+            let (mut a, mut b) = (at - step, at + step);
+            let g = 0.5 * (5f64.sqrt() - 1.0);
+            for _ in 0..200 {
+                let (x1, x2) = (b - g * (b - a), a + g * (b - a));
+                if f(x1) > f(x2) {
+                    b = x2;
+                } else {
+                    a = x1;
+                }
+            }
+            let want = f(0.5 * (a + b)).max(best);
+            assert!(
+                (ideal.value - want).abs() <= 1e-9 * want,
+                "h = {h}: {ideal:?} vs {want}"
+            );
+            assert!(
+                (ideal.omega - at).abs() < 2.0 * step,
+                "h = {h}: {ideal:?} vs {at}"
+            );
+            assert_eq!(s.ideal_string_stable, Some(false), "h = {h}");
+            assert!(s.vehicles.iter().all(|v| v.ideal == Some(ideal)));
+            let product = s.ideal_product.unwrap();
+            assert!((product.ln() - n as f64 * ideal.value.ln()).abs() < 1e-12);
+        }
+    }
+
+    /// A loop that is string stable: the same controller with a longer headway (h = 6) has
+    /// its peak at the structural unit gain of ω = 0.
+    #[test]
+    fn a_longer_headway_is_string_stable() {
+        let b = paper_family(1.0, 1.35, -0.88, 0.79, 6.0, Strategy::HoldErrorAndControl).unwrap();
+        let m = VehicleModel::from_blocks(&b);
+        let s = string_stability(&Platoon::independent(vec![m; 3], vec![0.9; 3]).unwrap());
+        let ideal = s.vehicles[0].ideal.unwrap();
+        assert!((ideal.value - 1.0).abs() <= ROUNDOFF, "{ideal:?}");
+        assert_eq!(s.ideal_string_stable, Some(true), "{s:?}");
+    }
+
+    /// The mean transfer against the dense Lemma 1 mean matrices: vehicle 1's block of `A` and
+    /// `B` (`α_1`, `β_1`) give the same `|T̄(e^{jω})|` at the reported peak, and no frequency
+    /// of a fine grid exceeds it.
+    #[test]
+    fn the_mean_figures_are_the_dense_mean_dynamics() {
+        for (h, p) in [(4.0, 0.9), (3.0, 0.95), (2.5, 0.8)] {
+            let pl = paper(h, p, 2);
+            let s = string_stability(&pl);
+            let d = lemma1(&pl);
+            let nx = pl.vehicle(0).n_x();
+            let a = d.a.view((0, 0), (nx, nx)).into_owned();
+            let b = d.b.rows(0, nx).into_owned();
+            let c = pl.vehicle(0).c_y.clone();
+            let at = |w: f64| {
+                let z = Complex::new(w.cos(), w.sin());
+                let m =
+                    DMatrix::<Complex<f64>>::identity(nx, nx) * z - a.map(|x| Complex::new(x, 0.0));
+                let x = m.lu().solve(&b.map(|x| Complex::new(x, 0.0))).unwrap();
+                (c.map(|x| Complex::new(x, 0.0)) * x)[0].norm()
+            };
+            let m = s.vehicles[0].mean.unwrap();
+            assert!(
+                (at(m.omega) - m.value).abs() <= 1e-12 * m.value,
+                "h = {h}: {m:?}"
+            );
+            let grid = (0..=100_000)
+                .map(|j| at(std::f64::consts::PI * j as f64 / 100_000.0))
+                .fold(0.0, f64::max);
+            assert!(
+                grid <= m.value * (1.0 + 1e-12),
+                "h = {h}: grid {grid} above {m:?}"
+            );
+        }
+    }
+}
