@@ -323,9 +323,14 @@ mod tests {
         st.finish(None, None)
     }
 
-    /// The scene formed in motion (`[platoon] start = "cruise"`).
+    /// The scene formed in motion (`[platoon] start = "cruise"`), far enough into the road for
+    /// its 1.5 km at cruise gaps.
     fn cruising(s: &Scenario) -> Scenario {
-        let text = format!("{}\n[platoon]\nstart = \"cruise\"\n", s.source);
+        let text = format!(
+            "{}\n[platoon]\nstart = \"cruise\"\n",
+            s.source
+                .replace("depart_pos = 200.0", "depart_pos = 1600.0")
+        );
         Scenario::parse(&text, &s.path).unwrap()
     }
 
