@@ -98,7 +98,7 @@ fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringRepo
                 })
                 .reduce(|a, b| if b.0 > a.0 { b } else { a })
         };
-    writeln!(o, "string stability (H-infinity norm of each follower's transfer from its predecessor's position to its own; <= 1 needed):")?;
+    writeln!(o, "string stability (the H∞ norm of each follower's transfer from its predecessor's position to its own; <= 1 needed):")?;
     match worst(|v| (v.ideal_hinf, v.ideal_hinf_frequency)) {
         Some((x, w, i)) => writeln!(
             o,
@@ -120,9 +120,14 @@ fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringRepo
                 word(r.mean_string_stable)
             )?;
             if let (Some(g), Some(d)) = (r.growth_per_vehicle, r.doubling_vehicles) {
+                let d = if d < 10.0 {
+                    format!("{d:.1}")
+                } else {
+                    format!("{d:.0}")
+                };
                 write!(
                     o,
-                    ": a mean disturbance at that frequency grows by {:.3}% per vehicle, doubling after {d:.0} vehicles",
+                    ": a mean disturbance at that frequency grows by {:.3}% per vehicle, doubling after {d} vehicles",
                     100.0 * g
                 )?;
             }
