@@ -83,10 +83,12 @@ for f in sumo_scenarios/paper/homogeneous-p090.toml sumo_scenarios/paper/homogen
 done
 {
   echo
-  echo "## Every example of section 5: the MSS verdict"
+  echo "## Every example of section 5: the MSS verdict and string stability"
   echo
-  echo "| scenario | verdict | mean | variance | rho(A) | rho(A⊗A+Δ) | why |"
-  echo "|---|---|---|---|---|---|---|"
+  echo "String stability: the largest H∞ norm along the string of each follower's transfer from its predecessor's position to its own, with perfect links and for the mean under the losses (≤ 1 needed; section 5.5's N = 15, p = 0.95, h = 3 example is string-unstable-h3, beside section 5.2's h = 4 as homogeneous-p090)."
+  echo
+  echo "| scenario | verdict | mean | variance | rho(A) | rho(A⊗A+Δ) | ‖T‖∞ perfect links | ‖T̄‖∞ mean | string stable | why |"
+  echo "|---|---|---|---|---|---|---|---|---|---|"
 } >> "$out/REPORT.md"
 for f in sumo_scenarios/paper/*.toml; do
   stem=$(basename "$f" .toml)
@@ -97,8 +99,19 @@ import json, sys
 r = json.load(open(sys.argv[1]))
 word = lambda b: "converges" if b else ("diverges" if b is False else "undetermined")
 why = "; ".join(r["failed"]) or "-"
+ss = r["string_stability"]
+def peak(key):
+    vals = [(v[key], v[key + "_frequency"]) for v in ss["vehicles"] if v[key] is not None]
+    if not vals:
+        return "-"
+    x, w = max(vals)
+    return f"{x:.6f} at {w:.3f} rad/step"
+yes = lambda b: "yes" if b else ("no" if b is False else "undetermined")
+stable = f"{yes(ss['ideal_string_stable'])} / {yes(ss['mean_string_stable'])}"
+if ss.get("growth_per_vehicle") is not None:
+    stable += f" (mean: +{100*ss['growth_per_vehicle']:.3f}% per vehicle)"
 print(f"| {sys.argv[2]} | {r['verdict']} | {word(r['mean_converges'])} | {word(r['variance_converges'])} "
-      f"| {r['rho_mean']:.5f} | {r['rho_variance']:.5f} | {why} |")
+      f"| {r['rho_mean']:.5f} | {r['rho_variance']:.5f} | {peak('ideal_hinf')} | {peak('mean_hinf')} | {stable} | {why} |")
 PY
 done
 {
