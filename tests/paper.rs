@@ -130,12 +130,20 @@ fn string_stability_of_sections_5_2_and_5_5() {
     assert!((mean.powf(d) - 2.0).abs() < 1e-9, "{d}");
     let product = s3["ideal_product"].as_f64().unwrap();
     assert!((product - n3.powi(15)).abs() < 1e-9 * product);
-    // Bursty links: the mean is not a cascade of per-vehicle transfers, and says so.
+    // Bursty links, a chain per link: the mean is a cascade of the per-mode (Λ1) transfers;
+    // one chain shared by all links: it is not a scalar cascade, and says so.
     let ge = analyze_json(&root().join("sumo_scenarios/checks/gilbert-elliott-bursts.toml"));
     let sg = &ge["string_stability"];
-    assert!(sg["mean_string_stable"].is_null(), "{sg}");
-    assert!(sg["mean_unavailable"].as_str().unwrap().contains("Markov"));
     assert_eq!(sg["ideal_string_stable"], Value::Bool(false));
+    assert!(
+        sg["vehicles"][0]["mean_hinf"].as_f64().unwrap() > 1.0,
+        "{sg}"
+    );
+    assert!(sg["mean_unavailable"].is_null(), "{sg}");
+    let shared = analyze_json(&root().join("sumo_scenarios/checks/bursty-shared-chain.toml"));
+    let ss = &shared["string_stability"];
+    assert!(ss["mean_string_stable"].is_null(), "{ss}");
+    assert!(ss["mean_unavailable"].as_str().unwrap().contains("shared"));
 }
 
 /// Section 5.3 at p = 0.82: vehicle 8 is the first to lose the variance, and every vehicle

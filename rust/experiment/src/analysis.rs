@@ -47,8 +47,9 @@ pub struct StringReport {
     /// the structural unit gain at ω = 0), `false` when one exceeds `1 + 1e-9`, `null` in
     /// between or where a loop is unstable.
     pub ideal_string_stable: Option<bool>,
-    /// The same for the mean dynamics under the losses (`α_i`, `β_i`); `null` over Markov
-    /// links (`mean_unavailable` says why).
+    /// The same for the mean dynamics under the losses (`α_i`, `β_i`; per mode over Markov
+    /// links with a chain per link); `null` with one chain shared by all links
+    /// (`mean_unavailable` says why).
     pub mean_string_stable: Option<bool>,
     /// Where the mean is string unstable: the largest `‖T̄_i‖∞ − 1`, the fraction by which a
     /// disturbance at its frequency grows per vehicle.

@@ -18,9 +18,16 @@
 //!   since `θ_i(k)` is independent of `x_i(k)`), so the means form a cascade of these transfers
 //!   and `‖T̄_i‖∞ ≤ 1` is the string stability of the mean (the first half of the paper's
 //!   requirement that "both the mean and variance of the tracking error must be required to
-//!   behave in string stable fashion"). Over Markov links the mean is not a cascade of `T̄_i`:
-//!   the first moments are per mode (`Λ1`), and with one chain shared by all links the modes
-//!   couple the vehicles; not computed here (`mean_unavailable` says so).
+//!   behave in string stable fashion"). Over Markov links the first moments are per mode of
+//!   the chain, `q_i(s) = E[x_i 1{s_i = s}]`, stepped by `Λ1_i` (docs/markov.md). With an
+//!   independent chain per link, link i's chain is independent of everything ahead of it, so
+//!   `E[y_{i-1} 1{s_i = s}] = π_s E y_{i-1}` (chains stationary) and the means are again a
+//!   cascade, of the augmented transfer
+//!   `T̄_i(z) = [C_y … C_y] (zI − Λ1_i)^{-1} b_i`, with block `(s', s)` of `Λ1_i` equal to
+//!   `P_{s s'} (A_i + a_i(s) B_i C_vi)` and block `s'` of `b_i` equal to
+//!   `Σ_s P_{s s'} π_s a_i(s) B_i D_vi` ([`markov_mean`]). With one chain shared by all links
+//!   the predecessor's output is per mode too, so the cascade is of `S × S` transfers between
+//!   per-mode means, not of scalars; not computed (`mean_unavailable` says so).
 //!
 //! Integrating loops have `T(1) = 1` exactly, so the norm is at least 1 and a string-stable
 //! loop has its peak of exactly 1 at `ω = 0`. A verdict compares the largest norm with 1: above
@@ -63,6 +70,46 @@ pub struct StringStability {
     pub growth_per_vehicle: Option<f64>,
     /// Why the mean figures are not given, where they are not.
     pub mean_unavailable: Option<String>,
+}
+
+/// The mean dynamics of follower `i` over its own independent Markov link (module doc): the
+/// augmented `(Λ1_i, b_i, c_i)` of the per-mode first moments, input `E y_{i-1}`, output
+/// `E y_i`.
+pub fn markov_mean(
+    platoon: &Platoon,
+    i: usize,
+) -> Option<(DMatrix<f64>, DVector<f64>, RowDVector<f64>)> {
+    let links = platoon.markov_links()?;
+    if links.shared {
+        return None;
+    }
+    let f = platoon.vehicle(i);
+    let chain = links.chain_of(i);
+    let (p, pi, a) = (chain.transition(), chain.stationary(), &links.arrival[i]);
+    let (n, states) = (f.n_x(), chain.states());
+    let bcv = &f.b * &f.c_v;
+    let bdv = &f.b * &f.d_v;
+    let mut lambda = DMatrix::<f64>::zeros(n * states, n * states);
+    let mut b = DVector::<f64>::zeros(n * states);
+    for to in 0..states {
+        for from in 0..states {
+            let w = p[(from, to)];
+            if w == 0.0 {
+                continue;
+            }
+            let block = (&f.a + &bcv * a[from]) * w;
+            lambda
+                .view_mut((to * n, from * n), (n, n))
+                .copy_from(&block);
+            let mut rows = b.rows_mut(to * n, n);
+            rows += &bdv * (w * pi[from] * a[from]);
+        }
+    }
+    let mut c = RowDVector::<f64>::zeros(n * states);
+    for s in 0..states {
+        c.columns_mut(s * n, n).copy_from(&f.c_y);
+    }
+    Some((lambda, b, c))
 }
 
 /// `‖C (zI − A)^{-1} B‖∞` (SISO) with its frequency; `None` when `ρ(A) ≥ 1`.
@@ -114,10 +161,13 @@ pub fn string_stability(platoon: &Platoon) -> StringStability {
     use rayon::prelude::*;
     let n = platoon.len();
     let markov = platoon.markov_links().is_some();
-    // The first vehicle of every distinct loop, computed in parallel.
-    let mut first = vec![usize::MAX; platoon.n_models()];
+    let shared = platoon.markov_links().is_some_and(|l| l.shared);
+    // The first vehicle of every distinct loop, computed in parallel (with per-link chains
+    // every link is its own: the chains differ).
+    let distinct = |i: usize| if markov { i } else { platoon.model_id(i) };
+    let mut first = vec![usize::MAX; if markov { n } else { platoon.n_models() }];
     for i in (0..n).rev() {
-        first[platoon.model_id(i)] = i;
+        first[distinct(i)] = i;
     }
     let by_model: Vec<(Option<Peak>, Option<Peak>)> = first
         .par_iter()
@@ -125,13 +175,17 @@ pub fn string_stability(platoon: &Platoon) -> StringStability {
             let f = platoon.vehicle(i);
             let t = platoon.terms(i);
             let ideal = hinf(&f.alpha(1.0), &f.beta(1.0), &f.c_y);
-            let mean = (!markov).then(|| hinf(&t.alpha, &t.beta, &f.c_y)).flatten();
+            let mean = if markov {
+                markov_mean(platoon, i).and_then(|(l, b, c)| hinf(&l, &b, &c))
+            } else {
+                hinf(&t.alpha, &t.beta, &f.c_y)
+            };
             (ideal, mean)
         })
         .collect();
     let vehicles: Vec<VehicleString> = (0..n)
         .map(|i| {
-            let (ideal, mean) = by_model[platoon.model_id(i)];
+            let (ideal, mean) = by_model[distinct(i)];
             VehicleString {
                 index: i + 1,
                 ideal,
@@ -153,12 +207,12 @@ pub fn string_stability(platoon: &Platoon) -> StringStability {
         .fold(f64::NAN, f64::max);
     StringStability {
         ideal_string_stable: verdict(&ideal),
-        mean_string_stable: if markov { None } else { verdict(&mean) },
+        mean_string_stable: if shared { None } else { verdict(&mean) },
         ideal_product: product(&ideal),
-        mean_product: if markov { None } else { product(&mean) },
+        mean_product: if shared { None } else { product(&mean) },
         growth_per_vehicle: (worst_mean > 1.0 + TOL).then_some(worst_mean - 1.0),
-        mean_unavailable: markov.then(|| {
-            "bursty (Markov) links: the mean is per mode of the chains (Λ1), not a cascade of per-vehicle transfers; not computed".to_string()
+        mean_unavailable: shared.then(|| {
+            "one Markov chain shared by all links: the predecessor's mean is per mode of the chain too, so the means are a cascade of per-mode (S x S) transfers, not of scalar ones; not computed".to_string()
         }),
         vehicles,
     }
@@ -243,6 +297,56 @@ mod tests {
         let ideal = s.vehicles[0].ideal.unwrap();
         assert!((ideal.value - 1.0).abs() <= ROUNDOFF, "{ideal:?}");
         assert_eq!(s.ideal_string_stable, Some(true), "{s:?}");
+    }
+
+    /// The Markov mean transfer against the exact Markov Lemma 2 (`crate::markov`'s mean
+    /// cascade, another code path): a leader `y_0(k) = cos(ω k)` at ω = 2π m / 200, the mean
+    /// tracking error's steady state projected on `e^{jωk}` over whole periods after the
+    /// transient (ρ(Λ1)^600 < 1e-20), which is `(1 − H(e^{jω}) T̄(e^{jω}))` times the leader's
+    /// (`H(z) = (1 + h) − h z^{-1}`), so `T̄` follows and must equal the augmented transfer.
+    #[test]
+    fn the_markov_mean_transfer_is_the_markov_mean_recursion() {
+        use platoon_channel::{MarkovChain, MarkovLinks};
+        let b = paper_family(1.0, 1.35, -0.88, 0.79, 4.0, Strategy::HoldErrorAndControl).unwrap();
+        let m = VehicleModel::from_blocks(&b);
+        let chain = MarkovChain::gilbert_elliott(0.05, 0.3).unwrap();
+        let links = MarkovLinks {
+            chains: vec![chain],
+            shared: false,
+            arrival: vec![vec![1.0, 0.4]],
+        };
+        let pl = Platoon::markov(vec![m], links).unwrap();
+        let (l, bb, c) = markov_mean(&pl, 0).unwrap();
+        let s = string_stability(&pl);
+        let peak = s.vehicles[0].mean.unwrap();
+        let n = l.nrows();
+        let tbar = |w: f64| {
+            let z = Complex::new(w.cos(), w.sin());
+            let mm = DMatrix::<Complex<f64>>::identity(n, n) * z - l.map(|x| Complex::new(x, 0.0));
+            let x = mm.lu().solve(&bb.map(|x| Complex::new(x, 0.0))).unwrap();
+            (c.map(|x| Complex::new(x, 0.0)) * x)[0]
+        };
+        assert!((tbar(peak.omega).norm() - peak.value).abs() <= 1e-12 * peak.value);
+        for m in [1usize, 3, 7, 20] {
+            let w = 2.0 * std::f64::consts::PI * m as f64 / 200.0;
+            let y0: Vec<f64> = (0..800).map(|k| (w * k as f64).cos()).collect();
+            let got = crate::predict(&pl, &y0, &|_| {}).unwrap();
+            let mut proj = Complex::new(0.0, 0.0);
+            for k in 600..800 {
+                proj += Complex::new(0.0, -w * k as f64).exp() * got.mean(k, 0);
+            }
+            // cos = (e^{jwk} + e^{-jwk})/2: the projection over whole periods is half the
+            // response's complex amplitude.
+            let zeta = proj / 100.0;
+            let z = Complex::new(w.cos(), w.sin());
+            let h = Complex::new(5.0, 0.0) - Complex::new(4.0, 0.0) / z;
+            let from_recursion = (Complex::new(1.0, 0.0) - zeta) / h;
+            assert!(
+                (from_recursion - tbar(w)).norm() <= 1e-9 * tbar(w).norm(),
+                "m = {m}: {from_recursion} vs {}",
+                tbar(w)
+            );
+        }
     }
 
     /// The mean transfer against the dense Lemma 1 mean matrices: vehicle 1's block of `A` and
