@@ -11,7 +11,7 @@ fn region(dir: &Path) -> Vec<(f64, f64, bool)> {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "vehicles.1.p,vehicles.2.p,rho_mean,rho_variance,mean,variance,mss"
+        "vehicles.1.p,vehicles.2.p,rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,string_stable"
     );
     lines
         .map(|l| {
@@ -71,6 +71,7 @@ fn case1_region_is_the_rectangle() {
         "rho_mean.svg",
         "rho_variance.svg",
         "mss_region.svg",
+        "string_region.svg",
         "report.html",
     ] {
         assert!(dir.join(f).exists(), "{f}");
@@ -145,9 +146,33 @@ fn a_grid_point_equals_analyze_of_the_edited_file() {
     assert_eq!(a["vehicles"][1]["p"], 0.3);
     assert_eq!(point["rho_mean"], a["rho_mean"]);
     assert_eq!(point["rho_variance"], a["rho_variance"]);
+    // The string-stability columns too: the largest norms along the string, and the verdict.
+    let largest = |key: &str| {
+        a["string_stability"]["vehicles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v[key].as_f64().unwrap())
+            .fold(0.0, f64::max)
+    };
+    assert_eq!(point["ideal_hinf"].as_f64().unwrap(), largest("ideal_hinf"));
+    assert_eq!(point["mean_hinf"].as_f64().unwrap(), largest("mean_hinf"));
+    let ss = &a["string_stability"];
+    let want = if ss["ideal_string_stable"] == false || ss["mean_string_stable"] == false {
+        "fails"
+    } else if ss["ideal_string_stable"] == true && ss["mean_string_stable"] == true {
+        "holds"
+    } else {
+        "undetermined"
+    };
+    assert_eq!(point["string_stable"], want);
     // Not vacuous: the edit changed the verdict's numbers.
     let base = analyze_json(&root().join(scene));
     assert_ne!(point["rho_variance"], base["rho_variance"]);
+    assert_ne!(
+        point["ideal_hinf"].as_f64(),
+        base["string_stability"]["vehicles"][0]["ideal_hinf"].as_f64()
+    );
 }
 
 /// Bad axes and bad values: exit code 2, the field named, nothing written.

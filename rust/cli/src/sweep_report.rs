@@ -75,6 +75,15 @@ pub fn figures(axes: &[Axis], points: &[Point], markov: bool) -> Result<Vec<(Str
                 |p| region_colour(p.mss),
             )?,
         ));
+        out.push((
+            "string_region.svg".into(),
+            heat_map(
+                axes,
+                points,
+                "String-stable region (green: every ‖T_i‖∞ ≤ 1, perfect links and the mean)",
+                |p| region_colour(p.string_stable),
+            )?,
+        ));
     }
     Ok(out)
 }

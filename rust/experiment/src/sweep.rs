@@ -162,7 +162,9 @@ impl Grid {
                         return Ok((None, Point::invalid(values, why)));
                     }
                 };
-                let an = platoon_mss::analyze(&s.platoon());
+                let platoon = s.platoon();
+                let an = platoon_mss::analyze(&platoon);
+                let st = platoon_mss::string_stability(&platoon);
                 progress();
                 Ok((
                     Some(s),
@@ -173,6 +175,9 @@ impl Grid {
                         mean: word(an.mean),
                         variance: word(an.variance),
                         mss: word(an.mss),
+                        ideal_hinf: largest(st.vehicles.iter().map(|v| v.ideal)),
+                        mean_hinf: largest(st.vehicles.iter().map(|v| v.mean)),
+                        string_stable: string_word(&st),
                         invalid: None,
                         ensemble: None,
                     },
@@ -214,12 +219,37 @@ pub struct Point {
     pub mean: &'static str,
     pub variance: &'static str,
     pub mss: &'static str,
+    /// The largest `‖T_i‖∞` along the string with perfect links, and of the mean dynamics
+    /// under the losses (`platoon_mss::string`); empty where a loop is unstable.
+    pub ideal_hinf: Option<f64>,
+    pub mean_hinf: Option<f64>,
+    /// `"holds"` when both are at most 1 (the mean where it is a scalar cascade), `"fails"`
+    /// when one exceeds it, `"undetermined"` otherwise.
+    pub string_stable: &'static str,
     /// With `--skip-invalid`: why the scenario at this point is not valid (then the decisions
     /// are `"invalid"` and the radii empty).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub invalid: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ensemble: Option<Checked>,
+}
+
+/// The largest norm, or `None` when any vehicle has none (an unstable loop).
+fn largest(it: impl Iterator<Item = Option<platoon_mss::string::Peak>>) -> Option<f64> {
+    it.map(|p| p.map(|p| p.value))
+        .try_fold(0.0f64, |a, v| v.map(|v| a.max(v)))
+}
+
+fn string_word(st: &platoon_mss::StringStability) -> &'static str {
+    match (
+        st.ideal_string_stable,
+        st.mean_string_stable,
+        &st.mean_unavailable,
+    ) {
+        (Some(false), _, _) | (_, Some(false), _) => "fails",
+        (Some(true), Some(true), _) | (Some(true), None, Some(_)) => "holds",
+        _ => "undetermined",
+    }
 }
 
 fn word(d: Decision) -> &'static str {
@@ -239,6 +269,9 @@ impl Point {
             mean: "invalid",
             variance: "invalid",
             mss: "invalid",
+            ideal_hinf: None,
+            mean_hinf: None,
+            string_stable: "invalid",
             invalid: Some(why),
             ensemble: None,
         }

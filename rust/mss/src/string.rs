@@ -37,7 +37,8 @@
 use crate::platoon::Platoon;
 use crate::spectral::spectral_radius;
 use nalgebra::{Complex, DMatrix, DVector, RowDVector};
-use platoon_lti::hinf::{characteristic_polynomial, peak, Peak};
+pub use platoon_lti::hinf::Peak;
+use platoon_lti::hinf::{characteristic_polynomial, peak};
 
 /// The relative accuracy a verdict is decided at (the 1e-9): the norms are computed
 /// to the round-off of evaluating `T` on the unit circle, far below it.

@@ -10,7 +10,8 @@
 //! analysed in parallel; the output does not depend on the thread count.
 //!
 //! Outputs: `sweep.csv`, `sweep.json`, and for one or two axes `rho_mean.svg`,
-//! `rho_variance.svg`, `mss_region.svg` and `report.html`, which shows them.
+//! `rho_variance.svg`, `mss_region.svg`, `string_region.svg` and `report.html`, which shows
+//! them.
 //!
 //! With an [`Ensemble`] (`--runs R`, and `--cosim` for SUMO), every grid point is also run:
 //! `R` Monte-Carlo runs of the linear model, or `R` co-simulation runs over the workers, one
@@ -93,7 +94,10 @@ pub fn run(
         for a in axes {
             write!(w, "{},", a.path)?;
         }
-        write!(w, "rho_mean,rho_variance,mean,variance,mss")?;
+        write!(
+            w,
+            "rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,string_stable"
+        )?;
         if ensemble.is_some() {
             write!(w, ",runs_folder,mean_coverage,variance_coverage,conclusion")?;
         }
@@ -105,12 +109,15 @@ pub fn run(
             }
             write!(
                 w,
-                "{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{}",
                 num(p.rho_mean),
                 num(p.rho_variance),
                 p.mean,
                 p.variance,
-                p.mss
+                p.mss,
+                num(p.ideal_hinf),
+                num(p.mean_hinf),
+                p.string_stable
             )?;
             if let Some(c) = &p.ensemble {
                 write!(
@@ -129,7 +136,7 @@ pub fn run(
     let json = SweepJson {
         scenario: scenario.display().to_string(),
         axes,
-        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); the first axis varies slowest",
+        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, and string_stable (holds when both are at most 1); the first axis varies slowest",
         points: &points,
     };
     write_atomic(out, "sweep.json", |w| {
