@@ -10,6 +10,9 @@ use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::Path;
 
+mod sections;
+use sections::{string_norms, write_linear_until};
+
 /// One row of stats.csv.
 #[derive(Debug, Clone, Copy)]
 struct Row {
@@ -369,128 +372,6 @@ fn fmt(v: &Value) -> String {
         Value::String(s) => esc(s),
         other => esc(&other.to_string()),
     }
-}
-
-/// "The linear model, run by run": up to which step each run was the linear model given its
-/// leader (`summary.json`, `linear_until`), and what a rejection before or after that step
-/// means; the step marked on the plots.
-fn write_linear_until(html: &mut String, summary: &Value) -> Result<Option<Mark>> {
-    let l = &summary["linear_until"];
-    let Some(first) = l["first_step"].as_u64() else {
-        return Ok(None);
-    };
-    let per_run: Vec<u64> = l["per_run"]
-        .as_array()
-        .map(|a| a.iter().filter_map(Value::as_u64).collect())
-        .unwrap_or_default();
-    let steps = summary["steps"].as_u64().unwrap_or(0);
-    let whole = per_run.iter().filter(|&&u| u >= steps).count();
-    let mut list: Vec<String> = per_run
-        .iter()
-        .enumerate()
-        .take(12)
-        .map(|(r, &u)| {
-            if u >= steps {
-                format!("run {r}: throughout")
-            } else {
-                format!("run {r}: until step {u}")
-            }
-        })
-        .collect();
-    if per_run.len() > 12 {
-        list.push(format!("… ({} runs in summary.json)", per_run.len()));
-    }
-    if summary["leader_conditional"].as_bool() == Some(true) {
-        html.push_str(
-            "<p><b>Predicted given each run's leader.</b> The leader's motion is recorded and is not its profile (SUMO drives it, or did not realise the profile),              so every run is predicted by Lemma 2 with its own leader as the input, and the test centres each run on its own prediction.              The curves are the ensemble's mixture: the mean of the runs' means, and the mean of their variances plus the spread of their means.              Exact while the leader's motion does not depend on the platoon's packet losses (docs/leader-conditional.md).</p>",
-        );
-    }
-    write!(
-        html,
-        "<h3>The linear model, run by run</h3><p>Every run was the linear model given its leader up to step <b>{first}</b>: before it, no run had          a SUMO event on a follower (the leader's own motion is the model's input, not a departure), so there the prediction is exact.          {whole} of {} runs were linear throughout",
-        per_run.len()
-    )?;
-    if let Some(f) = l["fraction_after"].as_f64() {
-        write!(
-            html,
-            "; from step {first} on, {:.0}% of the run-steps still were",
-            100.0 * f
-        )?;
-    }
-    write!(html, ". {}.</p>", esc(&list.join("; ")))?;
-    if let Some(step) = summary["first_departure"]["step"].as_u64() {
-        html.push_str(&if step < first {
-            format!("<p class=\"note\"><b>Rejected before any run left the linear model</b> (step {step} &lt; {first}): with a correct theory, this happens with probability at most α.</p>")
-        } else {
-            format!("<p>The test rejects at step {step}, where runs had left the linear model (from step {first}): the rejection measures what SUMO did there, not an error of the theory before it.</p>")
-        });
-    }
-    Ok(Some(Mark {
-        step: first as f64,
-        label: "linear model until".into(),
-        color: RGBColor(120, 120, 120),
-        dashed: true,
-    }))
-}
-
-/// The string-stability norms along the string (`analysis.json`, `string_stability`): each
-/// follower's `‖T_i‖∞` with perfect links and of the mean under the losses, against 1, with the
-/// verdicts in words.
-fn string_norms(html: &mut String, ss: &Value) -> Result<()> {
-    let Some(vs) = ss["vehicles"].as_array() else {
-        return Ok(());
-    };
-    let line = |key: &str| -> Vec<(f64, f64)> {
-        vs.iter()
-            .filter_map(|v| Some((v["index"].as_f64()?, v[key].as_f64()?)))
-            .collect()
-    };
-    let (ideal, mean) = (line("ideal_hinf"), line("mean_hinf"));
-    if ideal.is_empty() && mean.is_empty() {
-        return Ok(());
-    }
-    let n = vs.len() as f64;
-    let one = vec![(1.0, 1.0), (n.max(2.0), 1.0)];
-    let svg = chart(
-        "‖T_i‖∞ along the string (≤ 1: disturbances do not grow)",
-        "vehicle i",
-        "H∞ norm",
-        &[
-            ("perfect links", RGBColor(90, 90, 90), ideal),
-            ("mean under losses", PRED, mean),
-            ("1", RGBColor(180, 180, 180), one),
-        ],
-        None,
-        false,
-        &[],
-    )?;
-    let word = |v: &Value| match v.as_bool() {
-        Some(true) => "string stable",
-        Some(false) => "<b>not string stable</b>",
-        None => "undetermined",
-    };
-    let mut text = format!(
-        "With perfect links the platoon is {}; the mean under the losses is {}",
-        word(&ss["ideal_string_stable"]),
-        word(&ss["mean_string_stable"])
-    );
-    if let (Some(g), Some(d)) = (
-        ss["growth_per_vehicle"].as_f64(),
-        ss["doubling_vehicles"].as_f64(),
-    ) {
-        text += &format!(
-            ": a mean disturbance at the peak's frequency grows by {:.3}% per vehicle and doubles after {d:.1} vehicles",
-            100.0 * g
-        );
-    }
-    if let Some(why) = ss["mean_unavailable"].as_str() {
-        text += &format!(" ({})", esc(why));
-    }
-    write!(
-        html,
-        "<p>{text}. Each follower's H∞ norm of the transfer from its predecessor's position to its own, computed without a frequency grid (README, \"String stability\").</p><div>{svg}</div>"
-    )?;
-    Ok(())
 }
 
 const PRED: RGBColor = RGBColor(214, 39, 40);

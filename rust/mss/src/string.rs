@@ -118,22 +118,40 @@ pub fn hinf(a: &DMatrix<f64>, b: &DVector<f64>, c: &RowDVector<f64>) -> Option<P
     if !spectral_radius(a).is_ok_and(|r| r < 1.0) {
         return None;
     }
-    let n = a.nrows();
     let den = characteristic_polynomial(a);
     // Matrix determinant lemma: det(zI − A + B C) = det(zI − A) (1 + C (zI − A)^{-1} B).
     let num = characteristic_polynomial(&(a - b * c)).add(&den.scale(-1.0));
-    let ac = a.map(|x| Complex::new(x, 0.0));
-    let bc = b.map(|x| Complex::new(x, 0.0));
-    let cc = c.map(|x| Complex::new(x, 0.0));
-    let eval_sq = |w: f64| -> f64 {
-        let z = Complex::new(w.cos(), w.sin());
-        let m = DMatrix::<Complex<f64>>::identity(n, n) * z - &ac;
-        match m.lu().solve(&bc) {
-            Some(x) => (&cc * x)[0].norm_sqr(),
-            None => f64::INFINITY,
+    let response = Response::new(a, b, c);
+    Some(peak(&num, &den, &|w| response.at(w).norm_sqr()))
+}
+
+/// The frequency response `C (e^{jω} I − A)^{-1} B` of a SISO state space, evaluated by a
+/// complex solve (what [`hinf`] maximises; the bench's grid and the tests evaluate the same).
+pub struct Response {
+    a: DMatrix<Complex<f64>>,
+    b: DVector<Complex<f64>>,
+    c: RowDVector<Complex<f64>>,
+}
+
+impl Response {
+    pub fn new(a: &DMatrix<f64>, b: &DVector<f64>, c: &RowDVector<f64>) -> Self {
+        let cx = |x: &f64| Complex::new(*x, 0.0);
+        Self {
+            a: a.map(|x| cx(&x)),
+            b: b.map(|x| cx(&x)),
+            c: c.map(|x| cx(&x)),
         }
-    };
-    Some(peak(&num, &den, &eval_sq))
+    }
+
+    /// At `ω` [rad per sample]; infinite on a pole.
+    pub fn at(&self, w: f64) -> Complex<f64> {
+        let n = self.a.nrows();
+        let m = DMatrix::<Complex<f64>>::identity(n, n) * Complex::new(w.cos(), w.sin()) - &self.a;
+        match m.lu().solve(&self.b) {
+            Some(x) => (&self.c * x)[0],
+            None => Complex::new(f64::INFINITY, 0.0),
+        }
+    }
 }
 
 /// The round-off of a norm: `2^12 ε` of it, the project's bound for a computed quantity
@@ -320,13 +338,8 @@ mod tests {
         let (l, bb, c) = markov_mean(&pl, 0).unwrap();
         let s = string_stability(&pl);
         let peak = s.vehicles[0].mean.unwrap();
-        let n = l.nrows();
-        let tbar = |w: f64| {
-            let z = Complex::new(w.cos(), w.sin());
-            let mm = DMatrix::<Complex<f64>>::identity(n, n) * z - l.map(|x| Complex::new(x, 0.0));
-            let x = mm.lu().solve(&bb.map(|x| Complex::new(x, 0.0))).unwrap();
-            (c.map(|x| Complex::new(x, 0.0)) * x)[0]
-        };
+        let response = Response::new(&l, &bb, &c);
+        let tbar = |w: f64| response.at(w);
         assert!((tbar(peak.omega).norm() - peak.value).abs() <= 1e-12 * peak.value);
         for m in [1usize, 3, 7, 20] {
             let w = 2.0 * std::f64::consts::PI * m as f64 / 200.0;
@@ -362,14 +375,8 @@ mod tests {
             let nx = pl.vehicle(0).n_x();
             let a = d.a.view((0, 0), (nx, nx)).into_owned();
             let b = d.b.rows(0, nx).into_owned();
-            let c = pl.vehicle(0).c_y.clone();
-            let at = |w: f64| {
-                let z = Complex::new(w.cos(), w.sin());
-                let m =
-                    DMatrix::<Complex<f64>>::identity(nx, nx) * z - a.map(|x| Complex::new(x, 0.0));
-                let x = m.lu().solve(&b.map(|x| Complex::new(x, 0.0))).unwrap();
-                (c.map(|x| Complex::new(x, 0.0)) * x)[0].norm()
-            };
+            let response = Response::new(&a, &b, &pl.vehicle(0).c_y);
+            let at = |w: f64| response.at(w).norm();
             let m = s.vehicles[0].mean.unwrap();
             assert!(
                 (at(m.omega) - m.value).abs() <= 1e-12 * m.value,

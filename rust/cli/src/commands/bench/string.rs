@@ -5,26 +5,20 @@
 //! target: the verdict in under 2 s).
 
 use super::*;
-use nalgebra::{Complex, DMatrix};
 
 /// The brute force: `max_j |C (e^{jω_j} I − A)^{-1} B|` over a uniform grid of `points`.
 fn grid_norm(
-    a: &DMatrix<f64>,
+    a: &nalgebra::DMatrix<f64>,
     b: &nalgebra::DVector<f64>,
     c: &nalgebra::RowDVector<f64>,
     points: usize,
 ) -> f64 {
-    let n = a.nrows();
-    let ac = a.map(|x| Complex::new(x, 0.0));
-    let bc = b.map(|x| Complex::new(x, 0.0));
-    let cc = c.map(|x| Complex::new(x, 0.0));
+    let response = platoon_mss::string::Response::new(a, b, c);
     (0..=points)
         .map(|j| {
-            let w = std::f64::consts::PI * j as f64 / points as f64;
-            let m = DMatrix::<Complex<f64>>::identity(n, n) * Complex::new(w.cos(), w.sin()) - &ac;
-            m.lu()
-                .solve(&bc)
-                .map_or(f64::INFINITY, |x| (&cc * x)[0].norm())
+            response
+                .at(std::f64::consts::PI * j as f64 / points as f64)
+                .norm()
         })
         .fold(0.0, f64::max)
 }
