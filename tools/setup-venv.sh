@@ -17,9 +17,12 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
 fi
 # The Python API (`import platoon`, rust/py): built from the workspace by maturin into the
 # environment, every time (cargo rebuilds only what changed, seconds when nothing did). pandas
-# is for `Prediction.to_pandas()` and the API's tests.
-if [ "$(cat .venv/.platoon-api-tools 2>/dev/null)" != "maturin==1.16.0 pandas==3.1.1" ]; then
-  .venv/bin/python -m pip install --quiet "maturin==1.16.0" "pandas==3.1.1"
-  echo "maturin==1.16.0 pandas==3.1.1" > .venv/.platoon-api-tools
+# is for the API's tables and its tests; tqdm draws its progress bars; matplotlib, nbformat,
+# nbclient and ipykernel run the example notebook (docs/notebooks/) headless in the tests.
+api_tools="maturin==1.16.0 pandas==3.1.1 tqdm==4.70.2 matplotlib==3.11.2 nbformat==5.11.1 nbclient==0.11.0 ipykernel==7.4.0"
+if [ "$(cat .venv/.platoon-api-tools 2>/dev/null)" != "$api_tools" ]; then
+  # shellcheck disable=SC2086 # one word per package
+  .venv/bin/python -m pip install --quiet $api_tools
+  echo "$api_tools" > .venv/.platoon-api-tools
 fi
 .venv/bin/maturin develop --quiet --release -m rust/py/Cargo.toml

@@ -170,3 +170,26 @@ def test_sweep_is_platoon_sweep(tmp_path):
     assert {"holds", "fails"} <= set(want["mss"])
     with pytest.raises(platoon.ScenarioError, match="vehicles.7.p"):
         platoon.sweep(s, {"vehicles.7.p": [0.5]})
+
+
+def test_sweep_with_runs_is_platoon_sweep_runs(tmp_path):
+    """With `runs`, every point's simulated check equals `platoon sweep --runs`'s: the
+    coverages exactly and the conclusion word for word (each point with its scenario's seed)."""
+    import pandas as pd
+
+    path = ROOT / "sumo_scenarios" / "paper" / "homogeneous-p090.toml"
+    out = cli("sweep", str(path), "--set", "vehicles.1.p=0.5:1:3", "--runs", "200", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    want = pd.read_csv(tmp_path / "sweep.csv", keep_default_na=False, na_values=[""])
+    s = platoon.Scenario.load(str(path))
+    got = platoon.sweep(s, {"vehicles.1.p": sorted(want["vehicles.1.p"])}, runs=200)
+    table = got.to_pandas()
+    assert list(table.columns) == [c for c in want.columns if c != "runs_folder"]
+    for col in ["mean_coverage", "variance_coverage"]:
+        assert np.array_equal(table[col].to_numpy(float), want[col].to_numpy(float)), col
+    assert list(table["conclusion"]) == list(want["conclusion"])
+    assert got["conclusion"].shape == (3,)
+    # Not vacuous: the conclusions differ along the axis (an unstable point is rejected).
+    assert len(set(want["conclusion"])) >= 2
+    with pytest.raises(ValueError, match="at grid point vehicles.1.p = 0.5: .*runs"):
+        platoon.sweep(s, {"vehicles.1.p": [0.5]}, runs=1)

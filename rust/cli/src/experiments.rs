@@ -7,7 +7,7 @@ use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
 use anyhow::{Context, Result};
 use platoon_cosim::compare::{self, CosimOutcome};
-use platoon_cosim::{run_ensemble, CosimError, EnsembleOptions, Progress, RunResult};
+use platoon_cosim::{run_ensemble, CosimError, EnsembleOptions, Progress};
 use platoon_experiment::{simulate_and_compare, Summary};
 use platoon_scenario::Scenario;
 use std::path::Path;
@@ -155,35 +155,15 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
     let path = dir.join("cosim.mcap");
     let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
     let bad = |why: String| InputError(format!("{}: {why}", path.display()));
-    let platoon_cosim::record::Recording { text, file, runs } =
-        platoon_cosim::record::read(&bytes).map_err(|e| bad(e.to_string()))?;
+    let recording = platoon_cosim::record::read(&bytes).map_err(|e| bad(e.to_string()))?;
+    let (text, file) = (recording.text.clone(), recording.file.clone());
     let s = Scenario::parse(&text, &file).map_err(|e| {
         bad(format!(
             "the recorded scenario cannot be read against {} (its network must be where it was): {e}",
             file.display()
         ))
     })?;
-    let steps = s.steps + 1;
-    let mut results = Vec::new();
-    for (run, r) in runs {
-        if r.zeta.len() != steps {
-            continue; // a run without its tracking messages: not completed
-        }
-        let start = r.leader.get(&0).copied().unwrap_or(0.0);
-        results.push(RunResult {
-            run,
-            zeta: r.zeta.into_values().collect(),
-            rows: Vec::new(),
-            departures: r.departures,
-            states: Vec::new(),
-            commands: Vec::new(),
-            leader: (0..steps as u64)
-                .map(|k| r.leader.get(&k).map_or(f64::NAN, |p| p - start))
-                .collect(),
-            timing: None,
-            geometry: None,
-        });
-    }
+    let results = recording.completed_runs(s.steps + 1);
     if results.is_empty() {
         return Err(bad("no completed run in the recording".into()).into());
     }
@@ -327,19 +307,6 @@ pub struct CosimArgs {
     pub live_wait: f64,
 }
 
-/// The background vehicles one copy of the scene of `s` holds at most, for the default batch
-/// size: what its route files put on the road by the end of the run, or, for files only the
-/// bridge can read (`sumo:`), [`ASSUMED_BACKGROUND`].
-pub fn background(s: &Scenario) -> usize {
-    let Some(sumo) = &s.sumo else { return 0 };
-    let until = sumo.begin + s.steps as f64 * s.step_length;
-    platoon_scenario::background_vehicles(sumo, until).unwrap_or(ASSUMED_BACKGROUND)
-}
-
-/// Background vehicles assumed per copy when the route files cannot be read here: about the
-/// motorway scene's 150.
-pub const ASSUMED_BACKGROUND: usize = 150;
-
 /// The ensemble options for `runs` runs of `s`, the first `keep` with world views (recorded,
 /// and streamed with `--live`), the arguments checked as bad input.
 pub fn ensemble_options(
@@ -376,7 +343,7 @@ pub fn ensemble_options(
     let views = keep.min(runs);
     let members = s.vehicles.len() + 1;
     // Read once: it parses the route files (450 kB of them on the A10).
-    let background = background(s);
+    let background = platoon_scenario::background_per_copy(s);
     let batch = match a.batch {
         Some(0) => return Err(InputError("--batch 0: expected a batch size >= 1".into()).into()),
         Some(b) => b,

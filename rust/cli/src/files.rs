@@ -67,7 +67,7 @@ pub fn write_outputs(
     write_atomic(out, "summary.json", |w| {
         serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)
     })?;
-    crate::html::write_report(out)?;
+    platoon_report::write_report(out)?;
     Ok(summary)
 }
 

@@ -8,24 +8,13 @@ mod cli;
 mod commands;
 mod experiments;
 mod files;
-mod html;
 mod output;
-mod sweep_report;
 
 use clap::Parser;
 use std::process::ExitCode;
 
 /// Bad input (a scenario that cannot be used, bad arguments): exit code 2.
-#[derive(Debug)]
-pub struct InputError(pub String);
-
-impl std::fmt::Display for InputError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for InputError {}
+pub use platoon_experiment::InputError;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();

@@ -417,6 +417,36 @@ pub struct Recording {
     pub runs: BTreeMap<u64, RecordedRun>,
 }
 
+impl Recording {
+    /// The runs that completed (a tracking message at each of the `steps` steps, `0..=K`), as
+    /// the co-simulation returned them: `ζ`, the SUMO events and the leader's trajectory in
+    /// the paper's frame (its position less the first). What `platoon report --from-recording`
+    /// compares and the Python API's `read_recording` tabulates, read the one way.
+    pub fn completed_runs(self, steps: usize) -> Vec<crate::RunResult> {
+        let mut results = Vec::new();
+        for (run, r) in self.runs {
+            if r.zeta.len() != steps {
+                continue; // a run without its tracking messages: not completed
+            }
+            let start = r.leader.get(&0).copied().unwrap_or(0.0);
+            results.push(crate::RunResult {
+                run,
+                zeta: r.zeta.into_values().collect(),
+                rows: Vec::new(),
+                departures: r.departures,
+                states: Vec::new(),
+                commands: Vec::new(),
+                leader: (0..steps as u64)
+                    .map(|k| r.leader.get(&k).map_or(f64::NAN, |p| p - start))
+                    .collect(),
+                timing: None,
+                geometry: None,
+            });
+        }
+        results
+    }
+}
+
 /// Why a recording cannot be read back.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ReadError {

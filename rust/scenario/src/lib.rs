@@ -27,7 +27,10 @@ use leader::validate_leader;
 pub use leader::{Leader, Segment};
 pub use overrides::{OverrideError, Overrides};
 use sumo::validate_sumo;
-pub use sumo::{background_vehicles, SumoFile, SumoScene, Traffic, BRIDGE_SUMO_OPTIONS};
+pub use sumo::{
+    background_per_copy, background_vehicles, SumoFile, SumoScene, Traffic, ASSUMED_BACKGROUND,
+    BRIDGE_SUMO_OPTIONS,
+};
 use vehicles::validate_vehicle;
 pub use vehicles::{Vehicle, VehicleKind};
 

@@ -338,6 +338,19 @@ pub(crate) fn validate_sumo(
     })
 }
 
+/// The background vehicles one copy of the scene of `s` holds at most, for the default batch
+/// size: what its route files put on the road by the end of the run, or, for files only the
+/// bridge can read (`sumo:`), [`ASSUMED_BACKGROUND`].
+pub fn background_per_copy(s: &crate::Scenario) -> usize {
+    let Some(sumo) = &s.sumo else { return 0 };
+    let until = sumo.begin + s.steps as f64 * s.step_length;
+    background_vehicles(sumo, until).unwrap_or(ASSUMED_BACKGROUND)
+}
+
+/// Background vehicles assumed per copy when the route files cannot be read here: about the
+/// motorway scene's 150.
+pub const ASSUMED_BACKGROUND: usize = 150;
+
 /// How many background vehicles a scene's route files put on the road up to SUMO time
 /// `until` [s] (each copy of the scene has as many in a batch): explicit vehicles and trips
 /// departing by then, and what each flow emits by then (`number`, `vehsPerHour`/`perHour`,

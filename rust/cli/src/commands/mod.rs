@@ -1,7 +1,6 @@
 //! One handler per verb.
 
 mod analyze;
-mod bench;
 pub(crate) mod check;
 mod cosim;
 mod predict;
@@ -140,9 +139,9 @@ pub fn run(cli: Cli) -> Result<()> {
             only,
             scenario,
             compare,
-        } => bench::run(
+        } => platoon_bench::run(
             &out,
-            &bench::Options {
+            &platoon_bench::Options {
                 dense_max,
                 numpy_max,
                 quick,

@@ -1,5 +1,5 @@
 //! `platoon report DIR`: rebuilds `report.html` from the files of a `simulate` output
-//! folder ([`crate::html`]); a co-simulation folder can be rebuilt from its recording alone
+//! folder ([`platoon_report::html`]); a co-simulation folder can be rebuilt from its recording alone
 //! ([`crate::experiments::rebuild_cosim`]).
 
 use anyhow::Result;
@@ -10,6 +10,6 @@ pub fn run(dir: &Path, from_recording: bool, alpha: f64) -> Result<()> {
     if from_recording || only_recording {
         crate::experiments::rebuild_cosim(dir, alpha)
     } else {
-        crate::html::write_report(dir)
+        platoon_report::write_report(dir)
     }
 }

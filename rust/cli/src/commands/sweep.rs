@@ -149,12 +149,12 @@ pub fn run(
     let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
     if axes.len() <= 2 {
         let markov = base_scenario.platoon().markov_links().is_some();
-        let figures = crate::sweep_report::figures(axes, &points, markov)?;
+        let figures = platoon_report::sweep::figures(axes, &points, markov)?;
         for (name, svg) in &figures {
             write_atomic(out, name, |w| w.write_all(svg.as_bytes()))?;
             written.push(name.clone());
         }
-        let html = crate::sweep_report::report_html(&base_scenario, axes, &points, &figures);
+        let html = platoon_report::sweep::report_html(&base_scenario, axes, &points, &figures);
         write_atomic(out, "report.html", |w| w.write_all(html.as_bytes()))?;
         written.push("report.html".into());
     }

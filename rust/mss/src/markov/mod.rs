@@ -26,6 +26,9 @@
 //!   ([`moments`]), which converges in mean square exactly when `ρ(Λ2) < 1`.
 
 pub mod dense;
+mod engine;
+mod layout;
+mod limit;
 pub mod moments;
 
 use crate::conditions::{combine, Analysis, Row, VehicleConditions, Wording};
@@ -38,7 +41,8 @@ use crate::zeros::{factor_i_minus, ZeroCount, ZERO_TOL};
 use nalgebra::{DMatrix, DVector, RowDVector};
 use platoon_channel::{MarkovChain, MarkovLinks};
 
-pub use moments::{check_exact, predict_each, stationary, MarkovError};
+pub use limit::stationary;
+pub use moments::{check_exact, predict_each, MarkovError};
 
 /// `Λ1 = (P' ⊗ I) diag_s(A + a(s) B C_v)`, coordinates `q(s)` stacked by state.
 pub fn first_moment_operator(

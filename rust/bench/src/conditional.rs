@@ -28,7 +28,7 @@ fn leaders(runs: usize, steps: usize) -> Vec<Vec<f64>> {
 
 pub(super) fn conditional(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
     let (n, steps) = (11, 200);
-    let path = crate::output::project_root().join("sumo_scenarios/paper/homogeneous-p090.toml");
+    let path = crate::project_root().join("sumo_scenarios/paper/homogeneous-p090.toml");
     let text = std::fs::read_to_string(&path)?
         .replace("count = 10", &format!("count = {n}"))
         .replace("steps = 200", &format!("steps = {steps}"));

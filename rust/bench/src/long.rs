@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 /// Seconds and peak resident megabytes of `platoon ARGS`, which must succeed.
 fn measured(args: &[&str]) -> Result<(f64, f64)> {
-    let exe = std::env::current_exe().context("the platoon binary")?;
+    let exe = crate::platoon_exe()?;
     let started = Instant::now();
     let mut child = std::process::Command::new(exe)
         .args(args)

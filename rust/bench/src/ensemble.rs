@@ -21,7 +21,7 @@
 use super::*;
 
 pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
-    let root = crate::output::project_root();
+    let root = crate::project_root();
     let py = venv_python()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     for (name, file) in [
@@ -44,13 +44,15 @@ fn scene(
     scene: &std::path::Path,
     name: &str,
 ) -> Result<()> {
-    let root = crate::output::project_root();
+    let root = crate::project_root();
     let s = platoon_scenario::Scenario::load(scene)?;
     let (steps, vehicles) = (s.steps, s.vehicles.len() + 1);
-    let batch =
-        platoon_cosim::pool::default_batch(vehicles + crate::experiments::background(&s), runs);
+    let batch = platoon_cosim::pool::default_batch(
+        vehicles + platoon_scenario::background_per_copy(&s),
+        runs,
+    );
     let tmp = std::env::temp_dir().join(format!("platoon-bench-ensemble-{}", std::process::id()));
-    let exe = std::env::current_exe()?;
+    let exe = crate::platoon_exe()?;
     // Wall clock of a command from start to end; an error naming it when it fails.
     let timed = |mut cmd: std::process::Command, what: &str| -> Result<f64> {
         let started = std::time::Instant::now();

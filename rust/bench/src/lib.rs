@@ -1,4 +1,6 @@
-//! `platoon bench`: speed figures, each beside a baseline measured in the same run.
+//! `platoon bench`: speed figures, each beside a baseline measured in the same run. The
+//! benchmark's own room, outside the CLI's handlers: the CLI parses the arguments into
+//! [`Options`] and calls [`run`].
 //!
 //! Analysis: the structured verdict, stationary covariance and Lemma 2 recursion against the
 //! paper's dense Kronecker formulas ([`platoon_mss::dense`]) on the same platoons, and the
@@ -20,6 +22,24 @@ use platoon_mss::{analyze, predict, stationary, Platoon, Strategy, VehicleModel}
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
+
+/// The project folder (the bridge, `tools/`, `sumo_scenarios/` and the `.venv` are found
+/// there), from where this crate was built.
+pub fn project_root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The `platoon` binary whose verbs (`cosim`, `predict`) the bench times as processes: the
+/// binary running the bench, since [`run`] is called by `platoon bench` only.
+fn platoon_exe() -> Result<std::path::PathBuf> {
+    let exe = std::env::current_exe().map_err(|e| anyhow::anyhow!("the platoon binary: {e}"))?;
+    anyhow::ensure!(
+        exe.file_stem().is_some_and(|s| s == "platoon"),
+        "the bench times the verbs of the `platoon` binary, and runs inside it only (not {})",
+        exe.display()
+    );
+    Ok(exe)
+}
 
 /// Deterministic parameters for synthetic platoons (SplitMix64).
 struct Mix(u64);
@@ -206,7 +226,7 @@ fn ramp(steps: usize, slope: f64) -> Vec<f64> {
 /// The Python of the project's virtual environment, where the baselines run; an error, not
 /// a skipped figure, without it.
 fn venv_python() -> Result<std::path::PathBuf> {
-    let root = crate::output::project_root();
+    let root = crate::project_root();
     let py = root.join(".venv/bin/python");
     run_checked(
         "python (the project's .venv, with numpy and the bridge: bash tools/setup-venv.sh)",
@@ -266,10 +286,11 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
 pub const ALLOWED_FALL: f64 = 0.25;
 
 fn read_reference(path: &Path) -> Result<BenchJson> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| crate::InputError(format!("--compare {}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        platoon_experiment::InputError(format!("--compare {}: {e}", path.display()))
+    })?;
     serde_json::from_str(&text).map_err(|e| {
-        crate::InputError(format!(
+        platoon_experiment::InputError(format!(
             "--compare {}: not a bench.json: {e}",
             path.display()
         ))
@@ -343,7 +364,7 @@ fn print_and_write(out: &Path, rows: &[Row]) -> Result<()> {
             }),
         );
     }
-    crate::output::ensure_dir(out)?;
+    platoon_report::files::ensure_dir(out)?;
     #[derive(Serialize)]
     struct Out<'a> {
         machine: String,
@@ -363,7 +384,7 @@ fn print_and_write(out: &Path, rows: &[Row]) -> Result<()> {
         command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
         rows,
     };
-    crate::output::write_atomic(out, "bench.json", |w| {
+    platoon_report::files::write_atomic(out, "bench.json", |w| {
         serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)
     })?;
     eprintln!("wrote {}", out.join("bench.json").display());

@@ -8,7 +8,7 @@ use super::*;
 /// `scenario` (default: the paper's homogeneous p = 0.9 example, `steps` doubled to 400). The
 /// numpy script reads the same file; if it cannot, the bench fails with its error.
 pub(super) fn monte_carlo(rows: &mut Vec<Row>, reps: usize, scenario: Option<&Path>) -> Result<()> {
-    let root = crate::output::project_root();
+    let root = crate::project_root();
     let default = root.join("sumo_scenarios/paper/homogeneous-p090.toml");
     let file = scenario.unwrap_or(&default);
     let mut text = std::fs::read_to_string(file)?;

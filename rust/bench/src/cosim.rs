@@ -10,7 +10,7 @@ use super::*;
 /// round trip on Zenoh's low-latency transport against its default one, at 11 vehicles.
 /// Every process must succeed and print its figures, or the bench fails naming it.
 pub(super) fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()> {
-    let root = crate::output::project_root();
+    let root = crate::project_root();
     let py = venv_python()?;
     let tmp = std::env::temp_dir().join(format!("platoon-bench-cosim-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
@@ -18,7 +18,7 @@ pub(super) fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()
     let net = root
         .join("sumo_scenarios/straight/straight.net.xml")
         .canonicalize()?;
-    let exe = std::env::current_exe()?;
+    let exe = crate::platoon_exe()?;
     let timing = |scene: &Path, name: &str, extra: &[&str]| -> Result<serde_json::Value> {
         let dir = tmp.join(name);
         run_checked(

@@ -17,7 +17,7 @@ fn numpy_dense(pl: &Platoon) -> Result<(f64, f64, f64)> {
     let file =
         std::env::temp_dir().join(format!("platoon-bench-lemma1-{}.json", std::process::id()));
     std::fs::write(&file, doc.to_string())?;
-    let root = crate::output::project_root();
+    let root = crate::project_root();
     let name = "numpy dense verdict, tools/numpy_dense_mss.py";
     let v = baseline_json(
         name,

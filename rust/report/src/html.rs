@@ -2,9 +2,9 @@
 //! files), built from the files of an output folder only: `summary.json`, `analysis.json`
 //! and `stats.csv`. `simulate`, `cosim` and `platoon report` all write it here, so they agree.
 
-use crate::output::write_atomic;
-use crate::InputError;
+use crate::files::write_atomic;
 use anyhow::{Context, Result};
+use platoon_experiment::InputError;
 use plotters::prelude::*;
 use serde_json::Value;
 use std::fmt::Write as _;
