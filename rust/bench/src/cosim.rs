@@ -122,6 +122,9 @@ pub(super) fn cosim_four_ways(rows: &mut Vec<Row>, sizes: &[usize]) -> Result<()
             figure(&ours, &["vehicle_steps_per_second"], &ours_name)?,
             med(&loops[2], "vehicle_steps_per_second")?
         );
+        if let Some(p) = super::ensemble::phases_of(&ours) {
+            println!("           where the bridge step goes (medians per step): {p}");
+        }
         if n == 11 {
             let plain = tmp.join("default-transport.json5");
             std::fs::write(

@@ -165,6 +165,11 @@ fn scene(
 /// `None` when the file or the phases are not there.
 fn phases(file: &std::path::Path) -> Option<String> {
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(file).ok()?).ok()?;
+    phases_of(&t)
+}
+
+/// [`phases`] of a `timing.json` already read.
+pub(super) fn phases_of(t: &serde_json::Value) -> Option<String> {
     let p = t["phases_us"].as_object()?;
     let order = ["apply", "step", "events", "read", "encode"];
     let parts: Vec<String> = order

@@ -213,35 +213,14 @@ pub fn read_recording(py: Python<'_>, path: PathBuf) -> PyResult<Recording> {
     leader.set_item("y0", y0.into_pyarray(py))?;
     let ev = platoon_cosim::compare::run_events(&results);
     let events = PyDict::new(py);
-    events.set_item(
-        "run",
-        ev.iter()
-            .map(|e| e.run)
-            .collect::<Vec<_>>()
-            .into_pyarray(py),
-    )?;
+    let column = |f: fn(&platoon_cosim::compare::RunEvent) -> u64| {
+        ev.iter().map(f).collect::<Vec<u64>>().into_pyarray(py)
+    };
+    events.set_item("run", column(|e| e.run))?;
     events.set_item("kind", ev.iter().map(|e| e.kind).collect::<Vec<_>>())?;
-    events.set_item(
-        "vehicle",
-        ev.iter()
-            .map(|e| e.vehicle as u64)
-            .collect::<Vec<_>>()
-            .into_pyarray(py),
-    )?;
-    events.set_item(
-        "first_step",
-        ev.iter()
-            .map(|e| e.first_step as u64)
-            .collect::<Vec<_>>()
-            .into_pyarray(py),
-    )?;
-    events.set_item(
-        "steps",
-        ev.iter()
-            .map(|e| e.steps as u64)
-            .collect::<Vec<_>>()
-            .into_pyarray(py),
-    )?;
+    events.set_item("vehicle", column(|e| e.vehicle as u64))?;
+    events.set_item("first_step", column(|e| e.first_step as u64))?;
+    events.set_item("steps", column(|e| e.steps as u64))?;
     Ok(Recording {
         scenario_text: text,
         scenario_file: file,

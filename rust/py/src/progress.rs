@@ -4,7 +4,8 @@
 //! longer than [`DELAY_S`], so quick calls in a loop print nothing.
 //!
 //! The work itself never touches Python: it reports how far it got through a [`Counter`],
-//! and this thread takes the GIL only to move the bar, every [`POLL`].
+//! and this thread takes the GIL only to move the bar, every [`POLL`] and once at the end. It
+//! waits on the result, not on a clock, so a quick call returns as soon as its work is done.
 
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -49,10 +50,21 @@ pub fn run<T: Send>(
     let bar = if show { bar(py, total, unit) } else { None };
     let counter = Counter::default();
     let out = std::thread::scope(|scope| {
-        let handle = scope.spawn(|| work(&counter));
+        let (tx, mut rx) = std::sync::mpsc::channel();
+        let counting = &counter;
+        let worker = scope.spawn(move || {
+            // The receiver lives until the result is in: the send cannot fail.
+            let _ = tx.send(work(counting));
+        });
         let mut shown = 0;
         loop {
-            let finished = handle.is_finished();
+            // Returns as soon as the work is done: a quick call does not wait for a poll.
+            // (The receiver is moved off the GIL and back: it cannot be shared, only sent.)
+            let got;
+            (rx, got) = py.detach(move || {
+                let got = rx.recv_timeout(POLL);
+                (rx, got)
+            });
             if let Some(b) = &bar {
                 let now = counter.get().min(total);
                 if now > shown {
@@ -61,14 +73,15 @@ pub fn run<T: Send>(
                     shown = now;
                 }
             }
-            if finished {
-                break;
+            match got {
+                Ok(v) => break v,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+                // The work panicked before sending: pass the panic on.
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => match worker.join() {
+                    Err(panic) => std::panic::resume_unwind(panic),
+                    Ok(()) => unreachable!("the work ended without its result"),
+                },
             }
-            py.detach(|| std::thread::sleep(POLL));
-        }
-        match handle.join() {
-            Ok(v) => v,
-            Err(panic) => std::panic::resume_unwind(panic),
         }
     });
     if let Some(b) = &bar {

@@ -140,48 +140,16 @@ pub fn simulate(
             .unbind())
     };
     let d = PyDict::new(py);
-    d.set_item(
-        "run",
-        trajectories
-            .iter()
-            .map(|r| r.run)
-            .collect::<Vec<u64>>()
-            .into_pyarray(py),
-    )?;
-    d.set_item(
-        "step",
-        trajectories
-            .iter()
-            .map(|r| r.step as u64)
-            .collect::<Vec<u64>>()
-            .into_pyarray(py),
-    )?;
-    d.set_item(
-        "vehicle",
-        trajectories
-            .iter()
-            .map(|r| r.vehicle as u64)
-            .collect::<Vec<u64>>()
-            .into_pyarray(py),
-    )?;
-    for (name, f) in [
-        (
-            "position",
-            (|r| r.position) as fn(&platoon_sim::TrajectoryRow) -> f64,
-        ),
-        ("zeta", |r| r.zeta),
-        ("theta", |r| r.theta),
-        ("command", |r| r.command),
-    ] {
-        d.set_item(
-            name,
-            trajectories
-                .iter()
-                .map(f)
-                .collect::<Vec<f64>>()
-                .into_pyarray(py),
-        )?;
-    }
+    type Row = platoon_sim::TrajectoryRow;
+    let ints = |f: fn(&Row) -> u64| trajectories.iter().map(f).collect::<Vec<u64>>();
+    let floats = |f: fn(&Row) -> f64| trajectories.iter().map(f).collect::<Vec<f64>>();
+    d.set_item("run", ints(|r| r.run).into_pyarray(py))?;
+    d.set_item("step", ints(|r| r.step as u64).into_pyarray(py))?;
+    d.set_item("vehicle", ints(|r| r.vehicle as u64).into_pyarray(py))?;
+    d.set_item("position", floats(|r| r.position).into_pyarray(py))?;
+    d.set_item("zeta", floats(|r| r.zeta).into_pyarray(py))?;
+    d.set_item("theta", floats(|r| r.theta).into_pyarray(py))?;
+    d.set_item("command", floats(|r| r.command).into_pyarray(py))?;
     Ok(Simulation {
         predicted_mean: arr(pm)?,
         predicted_variance: arr(pv)?,
