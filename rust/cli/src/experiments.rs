@@ -7,6 +7,7 @@ use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
 use anyhow::{Context, Result};
 use platoon_cosim::compare::{self, CosimOutcome};
+use platoon_cosim::record::Recorder;
 use platoon_cosim::{run_ensemble, CosimError, EnsembleOptions, Progress};
 use platoon_experiment::{simulate_and_compare, Summary};
 use platoon_scenario::Scenario;
@@ -102,26 +103,57 @@ pub fn cosim(
         Err(e) => return Err(e.into()),
     };
     let platoon = s.platoon();
-    let mut rec = ensemble.recorder;
-    let mut recorded = Ok(());
-    let prediction = compare::prediction(s, &platoon, &ensemble.results, &mut |r, p| {
-        if recorded.is_ok() {
-            recorded = compare::record_run(&mut rec, r, p);
-        }
-    });
-    recorded?;
-    let prediction = prediction.with_alpha(alpha);
-    compare::record_ensemble(rec, s, &ensemble.results, &prediction)?;
     let failure = ensemble.failure.map(|e| e.to_string());
-    let c = compare::compare(
-        s,
-        &platoon,
-        &ensemble.results,
-        prediction,
-        Vec::new(),
-        keep,
-        failure.as_deref().map(|f| (f, o.runs)),
-    );
+    let results = &ensemble.results;
+    // The recording's tracking topics (every run's ζ beside its prediction, then the ensemble)
+    // are written on a thread of their own while the calibrated test runs beside them: a
+    // third of the time after the last run. One thread writes every message, in the order
+    // they were written one after another before, so the file is the same.
+    let c = std::thread::scope(|scope| -> Result<CosimOutcome> {
+        // (run, its prediction at every (k, i)), in the order the prediction gives them.
+        let (tx, rx) = std::sync::mpsc::channel::<(u64, Vec<(f64, f64)>)>();
+        let mut rec = ensemble.recorder;
+        let n = s.vehicles.len();
+        let table = |point: &dyn Fn(usize, usize) -> (f64, f64)| -> Vec<(f64, f64)> {
+            (0..=s.steps)
+                .flat_map(|k| (0..n).map(move |i| (k, i)))
+                .map(|(k, i)| point(k, i))
+                .collect()
+        };
+        let writer = scope.spawn(move || -> Result<Recorder> {
+            for (run, points) in rx {
+                let r = results
+                    .iter()
+                    .find(|r| r.run == run)
+                    .expect("a run of the ensemble");
+                compare::record_run(&mut rec, r, &|k, i| points[k * n + i])?;
+            }
+            Ok(rec)
+        });
+        let prediction = compare::prediction(s, &platoon, results, &mut |r, p| {
+            // The writer ends only when the sender goes: the send cannot fail.
+            let _ = tx.send((r.run, table(p)));
+        });
+        drop(tx);
+        let prediction = prediction.with_alpha(alpha);
+        let ensemble_points = table(&|k, i| (prediction.mean(k, i), prediction.variance(k, i)));
+        let writer = scope.spawn(move || -> Result<()> {
+            let rec = writer.join().expect("the recording thread")?;
+            compare::record_ensemble(rec, s, results, &|k, i| ensemble_points[k * n + i])?;
+            Ok(())
+        });
+        let c = compare::compare(
+            s,
+            &platoon,
+            results,
+            prediction,
+            Vec::new(),
+            keep,
+            failure.as_deref().map(|f| (f, o.runs)),
+        );
+        writer.join().expect("the recording thread")?;
+        Ok(c)
+    })?;
     let summary = write_cosim(out, s, &c, ensemble.results.len())?;
     match failure {
         Some(failure) => Err(anyhow::anyhow!(

@@ -189,7 +189,7 @@ pub fn record_ensemble(
     mut rec: Recorder,
     s: &Scenario,
     results: &[RunResult],
-    prediction: &Prediction,
+    prediction: &dyn Fn(usize, usize) -> (f64, f64),
 ) -> Result<(), mcap::McapError> {
     let n = s.vehicles.len();
     let views = rec.views;
@@ -201,8 +201,7 @@ pub fn record_ensemble(
     // The ensemble beside the prediction, step by step: the simulated mean and variance over
     // the runs with a finite ζ there.
     for k in 0..=s.steps {
-        let mean: Vec<f64> = (0..n).map(|i| prediction.mean(k, i)).collect();
-        let var: Vec<f64> = (0..n).map(|i| prediction.variance(k, i)).collect();
+        let (mean, var): (Vec<f64>, Vec<f64>) = (0..n).map(|i| prediction(k, i)).unzip();
         let (mut m, mut v) = (vec![f64::NAN; n], vec![f64::NAN; n]);
         for i in 0..n {
             let z: Vec<f64> = results

@@ -224,7 +224,9 @@ pub fn run_ensemble(
             })
         }
         (None, _) => {
-            let (results, recorder) = ordered.into_done();
+            let (results, recorder) = ordered
+                .into_done()
+                .map_err(|e| CosimError::Setup(format!("recording: {e}")))?;
             Ok(Ensemble {
                 results,
                 recorder,
@@ -235,49 +237,120 @@ pub fn run_ensemble(
 }
 
 /// Finished runs, recorded in run order whatever order they finish in.
+///
+/// The recording (JSON and zstd, a tenth of a second per batch of 75 runs) is done on a thread
+/// of its own, so that a worker's driver hands the worker its next batch at once instead of
+/// leaving SUMO idle while the last batch is written. The recorder thread gets the runs in run
+/// order and writes them one after another, as before: the file does not depend on it.
 pub struct InOrder {
     next: usize,
     pending: BTreeMap<usize, RunResult>,
+    /// To the recorder thread; `None` once it is told to end.
+    to_writer: Option<std::sync::mpsc::Sender<RunResult>>,
+    writer: Option<std::thread::JoinHandle<Written>>,
+    /// Set by the recorder thread when a write failed, so that the next [`InOrder::add`] says so.
+    failed: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+/// What the recorder thread gives back: the runs it was sent, in order, the recorder, and the
+/// first write that failed (the runs after it are kept, not recorded).
+struct Written {
     done: Vec<RunResult>,
     rec: Recorder,
+    error: Option<String>,
 }
 
 impl InOrder {
     pub fn new(rec: Recorder, runs: usize) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel::<RunResult>();
+        let failed = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = failed.clone();
+        let writer = std::thread::spawn(move || {
+            let mut w = Written {
+                done: Vec::with_capacity(runs),
+                rec,
+                error: None,
+            };
+            for r in rx {
+                if w.error.is_none() {
+                    if let Err(e) = record(&mut w.rec, &r).and_then(|()| w.rec.flush()) {
+                        w.error = Some(e.to_string());
+                        flag.store(true, std::sync::atomic::Ordering::SeqCst);
+                    }
+                }
+                w.done.push(r);
+            }
+            w
+        });
         Self {
             next: 0,
             pending: BTreeMap::new(),
-            done: Vec::with_capacity(runs),
-            rec,
+            to_writer: Some(tx),
+            writer: Some(writer),
+            failed,
         }
     }
 
     /// Run `run` (0-based position in the ensemble) is finished: it and every finished run
-    /// after it with no gap before are recorded, each run's chunk flushed.
-    pub fn add(&mut self, run: usize, r: RunResult) -> Result<(), mcap::McapError> {
+    /// after it with no gap before go to the recorder thread, which records each and flushes
+    /// its chunk. An error if a write has failed.
+    pub fn add(&mut self, run: usize, r: RunResult) -> Result<(), String> {
         self.pending.insert(run, r);
         while let Some(r) = self.pending.remove(&self.next) {
-            record(&mut self.rec, &r)?;
-            self.rec.flush()?;
-            self.done.push(r);
+            self.send(r);
             self.next += 1;
+        }
+        if self.failed.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err("a write to the recording failed".into());
         }
         Ok(())
     }
 
+    fn send(&self, r: RunResult) {
+        if let Some(tx) = &self.to_writer {
+            // The thread ends only when told to (`finish`): the send cannot fail.
+            let _ = tx.send(r);
+        }
+    }
+
+    /// Waits for the recorder thread to write what it was sent.
+    fn finish(mut self) -> Result<(Vec<RunResult>, Recorder), String> {
+        self.to_writer = None;
+        let w = self
+            .writer
+            .take()
+            .expect("joined once")
+            .join()
+            .map_err(|_| "the recorder thread panicked".to_string())?;
+        match w.error {
+            Some(e) => Err(e),
+            None => Ok((w.done, w.rec)),
+        }
+    }
+
     /// The runs recorded in order, and the recorder.
-    pub fn into_done(self) -> (Vec<RunResult>, Recorder) {
-        (self.done, self.rec)
+    pub fn into_done(self) -> Result<(Vec<RunResult>, Recorder), String> {
+        self.finish()
     }
 
     /// After a failure: every finished run, the ones waiting behind a gap too (recorded
     /// now, in run order), and the recorder.
-    pub fn into_completed(mut self) -> Result<(Vec<RunResult>, Recorder), mcap::McapError> {
+    pub fn into_completed(mut self) -> Result<(Vec<RunResult>, Recorder), String> {
         for r in std::mem::take(&mut self.pending).into_values() {
-            record(&mut self.rec, &r)?;
-            self.done.push(r);
+            self.send(r);
         }
-        Ok((self.done, self.rec))
+        self.finish()
+    }
+}
+
+impl Drop for InOrder {
+    /// Dropped unfinished (an ensemble that recorded nothing worth keeping): the thread ends
+    /// before the caller removes its file.
+    fn drop(&mut self) {
+        self.to_writer = None;
+        if let Some(w) = self.writer.take() {
+            let _ = w.join();
+        }
     }
 }
 

@@ -71,7 +71,7 @@ fn runs_finishing_out_of_order_are_recorded_in_order() {
     for id in [2u64, 0, 3, 1] {
         o.add(id as usize, run(id)).unwrap();
     }
-    let (done, rec) = o.into_done();
+    let (done, rec) = o.into_done().unwrap();
     rec.finish().unwrap();
     assert_eq!(
         done.iter().map(|r| r.run).collect::<Vec<_>>(),
@@ -228,7 +228,7 @@ fn a_run_whose_worker_dies_is_requeued_and_counted_once_in_run_order() {
         events.lock().unwrap().push(p)
     });
     assert!(failure.is_none(), "{failure:?}");
-    let (done, rec) = ordered.into_inner().unwrap().into_done();
+    let (done, rec) = ordered.into_inner().unwrap().into_done().unwrap();
     rec.finish().unwrap();
     assert_eq!(
         done.iter().map(|r| r.run).collect::<Vec<_>>(),
