@@ -47,12 +47,14 @@ fn router_ensemble_survives_a_killed_worker() {
     let out_dir = dir.join("out");
     let mut coordinator = Killed(
         cosim_straight()
-            // Batches of four: the killed worker loses the four runs of its batch.
+            // Batches of three: twelve batches for three workers, so that each takes several
+            // (the pool is first come, first served, not shared out evenly), and the killed
+            // worker loses the three runs of the batch it is in.
             .args([
                 "--runs",
                 runs,
                 "--batch",
-                "4",
+                "3",
                 "--external-workers",
                 "--pool",
                 &pool,
@@ -70,12 +72,13 @@ fn router_ensemble_survives_a_killed_worker() {
     );
     let coord_err = lines(coordinator.0.stderr.take().unwrap());
 
-    // Kill worker w0 while it is in its third run.
-    wait_for(&logs[0], Duration::from_secs(60), |l| l.contains(": run ")).expect("w0 takes a run");
+    // Kill worker w0 while it is in its second batch: after one it has finished, so the
+    // coordinator keeps what w0 delivered and requeues only what it was running. (Not the
+    // third: first come, first served can give a worker only two of twelve on a slow machine.)
     wait_for(&logs[0], Duration::from_secs(60), |l| l.contains(": run "))
-        .expect("w0 takes a second run");
+        .expect("w0 takes a batch");
     wait_for(&logs[0], Duration::from_secs(60), |l| l.contains(": run "))
-        .expect("w0 takes a third run");
+        .expect("w0 takes a second batch");
     std::thread::sleep(Duration::from_millis(10));
     workers[0].0.kill().unwrap();
 
