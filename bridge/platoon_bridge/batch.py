@@ -4,13 +4,79 @@ together and reported as one batch message."""
 
 from __future__ import annotations
 
+import math
+import operator
 import xml.etree.ElementTree as ET
+from array import array
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from . import wire
 from .phases import Phases
-from .scene import Scene, SceneConfig, SceneError, StepEvents, _Simulation, _sumo_command, resolve
+from .scene import (
+    Scene,
+    SceneConfig,
+    SceneError,
+    StepEvents,
+    _gap_ahead,
+    _raw,
+    _Simulation,
+    _sumo_command,
+    resolve,
+)
 from .tiles import prefix as tile_prefix
 from .tiles import tiled
+
+_AT_LEAST_ZERO = (0.0).__le__  # False for NaN
+
+
+@dataclass
+class Flat(Sequence):
+    """The states of every copy after a step of the common case (:meth:`Batch.step`), as flat
+    arrays over the batch's members, copy ``j``'s at ``j n .. (j+1) n``: each copy's
+    :class:`~.wire.State` on demand, and the batch message in one pass (:meth:`encode`)."""
+
+    seq: int
+    runs: list[int]
+    n: int
+    time: float
+    position: array
+    speed: array
+    gap: array
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def __getitem__(self, j):  # type: ignore[override]
+        if isinstance(j, slice):
+            return [self[i] for i in range(*j.indices(len(self)))]
+        if not -len(self) <= j < len(self):
+            raise IndexError(j)
+        j %= len(self)
+        a, b, n = j * self.n, (j + 1) * self.n, self.n
+        return wire.State(
+            seq=self.seq,
+            run=self.runs[j],
+            time=self.time,
+            position=self.position[a:b],
+            speed=self.speed[a:b],
+            gap=self.gap[a:b],
+            between=array("I", bytes(4 * n)),
+            flags=bytearray(n),
+        )
+
+    def encode(self) -> bytes:
+        """The batch message of the states: the bytes of ``encode_batch`` of each state's."""
+        return wire.encode_flat_batch(
+            self.seq, self.runs, self.n, self.time, self.position, self.speed, self.gap
+        )
+
+
+def encode(states: Sequence[wire.State]) -> bytes:
+    """The batch message of a step's states, ``seq`` theirs: one pass for a :class:`Flat`."""
+    if isinstance(states, Flat):
+        return states.encode()
+    return wire.encode_batch(states[0].seq, [s.encode() for s in states])
 
 
 class Batch(_Simulation):
@@ -46,6 +112,14 @@ class Batch(_Simulation):
         total = sum(len(c.ids) for c in self.copies)
         for c in self.copies:
             c.population = total
+        # The common case at batch level (:meth:`_apply_flat`, :meth:`_read_flat`): the members
+        # of every copy in one flat list, each copy's checks made once for all.
+        first = self.copies[0]
+        self._flat = not first.traffic and not config.respect_limits and config.lane_changes == "off"
+        self._n = len(first.ids)
+        self._ids = [vid for c in self.copies for vid in c.ids]
+        self._lengths = [x for c in self.copies for x in c.lengths]
+        self._offsets: list[float] = []
 
     def _share(self, *, stepped: bool) -> None:
         """What every copy asks SUMO about all vehicles, asked once for all: their count, the
@@ -67,22 +141,90 @@ class Batch(_Simulation):
             c.add()
         self.sim.simulationStep()
         self._share(stepped=True)
+        self._offsets = [x for c in self.copies for x in c.start_offset]
         return [c.inserted() for c in self.copies]
 
-    def step(self, commands: list[wire.Command]) -> list[wire.State]:
-        """Applies every copy's command of step k, steps SUMO once: the states k+1."""
+    def step(self, commands: Sequence[wire.Command]) -> Sequence[wire.State]:
+        """Applies every copy's command of step k, steps SUMO once: the states k+1 (a
+        :class:`Flat` in the common case, the same states)."""
         if len(commands) != len(self.copies):
             raise SceneError(f"{len(commands)} commands for a batch of {len(self.copies)} runs")
         ph = self.phases
         ph.start()
         self._share(stepped=False)
-        for c, command in zip(self.copies, commands):
-            c.apply(command)
+        speeds = self._apply_flat(commands) if self._flat else None
+        if speeds is None:
+            for c, command in zip(self.copies, commands):
+                c.apply(command)
         ph.lap("apply")
         self.sim.simulationStep()
         ph.lap("step")
         self._share(stepped=True)
         ph.lap("events")
-        states = [c.stepped() for c in self.copies]
+        states = self._read_flat(speeds) if speeds is not None else None
+        if states is None:
+            states = [c.stepped() for c in self.copies]
         ph.lap("read")
         return states
+
+    def _apply_flat(self, commands: Sequence[wire.Command]) -> array | None:
+        """:meth:`Scene.apply` of every copy at once, where every copy would take its common
+        case: every member there, none left to SUMO, every speed a number >= 0. Returns the
+        speeds set, flat; ``None`` (nothing set) where a copy would not, for the copies' own
+        :meth:`Scene.apply`."""
+        copies = self.copies
+        if copies[0].count_now != copies[0].population or any(c.left_to_sumo for c in copies):
+            return None
+        if isinstance(commands, wire.Commands):  # read in one pass (decode_commands)
+            seqs, counts, speeds = commands.seqs, commands.counts, commands.speed
+        else:
+            seqs, counts = [c.seq for c in commands], [len(c.speed) for c in commands]
+            speeds = array("d")
+            for command in commands:
+                speeds.extend(command.speed)
+        for c, seq, count in zip(copies, seqs, counts):
+            if seq != c.seq:
+                raise SceneError(f"command for step {seq} while at step {c.seq}: lockstep broken")
+            if count != len(c.ids):
+                raise SceneError(f"command for {count} vehicles, the platoon has {len(c.ids)}")
+        if not all(map(_AT_LEAST_ZERO, speeds)):
+            return None
+        none_clipped, n = bytes(self._n), self._n
+        for j, c in enumerate(copies):
+            c.clipped[:] = none_clipped
+            c.commanded = speeds[j * n : (j + 1) * n].tolist()
+        set_speed = _raw(self.sim, "setSpeed")
+        for vid, v in zip(self._ids, speeds):
+            set_speed(vid, v)
+        return speeds
+
+    def _read_flat(self, speeds: array) -> Flat | None:
+        """:meth:`Scene.stepped` of every copy at once after :meth:`_apply_flat`, where every
+        copy would take :meth:`Scene._state_fast`: every member there, and no collision,
+        teleport, emergency stop or arrival anywhere. The same states, as flat arrays: route
+        positions (start offset plus odometer), the commanded speeds (realised exactly), the
+        gaps from the positions, nobody between, no flags. ``None`` (nothing read) otherwise,
+        for the copies' own :meth:`Scene.stepped`."""
+        first, n = self.copies[0], self._n
+        ev = first.events_now
+        if (
+            first.count_now != first.population
+            or ev is None
+            or ev.collided
+            or ev.teleported
+            or ev.emergency
+            or ev.arrived
+        ):
+            return None
+        position = array("d", map(operator.add, self._offsets, map(_raw(self.sim, "getDistance"), self._ids)))
+        gap = array("d", [math.nan])
+        gap.extend(map(_gap_ahead, position[:-1], position[1:], self._lengths[:-1]))
+        for a in range(n, len(gap), n):
+            gap[a] = math.nan  # a copy's leader has no predecessor
+        for j, c in enumerate(self.copies):
+            c.seq += 1
+            c.emergency = ()
+            c.speed_before = speeds[j * n : (j + 1) * n]
+        return Flat(
+            seq=first.seq, runs=self.runs, n=n, time=ev.time, position=position, speed=speeds, gap=gap
+        )

@@ -34,6 +34,7 @@ import zenoh
 
 from . import contract, wire
 from .batch import Batch
+from .batch import encode as batch_message
 from .scene import Scene, SceneConfig, SceneError
 
 EXIT_OK = contract.EXIT["ok"]
@@ -186,7 +187,7 @@ class Link:
             sumo_step_ns: list[int] = []
             try:
                 t_state = time.perf_counter_ns()
-                publisher.put(wire.encode_batch(0, [s.encode() for s in states]))
+                publisher.put(batch_message(states))
                 fault = Fault.from_env(runs)
                 for k in range(steps):
                     commands = self._next_batch(inbox, k, runs)
@@ -195,7 +196,7 @@ class Link:
                     states = batch.step(commands)
                     t_state = time.perf_counter_ns()
                     sumo_step_ns.append(t_state - t_command)
-                    message = wire.encode_batch(k + 1, [s.encode() for s in states])
+                    message = batch_message(states)
                     batch.phases.lap("encode")
                     fault.put(publisher, message, k + 1)
                 timing = {
@@ -208,26 +209,24 @@ class Link:
                 token.undeclare()
         return EXIT_OK
 
-    def _next_batch(self, inbox: queue.Queue, k: int, runs: list[int]) -> list[wire.Command]:
+    def _next_batch(self, inbox: queue.Queue, k: int, runs: list[int]) -> wire.Commands:
         """The batch of commands of step ``k``, one per run of the batch, in order."""
         payload = self._next_payload(inbox, k)
         try:
-            seq, parts = wire.decode_batch(payload)
-            commands = [wire.Command.decode(p) for p in parts]
+            seq, commands = wire.decode_commands(payload)
         except wire.WireError as e:
             raise LinkError(
                 f"run {self.run_id}: bad batch of commands at step {k}: {e}", EXIT_PROTOCOL
             ) from None
-        if seq != k or any(c.seq != k for c in commands):
+        if seq != k or any(s != k for s in commands.seqs):
             raise LinkError(
                 f"run {self.run_id}: commands for step {seq} arrived at step {k}: lockstep broken "
                 "(a message was lost, repeated or reordered)",
                 EXIT_PROTOCOL,
             )
-        if [c.run for c in commands] != runs:
-            got = [c.run for c in commands]
+        if commands.runs != runs:
             raise LinkError(
-                f"run {self.run_id}: commands for runs {got}, the batch has {runs}", EXIT_PROTOCOL
+                f"run {self.run_id}: commands for runs {commands.runs}, the batch has {runs}", EXIT_PROTOCOL
             )
         return commands
 

@@ -26,6 +26,7 @@ import math
 import struct
 import sys
 from array import array
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from . import contract
@@ -39,6 +40,7 @@ KIND_COMMAND = 2
 KIND_BATCH = 3
 _HEADER = struct.Struct("<4sHHQ")
 _COUNTS = struct.Struct("<II")
+_HEAD_COUNTS = struct.Struct("<4sHHQII")
 _LITTLE = sys.byteorder == "little"
 
 COLLIDED = contract.FLAGS["collided"]
@@ -224,6 +226,74 @@ def encode_batch(seq: int, parts: list[bytes]) -> bytes:
         out.append(_PART.pack(len(p), 0))
         out.append(p)
     return b"".join(out)
+
+
+def encode_flat_batch(
+    seq: int, runs: list[int], n: int, time: float, position: array, speed: array, gap: array
+) -> bytes:
+    """The batch of step ``seq`` of version-1 states of ``len(runs)`` runs of ``n`` members
+    each, from flat arrays (run ``runs[j]``'s members at ``j n .. (j+1) n``), with nobody
+    between two members and no flags: the bytes of :func:`encode_batch` of those
+    :class:`State` messages, built in one pass with no per-run objects (a batched step's common
+    case, :class:`~.batch.Batch`)."""
+    size = state_len(n, 1)
+    width = 8 * n
+    # After header, counts, time and the three arrays: between, flags and the padding, all zero.
+    tail = bytes(size - (32 + 3 * width))
+    pos, spd, gp = (memoryview(_bytes(a)) for a in (position, speed, gap))
+    part, head, t = _PART.pack(size, 0), _HEADER.pack(MAGIC, 1, KIND_STATE, seq), struct.pack("<d", time)
+    out = [_HEADER.pack(MAGIC, VERSION, KIND_BATCH, seq), _PART.pack(len(runs), 0)]
+    for j, run in enumerate(runs):
+        a, b = j * width, (j + 1) * width
+        out += (part, head, _COUNTS.pack(n, run), t, pos[a:b], spd[a:b], gp[a:b], tail)
+    return b"".join(out)
+
+
+class Commands(Sequence):
+    """The commands of a batch message (:func:`decode_commands`): each run's
+    :class:`Command` on demand, and, read in one pass, every command's ``seq``, ``run`` and
+    vehicle count, and every speed in one flat array (run ``j``'s at ``j n .. (j+1) n`` when
+    every command has ``n`` vehicles)."""
+
+    def __init__(self, parts: list[memoryview]) -> None:
+        self.parts = parts
+        self.seqs: list[int] = []
+        self.runs: list[int] = []
+        self.counts: list[int] = []
+        self.speed = array("d")
+        for p in parts:
+            if len(p) < 24:
+                Command.decode(p)  # raises, naming what is wrong
+            magic, version, kind, seq, n, run = _HEAD_COUNTS.unpack_from(p, 0)
+            if not (
+                magic == MAGIC
+                and kind == KIND_COMMAND
+                and OLDEST_VERSION <= version <= VERSION
+                and n <= 1_000_000
+                and len(p) == command_len(n, version)
+            ):
+                Command.decode(p)  # raises, naming what is wrong
+            self.seqs.append(seq)
+            self.runs.append(run)
+            self.counts.append(n)
+            self.speed.frombytes(p[24 : 24 + 8 * n])
+        if not _LITTLE:
+            self.speed.byteswap()
+        self._decoded: list[Command] | None = None
+
+    def __len__(self) -> int:
+        return len(self.parts)
+
+    def __getitem__(self, j):  # type: ignore[override]
+        if self._decoded is None:
+            self._decoded = [Command.decode(p) for p in self.parts]
+        return self._decoded[j]
+
+
+def decode_commands(data: bytes | memoryview) -> tuple[int, Commands]:
+    """The step and the commands of a batch of commands."""
+    seq, parts = decode_batch(data)
+    return seq, Commands(parts)
 
 
 def decode_batch(data: bytes | memoryview) -> tuple[int, list[memoryview]]:

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from platoon_bridge import tiles, wire
-from platoon_bridge.batch import Batch
+from platoon_bridge.batch import Batch, Flat
+from platoon_bridge.batch import encode as batch_message
 from platoon_bridge.scene import Member, Scene, SceneConfig
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -124,9 +125,16 @@ def test_each_copy_moves_exactly_as_the_platoon_alone():
     with Batch(config=straight(), runs=[0, 1, 2, 3]) as batch:
         states = batch.insert()
         copies = [states]
+        flat = []
         for k in range(60):
             states = batch.step([command(k, st, speeds) for st in states])
+            # The common case is read flat; either way the message is the batch of the states.
+            flat.append(isinstance(states, Flat))
+            assert batch_message(states) == wire.encode_batch(k + 1, [s.encode() for s in list(states)])
             copies.append(states)
+    # The followers are faster than the leader: flat until they collide (at step 8), whose
+    # step every copy reads alone.
+    assert flat[:8] == [True] * 8 and not flat[8]
     for k, (a, row) in enumerate(zip(alone, copies, strict=True)):
         for j, c in enumerate(row):
             assert c.run == j
@@ -149,3 +157,45 @@ def test_tiled_files_are_cached_and_rewritten_per_copy():
     text = Path(first.routes[1]).read_text()
     assert 'id="r1_motorway"' in text and 'edges="r1_main_in r1_main_out"' in text
     assert 'type="r1_car"' in text and "r0_" not in text
+
+
+def test_a_step_out_of_the_common_case_reads_every_copy_alone():
+    """A negative command in one copy (clipped), then a NaN (the member left to SUMO): those
+    steps go through every copy's own Scene.apply and Scene.stepped, the steps around them
+    through the flat path, and every copy's states still equal those of the same run alone,
+    flags included, whichever path each step took."""
+
+    def speeds(run):
+        def f(k, i):
+            if run == 1 and i == 3 and 10 <= k < 13:
+                return -1.0  # the last member: clipped to 0 and flagged
+            if run == 2 and i == 3 and 20 <= k < 22:
+                return float("nan")  # left to SUMO for two steps
+            return 6.0 + 0.1 * k - 0.5 * i  # the gaps open: nobody collides
+
+        return f
+
+    alone = {}
+    for run in range(3):
+        with Scene(config=straight(), run=run) as s:
+            got = [s.insert()]
+            for k in range(40):
+                got.append(s.step(command(k, got[-1], speeds(run))))
+            alone[run] = got
+    paths = []
+    with Batch(config=straight(), runs=[0, 1, 2]) as batch:
+        states = batch.insert()
+        rows = [list(states)]
+        for k in range(40):
+            states = batch.step([command(k, st, speeds(st.run)) for st in states])
+            paths.append(isinstance(states, Flat))
+            assert batch_message(states) == wire.encode_batch(k + 1, [s.encode() for s in list(states)])
+            rows.append(list(states))
+    # Both paths taken: flat before the clipped steps and after the NaN steps are over.
+    assert paths[:10] == [True] * 10 and not any(paths[10:13]) and not any(paths[20:22])
+    assert all(paths[30:])
+    for k, row in enumerate(rows):
+        for j, c in enumerate(row):
+            a = alone[j][k]
+            assert c.encode() == a.encode(), (k, j)
+    assert alone[1][11].flags[3] == wire.CLIPPED, "the clipped command is flagged"

@@ -3,6 +3,8 @@ encoding gives the same bytes back."""
 
 import json
 import math
+import random
+from array import array
 from pathlib import Path
 
 import pytest
@@ -88,3 +90,66 @@ def test_batch_fixture():
             wire.decode_batch(raw[:cut])
     with pytest.raises(wire.WireError, match="kind"):
         wire.decode_batch((FIXTURES / "state-v2.bin").read_bytes())
+
+
+def _random_state(rng, seq, run, n):
+    def floats():
+        return array("d", [rng.choice([math.nan, -0.0, 1e300, rng.uniform(-1e4, 1e4)]) for _ in range(n)])
+
+    return wire.State(
+        seq=seq,
+        run=run,
+        time=rng.uniform(0, 1e5),
+        position=floats(),
+        speed=floats(),
+        gap=floats(),
+        between=array("I", bytes(4 * n)),
+        flags=bytearray(n),
+    )
+
+
+@pytest.mark.parametrize("n, runs", [(1, 1), (3, 2), (11, 75), (8, 5)])
+def test_a_flat_batch_is_the_batch_of_its_states(n, runs):
+    """encode_flat_batch (a batched step's common case) gives the bytes of encode_batch of the
+    runs' own State messages, for any values (NaN, -0.0 and huge included), any n (the
+    padding) and any number of runs."""
+    rng = random.Random(n * 1000 + runs)
+    ids = [rng.randrange(2**32) for _ in range(runs)]
+    states = [_random_state(rng, 7, r, n) for r in ids]
+    for s in states[1:]:
+        s.time = states[0].time
+    flat = {
+        name: array("d", [x for s in states for x in getattr(s, name)])
+        for name in ("position", "speed", "gap")
+    }
+    got = wire.encode_flat_batch(7, ids, n, states[0].time, flat["position"], flat["speed"], flat["gap"])
+    assert got == wire.encode_batch(7, [s.encode() for s in states])
+    seq, parts = wire.decode_batch(got)
+    assert seq == 7 and [wire.State.decode(p).run for p in parts] == ids
+
+
+def test_a_batch_of_commands_is_read_in_one_pass_as_each_command():
+    rng = random.Random(5)
+    cmds = [
+        wire.Command(
+            seq=9,
+            run=r,
+            speed=array("d", [rng.choice([math.nan, -1.5, rng.uniform(0, 40)]) for _ in range(6)]),
+            theta=bytearray(rng.randrange(2) for _ in range(6)),
+        )
+        for r in (4, 2, 17)
+    ]
+    raw = wire.encode_batch(9, [c.encode() for c in cmds])
+    seq, got = wire.decode_commands(raw)
+    assert seq == 9 and len(got) == 3
+    assert (got.seqs, got.runs, got.counts) == ([9, 9, 9], [4, 2, 17], [6, 6, 6])
+    assert _same(list(got.speed), [x for c in cmds for x in c.speed])
+    for a, c in zip(got, cmds):
+        assert a.encode() == c.encode()
+    # A malformed command is named as Command.decode names it.
+    bad = wire.encode_batch(9, [cmds[0].encode(), b"XLTN" + cmds[1].encode()[4:]])
+    with pytest.raises(wire.WireError, match="bad magic"):
+        wire.decode_commands(bad)
+    short = wire.encode_batch(9, [cmds[0].encode()[:-8]])
+    with pytest.raises(wire.WireError, match="layout"):
+        wire.decode_commands(short)
