@@ -102,8 +102,9 @@ fn killed_bridge(dir: &Path, batch: &str) {
 }
 
 /// A lost, a duplicated and a reordered state message: the sequence numbers catch each one, and
-/// the run fails loudly with its run and step; alone, and in batches of two (run 1 then
-/// shares its batch message with run 0, and both are lost: the run before the batch is kept).
+/// the run fails loudly with its run and step; alone, in batches of two (run 1 then
+/// shares its batch message with run 0, and both are lost: the run before the batch is kept),
+/// and in batches sent in two halves per step.
 #[test]
 fn lost_duplicated_and_reordered_messages_fail_loudly() {
     for (fault, says) in [
@@ -131,6 +132,39 @@ fn lost_duplicated_and_reordered_messages_fail_loudly() {
         let summary: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary["runs"], 2, "{fault}: the batch before is kept");
+    }
+    // In batches of 30 runs (330 vehicles), whose states go in two halves per step (runs
+    // 30..44 and 45..59 of the second batch): a fault in either half is caught, and the first
+    // batch is kept.
+    for (fault, says) in [
+        (
+            "drop:50:30",
+            "step 30: batch of runs 30..59: no state from the bridge within 2.0 s",
+        ),
+        (
+            "duplicate:50:30",
+            "step 31: batch of runs 30..59: states for step 30 arrived at step 31: lockstep broken",
+        ),
+        (
+            "reorder:50:30",
+            "step 30: batch of runs 30..59: states for step 29 arrived at step 30: lockstep broken",
+        ),
+        (
+            "duplicate:35:30",
+            "step 30: batch of runs 30..59: the state of run 30 where run 45 belongs",
+        ),
+    ] {
+        let dir = scratch(&format!("fault-b30-{}", fault.replace(':', "-")));
+        let out = cosim_with_fault(fault, &dir, "60", "30");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{fault}: {err}");
+        assert!(
+            err.contains("run 30 (") && err.contains(says),
+            "{fault}: {err}"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["runs"], 30, "{fault}: the batch before is kept");
     }
     for (fault, says) in [
         (

@@ -120,6 +120,7 @@ class Batch(_Simulation):
         self._ids = [vid for c in self.copies for vid in c.ids]
         self._lengths = [x for c in self.copies for x in c.lengths]
         self._offsets: list[float] = []
+        self._speeds: dict[int, array | None] = {}  # the flat speeds each part set this step
 
     def _share(self, *, stepped: bool) -> None:
         """What every copy asks SUMO about all vehicles, asked once for all: their count, the
@@ -146,33 +147,59 @@ class Batch(_Simulation):
 
     def step(self, commands: Sequence[wire.Command]) -> Sequence[wire.State]:
         """Applies every copy's command of step k, steps SUMO once: the states k+1 (a
-        :class:`Flat` in the common case, the same states)."""
+        :class:`Flat` in the common case, the same states). The batch as one part:
+        :meth:`apply`, :meth:`advance` and :meth:`read` of every copy."""
         if len(commands) != len(self.copies):
             raise SceneError(f"{len(commands)} commands for a batch of {len(self.copies)} runs")
+        self.apply(0, len(self.copies), commands)
+        self.advance()
+        return self.read(0, len(self.copies))
+
+    def apply(self, a: int, b: int, commands: Sequence[wire.Command]) -> None:
+        """Sets the speeds of command k of copies ``a .. b`` (a part of the batch, in order:
+        the part at 0 opens the step), for the next :meth:`advance`."""
+        if len(commands) != b - a:
+            raise SceneError(f"{len(commands)} commands for the {b - a} runs {a}..{b} of the batch")
         ph = self.phases
-        ph.start()
-        self._share(stepped=False)
-        speeds = self._apply_flat(commands) if self._flat else None
+        if a == 0:
+            ph.start()
+            self._share(stepped=False)
+        else:
+            ph.resume()
+        speeds = self._apply_flat(a, b, commands) if self._flat else None
         if speeds is None:
-            for c, command in zip(self.copies, commands):
+            for c, command in zip(self.copies[a:b], commands):
                 c.apply(command)
+        self._speeds[a] = speeds
         ph.lap("apply")
+
+    def advance(self) -> None:
+        """One SUMO step of every copy, after every part's :meth:`apply`."""
+        ph = self.phases
+        ph.resume()
         self.sim.simulationStep()
         ph.lap("step")
         self._share(stepped=True)
         ph.lap("events")
-        states = self._read_flat(speeds) if speeds is not None else None
+
+    def read(self, a: int, b: int) -> Sequence[wire.State]:
+        """The states k+1 of copies ``a .. b`` after :meth:`advance` (a :class:`Flat` where
+        their :meth:`apply` and the step were the common case)."""
+        ph = self.phases
+        ph.resume()
+        speeds = self._speeds.pop(a, None)
+        states = self._read_flat(a, b, speeds) if speeds is not None else None
         if states is None:
-            states = [c.stepped() for c in self.copies]
+            states = [c.stepped() for c in self.copies[a:b]]
         ph.lap("read")
         return states
 
-    def _apply_flat(self, commands: Sequence[wire.Command]) -> array | None:
-        """:meth:`Scene.apply` of every copy at once, where every copy would take its common
-        case: every member there, none left to SUMO, every speed a number >= 0. Returns the
-        speeds set, flat; ``None`` (nothing set) where a copy would not, for the copies' own
-        :meth:`Scene.apply`."""
-        copies = self.copies
+    def _apply_flat(self, a: int, b: int, commands: Sequence[wire.Command]) -> array | None:
+        """:meth:`Scene.apply` of copies ``a .. b`` at once, where every one of them would
+        take its common case: every member there, none left to SUMO, every speed a number
+        >= 0. Returns the speeds set, flat; ``None`` (nothing set) where a copy would not, for
+        the copies' own :meth:`Scene.apply`."""
+        copies = self.copies[a:b]
         if copies[0].count_now != copies[0].population or any(c.left_to_sumo for c in copies):
             return None
         if isinstance(commands, wire.Commands):  # read in one pass (decode_commands)
@@ -194,17 +221,17 @@ class Batch(_Simulation):
             c.clipped[:] = none_clipped
             c.commanded = speeds[j * n : (j + 1) * n].tolist()
         set_speed = _raw(self.sim, "setSpeed")
-        for vid, v in zip(self._ids, speeds):
+        for vid, v in zip(self._ids[a * n : b * n], speeds):
             set_speed(vid, v)
         return speeds
 
-    def _read_flat(self, speeds: array) -> Flat | None:
-        """:meth:`Scene.stepped` of every copy at once after :meth:`_apply_flat`, where every
-        copy would take :meth:`Scene._state_fast`: every member there, and no collision,
-        teleport, emergency stop or arrival anywhere. The same states, as flat arrays: route
-        positions (start offset plus odometer), the commanded speeds (realised exactly), the
-        gaps from the positions, nobody between, no flags. ``None`` (nothing read) otherwise,
-        for the copies' own :meth:`Scene.stepped`."""
+    def _read_flat(self, a: int, b: int, speeds: array) -> Flat | None:
+        """:meth:`Scene.stepped` of copies ``a .. b`` at once after their :meth:`_apply_flat`,
+        where every one of them would take :meth:`Scene._state_fast`: every member there, and
+        no collision, teleport, emergency stop or arrival anywhere. The same states, as flat
+        arrays: route positions (start offset plus odometer), the commanded speeds (realised
+        exactly), the gaps from the positions, nobody between, no flags. ``None`` (nothing
+        read) otherwise, for the copies' own :meth:`Scene.stepped`."""
         first, n = self.copies[0], self._n
         ev = first.events_now
         if (
@@ -216,15 +243,23 @@ class Batch(_Simulation):
             or ev.arrived
         ):
             return None
-        position = array("d", map(operator.add, self._offsets, map(_raw(self.sim, "getDistance"), self._ids)))
+        lo, hi = a * n, b * n
+        get_distance = _raw(self.sim, "getDistance")
+        position = array("d", map(operator.add, self._offsets[lo:hi], map(get_distance, self._ids[lo:hi])))
         gap = array("d", [math.nan])
-        gap.extend(map(_gap_ahead, position[:-1], position[1:], self._lengths[:-1]))
-        for a in range(n, len(gap), n):
-            gap[a] = math.nan  # a copy's leader has no predecessor
-        for j, c in enumerate(self.copies):
+        gap.extend(map(_gap_ahead, position[:-1], position[1:], self._lengths[lo : hi - 1]))
+        for at in range(n, len(gap), n):
+            gap[at] = math.nan  # a copy's leader has no predecessor
+        for j, c in enumerate(self.copies[a:b]):
             c.seq += 1
             c.emergency = ()
             c.speed_before = speeds[j * n : (j + 1) * n]
         return Flat(
-            seq=first.seq, runs=self.runs, n=n, time=ev.time, position=position, speed=speeds, gap=gap
+            seq=self.copies[a].seq,
+            runs=self.runs[a:b],
+            n=n,
+            time=ev.time,
+            position=position,
+            speed=speeds,
+            gap=gap,
         )

@@ -178,27 +178,38 @@ class Link:
             sub.undeclare()
 
     def _run_batch(self, session, inbox, publisher, config: SceneConfig, steps: int, runs: list[int]) -> int:
-        """The runs of a batch in one SUMO: one batch message of states per step, one of
-        commands back (each run's message whole, in the batch's order)."""
+        """The runs of a batch in one SUMO. Each step's states go in :func:`parts` (consecutive
+        runs, each part one batch message, in order) and the controller answers each part with
+        its commands: while it computes one part's, the bridge reads and sends the next, or
+        sets the speeds of the part before (the round trip overlapped with SUMO's work)."""
+        split = parts(len(runs), len(config.members))
         with Batch(config=config, runs=runs) as batch:
             states = batch.insert()
             token = session.liveliness().declare_token(wire.bridge_alive_key(self.run_id))
             round_trip_ns: list[int] = []
             sumo_step_ns: list[int] = []
+            ph = batch.phases
             try:
-                t_state = time.perf_counter_ns()
-                publisher.put(batch_message(states))
-                fault = Fault.from_env(runs)
+                t_step = time.perf_counter_ns()
+                for a, b in split:
+                    publisher.put(batch_message(states[a:b]))
+                faults = [Fault.from_env(runs[a:b]) for a, b in split]
                 for k in range(steps):
-                    commands = self._next_batch(inbox, k, runs)
-                    t_command = time.perf_counter_ns()
-                    round_trip_ns.append(t_command - t_state)
-                    states = batch.step(commands)
-                    t_state = time.perf_counter_ns()
-                    sumo_step_ns.append(t_state - t_command)
-                    message = batch_message(states)
-                    batch.phases.lap("encode")
-                    fault.put(publisher, message, k + 1)
+                    for a, b in split:
+                        batch.apply(a, b, self._next_batch(inbox, k, runs[a:b]))
+                    batch.advance()
+                    for (a, b), fault in zip(split, faults):
+                        message = batch_message(batch.read(a, b))
+                        ph.lap("encode")
+                        fault.put(publisher, message, k + 1)
+                    # The bridge's SUMO work in the step, and the rest of its wall time: the
+                    # round trip (encoding, Zenoh both ways, the controller, decoding) where
+                    # it did not overlap SUMO's work.
+                    t = time.perf_counter_ns()
+                    sumo = ph.total() - ph.ns["encode"][-1]
+                    sumo_step_ns.append(sumo)
+                    round_trip_ns.append(t - t_step - sumo)
+                    t_step = t
                 timing = {
                     "round_trip_ns": round_trip_ns,
                     "sumo_step_ns": sumo_step_ns,
@@ -283,6 +294,23 @@ class Link:
         if kind == "gone":
             raise LinkError(f"run {self.run_id}: the controller is gone at step {k}", EXIT_GONE)
         return payload
+
+
+# Measured on the straight road (11 vehicles a run, 1 worker, median bridge step): batches of
+# 12 runs (132 vehicles) gain nothing from halves (0.62 ms against 0.58), of 32 (352) about 5%,
+# of 75 (825) 15% (2.0 ms against 2.35): below a few hundred vehicles the second message costs
+# what the overlap saves.
+PART_MIN_VEHICLES = 256
+
+
+def parts(runs: int, vehicles: int) -> list[tuple[int, int]]:
+    """How a batch of ``runs`` runs of ``vehicles`` members each sends each step's states:
+    two halves of consecutive runs (the first the larger) from :data:`PART_MIN_VEHICLES`
+    vehicles in all on, else one message."""
+    if runs < 2 or runs * vehicles < PART_MIN_VEHICLES:
+        return [(0, runs)]
+    half = (runs + 1) // 2
+    return [(0, half), (half, runs)]
 
 
 def next_run(

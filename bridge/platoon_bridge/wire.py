@@ -12,7 +12,9 @@ work::
 
 A batch (kind 3) carries the states, or the commands, of the runs one SUMO steps together on
 disjoint copies of the network, each run's message whole, in the batch's run order; its ``seq``
-is the step. A single run's messages are not wrapped.
+is the step. A single run's messages are not wrapped. A step's states may come in several batch
+messages, each of the next consecutive runs (:func:`.link.parts`: two halves of a large batch),
+each answered by one batch of the commands of its runs.
 
 Version 2 adds the world geometry: network coordinates of the centre of each member's
 footprint on its lane, the heading (radians, counter-clockwise from the x axis) and the

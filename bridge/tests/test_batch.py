@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from platoon_bridge import tiles, wire
+from platoon_bridge import link, tiles, wire
 from platoon_bridge.batch import Batch, Flat
 from platoon_bridge.batch import encode as batch_message
 from platoon_bridge.scene import Member, Scene, SceneConfig
@@ -199,3 +199,47 @@ def test_a_step_out_of_the_common_case_reads_every_copy_alone():
             a = alone[j][k]
             assert c.encode() == a.encode(), (k, j)
     assert alone[1][11].flags[3] == wire.CLIPPED, "the clipped command is flagged"
+
+
+def test_parts_are_halves_of_large_batches_only():
+    assert link.parts(75, 11) == [(0, 38), (38, 75)]
+    assert link.parts(12, 11) == [(0, 12)]  # 132 vehicles: one message
+    assert link.parts(1, 1000) == [(0, 1)]
+    for runs, n in [(24, 11), (75, 11), (3, 100), (2, 200)]:
+        got = link.parts(runs, n)
+        assert got[0][0] == 0 and got[-1][1] == runs
+        assert all(a < b and b == c for (a, b), (c, _) in zip(got, got[1:] + [(runs, 0)]))
+
+
+def test_a_step_in_parts_is_the_step_of_the_whole_batch():
+    """The states of a step read in two parts (the pipelined bridge) equal the step of the
+    whole batch, whichever part goes the flat path, and the phases are per step."""
+
+    def speeds(run):
+        def f(k, i):
+            if run == 3 and i == 3 and k == 5:
+                return -1.0  # the second part out of the common case at step 5
+            return 6.0 + 0.1 * k - 0.5 * i
+
+        return f
+
+    with Batch(config=straight(), runs=[0, 1, 2, 3]) as whole:
+        states = whole.insert()
+        want = [list(states)]
+        for k in range(12):
+            states = whole.step([command(k, st, speeds(st.run)) for st in states])
+            want.append(list(states))
+    with Batch(config=straight(), runs=[0, 1, 2, 3]) as batch:
+        states = list(batch.insert())
+        got = [states]
+        for k in range(12):
+            for a, b in [(0, 2), (2, 4)]:
+                batch.apply(a, b, [command(k, st, speeds(st.run)) for st in states[a:b]])
+            batch.advance()
+            first, second = batch.read(0, 2), batch.read(2, 4)
+            assert isinstance(first, Flat) and isinstance(second, Flat) == (k != 5), k
+            assert batch_message(first) == wire.encode_batch(k + 1, [s.encode() for s in list(first)])
+            states = list(first) + list(second)
+            got.append(states)
+        assert all(len(v) == 12 for v in batch.phases.ns.values() if v), batch.phases.ns
+    assert [[s.encode() for s in row] for row in got] == [[s.encode() for s in row] for row in want]

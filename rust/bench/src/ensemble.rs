@@ -81,14 +81,26 @@ fn scene(
             .args(["--batch", &batch.to_string()]);
         timed(cmd, &format!("tools/cosim_baselines.py --loop {lp}"))
     };
+    // `sumo.traffic = "same"` with background traffic runs every run alone whatever `--batch`
+    // says (`platoon cosim` tells why): the rows say so rather than name batches never made.
+    let alone = s
+        .sumo
+        .as_ref()
+        .is_some_and(|x| x.traffic == platoon_scenario::Traffic::Same)
+        && platoon_scenario::background_per_copy(&s) > 0;
+    let batched = if alone {
+        format!("--batch {batch}, run alone (same traffic)")
+    } else {
+        format!("batches of {batch}")
+    };
     let measured = [
         ("this project unbatched, 1 worker".to_string(), ours(1, 1)?),
         (
-            format!("this project, batches of {batch}, 1 worker"),
+            format!("this project, {batched}, 1 worker"),
             ours(1, batch)?,
         ),
         (
-            format!("this project, batches of {batch}, {cores} workers"),
+            format!("this project, {batched}, {cores} workers"),
             ours(cores, batch)?,
         ),
         (
@@ -111,13 +123,13 @@ fn scene(
         "ensemble, {name}: {runs} runs x {steps} steps of {vehicles} vehicles, wall clock from start to end"
     );
     println!(
-        "{:<52} {:>9} {:>16} {:>18} {:>9}",
+        "{:<62} {:>9} {:>16} {:>18} {:>9}",
         "", "seconds", "run-steps/s", "vehicle-steps/s", "of floor"
     );
     let floor = measured[5].1;
     for (what, t) in &measured {
         println!(
-            "{what:<52} {t:>9.2} {:>16.0} {:>18.0} {:>8.0}%",
+            "{what:<62} {t:>9.2} {:>16.0} {:>18.0} {:>8.0}%",
             run_steps / t,
             run_steps * vehicles as f64 / t,
             100.0 * floor / t
@@ -182,5 +194,11 @@ pub(super) fn phases_of(t: &serde_json::Value) -> Option<String> {
         })
         .collect();
     let rt = t["round_trip_us"]["median"].as_f64()?;
-    (!parts.is_empty()).then(|| format!("{}; round trip {:.2} ms", parts.join(", "), rt / 1e3))
+    (!parts.is_empty()).then(|| {
+        format!(
+            "{}; round trip (where not overlapped) {:.2} ms",
+            parts.join(", "),
+            rt / 1e3
+        )
+    })
 }

@@ -542,7 +542,7 @@ impl TimingSummary {
         let total_s = step.iter().sum::<u64>() as f64 / 1e9;
         let run_steps: usize = with.iter().map(|t| t.runs * t.round_trip_ns.len()).sum();
         Some(Self {
-            what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; sumo_step: applying the commands, stepping SUMO and reading the state back; step: the two together. Microseconds, wall clock. A step of a batch moves all its runs (largest_batch). phases: the bridge step by phase (apply, step = simulationStep alone, events, read add up to sumo_step; encode is part of round_trip).",
+            what: "per step, measured by the bridge: round_trip from encoding state k to holding the decoded command k (Zenoh both ways, both encodings, the controller's work), without the SUMO step; in a batch of a few hundred vehicles or more, whose states go in two halves so that one half's round trip overlaps SUMO work on the other, the part of it that did not overlap; sumo_step: applying the commands, stepping SUMO and reading the state back; step: the two together (the step's wall time). Microseconds, wall clock. A step of a batch moves all its runs (largest_batch). phases: the bridge step by phase (apply, step = simulationStep alone, events, read add up to sumo_step; encode is part of round_trip).",
             runs_with_timing: with.iter().map(|t| t.runs).sum(),
             largest_batch: with.iter().map(|t| t.runs).max().unwrap_or(1),
             vehicle_steps_per_second: (vehicles * run_steps) as f64 / total_s,

@@ -550,60 +550,72 @@ pub fn run_batch_on(
         } else {
             opts.step_timeout
         };
-        let sample = next_state(&d.states, &d.bridge_alive, worker, timeout)
-            .map_err(|m| fail_all(k as u64, m))?;
-        let bytes = sample.payload().to_bytes();
-        let (seq, parts) = platoon_wire::decode_batch(&bytes)
-            .map_err(|e| fail_all(k as u64, format!("bad batch of states: {e}")))?;
-        if seq != k as u64 {
-            let why = format!("states for step {seq} arrived at step {k}: lockstep broken");
-            return Err(fail_all(k as u64, why));
-        }
-        if parts.len() != runs.len() {
-            let why = format!("{} states in a batch of {} runs", parts.len(), runs.len());
-            return Err(fail_all(k as u64, why));
-        }
         let last = k == s.steps;
-        let mut out = Vec::with_capacity(runs.len());
-        for (j, part) in parts.iter().enumerate() {
-            let run = runs[j];
-            let state = State::decode(part)
-                .map_err(|e| fail_all(k as u64, format!("run {run}: bad state message: {e}")))?;
-            if state.run as u64 != run {
-                let why = format!("the state of run {} where run {run} belongs", state.run);
+        // The step's states come in parts, each a batch message of the next consecutive runs
+        // (the bridge's `link.parts`), each part answered with its commands at once: the
+        // bridge reads and sends the next part while the controller computes this one's.
+        let mut done = 0;
+        while done < runs.len() {
+            let sample = next_state(&d.states, &d.bridge_alive, worker, timeout)
+                .map_err(|m| fail_all(k as u64, m))?;
+            let bytes = sample.payload().to_bytes();
+            let (seq, parts) = platoon_wire::decode_batch(&bytes)
+                .map_err(|e| fail_all(k as u64, format!("bad batch of states: {e}")))?;
+            if seq != k as u64 {
+                let why = format!("states for step {seq} arrived at step {k}: lockstep broken");
                 return Err(fail_all(k as u64, why));
             }
-            let command = match &failed[j] {
-                None => steppers[j].step(state).unwrap_or_else(|e| {
-                    failed[j] = Some(CosimError::Run {
-                        run,
-                        run_id: format!("{batch_id}/{run}"),
-                        step: k as u64,
-                        message: e,
-                    });
-                    None
-                }),
-                Some(_) => None,
-            };
-            if last {
-                continue; // the final states: nothing to command
+            if parts.is_empty() || parts.len() > runs.len() - done {
+                let why = format!(
+                    "{} states where {} of the batch's {} runs are left in the step",
+                    parts.len(),
+                    runs.len() - done,
+                    runs.len()
+                );
+                return Err(fail_all(k as u64, why));
             }
-            // A failed run's vehicles are left to SUMO (NaN), to the end of the batch.
-            let command = command.unwrap_or_else(|| platoon_wire::Command {
-                seq: k as u64,
-                run: run as u32,
-                speed: vec![f64::NAN; n],
-                theta: vec![1; n],
-            });
-            out.push(command.encode().expect("consistent lengths"));
+            let mut out = Vec::with_capacity(parts.len());
+            for (part, j) in parts.iter().zip(done..) {
+                let run = runs[j];
+                let state = State::decode(part).map_err(|e| {
+                    fail_all(k as u64, format!("run {run}: bad state message: {e}"))
+                })?;
+                if state.run as u64 != run {
+                    let why = format!("the state of run {} where run {run} belongs", state.run);
+                    return Err(fail_all(k as u64, why));
+                }
+                let command = match &failed[j] {
+                    None => steppers[j].step(state).unwrap_or_else(|e| {
+                        failed[j] = Some(CosimError::Run {
+                            run,
+                            run_id: format!("{batch_id}/{run}"),
+                            step: k as u64,
+                            message: e,
+                        });
+                        None
+                    }),
+                    Some(_) => None,
+                };
+                if last {
+                    continue; // the final states: nothing to command
+                }
+                // A failed run's vehicles are left to SUMO (NaN), to the end of the batch.
+                let command = command.unwrap_or_else(|| platoon_wire::Command {
+                    seq: k as u64,
+                    run: run as u32,
+                    speed: vec![f64::NAN; n],
+                    theta: vec![1; n],
+                });
+                out.push(command.encode().expect("consistent lengths"));
+            }
+            done += parts.len();
+            if !last {
+                z(d.commands
+                    .put(platoon_wire::encode_batch(k as u64, &out))
+                    .wait())
+                .map_err(|e| fail_all(k as u64, e.to_string()))?;
+            }
         }
-        if last {
-            break;
-        }
-        z(d.commands
-            .put(platoon_wire::encode_batch(k as u64, &out))
-            .wait())
-        .map_err(|e| fail_all(k as u64, e.to_string()))?;
     }
     let t = d
         .timings

@@ -21,7 +21,10 @@
 //! A batch (kind 3) carries the states, or the commands, of the B runs that one SUMO steps
 //! together (`cosim --batch B`): B × N members, each run's message whole with its own run id,
 //! in the order of the batch's runs; its header's `seq` is the step. A single run's messages
-//! are not wrapped: B = 1 is the plain State and Command.
+//! are not wrapped: B = 1 is the plain State and Command. A step's states may come in
+//! several batch messages, each of the next consecutive runs (a large batch sends two halves,
+//! `bridge/platoon_bridge/link.py`, `parts`), and the controller answers each with one batch
+//! of the commands of its runs, so that one half's round trip overlaps SUMO work on the other.
 //!
 //! Vehicle 0 is the leader, 1..N the followers. `position` is the route position (odometer
 //! plus start offset) [m], `gap` the bumper-to-bumper distance to the predecessor [m] (NaN

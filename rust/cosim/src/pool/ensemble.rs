@@ -49,6 +49,10 @@ struct ZenohPool<'a> {
     pool: String,
     watch: PoolWatch,
     local: Vec<BridgeProcess>,
+    /// The workers the schedule is done with. Their `next` queryables must outlive the local
+    /// bridges: a worker that asks for its next run after the schedule ended gets "no more
+    /// work" only from them (dropped at once, it got no answer and was killed after 5 s).
+    retired: Vec<ZenohWorker<'a>>,
 }
 
 struct ZenohWorker<'a> {
@@ -115,6 +119,10 @@ impl<'a> Workers for ZenohPool<'a> {
             .collect()
     }
 
+    fn retire(&mut self, workers: Vec<Self::W>) {
+        self.retired.extend(workers);
+    }
+
     fn exhausted(&mut self) -> Option<String> {
         if self.local.is_empty() || self.local.iter_mut().any(|b| b.exited().is_none()) {
             return None;
@@ -178,6 +186,7 @@ pub fn run_ensemble(
         watch: PoolWatch::new(&session, &pool)?,
         pool,
         local,
+        retired: Vec::new(),
     };
     let ordered = Mutex::new(InOrder::new(rec, o.runs));
     let work = batches(o.runs, opts.views, o.batch);

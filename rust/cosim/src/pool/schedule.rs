@@ -31,6 +31,11 @@ pub trait Workers {
     fn arrived(&mut self, wait: Duration) -> Result<Vec<Self::W>, CosimError>;
     /// `Some(why)` once no worker can come any more (every local worker has exited).
     fn exhausted(&mut self) -> Option<String>;
+    /// The workers at the end of the schedule, each told there is no more work: the pool
+    /// keeps them (and so their answer to a worker still asking) as long as it needs.
+    fn retire(&mut self, workers: Vec<Self::W>) {
+        drop(workers);
+    }
 }
 
 /// What the scheduler does with runs and workers.
@@ -160,7 +165,7 @@ pub fn schedule<P: Workers>(
             }
         }
     });
-    drop(retired);
+    pool.retire(retired.into_inner().expect("lock"));
     failed.into_inner().expect("lock")
 }
 
