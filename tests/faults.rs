@@ -348,3 +348,19 @@ fn sumo_events_are_reported_per_run() {
         .iter()
         .all(|e| e["first_step"].as_u64().unwrap() > 0 && e["steps"].as_u64().unwrap() >= 1));
 }
+
+/// A worker that asks for its next run only after the ensemble's last run is done (here half a
+/// second late, as a slow worker may) is still told there is no more work, and exits on its
+/// own: it is not left asking until it is stopped (which it was, 5 s later, while the pool
+/// dropped its answers with the schedule: the intermittent stall of issue 24).
+#[test]
+fn a_worker_that_asks_late_is_told_there_is_no_more_work() {
+    let dir = scratch("fault-late-ask");
+    let out = cosim_with_fault("late-ask:0:500", &dir, "4", "2");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(!err.contains("warning: worker bridge"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 4);
+}

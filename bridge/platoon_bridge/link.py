@@ -76,7 +76,9 @@ class Fault:
     """The test-only fault layer: ``PLATOON_BRIDGE_FAULT=KIND:RUN:STEP`` makes the bridge, in run
     RUN when about to publish the state of step STEP, drop that message (``drop``), send it
     twice (``duplicate``), send the previous state again instead (``reorder``), or SIGKILL
-    itself (``kill``). Unset, it publishes every state once, in order."""
+    itself (``kill``). Unset, it publishes every state once, in order. ``late-ask:0:MS`` is
+    not a message fault: a worker waits MS milliseconds before asking for each next run
+    (:func:`serve_worker`)."""
 
     kind: str = ""
     run: int = -1
@@ -91,12 +93,12 @@ class Fault:
         if not spec:
             return cls()
         kind, r, k = spec.split(":")
-        if kind not in ("drop", "duplicate", "reorder", "kill"):
+        if kind not in ("drop", "duplicate", "reorder", "kill", "late-ask"):
             raise ValueError(f"PLATOON_BRIDGE_FAULT: unknown kind {kind!r}")
         return cls(kind=kind, run=int(r), step=int(k)) if int(r) in runs else cls()
 
     def put(self, publisher, payload: bytes, seq: int) -> None:
-        if seq == self.step:
+        if seq == self.step and self.kind != "late-ask":
             if self.kind == "kill":
                 os.kill(os.getpid(), signal.SIGKILL)
             if self.kind == "drop":
@@ -388,8 +390,14 @@ def serve_worker(
     if not once:
         print(f"platoon_bridge: worker {worker_id} of pool {pool!r} ready", file=sys.stderr, flush=True)
     run_id = "-"
+    # Test-only (``PLATOON_BRIDGE_FAULT=late-ask:0:MS``): wait MS milliseconds before asking
+    # for each run after the first, as a slow worker on another machine may.
+    late = os.environ.get("PLATOON_BRIDGE_FAULT", "")
+    late_s = float(late.split(":")[2]) / 1e3 if late.startswith("late-ask:") else 0.0
     try:
         while True:
+            if late_s and run_id != "-":
+                time.sleep(late_s)
             run_id = next_run(
                 session, pool, worker_id, timeout if once else None, coordinator_gone=coordinator_gone
             )

@@ -75,6 +75,9 @@ pub fn cosim(
     let bar = progress_bar(o.runs, "cosim");
     let ensemble = run_ensemble(s, &o, &|p| match p {
         Progress::Done { done } => bar.set_position(done as u64),
+        Progress::Lingered { worker, how } => {
+            bar.suspend(|| eprintln!("warning: worker bridge {worker} {how}"))
+        }
         Progress::Requeued { worker, runs, why } => bar.suspend(|| {
             let what = match runs.as_slice() {
                 [run] => format!("run {run} goes"),
@@ -120,13 +123,26 @@ pub fn cosim(
                 .map(|(k, i)| point(k, i))
                 .collect()
         };
-        let writer = scope.spawn(move || -> Result<Recorder> {
+        // Two stages: one thread builds each run's messages (JSON), the other writes them
+        // (zstd), a few runs apart at most.
+        let (json_tx, json_rx) = std::sync::mpsc::sync_channel::<Vec<(u64, Vec<u8>)>>(4);
+        scope.spawn(move || {
             for (run, points) in rx {
                 let r = results
                     .iter()
                     .find(|r| r.run == run)
                     .expect("a run of the ensemble");
-                compare::record_run(&mut rec, r, &|k, i| points[k * n + i])?;
+                let messages = compare::tracking_messages(r, &|k, i| points[k * n + i]);
+                if json_tx.send(messages).is_err() {
+                    break; // the writer failed, and says why
+                }
+            }
+        });
+        let writer = scope.spawn(move || -> Result<Recorder> {
+            for messages in json_rx {
+                for (k, data) in messages {
+                    rec.put_tracking(k, &data)?;
+                }
             }
             Ok(rec)
         });

@@ -175,12 +175,28 @@ pub fn record_run(
     r: &RunResult,
     point: &dyn Fn(usize, usize) -> (f64, f64),
 ) -> Result<(), mcap::McapError> {
-    let n = r.zeta.first().map_or(0, Vec::len);
-    for (k, z) in r.zeta.iter().enumerate() {
-        let (mean, var): (Vec<f64>, Vec<f64>) = (0..n).map(|i| point(k, i)).unzip();
-        rec.tracking(r.run, k as u64, z, &mean, &var)?;
+    for (k, data) in tracking_messages(r, point) {
+        rec.put_tracking(k, &data)?;
     }
     Ok(())
+}
+
+/// The tracking messages [`record_run`] writes, by step, built without the recording (so that
+/// another thread can build them while the recording compresses the last run's).
+pub fn tracking_messages(
+    r: &RunResult,
+    point: &dyn Fn(usize, usize) -> (f64, f64),
+) -> Vec<(u64, Vec<u8>)> {
+    let n = r.zeta.first().map_or(0, Vec::len);
+    r.zeta
+        .iter()
+        .enumerate()
+        .map(|(k, z)| {
+            let (mean, var): (Vec<f64>, Vec<f64>) = (0..n).map(|i| point(k, i)).unzip();
+            let data = Recorder::tracking_message(r.run, k as u64, z, &mean, &var);
+            (k as u64, data)
+        })
+        .collect()
 }
 
 /// Records the kept runs' own tracking topics and the ensemble beside its prediction, and

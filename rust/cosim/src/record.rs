@@ -379,15 +379,32 @@ impl Recorder {
         mean: &[f64],
         variance: &[f64],
     ) -> McapResult<()> {
-        let data = serde_json::to_vec(&TrackingMsg {
+        let data = Self::tracking_message(run, step, zeta, mean, variance);
+        self.put_tracking(step, &data)
+    }
+
+    /// The `/platoon/tracking` message of [`Recorder::tracking`], built apart from the
+    /// recording (on another thread), for [`Recorder::put_tracking`].
+    pub fn tracking_message(
+        run: u64,
+        step: u64,
+        zeta: &[f64],
+        mean: &[f64],
+        variance: &[f64],
+    ) -> Vec<u8> {
+        serde_json::to_vec(&TrackingMsg {
             run,
             step,
             zeta,
             predicted_mean: mean,
             predicted_variance: variance,
         })
-        .expect("JSON");
-        self.put(self.tracking, step, &data, true)
+        .expect("JSON")
+    }
+
+    /// Writes a [`Recorder::tracking_message`] of step `step`.
+    pub fn put_tracking(&mut self, step: u64, data: &[u8]) -> McapResult<()> {
+        self.put(self.tracking, step, data, true)
     }
 
     /// Ends the current chunk: everything so far survives a crash.

@@ -2,7 +2,7 @@
 //! implement the scheduler's [`Workers`] and [`Worker`], [`run_ensemble`] which runs the
 //! policy of [`schedule`] on them, and [`InOrder`], which records finished runs in run order.
 
-use super::schedule::{batches, schedule, Policy, Progress, Worker, Workers};
+use super::schedule::{batches, schedule, Policy, Progress, Worker, Workers, LINGER};
 use crate::lockstep::{
     declare_coordinator, open_session, run_batch_on, run_on, BridgeProcess, PoolWatch, WorkerHandle,
 };
@@ -191,11 +191,34 @@ pub fn run_ensemble(
     let ordered = Mutex::new(InOrder::new(rec, o.runs));
     let work = batches(o.runs, opts.views, o.batch);
     let failure = schedule(&mut zp, work, &policy, &ordered, progress);
-    // Local workers exit once told there is no more work.
+    // Local workers exit once told there is no more work; one that does not is said, then
+    // stopped (when `zp` goes).
     let t = Instant::now();
-    while zp.local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < Duration::from_secs(5)
-    {
+    while zp.local.iter_mut().any(|b| b.exited().is_none()) && t.elapsed() < LINGER {
         std::thread::sleep(Duration::from_millis(10));
+    }
+    // After a clean ensemble, every local worker has exited with 0 by now: one that has not,
+    // or did otherwise, is said (it is a fault of the pool, not of a run).
+    for (w, b) in zp
+        .local
+        .iter_mut()
+        .enumerate()
+        .filter(|_| failure.is_none())
+    {
+        let how = match b.exited() {
+            None => format!(
+                "was still running {} s after the last run, and was stopped",
+                LINGER.as_secs()
+            ),
+            Some(st) if !st.success() => {
+                format!("ended with {st} after the last run: {}", b.stderr_text())
+            }
+            Some(_) => continue,
+        };
+        progress(Progress::Lingered {
+            worker: format!("w{w}"),
+            how,
+        });
     }
     let scene = zp.local.iter_mut().enumerate().find_map(|(w, b)| {
         (b.exited().and_then(|s| s.code()) == Some(platoon_wire::exit::SCENE)).then(|| {

@@ -16,7 +16,7 @@ mod schedule;
 
 pub use ensemble::{run_ensemble, Ensemble, EnsembleOptions, InOrder};
 pub use schedule::{
-    batches, default_batch, schedule, Policy, Progress, Worker, Workers, VEHICLES_PER_SUMO,
+    batches, default_batch, schedule, Policy, Progress, Worker, Workers, LINGER, VEHICLES_PER_SUMO,
 };
 
 #[cfg(test)]

@@ -50,11 +50,18 @@ pub struct Policy {
     pub pool: String,
 }
 
+/// How long the local worker bridges get to exit after the last run.
+pub const LINGER: Duration = Duration::from_secs(5);
+
 /// What the ensemble is doing, for progress bars and warnings.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Progress {
     /// One more run is done: `done` of the ensemble's runs in all.
     Done { done: usize },
+    /// The local worker bridge `worker` did not exit cleanly after a clean ensemble (`how`:
+    /// still running [`LINGER`] after the last run and stopped, or its exit status): it
+    /// should have exited with 0 on being told there is no more work.
+    Lingered { worker: String, how: String },
     /// `worker` went away during the batch `runs`, which goes back in the queue.
     Requeued {
         worker: String,
