@@ -4,12 +4,13 @@ together and reported as one batch message."""
 
 from __future__ import annotations
 
-import math
-import operator
 import xml.etree.ElementTree as ET
 from array import array
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from . import wire
 from .phases import Phases
@@ -18,16 +19,16 @@ from .scene import (
     SceneConfig,
     SceneError,
     StepEvents,
-    _gap_ahead,
     _raw,
     _Simulation,
     _sumo_command,
+    all_nonnegative,
+    gaps_ahead,
     resolve,
+    route_positions,
 )
 from .tiles import prefix as tile_prefix
 from .tiles import tiled
-
-_AT_LEAST_ZERO = (0.0).__le__  # False for NaN
 
 
 @dataclass
@@ -118,8 +119,8 @@ class Batch(_Simulation):
         self._flat = not first.traffic and not config.respect_limits and config.lane_changes == "off"
         self._n = len(first.ids)
         self._ids = [vid for c in self.copies for vid in c.ids]
-        self._lengths = [x for c in self.copies for x in c.lengths]
-        self._offsets: list[float] = []
+        self._lengths = np.array([x for c in self.copies for x in c.lengths], dtype=float)
+        self._offsets = np.zeros(0)
         self._speeds: dict[int, array | None] = {}  # the flat speeds each part set this step
 
     def _share(self, *, stepped: bool) -> None:
@@ -142,7 +143,7 @@ class Batch(_Simulation):
             c.add()
         self.sim.simulationStep()
         self._share(stepped=True)
-        self._offsets = [x for c in self.copies for x in c.start_offset]
+        self._offsets = np.array([x for c in self.copies for x in c.start_offset], dtype=float)
         return [c.inserted() for c in self.copies]
 
     def step(self, commands: Sequence[wire.Command]) -> Sequence[wire.State]:
@@ -214,15 +215,13 @@ class Batch(_Simulation):
                 raise SceneError(f"command for step {seq} while at step {c.seq}: lockstep broken")
             if count != len(c.ids):
                 raise SceneError(f"command for {count} vehicles, the platoon has {len(c.ids)}")
-        if not all(map(_AT_LEAST_ZERO, speeds)):
+        if not all_nonnegative(speeds):
             return None
         none_clipped, n = bytes(self._n), self._n
         for j, c in enumerate(copies):
             c.clipped[:] = none_clipped
             c.commanded = speeds[j * n : (j + 1) * n].tolist()
-        set_speed = _raw(self.sim, "setSpeed")
-        for vid, v in zip(self._ids[a * n : b * n], speeds):
-            set_speed(vid, v)
+        deque(map(_raw(self.sim, "setSpeed"), self._ids[a * n : b * n], speeds), maxlen=0)
         return speeds
 
     def _read_flat(self, a: int, b: int, speeds: array) -> Flat | None:
@@ -244,12 +243,12 @@ class Batch(_Simulation):
         ):
             return None
         lo, hi = a * n, b * n
-        get_distance = _raw(self.sim, "getDistance")
-        position = array("d", map(operator.add, self._offsets[lo:hi], map(get_distance, self._ids[lo:hi])))
-        gap = array("d", [math.nan])
-        gap.extend(map(_gap_ahead, position[:-1], position[1:], self._lengths[lo : hi - 1]))
-        for at in range(n, len(gap), n):
-            gap[at] = math.nan  # a copy's leader has no predecessor
+        # The arithmetic of Scene._state_fast, elementwise over the part's members (IEEE
+        # doubles either way: the same bits): position = start offset + odometer, and
+        # gap[i] = (position[i-1] - position[i]) - length[i-1], NaN for each copy's leader.
+        distances = array("d", map(_raw(self.sim, "getDistance"), self._ids[lo:hi]))
+        position = route_positions(distances, self._offsets[lo:hi])
+        gap = gaps_ahead(position, self._lengths[lo:hi], n)
         for j, c in enumerate(self.copies[a:b]):
             c.seq += 1
             c.emergency = ()

@@ -28,11 +28,13 @@ import operator
 import os
 import re
 from array import array
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from itertools import pairwise
 from typing import Any, Self
 
+import numpy as np
 import sumo  # first: it points SUMO_HOME at the package with bin/
 
 from . import contract, wire
@@ -237,6 +239,8 @@ class Scene(_Simulation):
         self.route = [prefixed(p, e) for e in config.route]
         self.vtype = p + "platoon"
         self.lengths = [m.length for m in config.members]
+        self._lengths = np.array(self.lengths, dtype=float)
+        self._offsets = np.zeros(len(self.ids))  # the start offsets, set by inserted()
         # Background traffic can come between members (state() reads the leader chain then).
         self.traffic = bool(config.routes or config.additional)
         # How many vehicles SUMO has when every member is there and nothing else is.
@@ -352,6 +356,7 @@ class Scene(_Simulation):
             names = ", ".join(v[len(self.prefix) :] for v in pending)
             raise SceneError(f"SUMO could not insert {names}: the route start is blocked")
         self.seq = 0
+        self._offsets = np.array(self.start_offset, dtype=float)
         # At rest or cruising at the insertion speed; the leader driven by SUMO has no
         # commanded speed.
         self.commanded = [
@@ -587,13 +592,12 @@ class Scene(_Simulation):
         """:meth:`state` for the common case, whole arrays at a time: no background traffic,
         every member present, no collision or teleport, the limits off."""
         sim, ids, n = self.sim, self.ids, len(self.ids)
-        position = array("d", map(operator.add, self.start_offset, map(_raw(sim, "getDistance"), ids)))
+        position = route_positions(array("d", map(_raw(sim, "getDistance"), ids)), self._offsets)
         speed = array("d", self.commanded)
         for i in self.left_to_sumo:  # no command: SUMO's own speed
             speed[i] = sim.vehicle.getSpeed(ids[i])
         self.speed_before = speed
-        gap = array("d", [math.nan])
-        gap.extend(map(_gap_ahead, position[:-1], position[1:], self.lengths[:-1]))
+        gap = gaps_ahead(position, self._lengths, n)
         return wire.State(
             seq=self.seq,
             run=self.run,
@@ -673,13 +677,12 @@ class Scene(_Simulation):
         present = None if self._all_present() else self._present()
         set_speed, clipped, commanded = _raw(sim, "setSpeed"), self.clipped, self.commanded
         speeds = command.speed
-        if present is None and not self.left_to_sumo and all(v >= 0.0 for v in speeds):
+        if present is None and not self.left_to_sumo and all_nonnegative(speeds):
             # The common case, at once: everyone there, every speed a number >= 0 (NaN fails
             # the comparison), nobody left to SUMO before.
             self.clipped[:] = bytes(len(clipped))
             self.commanded = list(speeds)
-            for vid, v in zip(self.ids, speeds):
-                set_speed(vid, v)
+            deque(map(set_speed, self.ids, speeds), maxlen=0)
             return
         for i, (vid, v) in enumerate(zip(self.ids, speeds)):
             clipped[i] = 0
@@ -779,8 +782,35 @@ def _raw(sim: Any, name: str) -> Callable:
     return raw if raw is not None else getattr(sim.vehicle, name)
 
 
-def _gap_ahead(ahead: float, own: float, length_ahead: float) -> float:
-    return ahead - own - length_ahead
+# The common path's arithmetic over every member at once, elementwise in IEEE doubles as the
+# per-member Python was (the same bits), with no Python work per member.
+
+
+def all_nonnegative(values: Sequence[float]) -> bool:
+    """Every value a number >= 0 (NaN is not)."""
+    return bool((np.asarray(values, dtype=float) >= 0.0).all())
+
+
+def route_positions(distances: array, offsets: np.ndarray) -> array:
+    """``distances`` (SUMO's odometers, an ``array("d")``) plus the start offsets, in place:
+    the route positions."""
+    p = np.frombuffer(distances)
+    p += offsets
+    return distances
+
+
+def gaps_ahead(position: array, lengths: np.ndarray, n: int) -> array:
+    """The bumper-to-bumper gap of each member to the one ahead, ``(position[i-1] -
+    position[i]) - lengths[i-1]``, over consecutive platoons of ``n`` members each: NaN for
+    every platoon's leader."""
+    p = np.frombuffer(position)
+    g = np.empty(len(p))
+    g[1:] = p[:-1] - p[1:]
+    g[1:] -= lengths[: len(p) - 1]
+    g[::n] = math.nan
+    out = array("d")
+    out.frombytes(g.tobytes())
+    return out
 
 
 def env_for_children() -> dict[str, str]:
