@@ -17,21 +17,32 @@
 //! Every row is also given as a fraction of the floor (the floor's seconds over the row's), and
 //! the batched one-worker run's `timing.json` says where its bridge step goes, phase by phase.
 //! The baselines use one core; this project's one-worker figures are the per-core comparison.
+//! On the straight road the quick rows (batched, in-process, floor) are the median of three
+//! rounds run in turn (one with `--quick`), because this shared machine drifts by up to 2×
+//! over minutes and one round of each can land in different phases of it.
 
 use super::*;
 
-pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize) -> Result<()> {
+pub(super) fn ensemble(rows: &mut Vec<Row>, runs: usize, reps: usize) -> Result<()> {
     let root = crate::project_root();
     let py = venv_python()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    for (name, file) in [
-        ("straight road", "sumo_scenarios/straight/straight.toml"),
+    // The straight road's quick rows (a few seconds each) are the median of `reps` rounds,
+    // interleaved so that the machine's drift hits every row alike; the slow ones (the
+    // unbatched and TraCI rows, the motorway: up to a minute each) run once.
+    for (name, file, reps) in [
+        (
+            "straight road",
+            "sumo_scenarios/straight/straight.toml",
+            reps,
+        ),
         (
             "motorway with traffic",
             "sumo_scenarios/motorway/motorway.toml",
+            1,
         ),
     ] {
-        scene(rows, runs, cores, &py, &root.join(file), name)?;
+        scene(rows, runs, cores, &py, &root.join(file), name, reps)?;
     }
     Ok(())
 }
@@ -43,6 +54,7 @@ fn scene(
     py: &std::path::Path,
     scene: &std::path::Path,
     name: &str,
+    reps: usize,
 ) -> Result<()> {
     let root = crate::project_root();
     let s = platoon_scenario::Scenario::load(scene)?;
@@ -93,34 +105,47 @@ fn scene(
     } else {
         format!("batches of {batch}")
     };
+    let unbatched = ours(1, 1)?;
+    let traci = baseline("traci-subscribe")?;
+    // The quick rows, round by round: batched on 1 worker and on every core, in-process, floor.
+    let mut quick: [Vec<f64>; 4] = Default::default();
+    for _ in 0..reps.max(1) {
+        quick[0].push(ours(1, batch)?);
+        quick[1].push(ours(cores, batch)?);
+        quick[2].push(baseline("libsumo")?);
+        quick[3].push(baseline("floor")?);
+    }
+    let [one, every, inproc, fl] = quick.map(|mut t| {
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    });
     let measured = [
-        ("this project unbatched, 1 worker".to_string(), ours(1, 1)?),
-        (
-            format!("this project, {batched}, 1 worker"),
-            ours(1, batch)?,
-        ),
-        (
-            format!("this project, {batched}, {cores} workers"),
-            ours(cores, batch)?,
-        ),
+        ("this project unbatched, 1 worker".to_string(), unbatched),
+        (format!("this project, {batched}, 1 worker"), one),
+        (format!("this project, {batched}, {cores} workers"), every),
         (
             "TraCI ensemble (traci.load, subscriptions)".to_string(),
-            baseline("traci-subscribe")?,
+            traci,
         ),
         (
             "in-process libsumo ensemble, law in Python".to_string(),
-            baseline("libsumo")?,
+            inproc,
         ),
         (
             format!("SUMO's floor: set, step, get, batches of {batch}"),
-            baseline("floor")?,
+            fl,
         ),
     ];
     let phases = phases(&tmp.join(format!("w1-b{batch}")).join("timing.json"));
     let _ = std::fs::remove_dir_all(&tmp);
     let run_steps = (runs * steps) as f64;
+    let how = if reps > 1 {
+        format!("; batched, in-process and floor rows the median of {reps} interleaved rounds")
+    } else {
+        String::new()
+    };
     println!(
-        "ensemble, {name}: {runs} runs x {steps} steps of {vehicles} vehicles, wall clock from start to end"
+        "ensemble, {name}: {runs} runs x {steps} steps of {vehicles} vehicles, wall clock from start to end{how}"
     );
     println!(
         "{:<62} {:>9} {:>16} {:>18} {:>9}",

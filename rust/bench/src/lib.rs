@@ -258,7 +258,7 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
         cosim::cosim_four_ways(&mut rows, &[11, 100, 1000])?;
     }
     if part("ensemble") {
-        ensemble::ensemble(&mut rows, if o.quick { 30 } else { 300 })?;
+        ensemble::ensemble(&mut rows, if o.quick { 30 } else { 300 }, reps)?;
     }
     if part("analysis") {
         analysis::analysis(&mut rows, reps, o.dense_max, o.numpy_max)?;
