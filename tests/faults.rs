@@ -107,90 +107,89 @@ fn killed_bridge(dir: &Path, batch: &str) {
 /// and in batches sent in two halves per step.
 #[test]
 fn lost_duplicated_and_reordered_messages_fail_loudly() {
-    for (fault, says) in [
+    // (runs, batch, the run the error names, the runs kept, the faults and what each says)
+    let cases: [(&str, &str, u64, u64, &[(&str, &str)]); 3] = [
+        // In batches of two: run 2's batch (runs 2 and 3) is lost, the batch before is kept.
         (
-            "drop:2:30",
-            "step 30: batch of runs 2..3: no state from the bridge within 2.0 s",
+            "5",
+            "2",
+            2,
+            2,
+            &[
+                (
+                    "drop:2:30",
+                    "step 30: batch of runs 2..3: no state from the bridge within 2.0 s",
+                ),
+                (
+                    "duplicate:2:30",
+                    "step 31: batch of runs 2..3: states for step 30 arrived at step 31: lockstep broken",
+                ),
+                (
+                    "reorder:2:30",
+                    "step 30: batch of runs 2..3: states for step 29 arrived at step 30: lockstep broken",
+                ),
+            ],
         ),
+        // In batches of 30 runs (330 vehicles), whose states go in two halves per step (runs
+        // 30..44 and 45..59 of the second batch): a fault in either half is caught, and the
+        // first batch is kept.
         (
-            "duplicate:2:30",
-            "step 31: batch of runs 2..3: states for step 30 arrived at step 31: lockstep broken",
+            "60",
+            "30",
+            30,
+            30,
+            &[
+                (
+                    "drop:50:30",
+                    "step 30: batch of runs 30..59: no state from the bridge within 2.0 s",
+                ),
+                (
+                    "duplicate:50:30",
+                    "step 31: batch of runs 30..59: states for step 30 arrived at step 31: lockstep broken",
+                ),
+                (
+                    "reorder:50:30",
+                    "step 30: batch of runs 30..59: states for step 29 arrived at step 30: lockstep broken",
+                ),
+                (
+                    "duplicate:35:30",
+                    "step 30: batch of runs 30..59: the state of run 30 where run 45 belongs",
+                ),
+            ],
         ),
+        // Alone: the run before is kept.
         (
-            "reorder:2:30",
-            "step 30: batch of runs 2..3: states for step 29 arrived at step 30: lockstep broken",
+            "3",
+            "1",
+            1,
+            1,
+            &[
+                ("drop:1:30", "step 30: no state from the bridge within 2.0 s"),
+                (
+                    "duplicate:1:30",
+                    "step 31: state for step 30 arrived at step 31: lockstep broken",
+                ),
+                (
+                    "reorder:1:30",
+                    "step 30: state for step 29 arrived at step 30: lockstep broken",
+                ),
+            ],
         ),
-    ] {
-        let dir = scratch(&format!("fault-b2-{}", fault.replace(':', "-")));
-        let out = cosim_with_fault(fault, &dir, "5", "2");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{fault}: {err}");
-        assert!(
-            err.contains("run 2 (") && err.contains(says),
-            "{fault}: {err}"
-        );
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
-        assert_eq!(summary["runs"], 2, "{fault}: the batch before is kept");
-    }
-    // In batches of 30 runs (330 vehicles), whose states go in two halves per step (runs
-    // 30..44 and 45..59 of the second batch): a fault in either half is caught, and the first
-    // batch is kept.
-    for (fault, says) in [
-        (
-            "drop:50:30",
-            "step 30: batch of runs 30..59: no state from the bridge within 2.0 s",
-        ),
-        (
-            "duplicate:50:30",
-            "step 31: batch of runs 30..59: states for step 30 arrived at step 31: lockstep broken",
-        ),
-        (
-            "reorder:50:30",
-            "step 30: batch of runs 30..59: states for step 29 arrived at step 30: lockstep broken",
-        ),
-        (
-            "duplicate:35:30",
-            "step 30: batch of runs 30..59: the state of run 30 where run 45 belongs",
-        ),
-    ] {
-        let dir = scratch(&format!("fault-b30-{}", fault.replace(':', "-")));
-        let out = cosim_with_fault(fault, &dir, "60", "30");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{fault}: {err}");
-        assert!(
-            err.contains("run 30 (") && err.contains(says),
-            "{fault}: {err}"
-        );
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
-        assert_eq!(summary["runs"], 30, "{fault}: the batch before is kept");
-    }
-    for (fault, says) in [
-        (
-            "drop:1:30",
-            "step 30: no state from the bridge within 2.0 s",
-        ),
-        (
-            "duplicate:1:30",
-            "step 31: state for step 30 arrived at step 31: lockstep broken",
-        ),
-        (
-            "reorder:1:30",
-            "step 30: state for step 29 arrived at step 30: lockstep broken",
-        ),
-    ] {
-        let dir = scratch(&format!("fault-{}", fault.replace(':', "-")));
-        let out = cosim_with_fault(fault, &dir, "3", "1");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{fault}: {err}");
-        assert!(
-            err.contains("run 1 (") && err.contains(says),
-            "{fault}: {err}"
-        );
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
-        assert_eq!(summary["runs"], 1, "{fault}: the run before is kept");
+    ];
+    for (runs, batch, named, kept, faults) in cases {
+        for (fault, says) in faults {
+            let dir = scratch(&format!("fault-b{batch}-{}", fault.replace(':', "-")));
+            let out = cosim_with_fault(fault, &dir, runs, batch);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{fault}: {err}");
+            assert!(
+                err.contains(&format!("run {named} (")) && err.contains(says),
+                "{fault}: {err}"
+            );
+            let summary: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+            assert_eq!(summary["runs"], kept, "{fault}: the runs before are kept");
+        }
     }
 }
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import wire
+from .flat import all_nonnegative, gaps_ahead, route_positions
 from .phases import Phases
 from .scene import (
     Scene,
@@ -22,10 +23,7 @@ from .scene import (
     _raw,
     _Simulation,
     _sumo_command,
-    all_nonnegative,
-    gaps_ahead,
     resolve,
-    route_positions,
 )
 from .tiles import prefix as tile_prefix
 from .tiles import tiled

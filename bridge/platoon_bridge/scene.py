@@ -29,7 +29,7 @@ import os
 import re
 from array import array
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from itertools import pairwise
 from typing import Any, Self
@@ -38,6 +38,7 @@ import numpy as np
 import sumo  # first: it points SUMO_HOME at the package with bin/
 
 from . import contract, wire
+from .flat import all_nonnegative, gaps_ahead, route_positions
 from .lanes import lane_plan
 from .nets import sumo_binary
 from .phases import Phases
@@ -780,37 +781,6 @@ def _raw(sim: Any, name: str) -> Callable:
     method otherwise."""
     raw = getattr(getattr(sim, "_libsumo", None), f"vehicle_{name}", None)
     return raw if raw is not None else getattr(sim.vehicle, name)
-
-
-# The common path's arithmetic over every member at once, elementwise in IEEE doubles as the
-# per-member Python was (the same bits), with no Python work per member.
-
-
-def all_nonnegative(values: Sequence[float]) -> bool:
-    """Every value a number >= 0 (NaN is not)."""
-    return bool((np.asarray(values, dtype=float) >= 0.0).all())
-
-
-def route_positions(distances: array, offsets: np.ndarray) -> array:
-    """``distances`` (SUMO's odometers, an ``array("d")``) plus the start offsets, in place:
-    the route positions."""
-    p = np.frombuffer(distances)
-    p += offsets
-    return distances
-
-
-def gaps_ahead(position: array, lengths: np.ndarray, n: int) -> array:
-    """The bumper-to-bumper gap of each member to the one ahead, ``(position[i-1] -
-    position[i]) - lengths[i-1]``, over consecutive platoons of ``n`` members each: NaN for
-    every platoon's leader."""
-    p = np.frombuffer(position)
-    g = np.empty(len(p))
-    g[1:] = p[:-1] - p[1:]
-    g[1:] -= lengths[: len(p) - 1]
-    g[::n] = math.nan
-    out = array("d")
-    out.frombytes(g.tobytes())
-    return out
 
 
 def env_for_children() -> dict[str, str]:
