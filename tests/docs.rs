@@ -244,7 +244,7 @@ fn the_readme_tour_runs_and_prints_what_it_shows() {
 }
 
 /// The README tour's Python: each `python` block runs in the project's `.venv` (where
-/// `tools/setup-venv.sh` built `import platoon`), and prints what its `# comments` show after
+/// `tools/setup-python-api.sh` built `import platoon`), and prints what its `# comments` show after
 /// each `print(...)`, in order.
 #[test]
 fn the_readme_tour_python_runs_and_prints_what_it_shows() {

@@ -1,22 +1,36 @@
 #!/usr/bin/env bash
 # Runs every test of the project: the linters (clippy, ruff), the Rust workspace (unit,
-# property and integration tests, the paper's examples included) and the Python bridge
-# against a real headless SUMO and a real Zenoh session on loopback. Usage: bash tests/run.sh
+# property and integration tests, the paper's examples included), the Python bridge against a
+# real headless SUMO and a real Zenoh session on loopback, the Python API, and the check that
+# no build step compiles again what another built. Ends with the total wall time.
+# Usage: bash tests/run.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash tools/setup-venv.sh
-# Lints first: they take a minute and fail fast.
+started=$(date +%s)
+mkdir -p target
+# The bridge's environment (pip: SUMO, libsumo, Zenoh) is set up beside the lints, which
+# compile; neither waits for the other.
+bash tools/setup-venv.sh > target/setup-venv.log 2>&1 &
+venv=$!
+# Lints first: they fail fast.
 cargo clippy --workspace --all-targets --release --quiet -- -D warnings
 cargo fmt --all -- --check
+wait "$venv" || { cat target/setup-venv.log; exit 1; }
 .venv/bin/ruff check bridge
 .venv/bin/ruff format --check bridge
-.venv/bin/ruff check --config bridge/pyproject.toml tests/python tools/bench_python_api.py
-.venv/bin/ruff format --check --config bridge/pyproject.toml tests/python tools/bench_python_api.py
-cargo test --workspace --release
-.venv/bin/python -m pytest -q bridge/tests
-# The Python API (`import platoon`, built by tools/setup-venv.sh) against the CLI built above.
-.venv/bin/python -m pytest -q tests/python
+.venv/bin/ruff check --config bridge/pyproject.toml tests/python tools/bench_python_api.py tools/profile-tests.py
+.venv/bin/ruff format --check --config bridge/pyproject.toml tests/python tools/bench_python_api.py tools/profile-tests.py
+# The Rust tests are built first, then the Python API on top of the same crates (the tests
+# run the README's Python), then every test runs. rust/py has no Rust tests.
+cargo test --workspace --exclude platoon-py --release --no-run --quiet
+bash tools/setup-python-api.sh
+cargo test --workspace --exclude platoon-py --release
+.venv/bin/python -m pytest -q --durations=5 bridge/tests
+# The Python API (`import platoon`) against the CLI built above.
+.venv/bin/python -m pytest -q --durations=5 tests/python
 # The paper's examples against the verdicts the paper states ([expect] in each file), with a
-# JUnit report as a CI system would read it. The binary is the one `cargo test` built (a
-# `cargo run -p` would resolve other features and rebuild zenoh).
+# JUnit report as a CI system would read it.
 target/release/platoon check sumo_scenarios/paper/*.toml --junit out/check/junit.xml
+# Every build step is now a no-op (a fresh clone compiles each crate once).
+bash tools/check-builds.sh
+echo "tests/run.sh: all passed in $(( $(date +%s) - started )) s"

@@ -11,8 +11,16 @@ runs=${COSIM_RUNS:-30}
 # The two straight-road scenes without departures run long enough for the calibrated test to
 # confirm (about 240 runs detect a 50% variance error there; 30 runs are inconclusive).
 confirm_runs=${CONFIRM_RUNS:-300}
-bash tools/setup-venv.sh
+started=$(date +%s)
+# The bridge's environment (pip: SUMO, libsumo, Zenoh; mostly downloads) is set up while
+# cargo builds `platoon` (all compiling): neither waits for the other. The demo needs no
+# Python API (tools/setup-python-api.sh; the tests build it).
+mkdir -p target
+bash tools/setup-venv.sh > target/setup-venv.log 2>&1 &
+venv=$!
 cargo build --release --quiet -p platoon-cli
+wait "$venv" || { cat target/setup-venv.log; exit 1; }
+echo "demo: set-up done in $(( $(date +%s) - started )) s"
 bin=target/release/platoon
 rm -rf "$out"
 mkdir -p "$out/analysis" "$out/simulation" "$out/cosim"
@@ -136,4 +144,4 @@ flip = " (burstiness flips it)" if t["verdict"] != r["verdict"] else ""
 print(f"| {sys.argv[2]} | {links} | {r['rho_variance']:.5f} | **{r['verdict']}**{flip} | {t['rho_variance']:.5f} | {t['verdict']} |")
 PY
 done
-echo "wrote $out/REPORT.md"
+echo "wrote $out/REPORT.md (in $(( $(date +%s) - started )) s)"
