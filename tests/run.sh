@@ -7,12 +7,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 started=$(date +%s)
+# Where the time goes: each phase says when it starts (docs/testing.md has the profile).
+phase() { echo "== tests/run.sh at $(( $(date +%s) - started )) s: $1"; }
 mkdir -p target
 # The bridge's environment (pip: SUMO, libsumo, Zenoh) is set up beside the lints, which
 # compile; neither waits for the other.
 bash tools/setup-venv.sh > target/setup-venv.log 2>&1 &
 venv=$!
 # Lints first: they fail fast.
+phase "lints"
 cargo clippy --workspace --all-targets --release --quiet -- -D warnings
 cargo fmt --all -- --check
 wait "$venv" || { cat target/setup-venv.log; exit 1; }
@@ -22,15 +25,21 @@ wait "$venv" || { cat target/setup-venv.log; exit 1; }
 .venv/bin/ruff format --check --config bridge/pyproject.toml tests/python tools/bench_python_api.py tools/profile-tests.py
 # The Rust tests are built first, then the Python API on top of the same crates (the tests
 # run the README's Python), then every test runs. rust/py has no Rust tests.
+phase "the tests' build"
 cargo test --workspace --exclude platoon-py --release --no-run --quiet
+phase "the Python API"
 bash tools/setup-python-api.sh
+phase "the Rust tests"
 cargo test --workspace --exclude platoon-py --release
+phase "the Python tests"
 .venv/bin/python -m pytest -q --durations=5 bridge/tests
 # The Python API (`import platoon`) against the CLI built above.
 .venv/bin/python -m pytest -q --durations=5 tests/python
 # The paper's examples against the verdicts the paper states ([expect] in each file), with a
 # JUnit report as a CI system would read it.
+phase "platoon check"
 target/release/platoon check sumo_scenarios/paper/*.toml --junit out/check/junit.xml
 # Every build step is now a no-op (a fresh clone compiles each crate once).
+phase "every build step a no-op"
 bash tools/check-builds.sh
 echo "tests/run.sh: all passed in $(( $(date +%s) - started )) s"
