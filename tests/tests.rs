@@ -11,6 +11,7 @@ mod docs;
 mod edge;
 mod errors;
 mod faults;
+mod fit;
 mod foxglove;
 mod fuzz;
 mod isolation;

@@ -129,6 +129,26 @@ pub enum Command {
         #[arg(long, value_name = "B", requires = "cosim")]
         batch: Option<usize>,
     },
+    /// Fit loss models to a loss trace (CSV: `link`, `received`, `step` or `time`, and
+    /// optionally `run`): Bernoulli, Gilbert and a hidden chain (Gilbert–Elliott for 2
+    /// states) per link, compared by log-likelihood and BIC. With --out, `fit.json` and, for
+    /// two states, `fit.toml`: the `[channels]` table of the fitted Gilbert–Elliott chain.
+    Fit {
+        /// The loss trace (CSV with a header line).
+        trace: PathBuf,
+        /// Fit one model to every link together instead of one per link.
+        #[arg(long)]
+        pooled: bool,
+        /// States of the hidden chain (2: Gilbert–Elliott).
+        #[arg(long, default_value_t = 2)]
+        states: usize,
+        /// Confidence level of the intervals.
+        #[arg(long, default_value_t = 0.95)]
+        confidence: f64,
+        /// Output folder for `fit.json` and `fit.toml`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// A Zenoh router, for co-simulation ensembles spread over machines: coordinator and
     /// workers connect to it. Runs until stopped (Ctrl-C).
     Router {

@@ -17,11 +17,13 @@
 //!   (Baum–Welch) with restarts. Two states are Gilbert–Elliott (`p_good_to_bad`,
 //!   `p_bad_to_good`, `loss_good`, `loss_bad`, `k = 4`), the bad state the lossier.
 //!
-//! No I/O: parsing a trace file is the caller's ([`Trace`] holds what was parsed).
+//! No I/O: [`trace::parse`] reads a trace's text, which the caller has read, and
+//! [`channels_table`] writes a scenario's `[channels]` table as text.
 
 pub mod hidden;
 #[cfg(test)]
 mod tests;
+pub mod trace;
 
 pub use hidden::{hidden, HiddenFit, HiddenOptions};
 
@@ -305,4 +307,31 @@ impl RunLengths {
         }
         out
     }
+}
+
+/// A scenario's `[channels]` table for Gilbert–Elliott fits, one per link `1..=N` in order
+/// (lists, one entry per link), or one pooled fit for every link (numbers). `None` when the
+/// fits are not two-state, or the links are not `1..=N`.
+pub fn channels_table(fits: &[(usize, &HiddenFit)], pooled: bool) -> Option<String> {
+    if fits.is_empty() || fits.iter().any(|(_, f)| f.states() != 2) {
+        return None;
+    }
+    if !pooled && fits.iter().enumerate().any(|(i, (l, _))| *l != i + 1) {
+        return None;
+    }
+    let field = |get: &dyn Fn(&HiddenFit) -> f64| {
+        if pooled {
+            format!("{:?}", get(fits[0].1))
+        } else {
+            let v: Vec<String> = fits.iter().map(|(_, f)| format!("{:?}", get(f))).collect();
+            format!("[{}]", v.join(", "))
+        }
+    };
+    Some(format!(
+        "[channels]\nmodel = \"gilbert-elliott\"\np_good_to_bad = {}\np_bad_to_good = {}\nloss_good = {}\nloss_bad = {}\n",
+        field(&|f| f.transition[0][1]),
+        field(&|f| f.transition[1][0]),
+        field(&|f| f.loss[0]),
+        field(&|f| f.loss[1]),
+    ))
 }

@@ -3,6 +3,7 @@
 mod analyze;
 pub(crate) mod check;
 mod cosim;
+mod fit;
 mod predict;
 mod report;
 mod simulate;
@@ -26,6 +27,13 @@ pub fn run(cli: Cli) -> Result<()> {
             analyze::run(&load(&scenario)?, json, all, &budget)
         }
         Command::Predict { scenario, out } => predict::run(&load(&scenario)?, &out),
+        Command::Fit {
+            trace,
+            pooled,
+            states,
+            confidence,
+            out,
+        } => fit::run(&trace, pooled, states, confidence, out.as_deref()),
         Command::Simulate { run } => simulate::run(
             &load(&run.scenario)?,
             run.runs,

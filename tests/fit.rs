@@ -1,0 +1,200 @@
+//! `platoon fit` end to end: a trace drawn from a known Gilbert–Elliott chain is fitted, the
+//! fitted chain's `[channels]` table is analysed as a scenario, and bad traces are refused
+//! with the line or the column named and nothing written.
+
+use crate::common::{platoon, root, scratch};
+use std::path::Path;
+
+/// A 64-bit LCG (Knuth's MMIX constants), so the trace depends on nothing but its seed.
+struct Lcg(u64);
+
+impl Lcg {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// `runs` runs of links 1 and 2, `steps` beacons each, from the chain (a, b, loss_good,
+/// loss_bad), in the project's `traces.csv` columns (and one more the fit reads past).
+fn write_trace(path: &Path, runs: u64, steps: u64, chain: (f64, f64, f64, f64)) {
+    let (a, b, eg, eb) = chain;
+    let mut rng = Lcg(20261220);
+    let mut text = String::from("run,step,link,received,rssi_dbm\n");
+    for run in 0..runs {
+        for link in 1..=2 {
+            // Start in the stationary distribution, as the fit assumes.
+            let mut bad = rng.uniform() < a / (a + b);
+            for step in 0..steps {
+                let lost = rng.uniform() < if bad { eb } else { eg };
+                text.push_str(&format!("{run},{step},{link},{},-85.0\n", u8::from(!lost)));
+                bad = if bad {
+                    rng.uniform() >= b
+                } else {
+                    rng.uniform() < a
+                };
+            }
+        }
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn a_fitted_chain_is_found_and_its_table_is_analysed() {
+    let dir = scratch("fit-known-chain");
+    let trace = dir.join("trace.csv");
+    let truth = (0.02, 0.15, 0.03, 0.75);
+    write_trace(&trace, 4, 5_000, truth);
+    let out = dir.join("out");
+    let run = platoon(&[
+        "fit",
+        trace.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        stdout.contains("2 links, 4 runs, 40000 beacons"),
+        "{stdout}"
+    );
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    let (a, b, eg, eb) = truth;
+    let rate = 1.0 - (a * eb + b * eg) / (a + b);
+    for g in fit["fits"].as_array().unwrap() {
+        assert_eq!(g["best_by_bic"], "Gilbert–Elliott", "{g}");
+        let h = &g["hidden"];
+        // 20,000 beacons per link: the arrival rate's standard error is about 0.008 with
+        // these bursts (about ten times the independent one), so 0.03 is under four of them.
+        let got = h["arrival_rate"].as_f64().unwrap();
+        assert!((got - rate).abs() < 0.03, "{got} vs {rate}: {g}");
+        let loss_bad = h["loss"][1].as_f64().unwrap();
+        assert!((loss_bad - eb).abs() < 0.1, "{g}");
+        // The Bernoulli fit is the plain count: its interval holds the trace's own rate.
+        let p = &g["bernoulli"]["p"];
+        assert!(p["low"].as_f64().unwrap() <= p["estimate"].as_f64().unwrap());
+    }
+    // The fitted table in a scenario: the paper's two followers, their `p` left out.
+    let paper = std::fs::read_to_string(
+        root().join("sumo_scenarios/paper/arrival-rates-case1-p050-p050.toml"),
+    )
+    .unwrap();
+    let table = std::fs::read_to_string(out.join("fit.toml")).unwrap();
+    let head = paper
+        .split("[channels]")
+        .next()
+        .unwrap()
+        .replace("p = 0.5\n", "");
+    let scenario = dir.join("fitted.toml");
+    std::fs::write(&scenario, format!("{head}{table}seed = 1\n")).unwrap();
+    let run = platoon(&["analyze", scenario.to_str().unwrap(), "--json"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let fitted: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(fitted["bursty"]["states"], 2, "{fitted}");
+    // The same scenario with the chain that drew the trace. Its radius is 0.14 below 1, and
+    // a fit within the tolerances above moves it by far less, so the verdicts agree.
+    let truth_table = format!(
+        "[channels]\nmodel = \"gilbert-elliott\"\np_good_to_bad = {a:?}\np_bad_to_good = {b:?}\nloss_good = {eg:?}\nloss_bad = {eb:?}\nseed = 1\n"
+    );
+    let truth_file = dir.join("truth.toml");
+    std::fs::write(&truth_file, format!("{head}{truth_table}")).unwrap();
+    let run = platoon(&["analyze", truth_file.to_str().unwrap(), "--json"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let exact: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(exact["verdict"], "mss", "{exact}");
+    assert_eq!(fitted["verdict"], exact["verdict"], "{fitted}");
+    let (rf, rt) = (
+        fitted["rho_variance"].as_f64().unwrap(),
+        exact["rho_variance"].as_f64().unwrap(),
+    );
+    assert!((rf - rt).abs() < 0.05, "fitted {rf}, truth {rt}");
+}
+
+/// Each bad trace: exit 2, a message naming the line or the column, and no output files.
+#[test]
+fn bad_traces_are_refused_naming_the_line_or_the_column() {
+    let dir = scratch("fit-bad");
+    let cases = [
+        ("step,link\n0,1\n", "no `received` column"),
+        (
+            "step,link,received\n0,1,1\n1,1,2\n",
+            "line 3: `received` = \"2\"",
+        ),
+        (
+            "step,link,received\n0,1,1\n2,1,0\n",
+            "step 0 is followed by step 2 (line 3)",
+        ),
+        ("step,link,received\n0,0,1\n", "line 2: `link` = \"0\""),
+        (
+            "step,link,received\n0,1,1\n0,1,0\n",
+            "link 1 at step 0 is also on line 2",
+        ),
+        ("step,link,received\n", "a header and no beacons"),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let trace = dir.join(format!("bad{i}.csv"));
+        std::fs::write(&trace, text).unwrap();
+        let out = dir.join(format!("out{i}"));
+        let run = platoon(&[
+            "fit",
+            trace.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{text}: {err}");
+        assert!(err.contains(want), "{text}: expected {want:?} in {err}");
+        assert!(!out.exists(), "{text}: {} was written", out.display());
+    }
+    let good = dir.join("good.csv");
+    std::fs::write(&good, "step,link,received\n0,1,1\n1,1,0\n").unwrap();
+    for (flag, value) in [("--states", "1"), ("--confidence", "1.5")] {
+        let run = platoon(&["fit", good.to_str().unwrap(), flag, value]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{flag}: {err}");
+        assert!(err.contains(&format!("{flag} = {value}")), "{flag}: {err}");
+    }
+}
+
+/// A link that never loses a beacon: the Bernoulli fit says p = 1, and the chains are said to
+/// be unidentified (not a NaN).
+#[test]
+fn a_trace_without_losses_says_why_no_chain_is_fitted() {
+    let dir = scratch("fit-no-loss");
+    let trace = dir.join("all.csv");
+    let rows: String = (0..100).map(|k| format!("{k},1,1\n")).collect();
+    std::fs::write(&trace, format!("step,link,received\n{rows}")).unwrap();
+    let run = platoon(&["fit", trace.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(stdout.contains("Bernoulli p = 1.0000"), "{stdout}");
+    assert!(
+        stdout.contains("not fitted: Gilbert: no loss is followed by another beacon"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("not fitted: 2-state hidden chain"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("NaN"), "{stdout}");
+}
