@@ -161,3 +161,28 @@ pub fn cosim_straight() -> Command {
         .current_dir(root());
     c
 }
+
+/// A 64-bit LCG (Knuth's MMIX constants): test inputs that depend on nothing but a seed.
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    /// The next state, whole.
+    pub fn step(&mut self) -> u64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        self.0
+    }
+    /// The state's top 31 bits.
+    pub fn next(&mut self) -> u64 {
+        self.step() >> 33
+    }
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    /// A uniform number in `[0, 1)` from the state's top 53 bits.
+    pub fn uniform(&mut self) -> f64 {
+        (self.step() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}

@@ -2,21 +2,8 @@
 //! fitted chain's `[channels]` table is analysed as a scenario, and bad traces are refused
 //! with the line or the column named and nothing written.
 
-use crate::common::{platoon, root, scratch};
+use crate::common::{platoon, root, scratch, Lcg};
 use std::path::Path;
-
-/// A 64-bit LCG (Knuth's MMIX constants), so the trace depends on nothing but its seed.
-struct Lcg(u64);
-
-impl Lcg {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// `runs` runs of links 1 and 2, `steps` beacons each, from the chain (a, b, loss_good,
 /// loss_bad), in the project's `traces.csv` columns (and one more the fit reads past).

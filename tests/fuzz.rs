@@ -11,7 +11,7 @@
 //! is 6 GB of address space, so that a budget that does not hold shows as an abort here
 //! rather than on a user's machine; with these budgets every command ends within seconds.
 
-use crate::common::{root, scratch};
+use crate::common::{root, scratch, Lcg};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -33,22 +33,6 @@ fn seeds() -> Vec<PathBuf> {
     }
     files.sort();
     files
-}
-
-/// A 64-bit LCG (Knuth's MMIX constants): the mutants depend on nothing but this seed.
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> u64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        self.0 >> 33
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
 }
 
 const EXTREMES: [&str; 14] = [
