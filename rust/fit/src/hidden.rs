@@ -22,6 +22,10 @@
 use crate::FitError;
 use nalgebra::{DMatrix, DVector};
 
+/// The most hidden states fitted: an EM iteration costs `beacons · k²`, and a trace rarely
+/// identifies more than a handful of states.
+pub const MAX_STATES: usize = 16;
+
 /// How the EM fit runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HiddenOptions {
@@ -221,6 +225,13 @@ pub fn hidden(sequences: &[&[bool]], options: &HiddenOptions) -> Result<HiddenFi
             field: "states",
             value: k as f64,
             why: "a hidden chain has at least 2 states (1 state is the Bernoulli fit)",
+        });
+    }
+    if k > MAX_STATES {
+        return Err(FitError::Option {
+            field: "states",
+            value: k as f64,
+            why: "at most 16 hidden states are fitted (each EM step costs beacons x states^2)",
         });
     }
     if options.restarts == 0 {

@@ -300,4 +300,10 @@ fn what_cannot_be_fitted_is_said() {
     };
     let e = hidden(&[&all], &one).unwrap_err();
     assert!(e.to_string().contains("states = 1"), "{e}");
+    let many = HiddenOptions {
+        states: 17,
+        ..HiddenOptions::default()
+    };
+    let e = hidden(&[&all], &many).unwrap_err();
+    assert!(e.to_string().contains("states = 17"), "{e}");
 }
