@@ -261,9 +261,8 @@ pub fn hidden(sequences: &[&[bool]], options: &HiddenOptions) -> Result<HiddenFi
         });
     }
     if c.received == 0 || c.received == c.beacons {
-        return Err(FitError::NoTransitions {
-            from: if c.received == 0 { "reception" } else { "loss" },
-            what: "the loss probability of each hidden state",
+        return Err(FitError::OneOutcome {
+            missing: if c.received == 0 { "reception" } else { "loss" },
         });
     }
     let mut best: Option<HiddenFit> = None;

@@ -41,6 +41,12 @@ pub enum FitError {
         from: &'static str,
         what: &'static str,
     },
+    /// Every beacon has the same outcome: no state can lose more than another.
+    #[error(
+        "the trace has no {missing}, so a hidden chain's states cannot be told apart by their \
+         loss probabilities"
+    )]
+    OneOutcome { missing: &'static str },
     #[error(
         "{states} hidden states need at least {needed} beacons to be identified; the trace \
          has {beacons}"

@@ -288,7 +288,8 @@ fn what_cannot_be_fitted_is_said() {
         "{e}"
     );
     let e = hidden(&[&all], &HiddenOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("loss"), "{e}");
+    assert_eq!(e, FitError::OneOutcome { missing: "loss" }, "{e}");
+    assert!(e.to_string().contains("the trace has no loss"), "{e}");
     let short = [true, false, true];
     let e = hidden(&[&short], &HiddenOptions::default()).unwrap_err();
     assert!(e.to_string().contains("at least 5 beacons"), "{e}");
