@@ -16,6 +16,7 @@ mod foxglove;
 mod fuzz;
 mod isolation;
 mod markov;
+mod ns3;
 mod paper;
 mod predict;
 mod simulate;

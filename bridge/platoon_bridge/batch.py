@@ -14,6 +14,7 @@ import numpy as np
 
 from . import wire
 from .flat import all_nonnegative, gaps_ahead, route_positions
+from .ns3channel import attach
 from .phases import Phases
 from .scene import (
     Scene,
@@ -23,6 +24,7 @@ from .scene import (
     _raw,
     _Simulation,
     _sumo_command,
+    medium,
     resolve,
 )
 from .tiles import prefix as tile_prefix
@@ -114,7 +116,15 @@ class Batch(_Simulation):
         # The common case at batch level (:meth:`_apply_flat`, :meth:`_read_flat`): the members
         # of every copy in one flat list, each copy's checks made once for all.
         first = self.copies[0]
-        self._flat = not first.traffic and not config.respect_limits and config.lane_changes == "off"
+        self._flat = (
+            not first.traffic
+            and not config.respect_limits
+            and config.lane_changes == "off"
+            and config.channel is None
+        )
+        # The bridge's channel (ns-3): one medium for the batch, a channel of its own per copy.
+        self.medium = medium(config, self.runs, len(first.ids)) if config.channel else None
+        self._pending: list[wire.State] = []
         self._n = len(first.ids)
         self._ids = [vid for c in self.copies for vid in c.ids]
         self._lengths = np.array([x for c in self.copies for x in c.lengths], dtype=float)
@@ -142,7 +152,13 @@ class Batch(_Simulation):
         self.sim.simulationStep()
         self._share(stepped=True)
         self._offsets = np.array([x for c in self.copies for x in c.start_offset], dtype=float)
-        return [c.inserted() for c in self.copies]
+        states = [c.inserted() for c in self.copies]
+        if self.medium is not None:
+            for s, r in zip(
+                states, self.medium.run_round([c.placement(s) for c, s in zip(self.copies, states)])
+            ):
+                attach(s, r)
+        return states
 
     def step(self, commands: Sequence[wire.Command]) -> Sequence[wire.State]:
         """Applies every copy's command of step k, steps SUMO once: the states k+1 (a
@@ -187,11 +203,28 @@ class Batch(_Simulation):
         ph = self.phases
         ph.resume()
         speeds = self._speeds.pop(a, None)
+        if self.medium is not None:
+            return self._read_with_links(a, b)
         states = self._read_flat(a, b, speeds) if speeds is not None else None
         if states is None:
             states = [c.stepped() for c in self.copies[a:b]]
         ph.lap("read")
         return states
+
+    def _read_with_links(self, a: int, b: int) -> list[wire.State]:
+        """:meth:`read` where the bridge runs the channel (ns-3): the first part reads every
+        copy's state and runs the step's beacon round for all copies at once (one ns-3, a
+        channel per copy); every part gets its copies' states with their link outcomes."""
+        ph = self.phases
+        if a == 0:
+            self._pending = [c.stepped() for c in self.copies]
+            ph.lap("read")
+            assert self.medium is not None
+            rounds = self.medium.run_round([c.placement(s) for c, s in zip(self.copies, self._pending)])
+            for s, r in zip(self._pending, rounds):
+                attach(s, r)
+            ph.lap("channel")
+        return self._pending[a:b]
 
     def _apply_flat(self, a: int, b: int, commands: Sequence[wire.Command]) -> array | None:
         """:meth:`Scene.apply` of copies ``a .. b`` at once, where every one of them would

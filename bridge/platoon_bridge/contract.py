@@ -10,6 +10,9 @@ from importlib import resources
 _CONTRACT = json.loads(resources.files(__package__).joinpath("contract.json").read_text(encoding="utf-8"))
 
 WIRE_VERSION: int = _CONTRACT["wire_version"]
+COMMAND_VERSION: int = _CONTRACT["command_version"]
+NS3_PROPAGATION: list[str] = _CONTRACT["ns3_propagation"]
+NS3_RATES: list[float] = _CONTRACT["ns3_rates"]
 EXIT: dict[str, int] = _CONTRACT["exit_codes"]
 FLAGS: dict[str, int] = _CONTRACT["flags"]
 MOTION: dict[str, int] = _CONTRACT["motion"]

@@ -9,9 +9,11 @@ The phases of a step, in order:
 - ``events``: what SUMO reports of the step (collisions, teleports, emergency stops,
   arrivals; in a batch asked once for every copy);
 - ``read``: the state: positions, speeds, gaps, flags and the departure checks;
+- ``channel``: where the bridge runs the channel (ns-3, :mod:`.ns3channel`), the beacon round
+  of the step: placing the radios and simulating the round;
 - ``encode``: the state (or the batch of states) into its wire message.
 
-The first four add up to the ``sumo_step`` of ``timing.json``; ``encode`` is part of its
+The phases before ``encode`` add up to the ``sumo_step`` of ``timing.json``; ``encode`` is part of its
 ``round_trip``. Only wall-clock figures: nothing here touches what a run computes.
 """
 
@@ -19,7 +21,7 @@ from __future__ import annotations
 
 import time
 
-NAMES = ("apply", "step", "events", "read", "encode")
+NAMES = ("apply", "step", "events", "read", "channel", "encode")
 
 
 class Phases:

@@ -41,6 +41,7 @@ from . import contract, wire
 from .flat import all_nonnegative, gaps_ahead, route_positions
 from .lanes import lane_plan
 from .nets import sumo_binary
+from .ns3channel import Medium, Ns3Config, Ns3Unavailable, attach
 from .phases import Phases
 from .tiles import prefixed
 
@@ -115,6 +116,8 @@ class SceneConfig:
     world: bool = False
     # Every member's speed at insertion: 0 at rest, the leader's initial speed in motion.
     depart_speed: float = 0.0
+    # The bridge's own channel (ns-3), when the scene's losses come from it.
+    channel: Ns3Config | None = None
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> SceneConfig:
@@ -145,6 +148,7 @@ class SceneConfig:
             leader_driven_by_sumo=bool(d.get("leader_driven_by_sumo", False)),
             world=bool(d.get("world", False)),
             depart_speed=float(d.get("depart_speed", 0.0)),
+            channel=Ns3Config.from_json(d["channel"]) if d.get("channel") else None,
         )
 
 
@@ -196,6 +200,16 @@ def _sumo_command(
     return cmd + list(config.options)
 
 
+def medium(config: SceneConfig, runs: list[int], members: int) -> Medium:
+    """The ns-3 channels of a SUMO's runs (:mod:`.ns3channel`); ns-3 missing is a scene
+    that cannot run, with what to do."""
+    assert config.channel is not None
+    try:
+        return Medium(config.channel, runs, members, config.step_length)
+    except Ns3Unavailable as e:
+        raise SceneError(str(e)) from None
+
+
 class _Simulation:
     """A SUMO this object started (``self.sim``) and closes, once, also as a context manager."""
 
@@ -203,6 +217,10 @@ class _Simulation:
     _closed: bool
 
     def close(self) -> None:
+        medium = getattr(self, "medium", None)
+        if medium is not None:
+            self.medium = None
+            medium.close()
         if not self._closed:
             self._closed = True
             self.sim.close()
@@ -250,6 +268,7 @@ class Scene(_Simulation):
         self.count_now: int | None = None
         self.events_now: StepEvents | None = None
         self._new_run()
+        self.medium: Medium | None = None
         if shared:
             self.sim = shared[0]
             self._cmd: list[str] = []
@@ -271,6 +290,8 @@ class Scene(_Simulation):
         self.sim.start(self._cmd)
         self._closed = False
         self.geo = _geo_reference(resolve(config.net))
+        if config.channel is not None:
+            self.medium = medium(config, [run], len(self.ids))
 
     def reload(self) -> None:
         """The same scene again in the running SUMO (``load``, as TraCI ensembles reuse one
@@ -298,7 +319,44 @@ class Scene(_Simulation):
         self.warm_up()
         self.add()
         self.sim.simulationStep()
-        return self._after_step(self.inserted)
+        return self._with_links(self._after_step(self.inserted), timed=False)
+
+    def _with_links(self, state: wire.State, *, timed: bool = True) -> wire.State:
+        """``state`` with this run's link outcomes of the step, where the bridge runs the
+        channel (ns-3): one beacon round at the members' positions now (timed as the step's
+        ``channel`` phase)."""
+        if self.medium is None:
+            return state
+        (r,) = self.medium.run_round([self.placement(state)])
+        attach(state, r)
+        if timed:
+            self.phases.lap("channel")
+        return state
+
+    def placement(self, state: wire.State) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+        """Where this copy's radios are for a beacon round: every member's front (NaN when
+        missing from SUMO), and the ``interferers`` other vehicles of this copy nearest to any
+        member (each vehicle's front bumper, SUMO's position)."""
+        sim, nan = self.sim, (math.nan, math.nan)
+        members = [
+            nan if state.flags[i] & wire.MISSING else tuple(sim.vehicle.getPosition(vid))
+            for i, vid in enumerate(self.ids)
+        ]
+        k = self.config.channel.interferers if self.config.channel else 0
+        others: list[tuple[float, float]] = []
+        if k:
+            mine = set(self.ids)
+            here = [m for m in members if math.isfinite(m[0])]
+            cand = []
+            for vid in sim.vehicle.getIDList():
+                if vid in mine or not vid.startswith(self.prefix):
+                    continue
+                x, y = sim.vehicle.getPosition(vid)
+                d = min((math.hypot(x - a, y - b) for a, b in here), default=math.inf)
+                cand.append((d, vid, (x, y)))
+            cand.sort()
+            others = [c[2] for c in cand[:k]]
+        return members, others
 
     def warm_up(self) -> None:
         """SUMO's time up to ``begin``, the background traffic on its way."""
@@ -645,10 +703,11 @@ class Scene(_Simulation):
         self.events_now = StepEvents.of(self.sim)
         ph.lap("events")
         try:
-            return self.stepped()
+            state = self.stepped()
         finally:
             self.events_now = None
             ph.lap("read")
+        return self._with_links(state)
 
     def _after_step(self, then: Callable[[], wire.State]) -> wire.State:
         """``then()`` with the step's events asked of SUMO once."""

@@ -1,4 +1,4 @@
-"""The wire contract, version 2: the mirror of ``rust/wire/src/lib.rs``.
+"""The wire contract, version 3: the mirror of ``rust/wire/src/lib.rs``.
 
 All little-endian. Arrays are decoded with :meth:`array.array.frombytes`, with no per-field
 work::
@@ -6,7 +6,8 @@ work::
     header   16 bytes  magic "PLTN" | version u16 | kind u16 | seq u64
     State    n u32 | run u32 | time f64 | position f64[n] | speed f64[n] | gap f64[n]
              | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]   (version 2)
-             | between u32[n] | flags u8[n] | zero padding to a multiple of 8
+             | rssi f64[n] | distance f64[n]                                      (version 3)
+             | between u32[n] | flags u8[n] | received u8[n] (version 3) | zero padding to 8
     Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
     Batch    count u32 | zero u32 | count x (len u32 | zero u32 | one State or Command)
 
@@ -20,6 +21,12 @@ Version 2 adds the world geometry: network coordinates of the centre of each mem
 footprint on its lane, the heading (radians, counter-clockwise from the x axis) and the
 centre's WGS84 longitude and latitude where the net is geo-referenced (NaN otherwise).
 Version 1 messages still decode, with those arrays empty, and encode as version 1 again.
+
+Version 3 adds the link outcomes of the bridge's own channel (ns-3, :mod:`.ns3channel`): per
+member, whether it received its predecessor's beacon of the step (1 for the leader), the
+beacon's received power [dBm] (NaN when lost) and the antenna distance [m]. A state is version
+3 only when it carries them. Commands and batch headers are written as version 2
+(``COMMAND_VERSION``), as before.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from . import contract
 
 MAGIC = b"PLTN"
 VERSION = contract.WIRE_VERSION
+COMMAND_VERSION = contract.COMMAND_VERSION
 OLDEST_VERSION = 1
 WORLD = ("x", "y", "heading", "lon", "lat")
 KIND_STATE = 1
@@ -67,9 +75,10 @@ def _pad8(x: int) -> int:
     return (x + 7) // 8 * 8
 
 
-def state_len(n: int, version: int = VERSION) -> int:
+def state_len(n: int, version: int = COMMAND_VERSION) -> int:
     world = 5 * 8 if version >= 2 else 0
-    return 16 + _pad8(8 + 8 + n * (8 + 8 + 8 + world + 4 + 1))
+    link = 8 + 8 + 1 if version >= 3 else 0
+    return 16 + _pad8(8 + 8 + n * (8 + 8 + 8 + world + link + 4 + 1))
 
 
 def command_len(n: int, version: int = VERSION) -> int:
@@ -114,16 +123,27 @@ class State:
     heading: array = field(default_factory=lambda: array("d"))
     lon: array = field(default_factory=lambda: array("d"))
     lat: array = field(default_factory=lambda: array("d"))
+    # Version 3: the link outcomes of the bridge's channel (empty: none).
+    received: bytearray = field(default_factory=bytearray)
+    rssi: array = field(default_factory=lambda: array("d"))
+    distance: array = field(default_factory=lambda: array("d"))
 
     def encode(self) -> bytes:
-        """Version 2 when the state carries the world geometry (any world array non-empty;
-        the empty ones are NaN), else version 1, which is smaller."""
+        """Version 3 when the state carries link outcomes (``received`` non-empty), else 2
+        when it carries the world geometry (any world array non-empty; the empty ones are
+        NaN), else version 1, which is smaller."""
         n = len(self.position)
         if {len(self.speed), len(self.gap), len(self.between), len(self.flags)} != {n}:
             raise WireError("arrays of different lengths")
-        version = 2 if any(len(getattr(self, name)) for name in WORLD) else 1
+        if len(self.received):
+            version = 3
+            if {len(self.received), len(self.rssi), len(self.distance)} != {n}:
+                raise WireError("arrays of different lengths")
+        else:
+            version = 2 if any(len(getattr(self, name)) for name in WORLD) else 1
         world = []
-        if version == 2:  # the common version-1 path builds nothing
+        link: list[array] = [self.rssi, self.distance] if version == 3 else []
+        if version >= 2:  # the common version-1 path builds nothing
             world = [getattr(self, name) if len(getattr(self, name)) else _nan(n) for name in WORLD]
             if any(len(w) != n for w in world):
                 raise WireError("arrays of different lengths")
@@ -136,8 +156,10 @@ class State:
                 _bytes(array("d", self.speed)),
                 _bytes(array("d", self.gap)),
                 *(_bytes(array("d", w)) for w in world),
+                *(_bytes(array("d", w)) for w in link),
                 _bytes(array("I", self.between)),
                 bytes(self.flags),
+                bytes(self.received),
             )
         )
         return body + bytes(state_len(n, version) - len(body))
@@ -155,10 +177,15 @@ class State:
             at += 8 * n
         for name in WORLD if version < 2 else ():
             arrays[name] = array("d")  # none: encodes as version 1 again
+        for name in ("rssi", "distance"):
+            arrays[name] = _array("d", m[at : at + 8 * n]) if version >= 3 else array("d")
+            at += 8 * n if version >= 3 else 0
         between = _array("I", m[at : at + 4 * n])
         at += 4 * n
         flags = bytearray(m[at : at + n])
-        return cls(seq=seq, run=run, time=time, between=between, flags=flags, **arrays)
+        at += n
+        received = bytearray(m[at : at + n]) if version >= 3 else bytearray()
+        return cls(seq=seq, run=run, time=time, between=between, flags=flags, received=received, **arrays)
 
 
 @dataclass
@@ -176,7 +203,7 @@ class Command:
             raise WireError("arrays of different lengths")
         body = b"".join(
             (
-                _HEADER.pack(MAGIC, VERSION, KIND_COMMAND, self.seq),
+                _HEADER.pack(MAGIC, COMMAND_VERSION, KIND_COMMAND, self.seq),
                 _COUNTS.pack(n, self.run),
                 _bytes(array("d", self.speed)),
                 bytes(self.theta),
@@ -223,7 +250,7 @@ _PART = struct.Struct("<II")
 
 def encode_batch(seq: int, parts: list[bytes]) -> bytes:
     """The batch of step ``seq``: the encoded messages ``parts``, in the batch's run order."""
-    out = [_HEADER.pack(MAGIC, VERSION, KIND_BATCH, seq), _PART.pack(len(parts), 0)]
+    out = [_HEADER.pack(MAGIC, COMMAND_VERSION, KIND_BATCH, seq), _PART.pack(len(parts), 0)]
     for p in parts:
         out.append(_PART.pack(len(p), 0))
         out.append(p)
@@ -244,7 +271,7 @@ def encode_flat_batch(
     tail = bytes(size - (32 + 3 * width))
     pos, spd, gp = (memoryview(_bytes(a)) for a in (position, speed, gap))
     part, head, t = _PART.pack(size, 0), _HEADER.pack(MAGIC, 1, KIND_STATE, seq), struct.pack("<d", time)
-    out = [_HEADER.pack(MAGIC, VERSION, KIND_BATCH, seq), _PART.pack(len(runs), 0)]
+    out = [_HEADER.pack(MAGIC, COMMAND_VERSION, KIND_BATCH, seq), _PART.pack(len(runs), 0)]
     for j, run in enumerate(runs):
         a, b = j * width, (j + 1) * width
         out += (part, head, _COUNTS.pack(n, run), t, pos[a:b], spd[a:b], gp[a:b], tail)

@@ -64,5 +64,20 @@ def test_the_scene_fixture_is_read_as_the_rust_side_wrote_it():
     assert [(m.vid, m.length, m.min_gap) for m in c.members] == [
         (m["id"], m["length"], m["min_gap"]) for m in d["members"]
     ]
+    ch, want = c.channel, d["channel"]
+    assert ch is not None
+    assert (ch.propagation, ch.fading, ch.tx_power_dbm, ch.data_rate_mbps) == (
+        want["propagation"],
+        want["fading"],
+        want["tx_power_dbm"],
+        want["data_rate_mbps"],
+    )
+    assert (ch.beacon_bytes, ch.interferers, ch.antenna_height_m, ch.seed) == (
+        want["beacon_bytes"],
+        want["interferers"],
+        want["antenna_height_m"],
+        want["seed"],
+    )
+    assert set(want) == set(ch.__dataclass_fields__)
     # Every field of the message is one SceneConfig reads.
     assert set(d) == {f for f in SceneConfig.__dataclass_fields__ if f != "members"} | {"members"}

@@ -153,3 +153,20 @@ def test_a_batch_of_commands_is_read_in_one_pass_as_each_command():
     short = wire.encode_batch(9, [cmds[0].encode()[:-8]])
     with pytest.raises(wire.WireError, match="layout"):
         wire.decode_commands(short)
+
+
+def test_version_3_fixture_carries_the_link_outcomes():
+    """A state with the link outcomes of the bridge's ns-3 channel is version 3, and reads
+    back bit for bit; without them a state stays version 2 (or 1)."""
+    raw = (FIXTURES / "state-v3.bin").read_bytes()
+    want = json.loads((FIXTURES / "state-v3.json").read_text())
+    s = wire.State.decode(raw)
+    assert list(s.received) == want["link"]["received"]
+    assert _same(list(s.rssi), _floats(want["link"]["rssi_dbm"]))
+    assert _same(list(s.distance), _floats(want["link"]["distance_m"]))
+    for name in ("position", "speed", "gap", *wire.WORLD):
+        assert _same(list(getattr(s, name)), _floats(want[name])), name
+    assert s.encode() == raw
+    assert raw[4:6] == (3).to_bytes(2, "little")
+    s.received, s.rssi, s.distance = bytearray(), wire.array("d"), wire.array("d")
+    assert s.encode() == (FIXTURES / "state-v2.bin").read_bytes()

@@ -27,6 +27,7 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) 
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     remove_stale(out, &LEADER_FILES);
+    remove_stale(out, &NS3_FILES);
     let summary = write_outputs(out, s, &outcome, vec![], None)?;
     let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
     eprintln!(
@@ -105,9 +106,40 @@ pub fn cosim(
         }
         Err(e) => return Err(e.into()),
     };
-    let platoon = s.platoon();
     let failure = ensemble.failure.map(|e| e.to_string());
-    let results = &ensemble.results;
+    // ns-3's losses: the trace of every beacon, and the chain the theory predicts from,
+    // fitted on one half of the runs; the other half is compared with it.
+    let fitted = match &s.ns3 {
+        None => {
+            remove_stale(out, &NS3_FILES);
+            None
+        }
+        Some(_) => Some(ns3_fit(
+            s,
+            &platoon_cosim::channel::beacons(&ensemble.results),
+            out,
+        )?),
+    };
+    let (s_fit, tested);
+    let (s, results, notes): (&Scenario, &[platoon_cosim::RunResult], Vec<String>) = match fitted {
+        None => (s, &ensemble.results, Vec::new()),
+        Some((scenario, fit)) => {
+            s_fit = scenario;
+            tested = ensemble
+                .results
+                .iter()
+                .filter(|r| fit.test_runs.contains(&r.run))
+                .cloned()
+                .collect::<Vec<_>>();
+            let notes = fit.notes();
+            for n in [notes.first(), notes.last()].into_iter().flatten() {
+                eprintln!("{}: {n}", s.name);
+            }
+            (&s_fit, &tested, Vec::new())
+        }
+    };
+    let all_runs: &[platoon_cosim::RunResult] = &ensemble.results;
+    let platoon = s.platoon();
     // The recording's tracking topics (every run's ζ beside its prediction, then the ensemble)
     // are written on a thread of their own while the calibrated test runs beside them: a
     // third of the time after the last run. One thread writes every message, in the order
@@ -155,7 +187,9 @@ pub fn cosim(
         let ensemble_points = table(&|k, i| (prediction.mean(k, i), prediction.variance(k, i)));
         let writer = scope.spawn(move || -> Result<()> {
             let rec = writer.join().expect("the recording thread")?;
-            compare::record_ensemble(rec, s, results, &|k, i| ensemble_points[k * n + i])?;
+            compare::record_ensemble(rec, s, results, all_runs, &|k, i| {
+                ensemble_points[k * n + i]
+            })?;
             Ok(())
         });
         let c = compare::compare(
@@ -163,14 +197,14 @@ pub fn cosim(
             &platoon,
             results,
             prediction,
-            Vec::new(),
+            notes,
             keep,
             failure.as_deref().map(|f| (f, o.runs)),
         );
         writer.join().expect("the recording thread")?;
         Ok(c)
     })?;
-    let summary = write_cosim(out, s, &c, ensemble.results.len())?;
+    let summary = write_cosim(out, s, &c, results.len())?;
     match failure {
         Some(failure) => Err(anyhow::anyhow!(
             "{failure}; the {} completed runs are kept in {} (conclusion there: {})",
@@ -180,6 +214,89 @@ pub fn cosim(
         )),
         None => Ok(summary),
     }
+}
+
+/// The losses of an ns-3 ensemble: `traces.csv` (every beacon), the chains fitted on the first
+/// half of the runs (`fit.toml`, `fit.json`), and the scenario with them in place of ns-3,
+/// which the theory predicts from. A link that never delivered is said, by link, after the
+/// trace is written.
+fn ns3_fit(
+    s: &Scenario,
+    beacons: &[platoon_cosim::channel::Beacon],
+    out: &Path,
+) -> Result<(Scenario, platoon_cosim::channel::ChannelFit)> {
+    use platoon_cosim::channel;
+    write_atomic(out, "traces.csv", |w| {
+        w.write_all(channel::traces_csv(beacons).as_bytes())
+    })?;
+    let fit = channel::fit(beacons, s.vehicles.len()).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: {e}; every beacon is in {}",
+            s.name,
+            out.join("traces.csv").display()
+        )
+    })?;
+    let fitted = s.with_channels(&fit.table).with_context(|| {
+        format!(
+            "{}: the fitted chain is not a valid [channels] table",
+            s.name
+        )
+    })?;
+    write_atomic(out, "fit.toml", |w| {
+        writeln!(
+            w,
+            "# Gilbert–Elliott chains fitted by `platoon cosim` to the ns-3 losses of runs {:?}\n# (traces.csv), one per link; include in a scenario as its [channels] table.",
+            fit.fit_runs
+        )?;
+        w.write_all(fit.table.as_bytes())
+    })?;
+    let bins = |b: &[channel::Bin]| -> Vec<serde_json::Value> {
+        b.iter()
+            .map(|b| serde_json::json!({"lo": b.lo, "hi": b.hi, "beacons": b.beacons, "lost": b.lost}))
+            .collect()
+    };
+    write_atomic(out, "fit.json", |w| {
+        let links: Vec<serde_json::Value> = fit
+            .links
+            .iter()
+            .map(|l| {
+                serde_json::json!({
+                    "link": l.link,
+                    "model": l.how,
+                    "beacons": l.beacons,
+                    "received": l.received,
+                    "transition": l.chain.transition,
+                    "loss": l.chain.loss,
+                    "log_likelihood": l.chain.log_likelihood.is_finite().then_some(l.chain.log_likelihood),
+                    "observed_mean_loss_run": l.mean_loss_run.is_finite().then_some(l.mean_loss_run),
+                    "observed_mean_reception_run": l.mean_reception_run.is_finite().then_some(l.mean_reception_run),
+                })
+            })
+            .collect();
+        serde_json::to_writer_pretty(
+            &mut *w,
+            &serde_json::json!({
+                "what": "the chains the prediction is from: one Gilbert-Elliott chain per link, fitted by maximum likelihood to the ns-3 losses of fit_runs; the calibrated test is on test_runs",
+                "fit_runs": fit.fit_runs,
+                "test_runs": fit.test_runs,
+                "links": links,
+                "adjacent_loss_correlation": {
+                    "mean": fit.mean_adjacent_correlation.is_finite().then_some(fit.mean_adjacent_correlation),
+                    "largest": fit.max_adjacent_correlation.is_finite().then_some(fit.max_adjacent_correlation),
+                    "per_pair": fit.adjacent_correlation.iter().map(|c| c.is_finite().then_some(*c)).collect::<Vec<_>>(),
+                },
+                "loss_runs": {
+                    "what": "loss-run lengths r = 1, 2, ...: observed, the number of runs of exactly r losses in the test runs (every link); model, Pr(length = r) under the fitted chains",
+                    "observed": fit.observed_loss_runs,
+                    "model": fit.model_loss_runs,
+                },
+                "loss_by_distance_m": bins(&fit.loss_by_distance),
+                "loss_by_step": bins(&fit.loss_by_step),
+            }),
+        )?;
+        writeln!(w)
+    })?;
+    Ok((fitted, fit))
 }
 
 /// `--alpha` as bad input: a probability strictly between 0 and 1.
@@ -211,13 +328,26 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
             file.display()
         ))
     })?;
-    let results = recording.completed_runs(s.steps + 1);
+    // ns-3's losses: the fit on the first half of the runs again, from the recorded link
+    // outcomes, and the other half compared with it, as `platoon cosim` did.
+    let fitted = match &s.ns3 {
+        None => None,
+        Some(_) => Some(ns3_fit(&s, &recording.beacons(s.steps + 1), dir)?),
+    };
+    let mut results = recording.completed_runs(s.steps + 1);
+    let (s, notes) = match fitted {
+        None => (s, Vec::new()),
+        Some((fitted, fit)) => {
+            results.retain(|r| fit.test_runs.contains(&r.run));
+            (fitted, Vec::new())
+        }
+    };
     if results.is_empty() {
         return Err(bad("no completed run in the recording".into()).into());
     }
     let platoon = s.platoon();
     let prediction = compare::prediction(&s, &platoon, &results, &mut |_, _| {}).with_alpha(alpha);
-    let c = compare::compare(&s, &platoon, &results, prediction, Vec::new(), 0, None);
+    let c = compare::compare(&s, &platoon, &results, prediction, notes, 0, None);
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
 }
 
@@ -277,6 +407,9 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
     Ok(summary)
 }
 
+/// The files of an ns-3 co-simulation: its beacons and the chains fitted to them.
+const NS3_FILES: [&str; 3] = ["traces.csv", "fit.toml", "fit.json"];
+
 /// The files of a co-simulation whose leader departs from its profile.
 const LEADER_FILES: [&str; 3] = [
     "leader.csv",
@@ -334,6 +467,35 @@ fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
     })
 }
 
+/// An ns-3 channel is refused before anything starts when the runs cannot be split into a
+/// fit half and a test half, or when the bridge's Python has no ns-3 (found without importing
+/// it: the import itself takes cppyy 17–19 s, paid once per worker when the runs start).
+fn check_ns3(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
+    if runs < 4 {
+        return Err(InputError(format!(
+            "{}: --runs {runs}: an ns-3 channel needs at least 4 runs: one half fits the chain the theory predicts from, and the other, at least 2 runs for a variance, tests it",
+            s.path.display()
+        ))
+        .into());
+    }
+    let found = std::process::Command::new(python)
+        .args([
+            "-c",
+            "import importlib.util as u, sys; sys.exit(0 if u.find_spec('ns') and u.find_spec('cppyy') else 3)",
+        ])
+        .status()
+        .is_ok_and(|st| st.success());
+    if !found {
+        return Err(InputError(format!(
+            "{}: channels.model = \"ns3\", but {} has no ns-3 (the ns3 wheel with cppyy); run `bash tools/setup-venv.sh`, which installs it",
+            s.path.display(),
+            python.display()
+        ))
+        .into());
+    }
+    Ok(())
+}
+
 /// How to run co-simulated ensembles: the arguments of `cosim` (and `sweep --cosim`) that are
 /// not the scenario's.
 #[derive(Debug, Clone)]
@@ -388,6 +550,9 @@ pub fn ensemble_options(
         ))
         .into());
     }
+    if s.ns3.is_some() {
+        check_ns3(s, runs, &python)?;
+    }
     let views = keep.min(runs);
     let members = s.vehicles.len() + 1;
     // Read once: it parses the route files (450 kB of them on the A10).
@@ -395,6 +560,11 @@ pub fn ensemble_options(
     let batch = match a.batch {
         Some(0) => return Err(InputError("--batch 0: expected a batch size >= 1".into()).into()),
         Some(b) => b,
+        // ns-3 costs far more per copy than SUMO, and batching saves it nothing (each copy has
+        // its own channel): the runs are spread over the workers, two batches each.
+        None if s.ns3.is_some() => platoon_cosim::pool::default_batch(members + background, runs)
+            .min(runs.div_ceil(2 * a.workers.max(1)))
+            .max(1),
         None => platoon_cosim::pool::default_batch(members + background, runs),
     };
     // Tiled copies in one SUMO share its random stream: with background traffic they cannot

@@ -199,12 +199,14 @@ pub fn tracking_messages(
         .collect()
 }
 
-/// Records the kept runs' own tracking topics and the ensemble beside its prediction, and
-/// ends the recording (after every run's [`record_run`]).
+/// Records the kept runs' own tracking topics, their links where the bridge ran the channel
+/// (of `all`, every run of the ensemble: an ns-3 ensemble compares only its test half), and the
+/// ensemble beside its prediction, and ends the recording (after every run's [`record_run`]).
 pub fn record_ensemble(
     mut rec: Recorder,
     s: &Scenario,
     results: &[RunResult],
+    all: &[RunResult],
     prediction: &dyn Fn(usize, usize) -> (f64, f64),
 ) -> Result<(), mcap::McapError> {
     let n = s.vehicles.len();
@@ -212,6 +214,13 @@ pub fn record_ensemble(
     for r in results.iter().filter(|r| (r.run as usize) < views) {
         for (k, z) in r.zeta.iter().enumerate() {
             rec.run_tracking(r.run, k as u64, z)?;
+        }
+    }
+    for r in all.iter().filter(|r| (r.run as usize) < views) {
+        for st in &r.states {
+            if let Some(l) = &st.link {
+                rec.run_links(r.run, st.seq, l)?;
+            }
         }
     }
     // The ensemble beside the prediction, step by step: the simulated mean and variance over

@@ -22,6 +22,7 @@
 //! integrator of `G_i(z) = G'_i(z)/(z-1)`; this process runs the proper remainder `G'_i` and
 //! commands `v = G'_i[û] / Ts`.
 
+pub mod channel;
 pub mod compare;
 pub mod lockstep;
 pub mod pool;
@@ -257,6 +258,11 @@ pub fn scene_message(
                 platoon_scenario::Start::Rest => 0.0,
                 platoon_scenario::Start::Cruise => s.leader.initial_speed(),
             },
+            // ns-3's seed is the run's seed (`--seed` included); each run has its own streams.
+            channel: s
+                .ns3
+                .clone()
+                .map(|c| platoon_wire::Ns3Channel { seed: s.seed, ..c }),
         },
         batch: Vec::new(),
     })

@@ -37,6 +37,11 @@ pub fn topic_run_tracking(run: u64) -> String {
     format!("/run/{run}/tracking")
 }
 
+/// A kept run's link `i` (into vehicle `i`) where the bridge ran the channel (ns-3).
+pub fn topic_run_link(run: u64, link: usize) -> String {
+    format!("/run/{run}/link/{link}")
+}
+
 /// A JSON schema of an object with the given `(property, type)` pairs (`"number[]"` and
 /// `"integer[]"` for arrays).
 pub(crate) fn schema(title: &str, props: &[(&str, &str)]) -> Vec<u8> {
@@ -93,6 +98,9 @@ struct StateMsg<'a> {
     gap: &'a [f64],
     between: &'a [u32],
     flags: &'a [u8],
+    /// The link outcomes of the bridge's ns-3 channel; absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    link: Option<&'a platoon_wire::LinkOutcomes>,
 }
 
 #[derive(Serialize)]
@@ -153,6 +161,7 @@ impl Recorder {
                     ("gap", "number[]"),
                     ("between", "integer[]"),
                     ("flags", "integer[]"),
+                    ("link", "object"),
                 ],
             ),
         )?;
@@ -267,6 +276,44 @@ impl Recorder {
         self.put(c, step, &m.data, periodic)
     }
 
+    /// Kept run `run`'s link outcomes at step `step` (the bridge's ns-3 channel), one topic per
+    /// link ([`topic_run_link`]): received, the received power and the antenna distance.
+    pub fn run_links(
+        &mut self,
+        run: u64,
+        step: u64,
+        l: &platoon_wire::LinkOutcomes,
+    ) -> McapResult<()> {
+        static SCHEMA: std::sync::LazyLock<Vec<u8>> = std::sync::LazyLock::new(|| {
+            schema(
+                "platoon.Link",
+                &[
+                    ("step", "integer"),
+                    ("received", "integer"),
+                    ("rssi_dbm", "number"),
+                    ("distance_m", "number"),
+                ],
+            )
+        });
+        for i in 1..l.received.len() {
+            let num = |x: f64| x.is_finite().then_some(x);
+            let m = crate::world::ViewMessage {
+                topic: topic_run_link(run, i),
+                schema: foxglove::Schema::new("platoon.Link", "jsonschema", SCHEMA.as_slice()),
+                encoding: "json",
+                data: serde_json::to_vec(&serde_json::json!({
+                    "step": step,
+                    "received": l.received[i],
+                    "rssi_dbm": num(l.rssi_dbm[i]),
+                    "distance_m": num(l.distance_m[i]),
+                }))
+                .expect("JSON"),
+            };
+            self.put_message(step, &m, true)?;
+        }
+        Ok(())
+    }
+
     /// Kept run `run`'s tracking errors at step `step`, on its own topic.
     pub fn run_tracking(&mut self, run: u64, step: u64, zeta: &[f64]) -> McapResult<()> {
         self.put_message(step, &crate::world::run_tracking(run, step, zeta), true)
@@ -355,6 +402,7 @@ impl Recorder {
             gap: &s.gap,
             between: &s.between,
             flags: &s.flags,
+            link: s.link.as_ref(),
         };
         let data = serde_json::to_vec(&m).expect("JSON");
         self.put(self.state, s.seq, &data, false)
@@ -423,6 +471,8 @@ pub struct RecordedRun {
     pub zeta: BTreeMap<u64, Vec<f64>>,
     pub leader: BTreeMap<u64, f64>,
     pub departures: crate::Departures,
+    /// The link outcomes of the bridge's channel (ns-3), by step, where the states had them.
+    pub link: BTreeMap<u64, platoon_wire::LinkOutcomes>,
 }
 
 /// What [`read`] gives back of a recording.
@@ -435,6 +485,21 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// Every beacon of the runs whose states carry the link outcomes of all `steps` steps
+    /// (`0..=K`), in run, step and link order: the trace the co-simulation wrote, read back.
+    pub fn beacons(&self, steps: usize) -> Vec<crate::channel::Beacon> {
+        let mut out = Vec::new();
+        for (run, r) in &self.runs {
+            if r.link.len() != steps {
+                continue;
+            }
+            for (step, l) in &r.link {
+                crate::channel::push_beacons(&mut out, *run, *step, l);
+            }
+        }
+        out
+    }
+
     /// The runs that completed (a tracking message at each of the `steps` steps, `0..=K`), as
     /// the co-simulation returned them: `ζ`, the SUMO events and the leader's trajectory in
     /// the paper's frame (its position less the first). What `platoon report --from-recording`
@@ -526,6 +591,11 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReadError> {
                     })
                     .unwrap_or_default();
                 e.departures.add(step as usize, &flags);
+                if let Some(l) = v.get("link").filter(|l| !l.is_null()) {
+                    let l = serde_json::from_value(l.clone())
+                        .map_err(|e| ReadError::NotJson(format!("link outcomes: {e}")))?;
+                    e.link.insert(step, l);
+                }
             }
             _ => {}
         }

@@ -22,6 +22,8 @@ pub struct Stepper {
     y0: Vec<f64>,
     driven_by_sumo: bool,
     needs_gaps: bool,
+    /// The links' outcomes come from the bridge's channel (ns-3), in each state.
+    bridge_channel: bool,
     h: Vec<f64>,
     min_gap: Vec<f64>,
     ctrl: Vec<ControllerBank>,
@@ -95,6 +97,7 @@ impl Stepper {
             y0: s.leader_trajectory(),
             driven_by_sumo: matches!(s.leader, Leader::Sumo { .. }),
             needs_gaps: matches!(s.channel, ChannelModel::Distance { .. }),
+            bridge_channel: s.ns3.is_some(),
             h,
             min_gap: s.vehicles.iter().map(|v| v.min_gap).collect(),
             ctrl,
@@ -167,11 +170,21 @@ impl Stepper {
                 platoon_control::gap(y[i], y[i + 1], self.min_gap[i])
             };
         }
-        self.sampler.draw(
-            k as u64,
-            self.needs_gaps.then_some(&self.gaps[..]),
-            &mut self.theta,
-        );
+        if self.bridge_channel {
+            // θ_i(k): whether follower i's radio decoded its predecessor's beacon of step k.
+            let Some(link) = &state.link else {
+                return Err(format!("state {k} has no link outcomes, but the channel is ns-3 in the bridge (a bridge older than wire version 3?)"));
+            };
+            for (t, r) in self.theta.iter_mut().zip(&link.received[1..]) {
+                *t = f64::from(u8::from(*r != 0));
+            }
+        } else {
+            self.sampler.draw(
+                k as u64,
+                self.needs_gaps.then_some(&self.gaps[..]),
+                &mut self.theta,
+            );
+        }
         let mut z_k = Vec::with_capacity(n);
         let mut speed = vec![f64::NAN; n + 1];
         // The commanded leader: v(k) = (y0(k+1) - y0(k)) / Ts; NaN leaves it to SUMO.

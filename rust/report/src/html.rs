@@ -11,7 +11,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 mod sections;
-use sections::{string_norms, write_linear_until};
+use sections::{ns3_channel, string_norms, write_linear_until};
 
 /// One row of stats.csv.
 #[derive(Debug, Clone, Copy)]
@@ -681,6 +681,12 @@ pub fn write_report(dir: &Path) -> Result<()> {
     }
     html.push_str("</table>");
 
+    // An ns-3 co-simulation: the channel the chains were fitted to.
+    if dir.join("fit.json").exists() && dir.join("traces.csv").exists() {
+        let fit = read_json(dir, "fit.json")?;
+        let rejected = summary["decision"].as_str() == Some("rejected");
+        ns3_channel(&mut html, &fit, rejected)?;
+    }
     over_time(
         &mut html,
         &rows,

@@ -2,6 +2,7 @@
 //! the checks each model's parameters need.
 
 use super::*;
+use platoon_wire::Ns3Channel;
 
 /// Values of a per-link parameter: one for all links or one per link, each in `[lo, hi]`.
 pub(crate) fn per_link(
@@ -49,7 +50,7 @@ pub(crate) fn validate_channels(
     followers: &[(usize, &Spanned<RawVehicle>)],
     given_p: &[Option<f64>],
     default_gap: &[f64],
-) -> Result<(ChannelModel, u64), ScenarioError> {
+) -> Result<(ChannelModel, u64, Option<Ns3Channel>), ScenarioError> {
     let n = followers.len();
     let p_field = |i: usize| format!("vehicles[{}].p", followers[i].0);
     let p_span = |i: usize| {
@@ -86,7 +87,7 @@ pub(crate) fn validate_channels(
         Ok(())
     };
     let Some(raw) = raw else {
-        return Ok((ChannelModel::Independent { p: required_p()? }, 0));
+        return Ok((ChannelModel::Independent { p: required_p()? }, 0, None));
     };
     let c = raw.get_ref();
     let seed = match &c.seed {
@@ -155,9 +156,23 @@ pub(crate) fn validate_channels(
             check_implied(&p, "distance")?;
             ChannelModel::Distance { model, nominal_gap }
         }
+        "ns3" => {
+            // The theory's chain comes from a fit after the co-simulation (`platoon cosim`
+            // fits on half the runs); until then the scenario holds ideal links, which every
+            // front end refuses to analyse (`Scenario::ns3`).
+            if let Some(i) = given_p.iter().position(Option::is_some) {
+                return Err(src.error(p_span(i), p_field(i), "does not go with channels.model = \"ns3\": ns-3 decides every beacon, and the arrival rate is fitted after the run"));
+            }
+            let ns3 = validate_ns3(src, c, seed)?;
+            return Ok((
+                ChannelModel::Independent { p: vec![1.0; n] },
+                seed,
+                Some(ns3),
+            ));
+        }
         _ => unreachable!("checked above"),
     };
-    Ok((channel, seed))
+    Ok((channel, seed, None))
 }
 
 /// The fields each channel model takes: any other field present is an error naming it, and
@@ -168,7 +183,7 @@ fn check_fields(
     model: &str,
     model_span: Option<std::ops::Range<usize>>,
 ) -> Result<(), ScenarioError> {
-    let present: [(&str, Option<std::ops::Range<usize>>); 17] = [
+    let present: [(&str, Option<std::ops::Range<usize>>); 23] = [
         ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),
         ("transition", c.transition.as_ref().and_then(span)),
@@ -195,6 +210,15 @@ fn check_fields(
         ("nakagami_m", c.nakagami_m.as_ref().and_then(span)),
         ("sensitivity_dbm", c.sensitivity_dbm.as_ref().and_then(span)),
         ("nominal_gap", c.nominal_gap.as_ref().and_then(span)),
+        ("propagation", c.propagation.as_ref().and_then(span)),
+        ("fading", c.fading.as_ref().and_then(span)),
+        ("data_rate_mbps", c.data_rate_mbps.as_ref().and_then(span)),
+        ("beacon_bytes", c.beacon_bytes.as_ref().and_then(span)),
+        ("interferers", c.interferers.as_ref().and_then(span)),
+        (
+            "antenna_height_m",
+            c.antenna_height_m.as_ref().and_then(span),
+        ),
     ];
     let allowed: &[&str] = match model {
         "independent" => &[],
@@ -218,8 +242,17 @@ fn check_fields(
             "sensitivity_dbm",
             "nominal_gap",
         ],
+        "ns3" => &[
+            "propagation",
+            "fading",
+            "tx_power_dbm",
+            "data_rate_mbps",
+            "beacon_bytes",
+            "interferers",
+            "antenna_height_m",
+        ],
         other => {
-            return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov or distance")));
+            return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov, distance or ns3")));
         }
     };
     for (name, sp) in &present {
@@ -523,4 +556,75 @@ pub fn check_bernoulli_covariance(m: &DMatrix<f64>, p: &[f64]) -> Result<(), Str
         ));
     }
     Ok(())
+}
+
+/// `model = "ns3"`: ns-3 802.11p in the bridge. Defaults are those of a Plexe/Veins beaconing
+/// set-up (docs/ns3.md): 3GPP highway propagation with Nakagami fading, 20 dBm, 6 Mb/s,
+/// 200-byte beacons, antennas at 1.5 m, no interferers.
+fn validate_ns3(src: &Source, c: &RawChannels, seed: u64) -> Result<Ns3Channel, ScenarioError> {
+    let propagation = match &c.propagation {
+        None => "3gpp-v2v-highway".to_string(),
+        Some(p) => {
+            let v = p.get_ref();
+            if !platoon_wire::NS3_PROPAGATION.contains(&v.as_str()) {
+                return Err(src.error(
+                    span(p),
+                    "channels.propagation",
+                    format!(
+                        "unknown propagation model \"{v}\"; expected one of {}",
+                        platoon_wire::NS3_PROPAGATION.join(", ")
+                    ),
+                ));
+            }
+            v.clone()
+        }
+    };
+    let number = |f: &Option<Spanned<f64>>, name: &str, default: f64, lo: f64, hi: f64| match f {
+        None => Ok(default),
+        Some(x) => {
+            let v = *x.get_ref();
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(v)
+            } else {
+                Err(src.error(
+                    span(x),
+                    format!("channels.{name}"),
+                    format!("expected a number in [{lo}, {hi}], got {v}"),
+                ))
+            }
+        }
+    };
+    let count = |f: &Option<Spanned<i64>>, name: &str, default: i64, lo: i64, hi: i64| match f {
+        None => Ok(default),
+        Some(x) => {
+            let v = *x.get_ref();
+            if (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(src.error(
+                    span(x),
+                    format!("channels.{name}"),
+                    format!("expected a whole number in [{lo}, {hi}], got {v}"),
+                ))
+            }
+        }
+    };
+    let data_rate_mbps = number(&c.data_rate_mbps, "data_rate_mbps", 6.0, 0.0, 1e3)?;
+    if !platoon_wire::NS3_RATES.contains(&data_rate_mbps) {
+        return Err(src.error(
+            c.data_rate_mbps.as_ref().and_then(span),
+            "channels.data_rate_mbps",
+            format!("{data_rate_mbps} Mb/s is not an 802.11p rate; expected 3, 4.5, 6, 9, 12, 18, 24 or 27"),
+        ));
+    }
+    Ok(Ns3Channel {
+        propagation,
+        fading: c.fading.as_ref().is_none_or(|f| *f.get_ref()),
+        tx_power_dbm: number(&c.tx_power_dbm, "tx_power_dbm", 20.0, -60.0, 60.0)?,
+        data_rate_mbps,
+        beacon_bytes: count(&c.beacon_bytes, "beacon_bytes", 200, 1, 2304)? as u32,
+        interferers: count(&c.interferers, "interferers", 0, 0, 1000)? as u32,
+        antenna_height_m: number(&c.antenna_height_m, "antenna_height_m", 1.5, 0.0, 100.0)?,
+        seed,
+    })
 }

@@ -67,6 +67,10 @@ pub struct Scenario {
     pub expect: Expect,
     /// How the platoon starts (`[platoon] start`).
     pub start: Start,
+    /// `[channels] model = "ns3"`: ns-3 decides every beacon in the co-simulation, and
+    /// `channel` holds ideal links until a fitted chain replaces it
+    /// ([`Scenario::with_channels`]); the front ends refuse to analyse or simulate it before.
+    pub ns3: Option<platoon_wire::Ns3Channel>,
 }
 
 /// `[platoon] start`: how the platoon is formed at `k = 0`.
@@ -321,13 +325,24 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         let headway = optional_nonneg(src, &vr.headway, &format!("vehicles[{e}].headway"), 0.0)?;
         nominal_gap.push(min_gap + headway * final_speed);
     }
-    let (channel, seed) = validate_channels(
+    let (channel, seed, ns3) = validate_channels(
         src,
         raw.channels.as_ref(),
         &expanded,
         &given_p,
         &nominal_gap,
     )?;
+    if ns3.is_some() && raw.sumo.is_none() {
+        let model = raw
+            .channels
+            .as_ref()
+            .and_then(|c| c.get_ref().model.as_ref());
+        return Err(src.error(
+            model.and_then(span),
+            "channels.model",
+            "model = \"ns3\" needs a [sumo] table: ns-3 places every node at its SUMO position",
+        ));
+    }
     let ps = channel.declared().mean;
     let mut vehicles = Vec::with_capacity(expanded.len());
     let mut cache: Option<(usize, f64, Vehicle)> = None;
@@ -378,6 +393,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         },
         expect: expect::validate_expect(src, raw.expect.as_ref())?,
         start: Start::Rest,
+        ns3,
     }
     .with_start(
         src,

@@ -77,6 +77,32 @@ impl Overrides {
     }
 }
 
+impl Scenario {
+    /// This scenario with its `[channels]` table replaced by the one in `table` (the TOML
+    /// text of a `[channels]` table, as `platoon fit` writes it), validated again as a whole
+    /// file: the vehicles' loops are built anew at the new arrival rates. For an ns-3
+    /// co-simulation, the fitted chain that the theory predicts from.
+    pub fn with_channels(&self, table: &str) -> Result<Scenario, ScenarioError> {
+        let bad = |field: &str, message: String| ScenarioError {
+            file: self.path.display().to_string(),
+            line: None,
+            column: None,
+            field: field.to_string(),
+            message,
+        };
+        let mut doc: toml::Table =
+            toml::from_str(&self.source).map_err(|e| bad("", e.message().trim().to_string()))?;
+        let mut new: toml::Table =
+            toml::from_str(table).map_err(|e| bad("channels", e.message().trim().to_string()))?;
+        let channels = new
+            .remove("channels")
+            .ok_or_else(|| bad("channels", "the table has no [channels]".into()))?;
+        doc.insert("channels".into(), channels);
+        let text = toml::to_string(&doc).map_err(|e| bad("", e.to_string()))?;
+        Scenario::parse(&text, &self.path)
+    }
+}
+
 /// Puts `value` at `path` in the scenario document. The field must exist already or its table
 /// must (a new field is then checked by the scenario validation like any other).
 fn put(doc: &mut toml::Table, path: &str, value: f64) -> Result<(), String> {

@@ -185,6 +185,13 @@ pub struct RawChannels {
     pub nakagami_m: Option<Spanned<f64>>,
     pub sensitivity_dbm: Option<Spanned<f64>>,
     pub nominal_gap: Option<Spanned<NumOrList>>,
+    // ns3 (tx_power_dbm above too)
+    pub propagation: Option<Spanned<String>>,
+    pub fading: Option<Spanned<bool>>,
+    pub data_rate_mbps: Option<Spanned<f64>>,
+    pub beacon_bytes: Option<Spanned<i64>>,
+    pub interferers: Option<Spanned<i64>>,
+    pub antenna_height_m: Option<Spanned<f64>>,
 }
 
 /// One list for every link, or a list of lists with one per link.

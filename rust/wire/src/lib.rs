@@ -13,7 +13,8 @@
 //! header   16 bytes  magic "PLTN" | version u16 | kind u16 | seq u64
 //! State    n u32 | run u32 | time f64 | position f64[n] | speed f64[n] | gap f64[n]
 //!          | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]      (version 2)
-//!          | between u32[n] | flags u8[n] | zero padding to a multiple of 8
+//!          | rssi f64[n] | distance f64[n]                                           (version 3)
+//!          | between u32[n] | flags u8[n] | received u8[n] (version 3) | zero padding to 8
 //! Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
 //! Batch    count u32 | zero u32 | count × (len u32 | zero u32 | one State or Command, len bytes)
 //! ```
@@ -37,11 +38,22 @@
 //! longitude and latitude [deg] where the net is geo-referenced (NaN where it is not, or the
 //! member is missing). Version 1 messages (and recordings) still decode, with those arrays NaN;
 //! commands are the same in both versions.
+//!
+//! Version 3 adds the link outcomes of a channel outside the controller (`[channels] model =
+//! "ns3"`: ns-3 802.11p in the bridge, `bridge/platoon_bridge/ns3channel.py`): per member,
+//! whether it received its predecessor's beacon of this step (`received`, 1 for the leader),
+//! the beacon's received power [dBm] (NaN when lost) and the antenna distance [m] (NaN for the
+//! leader). A state carries them ([`State::link`]) only when the scene's channel is ns-3, and is
+//! then encoded as version 3; otherwise as version 2 (or 1, from the bridge, without the world
+//! geometry), as before. Commands and batch headers are still written as version 2.
 
 use serde::{Deserialize, Serialize};
 
 pub const MAGIC: [u8; 4] = *b"PLTN";
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
+/// The version commands and batch headers are written in (unchanged since version 2), and
+/// states without link outcomes.
+pub const COMMAND_VERSION: u16 = 2;
 /// The oldest version this build decodes.
 pub const OLDEST_VERSION: u16 = 1;
 const HEADER: usize = 16;
@@ -142,6 +154,35 @@ pub struct State {
     pub lat: Vec<f64>,
     pub between: Vec<u32>,
     pub flags: Vec<u8>,
+    /// The link outcomes of a channel outside the controller (version 3; `None` otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkOutcomes>,
+}
+
+/// Per member of a [`State`], its link from the predecessor in this step, as the bridge's
+/// channel (ns-3) had it. Index 0 is the leader's, which has no link: received 1, NaN values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LinkOutcomes {
+    /// 1: the predecessor's beacon of this step was received; 0: lost.
+    pub received: Vec<u8>,
+    /// The beacon's received power [dBm]; NaN when lost.
+    #[serde(with = "nan_as_null")]
+    pub rssi_dbm: Vec<f64>,
+    /// Antenna to antenna [m], as the channel placed them.
+    #[serde(with = "nan_as_null")]
+    pub distance_m: Vec<f64>,
+}
+
+/// JSON has no NaN: it is written `null` and read back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(v.iter().map(|x| x.is_finite().then_some(*x)))
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        let v: Vec<Option<f64>> = Vec::deserialize(d)?;
+        Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+    }
 }
 
 /// The controller's answer for step `seq`, controller to bridge.
@@ -180,9 +221,9 @@ fn pad8(x: usize) -> usize {
     x.div_ceil(8) * 8
 }
 
-/// The encoded size of a [`State`] for `n` vehicles [bytes].
+/// The encoded size of a [`State`] without link outcomes for `n` vehicles [bytes].
 pub fn state_len(n: usize) -> usize {
-    state_len_of(VERSION, n)
+    state_len_of(COMMAND_VERSION, n)
 }
 
 /// [`state_len`] in wire version `version`.
@@ -192,16 +233,17 @@ pub fn state_len_in(version: u16, n: usize) -> usize {
 
 fn state_len_of(version: u16, n: usize) -> usize {
     let world = if version >= 2 { 5 * 8 } else { 0 };
-    HEADER + pad8(8 + 8 + n * (8 + 8 + 8 + world + 4 + 1))
+    let link = if version >= 3 { 8 + 8 + 1 } else { 0 };
+    HEADER + pad8(8 + 8 + n * (8 + 8 + 8 + world + link + 4 + 1))
 }
 
 fn command_len(_version: u16, n: usize) -> usize {
     HEADER + pad8(8 + n * (8 + 1))
 }
 
-fn header(out: &mut Vec<u8>, kind: Kind, seq: u64) {
+fn header(out: &mut Vec<u8>, version: u16, kind: Kind, seq: u64) {
     out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(kind as u16).to_le_bytes());
     out.extend_from_slice(&seq.to_le_bytes());
 }
@@ -287,6 +329,7 @@ impl State {
             lat: nan(),
             between: vec![0; n],
             flags: vec![0; n],
+            link: None,
         }
     }
 
@@ -308,8 +351,21 @@ impl State {
         {
             return Err(WireError::Ragged);
         }
-        let mut out = Vec::with_capacity(state_len(n));
-        header(&mut out, Kind::State, self.seq);
+        if let Some(l) = &self.link {
+            if [l.received.len(), l.rssi_dbm.len(), l.distance_m.len()]
+                .iter()
+                .any(|x| *x != n)
+            {
+                return Err(WireError::Ragged);
+            }
+        }
+        let version = if self.link.is_some() {
+            VERSION
+        } else {
+            COMMAND_VERSION
+        };
+        let mut out = Vec::with_capacity(state_len_of(version, n));
+        header(&mut out, version, Kind::State, self.seq);
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.run.to_le_bytes());
         out.extend_from_slice(&self.time.to_le_bytes());
@@ -322,7 +378,10 @@ impl State {
             &self.heading,
             &self.lon,
             &self.lat,
-        ] {
+        ]
+        .into_iter()
+        .chain(self.link.iter().flat_map(|l| [&l.rssi_dbm, &l.distance_m]))
+        {
             for x in arr.iter() {
                 out.extend_from_slice(&x.to_le_bytes());
             }
@@ -331,7 +390,10 @@ impl State {
             out.extend_from_slice(&x.to_le_bytes());
         }
         out.extend_from_slice(&self.flags);
-        out.resize(state_len(n), 0);
+        if let Some(l) = &self.link {
+            out.extend_from_slice(&l.received);
+        }
+        out.resize(state_len_of(version, n), 0);
         Ok(out)
     }
 
@@ -351,12 +413,19 @@ impl State {
             }
         };
         let (x, y, heading, lon, lat) = (world(), world(), world(), world(), world());
+        let link_arrays = (version >= 3).then(|| (f64s(b, &mut at, n), f64s(b, &mut at, n)));
         let between = b[at..at + 4 * n]
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
             .collect();
         at += 4 * n;
         let flags = b[at..at + n].to_vec();
+        at += n;
+        let link = link_arrays.map(|(rssi_dbm, distance_m)| LinkOutcomes {
+            received: b[at..at + n].to_vec(),
+            rssi_dbm,
+            distance_m,
+        });
         Ok(Self {
             seq,
             run,
@@ -371,6 +440,7 @@ impl State {
             lat,
             between,
             flags,
+            link,
         })
     }
 }
@@ -381,15 +451,15 @@ impl Command {
         if self.theta.len() != n {
             return Err(WireError::Ragged);
         }
-        let mut out = Vec::with_capacity(command_len(VERSION, n));
-        header(&mut out, Kind::Command, self.seq);
+        let mut out = Vec::with_capacity(command_len(COMMAND_VERSION, n));
+        header(&mut out, COMMAND_VERSION, Kind::Command, self.seq);
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.run.to_le_bytes());
         for x in &self.speed {
             out.extend_from_slice(&x.to_le_bytes());
         }
         out.extend_from_slice(&self.theta);
-        out.resize(command_len(VERSION, n), 0);
+        out.resize(command_len(COMMAND_VERSION, n), 0);
         Ok(out)
     }
 
@@ -412,7 +482,7 @@ impl Command {
 pub fn encode_batch(seq: u64, parts: &[Vec<u8>]) -> Vec<u8> {
     let len = HEADER + 8 + parts.iter().map(|p| 8 + p.len()).sum::<usize>();
     let mut out = Vec::with_capacity(len);
-    header(&mut out, Kind::Batch, seq);
+    header(&mut out, COMMAND_VERSION, Kind::Batch, seq);
     out.extend_from_slice(&(parts.len() as u32).to_le_bytes());
     out.extend_from_slice(&0u32.to_le_bytes());
     for p in parts {
@@ -504,7 +574,42 @@ pub struct Scene {
     /// platoon formed in motion.
     #[serde(default)]
     pub depart_speed: f64,
+    /// The channel the bridge runs, when the losses come from a network simulator and not
+    /// from the controller's draws (`[channels] model = "ns3"`); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<Ns3Channel>,
 }
+
+/// `[channels] model = "ns3"`: ns-3 802.11p in the bridge (`bridge/platoon_bridge/ns3channel.py`),
+/// every member a node at its SUMO position, one broadcast beacon each per step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Ns3Channel {
+    /// `3gpp-v2v-highway`, `3gpp-v2v-urban` (3GPP TR 37.885, spatially correlated shadowing,
+    /// line of sight), `nakagami` (three-log-distance path loss with Nakagami fading) or
+    /// `log-distance`.
+    pub propagation: String,
+    /// Nakagami fast fading on top of the 3GPP models' shadowing.
+    pub fading: bool,
+    pub tx_power_dbm: f64,
+    /// An 802.11p OFDM rate on 10 MHz [Mb/s]: 3, 4.5, 6, 9, 12, 18, 24 or 27.
+    pub data_rate_mbps: f64,
+    pub beacon_bytes: u32,
+    /// How many of the nearest other SUMO vehicles also beacon (load and collisions).
+    pub interferers: u32,
+    pub antenna_height_m: f64,
+    /// ns-3's seed; each run has its own random streams within it.
+    pub seed: u64,
+}
+
+/// The propagation models of [`Ns3Channel::propagation`].
+pub const NS3_PROPAGATION: [&str; 4] = [
+    "3gpp-v2v-highway",
+    "3gpp-v2v-urban",
+    "nakagami",
+    "log-distance",
+];
+/// 802.11p's OFDM rates on a 10 MHz channel [Mb/s].
+pub const NS3_RATES: [f64; 8] = [3.0, 4.5, 6.0, 9.0, 12.0, 18.0, 24.0, 27.0];
 
 /// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -582,6 +687,9 @@ pub fn contract_json() -> serde_json::Value {
     serde_json::json!({
         "what": "generated by `cargo test -p platoon-wire -- --ignored regenerate_fixtures` from rust/wire; do not edit",
         "wire_version": VERSION,
+        "command_version": COMMAND_VERSION,
+        "ns3_propagation": NS3_PROPAGATION,
+        "ns3_rates": NS3_RATES,
         "flags": {
             "collided": flags::COLLIDED,
             "teleported": flags::TELEPORTED,

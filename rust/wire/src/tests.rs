@@ -22,6 +22,20 @@ fn example_state() -> State {
         lat: vec![52.29134505508259, 52.32030343335384, f64::NAN],
         between: vec![0, 0, 2],
         flags: vec![0, flags::CLIPPED, flags::COLLIDED | flags::TELEPORTED],
+        link: None,
+    }
+}
+
+/// The state of the version-3 fixture: [`example_state`] with the link outcomes of an ns-3
+/// channel (follower 1 received its beacon, follower 2 lost it).
+fn example_state_v3() -> State {
+    State {
+        link: Some(LinkOutcomes {
+            received: vec![1, 1, 0],
+            rssi_dbm: vec![f64::NAN, -81.25, f64::NAN],
+            distance_m: vec![f64::NAN, 44.25, 1193.25],
+        }),
+        ..example_state()
     }
 }
 
@@ -64,6 +78,39 @@ fn same_state(a: &State, b: &State) -> bool {
         && eq(&a.lat, &b.lat)
         && a.between == b.between
         && a.flags == b.flags
+        && match (&a.link, &b.link) {
+            (None, None) => true,
+            (Some(x), Some(y)) => {
+                x.received == y.received
+                    && eq(&x.rssi_dbm, &y.rssi_dbm)
+                    && eq(&x.distance_m, &y.distance_m)
+            }
+            _ => false,
+        }
+}
+
+/// Version 3 carries the link outcomes, and reads back bit for bit; its JSON (the recording's)
+/// writes NaN as null and reads it back as NaN.
+#[test]
+fn version_3_fixture_carries_the_link_outcomes() {
+    let raw = std::fs::read(fixtures().join("state-v3.bin")).unwrap();
+    let s = State::decode(&raw).unwrap();
+    assert!(same_state(&s, &example_state_v3()), "{s:?}");
+    assert_eq!(example_state_v3().encode().unwrap(), raw);
+    assert_eq!(u16::from_le_bytes([raw[4], raw[5]]), 3);
+    let json = serde_json::to_value(example_state_v3()).unwrap();
+    assert!(json["link"]["rssi_dbm"][0].is_null());
+    let link: LinkOutcomes = serde_json::from_value(json["link"].clone()).unwrap();
+    let back = State {
+        link: Some(link),
+        ..example_state()
+    };
+    assert!(same_state(&back, &example_state_v3()));
+    // Without link outcomes a state is still written as version 2.
+    assert_eq!(
+        u16::from_le_bytes(example_state().encode().unwrap()[4..6].try_into().unwrap()),
+        2
+    );
 }
 
 #[test]
@@ -91,9 +138,9 @@ fn version_1_fixtures_still_decode() {
     assert!(same_state(&s, &example_state_v1()), "{s:?}");
     let c = Command::decode(&std::fs::read(fixtures().join("command-v1.bin")).unwrap()).unwrap();
     assert_eq!(c.theta, example_command().theta);
-    let mut v3 = std::fs::read(fixtures().join("state-v2.bin")).unwrap();
-    v3[4..6].copy_from_slice(&3u16.to_le_bytes());
-    assert_eq!(State::decode(&v3), Err(WireError::Version { got: 3 }));
+    let mut v4 = std::fs::read(fixtures().join("state-v2.bin")).unwrap();
+    v4[4..6].copy_from_slice(&4u16.to_le_bytes());
+    assert_eq!(State::decode(&v4), Err(WireError::Version { got: 4 }));
 }
 
 /// The scene message of the fixture: a two-follower platoon on a package network.
@@ -143,6 +190,16 @@ fn example_scene() -> crate::SceneMessage {
             leader_driven_by_sumo: false,
             world: true,
             depart_speed: 25.0,
+            channel: Some(crate::Ns3Channel {
+                propagation: "3gpp-v2v-urban".into(),
+                fading: false,
+                tx_power_dbm: 17.5,
+                data_rate_mbps: 4.5,
+                beacon_bytes: 300,
+                interferers: 12,
+                antenna_height_m: 1.75,
+                seed: 9,
+            }),
         },
         batch: vec![],
     }
@@ -203,6 +260,16 @@ fn regenerate_fixtures() {
     )
     .unwrap();
     std::fs::write(fixtures().join("batch-v2.bin"), example_batch()).unwrap();
+    std::fs::write(
+        fixtures().join("state-v3.bin"),
+        example_state_v3().encode().unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        fixtures().join("state-v3.json"),
+        serde_json::to_string_pretty(&example_state_v3()).unwrap(),
+    )
+    .unwrap();
     std::fs::write(
         fixtures().join("state-v2.json"),
         serde_json::to_string_pretty(&example_state()).unwrap(),
@@ -323,6 +390,12 @@ proptest! {
             lat: (0..n).map(|i| seed[(i + 47) % 120]).collect(),
             between: (0..n as u32).collect(),
             flags: vec![f; n],
+            // Odd flags: with link outcomes (version 3).
+            link: (f % 2 == 1).then(|| LinkOutcomes {
+                received: (0..n).map(|i| (seed[(i + 57) % 120] > 0.0) as u8).collect(),
+                rssi_dbm: (0..n).map(|i| seed[(i + 67) % 120]).collect(),
+                distance_m: (0..n).map(|i| seed[(i + 77) % 120]).collect(),
+            }),
         };
         let back = State::decode(&s.encode().unwrap()).unwrap();
         prop_assert!(same_state(&s, &back));

@@ -24,9 +24,11 @@ pub fn run(cli: Cli) -> Result<()> {
             stationary,
         } => {
             let budget = analyze::budget(stationary.as_deref())?;
-            analyze::run(&load(&scenario)?, json, all, &budget)
+            analyze::run(&load_drawn(&scenario, "analyse")?, json, all, &budget)
         }
-        Command::Predict { scenario, out } => predict::run(&load(&scenario)?, &out),
+        Command::Predict { scenario, out } => {
+            predict::run(&load_drawn(&scenario, "predict from")?, &out)
+        }
         Command::Fit {
             trace,
             pooled,
@@ -35,7 +37,7 @@ pub fn run(cli: Cli) -> Result<()> {
             out,
         } => fit::run(&trace, pooled, states, confidence, out.as_deref()),
         Command::Simulate { run } => simulate::run(
-            &load(&run.scenario)?,
+            &load_drawn(&run.scenario, "simulate")?,
             run.runs,
             run.seed,
             run.keep_trajectories,
@@ -178,4 +180,20 @@ fn cores() -> usize {
 
 pub(crate) fn load(path: &Path) -> Result<Scenario> {
     Ok(Scenario::load(path)?)
+}
+
+/// [`load`] for the commands whose channel is a model they draw or analyse: a scenario whose
+/// losses come from ns-3 has no chain before a co-simulation fits one, and is refused as bad
+/// input, with what to do.
+pub(crate) fn load_drawn(path: &Path, verb: &str) -> Result<Scenario> {
+    let s = load(path)?;
+    if s.ns3.is_some() {
+        return Err(crate::InputError(format!(
+            "{}: channels.model = \"ns3\": the losses come from ns-3 inside a co-simulation, so there is no chain to {verb} before one runs. Run `platoon cosim {}` (it fits a chain per link on half the runs and tests the theory on the others, and writes fit.toml), or put a fitted [channels] table (`platoon fit traces.csv --out DIR`, DIR/fit.toml) in the scenario",
+            path.display(),
+            path.display()
+        ))
+        .into());
+    }
+    Ok(s)
 }

@@ -220,6 +220,41 @@ pub fn run_ensemble(
             how,
         });
     }
+    // A run that failed because its worker died: what the worker said last goes with it (a
+    // Python traceback, an ns-3 assertion), so that the failure explains itself.
+    let failure = failure.map(|f| match f {
+        CosimError::Run {
+            run,
+            run_id,
+            step,
+            message,
+        } => {
+            let said: Vec<String> = zp
+                .local
+                .iter_mut()
+                .filter_map(|b| {
+                    let died = b.exited().is_some_and(|st| !st.success());
+                    let t = b.stderr_text();
+                    (died && !t.is_empty()).then_some(t)
+                })
+                .collect();
+            let message = match said.as_slice() {
+                [] => message,
+                [t, ..] => {
+                    let tail: Vec<&str> = t.lines().rev().take(12).collect();
+                    let tail: Vec<&str> = tail.into_iter().rev().collect();
+                    format!("{message}; the worker said:\n{}", tail.join("\n"))
+                }
+            };
+            CosimError::Run {
+                run,
+                run_id,
+                step,
+                message,
+            }
+        }
+        other => other,
+    });
     let scene = zp.local.iter_mut().enumerate().find_map(|(w, b)| {
         (b.exited().and_then(|s| s.code()) == Some(platoon_wire::exit::SCENE)).then(|| {
             CosimError::Scene {

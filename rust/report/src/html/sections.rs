@@ -141,3 +141,155 @@ pub(super) fn string_norms(html: &mut String, ss: &Value) -> Result<()> {
     )?;
     Ok(())
 }
+
+/// The channel of an ns-3 co-simulation, from `fit.json` (`platoon cosim` writes it beside
+/// `traces.csv`): which runs fitted the chains and which were tested, the chain per link, the
+/// loss rate against the antenna distance and over time, the fitted and the observed loss
+/// bursts of the tested runs, and the adjacent links' loss correlation. `conclusion` is the
+/// test's: where it rejects, the measured candidates are said.
+pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Result<()> {
+    let num = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let runs = |v: &Value| {
+        let r: Vec<u64> = v
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_u64).collect())
+            .unwrap_or_default();
+        match (r.first(), r.last()) {
+            (Some(a), Some(b)) => format!("{a}..={b} ({} runs)", r.len()),
+            _ => "none".into(),
+        }
+    };
+    write!(
+        html,
+        "<h2>The channel: ns-3 802.11p</h2><p>Every beacon came from ns-3 (<code>traces.csv</code>). The prediction above is from a \
+         Gilbert–Elliott chain per link fitted by maximum likelihood to the losses of runs {} (<code>fit.toml</code>, <code>fit.json</code>); \
+         the runs compared with it, and tested, are the others: {}. The halves are disjoint, so the test does not see the runs the chain was fitted to.</p>",
+        runs(&fit["fit_runs"]),
+        runs(&fit["test_runs"]),
+    )?;
+    html.push_str("<table><tr><th>link</th><th>received (fit runs)</th><th>model</th><th>p_good_to_bad</th><th>p_bad_to_good</th><th>loss_good</th><th>loss_bad</th><th>mean loss burst (observed)</th></tr>");
+    for l in fit["links"].as_array().cloned().unwrap_or_default() {
+        let t = &l["transition"];
+        write!(
+            html,
+            "<tr><td>{}</td><td>{} / {} ({:.4})</td><td>{}</td><td>{:.3e}</td><td>{:.3e}</td><td>{:.4}</td><td>{:.4}</td><td>{:.2}</td></tr>",
+            l["link"],
+            l["received"],
+            l["beacons"],
+            num(&l["received"]) / num(&l["beacons"]),
+            esc(l["model"].as_str().unwrap_or("")),
+            num(&t[0][1]),
+            num(&t[1][0]),
+            num(&l["loss"][0]),
+            num(&l["loss"][1]),
+            num(&l["observed_mean_loss_run"]),
+        )?;
+    }
+    html.push_str("</table>");
+    let rate = |bins: &Value| -> Vec<(f64, f64)> {
+        bins.as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|b| {
+                        (
+                            0.5 * (num(&b["lo"]) + num(&b["hi"])),
+                            num(&b["lost"]) / num(&b["beacons"]),
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let by_distance = chart(
+        "loss rate against the antenna distance (every run, every link)",
+        "distance to the predecessor [m]",
+        "loss rate",
+        &[(
+            "ns-3",
+            RGBColor(31, 119, 180),
+            rate(&fit["loss_by_distance_m"]),
+        )],
+        None,
+        false,
+        &[],
+    )?;
+    let by_step = rate(&fit["loss_by_step"]);
+    let observed: Vec<f64> = fit["loss_runs"]["observed"]
+        .as_array()
+        .map(|a| a.iter().map(num).collect())
+        .unwrap_or_default();
+    let total: f64 = observed.iter().sum();
+    let model: Vec<f64> = fit["loss_runs"]["model"]
+        .as_array()
+        .map(|a| a.iter().map(num).collect())
+        .unwrap_or_default();
+    // The complementary distributions Pr(length >= r): the tail is what bursts are about.
+    let tail = |pmf: &[f64]| -> Vec<(f64, f64)> {
+        let mut acc = 1.0;
+        pmf.iter()
+            .enumerate()
+            .map(|(r, p)| {
+                let here = acc;
+                acc -= p;
+                ((r + 1) as f64, here.max(0.0))
+            })
+            .collect()
+    };
+    let observed_pmf: Vec<f64> = observed.iter().map(|c| c / total).collect();
+    let bursts = chart(
+        "loss bursts in the tested runs: Pr(length ≥ r)",
+        "r [beacons]",
+        "Pr(length ≥ r)",
+        &[
+            ("observed", RGBColor(31, 119, 180), tail(&observed_pmf)),
+            ("fitted chains", PRED, tail(&model)),
+        ],
+        None,
+        true,
+        &[],
+    )?;
+    write!(html, "<div>{by_distance}</div><div>{bursts}</div>")?;
+    let corr = &fit["adjacent_loss_correlation"];
+    let per_pair: Vec<String> = corr["per_pair"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .enumerate()
+                .map(|(i, c)| match c.as_f64() {
+                    Some(c) => format!("{}–{}: {c:.3}", i + 1, i + 2),
+                    None => format!("{}–{}: —", i + 1, i + 2),
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let quarters: Vec<String> = by_step.iter().map(|(_, r)| format!("{r:.4}")).collect();
+    write!(
+        html,
+        "<p><b>Measured.</b> Loss rate by quarter of the run: {} (a stationary channel keeps it level). \
+         Correlation of adjacent links' losses at the same step (the fitted chains are independent, so the theory takes it as 0): \
+         mean {}, largest {}; per pair {}.</p>",
+        quarters.join(", "),
+        corr["mean"].as_f64().map_or("—".into(), |c| format!("{c:.3}")),
+        corr["largest"].as_f64().map_or("—".into(), |c| format!("{c:.3}")),
+        per_pair.join(", "),
+    )?;
+    if rejected {
+        let level = by_step
+            .iter()
+            .map(|(_, r)| *r)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+                (a.min(r), b.max(r))
+            });
+        write!(
+            html,
+            "<p class=\"note\"><b>Why the prediction can fail on this channel.</b> The theory holds for the fitted chains: \
+             stationary, and independent from link to link. Measured here: the loss rate ranges from {:.4} to {:.4} over the quarters of the run \
+             (not stationary if these differ by more than their sampling spread), and adjacent links' losses correlate by {} at most. \
+             The departures from the linear model, if any, are listed above.</p>",
+            level.0,
+            level.1,
+            corr["largest"].as_f64().map_or("—".into(), |c| format!("{c:.3}")),
+        )?;
+    }
+    Ok(())
+}

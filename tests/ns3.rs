@@ -1,0 +1,279 @@
+//! ns-3 802.11p as the co-simulation's channel (issue 34): a real ns-3 (the pip wheel, through
+//! cppyy) in the bridge, beside a real SUMO, over a real Zenoh session on loopback.
+//!
+//! Every scene here is the straight road with `log-distance` propagation and no fading, whose
+//! received power is a deterministic function of the distance: at 40 dBm a link of 142 m
+//! receives about -71 dBm, 30 dB above what 6 Mb/s needs, and one of 3,000 m about -111 dBm,
+//! 10 dB below the radio's sensitivity (-101 dBm). So which beacons arrive is known without
+//! ns-3, and the tests check that the co-simulation does what that says.
+
+use crate::common::{platoon, python, root, run_ok, run_scene, scratch};
+use std::path::{Path, PathBuf};
+
+/// A straight-road scene of `followers` followers, `steps` steps, formed in motion at 35 m/s
+/// (gaps 2 m + 4 s × 35 m/s = 142 m), follower `far` (if any) 3,000 m behind its
+/// predecessor, with the `[channels]` table `channels`, written to `dir/name.toml`.
+fn scene(dir: &Path, name: &str, steps: usize, far: Option<usize>, channels: &str) -> PathBuf {
+    let net = root().join("sumo_scenarios/straight/straight.net.xml");
+    let vehicle = |count: usize, min_gap: f64, p: &str| {
+        format!(
+            "[[vehicles]]\ncount = {count}\nplant = {{ zeros = [], poles = [1.0], gain = 1.0 }}\ncontroller = {{ zeros = [0.0, 0.88], poles = [1.0, -0.79, 0.8], gain = 0.27 }}\nheadway = 4.0\nstrategy = \"hold-error-and-control\"\nlength = 5.0\nmin_gap = {min_gap:?}\n{p}\n"
+        )
+    };
+    let p = if channels.contains("independent") {
+        "p = 1.0"
+    } else {
+        ""
+    };
+    let vehicles = match far {
+        None => vehicle(3, 2.0, p),
+        Some(f) => [
+            vehicle(f - 1, 2.0, p),
+            vehicle(1, 3000.0, p),
+            vehicle(3 - f, 2.0, p),
+        ]
+        .iter()
+        .filter(|v| !v.starts_with("[[vehicles]]\ncount = 0"))
+        .cloned()
+        .collect(),
+    };
+    let text = format!(
+        "name = \"{name}\"\nstep_length = 1.0\nsteps = {steps}\n\n[platoon]\nstart = \"cruise\"\n\n[leader]\nspeed = 35.0\n\n{vehicles}\n{channels}\n\n[sumo]\nnet = \"{}\"\nroute = [\"road\"]\ndepart_pos = 4000.0\nrespect_limits = false\n",
+        net.display()
+    );
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+const PERFECT: &str = "[channels]\nmodel = \"ns3\"\npropagation = \"log-distance\"\nfading = false\ntx_power_dbm = 40.0\nseed = 3";
+
+/// `traces.csv` as (run, step, link, received) rows.
+fn traces(dir: &Path) -> Vec<(u64, u64, usize, u8)> {
+    std::fs::read_to_string(dir.join("traces.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                f[3].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// Power high enough that nothing is lost: every beacon arrives, and the co-simulation is the
+/// ideal-link one (θ ≡ 1) to the byte, its trajectories and its statistics.
+#[test]
+fn perfect_links_give_the_ideal_link_cosim() {
+    let _ = python();
+    let dir = scratch("ns3-perfect");
+    let ns3 = scene(&dir, "perfect", 30, None, PERFECT);
+    let ideal = scene(
+        &dir,
+        "ideal",
+        30,
+        None,
+        "[channels]\nmodel = \"independent\"\nseed = 3",
+    );
+    let (a, b) = (dir.join("out-ns3"), dir.join("out-ideal"));
+    let args = ["--runs", "4", "--keep-trajectories", "4", "--workers", "1"];
+    run_ok("cosim", ns3.to_str().unwrap(), &a, &args);
+    run_ok("cosim", ideal.to_str().unwrap(), &b, &args);
+    let t = traces(&a);
+    assert_eq!(
+        t.len(),
+        4 * 31 * 3,
+        "every run, step and link has its beacon"
+    );
+    assert!(t.iter().all(|r| r.3 == 1), "every beacon received");
+    // The prediction is from the chain fitted on runs 0 and 1, and runs 2 and 3 are compared
+    // with it: theirs are the trajectories kept, which are the ideal-link cosim's runs 2 and 3.
+    let ta = std::fs::read_to_string(a.join("trajectories.csv")).unwrap();
+    let tb = std::fs::read_to_string(b.join("trajectories.csv")).unwrap();
+    assert_eq!(ta.lines().count(), 2 * 31 * 3 + 1);
+    let tested: Vec<&str> = tb
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| *i == 0 || l.starts_with("2,") || l.starts_with("3,"))
+        .map(|(_, l)| l)
+        .collect();
+    assert!(
+        ta.lines().eq(tested.iter().copied()),
+        "the ns-3 runs' trajectories are the ideal-link ones"
+    );
+    // The recording: every state with its link outcomes, and each kept run's links on topics
+    // of their own, every message with every beacon received.
+    let script = r#"
+import json, sys
+from collections import Counter
+from mcap.reader import make_reader
+counts, received, states_with_links = Counter(), set(), 0
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages():
+        counts[channel.topic] += 1
+        if channel.message_encoding != "json":
+            continue  # the kept runs' world views (protobuf)
+        m = json.loads(message.data)
+        if "/link/" in channel.topic:
+            received.add(m["received"])
+        if channel.topic == "/platoon/state" and m.get("link"):
+            states_with_links += 1
+print(json.dumps({"counts": counts, "received": sorted(received), "states": states_with_links}))
+"#;
+    let o = std::process::Command::new(python())
+        .args(["-c", script, a.join("cosim.mcap").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["states"], 4 * 31, "{v}");
+    for run in 0..4 {
+        for link in 1..=3 {
+            assert_eq!(v["counts"][format!("/run/{run}/link/{link}")], 31, "{v}");
+        }
+    }
+    assert_eq!(v["received"], serde_json::json!([1]));
+    let fit = std::fs::read_to_string(a.join("fit.toml")).unwrap();
+    assert!(fit.contains("loss_bad = [0.0, 0.0, 0.0]"), "{fit}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 2, "half the runs are tested");
+}
+
+/// A follower 3,000 m behind its predecessor is beyond radio range: its link loses every
+/// beacon and the others lose none; the run says which link, exits non-zero, and keeps the
+/// trace.
+#[test]
+fn a_link_beyond_range_loses_every_beacon() {
+    let _ = python();
+    let dir = scratch("ns3-lost-link");
+    let f = scene(&dir, "lost", 20, Some(2), PERFECT);
+    let out = dir.join("out");
+    let o = run_scene(
+        "cosim",
+        f.to_str().unwrap(),
+        &out,
+        &["--runs", "4", "--workers", "1"],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("link 2 (vehicle 2 from vehicle 1) received none of its 42 beacons"),
+        "{err}"
+    );
+    let t = traces(&out);
+    assert_eq!(t.len(), 4 * 21 * 3);
+    for (run, step, link, received) in t {
+        assert_eq!(
+            received,
+            u8::from(link != 2),
+            "run {run} step {step} link {link}"
+        );
+    }
+}
+
+/// The same seed gives the same files with 1 and 2 workers and with batches of 1 and 4: every
+/// run has its own ns-3 streams, whatever ran before it in its worker and whatever copies
+/// share its SUMO.
+#[test]
+fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
+    let _ = python();
+    let dir = scratch("ns3-batches");
+    // Power where about a beacon in seven is lost at 142 m.
+    let f = scene(
+        &dir,
+        "lossy",
+        40,
+        None,
+        "[channels]\nmodel = \"ns3\"\ntx_power_dbm = 20.0\nseed = 5",
+    );
+    let configs = [("1", "1"), ("4", "1"), ("2", "2")];
+    let dirs: Vec<PathBuf> = configs
+        .iter()
+        .map(|(b, w)| {
+            let d = dir.join(format!("b{b}-w{w}"));
+            run_ok(
+                "cosim",
+                f.to_str().unwrap(),
+                &d,
+                &["--runs", "4", "--batch", b, "--workers", w],
+            );
+            d
+        })
+        .collect();
+    let lost = traces(&dirs[0]).iter().filter(|r| r.3 == 0).count();
+    assert!(lost > 0, "the channel loses beacons");
+    for d in &dirs[1..] {
+        for name in [
+            "traces.csv",
+            "fit.toml",
+            "stats.csv",
+            "summary.json",
+            "cosim.mcap",
+            "report.html",
+        ] {
+            assert!(
+                std::fs::read(dirs[0].join(name)).unwrap() == std::fs::read(d.join(name)).unwrap(),
+                "{name} of {} differs from batch 1, 1 worker",
+                d.display()
+            );
+        }
+    }
+    // The recording alone rebuilds the files: the fit from the recorded link outcomes, the
+    // test on the other half, byte for byte.
+    let again = dir.join("rebuilt");
+    std::fs::create_dir_all(&again).unwrap();
+    std::fs::copy(dirs[0].join("cosim.mcap"), again.join("cosim.mcap")).unwrap();
+    let o = platoon(&["report", again.to_str().unwrap(), "--from-recording"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in [
+        "traces.csv",
+        "fit.toml",
+        "fit.json",
+        "stats.csv",
+        "summary.json",
+        "report.html",
+    ] {
+        assert!(
+            std::fs::read(dirs[0].join(name)).unwrap() == std::fs::read(again.join(name)).unwrap(),
+            "{name} rebuilt from the recording differs"
+        );
+    }
+}
+
+/// The commands that analyse or draw a channel refuse an ns-3 one, with what to do; cosim
+/// refuses fewer than 4 runs (a half to fit, and at least 2 runs to test).
+#[test]
+fn ns3_scenarios_are_refused_where_there_is_no_chain() {
+    let dir = scratch("ns3-refused");
+    let f = scene(&dir, "refused", 10, None, PERFECT);
+    let path = f.to_str().unwrap();
+    for args in [
+        vec!["analyze", path],
+        vec!["predict", path, "--out", dir.join("p").to_str().unwrap()],
+        vec![
+            "simulate",
+            path,
+            "--runs",
+            "10",
+            "--out",
+            dir.join("s").to_str().unwrap(),
+        ],
+    ] {
+        let o = platoon(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("channels.model = \"ns3\""), "{err}");
+        assert!(err.contains("platoon cosim"), "{err}");
+    }
+    let o = run_scene("cosim", path, &dir.join("c"), &["--runs", "3"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("at least 4 runs"), "{err}");
+    assert!(!dir.join("c").exists(), "nothing written");
+}
