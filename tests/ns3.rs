@@ -224,6 +224,54 @@ fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
             );
         }
     }
+    // Replaying the run's trace (`model = "trace"`, the controller reading each beacon from
+    // traces.csv, no ns-3) gives its files byte for byte: the trace, the fit, the statistics,
+    // the summary, the report. Only cosim.mcap differs, as it holds the scenario's text.
+    // The same name in a folder of its own: the name is in the summary and the report.
+    let own = dir.join("replay-scene");
+    std::fs::create_dir_all(&own).unwrap();
+    let replay = scene(
+        &own,
+        "lossy",
+        40,
+        None,
+        &format!(
+            "[channels]\nmodel = \"trace\"\nfile = \"{}\"",
+            dirs[0].join("traces.csv").display()
+        ),
+    );
+    let replayed = dir.join("replayed");
+    run_ok(
+        "cosim",
+        replay.to_str().unwrap(),
+        &replayed,
+        &["--runs", "4"],
+    );
+    for name in [
+        "traces.csv",
+        "fit.toml",
+        "fit.json",
+        "stats.csv",
+        "summary.json",
+        "report.html",
+        "departures.json",
+    ] {
+        assert!(
+            std::fs::read(dirs[0].join(name)).unwrap()
+                == std::fs::read(replayed.join(name)).unwrap(),
+            "{name} of the replay differs from the ns-3 run's"
+        );
+    }
+    // More runs than the trace holds: bad input, before any run.
+    let o = run_scene(
+        "cosim",
+        replay.to_str().unwrap(),
+        &dir.join("too-many"),
+        &["--runs", "5"],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("holds 4 runs"), "{err}");
     // The recording alone rebuilds the files: the fit from the recorded link outcomes, the
     // test on the other half, byte for byte.
     let again = dir.join("rebuilt");

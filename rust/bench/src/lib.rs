@@ -13,6 +13,7 @@ mod cosim;
 mod ensemble;
 mod long;
 mod monte_carlo;
+mod ns3;
 mod string;
 
 use anyhow::Result;
@@ -259,6 +260,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("ensemble") {
         ensemble::ensemble(&mut rows, if o.quick { 30 } else { 300 }, reps)?;
+    }
+    if part("ns3") {
+        ns3::ns3(&mut rows, if o.quick { 20 } else { 60 }, reps)?;
     }
     if part("analysis") {
         analysis::analysis(&mut rows, reps, o.dense_max, o.numpy_max)?;

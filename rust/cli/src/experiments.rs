@@ -109,12 +109,12 @@ pub fn cosim(
     let failure = ensemble.failure.map(|e| e.to_string());
     // ns-3's losses: the trace of every beacon, and the chain the theory predicts from,
     // fitted on one half of the runs; the other half is compared with it.
-    let fitted = match &s.ns3 {
-        None => {
+    let fitted = match s.external_channel() {
+        false => {
             remove_stale(out, &NS3_FILES);
             None
         }
-        Some(_) => Some(ns3_fit(
+        true => Some(ns3_fit(
             s,
             &platoon_cosim::channel::beacons(&ensemble.results),
             out,
@@ -267,6 +267,15 @@ fn ns3_fit(
                     "received": l.received,
                     "transition": l.chain.transition,
                     "loss": l.chain.loss,
+                    "intervals_95": l.intervals.as_ref().map(|iv| {
+                        let one = |i: &platoon_fit::Interval| serde_json::json!([i.low, i.high]);
+                        serde_json::json!({
+                            "p_good_to_bad": one(&iv[0]),
+                            "p_bad_to_good": one(&iv[1]),
+                            "loss_good": one(&iv[2]),
+                            "loss_bad": one(&iv[3]),
+                        })
+                    }),
                     "log_likelihood": l.chain.log_likelihood.is_finite().then_some(l.chain.log_likelihood),
                     "observed_mean_loss_run": l.mean_loss_run.is_finite().then_some(l.mean_loss_run),
                     "observed_mean_reception_run": l.mean_reception_run.is_finite().then_some(l.mean_reception_run),
@@ -330,9 +339,9 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
     })?;
     // ns-3's losses: the fit on the first half of the runs again, from the recorded link
     // outcomes, and the other half compared with it, as `platoon cosim` did.
-    let fitted = match &s.ns3 {
-        None => None,
-        Some(_) => Some(ns3_fit(&s, &recording.beacons(s.steps + 1), dir)?),
+    let fitted = match s.external_channel() {
+        false => None,
+        true => Some(ns3_fit(&s, &recording.beacons(s.steps + 1), dir)?),
     };
     let mut results = recording.completed_runs(s.steps + 1);
     let (s, notes) = match fitted {
@@ -467,16 +476,30 @@ fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
     })
 }
 
-/// An ns-3 channel is refused before anything starts when the runs cannot be split into a
-/// fit half and a test half, or when the bridge's Python has no ns-3 (found without importing
-/// it: the import itself takes cppyy 17–19 s, paid once per worker when the runs start).
-fn check_ns3(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
+/// An ns-3 channel, or a replayed trace, is refused before anything starts when the runs
+/// cannot be split into a fit half and a test half; a trace when it holds fewer runs than
+/// asked; ns-3 when the bridge's Python has no ns-3 (found without importing it: the import
+/// itself takes cppyy 17–19 s, paid once per worker when the runs start).
+fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
     if runs < 4 {
         return Err(InputError(format!(
-            "{}: --runs {runs}: an ns-3 channel needs at least 4 runs: one half fits the chain the theory predicts from, and the other, at least 2 runs for a variance, tests it",
-            s.path.display()
+            "{}: --runs {runs}: channels.model = \"{}\" needs at least 4 runs: one half fits the chain the theory predicts from, and the other, at least 2 runs for a variance, tests it",
+            s.path.display(),
+            if s.ns3.is_some() { "ns3" } else { "trace" }
         ))
         .into());
+    }
+    if let Some(r) = &s.replay {
+        if runs > r.runs.len() {
+            return Err(InputError(format!(
+                "{}: channels.file: the trace {} holds {} runs, and --runs {runs} asks for more (run r replays the trace's r-th run)",
+                s.path.display(),
+                r.file.display(),
+                r.runs.len()
+            ))
+            .into());
+        }
+        return Ok(());
     }
     let found = std::process::Command::new(python)
         .args([
@@ -550,8 +573,8 @@ pub fn ensemble_options(
         ))
         .into());
     }
-    if s.ns3.is_some() {
-        check_ns3(s, runs, &python)?;
+    if s.external_channel() {
+        check_external(s, runs, &python)?;
     }
     let views = keep.min(runs);
     let members = s.vehicles.len() + 1;

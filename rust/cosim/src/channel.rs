@@ -89,6 +89,10 @@ pub struct LinkFit {
     pub chain: HiddenFit,
     /// How: `gilbert-elliott`, `bernoulli` (no transition to identify two states) or `ideal`.
     pub how: &'static str,
+    /// 95 % intervals of a Gilbert–Elliott fit's `p_good_to_bad`, `p_bad_to_good`,
+    /// `loss_good`, `loss_bad` ([`platoon_fit::hidden::intervals`]); `None` where a parameter
+    /// sits on the boundary or the fit runs do not identify them.
+    pub intervals: Option<[platoon_fit::Interval; 4]>,
     /// The observed mean loss and reception run lengths [beacons], over all runs.
     pub mean_loss_run: f64,
     pub mean_reception_run: f64,
@@ -331,12 +335,16 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
                 s as f64 / n as f64
             }
         };
+        let intervals = (how == "gilbert-elliott")
+            .then(|| platoon_fit::hidden::intervals(&seqs, &chain, 0.95))
+            .flatten();
         fitted.push(LinkFit {
             link,
             beacons,
             received,
             chain,
             how,
+            intervals,
             mean_loss_run: mean(&rl.losses),
             mean_reception_run: mean(&rl.receptions),
         });

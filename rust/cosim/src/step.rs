@@ -24,6 +24,8 @@ pub struct Stepper {
     needs_gaps: bool,
     /// The links' outcomes come from the bridge's channel (ns-3), in each state.
     bridge_channel: bool,
+    /// The links' outcomes come from a replayed trace (`model = "trace"`).
+    replay: Option<std::sync::Arc<platoon_scenario::Replay>>,
     h: Vec<f64>,
     min_gap: Vec<f64>,
     ctrl: Vec<ControllerBank>,
@@ -98,6 +100,7 @@ impl Stepper {
             driven_by_sumo: matches!(s.leader, Leader::Sumo { .. }),
             needs_gaps: matches!(s.channel, ChannelModel::Distance { .. }),
             bridge_channel: s.ns3.is_some(),
+            replay: s.replay.clone(),
             h,
             min_gap: s.vehicles.iter().map(|v| v.min_gap).collect(),
             ctrl,
@@ -170,7 +173,21 @@ impl Stepper {
                 platoon_control::gap(y[i], y[i + 1], self.min_gap[i])
             };
         }
-        if self.bridge_channel {
+        if let Some(r) = &self.replay {
+            // θ_i(k) as the trace has it, recorded in the state as the bridge's channel would
+            // have sent it (so that replaying an ns-3 run gives its files).
+            let Some(link) = r.outcomes(self.run, k) else {
+                return Err(format!(
+                    "run {} at step {k} is beyond the replayed trace {}",
+                    self.run,
+                    r.file.display()
+                ));
+            };
+            for (t, rcv) in self.theta.iter_mut().zip(&link.received[1..]) {
+                *t = f64::from(u8::from(*rcv != 0));
+            }
+            state.link = Some(link);
+        } else if self.bridge_channel {
             // θ_i(k): whether follower i's radio decoded its predecessor's beacon of step k.
             let Some(link) = &state.link else {
                 return Err(format!("state {k} has no link outcomes, but the channel is ns-3 in the bridge (a bridge older than wire version 3?)"));

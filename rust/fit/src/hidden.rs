@@ -388,3 +388,82 @@ fn climb(
         converged,
     }
 }
+
+/// Intervals for a Gilbert–Elliott fit's four parameters (`p_good_to_bad`, `p_bad_to_good`,
+/// `loss_good`, `loss_bad`, in that order) at level `confidence`, from the observed
+/// information: the log-likelihood's Hessian at the fit, by central differences of the exact
+/// forward recursion, on the logit scale of each parameter (where the likelihood is closer to
+/// quadratic, and the interval mapped back stays inside (0, 1)). `None` when the fit is not
+/// two-state, a parameter sits on the boundary (0 or 1: no curvature to measure there), or the
+/// Hessian is not negative definite (the trace does not identify the four parameters).
+///
+/// The difference step is `1e-3` in logit units: the truncation error of a central second
+/// difference is `O(h²)` relative to the curvature, 1e-6 here, and the round-off is
+/// `ε |ln L| / h²`, about 1e-10 · |ln L|, against a curvature of order the number of
+/// transitions: both far below the curvature they measure.
+pub fn intervals(
+    sequences: &[&[bool]],
+    fit: &HiddenFit,
+    confidence: f64,
+) -> Option<[crate::Interval; 4]> {
+    if fit.states() != 2 {
+        return None;
+    }
+    let theta = [
+        fit.transition[0][1],
+        fit.transition[1][0],
+        fit.loss[0],
+        fit.loss[1],
+    ];
+    // Clear of the boundary: logit finite with room for the differences.
+    if theta.iter().any(|p| !(*p > 1e-9 && *p < 1.0 - 1e-9)) {
+        return None;
+    }
+    let logit = |p: f64| (p / (1.0 - p)).ln();
+    let expit = |x: f64| 1.0 / (1.0 + (-x).exp());
+    let x0: Vec<f64> = theta.iter().map(|p| logit(*p)).collect();
+    let ll = |x: &[f64]| {
+        let (a, b) = (expit(x[0]), expit(x[1]));
+        log_likelihood(
+            sequences,
+            &[vec![1.0 - a, a], vec![b, 1.0 - b]],
+            &[expit(x[2]), expit(x[3])],
+        )
+    };
+    let h = 1e-3;
+    let f0 = ll(&x0);
+    let mut hess = DMatrix::zeros(4, 4);
+    let at = |d: &[(usize, f64)]| {
+        let mut x = x0.clone();
+        for (i, dx) in d {
+            x[*i] += dx;
+        }
+        ll(&x)
+    };
+    for i in 0..4 {
+        hess[(i, i)] = (at(&[(i, h)]) - 2.0 * f0 + at(&[(i, -h)])) / (h * h);
+        for j in 0..i {
+            let v = (at(&[(i, h), (j, h)]) - at(&[(i, h), (j, -h)]) - at(&[(i, -h), (j, h)])
+                + at(&[(i, -h), (j, -h)]))
+                / (4.0 * h * h);
+            hess[(i, j)] = v;
+            hess[(j, i)] = v;
+        }
+    }
+    // Information = -Hessian; its inverse is the asymptotic covariance on the logit scale.
+    let info = -hess;
+    let chol = info.cholesky()?;
+    let cov = chol.inverse();
+    let z = crate::normal_quantile(0.5 + confidence / 2.0);
+    let out: Vec<crate::Interval> = (0..4)
+        .map(|i| {
+            let se = cov[(i, i)].max(0.0).sqrt();
+            crate::Interval {
+                estimate: theta[i],
+                low: expit(x0[i] - z * se),
+                high: expit(x0[i] + z * se),
+            }
+        })
+        .collect();
+    out.try_into().ok()
+}

@@ -308,3 +308,49 @@ fn what_cannot_be_fitted_is_said() {
     let e = hidden(&[&all], &many).unwrap_err();
     assert!(e.to_string().contains("states = 17"), "{e}");
 }
+
+/// The Gilbert–Elliott intervals (observed information, logit scale) cover each of the four
+/// true parameters as often as their level, over 100 synthetic traces drawn by the
+/// simulator's own sampler. The accepted coverage is the level less three binomial standard
+/// deviations of a coverage over 100 trials (0.065 at 95 %): at 30,000 beacons a trace holds
+/// about 500 sojourns in the bad state, where the likelihood is close to quadratic in the
+/// logits, so the intervals' own deficit is small against that sampling spread.
+#[test]
+fn the_gilbert_elliott_intervals_cover_the_truth_as_often_as_their_level() {
+    let (a, b, eg, eb) = (0.02, 0.15, 0.03, 0.75);
+    let model = gilbert_elliott(a, b, eg, eb);
+    let truth = [a, b, eg, eb];
+    let options = HiddenOptions {
+        restarts: 2,
+        ..HiddenOptions::default()
+    };
+    let (trials, level) = (100, 0.95);
+    let mut covered = [0usize; 4];
+    let mut widths = [0.0f64; 4];
+    for seed in 1..=trials as u64 {
+        let s = draw(&model, 1000 + seed, 30_000);
+        let fit = hidden(&[&s], &options).unwrap();
+        let iv = hidden::intervals(&[&s], &fit, level).expect("an identified chain");
+        for j in 0..4 {
+            assert!(
+                iv[j].low <= iv[j].estimate && iv[j].estimate <= iv[j].high,
+                "{iv:?}"
+            );
+            covered[j] += usize::from(iv[j].contains(truth[j]));
+            widths[j] += (iv[j].high - iv[j].low) / trials as f64;
+        }
+    }
+    let floor = level - 3.0 * (level * (1.0 - level) / trials as f64).sqrt();
+    for (j, name) in ["p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad"]
+        .iter()
+        .enumerate()
+    {
+        let c = covered[j] as f64 / trials as f64;
+        eprintln!(
+            "Gilbert–Elliott {name} = {}: 95% interval coverage {c} over {trials} seeds, mean width {:.4}",
+            truth[j], widths[j]
+        );
+        assert!(c >= floor, "{name}: coverage {c} < {floor}");
+        assert!(c < 1.0 || widths[j] < truth[j], "{name}: not vacuous");
+    }
+}

@@ -71,6 +71,11 @@ pub enum TraceError {
 pub struct Trace {
     /// `(run, link) -> outcomes`, `true` received.
     pub sequences: BTreeMap<(u64, usize), Vec<bool>>,
+    /// `(run, link) -> (rssi_dbm, distance_m)` beside each outcome, where the trace has those
+    /// columns (the project's `traces.csv`); NaN where a value is empty or the column absent.
+    pub measured: BTreeMap<(u64, usize), Vec<(f64, f64)>>,
+    /// `(run, link) -> ` the step of the sequence's first beacon, where the trace has `step`.
+    pub first_step: BTreeMap<(u64, usize), i64>,
 }
 
 impl Trace {
@@ -146,8 +151,10 @@ pub fn parse(text: &str, file: &str) -> Result<Trace, TraceError> {
         (None, None) => return Err(missing("step", "or `time`: when the beacon was sent")),
     };
     let run_col = find("run");
-    // (run, link) -> [(at, received, line)]
-    let mut rows: BTreeMap<(u64, usize), Vec<(At, bool, usize)>> = BTreeMap::new();
+    let (rssi_col, distance_col) = (find("rssi_dbm"), find("distance_m"));
+    // (run, link) -> [(at, received, line, (rssi, distance))]
+    type Row = (At, bool, usize, (f64, f64));
+    let mut rows: BTreeMap<(u64, usize), Vec<Row>> = BTreeMap::new();
     for (i, line) in lines {
         let n = i + 1;
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -197,7 +204,20 @@ pub fn parse(text: &str, file: &str) -> Result<Trace, TraceError> {
                 .map_err(|_| bad("run", fields[c], "a run is a non-negative integer"))?,
             None => 0,
         };
-        rows.entry((run, link)).or_default().push((at, received, n));
+        let number = |col: Option<usize>, column: &'static str| match col {
+            None => Ok(f64::NAN),
+            Some(c) if fields[c].is_empty() => Ok(f64::NAN),
+            Some(c) => fields[c]
+                .parse::<f64>()
+                .map_err(|_| bad(column, fields[c], "a number, or empty")),
+        };
+        let extra = (
+            number(rssi_col, "rssi_dbm")?,
+            number(distance_col, "distance_m")?,
+        );
+        rows.entry((run, link))
+            .or_default()
+            .push((at, received, n, extra));
     }
     if rows.is_empty() {
         return Err(TraceError::NoRows { file });
@@ -206,7 +226,7 @@ pub fn parse(text: &str, file: &str) -> Result<Trace, TraceError> {
     for ((run, link), mut r) in rows {
         r.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap().then(a.2.cmp(&b.2)));
         for w in r.windows(2) {
-            let ((a, _, first), (b, _, line)) = (w[0], w[1]);
+            let ((a, _, first, _), (b, _, line, _)) = (w[0], w[1]);
             if a == b {
                 return Err(TraceError::Duplicate {
                     file,
@@ -230,9 +250,15 @@ pub fn parse(text: &str, file: &str) -> Result<Trace, TraceError> {
                 }
             }
         }
+        if let At::Step(first) = r[0].0 {
+            trace.first_step.insert((run, link), first);
+        }
+        trace
+            .measured
+            .insert((run, link), r.iter().map(|row| row.3).collect());
         trace
             .sequences
-            .insert((run, link), r.into_iter().map(|(_, x, _)| x).collect());
+            .insert((run, link), r.into_iter().map(|(_, x, _, _)| x).collect());
     }
     Ok(trace)
 }

@@ -50,7 +50,9 @@ pub(crate) fn validate_channels(
     followers: &[(usize, &Spanned<RawVehicle>)],
     given_p: &[Option<f64>],
     default_gap: &[f64],
-) -> Result<(ChannelModel, u64, Option<Ns3Channel>), ScenarioError> {
+    dir: &std::path::Path,
+    steps: usize,
+) -> Result<(ChannelModel, u64, External), ScenarioError> {
     let n = followers.len();
     let p_field = |i: usize| format!("vehicles[{}].p", followers[i].0);
     let p_span = |i: usize| {
@@ -87,7 +89,11 @@ pub(crate) fn validate_channels(
         Ok(())
     };
     let Some(raw) = raw else {
-        return Ok((ChannelModel::Independent { p: required_p()? }, 0, None));
+        return Ok((
+            ChannelModel::Independent { p: required_p()? },
+            0,
+            External::default(),
+        ));
     };
     let c = raw.get_ref();
     let seed = match &c.seed {
@@ -167,12 +173,29 @@ pub(crate) fn validate_channels(
             return Ok((
                 ChannelModel::Independent { p: vec![1.0; n] },
                 seed,
-                Some(ns3),
+                External {
+                    ns3: Some(ns3),
+                    replay: None,
+                },
+            ));
+        }
+        "trace" => {
+            if let Some(i) = given_p.iter().position(Option::is_some) {
+                return Err(src.error(p_span(i), p_field(i), "does not go with channels.model = \"trace\": the trace decides every beacon, and the arrival rate is fitted after the run"));
+            }
+            let replay = validate_replay(src, c, model_span, dir, n, steps)?;
+            return Ok((
+                ChannelModel::Independent { p: vec![1.0; n] },
+                seed,
+                External {
+                    ns3: None,
+                    replay: Some(std::sync::Arc::new(replay)),
+                },
             ));
         }
         _ => unreachable!("checked above"),
     };
-    Ok((channel, seed, None))
+    Ok((channel, seed, External::default()))
 }
 
 /// The fields each channel model takes: any other field present is an error naming it, and
@@ -183,7 +206,7 @@ fn check_fields(
     model: &str,
     model_span: Option<std::ops::Range<usize>>,
 ) -> Result<(), ScenarioError> {
-    let present: [(&str, Option<std::ops::Range<usize>>); 23] = [
+    let present: [(&str, Option<std::ops::Range<usize>>); 24] = [
         ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),
         ("transition", c.transition.as_ref().and_then(span)),
@@ -219,6 +242,7 @@ fn check_fields(
             "antenna_height_m",
             c.antenna_height_m.as_ref().and_then(span),
         ),
+        ("file", c.file.as_ref().and_then(span)),
     ];
     let allowed: &[&str] = match model {
         "independent" => &[],
@@ -251,8 +275,9 @@ fn check_fields(
             "interferers",
             "antenna_height_m",
         ],
+        "trace" => &["file"],
         other => {
-            return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov, distance or ns3")));
+            return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov, distance, ns3 or trace")));
         }
     };
     for (name, sp) in &present {
@@ -626,5 +651,136 @@ fn validate_ns3(src: &Source, c: &RawChannels, seed: u64) -> Result<Ns3Channel, 
         interferers: count(&c.interferers, "interferers", 0, 0, 1000)? as u32,
         antenna_height_m: number(&c.antenna_height_m, "antenna_height_m", 1.5, 0.0, 100.0)?,
         seed,
+    })
+}
+
+/// Where the links' outcomes come from when no model draws them: ns-3 in the bridge, or a
+/// loss trace replayed by the controller. Either way the theory's chain is fitted after the
+/// runs (docs/ns3.md).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct External {
+    pub ns3: Option<Ns3Channel>,
+    pub replay: Option<std::sync::Arc<Replay>>,
+}
+
+/// `model = "trace"`: a loss trace (`platoon cosim`'s `traces.csv`, or the plain format of
+/// `platoon fit`) replayed, run `r` of the ensemble taking the trace's `r`-th run (by run id,
+/// ascending), step `k` of it the sequence's `k`-th beacon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    pub file: std::path::PathBuf,
+    /// The trace's run ids, ascending: ensemble run `r` replays `runs[r]`.
+    pub runs: Vec<u64>,
+    links: usize,
+    steps: usize,
+    /// `[(run index · steps + step) · links + link - 1]`.
+    received: Vec<u8>,
+    rssi_dbm: Vec<f64>,
+    distance_m: Vec<f64>,
+}
+
+impl Replay {
+    /// The trace's run id that ensemble run `run` replays.
+    pub fn trace_run(&self, run: u64) -> Option<u64> {
+        self.runs.get(run as usize).copied()
+    }
+
+    /// The outcomes of ensemble run `run` at `step`, as the bridge's channel would report them
+    /// (index 0, the leader, received with NaN values); `None` beyond the trace.
+    pub fn outcomes(&self, run: u64, step: usize) -> Option<platoon_wire::LinkOutcomes> {
+        let r = run as usize;
+        if r >= self.runs.len() || step >= self.steps {
+            return None;
+        }
+        let at = (r * self.steps + step) * self.links;
+        let mut received = vec![1u8];
+        let mut rssi_dbm = vec![f64::NAN];
+        let mut distance_m = vec![f64::NAN];
+        received.extend_from_slice(&self.received[at..at + self.links]);
+        rssi_dbm.extend_from_slice(&self.rssi_dbm[at..at + self.links]);
+        distance_m.extend_from_slice(&self.distance_m[at..at + self.links]);
+        Some(platoon_wire::LinkOutcomes {
+            received,
+            rssi_dbm,
+            distance_m,
+        })
+    }
+}
+
+/// The trace of `model = "trace"`, read and checked against the platoon: links `1..=N` in
+/// every run, each from step 0 (where the trace has steps) over at least the scenario's
+/// `steps + 1` beacons. Errors name `channels.file`, and the trace's own line where there is
+/// one.
+fn validate_replay(
+    src: &Source,
+    c: &RawChannels,
+    model_span: Option<std::ops::Range<usize>>,
+    dir: &std::path::Path,
+    n: usize,
+    steps: usize,
+) -> Result<Replay, ScenarioError> {
+    let Some(f) = &c.file else {
+        return Err(src.error(
+            model_span,
+            "channels.file",
+            "model = \"trace\" needs `file`, the loss trace to replay (run, step, link, received)",
+        ));
+    };
+    let fsp = span(f);
+    let path = dir.join(f.get_ref());
+    let err = |m: String| src.error(fsp.clone(), "channels.file", m);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| err(format!("cannot read {}: {e}", path.display())))?;
+    let trace = platoon_fit::trace::parse(&text, &path.display().to_string())
+        .map_err(|e| err(e.to_string()))?;
+    if let Some(&l) = trace.links().iter().find(|l| **l > n) {
+        return Err(err(format!(
+            "the trace has link {l}, which this platoon of {n} followers does not (links 1..={n})"
+        )));
+    }
+    let mut runs: Vec<u64> = trace.sequences.keys().map(|(r, _)| *r).collect();
+    runs.dedup();
+    let k = steps + 1;
+    let (mut received, mut rssi_dbm, mut distance_m) = (
+        Vec::with_capacity(runs.len() * k * n),
+        Vec::with_capacity(runs.len() * k * n),
+        Vec::with_capacity(runs.len() * k * n),
+    );
+    let mut per: Vec<(&Vec<bool>, &Vec<(f64, f64)>)> = Vec::with_capacity(n);
+    for &run in &runs {
+        per.clear();
+        for link in 1..=n {
+            let (Some(seq), Some(m)) = (
+                trace.sequences.get(&(run, link)),
+                trace.measured.get(&(run, link)),
+            ) else {
+                return Err(err(format!("run {run} of the trace has no beacons of link {link}: each run replayed needs every link 1..={n}")));
+            };
+            if let Some(&first) = trace.first_step.get(&(run, link)) {
+                if first != 0 {
+                    return Err(err(format!("run {run}, link {link} of the trace starts at step {first}: a replayed run starts at step 0")));
+                }
+            }
+            if seq.len() < k {
+                return Err(err(format!("run {run}, link {link} of the trace has {} beacons; the scenario's {steps} steps need {k} (steps 0..={steps})", seq.len())));
+            }
+            per.push((seq, m));
+        }
+        for step in 0..k {
+            for (seq, m) in &per {
+                received.push(u8::from(seq[step]));
+                rssi_dbm.push(m[step].0);
+                distance_m.push(m[step].1);
+            }
+        }
+    }
+    Ok(Replay {
+        file: path,
+        runs,
+        links: n,
+        steps: k,
+        received,
+        rssi_dbm,
+        distance_m,
     })
 }

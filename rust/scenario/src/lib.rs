@@ -19,8 +19,8 @@ mod raw;
 mod sumo;
 mod vehicles;
 
-pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
+pub use channels::{check_bernoulli_covariance, External, Replay};
 pub use error::ScenarioError;
 pub use expect::{Expect, CONCLUSIONS, VERDICTS};
 use leader::validate_leader;
@@ -71,6 +71,9 @@ pub struct Scenario {
     /// `channel` holds ideal links until a fitted chain replaces it
     /// ([`Scenario::with_channels`]); the front ends refuse to analyse or simulate it before.
     pub ns3: Option<platoon_wire::Ns3Channel>,
+    /// `[channels] model = "trace"`: a loss trace the controller replays, run by run; as for
+    /// ns-3, `channel` holds ideal links until a fitted chain replaces it.
+    pub replay: Option<std::sync::Arc<Replay>>,
 }
 
 /// `[platoon] start`: how the platoon is formed at `k = 0`.
@@ -325,14 +328,17 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         let headway = optional_nonneg(src, &vr.headway, &format!("vehicles[{e}].headway"), 0.0)?;
         nominal_gap.push(min_gap + headway * final_speed);
     }
-    let (channel, seed, ns3) = validate_channels(
+    let (channel, seed, external) = validate_channels(
         src,
         raw.channels.as_ref(),
         &expanded,
         &given_p,
         &nominal_gap,
+        path.parent().unwrap_or(Path::new(".")),
+        steps as usize,
     )?;
-    if ns3.is_some() && raw.sumo.is_none() {
+    let ns3 = external.ns3;
+    if (ns3.is_some() || external.replay.is_some()) && raw.sumo.is_none() {
         let model = raw
             .channels
             .as_ref()
@@ -340,7 +346,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         return Err(src.error(
             model.and_then(span),
             "channels.model",
-            "model = \"ns3\" needs a [sumo] table: ns-3 places every node at its SUMO position",
+            "model = \"ns3\" and \"trace\" run in a co-simulation: they need a [sumo] table",
         ));
     }
     let ps = channel.declared().mean;
@@ -394,6 +400,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         expect: expect::validate_expect(src, raw.expect.as_ref())?,
         start: Start::Rest,
         ns3,
+        replay: external.replay,
     }
     .with_start(
         src,
@@ -405,6 +412,12 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
 }
 
 impl Scenario {
+    /// Whether the links' outcomes come from outside the controller's draws (ns-3, or a
+    /// replayed trace), so that the theory's chain is fitted after the runs.
+    pub fn external_channel(&self) -> bool {
+        self.ns3.is_some() || self.replay.is_some()
+    }
+
     /// `[platoon] start`, checked: a cruise start needs every loop to have a cruise
     /// equilibrium.
     fn with_start(

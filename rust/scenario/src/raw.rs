@@ -192,6 +192,8 @@ pub struct RawChannels {
     pub beacon_bytes: Option<Spanned<i64>>,
     pub interferers: Option<Spanned<i64>>,
     pub antenna_height_m: Option<Spanned<f64>>,
+    // trace: the loss trace replayed
+    pub file: Option<Spanned<String>>,
 }
 
 /// One list for every link, or a list of lists with one per link.

@@ -17,6 +17,9 @@ struct Group {
     bernoulli: platoon_fit::BernoulliFit,
     gilbert: Option<platoon_fit::GilbertFit>,
     hidden: Option<HiddenFit>,
+    /// A Gilbert–Elliott fit's intervals (`p_good_to_bad`, `p_bad_to_good`, `loss_good`,
+    /// `loss_bad`), from the observed information; `None` where it cannot identify them.
+    intervals: Option<[Interval; 4]>,
     /// Why a model could not be fitted (said, not a NaN).
     unfitted: Vec<String>,
 }
@@ -78,11 +81,15 @@ pub fn run(
                 None
             }
         };
+        let intervals = h
+            .as_ref()
+            .and_then(|h| platoon_fit::hidden::intervals(&seqs, h, confidence));
         fits.push(Group {
             link,
             bernoulli: b,
             gilbert: g,
             hidden: h,
+            intervals,
             unfitted,
         });
     }
@@ -126,10 +133,22 @@ pub fn run(
                 "hidden chain"
             };
             models.push((label, h.log_likelihood, h.bic()));
-            if h.states() == 2 {
+            if let (2, Some(iv)) = (h.states(), &f.intervals) {
                 writeln!(
                     text,
-                    "  Gilbert–Elliott p_good_to_bad = {:.4}, p_bad_to_good = {:.4}, loss_good = {:.4}, loss_bad = {:.4} (ln L {:.2}, BIC {:.2}{})",
+                    "  Gilbert–Elliott p_good_to_bad = {}, p_bad_to_good = {}, loss_good = {}, loss_bad = {} (ln L {:.2}, BIC {:.2}{})",
+                    show(&iv[0]),
+                    show(&iv[1]),
+                    show(&iv[2]),
+                    show(&iv[3]),
+                    h.log_likelihood,
+                    h.bic(),
+                    if h.converged { "" } else { "; EM stopped before converging" }
+                )?;
+            } else if h.states() == 2 {
+                writeln!(
+                    text,
+                    "  Gilbert–Elliott p_good_to_bad = {:.4}, p_bad_to_good = {:.4}, loss_good = {:.4}, loss_bad = {:.4} (ln L {:.2}, BIC {:.2}{}; no intervals: a parameter on the boundary, or the trace does not identify all four)",
                     h.transition[0][1],
                     h.transition[1][0],
                     h.loss[0],
@@ -178,6 +197,13 @@ pub fn run(
                 "bic": h.bic(),
                 "iterations": h.iterations,
                 "converged": h.converged,
+                "intervals": f.intervals.as_ref().map(|iv| json!({
+                    "what": "from the observed information on the logit scale, at the level of confidence",
+                    "p_good_to_bad": interval(&iv[0]),
+                    "p_bad_to_good": interval(&iv[1]),
+                    "loss_good": interval(&iv[2]),
+                    "loss_bad": interval(&iv[3]),
+                })),
             })),
             "not_fitted": f.unfitted,
         }));

@@ -187,9 +187,14 @@ pub(crate) fn load(path: &Path) -> Result<Scenario> {
 /// input, with what to do.
 pub(crate) fn load_drawn(path: &Path, verb: &str) -> Result<Scenario> {
     let s = load(path)?;
-    if s.ns3.is_some() {
+    if s.external_channel() {
+        let (model, from) = if s.ns3.is_some() {
+            ("ns3", "from ns-3 inside a co-simulation")
+        } else {
+            ("trace", "from a replayed trace, in a co-simulation")
+        };
         return Err(crate::InputError(format!(
-            "{}: channels.model = \"ns3\": the losses come from ns-3 inside a co-simulation, so there is no chain to {verb} before one runs. Run `platoon cosim {}` (it fits a chain per link on half the runs and tests the theory on the others, and writes fit.toml), or put a fitted [channels] table (`platoon fit traces.csv --out DIR`, DIR/fit.toml) in the scenario",
+            "{}: channels.model = \"{model}\": the losses come {from}, so there is no chain to {verb} before one runs. Run `platoon cosim {}` (it fits a chain per link on half the runs and tests the theory on the others, and writes fit.toml), or put a fitted [channels] table (`platoon fit traces.csv --out DIR`, DIR/fit.toml) in the scenario",
             path.display(),
             path.display()
         ))
