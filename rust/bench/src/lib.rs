@@ -11,6 +11,7 @@ mod analysis;
 mod conditional;
 mod cosim;
 mod ensemble;
+mod fit;
 mod long;
 mod monte_carlo;
 mod ns3;
@@ -260,6 +261,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("ensemble") {
         ensemble::ensemble(&mut rows, if o.quick { 30 } else { 300 }, reps)?;
+    }
+    if part("fit") {
+        fit::fit(&mut rows, reps)?;
     }
     if part("ns3") {
         ns3::ns3(&mut rows, if o.quick { 20 } else { 60 }, reps)?;
