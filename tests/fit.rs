@@ -111,6 +111,54 @@ fn a_fitted_chain_is_found_and_its_table_is_analysed() {
         exact["rho_variance"].as_f64().unwrap(),
     );
     assert!((rf - rt).abs() < 0.05, "fitted {rf}, truth {rt}");
+    // Included instead of pasted (`channels.from_fit`, relative to the scenario): the same
+    // analysis, to the byte.
+    std::fs::copy(out.join("fit.toml"), dir.join("included-fit.toml")).unwrap();
+    let included = dir.join("included.toml");
+    std::fs::write(
+        &included,
+        format!("{head}[channels]\nfrom_fit = \"included-fit.toml\"\nseed = 1\n"),
+    )
+    .unwrap();
+    let a = platoon(&["analyze", scenario.to_str().unwrap(), "--json"]);
+    let b = platoon(&["analyze", included.to_str().unwrap(), "--json"]);
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    assert_eq!(
+        a.stdout, b.stdout,
+        "pasted and included tables analyse alike"
+    );
+    // What goes wrong names the field: another field beside from_fit, a missing file, and an
+    // error inside the included table, which names that file and its line.
+    for (table, field, wants) in [
+        (
+            "from_fit = \"included-fit.toml\"\nmodel = \"independent\"\n",
+            "channels.model",
+            "does not go with channels.from_fit",
+        ),
+        (
+            "from_fit = \"no-such-fit.toml\"\n",
+            "channels.from_fit",
+            "cannot read",
+        ),
+        (
+            "from_fit = \"broken-fit.toml\"\n",
+            "channels.loss_bad",
+            "broken-fit.toml:3:",
+        ),
+    ] {
+        std::fs::write(
+            dir.join("broken-fit.toml"),
+            "[channels]\nmodel = \"gilbert-elliott\"\nloss_bad = 1.5\np_good_to_bad = 0.1\np_bad_to_good = 0.1\nloss_good = 0.0\n",
+        )
+        .unwrap();
+        let f = dir.join("bad-include.toml");
+        std::fs::write(&f, format!("{head}[channels]\n{table}")).unwrap();
+        let o = platoon(&["analyze", f.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{table}: {err}");
+        assert!(err.contains(&format!("`{field}`")), "{table}: {err}");
+        assert!(err.contains(wants), "{table}: {err}");
+    }
 }
 
 /// Each bad trace: exit 2, a message naming the line or the column, and no output files.

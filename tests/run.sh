@@ -12,7 +12,7 @@ phase() { echo "== tests/run.sh at $(( $(date +%s) - started )) s: $1"; }
 mkdir -p target
 # The bridge's environment (pip: SUMO, libsumo, Zenoh) is set up beside the lints, which
 # compile; neither waits for the other.
-bash tools/setup-venv.sh > target/setup-venv.log 2>&1 &
+bash tools/setup-venv.sh --with-ns3 > target/setup-venv.log 2>&1 &
 venv=$!
 # Lints first: they fail fast.
 phase "lints"

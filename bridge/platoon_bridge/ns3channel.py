@@ -176,8 +176,8 @@ def load() -> Any:
             from ns import ns  # type: ignore[import-not-found]
         except (ImportError, OSError, RuntimeError) as e:  # not installed, or cppyy failing to start
             raise Ns3Unavailable(
-                f"ns-3 cannot be imported ({type(e).__name__}: {e}); run `bash tools/setup-venv.sh`, "
-                "which installs the ns3 wheel"
+                f"ns-3 cannot be imported ({type(e).__name__}: {e}); "
+                "run `bash tools/setup-venv.sh --with-ns3`, which installs the ns3 wheel"
             ) from None
         ns.cppyy.cppdef(_CPP)
     finally:

@@ -6,9 +6,8 @@ import math
 
 import pytest
 
+# ns-3 itself: tests/run.sh installs it (tools/setup-venv.sh --with-ns3); without it these fail.
 from platoon_bridge.ns3channel import Medium, Ns3Config
-
-ns = pytest.importorskip("ns", reason="the ns3 wheel (tools/setup-venv.sh installs it)")
 
 # log-distance without fading: the received power is a function of the distance alone, 46.7 dB
 # at 1 m and 30 dB a decade. At 40 dBm: -71 dBm at 142 m (30 dB above what 6 Mb/s needs),

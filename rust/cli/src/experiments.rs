@@ -510,7 +510,7 @@ fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
         .is_ok_and(|st| st.success());
     if !found {
         return Err(InputError(format!(
-            "{}: channels.model = \"ns3\", but {} has no ns-3 (the ns3 wheel with cppyy); run `bash tools/setup-venv.sh`, which installs it",
+            "{}: channels.model = \"ns3\", but {} has no ns-3 (the ns3 wheel with cppyy); run `bash tools/setup-venv.sh --with-ns3` (tests/run.sh does), which installs it",
             s.path.display(),
             python.display()
         ))

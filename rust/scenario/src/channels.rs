@@ -46,6 +46,7 @@ pub(crate) fn per_link(
 
 pub(crate) fn validate_channels(
     src: &Source,
+    vsrc: &Source,
     raw: Option<&Spanned<RawChannels>>,
     followers: &[(usize, &Spanned<RawVehicle>)],
     given_p: &[Option<f64>],
@@ -68,7 +69,7 @@ pub(crate) fn validate_channels(
         (0..n)
             .map(|i| {
                 given_p[i].ok_or_else(|| {
-                    src.error(
+                    vsrc.error(
                         span(followers[i].1),
                         p_field(i),
                         "missing: the arrival probability of the link from the vehicle ahead",
@@ -82,7 +83,7 @@ pub(crate) fn validate_channels(
         for i in 0..n {
             if let Some(g) = given_p[i] {
                 if (g - p[i]).abs() > 1e-6 {
-                    return Err(src.error(p_span(i), p_field(i), format!("p = {g}, but the {model} channel parameters give p = {:.9} for this link; remove p or make them agree", p[i])));
+                    return Err(vsrc.error(p_span(i), p_field(i), format!("p = {g}, but the {model} channel parameters give p = {:.9} for this link; remove p or make them agree", p[i])));
                 }
             }
         }
@@ -167,7 +168,7 @@ pub(crate) fn validate_channels(
             // fits on half the runs); until then the scenario holds ideal links, which every
             // front end refuses to analyse (`Scenario::ns3`).
             if let Some(i) = given_p.iter().position(Option::is_some) {
-                return Err(src.error(p_span(i), p_field(i), "does not go with channels.model = \"ns3\": ns-3 decides every beacon, and the arrival rate is fitted after the run"));
+                return Err(vsrc.error(p_span(i), p_field(i), "does not go with channels.model = \"ns3\": ns-3 decides every beacon, and the arrival rate is fitted after the run"));
             }
             let ns3 = validate_ns3(src, c, seed)?;
             return Ok((
@@ -181,7 +182,7 @@ pub(crate) fn validate_channels(
         }
         "trace" => {
             if let Some(i) = given_p.iter().position(Option::is_some) {
-                return Err(src.error(p_span(i), p_field(i), "does not go with channels.model = \"trace\": the trace decides every beacon, and the arrival rate is fitted after the run"));
+                return Err(vsrc.error(p_span(i), p_field(i), "does not go with channels.model = \"trace\": the trace decides every beacon, and the arrival rate is fitted after the run"));
             }
             let replay = validate_replay(src, c, model_span, dir, n, steps)?;
             return Ok((
@@ -206,44 +207,7 @@ fn check_fields(
     model: &str,
     model_span: Option<std::ops::Range<usize>>,
 ) -> Result<(), ScenarioError> {
-    let present: [(&str, Option<std::ops::Range<usize>>); 24] = [
-        ("loss_rate", c.loss_rate.as_ref().and_then(span)),
-        ("shared", c.shared.as_ref().and_then(span)),
-        ("transition", c.transition.as_ref().and_then(span)),
-        ("arrival", c.arrival.as_ref().and_then(span)),
-        ("shock", c.shock.as_ref().and_then(span)),
-        ("covariance", c.covariance.as_ref().and_then(span)),
-        ("p_good_to_bad", c.p_good_to_bad.as_ref().and_then(span)),
-        ("p_bad_to_good", c.p_bad_to_good.as_ref().and_then(span)),
-        ("loss_good", c.loss_good.as_ref().and_then(span)),
-        ("loss_bad", c.loss_bad.as_ref().and_then(span)),
-        ("tx_power_dbm", c.tx_power_dbm.as_ref().and_then(span)),
-        (
-            "reference_loss_db",
-            c.reference_loss_db.as_ref().and_then(span),
-        ),
-        (
-            "reference_distance_m",
-            c.reference_distance_m.as_ref().and_then(span),
-        ),
-        (
-            "path_loss_exponent",
-            c.path_loss_exponent.as_ref().and_then(span),
-        ),
-        ("nakagami_m", c.nakagami_m.as_ref().and_then(span)),
-        ("sensitivity_dbm", c.sensitivity_dbm.as_ref().and_then(span)),
-        ("nominal_gap", c.nominal_gap.as_ref().and_then(span)),
-        ("propagation", c.propagation.as_ref().and_then(span)),
-        ("fading", c.fading.as_ref().and_then(span)),
-        ("data_rate_mbps", c.data_rate_mbps.as_ref().and_then(span)),
-        ("beacon_bytes", c.beacon_bytes.as_ref().and_then(span)),
-        ("interferers", c.interferers.as_ref().and_then(span)),
-        (
-            "antenna_height_m",
-            c.antenna_height_m.as_ref().and_then(span),
-        ),
-        ("file", c.file.as_ref().and_then(span)),
-    ];
+    let present = present_fields(c);
     let allowed: &[&str] = match model {
         "independent" => &[],
         "common-shock" => &["shock"],
@@ -783,4 +747,84 @@ fn validate_replay(
         rssi_dbm,
         distance_m,
     })
+}
+
+/// Every field of `[channels]` but `model` and `seed`, with its span where given.
+fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usize>>); 25] {
+    [
+        ("loss_rate", c.loss_rate.as_ref().and_then(span)),
+        ("shared", c.shared.as_ref().and_then(span)),
+        ("transition", c.transition.as_ref().and_then(span)),
+        ("arrival", c.arrival.as_ref().and_then(span)),
+        ("shock", c.shock.as_ref().and_then(span)),
+        ("covariance", c.covariance.as_ref().and_then(span)),
+        ("p_good_to_bad", c.p_good_to_bad.as_ref().and_then(span)),
+        ("p_bad_to_good", c.p_bad_to_good.as_ref().and_then(span)),
+        ("loss_good", c.loss_good.as_ref().and_then(span)),
+        ("loss_bad", c.loss_bad.as_ref().and_then(span)),
+        ("tx_power_dbm", c.tx_power_dbm.as_ref().and_then(span)),
+        (
+            "reference_loss_db",
+            c.reference_loss_db.as_ref().and_then(span),
+        ),
+        (
+            "reference_distance_m",
+            c.reference_distance_m.as_ref().and_then(span),
+        ),
+        (
+            "path_loss_exponent",
+            c.path_loss_exponent.as_ref().and_then(span),
+        ),
+        ("nakagami_m", c.nakagami_m.as_ref().and_then(span)),
+        ("sensitivity_dbm", c.sensitivity_dbm.as_ref().and_then(span)),
+        ("nominal_gap", c.nominal_gap.as_ref().and_then(span)),
+        ("propagation", c.propagation.as_ref().and_then(span)),
+        ("fading", c.fading.as_ref().and_then(span)),
+        ("data_rate_mbps", c.data_rate_mbps.as_ref().and_then(span)),
+        ("beacon_bytes", c.beacon_bytes.as_ref().and_then(span)),
+        ("interferers", c.interferers.as_ref().and_then(span)),
+        (
+            "antenna_height_m",
+            c.antenna_height_m.as_ref().and_then(span),
+        ),
+        ("file", c.file.as_ref().and_then(span)),
+        ("from_fit", c.from_fit.as_ref().and_then(span)),
+    ]
+}
+
+/// `channels.from_fit`: the `[channels]` table of the file it names (relative to the
+/// scenario), with the scenario's own `seed` in place of the file's where it gives one. Beside
+/// `from_fit` the scenario's table may hold `seed` only. Returns the file's name and text, whose
+/// table the scenario then validates (its errors name that file and its lines).
+pub(crate) fn read_from_fit(
+    src: &Source,
+    c: &RawChannels,
+    from: &Spanned<String>,
+    dir: &std::path::Path,
+) -> Result<(String, String), ScenarioError> {
+    if c.model.is_some() {
+        return Err(src.error(
+            c.model.as_ref().and_then(span),
+            "channels.model",
+            "does not go with channels.from_fit: the table, its model included, comes from the file",
+        ));
+    }
+    for (name, sp) in present_fields(c) {
+        if sp.is_some() && name != "from_fit" {
+            return Err(src.error(
+                sp,
+                format!("channels.{name}"),
+                "does not go with channels.from_fit: the table comes from the file (only `seed` may stand beside it)",
+            ));
+        }
+    }
+    let path = dir.join(from.get_ref());
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        src.error(
+            span(from),
+            "channels.from_fit",
+            format!("cannot read {}: {e}", path.display()),
+        )
+    })?;
+    Ok((path.display().to_string(), text))
 }

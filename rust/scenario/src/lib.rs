@@ -328,15 +328,72 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         let headway = optional_nonneg(src, &vr.headway, &format!("vehicles[{e}].headway"), 0.0)?;
         nominal_gap.push(min_gap + headway * final_speed);
     }
+    // `channels.from_fit`: the table of another file, validated against that file's text.
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let included = match raw.channels.as_ref() {
+        Some(c) => match &c.get_ref().from_fit {
+            Some(from) => Some((
+                channels::read_from_fit(src, c.get_ref(), from, dir)?,
+                c.get_ref().seed.as_ref().map(|s| (*s.get_ref(), span(s))),
+                span(from),
+            )),
+            None => None,
+        },
+        None => None,
+    };
+    let included_raw;
+    let included_src;
+    let (csrc, craw) = match &included {
+        None => (src, raw.channels.as_ref()),
+        Some(((file, text), _, from_span)) => {
+            included_src = error::Source { file, text };
+            let r: raw::RawIncluded = toml::from_str(text).map_err(|e| {
+                let sp = e.span();
+                let field = sp
+                    .as_ref()
+                    .map(|s| included_src.field_at(s.start))
+                    .unwrap_or_default();
+                included_src.error(sp, field, e.message().trim().to_string())
+            })?;
+            included_raw = r.channels.ok_or_else(|| {
+                src.error(
+                    from_span.clone(),
+                    "channels.from_fit",
+                    format!("{file} has no [channels] table"),
+                )
+            })?;
+            if included_raw.get_ref().from_fit.is_some() {
+                return Err(included_src.error(
+                    included_raw.get_ref().from_fit.as_ref().and_then(span),
+                    "channels.from_fit",
+                    "an included table cannot include another",
+                ));
+            }
+            (&included_src, Some(&included_raw))
+        }
+    };
     let (channel, seed, external) = validate_channels(
+        csrc,
         src,
-        raw.channels.as_ref(),
+        craw,
         &expanded,
         &given_p,
         &nominal_gap,
-        path.parent().unwrap_or(Path::new(".")),
+        dir,
         steps as usize,
     )?;
+    // The scenario's own seed, beside `from_fit`, wins over the file's.
+    let seed = match included.as_ref().and_then(|i| i.1.clone()) {
+        Some((v, sp)) if v < 0 => {
+            return Err(src.error(
+                sp,
+                "channels.seed",
+                format!("expected a seed >= 0, got {v}"),
+            ))
+        }
+        Some((v, _)) => v as u64,
+        None => seed,
+    };
     let ns3 = external.ns3;
     if (ns3.is_some() || external.replay.is_some()) && raw.sumo.is_none() {
         let model = raw

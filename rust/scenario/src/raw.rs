@@ -194,6 +194,16 @@ pub struct RawChannels {
     pub antenna_height_m: Option<Spanned<f64>>,
     // trace: the loss trace replayed
     pub file: Option<Spanned<String>>,
+    /// The `[channels]` table of another file (a fit's `fit.toml`), in place of this one.
+    pub from_fit: Option<Spanned<String>>,
+}
+
+/// A file that holds a `[channels]` table (`platoon fit`'s and `platoon cosim`'s `fit.toml`),
+/// read for `channels.from_fit`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawIncluded {
+    pub channels: Option<Spanned<RawChannels>>,
 }
 
 /// One list for every link, or a list of lists with one per link.
