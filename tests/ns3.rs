@@ -48,6 +48,18 @@ fn scene(dir: &Path, name: &str, steps: usize, far: Option<usize>, channels: &st
 
 const PERFECT: &str = "[channels]\nmodel = \"ns3\"\npropagation = \"log-distance\"\nfading = false\ntx_power_dbm = 40.0\nseed = 3";
 
+/// Each of `names` is the same, byte for byte, in `a` and `b`; `what` says what `b` is.
+fn same_files(a: &Path, b: &Path, names: &[&str], what: &str) {
+    for name in names {
+        assert!(
+            std::fs::read(a.join(name)).unwrap() == std::fs::read(b.join(name)).unwrap(),
+            "{name} of {what} ({}) differs from {}",
+            b.display(),
+            a.display()
+        );
+    }
+}
+
 /// `traces.csv` as (run, step, link, received) rows.
 fn traces(dir: &Path) -> Vec<(u64, u64, usize, u8)> {
     std::fs::read_to_string(dir.join("traces.csv"))
@@ -209,20 +221,19 @@ fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
     let lost = traces(&dirs[0]).iter().filter(|r| r.3 == 0).count();
     assert!(lost > 0, "the channel loses beacons");
     for d in &dirs[1..] {
-        for name in [
-            "traces.csv",
-            "fit.toml",
-            "stats.csv",
-            "summary.json",
-            "cosim.mcap",
-            "report.html",
-        ] {
-            assert!(
-                std::fs::read(dirs[0].join(name)).unwrap() == std::fs::read(d.join(name)).unwrap(),
-                "{name} of {} differs from batch 1, 1 worker",
-                d.display()
-            );
-        }
+        same_files(
+            &dirs[0],
+            d,
+            &[
+                "traces.csv",
+                "fit.toml",
+                "stats.csv",
+                "summary.json",
+                "cosim.mcap",
+                "report.html",
+            ],
+            "another batch or worker count",
+        );
     }
     // Replaying the run's trace (`model = "trace"`, the controller reading each beacon from
     // traces.csv, no ns-3) gives its files byte for byte: the trace, the fit, the statistics,
@@ -247,21 +258,20 @@ fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
         &replayed,
         &["--runs", "4"],
     );
-    for name in [
-        "traces.csv",
-        "fit.toml",
-        "fit.json",
-        "stats.csv",
-        "summary.json",
-        "report.html",
-        "departures.json",
-    ] {
-        assert!(
-            std::fs::read(dirs[0].join(name)).unwrap()
-                == std::fs::read(replayed.join(name)).unwrap(),
-            "{name} of the replay differs from the ns-3 run's"
-        );
-    }
+    same_files(
+        &dirs[0],
+        &replayed,
+        &[
+            "traces.csv",
+            "fit.toml",
+            "fit.json",
+            "stats.csv",
+            "summary.json",
+            "report.html",
+            "departures.json",
+        ],
+        "the replay",
+    );
     // More runs than the trace holds: bad input, before any run.
     let o = run_scene(
         "cosim",
@@ -279,19 +289,19 @@ fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
     std::fs::copy(dirs[0].join("cosim.mcap"), again.join("cosim.mcap")).unwrap();
     let o = platoon(&["report", again.to_str().unwrap(), "--from-recording"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for name in [
-        "traces.csv",
-        "fit.toml",
-        "fit.json",
-        "stats.csv",
-        "summary.json",
-        "report.html",
-    ] {
-        assert!(
-            std::fs::read(dirs[0].join(name)).unwrap() == std::fs::read(again.join(name)).unwrap(),
-            "{name} rebuilt from the recording differs"
-        );
-    }
+    same_files(
+        &dirs[0],
+        &again,
+        &[
+            "traces.csv",
+            "fit.toml",
+            "fit.json",
+            "stats.csv",
+            "summary.json",
+            "report.html",
+        ],
+        "the rebuild from the recording",
+    );
 }
 
 /// The commands that analyse or draw a channel refuse an ns-3 one, with what to do; cosim

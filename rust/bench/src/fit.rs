@@ -87,30 +87,18 @@ pub(super) fn fit(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
     println!("  Bernoulli and Gilbert fits (target < 2 s)        {gilbert:>9.3} s");
     println!("  Gilbert-Elliott by EM, 6 restarts (target < 30 s){ge:>9.3} s");
     println!("  its intervals (observed information)             {intervals:>9.3} s");
-    let n = beacons as usize;
-    rows.push(Row::vs(
-        "fit, 10 links x 100,000 beacons: Bernoulli and Gilbert vs one counting pass (s)",
-        n,
-        gilbert,
-        baseline,
-    ));
-    rows.push(Row::vs(
-        "fit, 10 links x 100,000 beacons: Gilbert-Elliott EM vs one counting pass (s)",
-        n,
-        ge,
-        baseline,
-    ));
-    rows.push(Row::vs(
-        "fit, 10 links x 100,000 beacons: Gilbert-Elliott intervals vs one counting pass (s)",
-        n,
-        intervals,
-        baseline,
-    ));
-    rows.push(Row::vs(
-        "fit, 10 links x 100,000 beacons: parsing the CSV vs one counting pass (s)",
-        n,
-        parse,
-        baseline,
-    ));
+    for (what, t) in [
+        ("Bernoulli and Gilbert", gilbert),
+        ("Gilbert-Elliott EM", ge),
+        ("Gilbert-Elliott intervals", intervals),
+        ("parsing the CSV", parse),
+    ] {
+        rows.push(Row::vs(
+            format!("fit, 10 links x 100,000 beacons: {what} vs one counting pass (s)"),
+            beacons as usize,
+            t,
+            baseline,
+        ));
+    }
     Ok(())
 }
