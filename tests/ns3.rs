@@ -150,6 +150,20 @@ print(json.dumps({"counts": counts, "received": sorted(received), "states": stat
         }
     }
     assert_eq!(v["received"], serde_json::json!([1]));
+    // The ns-3 Foxglove layout plots the link topics of run 0, which such a recording has.
+    let layout: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("docs/foxglove/ns3-layout.json")).unwrap(),
+    )
+    .unwrap();
+    for plot in ["Plot!links", "Plot!rssi"] {
+        for p in layout["configById"][plot]["paths"].as_array().unwrap() {
+            let topic = p["value"].as_str().unwrap().split('.').next().unwrap();
+            assert!(
+                v["counts"][topic].as_u64().unwrap_or(0) > 0,
+                "the layout plots {topic}, not in the recording: {v}"
+            );
+        }
+    }
     let fit = std::fs::read_to_string(a.join("fit.toml")).unwrap();
     assert!(fit.contains("loss_bad = [0.0, 0.0, 0.0]"), "{fit}");
     let summary: serde_json::Value =
