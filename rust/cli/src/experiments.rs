@@ -121,8 +121,8 @@ pub fn cosim(
         )?),
     };
     let (s_fit, tested);
-    let (s, results, notes): (&Scenario, &[platoon_cosim::RunResult], Vec<String>) = match fitted {
-        None => (s, &ensemble.results, Vec::new()),
+    let (s, results): (&Scenario, &[platoon_cosim::RunResult]) = match fitted {
+        None => (s, &ensemble.results),
         Some((scenario, fit)) => {
             s_fit = scenario;
             tested = ensemble
@@ -135,7 +135,7 @@ pub fn cosim(
             for n in [notes.first(), notes.last()].into_iter().flatten() {
                 eprintln!("{}: {n}", s.name);
             }
-            (&s_fit, &tested, Vec::new())
+            (&s_fit, &tested)
         }
     };
     let all_runs: &[platoon_cosim::RunResult] = &ensemble.results;
@@ -197,7 +197,7 @@ pub fn cosim(
             &platoon,
             results,
             prediction,
-            notes,
+            Vec::new(),
             keep,
             failure.as_deref().map(|f| (f, o.runs)),
         );
@@ -344,11 +344,11 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
         true => Some(ns3_fit(&s, &recording.beacons(s.steps + 1), dir)?),
     };
     let mut results = recording.completed_runs(s.steps + 1);
-    let (s, notes) = match fitted {
-        None => (s, Vec::new()),
+    let s = match fitted {
+        None => s,
         Some((fitted, fit)) => {
             results.retain(|r| fit.test_runs.contains(&r.run));
-            (fitted, Vec::new())
+            fitted
         }
     };
     if results.is_empty() {
@@ -356,7 +356,7 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
     }
     let platoon = s.platoon();
     let prediction = compare::prediction(&s, &platoon, &results, &mut |_, _| {}).with_alpha(alpha);
-    let c = compare::compare(&s, &platoon, &results, prediction, notes, 0, None);
+    let c = compare::compare(&s, &platoon, &results, prediction, Vec::new(), 0, None);
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
 }
 
