@@ -14,7 +14,7 @@ import numpy as np
 
 from . import wire
 from .flat import all_nonnegative, gaps_ahead, route_positions
-from .ns3channel import attach
+from .ns3channel import attach, placement
 from .phases import Phases
 from .scene import (
     Scene,
@@ -155,7 +155,7 @@ class Batch(_Simulation):
         states = [c.inserted() for c in self.copies]
         if self.medium is not None:
             for s, r in zip(
-                states, self.medium.run_round([c.placement(s) for c, s in zip(self.copies, states)])
+                states, self.medium.run_round([placement(c, s) for c, s in zip(self.copies, states)])
             ):
                 attach(s, r)
         return states
@@ -220,7 +220,7 @@ class Batch(_Simulation):
             self._pending = [c.stepped() for c in self.copies]
             ph.lap("read")
             assert self.medium is not None
-            rounds = self.medium.run_round([c.placement(s) for c, s in zip(self.copies, self._pending)])
+            rounds = self.medium.run_round([placement(c, s) for c, s in zip(self.copies, self._pending)])
             for s, r in zip(self._pending, rounds):
                 attach(s, r)
             ph.lap("channel")

@@ -9,9 +9,11 @@ script that regenerates them.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import sumo  # before libsumo: it points SUMO_HOME at the package that has bin/
 
@@ -59,3 +61,27 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+_LOCATION = re.compile(r"<location\s([^>]*)/?>", re.DOTALL)
+_ATTR = re.compile(r'(\w+)="([^"]*)"')
+
+
+def geo_reference(net: str) -> dict[str, Any] | None:
+    """The net's ``<location>`` when it has a projection (``projParameter`` other than "!"):
+    the PROJ string, the network offset and the WGS84 bounding box. Read from the head of the
+    file, where netconvert writes it."""
+    with open(net, encoding="utf-8", errors="replace") as f:
+        head = f.read(1 << 16)
+    m = _LOCATION.search(head)
+    if not m:
+        return None
+    attrs = dict(_ATTR.findall(m.group(1)))
+    proj = attrs.get("projParameter", "!")
+    if proj == "!":
+        return None
+    return {
+        "proj": proj,
+        "net_offset": [float(v) for v in attrs.get("netOffset", "0,0").split(",")],
+        "bounds": [float(v) for v in attrs.get("origBoundary", "0,0,0,0").split(",")],
+    }

@@ -28,6 +28,8 @@ from typing import Any
 
 from . import contract
 
+MISSING = contract.FLAGS["missing"]
+
 _ns: Any = None
 
 # Streams per copy: the wifi devices of up to a few hundred nodes take a handful each, the
@@ -258,6 +260,32 @@ def _apart(x: float, y: float, placed: list[tuple[float, float]]) -> tuple[float
         x += MIN_SEPARATION_M
     placed.append((x, y))
     return x, y
+
+
+def placement(scene: Any, state: Any) -> Placement:
+    """Where this copy's radios are for a beacon round: every member's front (NaN when
+    missing from SUMO), and the ``interferers`` other vehicles of this copy nearest to any
+    member (each vehicle's front bumper, SUMO's position)."""
+    sim, nan = scene.sim, (math.nan, math.nan)
+    members = [
+        nan if state.flags[i] & MISSING else tuple(sim.vehicle.getPosition(vid))
+        for i, vid in enumerate(scene.ids)
+    ]
+    k = scene.config.channel.interferers if scene.config.channel else 0
+    others: list[tuple[float, float]] = []
+    if k:
+        mine = set(scene.ids)
+        here = [m for m in members if math.isfinite(m[0])]
+        cand = []
+        for vid in sim.vehicle.getIDList():
+            if vid in mine or not vid.startswith(scene.prefix):
+                continue
+            x, y = sim.vehicle.getPosition(vid)
+            d = min((math.hypot(x - a, y - b) for a, b in here), default=math.inf)
+            cand.append((d, vid, (x, y)))
+        cand.sort()
+        others = [c[2] for c in cand[:k]]
+    return members, others
 
 
 def attach(state: Any, r: Round) -> None:

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import operator
 import os
-import re
 from array import array
 from collections import deque
 from collections.abc import Callable
@@ -40,8 +39,8 @@ import sumo  # first: it points SUMO_HOME at the package with bin/
 from . import contract, wire
 from .flat import all_nonnegative, gaps_ahead, route_positions
 from .lanes import lane_plan
-from .nets import sumo_binary
-from .ns3channel import Medium, Ns3Config, Ns3Unavailable, attach
+from .nets import geo_reference, sumo_binary
+from .ns3channel import Medium, Ns3Config, Ns3Unavailable, attach, placement
 from .phases import Phases
 from .tiles import prefixed
 
@@ -289,7 +288,7 @@ class Scene(_Simulation):
         )
         self.sim.start(self._cmd)
         self._closed = False
-        self.geo = _geo_reference(resolve(config.net))
+        self.geo = geo_reference(resolve(config.net))
         if config.channel is not None:
             self.medium = medium(config, [run], len(self.ids))
 
@@ -327,36 +326,11 @@ class Scene(_Simulation):
         ``channel`` phase)."""
         if self.medium is None:
             return state
-        (r,) = self.medium.run_round([self.placement(state)])
+        (r,) = self.medium.run_round([placement(self, state)])
         attach(state, r)
         if timed:
             self.phases.lap("channel")
         return state
-
-    def placement(self, state: wire.State) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
-        """Where this copy's radios are for a beacon round: every member's front (NaN when
-        missing from SUMO), and the ``interferers`` other vehicles of this copy nearest to any
-        member (each vehicle's front bumper, SUMO's position)."""
-        sim, nan = self.sim, (math.nan, math.nan)
-        members = [
-            nan if state.flags[i] & wire.MISSING else tuple(sim.vehicle.getPosition(vid))
-            for i, vid in enumerate(self.ids)
-        ]
-        k = self.config.channel.interferers if self.config.channel else 0
-        others: list[tuple[float, float]] = []
-        if k:
-            mine = set(self.ids)
-            here = [m for m in members if math.isfinite(m[0])]
-            cand = []
-            for vid in sim.vehicle.getIDList():
-                if vid in mine or not vid.startswith(self.prefix):
-                    continue
-                x, y = sim.vehicle.getPosition(vid)
-                d = min((math.hypot(x - a, y - b) for a, b in here), default=math.inf)
-                cand.append((d, vid, (x, y)))
-            cand.sort()
-            others = [c[2] for c in cand[:k]]
-        return members, others
 
     def warm_up(self) -> None:
         """SUMO's time up to ``begin``, the background traffic on its way."""
@@ -808,30 +782,6 @@ class Scene(_Simulation):
                 frontier = nxt
             self._next_lanes[lane] = seen
         return self._next_lanes[lane]
-
-
-_LOCATION = re.compile(r"<location\s([^>]*)/?>", re.DOTALL)
-_ATTR = re.compile(r'(\w+)="([^"]*)"')
-
-
-def _geo_reference(net: str) -> dict[str, Any] | None:
-    """The net's ``<location>`` when it has a projection (``projParameter`` other than "!"):
-    the PROJ string, the network offset and the WGS84 bounding box. Read from the head of the
-    file, where netconvert writes it."""
-    with open(net, encoding="utf-8", errors="replace") as f:
-        head = f.read(1 << 16)
-    m = _LOCATION.search(head)
-    if not m:
-        return None
-    attrs = dict(_ATTR.findall(m.group(1)))
-    proj = attrs.get("projParameter", "!")
-    if proj == "!":
-        return None
-    return {
-        "proj": proj,
-        "net_offset": [float(v) for v in attrs.get("netOffset", "0,0").split(",")],
-        "bounds": [float(v) for v in attrs.get("origBoundary", "0,0,0,0").split(",")],
-    }
 
 
 def _raw(sim: Any, name: str) -> Callable:

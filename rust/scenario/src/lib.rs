@@ -12,6 +12,7 @@
 mod channels;
 mod error;
 mod expect;
+mod external;
 mod lanes;
 mod leader;
 pub mod overrides;
@@ -19,10 +20,11 @@ mod raw;
 mod sumo;
 mod vehicles;
 
+pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
-pub use channels::{check_bernoulli_covariance, External, Replay};
 pub use error::ScenarioError;
 pub use expect::{Expect, CONCLUSIONS, VERDICTS};
+pub use external::{External, Replay};
 use leader::validate_leader;
 pub use leader::{Leader, Segment};
 pub use overrides::{OverrideError, Overrides};
