@@ -277,7 +277,8 @@ def placement(scene: Any, state: Any) -> Placement:
         mine = set(scene.ids)
         here = [m for m in members if math.isfinite(m[0])]
         cand = []
-        for vid in sim.vehicle.getIDList():
+        # The vehicles in SUMO: in a batch, listed once per step for every copy (Scene._present).
+        for vid in scene._present():
             if vid in mine or not vid.startswith(scene.prefix):
                 continue
             x, y = sim.vehicle.getPosition(vid)

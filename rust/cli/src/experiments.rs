@@ -131,9 +131,8 @@ pub fn cosim(
                 .filter(|r| fit.test_runs.contains(&r.run))
                 .cloned()
                 .collect::<Vec<_>>();
-            let notes = fit.notes();
-            for n in [notes.first(), notes.last()].into_iter().flatten() {
-                eprintln!("{}: {n}", s.name);
+            for line in fit.summary() {
+                eprintln!("{}: {line}", s.name);
             }
             (&s_fit, &tested)
         }

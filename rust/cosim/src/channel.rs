@@ -214,39 +214,24 @@ pub fn loss_run_pmf(chain: &HiddenFit, r_max: usize) -> (Vec<f64>, f64) {
 }
 
 impl ChannelFit {
-    /// Plain sentences for the report's notes.
-    pub fn notes(&self) -> Vec<String> {
+    /// What `platoon cosim` says of the fit on stderr: which runs fitted and which are tested,
+    /// and the adjacent links' loss correlation (the per-link figures are in the report).
+    pub fn summary(&self) -> [String; 2] {
         let range = |r: &[u64]| match (r.first(), r.last()) {
             (Some(a), Some(b)) => format!("{a}..={b}"),
             _ => "none".into(),
         };
-        let mut notes = vec![format!(
-            "The losses came from ns-3. The prediction is from a chain fitted per link to the losses of runs {} (fit.toml, traces.csv); the runs compared with it are the other ones, {}.",
-            range(&self.fit_runs),
-            range(&self.test_runs)
-        )];
-        for l in &self.links {
-            let c = &l.chain;
-            notes.push(format!(
-                "Link {}: {} of {} beacons received in the fit runs ({:.4}); {}: p_good_to_bad {:.4}, p_bad_to_good {:.4}, loss_good {:.4}, loss_bad {:.4}; observed mean loss burst {:.2} beacons, mean reception run {:.2}.",
-                l.link,
-                l.received,
-                l.beacons,
-                l.received as f64 / l.beacons.max(1) as f64,
-                l.how,
-                c.transition[0][1],
-                c.transition[1][0],
-                c.loss[0],
-                c.loss[1],
-                l.mean_loss_run,
-                l.mean_reception_run
-            ));
-        }
-        notes.push(format!(
-            "Adjacent links' losses at the same step are correlated by {:.3} on average (largest {:.3}); the fitted chains are independent of each other.",
-            self.mean_adjacent_correlation, self.max_adjacent_correlation
-        ));
-        notes
+        [
+            format!(
+                "The losses came from ns-3. The prediction is from a chain fitted per link to the losses of runs {} (fit.toml, traces.csv); the runs compared with it are the other ones, {}.",
+                range(&self.fit_runs),
+                range(&self.test_runs)
+            ),
+            format!(
+                "Adjacent links' losses at the same step are correlated by {:.3} on average (largest {:.3}); the fitted chains are independent of each other.",
+                self.mean_adjacent_correlation, self.max_adjacent_correlation
+            ),
+        ]
     }
 }
 
