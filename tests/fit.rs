@@ -233,3 +233,194 @@ fn a_trace_without_losses_says_why_no_chain_is_fitted() {
     );
     assert!(!stdout.contains("NaN"), "{stdout}");
 }
+
+/// The paper's two followers on a Gilbert–Elliott channel (`channels`: the table's body), the
+/// file's own `p`s and `[expect]` left out.
+fn two_followers(channels: &str, steps: usize) -> String {
+    let text = std::fs::read_to_string(
+        root().join("sumo_scenarios/paper/arrival-rates-case1-p050-p050.toml"),
+    )
+    .unwrap();
+    let head = &text[..text.find("[channels]").unwrap()];
+    let head = head
+        .lines()
+        .filter(|l| !l.starts_with("p = "))
+        .map(|l| match l.starts_with("steps = ") {
+            true => format!("steps = {steps}\n"),
+            false => format!("{l}\n"),
+        })
+        .collect::<String>();
+    format!("{head}[channels]\n{channels}seed = 1\n")
+}
+
+/// `simulate` replays a trace. The trace of the outcomes that a Gilbert–Elliott simulation
+/// drew (its kept θ) gives, in the runs it tests (the second half; the first fits the chain),
+/// that simulation's trajectories byte for byte, since the dynamics are the same code and
+/// only the draws are replaced. Cut from one long run into segments of `steps + 1` beacons,
+/// the same trace gives the same files. The fit and the channel section are written, and
+/// asking for more runs than the trace holds, or a segment longer than it, is refused.
+#[test]
+fn simulate_replays_a_trace_as_the_runs_that_drew_it() {
+    let dir = scratch("fit-replay");
+    let steps = 200;
+    let ge = dir.join("ge.toml");
+    std::fs::write(
+        &ge,
+        two_followers(
+            "model = \"gilbert-elliott\"\np_good_to_bad = 0.05\np_bad_to_good = 0.3\nloss_good = 0.05\nloss_bad = 0.8\n",
+            steps,
+        ),
+    )
+    .unwrap();
+    let sim = |scenario: &Path, runs: &str, out: &Path| {
+        platoon(&[
+            "simulate",
+            scenario.to_str().unwrap(),
+            "--runs",
+            runs,
+            "--keep-trajectories",
+            runs,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let ok = |o: &std::process::Output| {
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success(), "{err}");
+        err
+    };
+    ok(&sim(&ge, "40", &dir.join("drawn")));
+    let drawn = std::fs::read_to_string(dir.join("drawn/trajectories.csv")).unwrap();
+    // run,step,vehicle,position,zeta,theta,command
+    let (mut trace, mut long) = (
+        String::from("run,step,link,received\n"),
+        String::from("step,link,received\n"),
+    );
+    for line in drawn.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        let (run, step): (usize, usize) = (c[0].parse().unwrap(), c[1].parse().unwrap());
+        let theta = c[5].parse::<f64>().unwrap();
+        trace.push_str(&format!("{run},{step},{},{theta}\n", c[2]));
+        long.push_str(&format!("{},{},{theta}\n", run * (steps + 1) + step, c[2]));
+    }
+    std::fs::write(dir.join("trace.csv"), trace).unwrap();
+    std::fs::write(dir.join("long.csv"), long).unwrap();
+    let replay = |name: &str, file: &str, extra: &str, steps: usize| {
+        let p = dir.join(name);
+        std::fs::write(
+            &p,
+            two_followers(
+                &format!("model = \"trace\"\nfile = \"{file}\"\n{extra}"),
+                steps,
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let by_run = replay("by-run.toml", "trace.csv", "", steps);
+    let err = ok(&sim(&by_run, "40", &dir.join("by-run")));
+    assert!(
+        err.contains("runs 0..=39 replay trace runs 0..=39 of"),
+        "{err}"
+    );
+    let header = drawn.lines().next().unwrap();
+    let tested: Vec<&str> = std::iter::once(header)
+        .chain(
+            drawn
+                .lines()
+                .skip(1)
+                .filter(|l| l.split(',').next().unwrap().parse::<usize>().unwrap() >= 20),
+        )
+        .collect();
+    let replayed = std::fs::read_to_string(dir.join("by-run/trajectories.csv")).unwrap();
+    assert_eq!(replayed.lines().count(), 20 * (steps + 1) * 2 + 1);
+    assert!(
+        replayed.lines().eq(tested.iter().copied()),
+        "the replayed runs 20..=39 are the drawn ones"
+    );
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("by-run/fit.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        fit["fit_runs"],
+        serde_json::json!((0..20).collect::<Vec<_>>())
+    );
+    assert_eq!(
+        fit["test_runs"],
+        serde_json::json!((20..40).collect::<Vec<_>>())
+    );
+    let html = std::fs::read_to_string(dir.join("by-run/report.html")).unwrap();
+    assert!(html.contains("The channel the chains are fitted to"));
+    assert!(html.contains("no antenna distances"));
+    let summary = std::fs::read_to_string(dir.join("by-run/summary.json")).unwrap();
+    assert!(summary.contains("The losses are replayed"), "{summary}");
+
+    // One long run, cut into segments (the default for a trace of one run).
+    let segments = replay("segments.toml", "long.csv", "", steps);
+    let err = ok(&sim(&segments, "40", &dir.join("segments")));
+    assert!(
+        err.contains("replay beacons 0..=200 of trace run 0, then the next 201"),
+        "{err}"
+    );
+    // fit.toml's first line names the trace file, the rest is the fitted table.
+    let body = |d: &str, f: &str| {
+        let t = std::fs::read_to_string(dir.join(d).join(f)).unwrap();
+        match f {
+            "fit.toml" => t.lines().skip(1).collect::<Vec<_>>().join("\n"),
+            _ => t,
+        }
+    };
+    for f in ["trajectories.csv", "stats.csv", "fit.toml"] {
+        assert_eq!(
+            body("by-run", f),
+            body("segments", f),
+            "{f}: segments of one run replay as the runs"
+        );
+    }
+
+    // Link 2 never delivers: no chain for it, so no verdict, and the report says why.
+    let lost: String = std::fs::read_to_string(dir.join("trace.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| match l.split(',').nth(2) {
+            Some("2") => format!("{},0\n", &l[..l.rfind(',').unwrap()]),
+            _ => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(dir.join("lost.csv"), lost).unwrap();
+    let lost = replay("lost.toml", "lost.csv", "", steps);
+    let o = sim(&lost, "40", &dir.join("lost"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let why = "link 2 (vehicle 2 from vehicle 1) received none of its 4020 beacons in the fit runs";
+    assert!(err.contains(why), "{err}");
+    let html = std::fs::read_to_string(dir.join("lost/report.html")).unwrap();
+    assert!(html.contains("No verdict") && html.contains(why), "{html}");
+    assert!(!dir.join("lost/summary.json").exists());
+
+    // Refused, with nothing written: more runs than segments, one run asked for 40 (the
+    // trace is one run without segments), and a segment longer than the trace.
+    let refused = |o: std::process::Output, want: &str, out: &str| {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(want), "expected {want:?} in {err}");
+        assert!(!dir.join(out).exists(), "{out} was written");
+    };
+    refused(
+        sim(&segments, "41", &dir.join("r1")),
+        "holds 40 segments of the scenario's steps, and --runs 41 asks for more",
+        "r1",
+    );
+    let whole = replay("whole.toml", "long.csv", "segments = false\n", steps);
+    refused(
+        sim(&whole, "40", &dir.join("r2")),
+        "holds 1 run, and --runs 40 asks for more",
+        "r2",
+    );
+    let too_long = replay("too-long.toml", "long.csv", "segments = true\n", 9000);
+    refused(
+        sim(&too_long, "4", &dir.join("r3")),
+        "field `channels.segments`: no run of the trace holds a segment of 9001 beacons",
+        "r3",
+    );
+}

@@ -172,8 +172,9 @@ print(json.dumps({"counts": counts, "received": sorted(received), "states": stat
 }
 
 /// A follower 3,000 m behind its predecessor is beyond radio range: its link loses every
-/// beacon and the others lose none; the run says which link, exits non-zero, and keeps the
-/// trace.
+/// beacon and the others lose none. With no chain for that link there is no prediction: the
+/// run says which link, and so does its report (the channel's section alone, no verdict),
+/// exits non-zero, and keeps the trace.
 #[test]
 fn a_link_beyond_range_loses_every_beacon() {
     let _ = python();
@@ -192,6 +193,23 @@ fn a_link_beyond_range_loses_every_beacon() {
         err.contains("link 2 (vehicle 2 from vehicle 1) received none of its 42 beacons"),
         "{err}"
     );
+    assert!(err.contains("report.html says so"), "{err}");
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("No verdict"), "{html}");
+    assert!(
+        html.contains("link 2 (vehicle 2 from vehicle 1) received none of its 42 beacons"),
+        "{html}"
+    );
+    assert!(html.contains("never received: no chain"), "{html}");
+    let fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["never_received"], serde_json::json!([2]));
+    for f in ["fit.toml", "summary.json", "stats.csv"] {
+        assert!(
+            !out.join(f).exists(),
+            "{f}: there is no chain to predict from"
+        );
+    }
     let t = traces(&out);
     assert_eq!(t.len(), 4 * 21 * 3);
     for (run, step, link, received) in t {
@@ -318,7 +336,8 @@ fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
     );
 }
 
-/// The commands that analyse or draw a channel refuse an ns-3 one, with what to do; cosim
+/// The commands that analyse or draw a channel refuse an ns-3 one, with what to do (a sweep
+/// too: its region would be of the ideal links that stand in before a fit); cosim
 /// refuses fewer than 4 runs (a half to fit, and at least 2 runs to test).
 #[test]
 fn ns3_scenarios_are_refused_where_there_is_no_chain() {
@@ -335,6 +354,14 @@ fn ns3_scenarios_are_refused_where_there_is_no_chain() {
             "10",
             "--out",
             dir.join("s").to_str().unwrap(),
+        ],
+        vec![
+            "sweep",
+            path,
+            "--set",
+            "vehicles.1.headway=0.5:1.0:2",
+            "--out",
+            dir.join("w").to_str().unwrap(),
         ],
     ] {
         let o = platoon(&args);

@@ -136,6 +136,27 @@ def test_simulate_refuses_bad_arguments():
         platoon.simulate(s, 1)
 
 
+def test_an_ns3_channel_has_no_chain_to_analyse_or_draw():
+    # ns-3 decides the losses inside a co-simulation: analysing or drawing the ideal links that
+    # stand in before a fit would answer for a channel nobody asked about. The CLI refuses it
+    # with the same text.
+    path = str(ROOT / "sumo_scenarios" / "ns3" / "straight.toml")
+    s = platoon.Scenario.load(path)
+    for call in (
+        lambda: platoon.analyze(s),
+        lambda: platoon.predict(s, progress=False),
+        lambda: platoon.simulate(s, 10, progress=False),
+        lambda: platoon.sweep(s, {"vehicles.1.headway": [0.5, 1.0]}, progress=False),
+    ):
+        with pytest.raises(ValueError, match='channels.model = "ns3".*platoon cosim'):
+            call()
+    out = cli("analyze", path)
+    assert out.returncode == 2
+    with pytest.raises(ValueError) as err:
+        platoon.analyze(s)
+    assert str(err.value) in out.stderr
+
+
 def test_sweep_is_platoon_sweep(tmp_path):
     """The grid's figures equal sweep.csv's for the same grid (the CLI's values, read back from
     its CSV, given to the API as arrays): radii and norms exactly, decisions word for word."""

@@ -16,6 +16,9 @@ use std::path::Path;
 /// `runs` Monte-Carlo runs of `s` (its seed) beside the prediction, the first `keep` runs'
 /// trajectories kept, written to `out`.
 pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) -> Result<Summary> {
+    if let Some(replay) = &s.replay {
+        return simulate_trace(s, replay, runs, keep, alpha, out);
+    }
     crate::files::check_runs(s, runs)?;
     check_alpha(alpha)?;
     let keep = keep.min(runs);
@@ -27,7 +30,7 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) 
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     remove_stale(out, &LEADER_FILES);
-    remove_stale(out, &NS3_FILES);
+    remove_stale(out, &FIT_FILES);
     let summary = write_outputs(out, s, &outcome, vec![], None)?;
     let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
     eprintln!(
@@ -37,6 +40,68 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) 
         summary.mean_coverage,
         summary.variance_coverage,
         steps as f64 / seconds / 1e6,
+        out.join("report.html").display()
+    );
+    Ok(summary)
+}
+
+/// `simulate` on a replayed trace (`[channels] model = "trace"`): run `r` takes the trace's
+/// `r`-th piece ([`platoon_scenario::Replay`]). As in a co-simulation, a Gilbert–Elliott chain
+/// per link is fitted to the first half of the runs (`fit.toml`, `fit.json`, `traces.csv` for
+/// the report's channel section), and the runs of the other half are simulated on their
+/// replayed outcomes and tested against the fitted chain's prediction.
+fn simulate_trace(
+    s: &Scenario,
+    replay: &platoon_scenario::Replay,
+    runs: usize,
+    keep: usize,
+    alpha: f64,
+    out: &Path,
+) -> Result<Summary> {
+    check_split(s, runs)?;
+    check_alpha(alpha)?;
+    ensure_dir(out)?;
+    let mut beacons = Vec::with_capacity(runs * (s.steps + 1) * s.vehicles.len());
+    for r in 0..runs as u64 {
+        for k in 0..=s.steps {
+            let l = replay
+                .outcomes(r, k)
+                .expect("validated: every run holds the steps");
+            platoon_cosim::channel::push_beacons(&mut beacons, r, k as u64, &l);
+        }
+    }
+    let which = replay.describe(runs);
+    eprintln!("{}: {which}", s.name);
+    let (fitted, fit) = fit_external(s, &beacons, out, "simulate")?;
+    for line in fit.summary() {
+        eprintln!("{}: {line}", s.name);
+    }
+    let tested = &fit.test_runs;
+    crate::files::check_memory(&fitted, tested.len(), keep, false)?;
+    let keep = keep.min(tested.len());
+    let bar = progress_bar(tested.len(), "simulate");
+    let given = platoon_sim::Given {
+        replay,
+        runs: tested,
+    };
+    let outcome =
+        platoon_experiment::simulate_and_compare_given(&fitted, given, keep, alpha, &|d| {
+            bar.set_position(d as u64)
+        });
+    bar.finish_and_clear();
+    remove_stale(out, &LEADER_FILES);
+    let note = format!(
+        "The losses are replayed: {which}. The chain the prediction is from was fitted to runs {:?} (fit.toml); runs {:?} are simulated on their replayed outcomes and tested.",
+        fit.fit_runs, fit.test_runs
+    );
+    let summary = write_outputs(out, &fitted, &outcome, vec![note], None)?;
+    eprintln!(
+        "{}: {} on the replayed trace — mean coverage {:.4}, variance coverage {:.4}; {} runs tested; wrote {}",
+        s.name,
+        summary.conclusion,
+        summary.mean_coverage,
+        summary.variance_coverage,
+        tested.len(),
         out.join("report.html").display()
     );
     Ok(summary)
@@ -57,6 +122,9 @@ pub fn cosim(
     check_alpha(alpha)?;
     crate::files::check_memory(s, o.runs, keep, true)?;
     ensure_dir(out)?;
+    if let Some(r) = &s.replay {
+        eprintln!("{}: {}", s.name, r.describe(o.runs));
+    }
     let o = EnsembleOptions {
         recording: out.join("cosim.mcap"),
         ..o.clone()
@@ -111,13 +179,14 @@ pub fn cosim(
     // fitted on one half of the runs; the other half is compared with it.
     let fitted = match s.external_channel() {
         false => {
-            remove_stale(out, &NS3_FILES);
+            remove_stale(out, &FIT_FILES);
             None
         }
-        true => Some(ns3_fit(
+        true => Some(fit_external(
             s,
             &platoon_cosim::channel::beacons(&ensemble.results),
             out,
+            "cosim",
         )?),
     };
     let (s_fit, tested);
@@ -215,16 +284,21 @@ pub fn cosim(
     }
 }
 
-/// The losses of an ns-3 ensemble: `traces.csv` (every beacon), the chains fitted on the first
-/// half of the runs (`fit.toml`, `fit.json`), and the scenario with them in place of ns-3,
-/// which the theory predicts from. A link that never delivered is said, by link, after the
-/// trace is written.
-fn ns3_fit(
+/// The losses of an ensemble on ns-3 or a replayed trace: `traces.csv` (every beacon), the
+/// chains fitted on the first half of the runs (`fit.toml`, `fit.json`), and the scenario with
+/// them in place of the external channel, which the theory predicts from (`verb`, the command,
+/// is named in `fit.toml`). A link that never delivered has no chain: `fit.json` and a report
+/// of the channel alone say so, and the error names it.
+fn fit_external(
     s: &Scenario,
     beacons: &[platoon_cosim::channel::Beacon],
     out: &Path,
+    verb: &str,
 ) -> Result<(Scenario, platoon_cosim::channel::ChannelFit)> {
     use platoon_cosim::channel;
+    // The same words whether ns-3 or a replayed trace gave the losses: replaying an ns-3
+    // run's trace gives that run's files byte for byte (docs/ns3.md).
+    let losses = "the losses in traces.csv";
     write_atomic(out, "traces.csv", |w| {
         w.write_all(channel::traces_csv(beacons).as_bytes())
     })?;
@@ -234,20 +308,6 @@ fn ns3_fit(
             s.name,
             out.join("traces.csv").display()
         )
-    })?;
-    let fitted = s.with_channels(&fit.table).with_context(|| {
-        format!(
-            "{}: the fitted chain is not a valid [channels] table",
-            s.name
-        )
-    })?;
-    write_atomic(out, "fit.toml", |w| {
-        writeln!(
-            w,
-            "# Gilbert–Elliott chains fitted by `platoon cosim` to the ns-3 losses of runs {:?}\n# (traces.csv), one per link; include in a scenario as its [channels] table.",
-            fit.fit_runs
-        )?;
-        w.write_all(fit.table.as_bytes())
     })?;
     let bins = |b: &[channel::Bin]| -> Vec<serde_json::Value> {
         b.iter()
@@ -284,7 +344,8 @@ fn ns3_fit(
         serde_json::to_writer_pretty(
             &mut *w,
             &serde_json::json!({
-                "what": "the chains the prediction is from: one Gilbert-Elliott chain per link, fitted by maximum likelihood to the ns-3 losses of fit_runs; the calibrated test is on test_runs",
+                "what": format!("the chains the prediction is from: one Gilbert-Elliott chain per link, fitted by maximum likelihood to {losses}, runs fit_runs; the calibrated test is on test_runs"),
+                "never_received": fit.never,
                 "fit_runs": fit.fit_runs,
                 "test_runs": fit.test_runs,
                 "links": links,
@@ -303,6 +364,33 @@ fn ns3_fit(
             }),
         )?;
         writeln!(w)
+    })?;
+    if let Some(why) = fit.never_sentence() {
+        // No chain, so no prediction: the files of one are not left from an earlier run, and
+        // the report is the channel's alone, saying why.
+        remove_stale(out, &OUTCOME_FILES);
+        remove_stale(out, &["fit.toml"]);
+        platoon_report::write_channel_report(out, &s.name, &why)?;
+        return Err(anyhow::anyhow!(
+            "{}: {why}. {} says so; every beacon is in {}",
+            s.name,
+            out.join("report.html").display(),
+            out.join("traces.csv").display()
+        ));
+    }
+    let fitted = s.with_channels(&fit.table).with_context(|| {
+        format!(
+            "{}: the fitted chain is not a valid [channels] table",
+            s.name
+        )
+    })?;
+    write_atomic(out, "fit.toml", |w| {
+        writeln!(
+            w,
+            "# Gilbert–Elliott chains fitted by `platoon {verb}` to {losses}, runs {:?},\n# one per link; include in a scenario as its [channels] table.",
+            fit.fit_runs
+        )?;
+        w.write_all(fit.table.as_bytes())
     })?;
     Ok((fitted, fit))
 }
@@ -340,7 +428,12 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
     // outcomes, and the other half compared with it, as `platoon cosim` did.
     let fitted = match s.external_channel() {
         false => None,
-        true => Some(ns3_fit(&s, &recording.beacons(s.steps + 1), dir)?),
+        true => Some(fit_external(
+            &s,
+            &recording.beacons(s.steps + 1),
+            dir,
+            "cosim",
+        )?),
     };
     let mut results = recording.completed_runs(s.steps + 1);
     let s = match fitted {
@@ -415,8 +508,19 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
     Ok(summary)
 }
 
-/// The files of an ns-3 co-simulation: its beacons and the chains fitted to them.
-const NS3_FILES: [&str; 3] = ["traces.csv", "fit.toml", "fit.json"];
+/// The files of an ensemble on ns-3 or a replayed trace: its beacons and the chains fitted to
+/// them.
+const FIT_FILES: [&str; 3] = ["traces.csv", "fit.toml", "fit.json"];
+
+/// The files of a prediction compared with runs.
+const OUTCOME_FILES: [&str; 6] = [
+    "stats.csv",
+    "summary.json",
+    "analysis.json",
+    "trajectories.csv",
+    "departures.json",
+    "report.html",
+];
 
 /// The files of a co-simulation whose leader departs from its profile.
 const LEADER_FILES: [&str; 3] = [
@@ -480,24 +584,8 @@ fn write_leader(out: &Path, l: &compare::RealisedLeader) -> Result<()> {
 /// asked; ns-3 when the bridge's Python has no ns-3 (found without importing it: the import
 /// itself takes cppyy 17–19 s, paid once per worker when the runs start).
 fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
-    if runs < 4 {
-        return Err(InputError(format!(
-            "{}: --runs {runs}: channels.model = \"{}\" needs at least 4 runs: one half fits the chain the theory predicts from, and the other, at least 2 runs for a variance, tests it",
-            s.path.display(),
-            if s.ns3.is_some() { "ns3" } else { "trace" }
-        ))
-        .into());
-    }
-    if let Some(r) = &s.replay {
-        if runs > r.runs.len() {
-            return Err(InputError(format!(
-                "{}: channels.file: the trace {} holds {} runs, and --runs {runs} asks for more (run r replays the trace's r-th run)",
-                s.path.display(),
-                r.file.display(),
-                r.runs.len()
-            ))
-            .into());
-        }
+    check_split(s, runs)?;
+    if s.ns3.is_none() {
         return Ok(());
     }
     let found = std::process::Command::new(python)
@@ -514,6 +602,38 @@ fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
             python.display()
         ))
         .into());
+    }
+    Ok(())
+}
+
+/// The runs of an external channel split into a fit half and a test half, and a trace that
+/// holds as many runs as asked.
+fn check_split(s: &Scenario, runs: usize) -> Result<()> {
+    if runs < 4 {
+        return Err(InputError(format!(
+            "{}: --runs {runs}: channels.model = \"{}\" needs at least 4 runs: one half fits the chain the theory predicts from, and the other, at least 2 runs for a variance, tests it",
+            s.path.display(),
+            if s.ns3.is_some() { "ns3" } else { "trace" }
+        ))
+        .into());
+    }
+    if let Some(r) = &s.replay {
+        if runs > r.runs() {
+            return Err(InputError(format!(
+                "{}: channels.file: the trace {} holds {} {}, and --runs {runs} asks for more (run r replays the trace's r-th {})",
+                s.path.display(),
+                r.file.display(),
+                r.runs(),
+                match (r.segmented(), r.runs()) {
+                    (true, 1) => "segment of the scenario's steps",
+                    (true, _) => "segments of the scenario's steps",
+                    (false, 1) => "run",
+                    (false, _) => "runs",
+                },
+                if r.segmented() { "segment" } else { "run" },
+            ))
+            .into());
+        }
     }
     Ok(())
 }

@@ -87,7 +87,8 @@ pub struct LinkFit {
     pub received: u64,
     /// The chain predicted from (two states; one state repeated for a Bernoulli link).
     pub chain: HiddenFit,
-    /// How: `gilbert-elliott`, `bernoulli` (no transition to identify two states) or `ideal`.
+    /// How: `gilbert-elliott`, `bernoulli` (no transition to identify two states), `ideal`,
+    /// or `never` (no beacon received in the fit runs: no chain, see [`ChannelFit::never`]).
     pub how: &'static str,
     /// 95 % intervals of a Gilbert–Elliott fit's `p_good_to_bad`, `p_bad_to_good`,
     /// `loss_good`, `loss_bad` ([`platoon_fit::hidden::intervals`]); `None` where a parameter
@@ -103,6 +104,11 @@ pub struct LinkFit {
 pub struct ChannelFit {
     pub fit_runs: Vec<u64>,
     pub test_runs: Vec<u64>,
+    /// The links that received no beacon in the fit runs: out of radio range. The theory has
+    /// no chain for a link that never delivers (its arrival probability must be above 0), so
+    /// with any, `table` is empty and there is no prediction; the report says why
+    /// ([`ChannelFit::never_sentence`]).
+    pub never: Vec<usize>,
     pub links: Vec<LinkFit>,
     /// The scenario's `[channels]` table of the fitted chains.
     pub table: String,
@@ -223,7 +229,7 @@ impl ChannelFit {
         };
         [
             format!(
-                "The losses came from ns-3. The prediction is from a chain fitted per link to the losses of runs {} (fit.toml, traces.csv); the runs compared with it are the other ones, {}.",
+                "The prediction is from a chain fitted per link to the losses of runs {} (fit.toml, traces.csv); the runs compared with it are the other ones, {}.",
                 range(&self.fit_runs),
                 range(&self.test_runs)
             ),
@@ -233,6 +239,30 @@ impl ChannelFit {
             ),
         ]
     }
+
+    /// Why there is no prediction when links never delivered (`None` when every link did).
+    pub fn never_sentence(&self) -> Option<String> {
+        let what: Vec<String> = self
+            .links
+            .iter()
+            .filter(|l| l.how == "never")
+            .map(|l| {
+                format!(
+                    "link {} (vehicle {} from vehicle {}) received none of its {} beacons in the fit runs",
+                    l.link,
+                    l.link,
+                    l.link - 1,
+                    l.beacons
+                )
+            })
+            .collect();
+        (!what.is_empty()).then(|| {
+            format!(
+                "{}: out of radio range. The theory has no chain for a link that never delivers (its arrival probability must be above 0), so there is no prediction and no verdict",
+                what.join("; ")
+            )
+        })
+    }
 }
 
 /// Why no chain can be fitted.
@@ -240,8 +270,6 @@ impl ChannelFit {
 pub enum ChannelFitError {
     #[error("an ns-3 ensemble needs at least 4 completed runs: one half fits the chain, the other (at least 2 runs for a variance) is tested against it; got {0}")]
     TooFewRuns(usize),
-    #[error("link {link} (vehicle {} from vehicle {}) received none of its {beacons} beacons in the fit runs: it is out of radio range, and the theory has no chain for a link that never delivers (its arrival probability must be above 0)", link, link - 1)]
-    NeverReceived { link: usize, beacons: u64 },
     #[error("link {link}: {why}")]
     Fit { link: usize, why: String },
 }
@@ -285,7 +313,7 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
             converged: true,
         };
         let (chain, how) = if received == 0 {
-            return Err(ChannelFitError::NeverReceived { link, beacons });
+            (chain(1.0, 1.0), "never")
         } else if received == beacons {
             (chain(0.0, 0.0), "ideal")
         } else {
@@ -334,20 +362,35 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
             mean_reception_run: mean(&rl.receptions),
         });
     }
+    let never: Vec<usize> = fitted
+        .iter()
+        .filter(|l| l.how == "never")
+        .map(|l| l.link)
+        .collect();
     let pairs: Vec<(usize, &HiddenFit)> = fitted.iter().map(|l| (l.link, &l.chain)).collect();
-    let table = platoon_fit::channels_table(&pairs, false).expect("two-state fits for links 1..=N");
+    let table = match never.is_empty() {
+        true => platoon_fit::channels_table(&pairs, false).expect("two-state fits for links 1..=N"),
+        false => String::new(),
+    };
     let (per_pair, mean_c, max_c) = adjacent_correlation(&by_run, links);
-    // Held-out runs: the observed bursts the fitted chains are compared with.
+    // Held-out runs: the observed bursts the fitted chains are compared with (a link that never
+    // delivers has one burst as long as the run, and no chain to compare it with).
     let tested: Vec<&[bool]> = test_runs
         .iter()
         .filter_map(|r| by_run.get(r))
-        .flat_map(|v| v[1..].iter().map(Vec::as_slice))
+        .flat_map(|v| {
+            v.iter()
+                .enumerate()
+                .skip(1)
+                .filter(|(i, _)| !never.contains(i))
+                .map(|(_, s)| s.as_slice())
+        })
         .collect();
     let observed = RunLengths::of(&tested).losses;
     let r_max = observed.len().max(20);
     let mut model = vec![0.0; r_max];
     let mut total = 0.0;
-    for l in &fitted {
+    for l in fitted.iter().filter(|l| l.how != "never") {
         let (pmf, rate) = loss_run_pmf(&l.chain, r_max);
         for (m, p) in model.iter_mut().zip(&pmf) {
             *m += rate * p;
@@ -360,6 +403,7 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
     Ok(ChannelFit {
         fit_runs,
         test_runs,
+        never,
         links: fitted,
         table,
         max_adjacent_correlation: max_c,

@@ -26,6 +26,6 @@ impl std::fmt::Display for InputError {
 impl std::error::Error for InputError {}
 pub use outcome::{
     broken_assumptions, check_memory, check_runs, check_sampling, simulate_and_compare,
-    DepartureKind, LinearUntil, Outcome, Prediction, RunError, Summary, SumoDepartures,
-    VehicleSummary, DEFAULT_ALPHA,
+    simulate_and_compare_given, DepartureKind, LinearUntil, Outcome, Prediction, RunError, Summary,
+    SumoDepartures, VehicleSummary, DEFAULT_ALPHA,
 };

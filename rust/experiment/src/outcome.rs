@@ -283,13 +283,29 @@ pub fn simulate_and_compare(
     alpha: f64,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Outcome {
+    beside_prediction(s, alpha, || simulate(s, runs, keep, progress))
+}
+
+/// [`simulate_and_compare`] with the links' outcomes replayed from a trace
+/// ([`platoon_sim::Given`]): `s` is the scenario with the chain fitted to the trace, which the
+/// prediction is from.
+pub fn simulate_and_compare_given(
+    s: &Scenario,
+    given: platoon_sim::Given,
+    keep: usize,
+    alpha: f64,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Outcome {
+    beside_prediction(s, alpha, || {
+        platoon_sim::simulate_given(s, given, keep, progress)
+    })
+}
+
+/// `sim` compared with the prediction of `s`. The prediction and the fourth-moment radii are
+/// single-threaded: they run beside the (parallel) simulation rather than after it.
+fn beside_prediction(s: &Scenario, alpha: f64, sim: impl FnOnce() -> SimResult + Send) -> Outcome {
     let platoon = s.platoon();
-    // The prediction and the fourth-moment radii are single-threaded: run them beside the
-    // (parallel) simulation rather than after it.
-    let (sim, prepared) = rayon::join(
-        || simulate(s, runs, keep, progress),
-        || Prediction::of(s, &platoon).with_alpha(alpha),
-    );
+    let (sim, prepared) = rayon::join(sim, || Prediction::of(s, &platoon).with_alpha(alpha));
     prepared.compare(sim)
 }
 

@@ -50,7 +50,7 @@ impl Analysis {
 /// z = 1, the stationary values within the default budget, string stability.
 #[pyfunction]
 pub fn analyze(py: Python<'_>, scenario: &PyScenario) -> PyResult<Analysis> {
-    let s = scenario.inner.clone();
+    let s = scenario.drawn("analyse")?.clone();
     let json = py
         .detach(move || {
             let (rep, _, _) = platoon_experiment::analysis::report(&s);
@@ -108,7 +108,7 @@ impl Prediction {
 #[pyfunction]
 #[pyo3(signature = (scenario, progress = true))]
 pub fn predict(py: Python<'_>, scenario: &PyScenario, progress: bool) -> PyResult<Prediction> {
-    let s = scenario.inner.clone();
+    let s = scenario.drawn("predict from")?.clone();
     let total = s.steps as u64 + 1;
     let out = crate::progress::run(
         py,

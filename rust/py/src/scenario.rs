@@ -14,6 +14,17 @@ pub struct PyScenario {
     pub(crate) inner: platoon_scenario::Scenario,
 }
 
+impl PyScenario {
+    /// The scenario, for a call that analyses or draws its chain (`verb`); a `ValueError`
+    /// where its losses come from ns-3 or a trace (no chain before a fit).
+    pub(crate) fn drawn(&self, verb: &str) -> PyResult<&platoon_scenario::Scenario> {
+        match self.inner.no_chain_to(verb) {
+            Some(why) => Err(pyo3::exceptions::PyValueError::new_err(why)),
+            None => Ok(&self.inner),
+        }
+    }
+}
+
 #[pymethods]
 impl PyScenario {
     /// Reads and validates a scenario file.

@@ -87,7 +87,7 @@ pub fn simulate(
             "alpha = {alpha}: expected a false-rejection rate strictly between 0 and 1, e.g. 0.05"
         )));
     }
-    let s = scenario.inner.with_seed(seed);
+    let s = scenario.drawn("simulate")?.with_seed(seed);
     let keep = keep.min(runs);
     platoon_experiment::check_runs(&s, runs).map_err(|e| PyValueError::new_err(e.to_string()))?;
     platoon_experiment::check_memory(&s, runs, keep, false)

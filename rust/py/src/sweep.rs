@@ -113,8 +113,8 @@ pub fn sweep(
             values,
         });
     }
-    let base =
-        platoon_scenario::overrides::Overrides::of(&scenario.inner).map_err(scenario_error)?;
+    let base = platoon_scenario::overrides::Overrides::of(scenario.drawn("sweep")?)
+        .map_err(scenario_error)?;
     let grid = Grid::from_axes(&base, list).map_err(|e| scenario_error(e.0))?;
     let total = grid.total as u64;
     let points = crate::progress::run(py, progress, total, "point", |done| {

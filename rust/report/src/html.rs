@@ -492,14 +492,8 @@ fn over_time(
 }
 
 /// Writes `report.html` in `dir` from the output files there.
-pub fn write_report(dir: &Path) -> Result<()> {
-    let summary = read_json(dir, "summary.json")?;
-    let analysis = read_json(dir, "analysis.json")?;
-    let rows = read_stats(dir)?;
-    let realised = read_realised_leader(dir);
-    let n = rows.iter().map(|r| r.vehicle).max().unwrap_or(0);
-    let mut html = String::new();
-    let name = summary["name"].as_str().unwrap_or("scenario");
+/// The page's head and title, with the report's styles.
+fn page_head(html: &mut String, name: &str) -> Result<()> {
     write!(
         html,
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>{t} — predicted vs simulated</title>\
@@ -509,6 +503,35 @@ pub fn write_report(dir: &Path) -> Result<()> {
          <h1>{t}</h1>",
         t = esc(name)
     )?;
+    Ok(())
+}
+
+/// `report.html` of an ensemble whose channel gives the theory no chain (a link that never
+/// delivered): `why` in place of a verdict, and the channel's section from `fit.json`.
+pub fn write_channel_report(dir: &Path, name: &str, why: &str) -> Result<()> {
+    let fit = read_json(dir, "fit.json")?;
+    let mut html = String::new();
+    page_head(&mut html, name)?;
+    write!(
+        html,
+        "<h2 class=\"bad\">No verdict</h2><p class=\"note\">{}.</p>",
+        esc(why)
+    )?;
+    ns3_channel(&mut html, &fit, false)?;
+    html.push_str("</body></html>\n");
+    write_atomic(dir, "report.html", |w| w.write_all(html.as_bytes()))?;
+    Ok(())
+}
+
+pub fn write_report(dir: &Path) -> Result<()> {
+    let summary = read_json(dir, "summary.json")?;
+    let analysis = read_json(dir, "analysis.json")?;
+    let rows = read_stats(dir)?;
+    let realised = read_realised_leader(dir);
+    let n = rows.iter().map(|r| r.vehicle).max().unwrap_or(0);
+    let mut html = String::new();
+    let name = summary["name"].as_str().unwrap_or("scenario");
+    page_head(&mut html, name)?;
     let class = match summary["decision"].as_str() {
         Some("inconclusive") => "unsure",
         _ if summary["confirmed"].as_bool().unwrap_or(false) => "ok",

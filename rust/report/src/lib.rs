@@ -11,4 +11,4 @@ pub mod files;
 pub mod html;
 pub mod sweep;
 
-pub use html::write_report;
+pub use html::{write_channel_report, write_report};

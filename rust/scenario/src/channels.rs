@@ -239,7 +239,7 @@ fn check_fields(
             "interferers",
             "antenna_height_m",
         ],
-        "trace" => &["file"],
+        "trace" => &["file", "segments"],
         other => {
             return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov, distance, ns3 or trace")));
         }
@@ -548,7 +548,7 @@ pub fn check_bernoulli_covariance(m: &DMatrix<f64>, p: &[f64]) -> Result<(), Str
 }
 
 /// Every field of `[channels]` but `model` and `seed`, with its span where given.
-fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usize>>); 25] {
+fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usize>>); 26] {
     [
         ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),
@@ -586,6 +586,7 @@ fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usi
             c.antenna_height_m.as_ref().and_then(span),
         ),
         ("file", c.file.as_ref().and_then(span)),
+        ("segments", c.segments.as_ref().and_then(span)),
         ("from_fit", c.from_fit.as_ref().and_then(span)),
     ]
 }

@@ -90,32 +90,82 @@ pub struct External {
 }
 
 /// `model = "trace"`: a loss trace (`platoon cosim`'s `traces.csv`, or the plain format of
-/// `platoon fit`) replayed, run `r` of the ensemble taking the trace's `r`-th run (by run id,
-/// ascending), step `k` of it the sequence's `k`-th beacon.
+/// `platoon fit`) replayed. Ensemble run `r` takes the trace's `r`-th piece, step `k` of the
+/// run that piece's `k`-th beacon. A piece is a whole trace run (by run id, ascending), or
+/// with `segments = true` (the default for a trace of one run, such as one long field
+/// measurement) a segment of `steps + 1` consecutive beacons, cut from each trace run in turn.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Replay {
     pub file: std::path::PathBuf,
-    /// The trace's run ids, ascending: ensemble run `r` replays `runs[r]`.
-    pub runs: Vec<u64>,
+    /// Ensemble run `r` replays `pieces[r]`.
+    pub pieces: Vec<Piece>,
     links: usize,
     steps: usize,
-    /// `[(run index · steps + step) · links + link - 1]`.
+    /// `[(piece · steps + step) · links + link - 1]`.
     received: Vec<u8>,
     rssi_dbm: Vec<f64>,
     distance_m: Vec<f64>,
 }
 
+/// What of the trace one ensemble run replays: trace run `run`, from its beacon `first`
+/// (0 unless the trace is cut into segments).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Piece {
+    pub run: u64,
+    pub first: usize,
+}
+
 impl Replay {
-    /// The trace's run id that ensemble run `run` replays.
-    pub fn trace_run(&self, run: u64) -> Option<u64> {
-        self.runs.get(run as usize).copied()
+    /// The number of ensemble runs the trace can give.
+    pub fn runs(&self) -> usize {
+        self.pieces.len()
+    }
+
+    /// Whether the runs replay segments of the trace's runs rather than whole runs.
+    pub fn segmented(&self) -> bool {
+        self.pieces.iter().any(|p| p.first > 0)
+    }
+
+    /// What `runs` ensemble runs replay, in a sentence: "runs 0..=9 replay runs 0..=9 of
+    /// the trace F" or "... replay beacons 0..=400, 401..=801, ... of trace run 0 of F".
+    pub fn describe(&self, runs: usize) -> String {
+        let k = self.steps;
+        let used = &self.pieces[..runs.min(self.pieces.len())];
+        let what = if self.segmented() {
+            let one =
+                |p: &Piece| format!("{}..={} of trace run {}", p.first, p.first + k - 1, p.run);
+            match used {
+                [a] => format!("beacons {}", one(a)),
+                [a, b] => format!("beacons {} and {}", one(a), one(b)),
+                [a, .., z] => format!("beacons {}, then the next {}, …, to {}", one(a), k, one(z)),
+                [] => "nothing".into(),
+            }
+        } else {
+            let ids: Vec<u64> = used.iter().map(|p| p.run).collect();
+            match ids.as_slice() {
+                [a] => format!("trace run {a}"),
+                [a, .., z] if (z - a) as usize + 1 == ids.len() => format!("trace runs {a}..={z}"),
+                _ => format!("trace runs {ids:?}"),
+            }
+        };
+        format!(
+            "runs 0..={} replay {what} of {}, one for each run, in order",
+            runs.saturating_sub(1),
+            self.file.display()
+        )
+    }
+
+    /// Whether ensemble run `run`'s follower `link` (1-based) received its beacon of `step`.
+    /// Panics beyond the trace, which validation rules out for the scenario's steps.
+    pub fn received(&self, run: usize, step: usize, link: usize) -> bool {
+        self.received[(run * self.steps + step) * self.links + link - 1] != 0
     }
 
     /// The outcomes of ensemble run `run` at `step`, as the bridge's channel would report them
     /// (index 0, the leader, received with NaN values); `None` beyond the trace.
     pub fn outcomes(&self, run: u64, step: usize) -> Option<platoon_wire::LinkOutcomes> {
         let r = run as usize;
-        if r >= self.runs.len() || step >= self.steps {
+        if r >= self.pieces.len() || step >= self.steps {
             return None;
         }
         let at = (r * self.steps + step) * self.links;
@@ -135,8 +185,8 @@ impl Replay {
 
 /// The trace of `model = "trace"`, read and checked against the platoon: links `1..=N` in
 /// every run, each from step 0 (where the trace has steps) over at least the scenario's
-/// `steps + 1` beacons. Errors name `channels.file`, and the trace's own line where there is
-/// one.
+/// `steps + 1` beacons, or with `segments`, cut into pieces of that many. Errors name
+/// `channels.file` (or `channels.segments`), and the trace's own line where there is one.
 pub(crate) fn validate_replay(
     src: &Source,
     c: &RawChannels,
@@ -166,13 +216,14 @@ pub(crate) fn validate_replay(
     }
     let mut runs: Vec<u64> = trace.sequences.keys().map(|(r, _)| *r).collect();
     runs.dedup();
+    let segments = match &c.segments {
+        Some(s) => *s.get_ref(),
+        None => runs.len() == 1,
+    };
     let k = steps + 1;
-    let (mut received, mut rssi_dbm, mut distance_m) = (
-        Vec::with_capacity(runs.len() * k * n),
-        Vec::with_capacity(runs.len() * k * n),
-        Vec::with_capacity(runs.len() * k * n),
-    );
+    let mut pieces = Vec::new();
     let mut per: Vec<(&Vec<bool>, &Vec<(f64, f64)>)> = Vec::with_capacity(n);
+    let mut sources = Vec::with_capacity(runs.len());
     for &run in &runs {
         per.clear();
         for link in 1..=n {
@@ -183,17 +234,47 @@ pub(crate) fn validate_replay(
                 return Err(err(format!("run {run} of the trace has no beacons of link {link}: each run replayed needs every link 1..={n}")));
             };
             if let Some(&first) = trace.first_step.get(&(run, link)) {
-                if first != 0 {
-                    return Err(err(format!("run {run}, link {link} of the trace starts at step {first}: a replayed run starts at step 0")));
+                if first != 0 && !segments {
+                    return Err(err(format!("run {run}, link {link} of the trace starts at step {first}: a replayed run starts at step 0 (or set channels.segments = true to cut the trace into segments of {k} beacons)")));
                 }
             }
-            if seq.len() < k {
+            if seq.len() < k && !segments {
                 return Err(err(format!("run {run}, link {link} of the trace has {} beacons; the scenario's {steps} steps need {k} (steps 0..={steps})", seq.len())));
             }
             per.push((seq, m));
         }
-        for step in 0..k {
-            for (seq, m) in &per {
+        // With segments, the links of a run cut together: as many as the shortest link holds.
+        let len = per.iter().map(|(seq, _)| seq.len()).min().unwrap_or(0);
+        let count = if segments { len / k } else { 1 };
+        pieces.extend((0..count).map(|j| Piece { run, first: j * k }));
+        sources.push(per.clone());
+    }
+    if pieces.is_empty() {
+        let sp = c.segments.as_ref().and_then(span).or(fsp.clone());
+        return Err(src.error(
+            sp,
+            if c.segments.is_some() {
+                "channels.segments"
+            } else {
+                "channels.file"
+            },
+            format!(
+                "no run of the trace holds a segment of {k} beacons (the scenario's {steps} steps)"
+            ),
+        ));
+    }
+    let total = pieces.len() * k * n;
+    let (mut received, mut rssi_dbm, mut distance_m) = (
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+    );
+    for p in &pieces {
+        let per = &sources[runs
+            .binary_search(&p.run)
+            .expect("a piece's run is the trace's")];
+        for step in p.first..p.first + k {
+            for (seq, m) in per {
                 received.push(u8::from(seq[step]));
                 rssi_dbm.push(m[step].0);
                 distance_m.push(m[step].1);
@@ -202,7 +283,7 @@ pub(crate) fn validate_replay(
     }
     Ok(Replay {
         file: path,
-        runs,
+        pieces,
         links: n,
         steps: k,
         received,

@@ -24,7 +24,7 @@ pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
 pub use error::ScenarioError;
 pub use expect::{Expect, CONCLUSIONS, VERDICTS};
-pub use external::{External, Replay};
+pub use external::{External, Piece, Replay};
 use leader::validate_leader;
 pub use leader::{Leader, Segment};
 pub use overrides::{OverrideError, Overrides};
@@ -397,7 +397,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         None => seed,
     };
     let ns3 = external.ns3;
-    if (ns3.is_some() || external.replay.is_some()) && raw.sumo.is_none() {
+    if ns3.is_some() && raw.sumo.is_none() {
         let model = raw
             .channels
             .as_ref()
@@ -405,7 +405,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         return Err(src.error(
             model.and_then(span),
             "channels.model",
-            "model = \"ns3\" and \"trace\" run in a co-simulation: they need a [sumo] table",
+            "model = \"ns3\" runs in a co-simulation: it needs a [sumo] table (a trace, model = \"trace\", is replayed by `simulate` too)",
         ));
     }
     let ps = channel.declared().mean;
@@ -475,6 +475,25 @@ impl Scenario {
     /// replayed trace), so that the theory's chain is fitted after the runs.
     pub fn external_channel(&self) -> bool {
         self.ns3.is_some() || self.replay.is_some()
+    }
+
+    /// Why a command that analyses or draws the scenario's chain (`verb`: "analyse",
+    /// "sweep", ...) cannot run on it: its losses come from ns-3 or a trace, and no chain
+    /// exists before one is fitted. `None` when the chain is the scenario's own.
+    pub fn no_chain_to(&self, verb: &str) -> Option<String> {
+        let (model, from) = match (&self.ns3, &self.replay) {
+            (Some(_), _) => ("ns3", "from ns-3 inside a co-simulation"),
+            (None, Some(_)) => (
+                "trace",
+                "from a replayed trace, in `simulate` or a co-simulation",
+            ),
+            (None, None) => return None,
+        };
+        Some(format!(
+            "{}: channels.model = \"{model}\": the losses come {from}, so there is no chain to {verb} before one runs. Run `platoon cosim {}` (or `platoon simulate` on a trace: it fits a chain per link on half the runs and tests the theory on the others, and writes fit.toml), or put a fitted [channels] table (`platoon fit traces.csv --out DIR`, then channels.from_fit = \"DIR/fit.toml\") in the scenario",
+            self.path.display(),
+            self.path.display()
+        ))
     }
 
     /// `[platoon] start`, checked: a cruise start needs every loop to have a cruise

@@ -192,8 +192,10 @@ pub struct RawChannels {
     pub beacon_bytes: Option<Spanned<i64>>,
     pub interferers: Option<Spanned<i64>>,
     pub antenna_height_m: Option<Spanned<f64>>,
-    // trace: the loss trace replayed
+    // trace: the loss trace replayed, and how the runs take it (a trace run each, or
+    // segments of `steps + 1` beacons)
     pub file: Option<Spanned<String>>,
+    pub segments: Option<Spanned<bool>>,
     /// The `[channels]` table of another file (a fit's `fit.toml`), in place of this one.
     pub from_fit: Option<Spanned<String>>,
 }

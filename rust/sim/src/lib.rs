@@ -111,6 +111,15 @@ impl Custom {
     }
 }
 
+/// Link outcomes given instead of drawn, from a replayed loss trace (`[channels] model =
+/// "trace"`): simulated run `j` takes the outcomes of the trace's ensemble run `runs[j]`
+/// ([`platoon_scenario::Replay::received`]).
+#[derive(Clone, Copy)]
+pub struct Given<'a> {
+    pub replay: &'a platoon_scenario::Replay,
+    pub runs: &'a [u64],
+}
+
 /// What a batch needs from the scenario.
 struct Setup<'a> {
     scenario: &'a Scenario,
@@ -120,6 +129,7 @@ struct Setup<'a> {
     groups: check::GroupSums,
     /// Every follower's `x_i(0)` where the platoon starts away from rest.
     initial: Option<Vec<DVector<f64>>>,
+    given: Option<Given<'a>>,
 }
 
 /// What one batch gives back: per-point moments, kept rows, the group sums of its runs.
@@ -161,8 +171,9 @@ fn batch_avx2(s: &Setup, first: u64, lanes: usize, keep: u64) -> BatchOut {
 
 /// One vehicle of the block form, one step, for the `M` lanes from `off`: the channel draw,
 /// `ζ_i(k)`, the runtime controller and the plant, fused so that the lanes' values stay in
-/// registers. `y_pred` holds `y_{i-1}(k)`, `y_last` `y_i(k-1)`; writes `y_i(k)` to `own`
-/// and `ζ`, `θ` and the command to `out`.
+/// registers. `y_pred` holds `y_{i-1}(k)`, `y_last` `y_i(k-1)`; `given`, where the outcomes
+/// are replayed, every lane's `θ_i(k)` in place of the draw. Writes `y_i(k)` to `own` and
+/// `ζ`, `θ` and the command to `out`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn blocks_at<const M: usize>(
@@ -172,6 +183,7 @@ fn blocks_at<const M: usize>(
     plant: &mut BlockBank,
     sampler: &mut ChannelSampler,
     ls: &LinkStep,
+    given: Option<&[f64]>,
     off: usize,
     y_pred: &[f64],
     y_last: &[f64],
@@ -186,7 +198,10 @@ fn blocks_at<const M: usize>(
     for k in 0..M {
         gaps[k] = platoon_control::gap(yp[k], y_own[k], min_gap);
     }
-    let theta = sampler.draw_at::<M>(ls, off, &gaps);
+    let theta: [f64; M] = match given {
+        Some(t) => t[r.clone()].try_into().unwrap(),
+        None => sampler.draw_at::<M>(ls, off, &gaps),
+    };
     let mut zeta = [0.0; M];
     for k in 0..M {
         zeta[k] = platoon_control::tracking_error(h, yp[k], y_own[k], yl[k]);
@@ -251,6 +266,7 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
         cmd: vec![0.0; lanes],
     };
     let mut leader_now = vec![0.0; lanes];
+    let mut given = setup.given.map(|g| (g, vec![0.0; lanes]));
     let mut out = Vec::with_capacity(steps * n);
     let mut sums = setup.groups.for_batch(first_run as usize, lanes);
     let mut rows = Vec::new();
@@ -258,6 +274,16 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
         leader_now.fill(setup.y0[k]);
         for i in 0..n {
             let ls = sampler.link_step(k as u64, i);
+            let given_theta = match &mut given {
+                Some((g, theta)) => {
+                    for (l, t) in theta.iter_mut().enumerate() {
+                        let run = g.runs[first_run as usize + l] as usize;
+                        *t = f64::from(u8::from(g.replay.received(run, k, i + 1)));
+                    }
+                    Some(&theta[..])
+                }
+                None => None,
+            };
             let (before, rest) = pos.split_at_mut(i * lanes);
             let own = &mut rest[..lanes];
             let y_pred = if i == 0 {
@@ -282,6 +308,7 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
                             plant,
                             &mut sampler,
                             &ls,
+                            given_theta,
                             off,
                             y_pred,
                             y_last,
@@ -298,6 +325,7 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
                             plant,
                             &mut sampler,
                             &ls,
+                            given_theta,
                             l,
                             y_pred,
                             y_last,
@@ -312,7 +340,10 @@ fn batch_lanes(setup: &Setup, first_run: u64, lanes: usize, keep: u64) -> BatchO
                     c.position(own);
                     for l in 0..lanes {
                         let gap = platoon_control::gap(y_pred[l], own[l], min_gap);
-                        vo.theta[l] = sampler.draw_at::<1>(&ls, l, &[gap])[0];
+                        vo.theta[l] = match given_theta {
+                            Some(t) => t[l],
+                            None => sampler.draw_at::<1>(&ls, l, &[gap])[0],
+                        };
                     }
                     c.step(y_pred, &vo.theta, &mut vo.zeta, &mut vo.cmd);
                 }
@@ -346,6 +377,32 @@ pub fn simulate(
     keep: usize,
     progress: &(dyn Fn(usize) + Sync),
 ) -> SimResult {
+    simulate_runs(scenario, runs, keep, progress, None)
+}
+
+/// [`simulate`] with the links' outcomes given: `given.runs.len()` runs, run `j` on the
+/// outcomes of the trace's run `given.runs[j]`, and each kept row named by that run. The
+/// scenario's channel is not drawn.
+pub fn simulate_given(
+    scenario: &Scenario,
+    given: Given,
+    keep: usize,
+    progress: &(dyn Fn(usize) + Sync),
+) -> SimResult {
+    let mut r = simulate_runs(scenario, given.runs.len(), keep, progress, Some(given));
+    for row in &mut r.trajectories {
+        row.run = given.runs[row.run as usize];
+    }
+    r
+}
+
+fn simulate_runs(
+    scenario: &Scenario,
+    runs: usize,
+    keep: usize,
+    progress: &(dyn Fn(usize) + Sync),
+    given: Option<Given>,
+) -> SimResult {
     let n = scenario.vehicles.len();
     let y0 = scenario.leader_trajectory();
     let steps = y0.len();
@@ -361,9 +418,14 @@ pub fn simulate(
     let setup = Setup {
         scenario,
         y0,
-        model: scenario.channel.clone(),
+        // Given outcomes draw nothing: ideal links keep the sampler idle.
+        model: match given {
+            Some(_) => platoon_channel::ChannelModel::Independent { p: vec![1.0; n] },
+            None => scenario.channel.clone(),
+        },
         groups: groups.layout(),
         initial,
+        given,
     };
     let batches = runs.div_ceil(LANES);
     let mut total = vec![Moments::default(); steps * n];

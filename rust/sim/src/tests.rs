@@ -255,6 +255,7 @@ fn vector_kernel_equals_portable_kernel() {
             model: s.channel.clone(),
             groups: crate::check::GroupSums::new(300, s.vehicles.len() * (s.steps + 1)),
             initial: None,
+            given: None,
         };
         let lanes = 2 * W + 5;
         let (a, ra, ga) = batch(&setup, 77, lanes, 80);

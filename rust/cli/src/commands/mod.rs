@@ -37,7 +37,7 @@ pub fn run(cli: Cli) -> Result<()> {
             out,
         } => fit::run(&trace, pooled, states, confidence, out.as_deref()),
         Command::Simulate { run } => simulate::run(
-            &load_drawn(&run.scenario, "simulate")?,
+            &load_replayable(&run.scenario)?,
             run.runs,
             run.seed,
             run.keep_trajectories,
@@ -185,20 +185,22 @@ pub(crate) fn load(path: &Path) -> Result<Scenario> {
 /// [`load`] for the commands whose channel is a model they draw or analyse: a scenario whose
 /// losses come from ns-3 has no chain before a co-simulation fits one, and is refused as bad
 /// input, with what to do.
-pub(crate) fn load_drawn(path: &Path, verb: &str) -> Result<Scenario> {
+/// [`load_drawn`] for `simulate`, which also replays a trace (`model = "trace"`).
+pub(crate) fn load_replayable(path: &Path) -> Result<Scenario> {
     let s = load(path)?;
-    if s.external_channel() {
-        let (model, from) = if s.ns3.is_some() {
-            ("ns3", "from ns-3 inside a co-simulation")
-        } else {
-            ("trace", "from a replayed trace, in a co-simulation")
-        };
-        return Err(crate::InputError(format!(
-            "{}: channels.model = \"{model}\": the losses come {from}, so there is no chain to {verb} before one runs. Run `platoon cosim {}` (it fits a chain per link on half the runs and tests the theory on the others, and writes fit.toml), or put a fitted [channels] table (`platoon fit traces.csv --out DIR`, DIR/fit.toml) in the scenario",
-            path.display(),
-            path.display()
-        ))
-        .into());
+    match s.replay.is_some() {
+        true => Ok(s),
+        false => drawn(s, "simulate"),
     }
-    Ok(s)
+}
+
+pub(crate) fn load_drawn(path: &Path, verb: &str) -> Result<Scenario> {
+    drawn(load(path)?, verb)
+}
+
+fn drawn(s: Scenario, verb: &str) -> Result<Scenario> {
+    match s.no_chain_to(verb) {
+        Some(why) => Err(crate::InputError(why).into()),
+        None => Ok(s),
+    }
 }

@@ -50,6 +50,11 @@ pub fn run(
 ) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
     let (base, base_scenario) = Overrides::load(scenario)?;
+    // The grid's verdicts are the chain's: with ns-3 or a trace there is none before a fit
+    // (an ensemble at every point would fit its own, but the region would still be of none).
+    if let Some(why) = base_scenario.no_chain_to("sweep") {
+        return Err(InputError(why).into());
+    }
     let bad = |e: SweepError| InputError(e.0);
     let grid = Grid::new(&base, sets).map_err(bad)?;
     let (axes, total) = (&grid.axes, grid.total);

@@ -159,16 +159,39 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
             _ => "none".into(),
         }
     };
-    write!(
+    let never: Vec<String> = fit["never_received"]
+        .as_array()
+        .map(|a| a.iter().map(|l| l.to_string()).collect())
+        .unwrap_or_default();
+    if !never.is_empty() {
+        write!(
+            html,
+            "<h2>The channel the chains are fitted to</h2><p>Every beacon's outcome is in <code>traces.csv</code>, from ns-3 or a replayed trace (the scenario's <code>channels.model</code>). Runs {} were to fit a Gilbert–Elliott chain per link, \
+             and runs {} to test the prediction from it; link {} delivered nothing in the fit runs, so no chain was fitted (<code>fit.json</code>).</p>",
+                    runs(&fit["fit_runs"]),
+            runs(&fit["test_runs"]),
+            never.join(", "),
+        )?;
+    } else {
+        write!(
         html,
-        "<h2>The channel: ns-3 802.11p</h2><p>Every beacon came from ns-3 (<code>traces.csv</code>). The prediction above is from a \
+        "<h2>The channel the chains are fitted to</h2><p>Every beacon's outcome is in <code>traces.csv</code>, from ns-3 or a replayed trace (the scenario's <code>channels.model</code>). The prediction above is from a \
          Gilbert–Elliott chain per link fitted by maximum likelihood to the losses of runs {} (<code>fit.toml</code>, <code>fit.json</code>); \
          the runs compared with it, and tested, are the others: {}. The halves are disjoint, so the test does not see the runs the chain was fitted to.</p>",
         runs(&fit["fit_runs"]),
         runs(&fit["test_runs"]),
     )?;
+    }
     html.push_str("<table><tr><th>link</th><th>received (fit runs)</th><th>model</th><th>p_good_to_bad</th><th>p_bad_to_good</th><th>loss_good</th><th>loss_bad</th><th>mean loss burst (observed)</th></tr>");
     for l in fit["links"].as_array().cloned().unwrap_or_default() {
+        if l["model"] == "never" {
+            write!(
+                html,
+                "<tr><td>{}</td><td>{} / {} (0)</td><td>never received: no chain</td><td>—</td><td>—</td><td>—</td><td>—</td><td>—</td></tr>",
+                l["link"], l["received"], l["beacons"],
+            )?;
+            continue;
+        }
         let t = &l["transition"];
         write!(
             html,
@@ -200,19 +223,20 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
             })
             .unwrap_or_default()
     };
-    let by_distance = chart(
-        "loss rate against the antenna distance (every run, every link)",
-        "distance to the predecessor [m]",
-        "loss rate",
-        &[(
-            "ns-3",
-            RGBColor(31, 119, 180),
-            rate(&fit["loss_by_distance_m"]),
-        )],
-        None,
-        false,
-        &[],
-    )?;
+    let distance = rate(&fit["loss_by_distance_m"]);
+    let by_distance = if distance.is_empty() {
+        "<p>The trace gives no antenna distances (no <code>distance_m</code> column), so the loss rate is not drawn against the gap.</p>".to_string()
+    } else {
+        chart(
+            "loss rate against the antenna distance (every run, every link)",
+            "distance to the predecessor [m]",
+            "loss rate",
+            &[("observed", RGBColor(31, 119, 180), distance)],
+            None,
+            false,
+            &[],
+        )?
+    };
     let by_step = rate(&fit["loss_by_step"]);
     let observed: Vec<f64> = fit["loss_runs"]["observed"]
         .as_array()
