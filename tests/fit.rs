@@ -355,6 +355,44 @@ fn simulate_replays_a_trace_as_the_runs_that_drew_it() {
     let summary = std::fs::read_to_string(dir.join("by-run/summary.json")).unwrap();
     assert!(summary.contains("The losses are replayed"), "{summary}");
 
+    // Tested against a calibration (the chains by-run fitted, its fit.toml): no run is fitted,
+    // every one is tested, and the prediction is the same, bit for bit, as from the fit.
+    let calibrated = replay(
+        "calibrated.toml",
+        "trace.csv",
+        "calibration = \"by-run/fit.toml\"\n",
+        steps,
+    );
+    ok(&sim(&calibrated, "40", &dir.join("calibrated")));
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("calibrated/fit.json")).unwrap())
+            .unwrap();
+    assert_eq!(fit["fit_runs"], serde_json::json!([]));
+    assert_eq!(
+        fit["test_runs"],
+        serde_json::json!((0..40).collect::<Vec<_>>())
+    );
+    assert!(fit["calibration"]
+        .as_str()
+        .unwrap()
+        .ends_with("by-run/fit.toml"));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("calibrated/trajectories.csv")).unwrap(),
+        drawn,
+        "every run is tested, on the outcomes it drew"
+    );
+    // step,vehicle,predicted_mean,predicted_variance,...
+    let predicted = |d: &str| -> Vec<String> {
+        std::fs::read_to_string(dir.join(d).join("stats.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').take(4).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(predicted("calibrated"), predicted("by-run"));
+    let html = std::fs::read_to_string(dir.join("calibrated/report.html")).unwrap();
+    assert!(html.contains("The prediction above is from the chains of the calibration"));
+
     // One long run, cut into segments (the default for a trace of one run).
     let segments = replay("segments.toml", "long.csv", "", steps);
     let err = ok(&sim(&segments, "40", &dir.join("segments")));
@@ -416,6 +454,33 @@ fn simulate_replays_a_trace_as_the_runs_that_drew_it() {
         sim(&whole, "40", &dir.join("r2")),
         "holds 1 run, and --runs 40 asks for more",
         "r2",
+    );
+    let missing = replay(
+        "missing.toml",
+        "trace.csv",
+        "calibration = \"nowhere/fit.toml\"\n",
+        steps,
+    );
+    refused(
+        sim(&missing, "40", &dir.join("r4")),
+        "field `channels.calibration`: cannot read",
+        "r4",
+    );
+    std::fs::write(
+        dir.join("distance.toml"),
+        "[channels]\nmodel = \"distance\"\n",
+    )
+    .unwrap();
+    let not_a_fit = replay(
+        "not-a-fit.toml",
+        "trace.csv",
+        "calibration = \"distance.toml\"\n",
+        steps,
+    );
+    refused(
+        sim(&not_a_fit, "40", &dir.join("r5")),
+        "the calibration is a distance channel",
+        "r5",
     );
     let too_long = replay("too-long.toml", "long.csv", "segments = true\n", 9000);
     refused(

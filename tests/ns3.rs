@@ -304,6 +304,33 @@ fn ns3_results_do_not_depend_on_the_batch_or_the_worker_count() {
         ],
         "the replay",
     );
+    // ns-3 again, on another seed, tested against the chains fitted above
+    // (`channels.calibration`): no run fitted, both runs tested.
+    let calibrated = scene(
+        &own,
+        "calibrated",
+        40,
+        None,
+        &format!(
+            "[channels]\nmodel = \"ns3\"\ntx_power_dbm = 20.0\nseed = 6\ncalibration = \"{}\"",
+            dirs[0].join("fit.toml").display()
+        ),
+    );
+    let tested = dir.join("calibrated");
+    run_ok(
+        "cosim",
+        calibrated.to_str().unwrap(),
+        &tested,
+        &["--runs", "2"],
+    );
+    let fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tested.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["fit_runs"], serde_json::json!([]));
+    assert_eq!(fit["test_runs"], serde_json::json!([0, 1]));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tested.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["runs"], 2, "every run is tested");
+    assert_eq!(traces(&tested).len(), 2 * 41 * 3);
     // More runs than the trace holds: bad input, before any run.
     let o = run_scene(
         "cosim",

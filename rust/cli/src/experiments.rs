@@ -302,7 +302,12 @@ fn fit_external(
     write_atomic(out, "traces.csv", |w| {
         w.write_all(channel::traces_csv(beacons).as_bytes())
     })?;
-    let fit = channel::fit(beacons, s.vehicles.len()).map_err(|e| {
+    let calibrated = s.calibrated();
+    let fit = match &calibrated {
+        None => channel::fit(beacons, s.vehicles.len()),
+        Some((_, chains)) => channel::fit_calibrated(beacons, s.vehicles.len(), chains),
+    }
+    .map_err(|e| {
         anyhow::anyhow!(
             "{}: {e}; every beacon is in {}",
             s.name,
@@ -344,7 +349,11 @@ fn fit_external(
         serde_json::to_writer_pretty(
             &mut *w,
             &serde_json::json!({
-                "what": format!("the chains the prediction is from: one Gilbert-Elliott chain per link, fitted by maximum likelihood to {losses}, runs fit_runs; the calibrated test is on test_runs"),
+                "what": match &s.calibration {
+                    None => format!("the chains the prediction is from: one Gilbert-Elliott chain per link, fitted by maximum likelihood to {losses}, runs fit_runs; the calibrated test is on test_runs"),
+                    Some(_) => format!("the chains the prediction is from: those of the calibration, an earlier ensemble's fit; the calibrated test is on every run here, test_runs, whose losses are {losses}"),
+                },
+                "calibration": s.calibration.as_ref().map(|c| c.file.display().to_string()),
                 "never_received": fit.never,
                 "fit_runs": fit.fit_runs,
                 "test_runs": fit.test_runs,
@@ -377,6 +386,18 @@ fn fit_external(
             out.join("report.html").display(),
             out.join("traces.csv").display()
         ));
+    }
+    if let Some((fitted, _)) = calibrated {
+        let cal = s.calibration.as_ref().expect("calibrated");
+        write_atomic(out, "fit.toml", |w| {
+            writeln!(
+                w,
+                "# The calibration's chains (channels.calibration = {}), which every run here is tested against.",
+                cal.file.display()
+            )?;
+            w.write_all(cal.table.as_bytes())
+        })?;
+        return Ok((fitted, fit));
     }
     let fitted = s.with_channels(&fit.table).with_context(|| {
         format!(
@@ -609,7 +630,14 @@ fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result<()> {
 /// The runs of an external channel split into a fit half and a test half, and a trace that
 /// holds as many runs as asked.
 fn check_split(s: &Scenario, runs: usize) -> Result<()> {
-    if runs < 4 {
+    if s.calibration.is_some() && runs < 2 {
+        return Err(InputError(format!(
+            "{}: --runs {runs}: an ensemble tested against channels.calibration needs at least 2 runs, for a variance",
+            s.path.display()
+        ))
+        .into());
+    }
+    if s.calibration.is_none() && runs < 4 {
         return Err(InputError(format!(
             "{}: --runs {runs}: channels.model = \"{}\" needs at least 4 runs: one half fits the chain the theory predicts from, and the other, at least 2 runs for a variance, tests it",
             s.path.display(),

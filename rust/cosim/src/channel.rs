@@ -270,20 +270,48 @@ impl ChannelFit {
 pub enum ChannelFitError {
     #[error("an ns-3 ensemble needs at least 4 completed runs: one half fits the chain, the other (at least 2 runs for a variance) is tested against it; got {0}")]
     TooFewRuns(usize),
+    #[error("an ensemble tested against a calibration needs at least 2 completed runs for a variance; got {0}")]
+    TooFewTested(usize),
     #[error("link {link}: {why}")]
     Fit { link: usize, why: String },
 }
 
 /// The chains of the `links` links fitted on the first half of the runs of `all` (by run id).
 pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> {
+    fit_with(all, links, None)
+}
+
+/// A link's chain given, not fitted: its transition matrix and its loss probability per state.
+pub type GivenChain = (Vec<Vec<f64>>, Vec<f64>);
+
+/// [`fit`] with the chains given by a calibration (`channels.calibration`: an earlier
+/// ensemble's fit): no run is fitted, and every run of `all` is tested against them; the
+/// report's figures of the channel are those of all the runs.
+pub fn fit_calibrated(
+    all: &[Beacon],
+    links: usize,
+    chains: &[GivenChain],
+) -> Result<ChannelFit, ChannelFitError> {
+    fit_with(all, links, Some(chains))
+}
+
+fn fit_with(
+    all: &[Beacon],
+    links: usize,
+    calibration: Option<&[GivenChain]>,
+) -> Result<ChannelFit, ChannelFitError> {
     let mut runs: Vec<u64> = all.iter().map(|b| b.run).collect();
     runs.sort_unstable();
     runs.dedup();
-    if runs.len() < 4 {
-        return Err(ChannelFitError::TooFewRuns(runs.len()));
-    }
-    let half = runs.len().div_ceil(2);
-    let (fit_runs, test_runs) = (runs[..half].to_vec(), runs[half..].to_vec());
+    let (fit_runs, test_runs) = match calibration {
+        Some(_) if runs.len() < 2 => return Err(ChannelFitError::TooFewTested(runs.len())),
+        Some(_) => (Vec::new(), runs.clone()),
+        None if runs.len() < 4 => return Err(ChannelFitError::TooFewRuns(runs.len())),
+        None => {
+            let half = runs.len().div_ceil(2);
+            (runs[..half].to_vec(), runs[half..].to_vec())
+        }
+    };
     // seqs[link][run index] = outcomes in step order (true: received).
     let mut by_run: std::collections::BTreeMap<u64, Vec<Vec<bool>>> = Default::default();
     for b in all {
@@ -294,7 +322,13 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
     }
     let mut fitted = Vec::with_capacity(links);
     for link in 1..=links {
-        let seqs: Vec<&[bool]> = fit_runs
+        // The runs the chain is fitted to, or with a calibration the tested ones, which the
+        // counts are then of.
+        let counted = match calibration {
+            Some(_) => &test_runs,
+            None => &fit_runs,
+        };
+        let seqs: Vec<&[bool]> = counted
             .iter()
             .filter_map(|r| by_run.get(r).map(|v| v[link].as_slice()))
             .collect();
@@ -312,7 +346,17 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
             iterations: 0,
             converged: true,
         };
-        let (chain, how) = if received == 0 {
+        let (chain, how) = if let Some(given) = calibration {
+            let (transition, loss) = given[link - 1].clone();
+            (
+                HiddenFit {
+                    transition,
+                    loss,
+                    ..chain(0.0, 0.0)
+                },
+                "calibration",
+            )
+        } else if received == 0 {
             (chain(1.0, 1.0), "never")
         } else if received == beacons {
             (chain(0.0, 0.0), "ideal")
@@ -368,7 +412,7 @@ pub fn fit(all: &[Beacon], links: usize) -> Result<ChannelFit, ChannelFitError> 
         .map(|l| l.link)
         .collect();
     let pairs: Vec<(usize, &HiddenFit)> = fitted.iter().map(|l| (l.link, &l.chain)).collect();
-    let table = match never.is_empty() {
+    let table = match never.is_empty() && calibration.is_none() {
         true => platoon_fit::channels_table(&pairs, false).expect("two-state fits for links 1..=N"),
         false => String::new(),
     };

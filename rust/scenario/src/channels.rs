@@ -2,7 +2,7 @@
 //! the checks each model's parameters need.
 
 use super::*;
-use crate::external::{validate_ns3, validate_replay, External};
+use crate::external::{read_calibration, validate_ns3, validate_replay, External};
 
 /// Values of a per-link parameter: one for all links or one per link, each in `[lo, hi]`.
 pub(crate) fn per_link(
@@ -177,6 +177,7 @@ pub(crate) fn validate_channels(
                 External {
                     ns3: Some(ns3),
                     replay: None,
+                    calibration: read_calibration(src, c, dir)?,
                 },
             ));
         }
@@ -191,6 +192,7 @@ pub(crate) fn validate_channels(
                 External {
                     ns3: None,
                     replay: Some(std::sync::Arc::new(replay)),
+                    calibration: read_calibration(src, c, dir)?,
                 },
             ));
         }
@@ -238,8 +240,9 @@ fn check_fields(
             "beacon_bytes",
             "interferers",
             "antenna_height_m",
+            "calibration",
         ],
-        "trace" => &["file", "segments"],
+        "trace" => &["file", "segments", "calibration"],
         other => {
             return Err(src.error(model_span, "channels.model", format!("unknown channel model \"{other}\"; expected independent, common-shock, covariance, gilbert-elliott, markov, distance, ns3 or trace")));
         }
@@ -548,7 +551,7 @@ pub fn check_bernoulli_covariance(m: &DMatrix<f64>, p: &[f64]) -> Result<(), Str
 }
 
 /// Every field of `[channels]` but `model` and `seed`, with its span where given.
-fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usize>>); 26] {
+fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usize>>); 27] {
     [
         ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),
@@ -587,6 +590,7 @@ fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usi
         ),
         ("file", c.file.as_ref().and_then(span)),
         ("segments", c.segments.as_ref().and_then(span)),
+        ("calibration", c.calibration.as_ref().and_then(span)),
         ("from_fit", c.from_fit.as_ref().and_then(span)),
     ]
 }

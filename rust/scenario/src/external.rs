@@ -87,6 +87,46 @@ pub(crate) fn validate_ns3(
 pub struct External {
     pub ns3: Option<Ns3Channel>,
     pub replay: Option<std::sync::Arc<Replay>>,
+    pub calibration: Option<Calibration>,
+}
+
+/// `channels.calibration = "calib/fit.toml"`: the chains of an earlier ensemble on the same
+/// kind of channel (its `fit.toml`, or any file with a `[channels]` table of an independent,
+/// Gilbert–Elliott or Markov model), which the theory predicts from for every run, instead of
+/// a chain fitted on half of them. Checked against the platoon when the scenario is read
+/// ([`crate::Scenario::calibrated`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    pub file: std::path::PathBuf,
+    /// The file's text: its `[channels]` table.
+    pub table: String,
+    /// Where the scenario names it, for errors.
+    pub(crate) span: Option<std::ops::Range<usize>>,
+}
+
+/// `channels.calibration`, read (relative to the scenario); its table is checked once the
+/// scenario is built.
+pub(crate) fn read_calibration(
+    src: &Source,
+    c: &RawChannels,
+    dir: &std::path::Path,
+) -> Result<Option<Calibration>, ScenarioError> {
+    let Some(f) = &c.calibration else {
+        return Ok(None);
+    };
+    let file = dir.join(f.get_ref());
+    let table = std::fs::read_to_string(&file).map_err(|e| {
+        src.error(
+            span(f),
+            "channels.calibration",
+            format!("cannot read {}: {e}", file.display()),
+        )
+    })?;
+    Ok(Some(Calibration {
+        file,
+        table,
+        span: span(f),
+    }))
 }
 
 /// `model = "trace"`: a loss trace (`platoon cosim`'s `traces.csv`, or the plain format of

@@ -24,7 +24,7 @@ pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
 pub use error::ScenarioError;
 pub use expect::{Expect, CONCLUSIONS, VERDICTS};
-pub use external::{External, Piece, Replay};
+pub use external::{Calibration, External, Piece, Replay};
 use leader::validate_leader;
 pub use leader::{Leader, Segment};
 pub use overrides::{OverrideError, Overrides};
@@ -76,6 +76,8 @@ pub struct Scenario {
     /// `[channels] model = "trace"`: a loss trace the controller replays, run by run; as for
     /// ns-3, `channel` holds ideal links until a fitted chain replaces it.
     pub replay: Option<std::sync::Arc<Replay>>,
+    /// `channels.calibration`: with ns-3 or a trace, the chains every run is tested against.
+    pub calibration: Option<std::sync::Arc<Calibration>>,
 }
 
 /// `[platoon] start`: how the platoon is formed at `k = 0`.
@@ -460,6 +462,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         start: Start::Rest,
         ns3,
         replay: external.replay,
+        calibration: None,
     }
     .with_start(
         src,
@@ -467,7 +470,8 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         raw.sumo
             .as_ref()
             .and_then(|s| span(&s.get_ref().depart_pos)),
-    )
+    )?
+    .with_calibration(src, external.calibration)
 }
 
 impl Scenario {
@@ -475,6 +479,61 @@ impl Scenario {
     /// replayed trace), so that the theory's chain is fitted after the runs.
     pub fn external_channel(&self) -> bool {
         self.ns3.is_some() || self.replay.is_some()
+    }
+
+    /// `channels.calibration` checked: its table must be a valid `[channels]` table of an
+    /// independent, Gilbert–Elliott or Markov model for this platoon.
+    fn with_calibration(
+        mut self,
+        src: &Source,
+        cal: Option<Calibration>,
+    ) -> Result<Self, ScenarioError> {
+        let Some(cal) = cal else { return Ok(self) };
+        let err = |m: String| src.error(cal.span.clone(), "channels.calibration", m);
+        let calibrated = self
+            .with_channels(&cal.table)
+            .map_err(|e| err(format!("{}: {e}", cal.file.display())))?;
+        if !matches!(
+            calibrated.channel,
+            ChannelModel::Independent { .. } | ChannelModel::Markov { .. }
+        ) {
+            return Err(err(format!(
+                "{}: the calibration is a {} channel; expected the chains of a fit (independent, gilbert-elliott or markov)",
+                cal.file.display(),
+                calibrated.channel.name()
+            )));
+        }
+        self.calibration = Some(std::sync::Arc::new(cal));
+        Ok(self)
+    }
+
+    /// The scenario with the calibration's chains in place of the external channel, and
+    /// each link's chain (`transition`, `loss` per state) as the fit's report draws it; `None`
+    /// without `channels.calibration`.
+    pub fn calibrated(&self) -> Option<(Scenario, Vec<(Vec<Vec<f64>>, Vec<f64>)>)> {
+        let cal = self.calibration.as_ref()?;
+        let s = self
+            .with_channels(&cal.table)
+            .expect("checked when the scenario was read");
+        let n = self.vehicles.len();
+        let chains = match &s.channel {
+            ChannelModel::Independent { p } => {
+                p.iter().map(|p| (vec![vec![1.0]], vec![1.0 - p])).collect()
+            }
+            ChannelModel::Markov { links, .. } => (0..n)
+                .map(|i| {
+                    let t = links.chain_of(i).transition();
+                    (
+                        (0..t.nrows())
+                            .map(|r| t.row(r).iter().copied().collect())
+                            .collect(),
+                        links.arrival[i].iter().map(|a| 1.0 - a).collect(),
+                    )
+                })
+                .collect(),
+            _ => unreachable!("checked when the scenario was read"),
+        };
+        Some((s, chains))
     }
 
     /// Why a command that analyses or draws the scenario's chain (`verb`: "analyse",

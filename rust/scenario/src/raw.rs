@@ -196,6 +196,9 @@ pub struct RawChannels {
     // segments of `steps + 1` beacons)
     pub file: Option<Spanned<String>>,
     pub segments: Option<Spanned<bool>>,
+    // ns3 and trace: the chains of an earlier ensemble (its fit.toml), which every run is then
+    // tested against instead of a fit on half the runs
+    pub calibration: Option<Spanned<String>>,
     /// The `[channels]` table of another file (a fit's `fit.toml`), in place of this one.
     pub from_fit: Option<Spanned<String>>,
 }

@@ -163,7 +163,15 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
         .as_array()
         .map(|a| a.iter().map(|l| l.to_string()).collect())
         .unwrap_or_default();
-    if !never.is_empty() {
+    if let Some(cal) = fit["calibration"].as_str() {
+        write!(
+            html,
+            "<h2>The channel the chains are tested on</h2><p>Every beacon's outcome is in <code>traces.csv</code>, from ns-3 or a replayed trace (the scenario's <code>channels.model</code>). \
+             The prediction above is from the chains of the calibration, <code>{}</code> (an earlier ensemble's fit, copied to <code>fit.toml</code>); no run here was fitted, and every one is tested: {}.</p>",
+            esc(cal),
+            runs(&fit["test_runs"]),
+        )?;
+    } else if !never.is_empty() {
         write!(
             html,
             "<h2>The channel the chains are fitted to</h2><p>Every beacon's outcome is in <code>traces.csv</code>, from ns-3 or a replayed trace (the scenario's <code>channels.model</code>). Runs {} were to fit a Gilbert–Elliott chain per link, \
@@ -182,7 +190,17 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
         runs(&fit["test_runs"]),
     )?;
     }
-    html.push_str("<table><tr><th>link</th><th>received (fit runs)</th><th>model</th><th>p_good_to_bad</th><th>p_bad_to_good</th><th>loss_good</th><th>loss_bad</th><th>mean loss burst (observed)</th></tr>");
+    write!(
+        html,
+        "<table><tr><th>link</th><th>received ({} runs)</th><th>model</th><th>p_good_to_bad</th><th>p_bad_to_good</th><th>loss_good</th><th>loss_bad</th><th>mean loss burst (observed)</th></tr>",
+        if fit["calibration"].is_string() { "tested" } else { "fit" }
+    )?;
+    // A value a chain does not have (a one-state, Bernoulli calibration): a dash.
+    let cell = |v: &Value, digits: usize, sci: bool| match v.as_f64() {
+        Some(x) if sci => format!("{x:.digits$e}"),
+        Some(x) => format!("{x:.digits$}"),
+        None => "—".to_string(),
+    };
     for l in fit["links"].as_array().cloned().unwrap_or_default() {
         if l["model"] == "never" {
             write!(
@@ -195,16 +213,16 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
         let t = &l["transition"];
         write!(
             html,
-            "<tr><td>{}</td><td>{} / {} ({:.4})</td><td>{}</td><td>{:.3e}</td><td>{:.3e}</td><td>{:.4}</td><td>{:.4}</td><td>{:.2}</td></tr>",
+            "<tr><td>{}</td><td>{} / {} ({:.4})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td></tr>",
             l["link"],
             l["received"],
             l["beacons"],
             num(&l["received"]) / num(&l["beacons"]),
             esc(l["model"].as_str().unwrap_or("")),
-            num(&t[0][1]),
-            num(&t[1][0]),
-            num(&l["loss"][0]),
-            num(&l["loss"][1]),
+            cell(&t[0][1], 3, true),
+            cell(&t[1][0], 3, true),
+            cell(&l["loss"][0], 4, false),
+            cell(&l["loss"][1], 4, false),
             num(&l["observed_mean_loss_run"]),
         )?;
     }
