@@ -14,6 +14,7 @@ mod faults;
 mod fit;
 mod foxglove;
 mod fuzz;
+mod golden;
 mod isolation;
 mod markov;
 mod ns3;
