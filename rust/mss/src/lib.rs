@@ -12,12 +12,16 @@
 //! * [`stationary`]: Corollary 1, block by block.
 //! * [`moments`]: the Lemma 2 recursions.
 //! * [`dense`]: the same results from the dense Kronecker formulas, for checking.
+//! * [`lookahead`]: beyond the paper, look-ahead topologies (a vehicle hears several ahead of
+//!   it, each link lossy on its own): the model, its per-vehicle conditions and a dense
+//!   reference (docs/lookahead.md).
 //! * [`markov`]: beyond the paper, bursty links driven by Markov chains: the platoon as a
 //!   Markov jump linear system, with the same results, exactly.
 
 pub mod blocks;
 pub mod conditions;
 pub mod dense;
+pub mod lookahead;
 pub mod markov;
 pub mod moments;
 pub mod platoon;
