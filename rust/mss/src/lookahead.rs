@@ -31,6 +31,8 @@
 //! block-triangular argument: the pair blocks are dominated by their diagonal ones, as the
 //! property tests check against [`Dense`]).
 
+pub mod plexe;
+
 use crate::spectral::{spectral_radius, NoConvergence};
 use nalgebra::{DMatrix, DVector, RowDVector};
 
@@ -112,6 +114,8 @@ pub enum LookAheadError {
         got: (usize, usize),
         want: (usize, usize),
     },
+    #[error("the outcomes' covariance is not symmetric positive semidefinite (least eigenvalue {least:e})")]
+    NotCovariance { least: f64 },
     #[error("{what}: {got} entries for {links} links")]
     Links {
         what: &'static str,
@@ -187,6 +191,12 @@ impl LookAheadPlatoon {
                 links,
             });
         }
+        // A covariance: symmetric and positive semidefinite, to the round-off of its entries.
+        let scale = cov.amax().max(f64::MIN_POSITIVE);
+        let least = nalgebra::SymmetricEigen::new(cov.clone()).eigenvalues.min();
+        if (&cov - cov.transpose()).amax() > 1e-12 * scale || least < -1e-12 * scale {
+            return Err(LookAheadError::NotCovariance { least });
+        }
         Ok(Self {
             leader_signals,
             vehicles,
@@ -231,11 +241,146 @@ impl LookAheadPlatoon {
     }
 }
 
+/// The matrix of `X ↦ Σ_t w_t M_t X M_t'` on symmetric matrices, in the coordinates of the
+/// upper triangle (as [`crate::spectral::second_moment_operator_sym`], of which this is the
+/// sum over several congruences).
+fn congruences_sym(terms: &[(f64, DMatrix<f64>)]) -> DMatrix<f64> {
+    let n = terms[0].1.nrows();
+    let m = n * (n + 1) / 2;
+    let mut table = vec![usize::MAX; n * n];
+    let mut k = 0;
+    for r in 0..n {
+        for s in r..n {
+            table[r * n + s] = k;
+            k += 1;
+        }
+    }
+    let mut op = DMatrix::zeros(m, m);
+    let mut col = 0;
+    for r in 0..n {
+        for s in r..n {
+            for u in 0..n {
+                for v in u..n {
+                    let mut val = 0.0;
+                    for (w, mt) in terms {
+                        val += w * mt[(u, r)] * mt[(v, s)];
+                        if r != s {
+                            val += w * mt[(u, s)] * mt[(v, r)];
+                        }
+                    }
+                    op[(table[u * n + v], col)] = val;
+                }
+            }
+            col += 1;
+        }
+    }
+    op
+}
+
 /// Per follower: `ρ(α_i)` and the radius of its second-moment operator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Radii {
     pub mean: f64,
     pub second_moment: f64,
+}
+
+impl LookAheadPlatoon {
+    /// The radius of follower `i`'s second-moment operator, on symmetric matrices (of size
+    /// `n(n+1)/2`, the same radius by Krein–Rutman: module docs of [`crate::spectral`]). The
+    /// links' terms `Σ_{ℓm} [Σ_Θ]_{ℓm} F_ℓ X F_m'` are written as congruences through the
+    /// eigen-decomposition of the vehicle's outcome covariance `Q_i = V Λ V'`:
+    /// `Σ_r G_r X G_r'`, `G_r = √λ_r Σ_ℓ V_ℓr F_ℓ`, `F_ℓ = B_ℓ C_ℓ`.
+    pub fn second_moment_radius(&self, i: usize) -> Result<f64, NoConvergence> {
+        let v = &self.vehicles[i];
+        let ids: Vec<usize> = self.links_of(i).collect();
+        let f: Vec<DMatrix<f64>> = v.links.iter().map(|l| &l.b * &l.c).collect();
+        let q = DMatrix::from_fn(ids.len(), ids.len(), |a, b| self.cov[(ids[a], ids[b])]);
+        let mut terms = vec![(1.0, self.alpha(i))];
+        if !ids.is_empty() {
+            let eig = nalgebra::SymmetricEigen::new(q);
+            for (r, lambda) in eig.eigenvalues.iter().enumerate() {
+                if *lambda > 0.0 {
+                    let mut g = DMatrix::zeros(v.n_x(), v.n_x());
+                    for (l, fl) in f.iter().enumerate() {
+                        g += eig.eigenvectors[(l, r)] * fl;
+                    }
+                    terms.push((*lambda, g));
+                }
+            }
+        }
+        radius(&congruences_sym(&terms))
+    }
+}
+
+/// `ρ(m)`, block by block. The look-ahead loops are cascades (a held signal's memory feeds
+/// the controller and not back), whose operators have exactly repeated eigenvalues (every held
+/// component of a link decays at `1 − p`), on which the Schur iteration can stall. A
+/// permutation that makes `m` block triangular is an exact similarity, and the spectrum is the
+/// union of the diagonal blocks' spectra: the blocks are the strongly connected components of
+/// the graph with an edge `j → i` wherever `m_ij ≠ 0`.
+fn radius(m: &DMatrix<f64>) -> Result<f64, NoConvergence> {
+    let mut worst = 0.0f64;
+    for block in components(m) {
+        let sub = DMatrix::from_fn(block.len(), block.len(), |r, c| m[(block[r], block[c])]);
+        worst = worst.max(spectral_radius(&sub)?);
+    }
+    Ok(worst)
+}
+
+/// The strongly connected components of `m`'s nonzero pattern (Tarjan's algorithm, without
+/// recursion).
+fn components(m: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let n = m.nrows();
+    let succ: Vec<Vec<usize>> = (0..n)
+        .map(|j| (0..n).filter(|&i| m[(i, j)] != 0.0).collect())
+        .collect();
+    let (mut index, mut low) = (vec![usize::MAX; n], vec![0; n]);
+    let (mut on_stack, mut stack, mut out) = (vec![false; n], Vec::new(), Vec::new());
+    let mut next = 0;
+    for root in 0..n {
+        if index[root] != usize::MAX {
+            continue;
+        }
+        // (node, position in its successor list)
+        let mut work = vec![(root, 0usize)];
+        index[root] = next;
+        low[root] = next;
+        next += 1;
+        stack.push(root);
+        on_stack[root] = true;
+        while let Some(&mut (v, ref mut at)) = work.last_mut() {
+            if let Some(&w) = succ[v].get(*at) {
+                *at += 1;
+                if index[w] == usize::MAX {
+                    index[w] = next;
+                    low[w] = next;
+                    next += 1;
+                    stack.push(w);
+                    on_stack[w] = true;
+                    work.push((w, 0));
+                } else if on_stack[w] {
+                    low[v] = low[v].min(index[w]);
+                }
+            } else {
+                work.pop();
+                if let Some(&(u, _)) = work.last() {
+                    low[u] = low[u].min(low[v]);
+                }
+                if low[v] == index[v] {
+                    let mut comp = Vec::new();
+                    while let Some(w) = stack.pop() {
+                        on_stack[w] = false;
+                        comp.push(w);
+                        if w == v {
+                            break;
+                        }
+                    }
+                    out.push(comp);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The per-vehicle conditions (the analogue of Theorem 2): the platoon's mean converges iff
@@ -244,8 +389,8 @@ pub fn conditions(platoon: &LookAheadPlatoon) -> Result<Vec<Radii>, NoConvergenc
     (0..platoon.vehicles.len())
         .map(|i| {
             Ok(Radii {
-                mean: spectral_radius(&platoon.alpha(i))?,
-                second_moment: spectral_radius(&platoon.second_moment_operator(i))?,
+                mean: radius(&platoon.alpha(i))?,
+                second_moment: platoon.second_moment_radius(i)?,
             })
         })
         .collect()
@@ -345,8 +490,8 @@ impl Dense {
             }
         }
         Ok(Radii {
-            mean: spectral_radius(&self.m_bar)?,
-            second_moment: spectral_radius(&op)?,
+            mean: radius(&self.m_bar)?,
+            second_moment: radius(&op)?,
         })
     }
 

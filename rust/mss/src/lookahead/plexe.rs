@@ -1,0 +1,252 @@
+//! Plexe's controllers as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
+//! linear where nothing saturates, discretised as SUMO steps it (docs/research/plexe-cc.md,
+//! pinned by `bridge/tests/test_plexe_cc.py`): in one step of `dt`,
+//!
+//! ```text
+//! u(k)   = the control law at step k          (stored: a beacon of step k+1 carries it)
+//! a(k+1) = α u(k) + (1 − α) a(k),   α = dt / (τ + dt)      (FirstOrderLagModel)
+//! v(k+1) = v(k) + dt a(k+1)
+//! y(k+1) = y(k) + dt v(k+1)                                  (Euler, SUMO's default)
+//! ```
+//!
+//! A follower's signals are `s = [y, v, u(k−1)]`: what SUMO's `ccsa` gives after a step, and
+//! so what a beacon carries; the leader's `s_0` likewise. The radar (the gap and the
+//! predecessor's speed) is on board and lossless. A lost beacon is held (Plexe's default): the
+//! values of the last one received, a memory per beaconed signal. Positions are in the paper's
+//! frame (NOTES.md item 5), shifted by each vehicle's standstill spacing (lengths, SUMO's
+//! `minGap`, and the controller's standstill distance), so that the spacing errors read
+//! `y_{i−1} − y_i` for CACC's constant spacing and `y_{i−1} − y_i − h v_i` for PLOEG's time
+//! headway.
+
+use super::{Link, LookAheadVehicle};
+use nalgebra::{DMatrix, RowDVector};
+
+/// The signals a CC vehicle sends: `[y, v, u]`, `u` the command of the step before.
+pub const SIGNALS: usize = 3;
+
+/// CACC (Rajamani's, Plexe's `ccac = 2`), Plexe's defaults: `C1 = 0.5`, `ξ = 1`, `ωn = 0.2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cacc {
+    pub c1: f64,
+    pub xi: f64,
+    pub omega_n: f64,
+}
+
+impl Default for Cacc {
+    fn default() -> Self {
+        Self {
+            c1: 0.5,
+            xi: 1.0,
+            omega_n: 0.2,
+        }
+    }
+}
+
+impl Cacc {
+    /// `α1 … α5` as `MSCFModel_CC` computes them from `C1`, `ξ`, `ωn`.
+    pub fn gains(&self) -> [f64; 5] {
+        let (c1, xi, wn) = (self.c1, self.xi, self.omega_n);
+        let root = (xi * xi - 1.0).sqrt();
+        [
+            1.0 - c1,
+            c1,
+            -(2.0 * xi - c1 * (xi + root)) * wn,
+            -(xi + root) * wn * c1,
+            -wn * wn,
+        ]
+    }
+}
+
+/// PLOEG (Plexe's `ccac = 4`), Plexe's defaults: `h = 0.5 s`, `kp = 0.2`, `kd = 0.7`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ploeg {
+    pub h: f64,
+    pub kp: f64,
+    pub kd: f64,
+}
+
+impl Default for Ploeg {
+    fn default() -> Self {
+        Self {
+            h: 0.5,
+            kp: 0.2,
+            kd: 0.7,
+        }
+    }
+}
+
+/// The plant and engine rows shared by every preset: the state starts `[y, v, a, u]`, and
+/// `e` is how a command `u(k)` enters them.
+struct Plant {
+    dt: f64,
+    alpha: f64,
+}
+
+impl Plant {
+    fn new(dt: f64, tau: f64) -> Self {
+        Self {
+            dt,
+            alpha: dt / (tau + dt),
+        }
+    }
+
+    /// `x(k+1)`'s first four rows without the command: `[y + dt v + dt²(1−α) a, v + dt(1−α) a,
+    /// (1−α) a, 0]`, into `a` (n × n).
+    fn homogeneous(&self, a: &mut DMatrix<f64>) {
+        let (dt, k) = (self.dt, 1.0 - self.alpha);
+        a[(0, 0)] = 1.0;
+        a[(0, 1)] = dt;
+        a[(0, 2)] = dt * dt * k;
+        a[(1, 1)] = 1.0;
+        a[(1, 2)] = dt * k;
+        a[(2, 2)] = k;
+    }
+
+    /// How the command enters `[y, v, a, u]` at the next step.
+    fn e(&self) -> [f64; 4] {
+        let (dt, al) = (self.dt, self.alpha);
+        [dt * dt * al, dt * al, al, 1.0]
+    }
+}
+
+/// Adds `e ⊗ row` (the command's coefficients `row`) to rows 0..4 of `m`.
+fn command(m: &mut DMatrix<f64>, e: &[f64; 4], row: &[f64]) {
+    for (r, er) in e.iter().enumerate() {
+        for (c, x) in row.iter().enumerate() {
+            m[(r, c)] += er * x;
+        }
+    }
+}
+
+/// The signals `[y, v, u]` of a state that starts `[y, v, a, u]`.
+fn signal_rows(n: usize) -> DMatrix<f64> {
+    let mut s = DMatrix::zeros(SIGNALS, n);
+    s[(0, 0)] = 1.0;
+    s[(1, 1)] = 1.0;
+    s[(2, 3)] = 1.0;
+    s
+}
+
+/// CACC follower `i` (1-based) at step `dt` with engine lag `tau`: it uses its predecessor's
+/// and the leader's beaconed speed and command (held when lost) and the radar's gap. The first
+/// follower's predecessor is the leader: one beacon, one link. State `[y, v, a, u, held v_p,
+/// held u_p(, held v_0, held u_0)]`; `ζ = y_{i−1} − y_i`, the spacing error.
+pub fn cacc(c: &Cacc, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
+    let [a1, a2, a3, a4, a5] = c.gains();
+    let plant = Plant::new(dt, tau);
+    let e = plant.e();
+    let first = i == 1;
+    let n = if first { 6 } else { 8 };
+    let mut a = DMatrix::zeros(n, n);
+    plant.homogeneous(&mut a);
+    // u = α1 û_p + α2 û_0 + α3 (v − v̂_p) + α4 (v − v̂_0) + α5 (spacing − gap), with
+    // gap − spacing = y_{i−1} − y_i; the held values are the memories, and what a received
+    // beacon adds to them enters through the links.
+    let mut row = vec![0.0; n];
+    row[0] = a5;
+    row[1] = a3 + a4;
+    let mut g = DMatrix::zeros(n, SIGNALS);
+    command(&mut g, &e, &[-a5, 0.0, 0.0]);
+    let mut links = Vec::new();
+    let mut link = |sender: usize, memory: usize, du: [f64; 2]| {
+        // v_ℓ = [v_snd − held v, u_snd − held u]; the memories take a received beacon.
+        let mut b = DMatrix::zeros(n, 2);
+        command(&mut b, &e, &du);
+        b[(memory, 0)] = 1.0;
+        b[(memory + 1, 1)] = 1.0;
+        let mut cm = DMatrix::zeros(2, n);
+        cm[(0, memory)] = -1.0;
+        cm[(1, memory + 1)] = -1.0;
+        let mut d = DMatrix::zeros(2, SIGNALS);
+        d[(0, 1)] = 1.0;
+        d[(1, 2)] = 1.0;
+        links.push(Link {
+            sender,
+            b,
+            c: cm,
+            d,
+        });
+    };
+    if first {
+        row[4] = -(a3 + a4);
+        row[5] = a1 + a2;
+        link(0, 4, [-(a3 + a4), a1 + a2]);
+    } else {
+        row[4] = -a3;
+        row[5] = a1;
+        row[6] = -a4;
+        row[7] = a2;
+        link(i - 1, 4, [-a3, a1]);
+        link(0, 6, [-a4, a2]);
+    }
+    for m in 4..n {
+        a[(m, m)] = 1.0;
+    }
+    command(&mut a, &e, &row);
+    let mut c_zeta = RowDVector::zeros(n);
+    c_zeta[0] = -1.0;
+    let mut d_zeta = RowDVector::zeros(SIGNALS);
+    d_zeta[0] = 1.0;
+    LookAheadVehicle {
+        a,
+        g,
+        links,
+        s: signal_rows(n),
+        c_zeta,
+        d_zeta,
+    }
+}
+
+/// PLOEG follower `i` (1-based): it integrates its command,
+/// `u(k) = u(k−1) + dt/h (−u(k−1) + kp (gap − 2 − h v) + kd (v_p − v − h a) + û_p)`, with the
+/// gap and the predecessor's speed `v_p` from the radar and only the predecessor's command
+/// beaconed (held when lost). State `[y, v, a, u, held u_p]`; `ζ = y_{i−1} − y_i − h v_i`, the
+/// time-headway spacing error.
+pub fn ploeg(p: &Ploeg, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
+    let plant = Plant::new(dt, tau);
+    let e = plant.e();
+    let n = 5;
+    let w = dt / p.h;
+    let mut a = DMatrix::zeros(n, n);
+    plant.homogeneous(&mut a);
+    a[(4, 4)] = 1.0;
+    // u = u_prev + w (−u_prev + kp (y_p − y − h v) + kd (v_p − v − h a) + û_p).
+    let row = [
+        -w * p.kp,
+        -w * (p.kp * p.h + p.kd),
+        -w * p.kd * p.h,
+        1.0 - w,
+        w,
+    ];
+    command(&mut a, &e, &row);
+    let mut g = DMatrix::zeros(n, SIGNALS);
+    command(&mut g, &e, &[w * p.kp, w * p.kd, 0.0]);
+    let mut b = DMatrix::zeros(n, 1);
+    command(&mut b, &e, &[w]);
+    b[(4, 0)] = 1.0;
+    let mut cm = DMatrix::zeros(1, n);
+    cm[(0, 4)] = -1.0;
+    let mut d = DMatrix::zeros(1, SIGNALS);
+    d[(0, 2)] = 1.0;
+    let mut c_zeta = RowDVector::zeros(n);
+    c_zeta[0] = -1.0;
+    c_zeta[1] = -p.h;
+    let mut d_zeta = RowDVector::zeros(SIGNALS);
+    d_zeta[0] = 1.0;
+    LookAheadVehicle {
+        a,
+        g,
+        links: vec![Link {
+            sender: i - 1,
+            b,
+            c: cm,
+            d,
+        }],
+        s: signal_rows(n),
+        c_zeta,
+        d_zeta,
+    }
+}
+
+#[cfg(test)]
+mod tests;
