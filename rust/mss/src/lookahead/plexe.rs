@@ -1,4 +1,4 @@
-//! Plexe's controllers as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
+//! Plexe's controllers (CACC, PLOEG, FLATBED) as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
 //! linear where nothing saturates, discretised as SUMO steps it (docs/research/plexe-cc.md,
 //! pinned by `bridge/tests/test_plexe_cc.py`): in one step of `dt`,
 //!
@@ -71,6 +71,29 @@ impl Default for Ploeg {
             h: 0.5,
             kp: 0.2,
             kd: 0.7,
+        }
+    }
+}
+
+/// FLATBED (Plexe's `ccac = 6`), Plexe's defaults: `ka = 2.4`, `kv = 0.6`, `kp = 12`,
+/// `h = 4 s`, `d = 5 m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flatbed {
+    pub ka: f64,
+    pub kv: f64,
+    pub kp: f64,
+    pub h: f64,
+    pub d: f64,
+}
+
+impl Default for Flatbed {
+    fn default() -> Self {
+        Self {
+            ka: 2.4,
+            kv: 0.6,
+            kp: 12.0,
+            h: 4.0,
+            d: 5.0,
         }
     }
 }
@@ -183,6 +206,69 @@ pub fn cacc(c: &Cacc, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
         a[(m, m)] = 1.0;
     }
     command(&mut a, &e, &row);
+    let mut c_zeta = RowDVector::zeros(n);
+    c_zeta[0] = -1.0;
+    let mut d_zeta = RowDVector::zeros(SIGNALS);
+    d_zeta[0] = 1.0;
+    LookAheadVehicle {
+        a,
+        g,
+        links,
+        s: signal_rows(n),
+        c_zeta,
+        d_zeta,
+    }
+}
+
+/// FLATBED follower `i` (1-based):
+/// `u(k) = −ka a + kv (v̂_p − v) + kp (gap − d − h (v − v̂_0))`, with its own acceleration and
+/// the gap on board, and the predecessor's and the leader's speeds beaconed (held when lost);
+/// the first follower's are one beacon, the leader's. State `[y, v, a, u, held v_p(, held
+/// v_0)]`; `ζ = y_{i−1} − y_i`, the spacing error at equal speeds (`d` is in the shift).
+pub fn flatbed(f: &Flatbed, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
+    let plant = Plant::new(dt, tau);
+    let e = plant.e();
+    let first = i == 1;
+    let n = if first { 5 } else { 6 };
+    let mut a = DMatrix::zeros(n, n);
+    plant.homogeneous(&mut a);
+    for m in 4..n {
+        a[(m, m)] = 1.0;
+    }
+    // u = −ka a − (kv + kp h) v − kp y + kp y_p + kv v̂_p + kp h v̂_0.
+    let mut row = vec![0.0; n];
+    row[0] = -f.kp;
+    row[1] = -(f.kv + f.kp * f.h);
+    row[2] = -f.ka;
+    let mut links = Vec::new();
+    // v_ℓ = v_snd − held v: the command's gain on it, and the memory takes it when received.
+    let mut link = |sender: usize, memory: usize, gain: f64| {
+        let mut b = DMatrix::zeros(n, 1);
+        command(&mut b, &e, &[gain]);
+        b[(memory, 0)] = 1.0;
+        let mut cm = DMatrix::zeros(1, n);
+        cm[(0, memory)] = -1.0;
+        let mut d = DMatrix::zeros(1, SIGNALS);
+        d[(0, 1)] = 1.0;
+        links.push(Link {
+            sender,
+            b,
+            c: cm,
+            d,
+        });
+    };
+    if first {
+        row[4] = f.kv + f.kp * f.h;
+        link(0, 4, f.kv + f.kp * f.h);
+    } else {
+        row[4] = f.kv;
+        row[5] = f.kp * f.h;
+        link(i - 1, 4, f.kv);
+        link(0, 5, f.kp * f.h);
+    }
+    command(&mut a, &e, &row);
+    let mut g = DMatrix::zeros(n, SIGNALS);
+    command(&mut g, &e, &[f.kp, 0.0, 0.0]);
     let mut c_zeta = RowDVector::zeros(n);
     c_zeta[0] = -1.0;
     let mut d_zeta = RowDVector::zeros(SIGNALS);

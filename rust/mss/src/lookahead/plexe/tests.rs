@@ -40,22 +40,31 @@ impl Car {
 enum Kind {
     Cacc,
     Ploeg,
+    Flatbed,
 }
 
-/// CACC, CACC, PLOEG, CACC behind a leader that speeds up and brakes, every beacon received
-/// with probability 0.7: the presets' state spaces, stepped as any look-ahead loop, give the
-/// direct step's positions and spacing errors within round-off (1e-12 of the positions).
+/// CACC, CACC, PLOEG, FLATBED, CACC behind a leader that speeds up and brakes, every beacon
+/// received with probability 0.7: the presets' state spaces, stepped as any look-ahead loop,
+/// give the direct step's positions and spacing errors within round-off (1e-12 of the
+/// positions).
 #[test]
 fn presets_step_as_sumo_does() {
     let (dt, tau) = (0.1, 0.5);
-    let kinds = [Kind::Cacc, Kind::Cacc, Kind::Ploeg, Kind::Cacc];
-    let (cp, pp) = (Cacc::default(), Ploeg::default());
+    let kinds = [
+        Kind::Cacc,
+        Kind::Cacc,
+        Kind::Ploeg,
+        Kind::Flatbed,
+        Kind::Cacc,
+    ];
+    let (cp, pp, fp) = (Cacc::default(), Ploeg::default(), Flatbed::default());
     let vehicles: Vec<LookAheadVehicle> = kinds
         .iter()
         .enumerate()
         .map(|(i, k)| match k {
             Kind::Cacc => cacc(&cp, dt, tau, i + 1),
             Kind::Ploeg => ploeg(&pp, dt, tau, i + 1),
+            Kind::Flatbed => flatbed(&fp, dt, tau, i + 1),
         })
         .collect();
     let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
@@ -129,6 +138,24 @@ fn presets_step_as_sumo_does() {
                         + a4 * (me.v - hl.v)
                         + a5 * (-(pred.y - me.y))
                 }
+                Kind::Flatbed => {
+                    if theta[l] {
+                        held[i].0.v = pred.v;
+                    }
+                    if i == 0 {
+                        held[i].1 = held[i].0;
+                        l += 1;
+                    } else {
+                        if theta[l + 1] {
+                            held[i].1.v = leader.v;
+                        }
+                        l += 2;
+                    }
+                    let (hp, hl) = held[i];
+                    -fp.ka * me.a
+                        + fp.kv * (hp.v - me.v)
+                        + fp.kp * ((pred.y - me.y) - fp.h * (me.v - hl.v))
+                }
                 Kind::Ploeg => {
                     if theta[l] {
                         held[i].0.u = pred.u;
@@ -152,7 +179,7 @@ fn presets_step_as_sumo_does() {
             let zeta = (&v.c_zeta * &x[i])[0] + (&v.d_zeta * &signals[i])[0];
             let pred = if i == 0 { leader } else { cars[i - 1] };
             let want = match kinds[i] {
-                Kind::Cacc => pred.y - cars[i].y,
+                Kind::Cacc | Kind::Flatbed => pred.y - cars[i].y,
                 Kind::Ploeg => pred.y - cars[i].y - pp.h * cars[i].v,
             };
             let scale = 1.0 + pred.y.abs();
@@ -188,6 +215,7 @@ fn plexe_defaults_are_stable_with_perfect_links() {
         for v in [
             cacc(&Cacc::default(), dt, tau, i),
             ploeg(&Ploeg::default(), dt, tau, i),
+            flatbed(&Flatbed::default(), dt, tau, i),
         ] {
             let links = i.min(2).min(v.links.len());
             let mut vehicles: Vec<LookAheadVehicle> =
@@ -217,17 +245,18 @@ fn plexe_defaults_are_stable_with_perfect_links() {
 /// does not feed: the losses never close a loop through the vehicle. So the per-vehicle radii
 /// are those of the ideal loop, `ρ(α_i(1))` for the mean and its square for the second moment,
 /// or the memories' `1 − p_ℓ` (mean) and `E(1 − θ_ℓ)² = 1 − p_ℓ` (second moment) where those
-/// are larger: CACC, and PLOEG, stay mean-square stable at every arrival rate above 0 on every
+/// are larger: CACC, PLOEG and FLATBED stay mean-square stable at every arrival rate above 0 on every
 /// link, the leader link included. What the losses set is the size of the variance. Checked
 /// on a grid of predecessor and leader rates, against the radii computed from the ideal loop.
 #[test]
-fn with_hold_the_losses_never_destabilise_cacc_or_ploeg() {
+fn with_hold_the_losses_never_destabilise_cacc_ploeg_or_flatbed() {
     let (dt, tau) = (0.1, 0.5);
     let platoon = |kind: usize, pred: f64, leader: f64| {
         let vehicles: Vec<LookAheadVehicle> = (1..=3)
             .map(|i| match kind {
                 0 => cacc(&Cacc::default(), dt, tau, i),
-                _ => ploeg(&Ploeg::default(), dt, tau, i),
+                1 => ploeg(&Ploeg::default(), dt, tau, i),
+                _ => flatbed(&Flatbed::default(), dt, tau, i),
             })
             .collect();
         let p: Vec<f64> = vehicles
@@ -243,7 +272,7 @@ fn with_hold_the_losses_never_destabilise_cacc_or_ploeg() {
         ));
         LookAheadPlatoon::new(SIGNALS, vehicles, p, cov).unwrap()
     };
-    for kind in [0, 1] {
+    for kind in [0, 1, 2] {
         let ideal = crate::lookahead::conditions(&platoon(kind, 1.0, 1.0)).unwrap();
         for pred in [0.9, 0.5, 0.2, 0.05] {
             for leader in [0.9, 0.5, 0.2, 0.02, 0.005] {
