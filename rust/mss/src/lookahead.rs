@@ -220,61 +220,6 @@ impl LookAheadPlatoon {
         }
         a
     }
-
-    /// `α_i ⊗ α_i + Σ_{ℓ,m∈L(i)} [Σ_Θ]_{ℓm} (B_m C_m) ⊗ (B_ℓ C_ℓ)`: the second-moment operator
-    /// of follower `i`'s own loop on `vec P` (column-major).
-    pub fn second_moment_operator(&self, i: usize) -> DMatrix<f64> {
-        let v = &self.vehicles[i];
-        let alpha = self.alpha(i);
-        let mut op = alpha.kronecker(&alpha);
-        let bc: Vec<DMatrix<f64>> = v.links.iter().map(|l| &l.b * &l.c).collect();
-        let ids: Vec<usize> = self.links_of(i).collect();
-        for (x, &l) in ids.iter().enumerate() {
-            for (y, &m) in ids.iter().enumerate() {
-                let q = self.cov[(l, m)];
-                if q != 0.0 {
-                    op += q * bc[y].kronecker(&bc[x]);
-                }
-            }
-        }
-        op
-    }
-}
-
-/// The matrix of `X ↦ Σ_t w_t M_t X M_t'` on symmetric matrices, in the coordinates of the
-/// upper triangle (as [`crate::spectral::second_moment_operator_sym`], of which this is the
-/// sum over several congruences).
-fn congruences_sym(terms: &[(f64, DMatrix<f64>)]) -> DMatrix<f64> {
-    let n = terms[0].1.nrows();
-    let m = n * (n + 1) / 2;
-    let mut table = vec![usize::MAX; n * n];
-    let mut k = 0;
-    for r in 0..n {
-        for s in r..n {
-            table[r * n + s] = k;
-            k += 1;
-        }
-    }
-    let mut op = DMatrix::zeros(m, m);
-    let mut col = 0;
-    for r in 0..n {
-        for s in r..n {
-            for u in 0..n {
-                for v in u..n {
-                    let mut val = 0.0;
-                    for (w, mt) in terms {
-                        val += w * mt[(u, r)] * mt[(v, s)];
-                        if r != s {
-                            val += w * mt[(u, s)] * mt[(v, r)];
-                        }
-                    }
-                    op[(table[u * n + v], col)] = val;
-                }
-            }
-            col += 1;
-        }
-    }
-    op
 }
 
 /// Per follower: `ρ(α_i)` and the radius of its second-moment operator.
@@ -308,7 +253,8 @@ impl LookAheadPlatoon {
                 }
             }
         }
-        radius(&congruences_sym(&terms))
+        let terms: Vec<(f64, &DMatrix<f64>)> = terms.iter().map(|(w, m)| (*w, m)).collect();
+        radius(&crate::spectral::congruences_sym(&terms))
     }
 }
 

@@ -40,7 +40,14 @@ pub fn spectral_radius(m: &DMatrix<f64>) -> Result<f64, NoConvergence> {
 /// The matrix of `X -> a X a' + q c X c'` on symmetric `n x n` matrices, in the coordinates
 /// of the upper triangle (basis `e_r e_s' + e_s e_r'` for `r < s`, `e_r e_r'`).
 pub fn second_moment_operator_sym(a: &DMatrix<f64>, c: &DMatrix<f64>, q: f64) -> DMatrix<f64> {
-    let n = a.nrows();
+    congruences_sym(&[(1.0, a), (q, c)])
+}
+
+/// The matrix of `X -> Σ_t w_t M_t X M_t'` on symmetric matrices, in the coordinates of
+/// [`second_moment_operator_sym`] (which is its two-term case, with the same operations in the
+/// same order).
+pub fn congruences_sym(terms: &[(f64, &DMatrix<f64>)]) -> DMatrix<f64> {
+    let n = terms[0].1.nrows();
     let m = n * (n + 1) / 2;
     // Coordinates of the upper triangle, row-major.
     let mut table = vec![usize::MAX; n * n];
@@ -55,12 +62,18 @@ pub fn second_moment_operator_sym(a: &DMatrix<f64>, c: &DMatrix<f64>, q: f64) ->
     let mut col = 0;
     for r in 0..n {
         for s in r..n {
-            // Image of S = e_r e_s' + e_s e_r' (or e_r e_r'): a S a' = a_r a_s' + a_s a_r'.
+            // Image of S = e_r e_s' + e_s e_r' (or e_r e_r'): M S M' = M_r M_s' + M_s M_r'.
             for u in 0..n {
                 for v in u..n {
-                    let mut val = a[(u, r)] * a[(v, s)] + q * c[(u, r)] * c[(v, s)];
+                    let mut val: f64 = terms
+                        .iter()
+                        .map(|(w, mt)| w * mt[(u, r)] * mt[(v, s)])
+                        .sum();
                     if r != s {
-                        val += a[(u, s)] * a[(v, r)] + q * c[(u, s)] * c[(v, r)];
+                        val += terms
+                            .iter()
+                            .map(|(w, mt)| w * mt[(u, s)] * mt[(v, r)])
+                            .sum::<f64>();
                     }
                     op[(table[u * n + v], col)] = val;
                 }
