@@ -150,6 +150,17 @@ fn signal_rows(n: usize) -> DMatrix<f64> {
     s
 }
 
+/// `ζ = y_{i−1} − y_i − h v_i` (`h = 0`: a constant spacing) as `(C_ζ, D_ζ)` for a state
+/// that starts `[y, v, …]`.
+fn spacing_error(n: usize, h: f64) -> (RowDVector<f64>, RowDVector<f64>) {
+    let mut c_zeta = RowDVector::zeros(n);
+    c_zeta[0] = -1.0;
+    c_zeta[1] = -h;
+    let mut d_zeta = RowDVector::zeros(SIGNALS);
+    d_zeta[0] = 1.0;
+    (c_zeta, d_zeta)
+}
+
 /// CACC follower `i` (1-based) at step `dt` with engine lag `tau`: it uses its predecessor's
 /// and the leader's beaconed speed and command (held when lost) and the radar's gap. The first
 /// follower's predecessor is the leader: one beacon, one link. State `[y, v, a, u, held v_p,
@@ -206,10 +217,7 @@ pub fn cacc(c: &Cacc, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
         a[(m, m)] = 1.0;
     }
     command(&mut a, &e, &row);
-    let mut c_zeta = RowDVector::zeros(n);
-    c_zeta[0] = -1.0;
-    let mut d_zeta = RowDVector::zeros(SIGNALS);
-    d_zeta[0] = 1.0;
+    let (c_zeta, d_zeta) = spacing_error(n, 0.0);
     LookAheadVehicle {
         a,
         g,
@@ -269,10 +277,7 @@ pub fn flatbed(f: &Flatbed, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
     command(&mut a, &e, &row);
     let mut g = DMatrix::zeros(n, SIGNALS);
     command(&mut g, &e, &[f.kp, 0.0, 0.0]);
-    let mut c_zeta = RowDVector::zeros(n);
-    c_zeta[0] = -1.0;
-    let mut d_zeta = RowDVector::zeros(SIGNALS);
-    d_zeta[0] = 1.0;
+    let (c_zeta, d_zeta) = spacing_error(n, 0.0);
     LookAheadVehicle {
         a,
         g,
@@ -314,11 +319,7 @@ pub fn ploeg(p: &Ploeg, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
     cm[(0, 4)] = -1.0;
     let mut d = DMatrix::zeros(1, SIGNALS);
     d[(0, 2)] = 1.0;
-    let mut c_zeta = RowDVector::zeros(n);
-    c_zeta[0] = -1.0;
-    c_zeta[1] = -p.h;
-    let mut d_zeta = RowDVector::zeros(SIGNALS);
-    d_zeta[0] = 1.0;
+    let (c_zeta, d_zeta) = spacing_error(n, p.h);
     LookAheadVehicle {
         a,
         g,
