@@ -31,7 +31,9 @@
 //! block-triangular argument: the pair blocks are dominated by their diagonal ones, as the
 //! property tests check against [`Dense`]).
 
+pub mod moments;
 pub mod plexe;
+pub mod steady;
 
 use crate::spectral::{spectral_radius, NoConvergence};
 use nalgebra::{DMatrix, DVector, RowDVector};
@@ -449,6 +451,11 @@ impl Dense {
     /// which is `E[(M(θ) X + U(θ) s_0)(…)'] − E X(k+1) E X(k+1)'` since `θ(k)` is independent
     /// of `X(k)`.
     pub fn moments(&self, s0: &[DVector<f64>]) -> Vec<Vec<(f64, f64)>> {
+        self.moments_from(s0, DVector::zeros(self.m_bar.nrows()))
+    }
+
+    /// [`Self::moments`] from the deterministic state `x0` (the covariance starts at zero).
+    pub fn moments_from(&self, s0: &[DVector<f64>], x0: DVector<f64>) -> Vec<Vec<(f64, f64)>> {
         let tx = self.m_bar.nrows();
         let ns0 = self.u_bar.ncols();
         let mut n_bar = DMatrix::zeros(tx, tx + ns0);
@@ -459,7 +466,7 @@ impl Dense {
             .iter()
             .map(|n| n.columns(0, tx).into_owned())
             .collect();
-        let mut m = DVector::zeros(tx);
+        let mut m = x0;
         let mut p = DMatrix::zeros(tx, tx);
         let mut out = Vec::with_capacity(s0.len());
         for s in s0 {
@@ -487,5 +494,7 @@ impl Dense {
     }
 }
 
+#[cfg(test)]
+mod structured_tests;
 #[cfg(test)]
 mod tests;

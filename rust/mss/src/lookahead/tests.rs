@@ -8,27 +8,27 @@ use super::*;
 use crate::{Platoon, Strategy, VehicleModel};
 
 /// A small deterministic generator (the tests' own; the model has no randomness).
-struct Lcg(u64);
+pub(super) struct Lcg(pub(super) u64);
 
 impl Lcg {
-    fn uniform(&mut self) -> f64 {
+    pub(super) fn uniform(&mut self) -> f64 {
         self.0 = self
             .0
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
-    fn between(&mut self, lo: f64, hi: f64) -> f64 {
+    pub(super) fn between(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * self.uniform()
     }
-    fn matrix(&mut self, r: usize, c: usize, scale: f64) -> DMatrix<f64> {
+    pub(super) fn matrix(&mut self, r: usize, c: usize, scale: f64) -> DMatrix<f64> {
         DMatrix::from_fn(r, c, |_, _| self.between(-scale, scale))
     }
 }
 
 /// Common-shock outcomes `θ_ℓ = s b_ℓ` (`s ~ Bern(shock)`, `b_ℓ ~ Bern(p_ℓ / shock)`):
 /// `Cov(θ_ℓ, θ_m) = p_ℓ p_m (1/shock - 1)`, `Var θ_ℓ = p_ℓ (1 - p_ℓ)`.
-fn common_shock(p: &[f64], shock: f64) -> DMatrix<f64> {
+pub(super) fn common_shock(p: &[f64], shock: f64) -> DMatrix<f64> {
     DMatrix::from_fn(p.len(), p.len(), |l, m| {
         if l == m {
             p[l] * (1.0 - p[l])
@@ -152,7 +152,7 @@ fn the_paper_model_is_the_one_link_case() {
 
 /// A random follower of `n` states hearing `senders` (each link `n_v = 2` inputs of the
 /// sender's `n_s = 2` signals), with a radar term on its predecessor.
-fn vehicle(g: &mut Lcg, n: usize, senders: &[usize], scale: f64) -> LookAheadVehicle {
+pub(super) fn vehicle(g: &mut Lcg, n: usize, senders: &[usize], scale: f64) -> LookAheadVehicle {
     LookAheadVehicle {
         a: g.matrix(n, n, scale),
         g: g.matrix(n, 2, 0.3),
@@ -173,7 +173,7 @@ fn vehicle(g: &mut Lcg, n: usize, senders: &[usize], scale: f64) -> LookAheadVeh
 
 /// Leader–predecessor (CACC's topology) and predecessor plus two-ahead, each with correlated
 /// outcomes.
-fn topologies(g: &mut Lcg, scale: f64) -> Vec<LookAheadPlatoon> {
+pub(super) fn topologies(g: &mut Lcg, scale: f64) -> Vec<LookAheadPlatoon> {
     let shapes: [&[&[usize]]; 2] = [&[&[0], &[1, 0], &[2, 0]], &[&[0], &[1, 0], &[2, 1]]];
     shapes
         .iter()

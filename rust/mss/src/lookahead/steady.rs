@@ -1,0 +1,328 @@
+//! The stationary values of a look-ahead platoon behind a leader at constant speed, and the
+//! "zeros at z = 1" that decide whether they vanish (the analogue of Theorem 1's
+//! `M_11(1) = 0`, `M_21(1) = 0` and of Corollary 1; docs/lookahead.md, "Stationary values").
+//!
+//! A leader at constant speed sends `s_0(k) = σ_0 + σ_1 k`. When every `ρ(α_i) < 1` the mean
+//! state tends to the affine trajectory `m_i(k) = c_i + d_i k`, which solves, vehicle after
+//! vehicle (forward substitution down the string: every sender is ahead),
+//!
+//! ```text
+//! (I − α_i) d_i = Σ_{c<i} T_ic d_c + U_i σ_1
+//! (I − α_i) c_i = Σ_{c<i} T_ic c_c + U_i σ_0 − d_i
+//! ```
+//!
+//! (the rows `T`, `U` of [`super::moments`]). Then, for follower `i`:
+//! - `E ζ_i(k) → z_c + z_d k`. The mean error converges iff its drift `z_d` is zero: the
+//!   paper's `M_11(1) = 0`, one zero at `z = 1` (a ramp through one zero is a step). It
+//!   converges to zero iff also `z_c = 0`: two zeros.
+//! - What each link gates has the mean `h_ℓ(k) → h_c + h_d k`. The variance converges iff
+//!   the second-moment operators are stable and every `h_d = 0` (`M_21(1) = 0`), and then
+//!   to the solution of the pair Stein equations below, which is zero iff every `h_c = 0`.
+//!
+//! A value is decided zero when it is within its own round-off bound: the first-order
+//! componentwise bound of the operations that computed it (Higham, *Accuracy and Stability of
+//! Numerical Algorithms*, §3.5 for sums of products, Theorem 9.4 for the LU solves), carried
+//! down the string beside the values (`Bound`). A true zero therefore always reads as zero, at
+//! any scale of the scenario (the bound scales with the positions and speeds it comes from);
+//! a true nonzero below the bound (about `1e-13` of the numbers it is computed from) would
+//! read as zero, which is where the computation cannot tell.
+//!
+//! The stationary covariance, given the constant `h_c`, solves per pair `(i, j)`, `j ≤ i`,
+//! in lexicographic order (every other block it reads is then known, as in the paper's case:
+//! NOTES.md):
+//!
+//! ```text
+//! P_ij = α_i P_ij α_j' + Σ_{ℓ∈L(i),m∈L(j)} [Σ_Θ]_ℓm B_ℓ C_ℓ P_ij C_m' B_m' + (the known rest)
+//! ```
+//!
+//! a linear system of size `n_i n_j` (`(I − α_j ⊗ α_i − Σ [Σ_Θ]_ℓm (B_m C_m) ⊗ (B_ℓ C_ℓ))
+//! vec P_ij = vec(rest)`), whose matrix is invertible when the second-moment operators are
+//! stable.
+
+use super::moments::{apply, outcome_terms, rows, sandwich, Pairs, Row};
+use super::LookAheadPlatoon;
+use nalgebra::{DMatrix, DVector};
+
+/// A value and its round-off bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounded {
+    pub value: f64,
+    pub bound: f64,
+}
+
+impl Bounded {
+    /// Zero within its round-off.
+    pub fn is_zero(&self) -> bool {
+        self.value.abs() <= self.bound
+    }
+}
+
+/// Per follower: the stationary mean error's drift and constant, and, per link, the drift and
+/// constant of what it gates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Steady {
+    pub zeta_drift: Bounded,
+    pub zeta_constant: Bounded,
+    /// Per link of the vehicle, the largest component's.
+    pub link_drift: Vec<Bounded>,
+    pub link_constant: Vec<Bounded>,
+}
+
+impl Steady {
+    /// The zeros at `z = 1` of the vehicle's mean error (`M_11`'s row): 0, 1, or at least 2.
+    pub fn mean_zeros(&self) -> usize {
+        match (self.zeta_drift.is_zero(), self.zeta_constant.is_zero()) {
+            (false, _) => 0,
+            (true, false) => 1,
+            (true, true) => 2,
+        }
+    }
+
+    /// The least over the links of the zeros at `z = 1` of what they gate (`M_21`'s row).
+    pub fn link_zeros(&self) -> usize {
+        let drift = self.link_drift.iter().all(Bounded::is_zero);
+        let constant = self.link_constant.iter().all(Bounded::is_zero);
+        match (drift, constant) {
+            (false, _) => 0,
+            (true, false) => 1,
+            (true, true) => 2,
+        }
+    }
+}
+
+/// Why there is no affine steady state: some `I − α_i` is singular (a loop with an eigenvalue
+/// at 1, where the mean does not settle).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("vehicle {vehicle}: I − α has an eigenvalue at 0, so the mean has no steady state behind a leader at constant speed")]
+pub struct NoSteadyState {
+    pub vehicle: usize,
+}
+
+/// `γ`: the first-order factor of a bound on `k` operations' round-off, `k ε` (Higham §3.1),
+/// with `k` four times the length of the sums (a product of sums and an LU solve of size `n`
+/// take at most `3n + 2` roundings per result) so that it covers the solve's pivot growth on
+/// these small, well-scaled loops.
+fn gamma(n: usize) -> f64 {
+    4.0 * (n as f64 + 2.0) * f64::EPSILON
+}
+
+fn abs(m: &DMatrix<f64>) -> DMatrix<f64> {
+    m.abs()
+}
+
+fn absv(v: &DVector<f64>) -> DVector<f64> {
+    v.abs()
+}
+
+/// One affine coefficient vector per vehicle with its componentwise bound.
+struct Affine {
+    value: Vec<DVector<f64>>,
+    bound: Vec<DVector<f64>>,
+}
+
+/// Forward substitution down the string of `(I − α_i) x_i = Σ_{c<i} T_ic x_c + U_i σ − extra_i`.
+fn cascade(
+    rows: &[Row],
+    lus: &[(
+        nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+        DMatrix<f64>,
+        DMatrix<f64>,
+    )],
+    sigma: &DVector<f64>,
+    extra: Option<&Affine>,
+) -> Affine {
+    let mut value: Vec<DVector<f64>> = Vec::with_capacity(rows.len());
+    let mut bound: Vec<DVector<f64>> = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let (lu, inv_abs, i_minus_abs) = &lus[i];
+        let n = r.u.nrows();
+        let mut rhs = &r.u * sigma;
+        let mut size = abs(&r.u) * absv(sigma);
+        let mut carried = DVector::zeros(n);
+        for (c, t) in r.t.iter().skip(1) {
+            rhs += t * &value[*c];
+            size += abs(t) * absv(&value[*c]);
+            carried += abs(t) * &bound[*c];
+        }
+        if let Some(e) = extra {
+            rhs -= &e.value[i];
+            size += absv(&e.value[i]);
+            carried += &e.bound[i];
+        }
+        let x = lu.solve(&rhs).expect("checked invertible");
+        let g = gamma(n + r.t.len());
+        let b = inv_abs * (g * (size + i_minus_abs * absv(&x)) + carried);
+        value.push(x);
+        bound.push(b);
+    }
+    Affine { value, bound }
+}
+
+/// `Σ_c M_c x_c + M_0 σ` with its bound, for a row of one output.
+fn output(
+    row: &[(usize, DMatrix<f64>)],
+    m0: &DMatrix<f64>,
+    sigma: &DVector<f64>,
+    a: &Affine,
+) -> (DVector<f64>, DVector<f64>) {
+    let value = apply(row, &a.value, m0, sigma);
+    let mut size = abs(m0) * absv(sigma);
+    let mut carried = DVector::zeros(value.len());
+    for (c, mc) in row {
+        size += abs(mc) * absv(&a.value[*c]);
+        carried += abs(mc) * &a.bound[*c];
+    }
+    let terms: usize = row.iter().map(|(_, m)| m.ncols()).sum::<usize>() + m0.ncols();
+    (value, gamma(terms) * size + carried)
+}
+
+/// The largest component, relative to its bound: the one furthest from zero.
+fn worst(value: &DVector<f64>, bound: &DVector<f64>) -> Bounded {
+    let mut out = Bounded {
+        value: 0.0,
+        bound: 0.0,
+    };
+    let mut ratio = -1.0;
+    for (v, b) in value.iter().zip(bound.iter()) {
+        let r = v.abs() / b.max(f64::MIN_POSITIVE);
+        if r > ratio {
+            ratio = r;
+            out = Bounded {
+                value: *v,
+                bound: *b,
+            };
+        }
+    }
+    out
+}
+
+/// The steady state behind a leader sending `σ_0 + σ_1 k`: per follower, the drift and
+/// constant of its mean error and of what its links gate (module docs), and the constants
+/// `h_c` per link (for [`stationary_variance`]).
+pub struct SteadyState {
+    pub vehicles: Vec<Steady>,
+    /// `h_c` per vehicle and link, with a link's components decided zero set to zero.
+    h: Vec<Vec<DVector<f64>>>,
+    rows: Vec<Row>,
+}
+
+pub fn steady_state(
+    platoon: &LookAheadPlatoon,
+    sigma0: &DVector<f64>,
+    sigma1: &DVector<f64>,
+) -> Result<SteadyState, NoSteadyState> {
+    let rows = rows(platoon);
+    let mut lus = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let alpha = &r.t[0].1;
+        let i_minus = DMatrix::identity(alpha.nrows(), alpha.ncols()) - alpha;
+        let lu = i_minus.clone().lu();
+        let inv = lu
+            .try_inverse()
+            .filter(|m| m.iter().all(|x| x.is_finite()))
+            .ok_or(NoSteadyState { vehicle: i + 1 })?;
+        lus.push((i_minus.clone().lu(), inv.abs(), i_minus.abs()));
+    }
+    let d = cascade(&rows, &lus, sigma1, None);
+    let c = cascade(&rows, &lus, sigma0, Some(&d));
+    let mut vehicles = Vec::with_capacity(rows.len());
+    let mut h = Vec::with_capacity(rows.len());
+    for r in &rows {
+        let (zd, zdb) = output(&r.zeta, &r.zeta0, sigma1, &d);
+        let (zc, zcb) = output(&r.zeta, &r.zeta0, sigma0, &c);
+        let mut link_drift = Vec::new();
+        let mut link_constant = Vec::new();
+        let mut hv = Vec::new();
+        for l in &r.links {
+            let (hd, hdb) = output(&l.r, &l.r0, sigma1, &d);
+            let (mut hc, hcb) = output(&l.r, &l.r0, sigma0, &c);
+            link_drift.push(worst(&hd, &hdb));
+            link_constant.push(worst(&hc, &hcb));
+            for (x, b) in hc.iter_mut().zip(hcb.iter()) {
+                if x.abs() <= *b {
+                    *x = 0.0;
+                }
+            }
+            hv.push(hc);
+        }
+        vehicles.push(Steady {
+            zeta_drift: worst(&zd, &zdb),
+            zeta_constant: worst(&zc, &zcb),
+            link_drift,
+            link_constant,
+        });
+        h.push(hv);
+    }
+    Ok(SteadyState { vehicles, h, rows })
+}
+
+/// Why the stationary covariance is not computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoStationary {
+    #[error("vehicle {vehicle}: what link {link} gates drifts (a zero at z = 1 is missing), so the variance grows without bound")]
+    Drift { vehicle: usize, link: usize },
+    #[error("vehicles {i} and {j}: the pair's Stein equation is singular (the second moment does not converge)")]
+    Singular { i: usize, j: usize },
+}
+
+/// The stationary variance of `ζ_i` for the first `upto` followers (module docs): exactly
+/// zero when no link's gated mean has a constant part, else the pair Stein solves. Only
+/// meaningful when every follower's second-moment radius is below 1.
+pub fn stationary_variance(
+    platoon: &LookAheadPlatoon,
+    st: &SteadyState,
+    upto: usize,
+) -> Result<Vec<f64>, NoStationary> {
+    let n = upto.min(st.rows.len());
+    for (i, v) in st.vehicles.iter().take(n).enumerate() {
+        if let Some(l) = v.link_drift.iter().position(|d| !d.is_zero()) {
+            return Err(NoStationary::Drift {
+                vehicle: i + 1,
+                link: l,
+            });
+        }
+    }
+    if st.h[..n]
+        .iter()
+        .flatten()
+        .all(|h| h.iter().all(|x| *x == 0.0))
+    {
+        return Ok(vec![0.0; n]);
+    }
+    let dims: Vec<usize> = platoon.vehicles[..n].iter().map(|v| v.n_x()).collect();
+    let rows = &st.rows[..n];
+    let mut p = Pairs::zeros(&dims);
+    for i in 0..n {
+        for j in 0..=i {
+            let rest = sandwich(&rows[i].t, &p, &rows[j].t, Some((i, j)))
+                + outcome_terms(platoon, rows, &p, &st.h, i, j, Some((i, j)));
+            let mut op = rows[j].t[0].1.kronecker(&rows[i].t[0].1);
+            for la in &rows[i].links {
+                for lb in &rows[j].links {
+                    let q = platoon.cov[(la.id, lb.id)];
+                    if q != 0.0 {
+                        let fa = &la.b * &la.r[0].1;
+                        let fb = &lb.b * &lb.r[0].1;
+                        op += q * fb.kronecker(&fa);
+                    }
+                }
+            }
+            let size = op.nrows();
+            let lhs = DMatrix::identity(size, size) - op;
+            let rhs = DVector::from_column_slice(rest.as_slice());
+            let x = lhs
+                .lu()
+                .solve(&rhs)
+                .ok_or(NoStationary::Singular { i: i + 1, j: j + 1 })?;
+            let mut block = DMatrix::from_column_slice(dims[i], dims[j], x.as_slice());
+            if i == j {
+                block = (&block + block.transpose()) * 0.5;
+            }
+            p.set(i, j, block);
+        }
+    }
+    Ok(rows
+        .iter()
+        .map(|r| sandwich(&r.zeta, &p, &r.zeta, None)[(0, 0)])
+        .collect())
+}
