@@ -16,6 +16,7 @@ mod foxglove;
 mod fuzz;
 mod golden;
 mod isolation;
+mod lookahead;
 mod markov;
 mod ns3;
 mod paper;

@@ -6,6 +6,7 @@
 pub mod analysis;
 pub mod budget;
 pub mod conditional;
+pub mod lookahead;
 pub mod outcome;
 pub mod sweep;
 

@@ -6,7 +6,8 @@
 //! runs the ensembles at each point.
 
 use platoon_mss::conditions::Decision;
-use platoon_scenario::{OverrideError, Overrides, Scenario};
+use platoon_mss::StationaryBudget;
+use platoon_scenario::{LookAheadScenario, OverrideError, Overrides, Scenario};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -157,7 +158,86 @@ impl Grid {
         skip_invalid: bool,
         progress: &(dyn Fn() + Sync),
     ) -> Result<Vec<(Option<Scenario>, Point)>, SweepError> {
-        let results: Vec<Result<(Option<Scenario>, Point), String>> = (0..self.total)
+        self.each(
+            base,
+            skip_invalid,
+            progress,
+            &|base, sets| base.apply(sets),
+            &|values, s| {
+                let platoon = s.platoon();
+                let an = platoon_mss::analyze(&platoon);
+                let st = platoon_mss::string_stability(&platoon);
+                Point {
+                    values,
+                    rho_mean: an.rho_mean,
+                    rho_variance: an.rho_variance,
+                    mean: word(an.mean),
+                    variance: word(an.variance),
+                    mss: word(an.mss),
+                    ideal_hinf: largest(st.vehicles.iter().map(|v| v.ideal)),
+                    mean_hinf: largest(st.vehicles.iter().map(|v| v.mean)),
+                    second_moment_gain: largest(st.vehicles.iter().map(|v| v.second_moment)),
+                    string_stable: string_word(&st),
+                    invalid: None,
+                    ensemble: None,
+                }
+            },
+        )
+    }
+
+    /// [`Self::analyze`] for a look-ahead file (Plexe's presets): the verdict of
+    /// [`crate::lookahead::report`] at every point. String stability is not computed for
+    /// look-ahead platoons yet: its columns are empty and `string_stable` is "undetermined".
+    pub fn analyze_lookahead(
+        &self,
+        base: &Overrides,
+        skip_invalid: bool,
+        progress: &(dyn Fn() + Sync),
+    ) -> Result<Vec<(Option<LookAheadScenario>, Point)>, SweepError> {
+        let none = StationaryBudget {
+            vehicles: 0,
+            seconds: f64::INFINITY,
+        };
+        self.each(
+            base,
+            skip_invalid,
+            progress,
+            &|base, sets| base.apply_lookahead(sets),
+            &|values, s| {
+                let r = crate::lookahead::report(s, &none);
+                let w = |x: Option<bool>| match x {
+                    Some(true) => "holds",
+                    Some(false) => "fails",
+                    None => "undetermined",
+                };
+                Point {
+                    values,
+                    rho_mean: r.rho_mean,
+                    rho_variance: r.rho_second_moment,
+                    mean: w(r.mean_converges),
+                    variance: w(r.variance_converges),
+                    mss: w(r.mss),
+                    ideal_hinf: None,
+                    mean_hinf: None,
+                    second_moment_gain: None,
+                    string_stable: "undetermined",
+                    invalid: None,
+                    ensemble: None,
+                }
+            },
+        )
+    }
+
+    /// Every point's scenario, from `apply`, and its verdict, from `point`.
+    fn each<T: Send>(
+        &self,
+        base: &Overrides,
+        skip_invalid: bool,
+        progress: &(dyn Fn() + Sync),
+        apply: &(dyn Fn(&Overrides, &[(&str, f64)]) -> Result<T, OverrideError> + Sync),
+        point: &(dyn Fn(Vec<f64>, &T) -> Point + Sync),
+    ) -> Result<Vec<(Option<T>, Point)>, SweepError> {
+        let results: Vec<Result<(Option<T>, Point), String>> = (0..self.total)
             .into_par_iter()
             .map(|j| {
                 let values = self.coords(j);
@@ -168,7 +248,7 @@ impl Grid {
                     .map(|(a, v)| (a.path.as_str(), *v))
                     .collect();
                 // Lines of the edited copy mean nothing to the user: the field and the message.
-                let s = match base.apply(&sets) {
+                let s = match apply(base, &sets) {
                     Ok(s) => s,
                     Err(OverrideError::Path { path, message }) => {
                         return Err(format!("{path}: {message}"))
@@ -182,27 +262,9 @@ impl Grid {
                         return Ok((None, Point::invalid(values, why)));
                     }
                 };
-                let platoon = s.platoon();
-                let an = platoon_mss::analyze(&platoon);
-                let st = platoon_mss::string_stability(&platoon);
+                let p = point(values, &s);
                 progress();
-                Ok((
-                    Some(s),
-                    Point {
-                        values,
-                        rho_mean: an.rho_mean,
-                        rho_variance: an.rho_variance,
-                        mean: word(an.mean),
-                        variance: word(an.variance),
-                        mss: word(an.mss),
-                        ideal_hinf: largest(st.vehicles.iter().map(|v| v.ideal)),
-                        mean_hinf: largest(st.vehicles.iter().map(|v| v.mean)),
-                        second_moment_gain: largest(st.vehicles.iter().map(|v| v.second_moment)),
-                        string_stable: string_word(&st),
-                        invalid: None,
-                        ensemble: None,
-                    },
-                ))
+                Ok((Some(s), p))
             })
             .collect();
         results

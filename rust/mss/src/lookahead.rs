@@ -195,7 +195,10 @@ impl LookAheadPlatoon {
         }
         // A covariance: symmetric and positive semidefinite, to the round-off of its entries.
         let scale = cov.amax().max(f64::MIN_POSITIVE);
-        let least = nalgebra::SymmetricEigen::new(cov.clone()).eigenvalues.min();
+        let least = match links {
+            0 => 0.0,
+            _ => nalgebra::SymmetricEigen::new(cov.clone()).eigenvalues.min(),
+        };
         if (&cov - cov.transpose()).amax() > 1e-12 * scale || least < -1e-12 * scale {
             return Err(LookAheadError::NotCovariance { least });
         }
@@ -205,6 +208,19 @@ impl LookAheadPlatoon {
             p,
             cov,
         })
+    }
+
+    /// The first `k` followers, with their links' statistics: exact for them, since nothing
+    /// behind a vehicle reaches it.
+    pub fn prefix(&self, k: usize) -> Self {
+        let k = k.min(self.vehicles.len());
+        let links: usize = self.vehicles[..k].iter().map(|v| v.links.len()).sum();
+        Self {
+            leader_signals: self.leader_signals,
+            vehicles: self.vehicles[..k].to_vec(),
+            p: self.p[..links].to_vec(),
+            cov: self.cov.view((0, 0), (links, links)).into_owned(),
+        }
     }
 
     /// The indices of follower `i`'s links (0-based `i`) among all links.

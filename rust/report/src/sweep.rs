@@ -4,7 +4,6 @@
 
 use anyhow::Result;
 use platoon_experiment::sweep::{Axis, Point};
-use platoon_scenario::Scenario;
 use plotters::prelude::*;
 
 const W: u32 = 640;
@@ -186,7 +185,7 @@ fn line_plot(
 }
 
 pub fn report_html(
-    s: &Scenario,
+    name: &str,
     axes: &[Axis],
     points: &[Point],
     figures: &[(String, String)],
@@ -200,11 +199,11 @@ pub fn report_html(
     let undetermined = points.iter().filter(|p| p.mss == "undetermined").count();
     let mut h = String::new();
     h.push_str("<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>");
-    h.push_str(&esc(&s.name));
+    h.push_str(&esc(name));
     h.push_str(" — sweep</title><style>body{font-family:sans-serif;max-width:1340px;margin:2em auto}figure{display:inline-block;margin:0 1em 1em 0}</style></head><body>");
     h.push_str(&format!(
         "<h1>{} — MSS over a parameter grid</h1>",
-        esc(&s.name)
+        esc(name)
     ));
     h.push_str("<p>Axes: ");
     let desc: Vec<String> = axes

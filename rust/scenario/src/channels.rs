@@ -551,7 +551,9 @@ pub fn check_bernoulli_covariance(m: &DMatrix<f64>, p: &[f64]) -> Result<(), Str
 }
 
 /// Every field of `[channels]` but `model` and `seed`, with its span where given.
-fn present_fields(c: &RawChannels) -> [(&'static str, Option<std::ops::Range<usize>>); 27] {
+pub(crate) fn present_fields(
+    c: &RawChannels,
+) -> [(&'static str, Option<std::ops::Range<usize>>); 27] {
     [
         ("loss_rate", c.loss_rate.as_ref().and_then(span)),
         ("shared", c.shared.as_ref().and_then(span)),

@@ -63,6 +63,27 @@ impl Leader {
         })
     }
 
+    /// `(y_0(k), v_0(k), a_0(k−1))` for `k = 0..=steps`: the position, the speed over the next
+    /// step (`y_0(k+1) = y_0(k) + v_0(k) Ts`, as [`Self::positions`]) and the acceleration that
+    /// gave that speed (0 at `k = 0`: the leader cruised before). What a look-ahead leader
+    /// beacons: Plexe's `[y, v, u]` with `u` the command of the step before.
+    pub fn signals(&self, ts: f64, steps: usize) -> Vec<[f64; 3]> {
+        let (mut pos, mut v, mut applied) = (0.0, self.initial_speed(), 0.0);
+        (0..=steps)
+            .map(|k| {
+                let out = [pos, v, applied];
+                pos += v * ts;
+                let a = self.accel(k as f64 * ts);
+                let next = v + a * ts;
+                (v, applied) = match next < 0.0 {
+                    true => (0.0, -v / ts),
+                    false => (next, a),
+                };
+                out
+            })
+            .collect()
+    }
+
     /// The slope `m_0` [m/step] of the ramp the leader converges to (Assumption 3.3).
     pub fn final_slope(&self, ts: f64) -> f64 {
         let end = match self {

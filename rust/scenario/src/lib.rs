@@ -15,6 +15,7 @@ mod expect;
 mod external;
 mod lanes;
 mod leader;
+pub mod lookahead;
 pub mod overrides;
 mod raw;
 mod sumo;
@@ -27,6 +28,7 @@ pub use expect::{Expect, CONCLUSIONS, VERDICTS};
 pub use external::{Calibration, External, Piece, Replay};
 use leader::validate_leader;
 pub use leader::{Leader, Segment};
+pub use lookahead::{Document, Follower, LinkChannel, LinkSpec, LookAheadScenario, Preset};
 pub use overrides::{OverrideError, Overrides};
 use sumo::validate_sumo;
 pub use sumo::{
@@ -113,28 +115,23 @@ const MAX_STEPS: usize = 100_000_000;
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: path.display().to_string(),
-            line: None,
-            column: None,
-            field: String::new(),
-            message: format!("cannot read the file: {e}"),
-        })?;
-        Self::parse(&text, path)
+        Self::parse(&lookahead::read(path)?, path)
     }
 
     /// Validates scenario text; `path` names the file in errors and anchors relative paths.
+    /// A file of look-ahead presets is refused here, naming the preset: [`Document`] reads
+    /// both kinds, for the commands that run both.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
         let src = Source { file: &file, text };
-        let raw: RawScenario = toml::from_str(text).map_err(|e| {
-            let span = e.span();
-            let field = span
-                .as_ref()
-                .map(|s| src.field_at(s.start))
-                .unwrap_or_default();
-            src.error(span, field, e.message().trim().to_string())
-        })?;
+        let raw = parse_raw(&src, text)?;
+        if let Some((e, sp)) = lookahead::first_preset(&raw) {
+            return Err(src.error(
+                Some(sp),
+                format!("vehicles[{e}].controller.preset"),
+                "a look-ahead platoon (Plexe's presets): `platoon analyze` and `platoon predict` read it; simulate, cosim, sweep, check, bench and the Python API do not run look-ahead platoons yet (docs/plexe.md)",
+            ));
+        }
         validate(&src, raw, path)
     }
 
@@ -244,7 +241,19 @@ fn finite(src: &Source, v: &Spanned<f64>, field: &str) -> Result<f64, ScenarioEr
     }
 }
 
-fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, ScenarioError> {
+fn parse_raw(src: &Source, text: &str) -> Result<RawScenario, ScenarioError> {
+    toml::from_str(text).map_err(|e| {
+        let span = e.span();
+        let field = span
+            .as_ref()
+            .map(|s| src.field_at(s.start))
+            .unwrap_or_default();
+        src.error(span, field, e.message().trim().to_string())
+    })
+}
+
+/// The top of every scenario: its name, step length, horizon and leader.
+fn header(src: &Source, raw: &RawScenario) -> Result<(String, f64, usize, Leader), ScenarioError> {
     let name = raw.name.get_ref().trim().to_string();
     if name.is_empty() {
         return Err(src.error(span(&raw.name), "name", "expected a non-empty name"));
@@ -266,10 +275,6 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         ));
     }
     let leader = validate_leader(src, &raw.leader)?;
-
-    // Expand the entries into followers, then build their loops (a gain schedule needs
-    // every p first).
-    let mut expanded: Vec<(usize, &Spanned<RawVehicle>)> = Vec::new();
     if raw.vehicles.get_ref().is_empty() {
         return Err(src.error(
             span(&raw.vehicles),
@@ -277,29 +282,51 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
             "expected at least one [[vehicles]] entry",
         ));
     }
-    for (e, v) in raw.vehicles.get_ref().iter().enumerate() {
-        let count = match &v.get_ref().count {
-            None => 1,
-            Some(c) => {
-                let n = *c.get_ref();
-                if n < 1 || n as u64 > MAX_FOLLOWERS as u64 {
-                    return Err(src.error(
-                        span(c),
-                        format!("vehicles[{e}].count"),
-                        format!("expected a count of 1..={MAX_FOLLOWERS}, got {n}"),
-                    ));
-                }
-                n as usize
+    Ok((name, step_length, steps as usize, leader))
+}
+
+/// How many followers entry `e` stands for, `so_far` before it.
+fn count(
+    src: &Source,
+    e: usize,
+    v: &Spanned<RawVehicle>,
+    so_far: usize,
+) -> Result<usize, ScenarioError> {
+    let count = match &v.get_ref().count {
+        None => 1,
+        Some(c) => {
+            let n = *c.get_ref();
+            if n < 1 || n as u64 > MAX_FOLLOWERS as u64 {
+                return Err(src.error(
+                    span(c),
+                    format!("vehicles[{e}].count"),
+                    format!("expected a count of 1..={MAX_FOLLOWERS}, got {n}"),
+                ));
             }
-        };
-        if expanded.len() + count > MAX_FOLLOWERS {
-            return Err(src.error(
-                span(v),
-                format!("vehicles[{e}].count"),
-                format!("more than {MAX_FOLLOWERS} followers in all"),
-            ));
+            n as usize
         }
-        expanded.extend(std::iter::repeat_n((e, v), count));
+    };
+    if so_far + count > MAX_FOLLOWERS {
+        return Err(src.error(
+            span(v),
+            format!("vehicles[{e}].count"),
+            format!("more than {MAX_FOLLOWERS} followers in all"),
+        ));
+    }
+    Ok(count)
+}
+
+fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, ScenarioError> {
+    let (name, step_length, steps, leader) = header(src, &raw)?;
+
+    // Expand the entries into followers, then build their loops (a gain schedule needs
+    // every p first).
+    let mut expanded: Vec<(usize, &Spanned<RawVehicle>)> = Vec::new();
+    for (e, v) in raw.vehicles.get_ref().iter().enumerate() {
+        expanded.extend(std::iter::repeat_n(
+            (e, v),
+            count(src, e, v, expanded.len())?,
+        ));
     }
     // The arrival probabilities given per vehicle, then the channel model, which may imply them.
     let mut given_p = Vec::with_capacity(expanded.len());
@@ -310,7 +337,10 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         let p = match &v.get_ref().p {
             None => None,
             Some(sp) => {
-                let p = finite(src, sp, &f)?;
+                let NumOrList::One(x) = sp.get_ref() else {
+                    return Err(src.error(span(sp), f, "a list gives one arrival probability per link of `uses`, for look-ahead controllers (`controller.preset`); this follower has one link: give one number"));
+                };
+                let p = finite(src, &Spanned::new(sp.span(), *x), &f)?;
                 if !(p > 0.0 && p <= 1.0) {
                     return Err(src.error(
                         span(sp),
@@ -384,7 +414,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         &given_p,
         &nominal_gap,
         dir,
-        steps as usize,
+        steps,
     )?;
     // The scenario's own seed, beside `from_fit`, wins over the file's.
     let seed = match included.as_ref().and_then(|i| i.1.clone()) {
@@ -449,7 +479,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         path: path.to_path_buf(),
         source: src.text.to_string(),
         step_length,
-        steps: steps as usize,
+        steps,
         leader,
         vehicles,
         channel,

@@ -38,8 +38,13 @@ impl Overrides {
     /// The overrides of a scenario already validated (from a file or from text: its
     /// `source` and `path`).
     pub fn of(base: &Scenario) -> Result<Self, ScenarioError> {
-        let doc: toml::Table = toml::from_str(&base.source).map_err(|e| ScenarioError {
-            file: base.path.display().to_string(),
+        Self::of_source(&base.source, &base.path)
+    }
+
+    /// The overrides of a validated file's text, of either kind ([`crate::Document`]).
+    pub fn of_source(source: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let doc: toml::Table = toml::from_str(source).map_err(|e| ScenarioError {
+            file: path.display().to_string(),
             line: None,
             column: None,
             field: String::new(),
@@ -47,7 +52,7 @@ impl Overrides {
         })?;
         Ok(Self {
             doc,
-            path: base.path.clone(),
+            path: path.to_path_buf(),
         })
     }
 
@@ -74,6 +79,30 @@ impl Overrides {
             message: e.to_string(),
         })?;
         Scenario::parse(&text, &self.path).map_err(OverrideError::Invalid)
+    }
+
+    /// [`Self::apply`] for a look-ahead file (`platoon sweep` over Plexe's presets).
+    pub fn apply_lookahead(
+        &self,
+        sets: &[(&str, f64)],
+    ) -> Result<crate::LookAheadScenario, OverrideError> {
+        let mut doc = self.doc.clone();
+        for &(path, value) in sets {
+            put(&mut doc, path, value).map_err(|message| OverrideError::Path {
+                path: path.to_string(),
+                message,
+            })?;
+        }
+        let text = toml::to_string(&doc).map_err(|e| OverrideError::Path {
+            path: String::new(),
+            message: e.to_string(),
+        })?;
+        match crate::Document::parse(&text, &self.path).map_err(OverrideError::Invalid)? {
+            crate::Document::LookAhead(s) => Ok(*s),
+            crate::Document::Paper(_) => {
+                unreachable!("a look-ahead file stays one: a value changes no preset")
+            }
+        }
     }
 }
 

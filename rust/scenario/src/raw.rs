@@ -84,8 +84,15 @@ pub struct RawVehicle {
     pub plant: Option<Spanned<RawTf>>,
     pub controller: Option<Spanned<RawTf>>,
     pub headway: Option<Spanned<f64>>,
-    pub strategy: Spanned<String>,
-    pub p: Option<Spanned<f64>>,
+    /// The paper's strategy; look-ahead presets (`controller.preset`) hold, as Plexe does.
+    pub strategy: Option<Spanned<String>>,
+    /// One arrival probability, or (look-ahead) one per entry of `uses`.
+    pub p: Option<Spanned<NumOrList>>,
+    /// Look-ahead: the vehicles it hears (`predecessor`, `leader`, `predecessor-K`,
+    /// `vehicle-J`).
+    pub uses: Option<Spanned<Vec<Spanned<String>>>>,
+    /// Look-ahead presets: the engine's first-order lag `τ` [s].
+    pub engine_lag: Option<Spanned<f64>>,
     pub length: Option<Spanned<f64>>,
     pub min_gap: Option<Spanned<f64>>,
     pub gain_schedule_window: Option<Spanned<i64>>,
@@ -143,6 +150,19 @@ pub struct RawTf {
     pub gain: Option<f64>,
     pub num: Option<Vec<f64>>,
     pub den: Option<Vec<f64>>,
+    /// A look-ahead controller by name (`plexe-cacc`, ...) instead of a transfer function,
+    /// with its parameters overridden by name below (`lookahead.rs` checks which belong).
+    pub preset: Option<Spanned<String>>,
+    pub c1: Option<Spanned<f64>>,
+    pub xi: Option<Spanned<f64>>,
+    pub omega_n: Option<Spanned<f64>>,
+    pub h: Option<Spanned<f64>>,
+    pub kp: Option<Spanned<f64>>,
+    pub kd: Option<Spanned<f64>>,
+    pub ka: Option<Spanned<f64>>,
+    pub kv: Option<Spanned<f64>>,
+    pub d: Option<Spanned<f64>>,
+    pub lambda: Option<Spanned<f64>>,
 }
 
 /// Assumption 3's general class: the seven matrices of `F_i`, rows as arrays.

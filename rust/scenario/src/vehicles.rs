@@ -48,6 +48,13 @@ pub(crate) fn transfer_function(
 ) -> Result<TransferFunction, ScenarioError> {
     let t = raw.get_ref();
     let err = |m: String| src.error(span(raw), field, m);
+    if let Some((name, sp)) = crate::lookahead::preset_fields(t).next() {
+        return Err(src.error(
+            Some(sp),
+            format!("{field}.{name}"),
+            "belongs to a look-ahead preset (`controller = { preset = \"plexe-cacc\", ... }`), not to a transfer function",
+        ));
+    }
     let zpk = t.zeros.is_some() || t.poles.is_some() || t.gain.is_some();
     let coef = t.num.is_some() || t.den.is_some();
     let tf = match (zpk, coef) {
@@ -96,10 +103,25 @@ pub(crate) fn validate_vehicle(
     };
     let length = nonneg(&v.length, "length", DEFAULT_LENGTH)?;
     let min_gap = nonneg(&v.min_gap, "min_gap", DEFAULT_MIN_GAP)?;
-    let strategy_name = v.strategy.get_ref().as_str();
+    let Some(strategy_raw) = v.strategy.as_ref() else {
+        return Err(src.error(
+            span(raw),
+            at("strategy"),
+            "missing: the compensation strategy (a paper controller needs one; look-ahead presets, `controller = { preset = ... }`, hold)",
+        ));
+    };
+    for (name, given) in [
+        ("uses", v.uses.as_ref().map(|u| u.span())),
+        ("engine_lag", v.engine_lag.as_ref().map(|x| x.span())),
+    ] {
+        if let Some(sp) = given {
+            return Err(src.error(Some(sp), at(name), "goes with a look-ahead preset (`controller = { preset = \"plexe-cacc\" }`, ...) only"));
+        }
+    }
+    let strategy_name = strategy_raw.get_ref().as_str();
     if strategy_name == "custom" {
         let Some(c) = &v.custom else {
-            return Err(src.error(span(&v.strategy), at("custom"), "strategy \"custom\" needs a `custom = { a, b, c_y, c_zeta, c_v, d_zeta, d_v }` table"));
+            return Err(src.error(span(strategy_raw), at("custom"), "strategy \"custom\" needs a `custom = { a, b, c_y, c_zeta, c_v, d_zeta, d_v }` table"));
         };
         let cs = span(c);
         let cr = c.get_ref();
@@ -136,7 +158,7 @@ pub(crate) fn validate_vehicle(
     let strategy = Strategy::from_name(strategy_name).ok_or_else(|| {
         let names: Vec<&str> = Strategy::ALL.iter().map(|s| s.name()).collect();
         src.error(
-            span(&v.strategy),
+            span(strategy_raw),
             at("strategy"),
             format!(
                 "unknown strategy \"{strategy_name}\"; expected one of {}, custom",

@@ -4,6 +4,7 @@ mod analyze;
 pub(crate) mod check;
 mod cosim;
 mod fit;
+mod lookahead;
 mod predict;
 mod report;
 mod simulate;
@@ -12,7 +13,7 @@ mod sweep;
 use crate::cli::{Cli, Command};
 use crate::experiments::CosimArgs;
 use anyhow::Result;
-use platoon_scenario::Scenario;
+use platoon_scenario::{Document, Scenario};
 use std::path::Path;
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -24,11 +25,15 @@ pub fn run(cli: Cli) -> Result<()> {
             stationary,
         } => {
             let budget = analyze::budget(stationary.as_deref())?;
-            analyze::run(&load_drawn(&scenario, "analyse")?, json, all, &budget)
+            match Document::load(&scenario)? {
+                Document::LookAhead(s) => lookahead::analyze(&s, json, all, &budget),
+                Document::Paper(s) => analyze::run(&drawn(*s, "analyse")?, json, all, &budget),
+            }
         }
-        Command::Predict { scenario, out } => {
-            predict::run(&load_drawn(&scenario, "predict from")?, &out)
-        }
+        Command::Predict { scenario, out } => match Document::load(&scenario)? {
+            Document::LookAhead(s) => lookahead::predict(&s, &out),
+            Document::Paper(s) => predict::run(&drawn(*s, "predict from")?, &out),
+        },
         Command::Fit {
             trace,
             pooled,
@@ -182,20 +187,15 @@ pub(crate) fn load(path: &Path) -> Result<Scenario> {
     Ok(Scenario::load(path)?)
 }
 
-/// [`load`] for the commands whose channel is a model they draw or analyse: a scenario whose
-/// losses come from ns-3 has no chain before a co-simulation fits one, and is refused as bad
-/// input, with what to do.
-/// [`load_drawn`] for `simulate`, which also replays a trace (`model = "trace"`).
+/// [`load`] for `simulate`, which draws the scenario's chain or replays a trace (`model =
+/// "trace"`): a scenario whose losses come from ns-3 has no chain before a co-simulation fits
+/// one, and is refused as bad input, with what to do ([`drawn`]).
 pub(crate) fn load_replayable(path: &Path) -> Result<Scenario> {
     let s = load(path)?;
     match s.replay.is_some() {
         true => Ok(s),
         false => drawn(s, "simulate"),
     }
-}
-
-pub(crate) fn load_drawn(path: &Path, verb: &str) -> Result<Scenario> {
-    drawn(load(path)?, verb)
 }
 
 fn drawn(s: Scenario, verb: &str) -> Result<Scenario> {

@@ -23,22 +23,22 @@ use std::path::Path;
 pub const JSON_MAX_POINTS: usize = 2_000_000;
 
 #[derive(Serialize)]
-struct Series<'a> {
-    vehicle: usize,
-    mean: &'a [f64],
-    variance: &'a [f64],
+pub(crate) struct Series<'a> {
+    pub vehicle: usize,
+    pub mean: &'a [f64],
+    pub variance: &'a [f64],
 }
 
 #[derive(Serialize)]
-struct PredictionJson<'a> {
-    name: &'a str,
-    step_length: f64,
+pub(crate) struct PredictionJson<'a> {
+    pub name: &'a str,
+    pub step_length: f64,
     /// Rows per series: steps 0..=K.
-    steps: usize,
-    leader: &'a [f64],
-    series: Vec<Series<'a>>,
+    pub steps: usize,
+    pub leader: &'a [f64],
+    pub series: Vec<Series<'a>>,
     /// Vehicles behind the last series are not predicted (`null`: every vehicle is), and why.
-    stopped_at: Option<String>,
+    pub stopped_at: Option<String>,
 }
 
 pub fn run(s: &Scenario, out: &Path) -> Result<()> {

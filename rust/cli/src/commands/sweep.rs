@@ -49,6 +49,25 @@ pub fn run(
     skip_invalid: bool,
 ) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
+    if let platoon_scenario::Document::LookAhead(la) = platoon_scenario::Document::load(scenario)? {
+        if ensemble.is_some() {
+            return Err(InputError(format!("{}: `--runs`/`--cosim`: a look-ahead platoon (Plexe's presets) is swept by its analysis only (`platoon analyze` at every point), so far: `simulate` and `cosim` do not run presets yet", scenario.display())).into());
+        }
+        let base = Overrides::of_source(&la.source, &la.path)?;
+        let grid = Grid::new(&base, sets).map_err(|e| InputError(e.0))?;
+        ensure_dir(out)?;
+        let bar = crate::files::progress_bar(grid.total, "sweep");
+        let analysed = grid.analyze_lookahead(&base, skip_invalid, &|| bar.inc(1));
+        bar.finish_and_clear();
+        let points: Vec<Point> = analysed
+            .map_err(|e| InputError(e.0))?
+            .into_iter()
+            .map(|(_, p)| p)
+            .collect();
+        return write_outputs(
+            scenario, out, &grid.axes, &points, false, &la.name, false, false,
+        );
+    }
     let (base, base_scenario) = Overrides::load(scenario)?;
     // The grid's verdicts are the chain's: with ns-3 or a trace there is none before a fit
     // (an ensemble at every point would fit its own, but the region would still be of none).
@@ -95,6 +114,32 @@ pub fn run(
             });
         }
     }
+    let markov = base_scenario.platoon().markov_links().is_some();
+    write_outputs(
+        scenario,
+        out,
+        axes,
+        &points,
+        ensemble.is_some(),
+        &base_scenario.name,
+        markov,
+        true,
+    )
+}
+
+/// `sweep.csv`, `sweep.json`, and for one or two axes the figures and `report.html`.
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    scenario: &Path,
+    out: &Path,
+    axes: &[Axis],
+    points: &[Point],
+    ensemble: bool,
+    name: &str,
+    markov: bool,
+    string: bool,
+) -> Result<()> {
+    let total = points.len();
     write_atomic(out, "sweep.csv", |w| {
         for a in axes {
             write!(w, "{},", a.path)?;
@@ -103,12 +148,12 @@ pub fn run(
             w,
             "rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,second_moment_gain,string_stable"
         )?;
-        if ensemble.is_some() {
+        if ensemble {
             write!(w, ",runs_folder,mean_coverage,variance_coverage,conclusion")?;
         }
         writeln!(w)?;
         let num = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
-        for p in &points {
+        for p in points {
             for v in &p.values {
                 write!(w, "{v},")?;
             }
@@ -143,7 +188,7 @@ pub fn run(
         scenario: scenario.display().to_string(),
         axes,
         what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1); the first axis varies slowest",
-        points: &points,
+        points,
     };
     write_atomic(out, "sweep.json", |w| {
         serde_json::to_writer_pretty(&mut *w, &json)?;
@@ -153,19 +198,22 @@ pub fn run(
     let invalid = points.iter().filter(|p| p.invalid.is_some()).count();
     let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
     if axes.len() <= 2 {
-        let markov = base_scenario.platoon().markov_links().is_some();
-        let figures = platoon_report::sweep::figures(axes, &points, markov)?;
+        // Without string stability (look-ahead platoons, not computed yet), no region of it.
+        let figures: Vec<(String, String)> = platoon_report::sweep::figures(axes, points, markov)?
+            .into_iter()
+            .filter(|(name, _)| string || name != "string_region.svg")
+            .collect();
         for (name, svg) in &figures {
             write_atomic(out, name, |w| w.write_all(svg.as_bytes()))?;
             written.push(name.clone());
         }
-        let html = platoon_report::sweep::report_html(&base_scenario, axes, &points, &figures);
+        let html = platoon_report::sweep::report_html(name, axes, points, &figures);
         write_atomic(out, "report.html", |w| w.write_all(html.as_bytes()))?;
         written.push("report.html".into());
     }
     eprintln!(
         "{}: {total} grid points{}, MSS at {holds} ({:.1}%); wrote {} in {}",
-        base_scenario.name,
+        name,
         if invalid > 0 {
             format!(" ({invalid} with no valid scenario, skipped)")
         } else {

@@ -1,4 +1,4 @@
-//! Plexe's controllers (CACC, PLOEG, FLATBED) as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
+//! Plexe's controllers (ACC, CACC, PLOEG, FLATBED) as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
 //! linear where nothing saturates, discretised as SUMO steps it (docs/research/plexe-cc.md,
 //! pinned by `bridge/tests/test_plexe_cc.py`): in one step of `dt`,
 //!
@@ -94,6 +94,23 @@ impl Default for Flatbed {
             kp: 12.0,
             h: 4.0,
             d: 5.0,
+        }
+    }
+}
+
+/// ACC (Plexe's `ccac = 1`, Rajamani's Eq. 6.18), Plexe's defaults: `h = 1.5 s`
+/// (`accHeadwayTime`), `λ = 0.1`. Radar only: nothing to lose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Acc {
+    pub h: f64,
+    pub lambda: f64,
+}
+
+impl Default for Acc {
+    fn default() -> Self {
+        Self {
+            h: 1.5,
+            lambda: 0.1,
         }
     }
 }
@@ -329,6 +346,31 @@ pub fn ploeg(p: &Ploeg, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
             c: cm,
             d,
         }],
+        s: signal_rows(n),
+        c_zeta,
+        d_zeta,
+    }
+}
+
+/// ACC follower: `u(k) = −(1/h)(v − v_p + λ(h v − (gap − 2)))`, the gap and the predecessor's
+/// speed from the radar (SUMO's `_acc`; the cruise-control branch `min(cc, acc)` is the
+/// nonlinearity the linear model leaves out, as the speed caps). No links. State `[y, v, a, u]`;
+/// `ζ = y_{i−1} − y_i − h v_i` (the 2 m standstill gap is in the shift).
+pub fn acc(c: &Acc, dt: f64, tau: f64) -> LookAheadVehicle {
+    let plant = Plant::new(dt, tau);
+    let e = plant.e();
+    let n = 4;
+    let mut a = DMatrix::zeros(n, n);
+    plant.homogeneous(&mut a);
+    let k = c.lambda / c.h;
+    command(&mut a, &e, &[-k, -(1.0 / c.h + c.lambda), 0.0, 0.0]);
+    let mut g = DMatrix::zeros(n, SIGNALS);
+    command(&mut g, &e, &[k, 1.0 / c.h, 0.0]);
+    let (c_zeta, d_zeta) = spacing_error(n, c.h);
+    LookAheadVehicle {
+        a,
+        g,
+        links: Vec::new(),
         s: signal_rows(n),
         c_zeta,
         d_zeta,

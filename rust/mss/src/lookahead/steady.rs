@@ -201,6 +201,9 @@ fn worst(value: &DVector<f64>, bound: &DVector<f64>) -> Bounded {
 /// `h_c` per link (for [`stationary_variance`]).
 pub struct SteadyState {
     pub vehicles: Vec<Steady>,
+    /// `c_i`: the affine trajectory's state at `k = 0`, the equilibrium a platoon formed in
+    /// motion starts from.
+    pub constant_state: Vec<DVector<f64>>,
     /// `h_c` per vehicle and link, with a link's components decided zero set to zero.
     h: Vec<Vec<DVector<f64>>>,
     rows: Vec<Row>,
@@ -253,7 +256,12 @@ pub fn steady_state(
         });
         h.push(hv);
     }
-    Ok(SteadyState { vehicles, h, rows })
+    Ok(SteadyState {
+        vehicles,
+        constant_state: c.value,
+        h,
+        rows,
+    })
 }
 
 /// Why the stationary covariance is not computed.

@@ -38,12 +38,13 @@ impl Car {
 
 #[derive(Clone, Copy)]
 enum Kind {
+    Acc,
     Cacc,
     Ploeg,
     Flatbed,
 }
 
-/// CACC, CACC, PLOEG, FLATBED, CACC behind a leader that speeds up and brakes, every beacon
+/// CACC, CACC, PLOEG, FLATBED, CACC, ACC behind a leader that speeds up and brakes, every beacon
 /// received with probability 0.7: the presets' state spaces, stepped as any look-ahead loop,
 /// give the direct step's positions and spacing errors within round-off (1e-12 of the
 /// positions).
@@ -56,8 +57,10 @@ fn presets_step_as_sumo_does() {
         Kind::Ploeg,
         Kind::Flatbed,
         Kind::Cacc,
+        Kind::Acc,
     ];
     let (cp, pp, fp) = (Cacc::default(), Ploeg::default(), Flatbed::default());
+    let ap = Acc::default();
     let vehicles: Vec<LookAheadVehicle> = kinds
         .iter()
         .enumerate()
@@ -65,6 +68,7 @@ fn presets_step_as_sumo_does() {
             Kind::Cacc => cacc(&cp, dt, tau, i + 1),
             Kind::Ploeg => ploeg(&pp, dt, tau, i + 1),
             Kind::Flatbed => flatbed(&fp, dt, tau, i + 1),
+            Kind::Acc => acc(&ap, dt, tau),
         })
         .collect();
     let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
@@ -156,6 +160,9 @@ fn presets_step_as_sumo_does() {
                         + fp.kv * (hp.v - me.v)
                         + fp.kp * ((pred.y - me.y) - fp.h * (me.v - hl.v))
                 }
+                Kind::Acc => {
+                    -1.0 / ap.h * (me.v - pred.v + ap.lambda * (-(pred.y - me.y) + ap.h * me.v))
+                }
                 Kind::Ploeg => {
                     if theta[l] {
                         held[i].0.u = pred.u;
@@ -181,6 +188,7 @@ fn presets_step_as_sumo_does() {
             let want = match kinds[i] {
                 Kind::Cacc | Kind::Flatbed => pred.y - cars[i].y,
                 Kind::Ploeg => pred.y - cars[i].y - pp.h * cars[i].v,
+                Kind::Acc => pred.y - cars[i].y - ap.h * cars[i].v,
             };
             let scale = 1.0 + pred.y.abs();
             assert!(
@@ -216,6 +224,7 @@ fn plexe_defaults_are_stable_with_perfect_links() {
             cacc(&Cacc::default(), dt, tau, i),
             ploeg(&Ploeg::default(), dt, tau, i),
             flatbed(&Flatbed::default(), dt, tau, i),
+            acc(&Acc::default(), dt, tau),
         ] {
             let links = i.min(2).min(v.links.len());
             let mut vehicles: Vec<LookAheadVehicle> =

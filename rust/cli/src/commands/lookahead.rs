@@ -1,0 +1,293 @@
+//! `platoon analyze` and `platoon predict` on a look-ahead platoon (Plexe's presets): the same
+//! verbs and files as for the paper's loops, from `platoon_experiment::lookahead`.
+
+use crate::commands::predict::{PredictionJson, Series, JSON_MAX_POINTS};
+use crate::output::{ensure_dir, write_atomic};
+use crate::InputError;
+use anyhow::Result;
+use platoon_experiment::budget::{duration, memory_budget, size, time_budget, SECONDS_PER_WORK};
+use platoon_experiment::lookahead::{memory_bytes, predict as moments, report, step_work};
+use platoon_mss::StationaryBudget;
+use platoon_scenario::LookAheadScenario;
+use std::fmt::Write as _;
+use std::path::Path;
+
+fn num(x: Option<f64>) -> String {
+    x.map_or_else(|| "-".into(), |v| format!("{v:.5}"))
+}
+
+fn word(x: Option<bool>, yes: &str, no: &str) -> String {
+    match x {
+        Some(true) => yes.into(),
+        Some(false) => no.into(),
+        None => "undetermined".into(),
+    }
+}
+
+fn zeros(z: Option<usize>) -> String {
+    match z {
+        Some(2) => ">=2".into(),
+        Some(z) => z.to_string(),
+        None => "-".into(),
+    }
+}
+
+/// Consecutive followers with the same preset and links' rates, as `vehicles 2-7`.
+fn groups(r: &platoon_experiment::lookahead::LookAheadReport) -> Vec<String> {
+    let mut out: Vec<(usize, usize, String)> = Vec::new();
+    for v in &r.vehicles {
+        let links: Vec<String> = v
+            .links
+            .iter()
+            .map(|l| {
+                let from = match (l.sender, v.index) {
+                    (0, 1) => "leader (its predecessor)".to_string(),
+                    (0, _) => "leader".to_string(),
+                    (s, i) if s + 1 == i => "predecessor".to_string(),
+                    (s, _) => format!("vehicle {s}"),
+                };
+                format!("{from} p = {}", l.p)
+            })
+            .collect();
+        let key = format!(
+            "{}{}",
+            v.preset,
+            if links.is_empty() {
+                " (radar only)".to_string()
+            } else {
+                format!(" hearing {}", links.join(", "))
+            }
+        );
+        match out.last_mut() {
+            Some((_, end, k)) if *k == key && *end + 1 == v.index => *end = v.index,
+            _ => out.push((v.index, v.index, key)),
+        }
+    }
+    out.into_iter()
+        .map(|(a, b, k)| match a == b {
+            true => format!("vehicle {a}: {k}"),
+            false => format!("vehicles {a}-{b}: {k}"),
+        })
+        .collect()
+}
+
+pub fn analyze(
+    s: &LookAheadScenario,
+    json: bool,
+    all: bool,
+    budget: &StationaryBudget,
+) -> Result<()> {
+    let r = report(s, budget);
+    let mut o = String::new();
+    if json {
+        writeln!(o, "{}", serde_json::to_string_pretty(&r)?)?;
+        return crate::output::print(&o);
+    }
+    writeln!(
+        o,
+        "{} — {} follower{}, look-ahead (Plexe's presets), {} lossy link{}, {} channels",
+        r.name,
+        r.followers,
+        if r.followers == 1 { "" } else { "s" },
+        r.links,
+        if r.links == 1 { "" } else { "s" },
+        r.channels
+    )?;
+    for g in groups(&r) {
+        writeln!(o, "  {g}")?;
+    }
+    writeln!(
+        o,
+        "verdict: {} (mean {}, variance {})",
+        match r.mss {
+            Some(true) => "MEAN-SQUARE STABLE",
+            Some(false) => "NOT mean-square stable",
+            None => "UNDETERMINED at the numerical tolerance",
+        },
+        word(r.mean_converges, "converges", "diverges"),
+        word(r.variance_converges, "converges", "diverges")
+    )?;
+    writeln!(
+        o,
+        "  rho(M)              = {}   (max over vehicles of rho(alpha_i), alpha_i = A_i + sum over its links of p B C; < 1 needed)",
+        num(r.rho_mean)
+    )?;
+    writeln!(
+        o,
+        "  rho(second moment)  = {}   (max over vehicles of the radius of alpha_i kron alpha_i + its links' joint outcome covariance terms; < 1 needed)",
+        num(r.rho_second_moment)
+    )?;
+    let every = |f: fn(&platoon_experiment::lookahead::FollowerReport) -> Option<usize>| {
+        r.vehicles.iter().map(f).min().flatten()
+    };
+    writeln!(
+        o,
+        "  zeros at z = 1 behind a leader at {} m/s: spacing errors {}, what the links gate {}   (>= 1 each: the stationary values exist; >= 2: they are zero)",
+        r.cruise_speed,
+        zeros(every(|v| v.mean_zeros)),
+        zeros(every(|v| v.link_zeros))
+    )?;
+    if !r.failed.is_empty() {
+        writeln!(o, "why:")?;
+        for f in &r.failed {
+            writeln!(o, "  - {f}")?;
+        }
+    }
+    writeln!(o)?;
+    writeln!(
+        o,
+        "{:>7}  {:<13} {:>5}  {:>9}  {:>9}  {:>5}  {:>5}  {:>12}  {:>12}",
+        "vehicle",
+        "preset",
+        "links",
+        "rho_mean",
+        "rho_2nd",
+        "M11",
+        "M21",
+        "stat. mean",
+        "stat. var"
+    )?;
+    let show: Vec<usize> = match all || r.vehicles.len() <= 20 {
+        true => (0..r.vehicles.len()).collect(),
+        false => (0..5)
+            .chain(r.vehicles.len() - 5..r.vehicles.len())
+            .collect(),
+    };
+    let mut last = None;
+    for i in show {
+        if last.is_some_and(|l: usize| l + 1 != i) {
+            writeln!(
+                o,
+                "{:>7}  ({} more; --all lists every vehicle)",
+                "...",
+                i - last.unwrap_or(0) - 1
+            )?;
+        }
+        last = Some(i);
+        let v = &r.vehicles[i];
+        let opt = |x: Option<f64>| x.map_or_else(|| "-".into(), |v| format!("{v:.4e}"));
+        writeln!(
+            o,
+            "{:>7}  {:<13} {:>5}  {:>9}  {:>9}  {:>5}  {:>5}  {:>12}  {:>12}",
+            v.index,
+            v.preset,
+            v.links.len(),
+            num(v.rho_mean),
+            num(v.rho_second_moment),
+            zeros(v.mean_zeros),
+            zeros(v.link_zeros),
+            opt(v.stationary_mean),
+            opt(v.stationary_variance)
+        )?;
+    }
+    if let Some(l) = &r.stationary_limit {
+        writeln!(o, "note: {l}")?;
+    }
+    writeln!(
+        o,
+        "not computed for look-ahead platoons yet: {}",
+        r.not_computed.join("; ")
+    )?;
+    crate::output::print(&o)
+}
+
+/// The followers whose exact moments fit the memory and time budgets.
+fn prefix(s: &LookAheadScenario) -> Result<(usize, Option<String>)> {
+    let platoon = s.platoon();
+    let budget = memory_budget().map_err(|e| InputError(e.to_string()))?;
+    let seconds = time_budget().map_err(|e| InputError(e.to_string()))?;
+    let steps = (s.steps + 1) as f64;
+    let n = platoon.vehicles.len();
+    let fits = |k: usize| {
+        memory_bytes(&platoon, k) <= budget
+            && step_work(&platoon, k) * steps * SECONDS_PER_WORK <= seconds
+    };
+    if !fits(1) {
+        return Err(InputError(format!(
+            "{}: `steps`: the prediction of even the first vehicle would hold {} or take {} (the budgets are {}, PLATOON_MEMORY, and {}, PLATOON_TIME): give fewer steps",
+            s.path.display(),
+            size(memory_bytes(&platoon, 1)),
+            duration(step_work(&platoon, 1) * steps * SECONDS_PER_WORK),
+            size(budget),
+            duration(seconds)
+        ))
+        .into());
+    }
+    let (mut lo, mut hi) = (1, n);
+    while lo < hi {
+        let mid = (lo + hi).div_ceil(2);
+        match fits(mid) {
+            true => lo = mid,
+            false => hi = mid - 1,
+        }
+    }
+    let why = (lo < n).then(|| {
+        format!(
+            "the exact moments of all {n} followers would hold {} and take {} (budgets {} and {}: PLATOON_MEMORY, PLATOON_TIME); predicted: the first {lo}, which nothing behind them changes",
+            size(memory_bytes(&platoon, n)),
+            duration(step_work(&platoon, n) * steps * SECONDS_PER_WORK),
+            size(budget),
+            duration(seconds)
+        )
+    });
+    Ok((lo, why))
+}
+
+pub fn predict(s: &LookAheadScenario, out: &Path) -> Result<()> {
+    let (n, stopped_at) = prefix(s)?;
+    let rows = moments(s, n);
+    let steps = rows.len();
+    ensure_dir(out)?;
+    write_atomic(out, "prediction.csv", |w| {
+        writeln!(w, "step,vehicle,mean,variance")?;
+        for (k, row) in rows.iter().enumerate() {
+            for (i, (m, v)) in row.iter().enumerate() {
+                writeln!(w, "{k},{},{m:e},{v:e}", i + 1)?;
+            }
+        }
+        Ok(())
+    })?;
+    let json = steps.saturating_mul(n) <= JSON_MAX_POINTS;
+    if json {
+        let means: Vec<Vec<f64>> = (0..n)
+            .map(|i| rows.iter().map(|r| r[i].0).collect())
+            .collect();
+        let vars: Vec<Vec<f64>> = (0..n)
+            .map(|i| rows.iter().map(|r| r[i].1).collect())
+            .collect();
+        let y0: Vec<f64> = s.leader_signals().iter().map(|x| x[0]).collect();
+        let doc = PredictionJson {
+            name: &s.name,
+            step_length: s.step_length,
+            steps,
+            leader: &y0,
+            series: (0..n)
+                .map(|i| Series {
+                    vehicle: i + 1,
+                    mean: &means[i],
+                    variance: &vars[i],
+                })
+                .collect(),
+            stopped_at: stopped_at.clone(),
+        };
+        write_atomic(out, "prediction.json", |w| {
+            serde_json::to_writer(&mut *w, &doc).map_err(std::io::Error::other)?;
+            writeln!(w)
+        })?;
+    } else {
+        let _ = std::fs::remove_file(out.join("prediction.json"));
+    }
+    eprintln!(
+        "wrote {}{} ({steps} steps x {n} vehicles)",
+        out.join("prediction.csv").display(),
+        if json {
+            format!(" and {}", out.join("prediction.json").display())
+        } else {
+            String::new()
+        }
+    );
+    if let Some(why) = stopped_at {
+        eprintln!("{}: {why}", s.name);
+    }
+    Ok(())
+}

@@ -1,0 +1,220 @@
+//! Look-ahead platoons from scenario files (Plexe's presets, `sumo_scenarios/plexe/`), through
+//! the built binary: `analyze` against the whole platoon's dense operators, `predict` against
+//! the dense Lemma 2 recursion, the sweep's region against the radii that hold gives in closed
+//! form, and the commands that do not run presets yet refusing them by name.
+
+use crate::common::{platoon, root, scratch};
+use nalgebra::DVector;
+use platoon_mss::lookahead::Dense;
+use platoon_scenario::{Document, LookAheadScenario};
+
+fn scenario(stem: &str) -> (String, LookAheadScenario) {
+    let path = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
+    match Document::load(&path).unwrap() {
+        Document::LookAhead(s) => (path.display().to_string(), *s),
+        Document::Paper(_) => panic!("{stem} is a look-ahead file"),
+    }
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Every preset file's verdict and radii from `analyze --json` against the dense platoon
+/// operators `M̄` and `M̄ ⊗ M̄ + Σ [Σ_Θ] 𝔅 ⊗ 𝔅` (dense eigenvalues of the whole platoon, not the
+/// per-vehicle blocks the command uses). Tolerance 1e-6 relative: a dense eigenvalue of these
+/// non-normal operators, of size ≤ 60 and ≤ 3600 with eigenvalues repeated once per follower,
+/// moves by up to ~(eps κ)^(1/m) for an m-fold one; measured below 1e-7 here.
+#[test]
+fn plexe_presets_analyze_as_the_dense_platoon() {
+    for stem in ["acc", "cacc", "ploeg", "flatbed"] {
+        let (path, s) = scenario(stem);
+        let r = json(&platoon(&["analyze", &path, "--json"]));
+        // The dense operators of the whole platoon grow as (Σ n)²: the first three followers
+        // carry every distinct loop (the first, a middle one, and the last's structure).
+        let head = s.platoon().prefix(3);
+        let dense = Dense::of(&head).radii().unwrap();
+        let per: Vec<&serde_json::Value> =
+            r["vehicles"].as_array().unwrap().iter().take(3).collect();
+        let max = |key: &str| {
+            per.iter()
+                .map(|v| v[key].as_f64().unwrap())
+                .fold(0.0, f64::max)
+        };
+        let (m, v) = (max("rho_mean"), max("rho_second_moment"));
+        assert!(
+            (m - dense.mean).abs() <= 1e-6 * dense.mean,
+            "{stem}: {m} against {}",
+            dense.mean
+        );
+        assert!(
+            (v - dense.second_moment).abs() <= 1e-6 * dense.second_moment,
+            "{stem}: {v} against {}",
+            dense.second_moment
+        );
+        assert_eq!(r["mss"], true, "{stem}: {r}");
+        assert_eq!(r["followers"], 7);
+        for v in r["vehicles"].as_array().unwrap() {
+            assert_eq!(v["mean_zeros"], 2, "{stem}");
+            assert_eq!(v["stationary_variance"], 0.0, "{stem}");
+        }
+        // The text says the same and what is left out.
+        let text = platoon(&["analyze", &path]);
+        let t = String::from_utf8_lossy(&text.stdout);
+        assert!(t.contains("verdict: MEAN-SQUARE STABLE"), "{t}");
+        assert!(
+            t.contains("not computed for look-ahead platoons yet"),
+            "{t}"
+        );
+    }
+}
+
+/// `predict`'s file against the dense Lemma 2 recursion of the whole platoon from the same
+/// start (the cruise equilibrium), over the whole horizon. Both are round-off of the same
+/// recursion in different orders: 1e-9 of the largest mean (positions of ~1e3 m enter) and of
+/// the largest variance at the step, plus the square of the means' tolerance (the variances'
+/// floor before the manoeuvre, where both are round-off of a zero), far above what is measured
+/// (~1e-12) and far below the variances themselves (1e-2 m²).
+#[test]
+fn predict_is_the_dense_recursion() {
+    for stem in ["cacc", "flatbed"] {
+        let (path, s) = scenario(stem);
+        let dir = scratch(&format!("lookahead-predict-{stem}"));
+        let out = platoon(&["predict", &path, "--out", dir.to_str().unwrap()]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let csv = std::fs::read_to_string(dir.join("prediction.csv")).unwrap();
+        let la = s.platoon();
+        let x0 = s.initial_states(&la).unwrap();
+        let stacked = DVector::from_iterator(
+            x0.iter().map(|x| x.len()).sum(),
+            x0.iter().flat_map(|x| x.iter().copied()),
+        );
+        let want = Dense::of(&la).moments_from(&s.leader_signals(), stacked);
+        let mut rows = 0;
+        let mut peak: f64 = 0.0;
+        for line in csv.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let (k, i): (usize, usize) = (f[0].parse().unwrap(), f[1].parse().unwrap());
+            let (m, v): (f64, f64) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+            let row = &want[k];
+            let ms = row.iter().map(|p| p.0.abs()).fold(1.0, f64::max);
+            let vs = row.iter().map(|p| p.1).fold(0.0, f64::max);
+            let (wm, wv) = row[i - 1];
+            assert!(
+                (m - wm).abs() <= 1e-9 * ms,
+                "{stem} k {k} vehicle {i}: mean {m} against {wm}"
+            );
+            // The variances come from the outer products of what the links gate, whose round-off
+            // is the means' (1e-9 ms at most): their floor is its square.
+            let floor = (1e-9 * ms).powi(2);
+            assert!(
+                (v - wv).abs() <= 1e-9 * vs + floor,
+                "{stem} k {k} vehicle {i}: variance {v} against {wv}"
+            );
+            peak = peak.max(v);
+            rows += 1;
+        }
+        assert_eq!(rows, (s.steps + 1) * 7);
+        // Not vacuous: the manoeuvre under losses leaves a variance.
+        assert!(peak > 1e-3, "{stem}: peak variance {peak}");
+    }
+}
+
+/// The sweep over CACC's two links' arrival rates: MSS at every point, with `ρ(M)` equal to
+/// what hold gives in closed form, `max(ρ_ideal, 1 − p)` over the links, `ρ_ideal` from the
+/// dense platoon with perfect links (docs/plexe.md). 1e-6 as in the analysis test.
+#[test]
+fn the_cacc_region_is_the_whole_square() {
+    let (path, s) = scenario("cacc");
+    let dir = scratch("lookahead-sweep");
+    let out = platoon(&[
+        "sweep",
+        &path,
+        "--set",
+        "vehicles.1.p.1=0.01:1:6",
+        "--set",
+        "vehicles.1.p.2=0.01:1:6",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut ideal = s.platoon().prefix(3);
+    ideal.p.iter_mut().for_each(|p| *p = 1.0);
+    ideal.cov.fill(0.0);
+    let rho_ideal = Dense::of(&ideal).radii().unwrap().mean;
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    let points = doc["points"].as_array().unwrap();
+    assert_eq!(points.len(), 36);
+    for p in points {
+        let v: Vec<f64> = p["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let want = rho_ideal.max(1.0 - v[0]).max(1.0 - v[1]);
+        let got = p["rho_mean"].as_f64().unwrap();
+        assert!((got - want).abs() <= 1e-6, "{v:?}: {got} against {want}");
+        assert_eq!(p["mss"], "holds", "{v:?}");
+    }
+    assert!(dir.join("mss_region.svg").exists());
+    assert!(
+        !dir.join("string_region.svg").exists(),
+        "string stability is not computed for presets"
+    );
+}
+
+/// The commands that do not run presets yet refuse them as bad input, naming the preset's
+/// field and saying which commands read the file, and write nothing.
+#[test]
+fn commands_without_presets_refuse_them_by_name() {
+    let (path, _) = scenario("cacc");
+    for args in [
+        vec!["simulate", path.as_str(), "--runs", "10"],
+        vec!["cosim", path.as_str(), "--runs", "2"],
+        vec!["check", path.as_str()],
+        vec![
+            "sweep",
+            path.as_str(),
+            "--set",
+            "vehicles.1.p.1=0.5:1:2",
+            "--runs",
+            "10",
+        ],
+    ] {
+        let dir = scratch(&format!("lookahead-refused-{}", args[0]));
+        let mut full = args.clone();
+        full.extend(["--out", dir.to_str().unwrap()]);
+        let out = platoon(&full);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("vehicles[0].controller.preset") || err.contains("`--runs`"),
+            "{args:?}: {err}"
+        );
+        assert!(err.contains("platoon analyze"), "{args:?}: {err}");
+        let left: Vec<_> =
+            std::fs::read_dir(&dir).map_or(vec![], |d| d.map(|e| e.unwrap().file_name()).collect());
+        assert!(
+            left.is_empty() || args[0] == "check",
+            "{args:?} wrote {left:?}"
+        );
+    }
+}
