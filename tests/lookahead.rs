@@ -156,7 +156,7 @@ fn the_cacc_region_is_the_whole_square() {
     );
     let mut ideal = s.platoon().prefix(3);
     ideal.p.iter_mut().for_each(|p| *p = 1.0);
-    ideal.cov.fill(0.0);
+    ideal.cov = platoon_mss::lookahead::Covariance::Diagonal(vec![0.0; ideal.p.len()]);
     let rho_ideal = Dense::of(&ideal).radii().unwrap().mean;
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();

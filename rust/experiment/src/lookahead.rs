@@ -98,9 +98,11 @@ fn stationary_seconds(platoon: &LookAheadPlatoon, k: usize) -> f64 {
 pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadReport {
     let platoon = s.platoon();
     let n = platoon.vehicles.len();
-    let radii: Vec<Option<Radii>> = (0..n)
-        .map(|i| conditions(&platoon.prefix(i + 1)).ok().map(|r| r[i]))
-        .collect();
+    // Where an eigenvalue iteration fails (never seen), every vehicle is undetermined.
+    let radii: Vec<Option<Radii>> = match conditions(&platoon) {
+        Ok(r) => r.into_iter().map(Some).collect(),
+        Err(_) => vec![None; n],
+    };
     let mean_d: Vec<Decision> = radii
         .iter()
         .map(|r| Decision::radius_below_one(r.map(|r| r.mean)))

@@ -37,6 +37,7 @@ pub mod steady;
 
 use crate::spectral::{spectral_radius, NoConvergence};
 use nalgebra::{DMatrix, DVector, RowDVector};
+pub use platoon_channel::Covariance;
 
 /// A lossy link into a follower: from the leader (`sender = 0`) or follower `sender`.
 #[derive(Debug, Clone, PartialEq)]
@@ -96,8 +97,11 @@ pub struct LookAheadPlatoon {
     pub vehicles: Vec<LookAheadVehicle>,
     /// `p_ℓ`, every link.
     pub p: Vec<f64>,
-    /// `Σ_Θ = Cov(θ)`, every link.
-    pub cov: DMatrix<f64>,
+    /// `Σ_Θ = Cov(θ)`, every link, in the channel model's structure (never a full matrix of
+    /// every link unless a file gives one).
+    pub cov: Covariance,
+    /// Where each follower's links start among all links (and the total, last).
+    first_link: Vec<usize>,
 }
 
 /// Why a look-ahead platoon is not well formed; each names the vehicle (1-based) and link.
@@ -131,8 +135,9 @@ impl LookAheadPlatoon {
         leader_signals: usize,
         vehicles: Vec<LookAheadVehicle>,
         p: Vec<f64>,
-        cov: DMatrix<f64>,
+        cov: impl Into<Covariance>,
     ) -> Result<Self, LookAheadError> {
+        let cov = cov.into();
         let signals = |j: usize| {
             if j == 0 {
                 leader_signals
@@ -186,27 +191,36 @@ impl LookAheadPlatoon {
                 links,
             });
         }
-        if cov.shape() != (links, links) {
+        if cov.len() != links {
             return Err(LookAheadError::Links {
                 what: "the outcome covariance",
-                got: cov.nrows(),
+                got: cov.len(),
                 links,
             });
         }
         // A covariance: symmetric and positive semidefinite, to the round-off of its entries.
-        let scale = cov.amax().max(f64::MIN_POSITIVE);
-        let least = match links {
-            0 => 0.0,
-            _ => nalgebra::SymmetricEigen::new(cov.clone()).eigenvalues.min(),
-        };
-        if (&cov - cov.transpose()).amax() > 1e-12 * scale || least < -1e-12 * scale {
-            return Err(LookAheadError::NotCovariance { least });
+        // The structured forms are so by construction (their numbers checked by the scenario);
+        // a matrix written out is checked whole.
+        if let Some((_, _, bad)) = cov.first_bad_entry() {
+            return Err(LookAheadError::NotCovariance { least: bad });
         }
+        if let Covariance::Dense(m) = &cov {
+            let scale = m.amax().max(f64::MIN_POSITIVE);
+            let least = match links {
+                0 => 0.0,
+                _ => nalgebra::SymmetricEigen::new(m.clone()).eigenvalues.min(),
+            };
+            if least < -1e-12 * scale {
+                return Err(LookAheadError::NotCovariance { least });
+            }
+        }
+        let first_link = first_links(&vehicles);
         Ok(Self {
             leader_signals,
             vehicles,
             p,
             cov,
+            first_link,
         })
     }
 
@@ -214,19 +228,40 @@ impl LookAheadPlatoon {
     /// behind a vehicle reaches it.
     pub fn prefix(&self, k: usize) -> Self {
         let k = k.min(self.vehicles.len());
-        let links: usize = self.vehicles[..k].iter().map(|v| v.links.len()).sum();
+        let links = self.first_link[k];
         Self {
             leader_signals: self.leader_signals,
             vehicles: self.vehicles[..k].to_vec(),
             p: self.p[..links].to_vec(),
-            cov: self.cov.view((0, 0), (links, links)).into_owned(),
+            cov: self.cov.prefix(links),
+            first_link: self.first_link[..=k].to_vec(),
         }
     }
 
     /// The indices of follower `i`'s links (0-based `i`) among all links.
     pub fn links_of(&self, i: usize) -> std::ops::Range<usize> {
-        let lo: usize = self.vehicles[..i].iter().map(|v| v.links.len()).sum();
-        lo..lo + self.vehicles[i].links.len()
+        self.first_link[i]..self.first_link[i + 1]
+    }
+
+    /// Follower `i`'s radii (0-based `i`).
+    pub fn vehicle_radii(&self, i: usize) -> Result<Radii, NoConvergence> {
+        Ok(Radii {
+            mean: radius(&self.alpha(i))?,
+            second_moment: self.second_moment_radius(i)?,
+        })
+    }
+
+    /// Whether follower `i` has follower `j`'s loop, links' rates and joint outcome
+    /// covariance: then its radii are `j`'s.
+    fn same_as(&self, i: usize, j: usize) -> bool {
+        let (a, b) = (self.links_of(i), self.links_of(j));
+        self.vehicles[i] == self.vehicles[j]
+            && self.p[a.clone()] == self.p[b.clone()]
+            && a.clone().all(|l| {
+                a.clone()
+                    .zip(b.clone())
+                    .all(|(m, lb)| self.cov.get(l, m) == self.cov.get(l - a.start + b.start, lb))
+            })
     }
 
     /// `α_i = A_i + Σ_{ℓ∈L(i)} p_ℓ B_ℓ C_ℓ` (0-based `i`).
@@ -257,7 +292,7 @@ impl LookAheadPlatoon {
         let v = &self.vehicles[i];
         let ids: Vec<usize> = self.links_of(i).collect();
         let f: Vec<DMatrix<f64>> = v.links.iter().map(|l| &l.b * &l.c).collect();
-        let q = DMatrix::from_fn(ids.len(), ids.len(), |a, b| self.cov[(ids[a], ids[b])]);
+        let q = DMatrix::from_fn(ids.len(), ids.len(), |a, b| self.cov.get(ids[a], ids[b]));
         let mut terms = vec![(1.0, self.alpha(i))];
         if !ids.is_empty() {
             let eig = nalgebra::SymmetricEigen::new(q);
@@ -349,15 +384,30 @@ fn components(m: &DMatrix<f64>) -> Vec<Vec<usize>> {
 
 /// The per-vehicle conditions (the analogue of Theorem 2): the platoon's mean converges iff
 /// every `mean < 1`, its second moment iff every `second_moment < 1` as well.
+/// A follower with the loop, rates and outcome covariance of the one before it shares its
+/// radii, so a homogeneous platoon costs `O(N)` comparisons and a few eigenvalue problems.
 pub fn conditions(platoon: &LookAheadPlatoon) -> Result<Vec<Radii>, NoConvergence> {
-    (0..platoon.vehicles.len())
-        .map(|i| {
-            Ok(Radii {
-                mean: radius(&platoon.alpha(i))?,
-                second_moment: platoon.second_moment_radius(i)?,
-            })
-        })
-        .collect()
+    let mut out: Vec<Radii> = Vec::with_capacity(platoon.vehicles.len());
+    for i in 0..platoon.vehicles.len() {
+        let r = match i > 0 && platoon.same_as(i, i - 1) {
+            true => out[i - 1],
+            false => platoon.vehicle_radii(i)?,
+        };
+        out.push(r);
+    }
+    Ok(out)
+}
+
+/// Where each follower's links start among all links, and the total.
+fn first_links(vehicles: &[LookAheadVehicle]) -> Vec<usize> {
+    let mut out = Vec::with_capacity(vehicles.len() + 1);
+    let mut at = 0;
+    out.push(0);
+    for v in vehicles {
+        at += v.links.len();
+        out.push(at);
+    }
+    out
 }
 
 /// The whole platoon's matrices, dense: `X(k+1) = (M̄ + Σ_ℓ (θ_ℓ - p_ℓ) 𝔅_ℓ) X +
@@ -432,7 +482,7 @@ impl Dense {
             n_link,
             c_zeta,
             d_zeta,
-            cov: platoon.cov.clone(),
+            cov: platoon.cov.to_dense(),
         }
     }
 

@@ -656,15 +656,18 @@ impl LookAheadScenario {
             .collect()
     }
 
-    /// `Σ_Θ = Cov(θ)` over every link.
-    pub fn covariance(&self) -> DMatrix<f64> {
+    /// `Σ_Θ = Cov(θ)` over every link, structured (never a full matrix of every link).
+    pub fn covariance(&self) -> platoon_channel::Covariance {
         let p = self.p();
-        let n = p.len();
-        DMatrix::from_fn(n, n, |l, m| match (l == m, self.channel) {
-            (true, _) => p[l] * (1.0 - p[l]),
-            (false, LinkChannel::Independent) => 0.0,
-            (false, LinkChannel::CommonShock { shock }) => p[l] * p[m] * (1.0 / shock - 1.0),
-        })
+        let diag = p.iter().map(|p| p * (1.0 - p)).collect();
+        match self.channel {
+            LinkChannel::Independent => platoon_channel::Covariance::Diagonal(diag),
+            LinkChannel::CommonShock { shock } => platoon_channel::Covariance::CommonShock {
+                diag,
+                p,
+                scale: 1.0 / shock - 1.0,
+            },
+        }
     }
 
     /// The platoon of look-ahead loops.

@@ -188,9 +188,13 @@ pub fn predict(
 ) -> Vec<Vec<(f64, f64)>> {
     let rows = rows(platoon);
     let dims: Vec<usize> = platoon.vehicles.iter().map(|v| v.n_x()).collect();
-    let n = dims.len();
     let mut m: Vec<DVector<f64>> = x0.to_vec();
     let mut p = Pairs::zeros(&dims);
+    let mut next = Pairs::zeros(&dims);
+    let tt: Vec<Vec<DMatrix<f64>>> = rows
+        .iter()
+        .map(|row| row.t.iter().map(|(_, t)| t.transpose()).collect())
+        .collect();
     let mut out = Vec::with_capacity(s0.len());
     for s in s0 {
         out.push(
@@ -205,18 +209,72 @@ pub fn predict(
             .iter()
             .map(|r| r.links.iter().map(|l| apply(&l.r, &m, &l.r0, s)).collect())
             .collect();
-        let mut next = Pairs::zeros(&dims);
-        for i in 0..n {
-            for j in 0..=i {
-                let mut q = sandwich(&rows[i].t, &p, &rows[j].t, None);
-                q += outcome_terms(platoon, &rows, &p, &h, i, j, None);
-                next.set(i, j, q);
-            }
-        }
+        step_pairs(platoon, &rows, &tt, &p, &mut next, &h);
+        std::mem::swap(&mut p, &mut next);
         m = rows.iter().map(|r| apply(&r.t, &m, &r.u, s)).collect();
-        p = next;
     }
     out
+}
+
+/// `m` zero with the shape `rows × cols`, reusing its storage when the shape is right.
+fn zeroed(m: &mut DMatrix<f64>, rows: usize, cols: usize) {
+    match m.shape() == (rows, cols) {
+        true => m.fill(0.0),
+        false => *m = DMatrix::zeros(rows, cols),
+    }
+}
+
+/// Whether some link of `i` is correlated with some link of `j`.
+fn correlated(platoon: &LookAheadPlatoon, rows: &[Row], i: usize, j: usize) -> bool {
+    rows[i].links.iter().any(|a| {
+        rows[j]
+            .links
+            .iter()
+            .any(|b| platoon.cov.get(a.id, b.id) != 0.0)
+    })
+}
+
+/// One step of the pair blocks (module docs): `next_ij = Σ_{c,d} T_ic P(c,d) T_jdᵀ` plus the
+/// outcome terms, as `R_i(d) = Σ_c T_ic P(c,d)` once per vehicle `i` and `d ≤ i`, then
+/// `next_ij = Σ_{d∈T_j} R_i(d) T_jdᵀ` (`tt` holds the `T_jdᵀ`): four block products per pair
+/// of a two-link topology instead of eight, into storage reused from step to step. The rows
+/// `i` are independent given `P`, and run in parallel; each block is computed by one thread
+/// in a fixed order, so the result does not depend on the thread count.
+fn step_pairs(
+    platoon: &LookAheadPlatoon,
+    rows: &[Row],
+    tt: &[Vec<DMatrix<f64>>],
+    p: &Pairs,
+    next: &mut Pairs,
+    h: &[Vec<DVector<f64>>],
+) {
+    use rayon::prelude::*;
+    let dims: Vec<usize> = rows.iter().map(|row| row.u.nrows()).collect();
+    next.blocks.par_iter_mut().enumerate().for_each_init(
+        Vec::new,
+        |r: &mut Vec<DMatrix<f64>>, (i, out)| {
+            r.resize(i + 1, DMatrix::zeros(0, 0));
+            for d in 0..=i {
+                zeroed(&mut r[d], dims[i], dims[d]);
+                for (c, t) in &rows[i].t {
+                    match *c >= d {
+                        true => r[d].gemm(1.0, t, &p.blocks[*c][d], 1.0),
+                        // A sender c < d ≤ i: a few blocks per vehicle, not per pair.
+                        false => r[d] += t * p.blocks[d][*c].transpose(),
+                    }
+                }
+            }
+            for (j, q) in out.iter_mut().enumerate() {
+                zeroed(q, dims[i], dims[j]);
+                for ((d, _), t) in rows[j].t.iter().zip(&tt[j]) {
+                    q.gemm(1.0, &r[*d], t, 1.0);
+                }
+                if correlated(platoon, rows, i, j) {
+                    *q += outcome_terms(platoon, rows, p, h, i, j, None);
+                }
+            }
+        },
+    );
 }
 
 /// The outcome terms of pair `(i, j)`:
@@ -234,7 +292,7 @@ pub(crate) fn outcome_terms(
     let mut out = DMatrix::zeros(platoon.vehicles[i].n_x(), platoon.vehicles[j].n_x());
     for (a, la) in rows[i].links.iter().enumerate() {
         for (b, lb) in rows[j].links.iter().enumerate() {
-            let q = platoon.cov[(la.id, lb.id)];
+            let q = platoon.cov.get(la.id, lb.id);
             if q != 0.0 {
                 let inner = &h[i][a] * h[j][b].transpose() + sandwich(&la.r, p, &lb.r, skip);
                 out += q * &la.b * inner * lb.b.transpose();

@@ -307,7 +307,7 @@ pub fn stationary_variance(
             let mut op = rows[j].t[0].1.kronecker(&rows[i].t[0].1);
             for la in &rows[i].links {
                 for lb in &rows[j].links {
-                    let q = platoon.cov[(la.id, lb.id)];
+                    let q = platoon.cov.get(la.id, lb.id);
                     if q != 0.0 {
                         let fa = &la.b * &la.r[0].1;
                         let fb = &lb.b * &lb.r[0].1;

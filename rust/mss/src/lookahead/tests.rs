@@ -241,7 +241,7 @@ fn dense_moments_match_monte_carlo() {
     for la in topologies(&mut g, 0.6) {
         let want = Dense::of(&la).moments(&s0);
         let uncorrelated = Dense::of(&LookAheadPlatoon {
-            cov: DMatrix::from_diagonal(&la.cov.diagonal()),
+            cov: Covariance::Diagonal((0..la.p.len()).map(|l| la.cov.get(l, l)).collect()),
             ..la.clone()
         })
         .moments(&s0);
