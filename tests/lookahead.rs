@@ -83,7 +83,7 @@ fn plexe_presets_analyze_as_the_dense_platoon() {
 /// (~1e-12) and far below the variances themselves (1e-2 m²).
 #[test]
 fn predict_is_the_dense_recursion() {
-    for stem in ["cacc", "flatbed"] {
+    for stem in ["cacc", "ploeg", "flatbed"] {
         let (path, s) = scenario(stem);
         let dir = scratch(&format!("lookahead-predict-{stem}"));
         let out = platoon(&["predict", &path, "--out", dir.to_str().unwrap()]);

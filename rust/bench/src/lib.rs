@@ -13,6 +13,7 @@ mod cosim;
 mod ensemble;
 mod fit;
 mod long;
+mod lookahead;
 mod monte_carlo;
 mod ns3;
 mod string;
@@ -279,6 +280,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("string") {
         string::string(&mut rows, reps)?;
+    }
+    if part("lookahead") {
+        lookahead::lookahead(&mut rows, out, o.quick)?;
     }
     if part("long") {
         long::long(&mut rows, out, if o.quick { 100_000 } else { 10_000_000 })?;

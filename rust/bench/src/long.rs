@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// Seconds and peak resident megabytes of `platoon ARGS`, which must succeed.
-fn measured(args: &[&str]) -> Result<(f64, f64)> {
+pub(super) fn measured(args: &[&str]) -> Result<(f64, f64)> {
     let exe = crate::platoon_exe()?;
     let started = Instant::now();
     let mut child = std::process::Command::new(exe)
@@ -48,7 +48,7 @@ fn measured(args: &[&str]) -> Result<(f64, f64)> {
 
 /// `sumo_scenarios/paper/homogeneous-p090.toml` with `count` followers over `steps` steps,
 /// written into `dir`.
-fn scaled(dir: &Path, count: usize, steps: usize) -> Result<std::path::PathBuf> {
+pub(super) fn scaled(dir: &Path, count: usize, steps: usize) -> Result<std::path::PathBuf> {
     let text = std::fs::read_to_string("sumo_scenarios/paper/homogeneous-p090.toml").context(
         "sumo_scenarios/paper/homogeneous-p090.toml (run the bench from the repository root)",
     )?;

@@ -231,7 +231,7 @@ pub enum Command {
         /// predict over 10^7 steps, with their peak memory), ns3 (the straight-road ensemble of
         /// 60 runs with ns-3's losses against drawn ones, and ns-3's start per worker), fit
         /// (`platoon fit`'s models on 10 links x 100,000 beacons).
-        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov", "conditional", "string", "long", "ns3", "fit"])]
+        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov", "conditional", "string", "long", "lookahead", "ns3", "fit"])]
         only: Vec<String>,
         /// The Monte-Carlo part's scenario (default: the paper's homogeneous p = 0.9 example over
         /// 400 steps); its numpy baseline reads the same file.

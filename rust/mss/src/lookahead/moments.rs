@@ -34,6 +34,9 @@ use nalgebra::{DMatrix, DVector};
 pub(crate) struct Row {
     /// `(c, T_ic)`, `c` first the vehicle itself.
     pub t: Vec<(usize, DMatrix<f64>)>,
+    /// For each `c ≠ i` of `t` (in its order), `U_ic` with `T_ic = U_ic S_c`: every input from
+    /// a follower ahead enters through its signals.
+    pub f: Vec<DMatrix<f64>>,
     /// `U_i`: from the leader's signals, `n_x × n_s0`.
     pub u: DMatrix<f64>,
     /// Per link of the vehicle: its index among all links, `B_ℓ`, `(c, R_ℓc)` and `R_ℓ0`.
@@ -69,11 +72,15 @@ pub(crate) fn rows(platoon: &LookAheadPlatoon) -> Vec<Row> {
         .map(|(i, v)| {
             let n = v.n_x();
             let mut t = vec![(i, platoon.alpha(i))];
+            let mut f: Vec<(usize, DMatrix<f64>)> = Vec::new();
             let mut u = DMatrix::zeros(n, ns0);
             // The radar: the predecessor's signals, on board.
             match i {
                 0 => u += &v.g,
-                _ => add(&mut t, i - 1, &v.g * &platoon.vehicles[i - 1].s),
+                _ => {
+                    add(&mut t, i - 1, &v.g * &platoon.vehicles[i - 1].s);
+                    add(&mut f, i - 1, v.g.clone());
+                }
             }
             let mut links = Vec::new();
             for (link, id) in v.links.iter().zip(platoon.links_of(i)) {
@@ -87,7 +94,8 @@ pub(crate) fn rows(platoon: &LookAheadPlatoon) -> Vec<Row> {
                     }
                     s => {
                         let sig = &platoon.vehicles[s - 1].s;
-                        add(&mut t, s - 1, bd * sig);
+                        add(&mut t, s - 1, &bd * sig);
+                        add(&mut f, s - 1, bd);
                         add(&mut r, s - 1, &link.d * sig);
                     }
                 }
@@ -107,8 +115,10 @@ pub(crate) fn rows(platoon: &LookAheadPlatoon) -> Vec<Row> {
                     DMatrix::zeros(1, ns0),
                 ),
             };
+            debug_assert!(t[1..].iter().zip(&f).all(|(a, b)| a.0 == b.0));
             Row {
                 t,
+                f: f.into_iter().map(|(_, m)| m).collect(),
                 u,
                 links,
                 zeta,
@@ -191,10 +201,7 @@ pub fn predict(
     let mut m: Vec<DVector<f64>> = x0.to_vec();
     let mut p = Pairs::zeros(&dims);
     let mut next = Pairs::zeros(&dims);
-    let tt: Vec<Vec<DMatrix<f64>>> = rows
-        .iter()
-        .map(|row| row.t.iter().map(|(_, t)| t.transpose()).collect())
-        .collect();
+    let st = Step::new(platoon, &rows);
     let mut out = Vec::with_capacity(s0.len());
     for s in s0 {
         out.push(
@@ -209,7 +216,7 @@ pub fn predict(
             .iter()
             .map(|r| r.links.iter().map(|l| apply(&l.r, &m, &l.r0, s)).collect())
             .collect();
-        step_pairs(platoon, &rows, &tt, &p, &mut next, &h);
+        step_pairs(platoon, &rows, &st, &p, &mut next, &h);
         std::mem::swap(&mut p, &mut next);
         m = rows.iter().map(|r| apply(&r.t, &m, &r.u, s)).collect();
     }
@@ -234,16 +241,94 @@ fn correlated(platoon: &LookAheadPlatoon, rows: &[Row], i: usize, j: usize) -> b
     })
 }
 
+/// The rows a signal matrix `S` picks, when each of its rows is a unit row (Plexe's
+/// `[y, v, u]`): then `S X` is a gather of rows, no product.
+fn selector(s: &DMatrix<f64>) -> Option<Vec<usize>> {
+    (0..s.nrows())
+        .map(|r| {
+            let row = s.row(r);
+            let ones: Vec<usize> = (0..row.len()).filter(|&c| row[c] != 0.0).collect();
+            (ones.len() == 1 && row[ones[0]] == 1.0).then(|| ones[0])
+        })
+        .collect()
+}
+
+/// What the pair step needs of the platoon, once: the transposes `T_jdᵀ` and `U_jdᵀ`, and each
+/// follower's signal selector.
+pub(crate) struct Step {
+    tt: Vec<Vec<DMatrix<f64>>>,
+    ft: Vec<Vec<DMatrix<f64>>>,
+    sel: Vec<Option<Vec<usize>>>,
+    /// `α_i`'s nonzeros `(row, column, value)` where at most half its entries are nonzero
+    /// (the presets' memories and plant rows): products by it then cost its nonzeros.
+    sparse: Vec<Option<Vec<(usize, usize, f64)>>>,
+}
+
+/// The nonzeros of `m`, where they are at most half of it.
+fn nonzeros(m: &DMatrix<f64>) -> Option<Vec<(usize, usize, f64)>> {
+    let nz: Vec<(usize, usize, f64)> = (0..m.ncols())
+        .flat_map(|c| (0..m.nrows()).map(move |r| (r, c)))
+        .filter(|&(r, c)| m[(r, c)] != 0.0)
+        .map(|(r, c)| (r, c, m[(r, c)]))
+        .collect();
+    (2 * nz.len() <= m.len()).then_some(nz)
+}
+
+/// `out += α X` with `α` given by its nonzeros.
+fn add_sparse_left(out: &mut DMatrix<f64>, nz: &[(usize, usize, f64)], x: &DMatrix<f64>) {
+    for col in 0..x.ncols() {
+        for &(r, c, v) in nz {
+            out[(r, col)] += v * x[(c, col)];
+        }
+    }
+}
+
+/// `out += X αᵀ` with `α` given by its nonzeros.
+fn add_sparse_right(out: &mut DMatrix<f64>, x: &DMatrix<f64>, nz: &[(usize, usize, f64)]) {
+    for &(r, c, v) in nz {
+        for row in 0..x.nrows() {
+            out[(row, r)] += v * x[(row, c)];
+        }
+    }
+}
+
+impl Step {
+    pub fn new(platoon: &LookAheadPlatoon, rows: &[Row]) -> Self {
+        Self {
+            tt: rows
+                .iter()
+                .map(|row| row.t.iter().map(|(_, t)| t.transpose()).collect())
+                .collect(),
+            ft: rows
+                .iter()
+                .map(|row| row.f.iter().map(|f| f.transpose()).collect())
+                .collect(),
+            sel: platoon.vehicles.iter().map(|v| selector(&v.s)).collect(),
+            sparse: rows.iter().map(|row| nonzeros(&row.t[0].1)).collect(),
+        }
+    }
+}
+
+/// One thread's scratch: `R_i(d)` for every `d ≤ i`, and two gathers.
+#[derive(Default)]
+struct Scratch {
+    r: Vec<DMatrix<f64>>,
+    sp: DMatrix<f64>,
+    rs: DMatrix<f64>,
+}
+
 /// One step of the pair blocks (module docs): `next_ij = Σ_{c,d} T_ic P(c,d) T_jdᵀ` plus the
 /// outcome terms, as `R_i(d) = Σ_c T_ic P(c,d)` once per vehicle `i` and `d ≤ i`, then
-/// `next_ij = Σ_{d∈T_j} R_i(d) T_jdᵀ` (`tt` holds the `T_jdᵀ`): four block products per pair
-/// of a two-link topology instead of eight, into storage reused from step to step. The rows
-/// `i` are independent given `P`, and run in parallel; each block is computed by one thread
-/// in a fixed order, so the result does not depend on the thread count.
+/// `next_ij = Σ_{d∈T_j} R_i(d) T_jdᵀ`, into storage reused from step to step. Where a sender's
+/// signals pick states (`S_c` a selector), `T_ic P = U_ic (S_c P)` and `R S_dᵀ U_jdᵀ` gather
+/// rows and columns instead of multiplying by `S`: per pair of a two-link topology, two
+/// `n × n × n` products and two `n × n_s × n` ones. The rows `i` are independent given `P`,
+/// and run in parallel; each block is computed by one thread in a fixed order, so the result
+/// does not depend on the thread count.
 fn step_pairs(
     platoon: &LookAheadPlatoon,
     rows: &[Row],
-    tt: &[Vec<DMatrix<f64>>],
+    st: &Step,
     p: &Pairs,
     next: &mut Pairs,
     h: &[Vec<DVector<f64>>],
@@ -251,23 +336,61 @@ fn step_pairs(
     use rayon::prelude::*;
     let dims: Vec<usize> = rows.iter().map(|row| row.u.nrows()).collect();
     next.blocks.par_iter_mut().enumerate().for_each_init(
-        Vec::new,
-        |r: &mut Vec<DMatrix<f64>>, (i, out)| {
-            r.resize(i + 1, DMatrix::zeros(0, 0));
+        Scratch::default,
+        |w: &mut Scratch, (i, out)| {
+            w.r.resize(i + 1, DMatrix::zeros(0, 0));
             for d in 0..=i {
-                zeroed(&mut r[d], dims[i], dims[d]);
-                for (c, t) in &rows[i].t {
-                    match *c >= d {
-                        true => r[d].gemm(1.0, t, &p.blocks[*c][d], 1.0),
-                        // A sender c < d ≤ i: a few blocks per vehicle, not per pair.
-                        false => r[d] += t * p.blocks[d][*c].transpose(),
+                let mut r = std::mem::take(&mut w.r[d]);
+                zeroed(&mut r, dims[i], dims[d]);
+                // c = i: α_i P(i, d).
+                match &st.sparse[i] {
+                    Some(nz) => add_sparse_left(&mut r, nz, &p.blocks[i][d]),
+                    None => r.gemm(1.0, &rows[i].t[0].1, &p.blocks[i][d], 1.0),
+                }
+                for ((c, t), f) in rows[i].t[1..].iter().zip(&rows[i].f) {
+                    match &st.sel[*c] {
+                        Some(idx) => {
+                            // S_c P(c, d): rows idx of P(c, d) (stored as P(d, c)ᵀ for c < d).
+                            zeroed(&mut w.sp, idx.len(), dims[d]);
+                            for (k, &row) in idx.iter().enumerate() {
+                                for col in 0..dims[d] {
+                                    w.sp[(k, col)] = match *c >= d {
+                                        true => p.blocks[*c][d][(row, col)],
+                                        false => p.blocks[d][*c][(col, row)],
+                                    };
+                                }
+                            }
+                            r.gemm(1.0, f, &w.sp, 1.0);
+                        }
+                        None => match *c >= d {
+                            true => r.gemm(1.0, t, &p.blocks[*c][d], 1.0),
+                            false => r += t * p.blocks[d][*c].transpose(),
+                        },
                     }
                 }
+                w.r[d] = r;
             }
             for (j, q) in out.iter_mut().enumerate() {
                 zeroed(q, dims[i], dims[j]);
-                for ((d, _), t) in rows[j].t.iter().zip(&tt[j]) {
-                    q.gemm(1.0, &r[*d], t, 1.0);
+                match &st.sparse[j] {
+                    Some(nz) => add_sparse_right(q, &w.r[j], nz),
+                    None => q.gemm(1.0, &w.r[j], &st.tt[j][0], 1.0),
+                }
+                for (k, (d, _)) in rows[j].t.iter().enumerate().skip(1) {
+                    match &st.sel[*d] {
+                        Some(idx) => {
+                            // R_i(d) S_dᵀ: columns idx of R_i(d).
+                            let r = &w.r[*d];
+                            zeroed(&mut w.rs, dims[i], idx.len());
+                            for (kk, &col) in idx.iter().enumerate() {
+                                for row in 0..dims[i] {
+                                    w.rs[(row, kk)] = r[(row, col)];
+                                }
+                            }
+                            q.gemm(1.0, &w.rs, &st.ft[j][k - 1], 1.0);
+                        }
+                        None => q.gemm(1.0, &w.r[*d], &st.tt[j][k], 1.0),
+                    }
                 }
                 if correlated(platoon, rows, i, j) {
                     *q += outcome_terms(platoon, rows, p, h, i, j, None);
