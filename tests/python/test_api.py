@@ -75,6 +75,17 @@ def test_bad_input_raises_with_the_field_and_the_clis_text(tmp_path):
     assert isinstance(err.value, ValueError)
 
 
+def test_a_preset_file_is_refused_by_name():
+    """Plexe's presets are read by the CLI's analyze, predict and sweep only, so far: the API
+    refuses them as bad input, naming the field and what reads the file."""
+    path = ROOT / "sumo_scenarios" / "plexe" / "cacc.toml"
+    with pytest.raises(platoon.ScenarioError) as err:
+        platoon.Scenario.load(str(path))
+    assert "vehicles[0].controller.preset" in str(err.value)
+    assert "platoon analyze" in str(err.value)
+    assert cli("analyze", str(path)).returncode == 0
+
+
 def test_with_sets_the_paths_of_set():
     path = ROOT / "sumo_scenarios" / "paper" / "arrival-rates-case1-p050-p050.toml"
     s = platoon.Scenario.load(str(path))

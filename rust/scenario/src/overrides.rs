@@ -67,18 +67,7 @@ impl Overrides {
     /// The scenario with each `(path, value)` put in, validated as a whole file. Lines in
     /// the errors refer to the edited copy, so use their field and message.
     pub fn apply(&self, sets: &[(&str, f64)]) -> Result<Scenario, OverrideError> {
-        let mut doc = self.doc.clone();
-        for &(path, value) in sets {
-            put(&mut doc, path, value).map_err(|message| OverrideError::Path {
-                path: path.to_string(),
-                message,
-            })?;
-        }
-        let text = toml::to_string(&doc).map_err(|e| OverrideError::Path {
-            path: String::new(),
-            message: e.to_string(),
-        })?;
-        Scenario::parse(&text, &self.path).map_err(OverrideError::Invalid)
+        Scenario::parse(&self.edited(sets)?, &self.path).map_err(OverrideError::Invalid)
     }
 
     /// [`Self::apply`] for a look-ahead file (`platoon sweep` over Plexe's presets).
@@ -86,6 +75,19 @@ impl Overrides {
         &self,
         sets: &[(&str, f64)],
     ) -> Result<crate::LookAheadScenario, OverrideError> {
+        let text = self.edited(sets)?;
+        match crate::Document::parse(&text, &self.path).map_err(OverrideError::Invalid)? {
+            crate::Document::LookAhead(s) => Ok(*s),
+            crate::Document::Paper(_) => {
+                unreachable!("a look-ahead file stays one: a value changes no preset")
+            }
+        }
+    }
+}
+
+impl Overrides {
+    /// The file's text with each `(path, value)` put in.
+    fn edited(&self, sets: &[(&str, f64)]) -> Result<String, OverrideError> {
         let mut doc = self.doc.clone();
         for &(path, value) in sets {
             put(&mut doc, path, value).map_err(|message| OverrideError::Path {
@@ -93,16 +95,10 @@ impl Overrides {
                 message,
             })?;
         }
-        let text = toml::to_string(&doc).map_err(|e| OverrideError::Path {
+        toml::to_string(&doc).map_err(|e| OverrideError::Path {
             path: String::new(),
             message: e.to_string(),
-        })?;
-        match crate::Document::parse(&text, &self.path).map_err(OverrideError::Invalid)? {
-            crate::Document::LookAhead(s) => Ok(*s),
-            crate::Document::Paper(_) => {
-                unreachable!("a look-ahead file stays one: a value changes no preset")
-            }
-        }
+        })
     }
 }
 

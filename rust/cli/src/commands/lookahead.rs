@@ -1,7 +1,7 @@
 //! `platoon analyze` and `platoon predict` on a look-ahead platoon (Plexe's presets): the same
 //! verbs and files as for the paper's loops, from `platoon_experiment::lookahead`.
 
-use crate::commands::predict::{PredictionJson, Series, JSON_MAX_POINTS};
+use crate::commands::predict::{finish, Finished, JSON_MAX_POINTS};
 use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
 use anyhow::Result;
@@ -248,46 +248,26 @@ pub fn predict(s: &LookAheadScenario, out: &Path) -> Result<()> {
         Ok(())
     })?;
     let json = steps.saturating_mul(n) <= JSON_MAX_POINTS;
-    if json {
-        let means: Vec<Vec<f64>> = (0..n)
-            .map(|i| rows.iter().map(|r| r[i].0).collect())
-            .collect();
-        let vars: Vec<Vec<f64>> = (0..n)
-            .map(|i| rows.iter().map(|r| r[i].1).collect())
-            .collect();
-        let y0: Vec<f64> = s.leader_signals().iter().map(|x| x[0]).collect();
-        let doc = PredictionJson {
+    let by_vehicle = |f: fn(&(f64, f64)) -> f64| -> Vec<Vec<f64>> {
+        match json {
+            true => (0..n)
+                .map(|i| rows.iter().map(|r| f(&r[i])).collect())
+                .collect(),
+            false => Vec::new(),
+        }
+    };
+    let (means, vars) = (by_vehicle(|p| p.0), by_vehicle(|p| p.1));
+    let y0: Vec<f64> = s.leader_signals().iter().map(|x| x[0]).collect();
+    finish(
+        out,
+        Finished {
             name: &s.name,
             step_length: s.step_length,
             steps,
+            vehicles: n,
             leader: &y0,
-            series: (0..n)
-                .map(|i| Series {
-                    vehicle: i + 1,
-                    mean: &means[i],
-                    variance: &vars[i],
-                })
-                .collect(),
-            stopped_at: stopped_at.clone(),
-        };
-        write_atomic(out, "prediction.json", |w| {
-            serde_json::to_writer(&mut *w, &doc).map_err(std::io::Error::other)?;
-            writeln!(w)
-        })?;
-    } else {
-        let _ = std::fs::remove_file(out.join("prediction.json"));
-    }
-    eprintln!(
-        "wrote {}{} ({steps} steps x {n} vehicles)",
-        out.join("prediction.csv").display(),
-        if json {
-            format!(" and {}", out.join("prediction.json").display())
-        } else {
-            String::new()
-        }
-    );
-    if let Some(why) = stopped_at {
-        eprintln!("{}: {why}", s.name);
-    }
-    Ok(())
+            series: json.then_some((&means[..], &vars[..])),
+            stopped_at,
+        },
+    )
 }

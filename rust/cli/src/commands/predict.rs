@@ -23,22 +23,22 @@ use std::path::Path;
 pub const JSON_MAX_POINTS: usize = 2_000_000;
 
 #[derive(Serialize)]
-pub(crate) struct Series<'a> {
-    pub vehicle: usize,
-    pub mean: &'a [f64],
-    pub variance: &'a [f64],
+struct Series<'a> {
+    vehicle: usize,
+    mean: &'a [f64],
+    variance: &'a [f64],
 }
 
 #[derive(Serialize)]
-pub(crate) struct PredictionJson<'a> {
-    pub name: &'a str,
-    pub step_length: f64,
+struct PredictionJson<'a> {
+    name: &'a str,
+    step_length: f64,
     /// Rows per series: steps 0..=K.
-    pub steps: usize,
-    pub leader: &'a [f64],
-    pub series: Vec<Series<'a>>,
+    steps: usize,
+    leader: &'a [f64],
+    series: Vec<Series<'a>>,
     /// Vehicles behind the last series are not predicted (`null`: every vehicle is), and why.
-    pub stopped_at: Option<String>,
+    stopped_at: Option<String>,
 }
 
 pub fn run(s: &Scenario, out: &Path) -> Result<()> {
@@ -98,44 +98,77 @@ pub fn run(s: &Scenario, out: &Path) -> Result<()> {
     })?;
     bar.finish_and_clear();
     let stopped_at = (!prefix.complete()).then(|| prefix.sentence());
-    if json {
-        let y0 = s.leader_trajectory();
-        let doc = PredictionJson {
+    let y0 = json.then(|| s.leader_trajectory()).unwrap_or_default();
+    finish(
+        out,
+        Finished {
             name: &s.name,
             step_length: s.step_length,
             steps,
+            vehicles: n,
             leader: &y0,
-            series: (0..n)
-                .map(|i| Series {
-                    vehicle: i + 1,
-                    mean: &means[i],
-                    variance: &vars[i],
-                })
-                .collect(),
-            stopped_at: stopped_at.clone(),
-        };
-        write_atomic(out, "prediction.json", |w| {
-            serde_json::to_writer(&mut *w, &doc).map_err(std::io::Error::other)?;
-            writeln!(w)
-        })?;
-    } else {
+            series: json.then_some((&means[..], &vars[..])),
+            stopped_at,
+        },
+    )
+}
+
+/// What a prediction ends with: its points by vehicle for `prediction.json` (`None`: too many
+/// to hold), and where it stopped.
+pub(crate) struct Finished<'a> {
+    pub name: &'a str,
+    pub step_length: f64,
+    pub steps: usize,
+    pub vehicles: usize,
+    pub leader: &'a [f64],
+    pub series: Option<(&'a [Vec<f64>], &'a [Vec<f64>])>,
+    pub stopped_at: Option<String>,
+}
+
+/// `prediction.json` beside the CSV already written (or a stale one removed), and the lines
+/// on standard error that say what was written and where the prediction stopped. Shared with
+/// the look-ahead `predict`.
+pub(crate) fn finish(out: &Path, f: Finished) -> Result<()> {
+    let (steps, n) = (f.steps, f.vehicles);
+    match f.series {
+        Some((means, vars)) => {
+            let doc = PredictionJson {
+                name: f.name,
+                step_length: f.step_length,
+                steps,
+                leader: f.leader,
+                series: (0..n)
+                    .map(|i| Series {
+                        vehicle: i + 1,
+                        mean: &means[i],
+                        variance: &vars[i],
+                    })
+                    .collect(),
+                stopped_at: f.stopped_at.clone(),
+            };
+            write_atomic(out, "prediction.json", |w| {
+                serde_json::to_writer(&mut *w, &doc).map_err(std::io::Error::other)?;
+                writeln!(w)
+            })?;
+        }
         // A stale prediction.json of another run would disagree with the CSV.
-        let _ = std::fs::remove_file(out.join("prediction.json"));
+        None => {
+            let _ = std::fs::remove_file(out.join("prediction.json"));
+        }
     }
     eprintln!(
         "wrote {}{} ({steps} steps x {n} vehicles)",
         out.join("prediction.csv").display(),
-        if json {
-            format!(" and {}", out.join("prediction.json").display())
-        } else {
-            format!(
+        match f.series {
+            Some(_) => format!(" and {}", out.join("prediction.json").display()),
+            None => format!(
                 "; prediction.json not written: {} points are more than the {JSON_MAX_POINTS} it holds, the CSV has them all",
                 steps * n
-            )
+            ),
         }
     );
-    if let Some(why) = stopped_at {
-        eprintln!("{}: {why}", s.name);
+    if let Some(why) = f.stopped_at {
+        eprintln!("{}: {why}", f.name);
     }
     Ok(())
 }
