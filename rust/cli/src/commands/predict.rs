@@ -98,7 +98,10 @@ pub fn run(s: &Scenario, out: &Path) -> Result<()> {
     })?;
     bar.finish_and_clear();
     let stopped_at = (!prefix.complete()).then(|| prefix.sentence());
-    let y0 = json.then(|| s.leader_trajectory()).unwrap_or_default();
+    let y0 = match json {
+        true => s.leader_trajectory(),
+        false => Vec::new(),
+    };
     finish(
         out,
         Finished {
