@@ -34,16 +34,19 @@ fn region_colour(mss: &str) -> RGBColor {
 
 /// The figures; `markov`: the radii are those of the per-mode moment operators of bursty
 /// links (`ρ(Λ_mean)`, `ρ(Λ)`), and the titles say so.
-pub fn figures(axes: &[Axis], points: &[Point], markov: bool) -> Result<Vec<(String, String)>> {
+pub fn figures(axes: &[Axis], points: &[Point], radii: Radii) -> Result<Vec<(String, String)>> {
     let mut out = Vec::new();
     type Pick = fn(&Point) -> Option<f64>;
-    let (mean_title, var_title) = if markov {
-        (
+    let (mean_title, var_title) = match radii {
+        Radii::Markov => (
             "ρ(Λ_mean): mean (bursty links, per-mode first moment)",
             "ρ(Λ): second moment (bursty links, per-mode)",
-        )
-    } else {
-        ("ρ(A): mean (Theorem 1)", "ρ(A⊗A+Δ): second moment")
+        ),
+        Radii::Paper => ("ρ(A): mean (Theorem 1)", "ρ(A⊗A+Δ): second moment"),
+        Radii::LookAhead => (
+            "ρ(M): mean (look-ahead, max over vehicles of ρ(α_i))",
+            "second moment (look-ahead, max over vehicles)",
+        ),
     };
     let fields: [(&str, &str, Pick); 2] = [
         ("rho_mean.svg", mean_title, |p| p.rho_mean),
@@ -184,8 +187,18 @@ fn line_plot(
     Ok(svg)
 }
 
+/// Which conditions a sweep's radii are: the paper's (Theorems 1 and 2), the Markov jump linear
+/// system's (bursty links), or a look-ahead platoon's per-vehicle conditions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Radii {
+    Paper,
+    Markov,
+    LookAhead,
+}
+
 pub fn report_html(
     name: &str,
+    radii: Radii,
     axes: &[Axis],
     points: &[Point],
     figures: &[(String, String)],
@@ -220,7 +233,11 @@ pub fn report_html(
         .collect();
     h.push_str(&desc.join("; "));
     h.push_str(&format!(
-        ".</p><p>MSS (Theorems 1 and 2) holds at {holds} of {} grid points ({:.1}%); undetermined at the tolerance at {undetermined}. ",
+        ".</p><p>MSS ({}) holds at {holds} of {} grid points ({:.1}%); undetermined at the tolerance at {undetermined}. ",
+        match radii {
+            Radii::LookAhead => "the per-vehicle conditions of docs/lookahead.md, with the zeros at z = 1",
+            _ => "Theorems 1 and 2",
+        },
         points.len(),
         100.0 * holds as f64 / points.len() as f64
     ));

@@ -13,6 +13,7 @@
 
 pub mod check;
 pub mod compare;
+pub mod lookahead;
 pub mod stats;
 
 use nalgebra::DVector;

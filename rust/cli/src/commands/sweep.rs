@@ -22,6 +22,7 @@ use crate::output::{ensure_dir, write_atomic};
 use crate::InputError;
 use anyhow::{Context, Result};
 use platoon_experiment::sweep::{Axis, Checked, Grid, Point, SweepError};
+use platoon_report::sweep::Radii;
 use platoon_scenario::Overrides;
 use serde::Serialize;
 use std::path::Path;
@@ -65,7 +66,13 @@ pub fn run(
             .map(|(_, p)| p)
             .collect();
         return write_outputs(
-            scenario, out, &grid.axes, &points, false, &la.name, false, false,
+            scenario,
+            out,
+            &grid.axes,
+            &points,
+            false,
+            &la.name,
+            Radii::LookAhead,
         );
     }
     let (base, base_scenario) = Overrides::load(scenario)?;
@@ -114,7 +121,10 @@ pub fn run(
             });
         }
     }
-    let markov = base_scenario.platoon().markov_links().is_some();
+    let radii = match base_scenario.platoon().markov_links() {
+        Some(_) => Radii::Markov,
+        None => Radii::Paper,
+    };
     write_outputs(
         scenario,
         out,
@@ -122,13 +132,12 @@ pub fn run(
         &points,
         ensemble.is_some(),
         &base_scenario.name,
-        markov,
-        true,
+        radii,
     )
 }
 
-/// `sweep.csv`, `sweep.json`, and for one or two axes the figures and `report.html`.
-#[allow(clippy::too_many_arguments)]
+/// `sweep.csv`, `sweep.json`, and for one or two axes the figures and `report.html` (without
+/// the string-stability region for look-ahead platoons, where it is not computed yet).
 fn write_outputs(
     scenario: &Path,
     out: &Path,
@@ -136,8 +145,7 @@ fn write_outputs(
     points: &[Point],
     ensemble: bool,
     name: &str,
-    markov: bool,
-    string: bool,
+    radii: Radii,
 ) -> Result<()> {
     let total = points.len();
     write_atomic(out, "sweep.csv", |w| {
@@ -187,7 +195,7 @@ fn write_outputs(
     let json = SweepJson {
         scenario: scenario.display().to_string(),
         axes,
-        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1); the first axis varies slowest",
+        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1); for a look-ahead platoon (Plexe's presets) rho_mean is the largest rho(alpha_i), rho_variance the largest per-vehicle second-moment radius, and the string-stability columns are empty (not computed yet); the first axis varies slowest",
         points,
     };
     write_atomic(out, "sweep.json", |w| {
@@ -199,15 +207,15 @@ fn write_outputs(
     let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
     if axes.len() <= 2 {
         // Without string stability (look-ahead platoons, not computed yet), no region of it.
-        let figures: Vec<(String, String)> = platoon_report::sweep::figures(axes, points, markov)?
+        let figures: Vec<(String, String)> = platoon_report::sweep::figures(axes, points, radii)?
             .into_iter()
-            .filter(|(name, _)| string || name != "string_region.svg")
+            .filter(|(name, _)| radii != Radii::LookAhead || name != "string_region.svg")
             .collect();
         for (name, svg) in &figures {
             write_atomic(out, name, |w| w.write_all(svg.as_bytes()))?;
             written.push(name.clone());
         }
-        let html = platoon_report::sweep::report_html(name, axes, points, &figures);
+        let html = platoon_report::sweep::report_html(name, radii, axes, points, &figures);
         write_atomic(out, "report.html", |w| w.write_all(html.as_bytes()))?;
         written.push("report.html".into());
     }
