@@ -77,8 +77,9 @@ fn channels(s: &LookAheadScenario) -> String {
     }
 }
 
-/// The pair Stein solves' work, in floating-point operations: an LU of size `n_i n_j` per
-/// pair. At about 1e9 per second on one core (MEASURED.md's dense-solve figures), the time.
+/// The pair Stein solves' time: an LU of size `n_i n_j` per pair, `(n_i n_j)³ / 1.5`
+/// floating-point operations, at 1e9 per second (a round figure for one core of this
+/// machine's class; the budget is a guard against hours, not a promise of seconds).
 fn stationary_seconds(platoon: &LookAheadPlatoon, k: usize) -> f64 {
     let dims: Vec<f64> = platoon.vehicles[..k]
         .iter()
@@ -201,8 +202,10 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
         .count();
     let mut limit = None;
     if let Some(st) = &st {
+        // Zero without a solve (hold's innovations vanish at cruise): every one, at no cost.
         let mut k = converging.min(budget.vehicles);
-        while k > 0 && stationary_seconds(&platoon, k) > budget.seconds {
+        while k > 0 && !st.variance_vanishes(k) && stationary_seconds(&platoon, k) > budget.seconds
+        {
             k /= 2;
         }
         if k < converging {

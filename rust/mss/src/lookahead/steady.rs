@@ -19,13 +19,16 @@
 //!   the second-moment operators are stable and every `h_d = 0` (`M_21(1) = 0`), and then
 //!   to the solution of the pair Stein equations below, which is zero iff every `h_c = 0`.
 //!
-//! A value is decided zero when it is within its own round-off bound: the first-order
-//! componentwise bound of the operations that computed it (Higham, *Accuracy and Stability of
-//! Numerical Algorithms*, §3.5 for sums of products, Theorem 9.4 for the LU solves), carried
-//! down the string beside the values (`Bound`). A true zero therefore always reads as zero, at
-//! any scale of the scenario (the bound scales with the positions and speeds it comes from);
-//! a true nonzero below the bound (about `1e-13` of the numbers it is computed from) would
-//! read as zero, which is where the computation cannot tell.
+//! A value is decided zero when it is within its own round-off bound ([`Bounded`]). Each
+//! vehicle's solve adds its first-order componentwise round-off (Higham, *Accuracy and
+//! Stability of Numerical Algorithms*, §3.5 for sums of products, Theorem 9.4 for the LU
+//! solves), and the errors of the vehicles ahead reach it through the cascade's signed gains:
+//! the bound is carried down the string as an ellipsoid over a window of vehicles (`cascade`),
+//! so it grows as the errors themselves can, and not as the gains' absolute values would
+//! compound (those overflow after about a thousand CACC followers). A true zero therefore
+//! always reads as zero, at any scale of the scenario and any length of the platoon; a true
+//! nonzero below the bound (about `1e-13` of the numbers it is computed from, growing slowly
+//! along the string) would read as zero, which is where the computation cannot tell.
 //!
 //! The stationary covariance, given the constant `h_c`, solves per pair `(i, j)`, `j ≤ i`,
 //! in lexicographic order (every other block it reads is then known, as in the paper's case:
@@ -114,13 +117,56 @@ fn absv(v: &DVector<f64>) -> DVector<f64> {
     v.abs()
 }
 
-/// One affine coefficient vector per vehicle with its componentwise bound.
+/// One affine coefficient vector per vehicle, and the bound of its round-off error: per
+/// vehicle `i`, an ellipsoid `E_i` holding the joint error `δ` of the window of vehicles
+/// `[x_i; x_{i-1}; …; x_{i-w+1}]` (`δ δᵀ ⪯ E_i`), `w` one more than the farthest any row
+/// reaches back.
 struct Affine {
     value: Vec<DVector<f64>>,
-    bound: Vec<DVector<f64>>,
+    window: Vec<DMatrix<f64>>,
+    /// The window's vehicles, nearest first, for each `i`.
+    members: Vec<Vec<usize>>,
 }
 
-/// Forward substitution down the string of `(I − α_i) x_i = Σ_{c<i} T_ic x_c + U_i σ − extra_i`.
+impl Affine {
+    /// Where vehicle `c`'s block starts in vehicle `i`'s window.
+    fn offset(&self, dims: &[usize], i: usize, c: usize) -> usize {
+        let m = &self.members[i];
+        let at = m.iter().position(|&v| v == c).expect("within the window");
+        m[..at].iter().map(|&v| dims[v]).sum()
+    }
+
+    /// `|δ x_i| ≤ √diag(E_i)` for vehicle `i`'s own block.
+    fn own_bound(&self, dims: &[usize], i: usize) -> DVector<f64> {
+        DVector::from_fn(dims[i], |r, _| self.window[i][(r, r)].max(0.0).sqrt())
+    }
+}
+
+/// How far back any row of the steady state reads: the window the error bounds carry.
+fn lookback(rows: &[Row]) -> usize {
+    let mut back = 0;
+    for (i, r) in rows.iter().enumerate() {
+        let cols =
+            r.t.iter()
+                .map(|(c, _)| *c)
+                .chain(r.zeta.iter().map(|(c, _)| *c))
+                .chain(r.links.iter().flat_map(|l| l.r.iter().map(|(c, _)| *c)));
+        for c in cols {
+            back = back.max(i - c);
+        }
+    }
+    back
+}
+
+/// Forward substitution down the string of `(I − α_i) x_i = Σ_{c<i} T_ic x_c + U_i σ − extra_i`,
+/// with the round-off bound carried as an ellipsoid (module docs, "Deciding a zero"). The
+/// error of `x_i` is the upstream errors through `K_ic = (I − α_i)⁻¹ T_ic`, the signed gains
+/// (so it grows as the cascade's own dynamics do, not as their absolute values), plus this
+/// solve's own round-off `η_i`, bounded entrywise by `l_i = |(I − α_i)⁻¹| γ (|rhs terms| +
+/// |I − α_i| |x_i|)` (Higham, Theorem 9.4, and §3.5 for the sums), and `extra`'s error. Two
+/// errors inside ellipsoids `E_a`, `E_b` sum into `E_a / (1 − ω) + E_b / ω`; the local one is
+/// inside `n diag(l²)`. With `ω = 1/(N + 1)` the factor `(1 − ω)^{-N}` over the whole string is
+/// at most `e`.
 fn cascade(
     rows: &[Row],
     lus: &[(
@@ -131,49 +177,89 @@ fn cascade(
     sigma: &DVector<f64>,
     extra: Option<&Affine>,
 ) -> Affine {
-    let mut value: Vec<DVector<f64>> = Vec::with_capacity(rows.len());
-    let mut bound: Vec<DVector<f64>> = Vec::with_capacity(rows.len());
+    let dims: Vec<usize> = rows.iter().map(|r| r.u.nrows()).collect();
+    let w = lookback(rows) + 1;
+    let omega = 1.0 / (rows.len() as f64 + 1.0);
+    let mut out = Affine {
+        value: Vec::with_capacity(rows.len()),
+        window: Vec::with_capacity(rows.len()),
+        members: Vec::with_capacity(rows.len()),
+    };
     for (i, r) in rows.iter().enumerate() {
         let (lu, inv_abs, i_minus_abs) = &lus[i];
-        let n = r.u.nrows();
+        let n = dims[i];
         let mut rhs = &r.u * sigma;
         let mut size = abs(&r.u) * absv(sigma);
-        let mut carried = DVector::zeros(n);
         for (c, t) in r.t.iter().skip(1) {
-            rhs += t * &value[*c];
-            size += abs(t) * absv(&value[*c]);
-            carried += abs(t) * &bound[*c];
+            rhs += t * &out.value[*c];
+            size += abs(t) * absv(&out.value[*c]);
         }
+        let mut carried = DVector::zeros(n);
         if let Some(e) = extra {
             rhs -= &e.value[i];
             size += absv(&e.value[i]);
-            carried += &e.bound[i];
+            carried = e.own_bound(&dims, i);
         }
         let x = lu.solve(&rhs).expect("checked invertible");
         let g = gamma(n + r.t.len());
-        let b = inv_abs * (g * (size + i_minus_abs * absv(&x)) + carried);
-        value.push(x);
-        bound.push(b);
+        let local = inv_abs * (g * (size + i_minus_abs * absv(&x)) + carried);
+        // The new window, nearest first, and the map from the old one.
+        let members: Vec<usize> = (i.saturating_sub(w - 1)..=i).rev().collect();
+        let total: usize = members.iter().map(|&v| dims[v]).sum();
+        let mut e = DMatrix::zeros(total, total);
+        if i > 0 {
+            let old = &out.window[i - 1];
+            let mut a = DMatrix::zeros(total, old.nrows());
+            for (c, t) in r.t.iter().skip(1) {
+                let k = lu.solve(t).expect("checked invertible");
+                let off = out.offset(&dims, i - 1, *c);
+                a.view_mut((0, off), (n, dims[*c])).copy_from(&k);
+            }
+            let mut row = n;
+            for &v in &members[1..] {
+                let off = out.offset(&dims, i - 1, v);
+                a.view_mut((row, off), (dims[v], dims[v]))
+                    .copy_from(&DMatrix::identity(dims[v], dims[v]));
+                row += dims[v];
+            }
+            e = &a * old * a.transpose() / (1.0 - omega);
+        }
+        for k in 0..n {
+            e[(k, k)] += n as f64 * local[k] * local[k] / omega;
+        }
+        out.value.push(x);
+        out.window.push(e);
+        out.members.push(members);
     }
-    Affine { value, bound }
+    out
 }
 
-/// `Σ_c M_c x_c + M_0 σ` with its bound, for a row of one output.
+/// `Σ_c M_c x_c + M_0 σ` with its bound, for a row of vehicle `i`: the upstream errors through
+/// the row (`√(m E_i mᵀ)` per output, `m` the row over `i`'s window) plus the row's own
+/// round-off.
 fn output(
     row: &[(usize, DMatrix<f64>)],
     m0: &DMatrix<f64>,
     sigma: &DVector<f64>,
     a: &Affine,
+    dims: &[usize],
+    i: usize,
 ) -> (DVector<f64>, DVector<f64>) {
     let value = apply(row, &a.value, m0, sigma);
     let mut size = abs(m0) * absv(sigma);
-    let mut carried = DVector::zeros(value.len());
+    let mut z = DMatrix::zeros(value.len(), a.window[i].nrows());
     for (c, mc) in row {
         size += abs(mc) * absv(&a.value[*c]);
-        carried += abs(mc) * &a.bound[*c];
+        let off = a.offset(dims, i, *c);
+        let mut block = z.view_mut((0, off), (mc.nrows(), mc.ncols()));
+        block += mc;
     }
+    let spread = &z * &a.window[i] * z.transpose();
     let terms: usize = row.iter().map(|(_, m)| m.ncols()).sum::<usize>() + m0.ncols();
-    (value, gamma(terms) * size + carried)
+    let bound = DVector::from_fn(value.len(), |k, _| {
+        spread[(k, k)].max(0.0).sqrt() + gamma(terms) * size[k]
+    });
+    (value, bound)
 }
 
 /// The largest component, relative to its bound: the one furthest from zero.
@@ -230,15 +316,16 @@ pub fn steady_state(
     let c = cascade(&rows, &lus, sigma0, Some(&d));
     let mut vehicles = Vec::with_capacity(rows.len());
     let mut h = Vec::with_capacity(rows.len());
-    for r in &rows {
-        let (zd, zdb) = output(&r.zeta, &r.zeta0, sigma1, &d);
-        let (zc, zcb) = output(&r.zeta, &r.zeta0, sigma0, &c);
+    let dims: Vec<usize> = rows.iter().map(|r| r.u.nrows()).collect();
+    for (i, r) in rows.iter().enumerate() {
+        let (zd, zdb) = output(&r.zeta, &r.zeta0, sigma1, &d, &dims, i);
+        let (zc, zcb) = output(&r.zeta, &r.zeta0, sigma0, &c, &dims, i);
         let mut link_drift = Vec::new();
         let mut link_constant = Vec::new();
         let mut hv = Vec::new();
         for l in &r.links {
-            let (hd, hdb) = output(&l.r, &l.r0, sigma1, &d);
-            let (mut hc, hcb) = output(&l.r, &l.r0, sigma0, &c);
+            let (hd, hdb) = output(&l.r, &l.r0, sigma1, &d, &dims, i);
+            let (mut hc, hcb) = output(&l.r, &l.r0, sigma0, &c, &dims, i);
             link_drift.push(worst(&hd, &hdb));
             link_constant.push(worst(&hc, &hcb));
             for (x, b) in hc.iter_mut().zip(hcb.iter()) {
@@ -262,6 +349,21 @@ pub fn steady_state(
         h,
         rows,
     })
+}
+
+impl SteadyState {
+    /// Whether the stationary variances of the first `upto` followers are zero without a
+    /// solve: nothing any of their links gates has a mean that drifts or stays away from zero.
+    pub fn variance_vanishes(&self, upto: usize) -> bool {
+        let n = upto.min(self.vehicles.len());
+        self.vehicles[..n]
+            .iter()
+            .all(|v| v.link_drift.iter().all(Bounded::is_zero))
+            && self.h[..n]
+                .iter()
+                .flatten()
+                .all(|h| h.iter().all(|x| *x == 0.0))
+    }
 }
 
 /// Why the stationary covariance is not computed.
@@ -290,11 +392,7 @@ pub fn stationary_variance(
             });
         }
     }
-    if st.h[..n]
-        .iter()
-        .flatten()
-        .all(|h| h.iter().all(|x| *x == 0.0))
-    {
+    if st.variance_vanishes(n) {
         return Ok(vec![0.0; n]);
     }
     let dims: Vec<usize> = platoon.vehicles[..n].iter().map(|v| v.n_x()).collect();

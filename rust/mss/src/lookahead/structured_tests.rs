@@ -251,3 +251,42 @@ fn plexe_presets_settle_to_zero() {
     }
     let _ = vehicle; // the random vehicles are the other tests'
 }
+
+/// A long CACC platoon keeps its zeros at z = 1 at every vehicle: the round-off bounds grow as
+/// the cascade's errors can, not as the absolute values of its gains compound (which overflow
+/// after about 1,100 followers and turned every zero behind them into "no zero"). 3,000
+/// followers at 1e-3, 1 and 1e3 m/s; every count is 2, and the bounds stay finite and far
+/// below the numbers they guard.
+#[test]
+fn long_platoons_keep_their_zeros() {
+    use plexe::*;
+    let (dt, tau) = (0.1, 0.5);
+    let n = 3_000;
+    let vehicles: Vec<LookAheadVehicle> = (1..=n)
+        .map(|i| cacc(&Cacc::default(), dt, tau, i))
+        .collect();
+    let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
+    let p: Vec<f64> = (0..links)
+        .map(|l| if l % 2 == 0 { 0.9 } else { 0.8 })
+        .collect();
+    let cov = Covariance::Diagonal(p.iter().map(|p| p * (1.0 - p)).collect());
+    let la = LookAheadPlatoon::new(SIGNALS, vehicles, p, cov).unwrap();
+    for speed in [27.78e-3, 27.78, 27.78e3] {
+        let sigma0 = DVector::from_vec(vec![0.0, speed, 0.0]);
+        let sigma1 = DVector::from_vec(vec![speed * dt, 0.0, 0.0]);
+        let st = steady::steady_state(&la, &sigma0, &sigma1).unwrap();
+        for (i, v) in st.vehicles.iter().enumerate() {
+            assert_eq!(
+                (v.mean_zeros(), v.link_zeros()),
+                (2, 2),
+                "speed {speed}, vehicle {}: {v:?}",
+                i + 1
+            );
+            assert!(
+                v.zeta_drift.bound.is_finite() && v.zeta_drift.bound < 1e-6 * speed * dt,
+                "{v:?}"
+            );
+        }
+        assert!(st.variance_vanishes(n));
+    }
+}
