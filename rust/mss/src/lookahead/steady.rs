@@ -117,28 +117,155 @@ fn absv(v: &DVector<f64>) -> DVector<f64> {
     v.abs()
 }
 
-/// One affine coefficient vector per vehicle, and the bound of its round-off error: per
-/// vehicle `i`, an ellipsoid `E_i` holding the joint error `δ` of the window of vehicles
-/// `[x_i; x_{i-1}; …; x_{i-w+1}]` (`δ δᵀ ⪯ E_i`), `w` one more than the farthest any row
-/// reaches back.
-struct Affine {
-    value: Vec<DVector<f64>>,
-    window: Vec<DMatrix<f64>>,
-    /// The window's vehicles, nearest first, for each `i`.
-    members: Vec<Vec<usize>>,
+/// One vehicle's `I − α_i`: its LU factors and the absolute values the bounds take.
+struct Solve {
+    lu: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    inv_abs: DMatrix<f64>,
+    i_minus_abs: DMatrix<f64>,
 }
 
-impl Affine {
-    /// Where vehicle `c`'s block starts in vehicle `i`'s window.
-    fn offset(&self, dims: &[usize], i: usize, c: usize) -> usize {
-        let m = &self.members[i];
-        let at = m.iter().position(|&v| v == c).expect("within the window");
-        m[..at].iter().map(|&v| dims[v]).sum()
+impl Solve {
+    fn new(alpha: &DMatrix<f64>, vehicle: usize) -> Result<Self, NoSteadyState> {
+        let i_minus = DMatrix::identity(alpha.nrows(), alpha.ncols()) - alpha;
+        let lu = i_minus.clone().lu();
+        let inv = lu
+            .try_inverse()
+            .filter(|m| m.iter().all(|x| x.is_finite()))
+            .ok_or(NoSteadyState { vehicle })?;
+        Ok(Self {
+            lu: i_minus.clone().lu(),
+            inv_abs: inv.abs(),
+            i_minus_abs: i_minus.abs(),
+        })
+    }
+}
+
+/// Forward substitution down the string of `(I − α_i) x_i = Σ_{c<i} T_ic x_c + U_i σ − extra_i`,
+/// one vehicle per [`Cascade::step`], with the round-off bound carried as an ellipsoid (module
+/// docs, "Deciding a zero"): `E_i` holds the joint error `δ` of the window of vehicles
+/// `[x_i; x_{i-1}; …; x_{i-w+1}]` (`δ δᵀ ⪯ E_i`), `w` one more than the farthest any row reaches
+/// back. The error of `x_i` is the upstream errors through `K_ic = (I − α_i)⁻¹ T_ic`, the signed
+/// gains (so it grows as the cascade's own dynamics do, not as their absolute values), plus
+/// this solve's own round-off, bounded entrywise by `l_i = |(I − α_i)⁻¹| γ (|rhs terms| +
+/// |I − α_i| |x_i|)` (Higham, Theorem 9.4, and §3.5 for the sums), and `extra`'s error. Two
+/// errors inside ellipsoids `E_a`, `E_b` sum into `E_a / (1 − ω) + E_b / ω`; the local one is
+/// inside `n diag(l²)`. With `ω = 1/(N + 1)` the factor `(1 − ω)^{-N}` over the whole string is
+/// at most `e`. Only the current window is kept.
+struct Cascade {
+    w: usize,
+    omega: f64,
+    value: Vec<DVector<f64>>,
+    window: DMatrix<f64>,
+    /// The window's vehicles, nearest first.
+    members: Vec<usize>,
+}
+
+impl Cascade {
+    fn new(rows: &[Row]) -> Self {
+        Self {
+            w: lookback(rows) + 1,
+            omega: 1.0 / (rows.len() as f64 + 1.0),
+            value: Vec::with_capacity(rows.len()),
+            window: DMatrix::zeros(0, 0),
+            members: Vec::new(),
+        }
     }
 
-    /// `|δ x_i| ≤ √diag(E_i)` for vehicle `i`'s own block.
-    fn own_bound(&self, dims: &[usize], i: usize) -> DVector<f64> {
-        DVector::from_fn(dims[i], |r, _| self.window[i][(r, r)].max(0.0).sqrt())
+    /// Where vehicle `c`'s block starts in the current window.
+    fn offset(&self, dims: &[usize], c: usize) -> usize {
+        let at = self
+            .members
+            .iter()
+            .position(|&v| v == c)
+            .expect("within the window");
+        self.members[..at].iter().map(|&v| dims[v]).sum()
+    }
+
+    /// `|δ x_i| ≤ √diag(E_i)` for the current vehicle's own block.
+    fn own_bound(&self, dims: &[usize]) -> DVector<f64> {
+        let i = self.members[0];
+        DVector::from_fn(dims[i], |r, _| self.window[(r, r)].max(0.0).sqrt())
+    }
+
+    /// Vehicle `i`, the next: its value, and the window ending at it. `extra`: a term
+    /// subtracted from the right-hand side, with its error bound.
+    fn step(
+        &mut self,
+        i: usize,
+        r: &Row,
+        solve: &Solve,
+        sigma: &DVector<f64>,
+        extra: Option<(&DVector<f64>, &DVector<f64>)>,
+        dims: &[usize],
+    ) {
+        let n = dims[i];
+        let mut rhs = &r.u * sigma;
+        let mut size = abs(&r.u) * absv(sigma);
+        for (c, t) in r.t.iter().skip(1) {
+            rhs += t * &self.value[*c];
+            size += abs(t) * absv(&self.value[*c]);
+        }
+        let mut carried = DVector::zeros(n);
+        if let Some((value, bound)) = extra {
+            rhs -= value;
+            size += absv(value);
+            carried = bound.clone();
+        }
+        let x = solve.lu.solve(&rhs).expect("checked invertible");
+        let g = gamma(n + r.t.len());
+        let local = &solve.inv_abs * (g * (size + &solve.i_minus_abs * absv(&x)) + carried);
+        let members: Vec<usize> = (i.saturating_sub(self.w - 1)..=i).rev().collect();
+        let total: usize = members.iter().map(|&v| dims[v]).sum();
+        let mut e = DMatrix::zeros(total, total);
+        if i > 0 {
+            let mut a = DMatrix::zeros(total, self.window.nrows());
+            for (c, t) in r.t.iter().skip(1) {
+                let k = solve.lu.solve(t).expect("checked invertible");
+                let off = self.offset(dims, *c);
+                a.view_mut((0, off), (n, dims[*c])).copy_from(&k);
+            }
+            let mut row = n;
+            for &v in &members[1..] {
+                let off = self.offset(dims, v);
+                a.view_mut((row, off), (dims[v], dims[v]))
+                    .copy_from(&DMatrix::identity(dims[v], dims[v]));
+                row += dims[v];
+            }
+            e = &a * &self.window * a.transpose() / (1.0 - self.omega);
+        }
+        for k in 0..n {
+            e[(k, k)] += n as f64 * local[k] * local[k] / self.omega;
+        }
+        self.value.push(x);
+        self.window = e;
+        self.members = members;
+    }
+
+    /// `Σ_c M_c x_c + M_0 σ` with its bound, for a row of the current vehicle: the upstream
+    /// errors through the row (`√(m E mᵀ)` per output, `m` the row over the window) plus the
+    /// row's own round-off.
+    fn output(
+        &self,
+        row: &[(usize, DMatrix<f64>)],
+        m0: &DMatrix<f64>,
+        sigma: &DVector<f64>,
+        dims: &[usize],
+    ) -> (DVector<f64>, DVector<f64>) {
+        let value = apply(row, &self.value, m0, sigma);
+        let mut size = abs(m0) * absv(sigma);
+        let mut z = DMatrix::zeros(value.len(), self.window.nrows());
+        for (c, mc) in row {
+            size += abs(mc) * absv(&self.value[*c]);
+            let off = self.offset(dims, *c);
+            let mut block = z.view_mut((0, off), (mc.nrows(), mc.ncols()));
+            block += mc;
+        }
+        let spread = &z * &self.window * z.transpose();
+        let terms: usize = row.iter().map(|(_, m)| m.ncols()).sum::<usize>() + m0.ncols();
+        let bound = DVector::from_fn(value.len(), |k, _| {
+            spread[(k, k)].max(0.0).sqrt() + gamma(terms) * size[k]
+        });
+        (value, bound)
     }
 }
 
@@ -156,110 +283,6 @@ fn lookback(rows: &[Row]) -> usize {
         }
     }
     back
-}
-
-/// Forward substitution down the string of `(I − α_i) x_i = Σ_{c<i} T_ic x_c + U_i σ − extra_i`,
-/// with the round-off bound carried as an ellipsoid (module docs, "Deciding a zero"). The
-/// error of `x_i` is the upstream errors through `K_ic = (I − α_i)⁻¹ T_ic`, the signed gains
-/// (so it grows as the cascade's own dynamics do, not as their absolute values), plus this
-/// solve's own round-off `η_i`, bounded entrywise by `l_i = |(I − α_i)⁻¹| γ (|rhs terms| +
-/// |I − α_i| |x_i|)` (Higham, Theorem 9.4, and §3.5 for the sums), and `extra`'s error. Two
-/// errors inside ellipsoids `E_a`, `E_b` sum into `E_a / (1 − ω) + E_b / ω`; the local one is
-/// inside `n diag(l²)`. With `ω = 1/(N + 1)` the factor `(1 − ω)^{-N}` over the whole string is
-/// at most `e`.
-fn cascade(
-    rows: &[Row],
-    lus: &[(
-        nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
-        DMatrix<f64>,
-        DMatrix<f64>,
-    )],
-    sigma: &DVector<f64>,
-    extra: Option<&Affine>,
-) -> Affine {
-    let dims: Vec<usize> = rows.iter().map(|r| r.u.nrows()).collect();
-    let w = lookback(rows) + 1;
-    let omega = 1.0 / (rows.len() as f64 + 1.0);
-    let mut out = Affine {
-        value: Vec::with_capacity(rows.len()),
-        window: Vec::with_capacity(rows.len()),
-        members: Vec::with_capacity(rows.len()),
-    };
-    for (i, r) in rows.iter().enumerate() {
-        let (lu, inv_abs, i_minus_abs) = &lus[i];
-        let n = dims[i];
-        let mut rhs = &r.u * sigma;
-        let mut size = abs(&r.u) * absv(sigma);
-        for (c, t) in r.t.iter().skip(1) {
-            rhs += t * &out.value[*c];
-            size += abs(t) * absv(&out.value[*c]);
-        }
-        let mut carried = DVector::zeros(n);
-        if let Some(e) = extra {
-            rhs -= &e.value[i];
-            size += absv(&e.value[i]);
-            carried = e.own_bound(&dims, i);
-        }
-        let x = lu.solve(&rhs).expect("checked invertible");
-        let g = gamma(n + r.t.len());
-        let local = inv_abs * (g * (size + i_minus_abs * absv(&x)) + carried);
-        // The new window, nearest first, and the map from the old one.
-        let members: Vec<usize> = (i.saturating_sub(w - 1)..=i).rev().collect();
-        let total: usize = members.iter().map(|&v| dims[v]).sum();
-        let mut e = DMatrix::zeros(total, total);
-        if i > 0 {
-            let old = &out.window[i - 1];
-            let mut a = DMatrix::zeros(total, old.nrows());
-            for (c, t) in r.t.iter().skip(1) {
-                let k = lu.solve(t).expect("checked invertible");
-                let off = out.offset(&dims, i - 1, *c);
-                a.view_mut((0, off), (n, dims[*c])).copy_from(&k);
-            }
-            let mut row = n;
-            for &v in &members[1..] {
-                let off = out.offset(&dims, i - 1, v);
-                a.view_mut((row, off), (dims[v], dims[v]))
-                    .copy_from(&DMatrix::identity(dims[v], dims[v]));
-                row += dims[v];
-            }
-            e = &a * old * a.transpose() / (1.0 - omega);
-        }
-        for k in 0..n {
-            e[(k, k)] += n as f64 * local[k] * local[k] / omega;
-        }
-        out.value.push(x);
-        out.window.push(e);
-        out.members.push(members);
-    }
-    out
-}
-
-/// `Σ_c M_c x_c + M_0 σ` with its bound, for a row of vehicle `i`: the upstream errors through
-/// the row (`√(m E_i mᵀ)` per output, `m` the row over `i`'s window) plus the row's own
-/// round-off.
-fn output(
-    row: &[(usize, DMatrix<f64>)],
-    m0: &DMatrix<f64>,
-    sigma: &DVector<f64>,
-    a: &Affine,
-    dims: &[usize],
-    i: usize,
-) -> (DVector<f64>, DVector<f64>) {
-    let value = apply(row, &a.value, m0, sigma);
-    let mut size = abs(m0) * absv(sigma);
-    let mut z = DMatrix::zeros(value.len(), a.window[i].nrows());
-    for (c, mc) in row {
-        size += abs(mc) * absv(&a.value[*c]);
-        let off = a.offset(dims, i, *c);
-        let mut block = z.view_mut((0, off), (mc.nrows(), mc.ncols()));
-        block += mc;
-    }
-    let spread = &z * &a.window[i] * z.transpose();
-    let terms: usize = row.iter().map(|(_, m)| m.ncols()).sum::<usize>() + m0.ncols();
-    let bound = DVector::from_fn(value.len(), |k, _| {
-        spread[(k, k)].max(0.0).sqrt() + gamma(terms) * size[k]
-    });
-    (value, bound)
 }
 
 /// The largest component, relative to its bound: the one furthest from zero.
@@ -301,31 +324,23 @@ pub fn steady_state(
     sigma1: &DVector<f64>,
 ) -> Result<SteadyState, NoSteadyState> {
     let rows = rows(platoon);
-    let mut lus = Vec::with_capacity(rows.len());
-    for (i, r) in rows.iter().enumerate() {
-        let alpha = &r.t[0].1;
-        let i_minus = DMatrix::identity(alpha.nrows(), alpha.ncols()) - alpha;
-        let lu = i_minus.clone().lu();
-        let inv = lu
-            .try_inverse()
-            .filter(|m| m.iter().all(|x| x.is_finite()))
-            .ok_or(NoSteadyState { vehicle: i + 1 })?;
-        lus.push((i_minus.clone().lu(), inv.abs(), i_minus.abs()));
-    }
-    let d = cascade(&rows, &lus, sigma1, None);
-    let c = cascade(&rows, &lus, sigma0, Some(&d));
+    let dims: Vec<usize> = rows.iter().map(|r| r.u.nrows()).collect();
+    let (mut d, mut c) = (Cascade::new(&rows), Cascade::new(&rows));
     let mut vehicles = Vec::with_capacity(rows.len());
     let mut h = Vec::with_capacity(rows.len());
-    let dims: Vec<usize> = rows.iter().map(|r| r.u.nrows()).collect();
     for (i, r) in rows.iter().enumerate() {
-        let (zd, zdb) = output(&r.zeta, &r.zeta0, sigma1, &d, &dims, i);
-        let (zc, zcb) = output(&r.zeta, &r.zeta0, sigma0, &c, &dims, i);
+        let solve = Solve::new(&r.t[0].1, i + 1)?;
+        d.step(i, r, &solve, sigma1, None, &dims);
+        let d_bound = d.own_bound(&dims);
+        c.step(i, r, &solve, sigma0, Some((&d.value[i], &d_bound)), &dims);
+        let (zd, zdb) = d.output(&r.zeta, &r.zeta0, sigma1, &dims);
+        let (zc, zcb) = c.output(&r.zeta, &r.zeta0, sigma0, &dims);
         let mut link_drift = Vec::new();
         let mut link_constant = Vec::new();
         let mut hv = Vec::new();
         for l in &r.links {
-            let (hd, hdb) = output(&l.r, &l.r0, sigma1, &d, &dims, i);
-            let (mut hc, hcb) = output(&l.r, &l.r0, sigma0, &c, &dims, i);
+            let (hd, hdb) = d.output(&l.r, &l.r0, sigma1, &dims);
+            let (mut hc, hcb) = c.output(&l.r, &l.r0, sigma0, &dims);
             link_drift.push(worst(&hd, &hdb));
             link_constant.push(worst(&hc, &hcb));
             for (x, b) in hc.iter_mut().zip(hcb.iter()) {
