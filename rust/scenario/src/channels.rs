@@ -121,15 +121,7 @@ pub(crate) fn validate_channels(
         "independent" => ChannelModel::Independent { p: required_p()? },
         "common-shock" => {
             let p = required_p()?;
-            let s = c.shock.as_ref().ok_or_else(|| src.error(model_span.clone(), "channels.shock", "model = \"common-shock\" needs `shock`, the probability that the shared link state is up"))?;
-            let shock = finite(src, s, "channels.shock")?;
-            if !(shock > 0.0 && shock <= 1.0) {
-                return Err(src.error(
-                    span(s),
-                    "channels.shock",
-                    format!("expected a probability in (0, 1], got {shock}"),
-                ));
-            }
+            let (shock, s) = common_shock(src, c, model_span.clone())?;
             if let Some((i, pi)) = p.iter().enumerate().find(|(_, pi)| **pi > shock) {
                 return Err(src.error(span(s), "channels.shock", format!("shock = {shock} is below p = {pi} of follower {}: theta_i = s b_i needs p_i <= shock", i + 1)));
             }
@@ -203,7 +195,26 @@ pub(crate) fn validate_channels(
 
 /// The fields each channel model takes: any other field present is an error naming it, and
 /// an unknown model is one too.
-fn check_fields(
+/// `channels.shock` of a common-shock model: given, finite and a probability in (0, 1].
+pub(crate) fn common_shock<'a>(
+    src: &Source,
+    c: &'a RawChannels,
+    model_span: Option<std::ops::Range<usize>>,
+) -> Result<(f64, &'a Spanned<f64>), ScenarioError> {
+    let s = c.shock.as_ref().ok_or_else(|| src.error(model_span, "channels.shock", "model = \"common-shock\" needs `shock`, the probability that the shared link state is up"))?;
+    let shock = finite(src, s, "channels.shock")?;
+    if !(shock > 0.0 && shock <= 1.0) {
+        return Err(src.error(
+            span(s),
+            "channels.shock",
+            format!("expected a probability in (0, 1], got {shock}"),
+        ));
+    }
+    Ok((shock, s))
+}
+
+/// The fields of `[channels]` that `model` takes, and no other; an unknown model is refused.
+pub(crate) fn check_fields(
     src: &Source,
     c: &RawChannels,
     model: &str,

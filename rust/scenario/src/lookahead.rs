@@ -607,34 +607,13 @@ fn link_channel(
         }
         Some(s) => *s.get_ref() as u64,
     };
-    let allowed: &[&str] = match model {
-        "independent" => &[],
-        "common-shock" => &["shock"],
-        other => {
-            return Err(src.error(model_span, "channels.model", format!("model = \"{other}\" is not built for look-ahead links yet; independent and common-shock are (docs/plexe.md)")))
-        }
-    };
-    if let Some((f, sp)) = channels::present_fields(c)
-        .into_iter()
-        .find(|(f, sp)| sp.is_some() && !allowed.contains(f))
-    {
-        return Err(src.error(
-            sp,
-            format!("channels.{f}"),
-            format!("does not go with model = \"{model}\""),
-        ));
+    if !matches!(model, "independent" | "common-shock") {
+        return Err(src.error(model_span, "channels.model", format!("model = \"{model}\" is not built for look-ahead links yet; independent and common-shock are (docs/plexe.md)")));
     }
+    channels::check_fields(src, c, model, model_span.clone())?;
     let channel = match model {
         "common-shock" => {
-            let s = c.shock.as_ref().ok_or_else(|| src.error(model_span.clone(), "channels.shock", "model = \"common-shock\" needs `shock`, the probability that the shared link state is up"))?;
-            let shock = finite(src, s, "channels.shock")?;
-            if !(shock > 0.0 && shock <= 1.0) {
-                return Err(src.error(
-                    span(s),
-                    "channels.shock",
-                    format!("expected a probability in (0, 1], got {shock}"),
-                ));
-            }
+            let (shock, s) = channels::common_shock(src, c, model_span)?;
             for f in followers {
                 if let Some(l) = f.links.iter().find(|l| l.p > shock) {
                     return Err(src.error(span(s), "channels.shock", format!("shock = {shock} is below p = {} of follower {}'s link from vehicle {}: theta = s b needs p <= shock", l.p, f.index, l.sender)));
