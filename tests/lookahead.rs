@@ -1,7 +1,8 @@
 //! Look-ahead platoons from scenario files (Plexe's presets, `sumo_scenarios/plexe/`), through
 //! the built binary: `analyze` against the whole platoon's dense operators, `predict` against
 //! the dense Lemma 2 recursion, the sweep's region against the radii that hold gives in closed
-//! form, and the commands that do not run presets yet refusing them by name.
+//! form, `simulate` beside `predict` and `analyze`, and the commands that do not run presets
+//! yet refusing them by name.
 
 use crate::common::{platoon, root, scratch};
 use nalgebra::DVector;
@@ -187,7 +188,6 @@ fn the_cacc_region_is_the_whole_square() {
 fn commands_without_presets_refuse_them_by_name() {
     let (path, _) = scenario("cacc");
     for args in [
-        vec!["simulate", path.as_str(), "--runs", "10"],
         vec!["cosim", path.as_str(), "--runs", "2"],
         vec!["check", path.as_str()],
         vec![
@@ -217,4 +217,92 @@ fn commands_without_presets_refuse_them_by_name() {
             "{args:?} wrote {left:?}"
         );
     }
+}
+
+/// `simulate` on a preset file: the same files as for the paper's loops, its predicted columns
+/// the numbers `predict` writes, its `analysis.json` what `analyze --json` prints, the kept
+/// trajectories, the calibrated test's decision (seeded: the same every time, and the same
+/// summary for the same seed), and `--runs 1` refused as bad input with nothing written.
+#[test]
+fn simulate_runs_presets_beside_the_prediction() {
+    let (path, _) = scenario("cacc");
+    let dir = scratch("lookahead-simulate");
+    let out = platoon(&[
+        "simulate",
+        &path,
+        "--runs",
+        "300",
+        "--keep-trajectories",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["decision"], "confirmed", "{summary}");
+    assert_eq!(summary["verdict"], "mss");
+    assert_eq!(summary["tested_vehicles"], 7);
+    assert_eq!(summary["runs"], 300);
+    assert!(summary["test_calibrated"].as_bool().unwrap());
+    // The predicted columns are `predict`'s numbers.
+    let pdir = scratch("lookahead-simulate-predict");
+    let p = platoon(&["predict", &path, "--out", pdir.to_str().unwrap()]);
+    assert_eq!(p.status.code(), Some(0));
+    let predicted = std::fs::read_to_string(pdir.join("prediction.csv")).unwrap();
+    let stats = std::fs::read_to_string(dir.join("stats.csv")).unwrap();
+    let (mut rows, mut random) = (0, 0);
+    for (a, b) in predicted.lines().skip(1).zip(stats.lines().skip(1)) {
+        let a: Vec<&str> = a.split(',').collect();
+        let b: Vec<&str> = b.split(',').collect();
+        assert_eq!(a[..4], b[..4], "{a:?} against {b:?}");
+        rows += 1;
+        random += usize::from(b[3].parse::<f64>().unwrap() > 1e-6);
+    }
+    assert_eq!(rows, 601 * 7);
+    assert!(random > 3000, "{random} random points");
+    let analysis: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("analysis.json")).unwrap()).unwrap();
+    assert_eq!(analysis, json(&platoon(&["analyze", &path, "--json"])));
+    let kept = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    assert_eq!(kept.lines().count(), 1 + 2 * 601 * 7);
+    let report = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(
+        report.contains("Look-ahead platoon"),
+        "the report's analysis"
+    );
+    // The same seed, the same summary.
+    let again = scratch("lookahead-simulate-again");
+    let out = platoon(&[
+        "simulate",
+        &path,
+        "--runs",
+        "300",
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    assert_eq!(
+        std::fs::read(again.join("summary.json")).unwrap(),
+        std::fs::read(dir.join("summary.json")).unwrap()
+    );
+    // Bad input.
+    let none = scratch("lookahead-simulate-one");
+    let out = platoon(&[
+        "simulate",
+        &path,
+        "--runs",
+        "1",
+        "--out",
+        none.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--runs"), "{err}");
+    assert!(std::fs::read_dir(&none).map_or(true, |mut d| d.next().is_none()));
 }

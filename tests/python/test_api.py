@@ -76,7 +76,7 @@ def test_bad_input_raises_with_the_field_and_the_clis_text(tmp_path):
 
 
 def test_a_preset_file_is_refused_by_name():
-    """Plexe's presets are read by the CLI's analyze, predict and sweep only, so far: the API
+    """Plexe's presets are read by the CLI's analyze, predict, simulate and sweep, so far: the API
     refuses them as bad input, naming the field and what reads the file."""
     path = ROOT / "sumo_scenarios" / "plexe" / "cacc.toml"
     with pytest.raises(platoon.ScenarioError) as err:

@@ -47,6 +47,48 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) 
     Ok(summary)
 }
 
+/// `runs` Monte-Carlo runs of a look-ahead platoon (Plexe's presets; its seed) beside the
+/// prediction, the first `keep` runs' trajectories kept, written to `out`: the files of
+/// [`simulate`].
+pub fn simulate_lookahead(
+    s: &platoon_scenario::LookAheadScenario,
+    runs: usize,
+    keep: usize,
+    alpha: f64,
+    out: &Path,
+) -> Result<Summary> {
+    check_alpha(alpha)?;
+    let keep = keep.min(runs);
+    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
+        .map_err(|e| InputError(e.to_string()))?;
+    if !prefix.complete() {
+        eprintln!("{}: {}", s.name, prefix.sentence());
+    }
+    ensure_dir(out)?;
+    let bar = progress_bar(runs, "simulate");
+    let started = std::time::Instant::now();
+    let outcome =
+        platoon_experiment::lookahead::simulate_and_compare(s, prefix, runs, keep, alpha, &|d| {
+            bar.set_position(d as u64)
+        });
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    remove_stale(out, &LEADER_FILES);
+    remove_stale(out, &FIT_FILES);
+    let summary = crate::files::write_lookahead_outputs(out, s, &outcome)?;
+    let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
+    eprintln!(
+        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} runs, {:.1} M vehicle-steps/s; wrote {}",
+        s.name,
+        summary.conclusion,
+        summary.mean_coverage,
+        summary.variance_coverage,
+        steps as f64 / seconds / 1e6,
+        out.join("report.html").display()
+    );
+    Ok(summary)
+}
+
 /// A co-simulated ensemble of `s` (its seed) on worker bridges, recorded to `out/cosim.mcap`
 /// and compared with the prediction, the first `keep` runs' trajectories kept. A failed run
 /// ends the ensemble, but the runs completed before it are kept: recorded, compared and

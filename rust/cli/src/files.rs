@@ -71,6 +71,28 @@ pub fn write_outputs(
     Ok(summary)
 }
 
+/// [`write_outputs`] for a look-ahead platoon's runs: the same files, `analysis.json` being
+/// the look-ahead analysis (`analyze --json`).
+pub fn write_lookahead_outputs(
+    out: &Path,
+    s: &platoon_scenario::LookAheadScenario,
+    o: &platoon_experiment::lookahead::LookAheadOutcome,
+) -> Result<Summary> {
+    write_stats(out, &o.cmp)?;
+    if !o.sim.trajectories.is_empty() {
+        write_trajectories(out, &o.sim)?;
+    }
+    let summary = o.summary(s);
+    write_atomic(out, "analysis.json", |w| {
+        serde_json::to_writer_pretty(&mut *w, &o.rep).map_err(std::io::Error::other)
+    })?;
+    write_atomic(out, "summary.json", |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)
+    })?;
+    platoon_report::write_report(out)?;
+    Ok(summary)
+}
+
 /// [`platoon_experiment::check_runs`], as bad input.
 pub fn check_runs(s: &Scenario, runs: usize) -> Result<()> {
     platoon_experiment::check_runs(s, runs).map_err(|e| InputError(e.to_string()).into())

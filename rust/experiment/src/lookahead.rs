@@ -3,9 +3,17 @@
 //! cruising leader, the stationary values, and Lemma 2 over the scenario's horizon. The
 //! analogue of [`crate::analysis`] for the paper's loops.
 
-use platoon_mss::lookahead::{conditions, moments, steady, LookAheadPlatoon, Radii};
+use crate::budget::{
+    memory_budget, time_budget, BudgetError, Prefix, PrefixReason, SECONDS_PER_WORK,
+};
+use crate::outcome::{Head, RunError, Summary};
+use platoon_mss::lookahead::{
+    conditions, fourth_moment_radii, moments, steady, LookAheadPlatoon, Radii,
+};
 use platoon_mss::{Decision, StationaryBudget};
 use platoon_scenario::{LinkChannel, LookAheadScenario};
+use platoon_sim::compare::{compare, tail_growth, Comparison};
+use platoon_sim::SimResult;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -293,4 +301,278 @@ pub fn predict(s: &LookAheadScenario, k: usize) -> Vec<Vec<(f64, f64)>> {
         .initial_states(&platoon)
         .expect("a cruise start is validated against the steady state");
     moments::predict(&head, &s.leader_signals(), &x0[..head.vehicles.len()])
+}
+
+/// The followers whose exact moments over `steps` steps fit `bytes` and `seconds`: the
+/// largest prefix (the moments of the first `k` followers do not depend on those behind).
+pub fn prediction_prefix(
+    platoon: &LookAheadPlatoon,
+    bytes: f64,
+    seconds: f64,
+    steps: usize,
+) -> Prefix {
+    let of = platoon.vehicles.len();
+    let by_memory = |k: usize| memory_bytes(platoon, k) <= bytes;
+    let by_time = |k: usize| step_work(platoon, k) * steps as f64 * SECONDS_PER_WORK <= seconds;
+    let largest = |fits: &dyn Fn(usize) -> bool| {
+        let (mut lo, mut hi) = (0, of);
+        while lo < hi {
+            let mid = (lo + hi).div_ceil(2);
+            match fits(mid) {
+                true => lo = mid,
+                false => hi = mid - 1,
+            }
+        }
+        lo
+    };
+    let memory = largest(&by_memory);
+    let both = largest(&|k| by_memory(k) && by_time(k));
+    let reason = if both == of {
+        None
+    } else if both < memory {
+        Some(PrefixReason::Time {
+            budget: seconds,
+            needed: step_work(platoon, of) * steps as f64 * SECONDS_PER_WORK,
+        })
+    } else {
+        Some(PrefixReason::Memory { budget: bytes })
+    };
+    Prefix {
+        vehicles: both,
+        of,
+        reason,
+    }
+}
+
+/// The runs' own storage for `points` points (as [`crate::budget::run_bytes`] counts it): the
+/// streaming moments, the comparison's points and the test's group sums, per point, and the
+/// kept rows.
+fn run_bytes(runs: usize, keep: usize, points: usize) -> f64 {
+    let groups = platoon_sim::check::groups_for(runs, points) as f64;
+    points as f64 * (40.0 + 160.0 + 80.0 * groups) + keep.min(runs) as f64 * points as f64 * 48.0
+}
+
+/// What `simulate` of `s` with `runs` runs, `keep` of them kept, can do: enough runs, within the
+/// memory budget (half of it for the prediction, as for the paper's loops), and the followers
+/// whose prediction is exact; or the error that names the field.
+pub fn check_runs(s: &LookAheadScenario, runs: usize, keep: usize) -> Result<Prefix, RunError> {
+    if runs < 2 {
+        return Err(RunError::TooFewRuns(runs));
+    }
+    let budget = memory_budget()?;
+    let seconds = time_budget()?;
+    let platoon = s.platoon();
+    let steps = s.steps + 1;
+    let prefix = prediction_prefix(&platoon, budget / 2.0, seconds, steps);
+    let file = s.path.display().to_string();
+    if prefix.vehicles == 0 {
+        return Err(BudgetError::TooLarge {
+            file,
+            field: "steps",
+            needed: memory_bytes(&platoon, 1),
+            budget: budget / 2.0,
+            way_out: "not even the first vehicle's prediction fits the memory and time budgets; give fewer steps, or raise PLATOON_MEMORY or PLATOON_TIME".into(),
+        }
+        .into());
+    }
+    let points = steps * platoon.vehicles.len();
+    let runs_part = run_bytes(runs, 0, points);
+    let keep_part = run_bytes(runs, keep, points) - runs_part;
+    let needed = runs_part + keep_part + memory_bytes(&platoon, prefix.vehicles);
+    if needed > budget {
+        let (field, way_out) = match keep_part > runs_part {
+            true => (
+                "--keep-trajectories",
+                "keep fewer trajectories (--keep-trajectories)",
+            ),
+            false => ("steps", "give fewer steps, or fewer vehicles"),
+        };
+        return Err(BudgetError::TooLarge {
+            file,
+            field,
+            needed,
+            budget,
+            way_out: format!("{way_out}, or raise PLATOON_MEMORY"),
+        }
+        .into());
+    }
+    Ok(prefix)
+}
+
+/// A look-ahead platoon's runs beside its prediction: the analogue of [`crate::Outcome`].
+pub struct LookAheadOutcome {
+    pub sim: SimResult,
+    pub cmp: Comparison,
+    pub rep: LookAheadReport,
+    /// Per-follower kurtosis growth factor ([`tail_growth`]).
+    pub growth: Vec<f64>,
+    pub prefix: Prefix,
+    pub assumptions: Vec<String>,
+}
+
+impl LookAheadOutcome {
+    /// `summary.json`, with the same keys as the paper's loops'.
+    pub fn summary(&self, s: &LookAheadScenario) -> Summary {
+        Summary::of_parts(
+            Head {
+                name: &s.name,
+                seed: s.seed,
+                step_length: s.step_length,
+                channel_model: s.channel_model().name(),
+                verdict: verdict(self.rep.mss).to_string(),
+                assumptions: self.assumptions.clone(),
+            },
+            &self.sim,
+            &self.cmp,
+            &self.growth,
+            &self.prefix,
+            false,
+        )
+    }
+}
+
+/// The analysis verdict as `summary.json` words it.
+pub fn verdict(mss: Option<bool>) -> &'static str {
+    match mss {
+        Some(true) => "mss",
+        Some(false) => "not-mss",
+        None => "undetermined",
+    }
+}
+
+/// Everything the comparison of a look-ahead platoon's runs needs from the theory: the
+/// analysis, Lemma 2's points for the followers of `prefix`, and the kurtosis growth of each
+/// follower's loop ([`platoon_mss::lookahead::fourth_moment_radii`]), which decides where
+/// variance checks are one-sided.
+#[derive(Clone)]
+pub struct LookAheadPrediction {
+    pub rep: LookAheadReport,
+    pub prefix: Prefix,
+    pub pred: platoon_mss::Moments,
+    pub growth: Vec<f64>,
+    /// The calibrated test's level and the seed of its resamples (the scenario's).
+    pub alpha: f64,
+    pub seed: u64,
+    assumptions: Vec<String>,
+}
+
+impl LookAheadPrediction {
+    /// The prediction of `s` from its start, for the followers of `prefix` ([`check_runs`]).
+    pub fn of(s: &LookAheadScenario, prefix: Prefix) -> Self {
+        let platoon = s.platoon();
+        let x0 = s
+            .initial_states(&platoon)
+            .expect("a cruise start is validated against the steady state");
+        let head = platoon.prefix(prefix.vehicles);
+        let rep = report(s, &crate::analysis::DEFAULT_STATIONARY);
+        let pred = moments::predict_points(&head, &s.leader_signals(), &x0[..head.vehicles.len()]);
+        let r2: Vec<Option<f64>> = rep.vehicles.iter().map(|v| v.rho_second_moment).collect();
+        let r4 = fourth_moment_radii(&platoon);
+        let nonzero: Vec<bool> = rep
+            .vehicles
+            .iter()
+            .map(|v| v.stationary_variance.is_some_and(|x| x > 0.0))
+            .collect();
+        Self {
+            rep,
+            prefix,
+            pred,
+            growth: tail_growth(&r2, &r4, &nonzero),
+            alpha: crate::DEFAULT_ALPHA,
+            seed: s.seed,
+            assumptions: s.channel_model().declared().broken_assumptions,
+        }
+    }
+
+    /// The same prediction, tested at level `alpha`.
+    pub fn with_alpha(self, alpha: f64) -> Self {
+        Self { alpha, ..self }
+    }
+
+    /// The same prediction, its test's resamples drawn from `seed`.
+    pub fn with_seed(self, seed: u64) -> Self {
+        Self { seed, ..self }
+    }
+
+    /// Every variance multiplied by `factor`: a wrong prediction, for measuring the test's
+    /// power.
+    pub fn scaled_variance(mut self, factor: f64) -> Self {
+        self.pred.scale_variance(factor);
+        self
+    }
+
+    /// Lemma 2's point, NaN beyond the prefix (simulated only).
+    pub fn point(&self, k: usize, i: usize) -> platoon_mss::Point {
+        match i < self.prefix.vehicles {
+            true => *self.pred.point(k, i),
+            false => platoon_mss::Point {
+                mean: f64::NAN,
+                variance: f64::NAN,
+                mean_scale: f64::NAN,
+                variance_scale: f64::NAN,
+            },
+        }
+    }
+
+    /// The runs against this prediction: point by point, and decided by the calibrated test,
+    /// exactly as for the paper's loops ([`platoon_sim::compare::compare`]).
+    pub fn compare(self, sim: SimResult) -> LookAheadOutcome {
+        let cmp = compare(
+            &sim,
+            &|k, i| self.point(k, i),
+            &self.growth,
+            self.alpha,
+            self.seed,
+        );
+        LookAheadOutcome {
+            sim,
+            cmp,
+            rep: self.rep,
+            growth: self.growth,
+            prefix: self.prefix,
+            assumptions: self.assumptions,
+        }
+    }
+}
+
+/// `runs` Monte-Carlo runs of `s` (from its start, its seed;
+/// [`platoon_sim::lookahead::simulate`]) beside its prediction ([`LookAheadPrediction`]),
+/// computed side by side, compared at level `alpha`. The first `keep` runs' rows are kept;
+/// `progress` is called with the runs done. `prefix` is [`check_runs`]'s.
+pub fn simulate_and_compare(
+    s: &LookAheadScenario,
+    prefix: Prefix,
+    runs: usize,
+    keep: usize,
+    alpha: f64,
+    progress: &(dyn Fn(usize) + Sync),
+) -> LookAheadOutcome {
+    let (sim, prediction) = rayon::join(
+        || simulate(s, runs, keep, progress),
+        || LookAheadPrediction::of(s, prefix).with_alpha(alpha),
+    );
+    prediction.compare(sim)
+}
+
+/// `runs` runs of `s` from its start, drawn from its seed.
+pub fn simulate(
+    s: &LookAheadScenario,
+    runs: usize,
+    keep: usize,
+    progress: &(dyn Fn(usize) + Sync),
+) -> SimResult {
+    let platoon = s.platoon();
+    let x0 = s
+        .initial_states(&platoon)
+        .expect("a cruise start is validated against the steady state");
+    platoon_sim::lookahead::simulate(
+        &platoon,
+        &s.channel_model(),
+        s.seed,
+        &s.leader_signals(),
+        &x0,
+        runs,
+        keep,
+        progress,
+    )
 }

@@ -468,27 +468,57 @@ fn finite_or(x: f64, big: f64) -> f64 {
     }
 }
 
+/// What `summary.json` says of the scenario, beside the runs and their comparison.
+pub struct Head<'a> {
+    pub name: &'a str,
+    pub seed: u64,
+    pub step_length: f64,
+    pub channel_model: &'a str,
+    /// The analysis verdict: `"mss"`, `"not-mss"` or `"undetermined"`.
+    pub verdict: String,
+    pub assumptions: Vec<String>,
+}
+
 impl Summary {
     /// `summary.json` of an outcome; `extra` are broken assumptions found while running.
     pub fn of(s: &Scenario, o: &Outcome, extra: Vec<String>) -> Self {
-        let Outcome {
-            sim,
-            cmp,
-            rep,
-            growth,
-            prefix,
-            leader_conditional,
-        } = o;
-        let mut assumptions = broken_assumptions(s, rep);
+        let mut assumptions = broken_assumptions(s, &o.rep);
         assumptions.extend(extra);
+        Self::of_parts(
+            Head {
+                name: &s.name,
+                seed: s.seed,
+                step_length: s.step_length,
+                channel_model: s.channel.name(),
+                verdict: o.rep.verdict.to_string(),
+                assumptions,
+            },
+            &o.sim,
+            &o.cmp,
+            &o.growth,
+            &o.prefix,
+            o.leader_conditional,
+        )
+    }
+
+    /// `summary.json` from its parts: any loop's runs beside its prediction (the paper's, or a
+    /// look-ahead platoon's: [`crate::lookahead::simulate_and_compare`]).
+    pub fn of_parts(
+        head: Head,
+        sim: &SimResult,
+        cmp: &Comparison,
+        growth: &[f64],
+        prefix: &Prefix,
+        leader_conditional: bool,
+    ) -> Self {
         Summary {
-            name: s.name.clone(),
+            name: head.name.to_string(),
             runs: sim.runs,
-            seed: s.seed,
+            seed: head.seed,
             steps: cmp.steps,
-            step_length: s.step_length,
-            channel_model: s.channel.name().to_string(),
-            verdict: rep.verdict.to_string(),
+            step_length: head.step_length,
+            channel_model: head.channel_model.to_string(),
+            verdict: head.verdict,
             mean_coverage: cmp.mean_coverage,
             variance_coverage: cmp.variance_coverage,
             conclusion: cmp.sentence(),
@@ -533,10 +563,10 @@ impl Summary {
                 .collect(),
             tested_vehicles: prefix.vehicles,
             simulated_only: (!prefix.complete()).then(|| prefix.sentence()),
-            assumptions,
+            assumptions: head.assumptions,
             sumo_departures: None,
             traffic: None,
-            leader_conditional: *leader_conditional,
+            leader_conditional,
             linear_until: None,
         }
     }

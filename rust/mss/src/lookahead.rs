@@ -398,6 +398,99 @@ pub fn conditions(platoon: &LookAheadPlatoon) -> Result<Vec<Radii>, NoConvergenc
     Ok(out)
 }
 
+/// Per follower, the growth rate of the fourth moment of its own loop, `ρ(E[M_θ^{⊗4}])` with
+/// `M_θ = A_i + Σ_{ℓ∈L(i)} θ_ℓ B_ℓ C_ℓ` over the joint outcomes of its links
+/// ([`LookAheadPlatoon::outcome_patterns`]); `None` where the channel's joint law is not
+/// known from its covariance alone (a general covariance, a shared chain) or the eigenvalue
+/// iteration fails. Not an MSS condition: the simulator uses it to decide where variance
+/// checks are one-sided, as [`crate::fourth_moment_radii`] does for the paper's loops.
+pub fn fourth_moment_radii(platoon: &LookAheadPlatoon) -> Vec<Option<f64>> {
+    let mut out: Vec<Option<f64>> = Vec::with_capacity(platoon.vehicles.len());
+    for i in 0..platoon.vehicles.len() {
+        let r = match i > 0 && platoon.same_as(i, i - 1) {
+            true => out[i - 1],
+            false => platoon.fourth_moment_radius(i),
+        };
+        out.push(r);
+    }
+    out
+}
+
+/// The most links of one follower whose joint outcomes are enumerated (`2^16` patterns).
+const MAX_PATTERN_LINKS: usize = 16;
+
+impl LookAheadPlatoon {
+    /// The joint law of follower `i`'s link outcomes: `(probability, received)`, bit `b` of
+    /// `received` for its `b`-th link, over every pattern of positive probability. Known for
+    /// independent links (`P_Θ` diagonal: a product of Bernoulli laws) and for a common shock
+    /// (`θ_ℓ = S b_ℓ`, `S ~ Bernoulli(s)`, `b_ℓ ~ Bernoulli(p_ℓ / s)` independent); `None`
+    /// otherwise, or beyond [`MAX_PATTERN_LINKS`] links.
+    pub fn outcome_patterns(&self, i: usize) -> Option<Vec<(f64, u32)>> {
+        let ids: Vec<usize> = self.links_of(i).collect();
+        if ids.len() > MAX_PATTERN_LINKS {
+            return None;
+        }
+        let product = |q: &[f64]| -> Vec<(f64, u32)> {
+            (0..1u32 << q.len())
+                .map(|mask| {
+                    let w = q
+                        .iter()
+                        .enumerate()
+                        .fold(1.0, |w, (b, q)| match mask >> b & 1 {
+                            1 => w * q,
+                            _ => w * (1.0 - q),
+                        });
+                    (w, mask)
+                })
+                .filter(|(w, _)| *w > 0.0)
+                .collect()
+        };
+        match &self.cov {
+            Covariance::Diagonal(_) => {
+                let q: Vec<f64> = ids.iter().map(|&l| self.p[l]).collect();
+                Some(product(&q))
+            }
+            Covariance::CommonShock { p, scale, .. } => {
+                let shock = 1.0 / (1.0 + scale);
+                let q: Vec<f64> = ids.iter().map(|&l| p[l] / shock).collect();
+                let mut out: Vec<(f64, u32)> = product(&q)
+                    .into_iter()
+                    .map(|(w, m)| (shock * w, m))
+                    .collect();
+                match out.iter_mut().find(|(_, m)| *m == 0) {
+                    Some(none) => none.0 += 1.0 - shock,
+                    None => out.push((1.0 - shock, 0)),
+                }
+                Some(out.into_iter().filter(|(w, _)| *w > 0.0).collect())
+            }
+            _ => None,
+        }
+    }
+
+    /// Follower `i`'s loop matrix when the links of `received` (bits, as in
+    /// [`Self::outcome_patterns`]) arrive: `A_i + Σ_{ℓ received} B_ℓ C_ℓ`.
+    pub fn jump_matrix(&self, i: usize, received: u32) -> DMatrix<f64> {
+        let v = &self.vehicles[i];
+        let mut a = v.a.clone();
+        for (b, link) in v.links.iter().enumerate() {
+            if received >> b & 1 == 1 {
+                a += &link.b * &link.c;
+            }
+        }
+        a
+    }
+
+    fn fourth_moment_radius(&self, i: usize) -> Option<f64> {
+        let patterns = self.outcome_patterns(i)?;
+        let mats: Vec<(f64, DMatrix<f64>)> = patterns
+            .iter()
+            .map(|&(w, m)| (w, self.jump_matrix(i, m)))
+            .collect();
+        let terms: Vec<(f64, &DMatrix<f64>)> = mats.iter().map(|(w, m)| (*w, m)).collect();
+        radius(&crate::spectral::fourth_moment_operator_of(&terms)).ok()
+    }
+}
+
 /// Where each follower's links start among all links, and the total.
 fn first_links(vehicles: &[LookAheadVehicle]) -> Vec<usize> {
     let mut out = Vec::with_capacity(vehicles.len() + 1);

@@ -136,7 +136,14 @@ pub fn fourth_moment_radius(
 /// The matrix of `E[M_θ^{⊗4}]`, `θ ~ Bernoulli(p)`, on symmetric 4-tensors (the coordinates
 /// of [`fourth_moment_radius`]).
 pub fn fourth_moment_operator(m0: &DMatrix<f64>, m1: &DMatrix<f64>, p: f64) -> DMatrix<f64> {
-    let n = m0.nrows();
+    fourth_moment_operator_of(&[(1.0 - p, m0), (p, m1)])
+}
+
+/// The matrix of `Σ_m w_m M_m^{⊗4}` on symmetric 4-tensors: `E[M_θ^{⊗4}]` for a loop whose
+/// matrix is `M_m` with probability `w_m` (the outcomes of several links, jointly), in the
+/// coordinates of [`fourth_moment_radius`].
+pub fn fourth_moment_operator_of(terms: &[(f64, &DMatrix<f64>)]) -> DMatrix<f64> {
+    let n = terms.first().map_or(0, |t| t.1.nrows());
     let mut index = vec![usize::MAX; n * n * n * n];
     let mut basis = Vec::new();
     for a in 0..n {
@@ -155,7 +162,7 @@ pub fn fourth_moment_operator(m0: &DMatrix<f64>, m1: &DMatrix<f64>, p: f64) -> D
     };
     let m = basis.len();
     let mut op = DMatrix::zeros(m, m);
-    for (w, mat) in [(1.0 - p, m0), (p, m1)] {
+    for &(w, mat) in terms {
         if w == 0.0 {
             continue;
         }

@@ -512,7 +512,7 @@ fn validate_lookahead(
         return Err(src.error(span(&raw.leader), "leader.driven_by", "a look-ahead platoon's leader is a commanded profile here: a leader driven by SUMO needs the co-simulation of presets, not built yet"));
     }
     if let Some(s) = &raw.sumo {
-        return Err(src.error(span(s), "sumo", "a co-simulation of look-ahead presets (SUMO's own CC model, `sumo.actuator = \"plexe\"`) is not built yet: `platoon analyze` and `platoon predict` read this file; remove [sumo]"));
+        return Err(src.error(span(s), "sumo", "a co-simulation of look-ahead presets (SUMO's own CC model, `sumo.actuator = \"plexe\"`) is not built yet: `platoon analyze`, `platoon predict`, `platoon simulate` and `platoon sweep` read this file; remove [sumo]"));
     }
     if let Some(x) = &raw.expect {
         return Err(src.error(
@@ -647,6 +647,27 @@ impl LookAheadScenario {
                 scale: 1.0 / shock - 1.0,
             },
         }
+    }
+
+    /// The channel model that draws every link's outcome in a run, in the platoon's link
+    /// order: its law has the marginals [`Self::p`] and the covariance [`Self::covariance`].
+    pub fn channel_model(&self) -> platoon_channel::ChannelModel {
+        let p = self.p();
+        match self.channel {
+            LinkChannel::Independent => platoon_channel::ChannelModel::Independent { p },
+            LinkChannel::CommonShock { shock } => {
+                platoon_channel::ChannelModel::CommonShock { p, shock }
+            }
+        }
+    }
+
+    /// The same scenario with its seed replaced by `seed` (`--seed`), when one is given.
+    pub fn with_seed(&self, seed: Option<u64>) -> Self {
+        let mut s = self.clone();
+        if let Some(seed) = seed {
+            s.seed = seed;
+        }
+        s
     }
 
     /// The platoon of look-ahead loops.

@@ -3,21 +3,125 @@
 //! platoon's links (counter-based: a pure function of seed, run, step and link, as for the
 //! paper's loops), in batches of [`crate::LANES`] runs, batches in parallel, the moments of
 //! every spacing error streamed and merged in batch order: the numbers do not depend on the
-//! thread count. Not yet wired to `platoon simulate` (docs/lookahead.md).
+//! thread count. `platoon simulate` runs it for a preset file (`platoon_experiment::lookahead`).
 
 use crate::stats::Moments;
-use crate::LANES;
-use nalgebra::DVector;
+use crate::{check, SimResult, TrajectoryRow, LANES};
+use nalgebra::{DMatrix, DVector};
 use platoon_channel::{ChannelModel, ChannelSampler};
 use platoon_mss::lookahead::LookAheadPlatoon;
 use rayon::prelude::*;
 
-/// The moments of `ζ_i(k)` over `runs` runs, `[k * N + i]`, for `k = 0..s0.len()`, every run
-/// from the deterministic state `x0`. `channel` draws the platoon's links, in the platoon's
-/// link order.
+/// `M`'s nonzeros `(row, column, value)`: the presets' matrices are mostly zeros (memories,
+/// plant rows), and a product by a nonzero list costs its length.
+fn nonzeros(m: &DMatrix<f64>) -> Vec<(usize, usize, f64)> {
+    let mut out = Vec::new();
+    for r in 0..m.nrows() {
+        for c in 0..m.ncols() {
+            if m[(r, c)] != 0.0 {
+                out.push((r, c, m[(r, c)]));
+            }
+        }
+    }
+    out
+}
+
+/// One follower's equation, as nonzero lists: `x⁺ = A x + G s_pred + Σ_ℓ θ_ℓ (B_ℓC_ℓ x +
+/// B_ℓD_ℓ s_sender)`, its signals `S x` and `ζ = c_ζ x + d_ζ s_pred`.
+struct Loop {
+    n: usize,
+    signals: usize,
+    a: Vec<(usize, usize, f64)>,
+    g: Vec<(usize, usize, f64)>,
+    /// Per link: its index among all links, its sender (0 the leader), `B C` and `B D`.
+    links: Vec<(
+        usize,
+        usize,
+        Vec<(usize, usize, f64)>,
+        Vec<(usize, usize, f64)>,
+    )>,
+    s: Vec<(usize, usize, f64)>,
+    c_zeta: Vec<(usize, f64)>,
+    d_zeta: Vec<(usize, f64)>,
+    /// The link of the predecessor's beacon, whose outcome a kept row records.
+    predecessor_link: Option<usize>,
+}
+
+impl Loop {
+    fn of(platoon: &LookAheadPlatoon) -> Vec<Self> {
+        platoon
+            .vehicles
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let ids: Vec<usize> = platoon.links_of(i).collect();
+                Loop {
+                    n: v.n_x(),
+                    signals: v.s.nrows(),
+                    a: nonzeros(&v.a),
+                    g: nonzeros(&v.g),
+                    links: v
+                        .links
+                        .iter()
+                        .zip(&ids)
+                        .map(|(l, &id)| {
+                            (
+                                id,
+                                l.sender,
+                                nonzeros(&(&l.b * &l.c)),
+                                nonzeros(&(&l.b * &l.d)),
+                            )
+                        })
+                        .collect(),
+                    s: nonzeros(&v.s),
+                    c_zeta: v
+                        .c_zeta
+                        .iter()
+                        .copied()
+                        .enumerate()
+                        .filter(|x| x.1 != 0.0)
+                        .collect(),
+                    d_zeta: v
+                        .d_zeta
+                        .iter()
+                        .copied()
+                        .enumerate()
+                        .filter(|x| x.1 != 0.0)
+                        .collect(),
+                    predecessor_link: v
+                        .links
+                        .iter()
+                        .zip(&ids)
+                        .find(|(l, _)| l.sender == i)
+                        .map(|(_, &id)| id),
+                }
+            })
+            .collect()
+    }
+}
+
+/// What every batch reads.
+struct Setup<'a> {
+    loops: Vec<Loop>,
+    channel: &'a ChannelModel,
+    seed: u64,
+    s0: &'a [DVector<f64>],
+    x0: &'a [DVector<f64>],
+    groups: check::GroupSums,
+}
+
+/// `runs` runs over the steps of `s0` (the leader's signals), every run from the
+/// deterministic state `x0`, the links drawn by `channel` in the platoon's link order from
+/// `seed`: the moments of every `ζ_i(k)` (`[k * N + i]`), the calibrated test's group sums,
+/// and the rows of the first `keep` runs. A kept row's `position` is the vehicle's first
+/// signal (Plexe's presets: `y`, in the paper's frame), `theta` the outcome of its
+/// predecessor's beacon (1 where it hears none: ACC's radar loses nothing), and `command` its
+/// last signal after the step (the presets: `u(k)`, which a beacon of step `k + 1` carries).
+/// `progress` is called with the runs done.
 ///
 /// # Panics
 /// If `channel` does not have one link per link of the platoon, or cannot be sampled.
+#[allow(clippy::too_many_arguments)]
 pub fn simulate(
     platoon: &LookAheadPlatoon,
     channel: &ChannelModel,
@@ -25,75 +129,170 @@ pub fn simulate(
     s0: &[DVector<f64>],
     x0: &[DVector<f64>],
     runs: usize,
-) -> Vec<Moments> {
+    keep: usize,
+    progress: &(dyn Fn(usize) + Sync),
+) -> SimResult {
     assert_eq!(
         channel.links(),
         platoon.p.len(),
         "one channel link per platoon link"
     );
-    let batches: Vec<(usize, usize)> = (0..runs)
-        .step_by(LANES)
-        .map(|first| (first, LANES.min(runs - first)))
-        .collect();
-    let per_batch: Vec<Vec<Moments>> = batches
-        .par_iter()
-        .map(|&(first, lanes)| batch(platoon, channel, seed, s0, x0, first, lanes))
-        .collect();
-    let mut out = per_batch[0].clone();
-    for b in &per_batch[1..] {
-        for (m, x) in out.iter_mut().zip(b) {
-            *m = m.merge(x);
+    let n = platoon.vehicles.len();
+    let steps = s0.len();
+    let mut groups = check::GroupSums::new(runs, steps * n);
+    let setup = Setup {
+        loops: Loop::of(platoon),
+        channel,
+        seed,
+        s0,
+        x0,
+        groups: groups.layout(),
+    };
+    let batches = runs.div_ceil(LANES);
+    let mut total = vec![Moments::default(); steps * n];
+    let mut trajectories = Vec::new();
+    // Batches a few per thread at a time: bounded memory, merged in batch order.
+    let group = 4 * rayon::current_num_threads().max(1);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    for g0 in (0..batches).step_by(group) {
+        let results: Vec<_> = (g0..(g0 + group).min(batches))
+            .into_par_iter()
+            .map(|b| {
+                let first = b * LANES;
+                let lanes = LANES.min(runs - first);
+                let r = batch(&setup, first, lanes, keep);
+                let d = done.fetch_add(lanes, std::sync::atomic::Ordering::Relaxed) + lanes;
+                progress(d);
+                r
+            })
+            .collect();
+        for (m, rows, sums) in results {
+            for (t, b) in total.iter_mut().zip(&m) {
+                *t = t.merge(b);
+            }
+            groups.merge_batch(&sums, &m);
+            trajectories.extend(rows);
         }
     }
-    out
+    SimResult {
+        runs,
+        steps,
+        vehicles: n,
+        moments: total,
+        trajectories,
+        groups,
+    }
 }
 
-/// One batch of `lanes` runs from run `first`.
+/// `out[r] += Σ v x[c]` over the lanes, for a nonzero list and lane-major rows.
+#[inline]
+fn gemv_lanes(out: &mut [f64], nz: &[(usize, usize, f64)], x: &[f64], lanes: usize, scale: &[f64]) {
+    for &(r, c, v) in nz {
+        let (o, xc) = (
+            &mut out[r * lanes..(r + 1) * lanes],
+            &x[c * lanes..(c + 1) * lanes],
+        );
+        match scale.is_empty() {
+            true => o.iter_mut().zip(xc).for_each(|(o, x)| *o += v * x),
+            false => o
+                .iter_mut()
+                .zip(xc)
+                .zip(scale)
+                .for_each(|((o, x), t)| *o += t * (v * x)),
+        }
+    }
+}
+
+/// One batch of `lanes` runs from run `first`: its moments per point, its kept rows and its
+/// share of the group sums. States are lane-major (`x_i[r * lanes + lane]`), so every product
+/// is a loop over the lanes.
 fn batch(
-    platoon: &LookAheadPlatoon,
-    channel: &ChannelModel,
-    seed: u64,
-    s0: &[DVector<f64>],
-    x0: &[DVector<f64>],
+    setup: &Setup,
     first: usize,
     lanes: usize,
-) -> Vec<Moments> {
-    let n = platoon.vehicles.len();
-    let mut sampler = ChannelSampler::new(channel, seed, first as u64, lanes);
-    let mut theta = vec![0.0; platoon.p.len() * lanes];
-    let mut x: Vec<Vec<DVector<f64>>> = (0..lanes).map(|_| x0.to_vec()).collect();
+    keep: usize,
+) -> (Vec<Moments>, Vec<TrajectoryRow>, check::BatchGroups) {
+    let loops = &setup.loops;
+    let n = loops.len();
+    let links = setup.channel.links();
+    let mut sampler = ChannelSampler::new(setup.channel, setup.seed, first as u64, lanes);
+    let mut theta = vec![0.0; links * lanes];
+    let mut x: Vec<Vec<f64>> = loops
+        .iter()
+        .zip(setup.x0)
+        .map(|(l, x0)| (0..l.n * lanes).map(|j| x0[j / lanes]).collect())
+        .collect();
+    let mut next: Vec<Vec<f64>> = loops.iter().map(|l| vec![0.0; l.n * lanes]).collect();
+    // sig[j]: follower j's signals (0-based j), lane-major.
+    let mut sig: Vec<Vec<f64>> = loops.iter().map(|l| vec![0.0; l.signals * lanes]).collect();
+    let mut lead = Vec::new();
     let mut zeta = vec![0.0; lanes];
-    let mut out = Vec::with_capacity(s0.len() * n);
-    for (k, s_lead) in s0.iter().enumerate() {
+    let mut out = Vec::with_capacity(setup.s0.len() * n);
+    let mut sums = setup.groups.for_batch(first, lanes);
+    let kept = keep.saturating_sub(first).min(lanes);
+    let mut rows = Vec::new();
+    for (k, s_lead) in setup.s0.iter().enumerate() {
+        // The leader's signals, the same in every lane.
+        lead.clear();
+        lead.extend(s_lead.iter().flat_map(|&v| std::iter::repeat_n(v, lanes)));
+        for (j, l) in loops.iter().enumerate() {
+            sig[j].fill(0.0);
+            gemv_lanes(&mut sig[j], &l.s, &x[j], lanes, &[]);
+        }
         sampler.draw(k as u64, None, &mut theta);
-        let mut stepped = Vec::with_capacity(lanes);
-        for (lane, xl) in x.iter().enumerate() {
-            let signals: Vec<DVector<f64>> = std::iter::once(s_lead.clone())
-                .chain(platoon.vehicles.iter().zip(xl).map(|(v, xi)| &v.s * xi))
-                .collect();
-            let mut next = Vec::with_capacity(n);
-            for (i, v) in platoon.vehicles.iter().enumerate() {
-                let mut xn = &v.a * &xl[i] + &v.g * &signals[i];
-                for (link, l) in v.links.iter().zip(platoon.links_of(i)) {
-                    if theta[l * lanes + lane] != 0.0 {
-                        xn += &link.b * (&link.c * &xl[i] + &link.d * &signals[link.sender]);
-                    }
-                }
-                next.push(xn);
+        for (i, l) in loops.iter().enumerate() {
+            let pred: &[f64] = if i == 0 { &lead } else { &sig[i - 1] };
+            zeta.fill(0.0);
+            for &(c, v) in &l.c_zeta {
+                zeta.iter_mut()
+                    .zip(&x[i][c * lanes..(c + 1) * lanes])
+                    .for_each(|(z, x)| *z += v * x);
             }
-            stepped.push((signals, next));
-        }
-        for i in 0..n {
-            let v = &platoon.vehicles[i];
-            for (lane, xl) in x.iter().enumerate() {
-                let signals = &stepped[lane].0;
-                zeta[lane] = (&v.c_zeta * &xl[i])[0] + (&v.d_zeta * &signals[i])[0];
+            for &(c, v) in &l.d_zeta {
+                zeta.iter_mut()
+                    .zip(&pred[c * lanes..(c + 1) * lanes])
+                    .for_each(|(z, x)| *z += v * x);
             }
-            out.push(Moments::of(&zeta));
+            let m = Moments::of(&zeta);
+            out.push(m);
+            sums.add_lanes(first, out.len() - 1, &zeta);
+            let xn = &mut next[i];
+            xn.fill(0.0);
+            gemv_lanes(xn, &l.a, &x[i], lanes, &[]);
+            gemv_lanes(xn, &l.g, pred, lanes, &[]);
+            for (id, sender, bc, bd) in &l.links {
+                let t = &theta[id * lanes..(id + 1) * lanes];
+                let from: &[f64] = if *sender == 0 {
+                    &lead
+                } else {
+                    &sig[sender - 1]
+                };
+                gemv_lanes(xn, bc, &x[i], lanes, t);
+                gemv_lanes(xn, bd, from, lanes, t);
+            }
+            for lane in 0..kept {
+                let signal = |r: usize, x: &[f64]| -> f64 {
+                    l.s.iter()
+                        .filter(|e| e.0 == r)
+                        .map(|&(_, c, v)| v * x[c * lanes + lane])
+                        .sum()
+                };
+                rows.push(TrajectoryRow {
+                    run: (first + lane) as u64,
+                    step: k,
+                    vehicle: i + 1,
+                    position: signal(0, &x[i]),
+                    zeta: zeta[lane],
+                    theta: l
+                        .predecessor_link
+                        .map_or(1.0, |id| theta[id * lanes + lane]),
+                    command: signal(l.signals - 1, &next[i]),
+                });
+            }
         }
-        x = stepped.into_iter().map(|(_, next)| next).collect();
+        std::mem::swap(&mut x, &mut next);
     }
-    out
+    (out, rows, sums)
 }
 
 #[cfg(test)]
@@ -144,7 +343,17 @@ mod tests {
             .map(|v| DVector::zeros(v.n_x()))
             .collect();
         let runs = 20_000;
-        let got = simulate(&la, &ChannelModel::Independent { p }, 35, &s0, &x0, runs);
+        let got = simulate(
+            &la,
+            &ChannelModel::Independent { p },
+            35,
+            &s0,
+            &x0,
+            runs,
+            0,
+            &|_| {},
+        )
+        .moments;
         let want = moments::predict(&la, &s0, &x0);
         let r = runs as f64;
         let n = la.vehicles.len();
@@ -185,13 +394,16 @@ mod tests {
             .collect();
         let x0 = vec![DVector::zeros(la.vehicles[0].n_x())];
         let model = ChannelModel::Independent { p: vec![0.8] };
-        let a = simulate(&la, &model, 7, &s0, &x0, 600);
+        let a = simulate(&la, &model, 7, &s0, &x0, 600, 3, &|_| {});
         let b = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap()
-            .install(|| simulate(&la, &model, 7, &s0, &x0, 600));
-        assert_eq!(a, b);
-        assert!(a.iter().any(|m| m.variance() > 0.0));
+            .install(|| simulate(&la, &model, 7, &s0, &x0, 600, 3, &|_| {}));
+        assert_eq!(a.moments, b.moments);
+        assert_eq!(a.groups, b.groups);
+        assert_eq!(a.trajectories, b.trajectories);
+        assert_eq!(a.trajectories.len(), 3 * 30);
+        assert!(a.moments.iter().any(|m| m.variance() > 0.0));
     }
 }

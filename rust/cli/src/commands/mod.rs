@@ -41,15 +41,25 @@ pub fn run(cli: Cli) -> Result<()> {
             confidence,
             out,
         } => fit::run(&trace, pooled, states, confidence, out.as_deref()),
-        Command::Simulate { run } => simulate::run(
-            &load_replayable(&run.scenario)?,
-            run.runs,
-            run.seed,
-            run.keep_trajectories,
-            run.alpha,
-            &run.out,
-        )
-        .map(|_| ()),
+        Command::Simulate { run } => match Document::load(&run.scenario)? {
+            Document::LookAhead(s) => crate::experiments::simulate_lookahead(
+                &s.with_seed(run.seed),
+                run.runs,
+                run.keep_trajectories,
+                run.alpha,
+                &run.out,
+            )
+            .map(|_| ()),
+            Document::Paper(s) => simulate::run(
+                &replayable(*s)?,
+                run.runs,
+                run.seed,
+                run.keep_trajectories,
+                run.alpha,
+                &run.out,
+            )
+            .map(|_| ()),
+        },
         Command::Report {
             dir,
             from_recording,
@@ -190,8 +200,13 @@ pub(crate) fn load(path: &Path) -> Result<Scenario> {
 /// [`load`] for `simulate`, which draws the scenario's chain or replays a trace (`model =
 /// "trace"`): a scenario whose losses come from ns-3 has no chain before a co-simulation fits
 /// one, and is refused as bad input, with what to do ([`drawn`]).
+#[allow(dead_code)]
 pub(crate) fn load_replayable(path: &Path) -> Result<Scenario> {
-    let s = load(path)?;
+    replayable(load(path)?)
+}
+
+/// [`load_replayable`] of a loaded scenario.
+fn replayable(s: Scenario) -> Result<Scenario> {
     match s.replay.is_some() {
         true => Ok(s),
         false => drawn(s, "simulate"),

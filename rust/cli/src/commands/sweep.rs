@@ -52,7 +52,7 @@ pub fn run(
     // The file itself must be a valid scenario before anything is swept.
     if let platoon_scenario::Document::LookAhead(la) = platoon_scenario::Document::load(scenario)? {
         if ensemble.is_some() {
-            return Err(InputError(format!("{}: `--runs`/`--cosim`: a look-ahead platoon (Plexe's presets) is swept by its analysis only (`platoon analyze` at every point), so far: `simulate` and `cosim` do not run presets yet", scenario.display())).into());
+            return Err(InputError(format!("{}: `--runs`/`--cosim`: a look-ahead platoon (Plexe's presets) is swept by its analysis only (`platoon analyze` at every point), so far: `platoon simulate` runs a preset file at one point, and `cosim` does not run presets yet", scenario.display())).into());
         }
         let base = Overrides::of_source(&la.source, &la.path)?;
         let grid = Grid::new(&base, sets).map_err(|e| InputError(e.0))?;

@@ -196,22 +196,44 @@ pub fn predict(
     s0: &[DVector<f64>],
     x0: &[DVector<f64>],
 ) -> Vec<Vec<(f64, f64)>> {
+    let n = platoon.vehicles.len();
+    let all = predict_points(platoon, s0, x0);
+    (0..all.steps)
+        .map(|k| {
+            (0..n)
+                .map(|i| {
+                    let p = all.point(k, i);
+                    (p.mean, p.variance)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// [`predict`] with each point's round-off scales ([`crate::Point`]), which the comparison
+/// with runs needs: `mean_scale = Σ_c |z_ic| (|m_c| + sd x_c) + |z_0| |s_0|` (entrywise, the
+/// standard deviations from the diagonal of `P(c, c)`), the size of the states and signals
+/// `ζ_i` is computed from; `variance_scale = Σ_{c,d} |z_ic| |P(c, d)| |z_id|ᵀ`, the sum of the
+/// absolute values of the terms of `Var ζ_i`.
+pub fn predict_points(
+    platoon: &LookAheadPlatoon,
+    s0: &[DVector<f64>],
+    x0: &[DVector<f64>],
+) -> crate::Moments {
     let rows = rows(platoon);
     let dims: Vec<usize> = platoon.vehicles.iter().map(|v| v.n_x()).collect();
     let mut m: Vec<DVector<f64>> = x0.to_vec();
     let mut p = Pairs::zeros(&dims);
     let mut next = Pairs::zeros(&dims);
     let st = Step::new(platoon, &rows);
-    let mut out = Vec::with_capacity(s0.len());
+    let mut out = Vec::with_capacity(s0.len() * rows.len());
     for s in s0 {
-        out.push(
-            rows.iter()
-                .map(|r| {
-                    let mean = apply(&r.zeta, &m, &r.zeta0, s)[0];
-                    (mean, sandwich(&r.zeta, &p, &r.zeta, None)[(0, 0)])
-                })
-                .collect(),
-        );
+        out.extend(rows.iter().map(|r| crate::Point {
+            mean: apply(&r.zeta, &m, &r.zeta0, s)[0],
+            variance: sandwich(&r.zeta, &p, &r.zeta, None)[(0, 0)],
+            mean_scale: mean_scale(r, &m, &p, s),
+            variance_scale: variance_scale(r, &p),
+        }));
         let h: Vec<Vec<DVector<f64>>> = rows
             .iter()
             .map(|r| r.links.iter().map(|l| apply(&l.r, &m, &l.r0, s)).collect())
@@ -219,6 +241,33 @@ pub fn predict(
         step_pairs(platoon, &rows, &st, &p, &mut next, &h);
         std::mem::swap(&mut p, &mut next);
         m = rows.iter().map(|r| apply(&r.t, &m, &r.u, s)).collect();
+    }
+    crate::Moments::from_points(rows.len(), out)
+}
+
+/// `Σ_c |z_c| (|m_c| + sd x_c) + |z_0| |s_0|` ([`predict_points`]).
+fn mean_scale(r: &Row, m: &[DVector<f64>], p: &Pairs, s0: &DVector<f64>) -> f64 {
+    let mut out = 0.0;
+    for (c, z) in &r.zeta {
+        let pc = &p.blocks[*c][*c];
+        for (k, zk) in z.iter().enumerate() {
+            out += zk.abs() * (m[*c][k].abs() + pc[(k, k)].max(0.0).sqrt());
+        }
+    }
+    for (k, zk) in r.zeta0.iter().enumerate() {
+        out += zk.abs() * s0[k].abs();
+    }
+    out
+}
+
+/// `Σ_{c,d} |z_c| |P(c, d)| |z_d|ᵀ` ([`predict_points`]).
+fn variance_scale(r: &Row, p: &Pairs) -> f64 {
+    let abs: Vec<(usize, DMatrix<f64>)> = r.zeta.iter().map(|(c, z)| (*c, z.abs())).collect();
+    let mut out = 0.0;
+    for (c, a) in &abs {
+        for (d, b) in &abs {
+            out += (a * p.get(*c, *d).abs() * b.transpose())[(0, 0)];
+        }
     }
     out
 }

@@ -332,3 +332,96 @@ fn malformed_platoons_are_refused() {
     let err = LookAheadPlatoon::new(2, v, vec![0.9, 0.9], DMatrix::zeros(2, 2)).unwrap_err();
     assert!(err.to_string().contains("link 0's D"), "{err}");
 }
+
+/// The joint law of a follower's links reproduces the covariance the theory uses: total mass
+/// 1, the marginals `p_ℓ`, and `E[θ_ℓ θ_m] − p_ℓ p_m = [P_Θ]_ℓm`, for independent links and a
+/// common shock. Exact sums of a few products: 1e-15 relative.
+#[test]
+fn outcome_patterns_have_the_links_covariance() {
+    let mut g = Lcg(4);
+    for shared in [false, true] {
+        let vehicles = vec![
+            vehicle(&mut g, 2, &[0], 0.5),
+            vehicle(&mut g, 3, &[1, 0], 0.5),
+        ];
+        let p = vec![0.8, 0.7, 0.6];
+        let cov = match shared {
+            false => Covariance::Diagonal(p.iter().map(|p| p * (1.0 - p)).collect()),
+            true => Covariance::CommonShock {
+                diag: p.iter().map(|p| p * (1.0 - p)).collect(),
+                p: p.clone(),
+                scale: 1.0 / 0.9 - 1.0,
+            },
+        };
+        let la = LookAheadPlatoon::new(2, vehicles, p.clone(), cov).unwrap();
+        for i in 0..2 {
+            let pat = la.outcome_patterns(i).unwrap();
+            let ids: Vec<usize> = la.links_of(i).collect();
+            let total: f64 = pat.iter().map(|x| x.0).sum();
+            assert!((total - 1.0).abs() <= 1e-15, "{total}");
+            for (a, &l) in ids.iter().enumerate() {
+                for (b, &m) in ids.iter().enumerate() {
+                    let both: f64 = pat
+                        .iter()
+                        .filter(|(_, r)| r >> a & 1 == 1 && r >> b & 1 == 1)
+                        .map(|x| x.0)
+                        .sum();
+                    let want = la.cov.get(l, m) + p[l] * p[m];
+                    assert!(
+                        (both - want).abs() <= 1e-15,
+                        "{shared} {i}: {both} vs {want}"
+                    );
+                }
+            }
+        }
+        // A general covariance has no joint law of its own.
+        let general =
+            LookAheadPlatoon::new(2, la.vehicles.clone(), p.clone(), common_shock(&p, 0.9))
+                .unwrap();
+        assert_eq!(general.outcome_patterns(1), None);
+        assert_eq!(fourth_moment_radii(&general)[1], None);
+    }
+}
+
+/// The fourth-moment radius on symmetric 4-tensors equals the radius of the full Kronecker
+/// operator `Σ w M⊗M⊗M⊗M` (size n⁴, an independent computation), for followers with two
+/// links under a common shock. Both are dense eigenvalues of operators of size ≤ 81:
+/// 1e-8 relative.
+#[test]
+fn fourth_moment_radii_are_the_kronecker_radii() {
+    let mut g = Lcg(11);
+    for _ in 0..10 {
+        let vehicles = vec![
+            vehicle(&mut g, 2, &[0], 0.6),
+            vehicle(&mut g, 3, &[1, 0], 0.6),
+        ];
+        let p = vec![0.85, 0.75, 0.65];
+        let cov = Covariance::CommonShock {
+            diag: p.iter().map(|p| p * (1.0 - p)).collect(),
+            p: p.clone(),
+            scale: 1.0 / 0.92 - 1.0,
+        };
+        let la = LookAheadPlatoon::new(2, vehicles, p, cov).unwrap();
+        let got = fourth_moment_radii(&la);
+        for (i, r) in got.iter().enumerate() {
+            let n = la.vehicles[i].n_x();
+            let mut full = DMatrix::zeros(n.pow(4), n.pow(4));
+            for (w, mask) in la.outcome_patterns(i).unwrap() {
+                let m = la.jump_matrix(i, mask);
+                full += w * m.kronecker(&m).kronecker(&m).kronecker(&m);
+            }
+            // The full operator's eigenvalues repeat exactly (it commutes with the permutations
+            // of the four factors), where the Schur iteration at tolerance ε can stall: at
+            // 1e-13 relative to its norm, it converges, and moves the radius by about that.
+            let tol = 1e-13 * full.norm();
+            let schur = full.try_schur(tol, 100_000).expect("converges");
+            let want = schur
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.norm())
+                .fold(0.0, f64::max);
+            let r = r.unwrap();
+            assert!((r - want).abs() <= 1e-8 * want, "{i}: {r} vs {want}");
+        }
+    }
+}
