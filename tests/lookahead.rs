@@ -34,7 +34,7 @@ fn json(out: &std::process::Output) -> serde_json::Value {
 /// moves by up to ~(eps κ)^(1/m) for an m-fold one; measured below 1e-7 here.
 #[test]
 fn plexe_presets_analyze_as_the_dense_platoon() {
-    for stem in ["acc", "cacc", "ploeg", "flatbed"] {
+    for stem in ["acc", "cacc", "ploeg", "flatbed", "consensus"] {
         let (path, s) = scenario(stem);
         let r = json(&platoon(&["analyze", &path, "--json"]));
         // The dense operators of the whole platoon grow as (Σ n)²: the first three followers
@@ -84,7 +84,7 @@ fn plexe_presets_analyze_as_the_dense_platoon() {
 /// (~1e-12) and far below the variances themselves (1e-2 m²).
 #[test]
 fn predict_is_the_dense_recursion() {
-    for stem in ["cacc", "ploeg", "flatbed"] {
+    for stem in ["cacc", "ploeg", "flatbed", "consensus"] {
         let (path, s) = scenario(stem);
         let dir = scratch(&format!("lookahead-predict-{stem}"));
         let out = platoon(&["predict", &path, "--out", dir.to_str().unwrap()]);

@@ -1,5 +1,6 @@
 """SUMO's own Plexe controllers (the car-following model ``CC``, ``MSCFModel_CC``) against an
-exact replica of what its source says they do (docs/research/plexe-cc.md), with lossy beacons.
+exact replica of what its source says they do (docs/research/plexe-cc.md), with lossy beacons;
+and CONSENSUS, whose held beacons SUMO extrapolates by their age (the second test).
 
 A leader under ACC, then CACC (its predecessor is the leader: one beacon, one outcome), CACC,
 PLOEG and FLATBED, at 0.1 s steps on the straight road. Each step every follower's beacons
@@ -183,4 +184,128 @@ def test_sumo_cc_equals_the_replica_with_lossy_beacons(tmp_path):
     # Not vacuous: beacons were lost and held, and the platoon moved through the leader's changes.
     assert held_steps > 20, held_steps
     speeds = [step["state"]["v4"][1] for step in log]
+    assert max(speeds) - min(speeds) > 5.0
+
+
+# CONSENSUS (ccac 5) behind an ACC leader: Plexe's defaults (CC_VehicleVariables.cpp), which
+# TraCI cannot change. Row i of L hears the leader and the predecessor.
+CONSENSUS = ["c0", "c1", "c2", "c3"]
+CB, CH = 1800.0, 0.8
+CK = {1: {0: 460.0}, 2: {0: 80.0, 1: 860.0}, 3: {0: 80.0, 2: 860.0}}
+
+
+def run_consensus(tmp_path, seed):
+    """SUMO's CONSENSUS platoon, logged per step: the state of every vehicle, its 2-D front
+    position, and the beacons (``ccvd``) each follower holds after that step's deliveries, each
+    delivered with probability 0.8 and otherwise held by SUMO with its old time stamp."""
+    rng = random.Random(seed)
+    routes = tmp_path / "cc.rou.xml"
+    routes.write_text(ROUTES)
+    t.start(["sumo", "-n", NET, "-r", str(routes), "--step-length", str(DT), "--no-step-log", "true"])
+    try:
+        # Front to front: the length, SUMO's hard-coded 15 m and h v_0 apart at 20 m/s.
+        x = 3000.0
+        for i, vid in enumerate(CONSENSUS):
+            x -= 0.0 if i == 0 else LENGTH + 15.0 + CH * 20.0
+            t.vehicle.add(vid, "r", typeID="cc", departPos=str(x), departSpeed="20")
+        t.simulationStep()
+        t.vehicle.setParameter("c0", P + "ccds", str(leader_ds(0.0)))
+        t.vehicle.setParameter("c0", P + "ccac", "1")
+        for i, vid in enumerate(CONSENSUS[1:], start=1):
+            t.vehicle.setParameter(vid, P + "ccds", "40")
+            t.vehicle.setParameter(vid, P + "ccvp", str(i))
+            t.vehicle.setParameter(vid, P + "ccps", str(len(CONSENSUS)))
+            t.vehicle.setParameter(vid, P + "ccac", "5")
+            assert t.vehicle.getParameter(vid, P + "ccac") == "5"
+        held = {vid: {} for vid in CONSENSUS}
+        log = []
+        for _ in range(STEPS):
+            time = t.simulation.getTime()
+            t.vehicle.setParameter("c0", P + "ccds", str(leader_ds(time)))
+            sa = {vid: t.vehicle.getParameter(vid, P + "ccsa").split(":") for vid in CONSENSUS}
+            for i, vid in enumerate(CONSENSUS[1:], start=1):
+                for j, other in enumerate(CONSENSUS):
+                    if j == i or rng.random() >= 0.8:
+                        continue
+                    s, a, u, bx, by, tm, vx, vy, ang = sa[other]
+                    value = ":".join([str(j), s, a, bx, by, tm, str(LENGTH), u, vx, vy, ang])
+                    t.vehicle.setParameter(vid, P + "ccvd", value)
+                    held[vid][j] = {"s": float(s), "x": float(bx), "y": float(by), "tm": float(tm)}
+                    held[vid][j].update(vx=float(vx), vy=float(vy))
+            log.append(
+                {
+                    "time": time,
+                    "state": {
+                        vid: (
+                            t.vehicle.getLanePosition(vid),
+                            t.vehicle.getSpeed(vid),
+                            t.vehicle.getAcceleration(vid),
+                        )
+                        for vid in CONSENSUS
+                    },
+                    "front": {vid: t.vehicle.getPosition(vid) for vid in CONSENSUS},
+                    "speed_factor": {vid: t.vehicle.getSpeedFactor(vid) for vid in CONSENSUS},
+                    "held": {vid: {j: dict(b) for j, b in h.items()} for vid, h in held.items()},
+                }
+            )
+            t.simulationStep()
+        return log
+    finally:
+        t.close()
+
+
+def consensus_command(i, v, front, held, time):
+    """SUMO's ``_consensus`` (MSCFModel_CC.cpp): the beacons extrapolated by their age to the
+    time of actuation, the ego front by one step of its speed."""
+    now = (round(time * 1000) + 100) / 1000.0
+    ex, ey = front[0] + v * DT, front[1]
+    spd0 = held[0]["s"]
+
+    def desired(j):
+        lo, hi = (j, i - 1) if j < i else (i, j - 1)
+        d = sum(CH * spd0 + LENGTH + 15.0 for _ in range(lo, hi + 1))
+        return d if j < i else -d
+
+    d_i = len(CK[i])
+    des = -sum(k * desired(j) for j, k in CK[i].items()) / d_i
+    act = 0.0
+    for j, k in CK[i].items():
+        b = held[j]
+        age = now - b["tm"]
+        ox, oy = b["x"] + age * b["vx"], b["y"] + age * b["vy"]
+        act -= k * math.hypot(ex - ox, ey - oy) * ((j > i) - (j < i))
+    return (-CB * (v - spd0) + des + act / d_i) / 1000.0
+
+
+def test_sumo_consensus_equals_the_replica_with_lossy_beacons(tmp_path):
+    """CONSENSUS with 20 % of ``ccvd`` beacons lost: SUMO holds a lost beacon with its old time
+    stamp and extrapolates it by its age, as the replica (and ``plexe::consensus``, which
+    carries the extrapolation as a memory per link) does; to the bit."""
+    log = run_consensus(tmp_path, seed=11)
+    worst, aged = 0.0, 0
+    for k in range(len(log) - 1):
+        now, nxt = log[k], log[k + 1]
+        for i, vid in enumerate(CONSENSUS):
+            x, v, a = now["state"][vid]
+            if i == 0:
+                uc = min(CC_ACCEL, max(-CC_DECEL, -KP * (v - leader_ds(now["time"]))))
+            elif len(now["held"][vid]) < len(CONSENSUS) - 1:
+                uc = 0.0
+            else:
+                uc = consensus_command(i, v, now["front"][vid], now["held"][vid], now["time"])
+                aged += sum(1 for j in CK[i] if now["held"][vid][j]["tm"] < now["time"] - 1e-9)
+            lane_max = min(MAXSPEED, 50.0 * now["speed_factor"][vid])
+            vv = max(0.0, v + uc * DT)
+            lm = max(lane_max, max(v - DECEL * DT, 0.0))
+            v_pos = min(v + ACCEL * DT, lm, vv)
+            u = (v_pos - v) / DT
+            ae = min(ACCEL, max(-DECEL, ALPHA * u + (1 - ALPHA) * a))
+            vn = max(0.0, v + ae * DT)
+            out = (x + vn * DT, vn, (vn - v) / DT)
+            worst = max(worst, *(abs(p - q) for p, q in zip(out, nxt["state"][vid], strict=True)))
+            assert out == nxt["state"][vid], (k, vid, out, nxt["state"][vid])
+    assert worst == 0.0
+    # Not vacuous: beacons were used at an age above one step, and the platoon moved.
+    assert aged > 50, aged
+    speeds = [step["state"]["c3"][1] for step in log]
     assert max(speeds) - min(speeds) > 5.0

@@ -89,7 +89,7 @@ fn a_wrong_preset_prediction_is_rejected() {
 /// accelerations 1e-6 larger) departs: the tolerance is not loose.
 #[test]
 fn ideal_links_equal_the_prediction_within_round_off() {
-    for stem in ["cacc", "ploeg", "flatbed"] {
+    for stem in ["cacc", "ploeg", "flatbed", "consensus"] {
         let path = file(stem);
         let text = std::fs::read_to_string(&path).unwrap();
         let ideal = text

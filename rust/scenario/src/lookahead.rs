@@ -29,7 +29,7 @@ use platoon_mss::lookahead::{plexe, LookAheadPlatoon, LookAheadVehicle};
 pub(crate) fn preset_fields(
     t: &RawTf,
 ) -> impl Iterator<Item = (&'static str, std::ops::Range<usize>)> + '_ {
-    let named: [(&'static str, Option<std::ops::Range<usize>>); 11] = [
+    let named: [(&'static str, Option<std::ops::Range<usize>>); 15] = [
         ("preset", t.preset.as_ref().map(|s| s.span())),
         ("c1", t.c1.as_ref().map(|s| s.span())),
         ("xi", t.xi.as_ref().map(|s| s.span())),
@@ -41,6 +41,10 @@ pub(crate) fn preset_fields(
         ("kv", t.kv.as_ref().map(|s| s.span())),
         ("d", t.d.as_ref().map(|s| s.span())),
         ("lambda", t.lambda.as_ref().map(|s| s.span())),
+        ("b", t.b.as_ref().map(|s| s.span())),
+        ("k_leader", t.k_leader.as_ref().map(|s| s.span())),
+        ("k_predecessor", t.k_predecessor.as_ref().map(|s| s.span())),
+        ("k_first", t.k_first.as_ref().map(|s| s.span())),
     ];
     named.into_iter().filter_map(|(n, s)| s.map(|s| (n, s)))
 }
@@ -52,10 +56,17 @@ pub enum Preset {
     Cacc(plexe::Cacc),
     Ploeg(plexe::Ploeg),
     Flatbed(plexe::Flatbed),
+    Consensus(plexe::Consensus),
 }
 
-/// The preset names a file may give, and the ones known but not built.
-pub const PRESETS: [&str; 4] = ["plexe-acc", "plexe-cacc", "plexe-ploeg", "plexe-flatbed"];
+/// The preset names a file may give.
+pub const PRESETS: [&str; 5] = [
+    "plexe-acc",
+    "plexe-cacc",
+    "plexe-ploeg",
+    "plexe-flatbed",
+    "plexe-consensus",
+];
 
 impl Preset {
     pub fn name(&self) -> &'static str {
@@ -64,6 +75,7 @@ impl Preset {
             Preset::Cacc(_) => "plexe-cacc",
             Preset::Ploeg(_) => "plexe-ploeg",
             Preset::Flatbed(_) => "plexe-flatbed",
+            Preset::Consensus(_) => "plexe-consensus",
         }
     }
 
@@ -80,12 +92,22 @@ impl Preset {
                 ("h", f.h),
                 ("d", f.d),
             ],
+            Preset::Consensus(c) => vec![
+                ("b", c.b),
+                ("h", c.h),
+                ("k_leader", c.k_leader),
+                ("k_predecessor", c.k_predecessor),
+                ("k_first", c.k_first),
+            ],
         }
     }
 
     /// Whether it beacons with the leader besides the predecessor.
     fn hears_leader(&self) -> bool {
-        matches!(self, Preset::Cacc(_) | Preset::Flatbed(_))
+        matches!(
+            self,
+            Preset::Cacc(_) | Preset::Flatbed(_) | Preset::Consensus(_)
+        )
     }
 
     /// Whether it has links at all (ACC is radar only).
@@ -100,6 +122,7 @@ impl Preset {
             Preset::Cacc(c) => plexe::cacc(c, dt, tau, i),
             Preset::Ploeg(p) => plexe::ploeg(p, dt, tau, i),
             Preset::Flatbed(f) => plexe::flatbed(f, dt, tau, i),
+            Preset::Consensus(c) => plexe::consensus(c, dt, tau, i),
         }
     }
 
@@ -235,6 +258,10 @@ fn param(
         "kv" => &t.kv,
         "d" => &t.d,
         "lambda" => &t.lambda,
+        "b" => &t.b,
+        "k_leader" => &t.k_leader,
+        "k_predecessor" => &t.k_predecessor,
+        "k_first" => &t.k_first,
         _ => unreachable!("a known parameter"),
     };
     let Some(v) = value else {
@@ -308,17 +335,23 @@ fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, Sce
             })
         }
         "plexe-consensus" => {
-            return Err(src.error(
-                span(name_raw),
-                format!("{field}.preset"),
-                "plexe-consensus is not built yet: its beacons carry time-stamped positions that SUMO extrapolates by the beacon's age, a compensation this project has not modelled yet (docs/plexe.md); the presets are plexe-acc, plexe-cacc, plexe-ploeg, plexe-flatbed",
-            ))
+            let d = plexe::Consensus::default();
+            Preset::Consensus(plexe::Consensus {
+                b: param(src, t, field, "b", d.b, any)?,
+                h: param(src, t, field, "h", d.h, nonneg)?,
+                k_leader: param(src, t, field, "k_leader", d.k_leader, any)?,
+                k_predecessor: param(src, t, field, "k_predecessor", d.k_predecessor, any)?,
+                k_first: param(src, t, field, "k_first", d.k_first, any)?,
+            })
         }
         other => {
             return Err(src.error(
                 span(name_raw),
                 format!("{field}.preset"),
-                format!("unknown preset \"{other}\"; expected one of {}", PRESETS.join(", ")),
+                format!(
+                    "unknown preset \"{other}\"; expected one of {}",
+                    PRESETS.join(", ")
+                ),
             ))
         }
     };

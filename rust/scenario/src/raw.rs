@@ -163,6 +163,10 @@ pub struct RawTf {
     pub kv: Option<Spanned<f64>>,
     pub d: Option<Spanned<f64>>,
     pub lambda: Option<Spanned<f64>>,
+    pub b: Option<Spanned<f64>>,
+    pub k_leader: Option<Spanned<f64>>,
+    pub k_predecessor: Option<Spanned<f64>>,
+    pub k_first: Option<Spanned<f64>>,
 }
 
 /// Assumption 3's general class: the seven matrices of `F_i`, rows as arrays.

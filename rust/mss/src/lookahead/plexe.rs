@@ -1,4 +1,4 @@
-//! Plexe's controllers (ACC, CACC, PLOEG, FLATBED) as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
+//! Plexe's controllers (ACC, CACC, PLOEG, FLATBED, CONSENSUS) as look-ahead loops: SUMO's car-following model `CC` (`MSCFModel_CC`),
 //! linear where nothing saturates, discretised as SUMO steps it (docs/research/plexe-cc.md,
 //! pinned by `bridge/tests/test_plexe_cc.py`): in one step of `dt`,
 //!
@@ -111,6 +111,32 @@ impl Default for Acc {
         Self {
             h: 1.5,
             lambda: 0.1,
+        }
+    }
+}
+
+/// CONSENSUS (Santini et al., Plexe's `ccac = 5`), Plexe's defaults (`CC_VehicleVariables`'s
+/// `defaultB`, `defaultH`, `defaultK`, `defaultL`): `b = 1800`, `h = 0.8 s`, and the gains on
+/// the leader (80) and the predecessor (860) for followers 2 on, 460 on the leader for the
+/// first, whose predecessor it is. SUMO's model takes none of them from TraCI (they are
+/// compile-time defaults): a file that overrides them is analysed, not run by SUMO as given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Consensus {
+    pub b: f64,
+    pub h: f64,
+    pub k_leader: f64,
+    pub k_predecessor: f64,
+    pub k_first: f64,
+}
+
+impl Default for Consensus {
+    fn default() -> Self {
+        Self {
+            b: 1800.0,
+            h: 0.8,
+            k_leader: 80.0,
+            k_predecessor: 860.0,
+            k_first: 460.0,
         }
     }
 }
@@ -346,6 +372,89 @@ pub fn ploeg(p: &Ploeg, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
             c: cm,
             d,
         }],
+        s: signal_rows(n),
+        c_zeta,
+        d_zeta,
+    }
+}
+
+/// CONSENSUS follower `i` (1-based), SUMO's `_consensus` on a straight road:
+///
+/// ```text
+/// u(k) = [−b (v − v̂_0) + Σ_j K_ij (x̂_j − (y + dt v) − (i − j) h v̂_0) / Σ_j L_ij] / 1000
+/// ```
+///
+/// over the vehicles it hears, `j ∈ {i−1, 0}` (the leader only for the first follower), in
+/// the frame shifted by each vehicle's standstill distance (its predecessor's length and
+/// SUMO's hard-coded 15 m). Nothing comes from the radar: every other vehicle's position and
+/// speed are beaconed, time-stamped, and SUMO extrapolates a beacon to the time of actuation,
+/// `x̂_j = x_b + (t_k + dt − t_b) v_b`, its own position by `dt v`. That extrapolation is
+/// linear in a memory per link: `e`, the beacon's position extrapolated to the current step,
+/// and `v̂`, its speed. When a beacon arrives, `e = y_j(k)` and `v̂ = v_j(k)`; else they are
+/// held, and `x̂_j = e + dt v̂` either way; then `e(k+1) = e + dt v̂`. State `[y, v, a, u, e_p,
+/// v̂_p(, e_0, v̂_0)]`. `ζ = y_{i−1} − y_i − h v_i`: the time-headway spacing error, which equals
+/// the controller's own error (its desired gap `h v_0`) at equal speeds.
+pub fn consensus(c: &Consensus, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
+    let plant = Plant::new(dt, tau);
+    let e = plant.e();
+    let first = i == 1;
+    let n = if first { 6 } else { 8 };
+    let beta = c.b / 1000.0;
+    let mut a = DMatrix::zeros(n, n);
+    plant.homogeneous(&mut a);
+    // The memories: `e(k+1) = e + dt v̂`, `v̂(k+1) = v̂` when nothing arrives.
+    for m in (4..n).step_by(2) {
+        a[(m, m)] = 1.0;
+        a[(m, m + 1)] = dt;
+        a[(m + 1, m + 1)] = 1.0;
+    }
+    let mut row = vec![0.0; n];
+    let mut links = Vec::new();
+    // A link's memory at `memory`, what the command takes from its `[x̂ − e, v̂ − held v̂]`.
+    let mut link = |sender: usize, memory: usize, du: [f64; 2]| {
+        let mut b = DMatrix::zeros(n, 2);
+        command(&mut b, &e, &du);
+        b[(memory, 0)] = 1.0;
+        b[(memory, 1)] = dt;
+        b[(memory + 1, 1)] = 1.0;
+        let mut cm = DMatrix::zeros(2, n);
+        cm[(0, memory)] = -1.0;
+        cm[(1, memory + 1)] = -1.0;
+        let mut d = DMatrix::zeros(2, SIGNALS);
+        d[(0, 0)] = 1.0;
+        d[(1, 1)] = 1.0;
+        links.push(Link {
+            sender,
+            b,
+            c: cm,
+            d,
+        });
+    };
+    if first {
+        let w = c.k_first / 1000.0;
+        row[0] = -w;
+        row[1] = -beta - w * dt;
+        row[4] = w;
+        row[5] = beta + w * dt - w * c.h;
+        link(0, 4, [row[4], row[5]]);
+    } else {
+        // Σ_j L_ij = 2: the predecessor and the leader.
+        let (wp, w0) = (c.k_predecessor / 2000.0, c.k_leader / 2000.0);
+        row[0] = -(wp + w0);
+        row[1] = -beta - (wp + w0) * dt;
+        row[4] = wp;
+        row[5] = wp * dt;
+        row[6] = w0;
+        row[7] = beta + w0 * dt - (wp + w0 * i as f64) * c.h;
+        link(i - 1, 4, [row[4], row[5]]);
+        link(0, 6, [row[6], row[7]]);
+    }
+    command(&mut a, &e, &row);
+    let (c_zeta, d_zeta) = spacing_error(n, c.h);
+    LookAheadVehicle {
+        a,
+        g: DMatrix::zeros(n, SIGNALS),
+        links,
         s: signal_rows(n),
         c_zeta,
         d_zeta,

@@ -226,11 +226,15 @@ fn the_paper_case_has_the_papers_stationary_values() {
 fn plexe_presets_settle_to_zero() {
     use plexe::*;
     let (dt, tau) = (0.1, 0.5);
+    // CONSENSUS in front: its leader term presumes consensus spacing between it and the
+    // leader (behind other presets it settles at a spacing error of its own; below).
     let vehicles = vec![
-        cacc(&Cacc::default(), dt, tau, 1),
-        cacc(&Cacc::default(), dt, tau, 2),
-        flatbed(&Flatbed::default(), dt, tau, 3),
-        ploeg(&Ploeg::default(), dt, tau, 4),
+        consensus(&Consensus::default(), dt, tau, 1),
+        consensus(&Consensus::default(), dt, tau, 2),
+        cacc(&Cacc::default(), dt, tau, 3),
+        cacc(&Cacc::default(), dt, tau, 4),
+        flatbed(&Flatbed::default(), dt, tau, 5),
+        ploeg(&Ploeg::default(), dt, tau, 6),
     ];
     let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
     let p = vec![0.7; links];
@@ -248,6 +252,34 @@ fn plexe_presets_settle_to_zero() {
         }
         let var = steady::stationary_variance(&la, &st, usize::MAX).unwrap();
         assert!(var.iter().all(|v| *v == 0.0));
+    }
+    // CONSENSUS behind a PLOEG follower, which keeps 0.5 s where CONSENSUS's leader term wants
+    // 0.8 s: one zero, and a constant spacing error proportional to the speed. At rest in the
+    // moving frame the command is zero: `K_p (g − h v) + K_0 (0.5 v + g − 2 h v) = 0`, so
+    // `ζ = g − h v = (h K_0 − 0.5 K_0) v / (K_p + K_0) = 24 / 940 v`.
+    let mixed = vec![
+        ploeg(&Ploeg::default(), dt, tau, 1),
+        consensus(&Consensus::default(), dt, tau, 2),
+    ];
+    let links: usize = mixed.iter().map(|v| v.links.len()).sum();
+    let p = vec![0.7; links];
+    let cov = Covariance::Diagonal(p.iter().map(|p| p * (1.0 - p)).collect());
+    let la = LookAheadPlatoon::new(SIGNALS, mixed, p, cov).unwrap();
+    let mut per_speed = Vec::new();
+    for speed in [27.78e-3, 27.78, 27.78e3] {
+        let sigma0 = DVector::from_vec(vec![0.0, speed, 0.0]);
+        let sigma1 = DVector::from_vec(vec![speed * dt, 0.0, 0.0]);
+        let st = steady::steady_state(&la, &sigma0, &sigma1).unwrap();
+        let v = &st.vehicles[1];
+        assert_eq!(v.mean_zeros(), 1, "{v:?}");
+        per_speed.push(v.zeta_constant.value / speed);
+    }
+    let want = (0.8 - 0.5) * 80.0 / 940.0;
+    for r in &per_speed {
+        assert!(
+            (r - want).abs() <= 1e-9 * want,
+            "{per_speed:?} against {want}"
+        );
     }
     let _ = vehicle; // the random vehicles are the other tests'
 }

@@ -301,3 +301,138 @@ fn with_hold_the_losses_never_destabilise_cacc_ploeg_or_flatbed() {
         }
     }
 }
+
+/// CONSENSUS followers 1 to 5 behind a leader that speeds up and brakes, every beacon received
+/// with probability 0.7, against SUMO's `_consensus` written out as `replica3.py` checks it
+/// against SUMO (docs/research/plexe-cc.md §4): each held beacon keeps its position, speed and
+/// time stamp, and is extrapolated by its age at every step, `x̂ = x_b + (t_k + dt − t_b) v_b`,
+/// the ego position by `dt v`, the desired distances from the leader's beaconed speed. The
+/// state space (memories extrapolated one step at a time) gives the same positions and spacing
+/// errors within round-off (1e-12 of the positions).
+#[test]
+fn consensus_steps_as_sumo_does() {
+    let (dt, tau) = (0.1, 0.5);
+    let c = Consensus::default();
+    let n = 5;
+    let vehicles: Vec<LookAheadVehicle> = (1..=n).map(|i| consensus(&c, dt, tau, i)).collect();
+    let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
+    assert_eq!(links, 2 * n - 1);
+    let la = LookAheadPlatoon::new(
+        SIGNALS,
+        vehicles,
+        vec![0.7; links],
+        DMatrix::zeros(links, links),
+    )
+    .unwrap();
+    let mut seed = 5u64;
+    let mut uniform = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    /// A beacon as SUMO keeps it: position, speed, the step it was sent at.
+    #[derive(Clone, Copy, Default)]
+    struct Beacon {
+        x: f64,
+        v: f64,
+        t: usize,
+    }
+    let mut leader = Car::default();
+    let mut cars = vec![Car::default(); n];
+    // beacons[i] = (predecessor's, leader's); the first follower's predecessor is the leader.
+    let mut beacons = vec![(Beacon::default(), Beacon::default()); n];
+    let mut x: Vec<DVector<f64>> = la
+        .vehicles
+        .iter()
+        .map(|v| DVector::zeros(v.n_x()))
+        .collect();
+    let mut lost = 0;
+    for k in 0..400 {
+        let u0 = match k {
+            0..=49 => 1.0,
+            50..=149 => 0.0,
+            150..=199 => -1.5,
+            _ => 0.5,
+        };
+        let s0 = DVector::from_vec(vec![leader.y, leader.v, leader.u]);
+        let theta: Vec<bool> = (0..links).map(|_| uniform() < 0.7).collect();
+        lost += theta.iter().filter(|t| !**t).count();
+        let mut next = cars.clone();
+        let mut l = 0;
+        for i in 0..n {
+            let idx = i + 1;
+            let pred = if i == 0 { leader } else { cars[i - 1] };
+            let me = cars[i];
+            if theta[l] {
+                beacons[i].0 = Beacon {
+                    x: pred.y,
+                    v: pred.v,
+                    t: k,
+                };
+            }
+            if i == 0 {
+                beacons[i].1 = beacons[i].0;
+                l += 1;
+            } else {
+                if theta[l + 1] {
+                    beacons[i].1 = Beacon {
+                        x: leader.y,
+                        v: leader.v,
+                        t: k,
+                    };
+                }
+                l += 2;
+            }
+            let (bp, b0) = beacons[i];
+            let ex = me.y + me.v * dt;
+            let predicted = |b: Beacon| b.x + (k + 1 - b.t) as f64 * dt * b.v;
+            let spd0 = b0.v;
+            let se = -c.b * (me.v - spd0);
+            let (sum, d_i) = match idx {
+                1 => (c.k_first * (predicted(b0) - ex - c.h * spd0), 1.0),
+                _ => (
+                    c.k_predecessor * (predicted(bp) - ex - c.h * spd0)
+                        + c.k_leader * (predicted(b0) - ex - idx as f64 * c.h * spd0),
+                    2.0,
+                ),
+            };
+            let u = (se + sum / d_i) / 1000.0;
+            next[i] = me.step(u, dt, tau);
+        }
+        let signals: Vec<DVector<f64>> = std::iter::once(s0.clone())
+            .chain(la.vehicles.iter().zip(&x).map(|(v, xi)| &v.s * xi))
+            .collect();
+        let mut xn = Vec::with_capacity(n);
+        for (i, v) in la.vehicles.iter().enumerate() {
+            let zeta = (&v.c_zeta * &x[i])[0] + (&v.d_zeta * &signals[i])[0];
+            let pred = if i == 0 { leader } else { cars[i - 1] };
+            let want = pred.y - cars[i].y - c.h * cars[i].v;
+            let scale = 1.0 + pred.y.abs();
+            assert!(
+                (zeta - want).abs() <= 1e-12 * scale,
+                "step {k}, vehicle {}: ζ {zeta} against {want}",
+                i + 1
+            );
+            assert!((x[i][0] - cars[i].y).abs() <= 1e-12 * scale);
+            let mut step = &v.a * &x[i] + &v.g * &signals[i];
+            for (link, l) in v.links.iter().zip(la.links_of(i)) {
+                if theta[l] {
+                    step += &link.b * (&link.c * &x[i] + &link.d * &signals[link.sender]);
+                }
+            }
+            xn.push(step);
+        }
+        x = xn;
+        cars = next;
+        leader = leader.step(u0, dt, tau);
+    }
+    assert!(lost > 300, "{lost}");
+    assert!(cars[n - 1].y > 100.0, "{}", cars[n - 1].y);
+    // Plexe's defaults are stable with perfect links, and under these losses.
+    let r = crate::lookahead::conditions(&la).unwrap();
+    assert!(
+        r.iter().all(|r| r.mean < 1.0 && r.second_moment < 1.0),
+        "{r:?}"
+    );
+}
