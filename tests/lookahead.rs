@@ -189,7 +189,6 @@ fn commands_without_presets_refuse_them_by_name() {
     let (path, _) = scenario("cacc");
     for args in [
         vec!["cosim", path.as_str(), "--runs", "2"],
-        vec!["check", path.as_str()],
         vec![
             "sweep",
             path.as_str(),
@@ -212,10 +211,7 @@ fn commands_without_presets_refuse_them_by_name() {
         assert!(err.contains("platoon analyze"), "{args:?}: {err}");
         let left: Vec<_> =
             std::fs::read_dir(&dir).map_or(vec![], |d| d.map(|e| e.unwrap().file_name()).collect());
-        assert!(
-            left.is_empty() || args[0] == "check",
-            "{args:?} wrote {left:?}"
-        );
+        assert!(left.is_empty(), "{args:?} wrote {left:?}");
     }
 }
 
@@ -304,5 +300,75 @@ fn simulate_runs_presets_beside_the_prediction() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("--runs"), "{err}");
+    assert!(std::fs::read_dir(&none).map_or(true, |mut d| d.next().is_none()));
+}
+
+/// `check` on the preset files: each file's `[expect]` (the verdict, and the calibrated test's
+/// conclusion at `--runs`) holds, with a JUnit report; a wrong expectation fails with exit 3,
+/// saying what came; `--cosim` is refused as bad input (not built for presets), before anything
+/// runs.
+#[test]
+fn check_runs_the_preset_files() {
+    let files: Vec<String> = ["acc", "cacc", "ploeg", "flatbed", "consensus"]
+        .iter()
+        .map(|s| scenario(s).0)
+        .collect();
+    let dir = scratch("lookahead-check");
+    let junit = dir.join("junit.xml");
+    let mut args = vec!["check"];
+    args.extend(files.iter().map(String::as_str));
+    args.extend(["--runs", "300", "--junit", junit.to_str().unwrap()]);
+    args.extend(["--out", dir.to_str().unwrap()]);
+    let out = platoon(&args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(stdout.matches("PASS").count(), 10, "{stdout}");
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    assert_eq!(xml.matches("<testcase").count(), 10, "{xml}");
+    assert!(dir.join("cacc/summary.json").exists());
+    // A wrong verdict.
+    let (path, _) = scenario("cacc");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let wrong = dir.join("wrong.toml");
+    std::fs::write(
+        &wrong,
+        text.replace("verdict = \"mss\"", "verdict = \"not-mss\""),
+    )
+    .unwrap();
+    let out = platoon(&[
+        "check",
+        wrong.to_str().unwrap(),
+        "--out",
+        dir.join("w").to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(3), "{stdout}");
+    assert!(
+        stdout.contains("FAIL") && stdout.contains("expected not-mss, got mss"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("SKIP") && stdout.contains("--runs"),
+        "{stdout}"
+    );
+    // --cosim.
+    let none = scratch("lookahead-check-cosim");
+    let out = platoon(&[
+        "check",
+        &path,
+        "--cosim",
+        "--runs",
+        "2",
+        "--out",
+        none.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("`--cosim`"), "{err}");
     assert!(std::fs::read_dir(&none).map_or(true, |mut d| d.next().is_none()));
 }

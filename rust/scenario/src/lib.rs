@@ -129,7 +129,7 @@ impl Scenario {
             return Err(src.error(
                 Some(sp),
                 format!("vehicles[{e}].controller.preset"),
-                "a look-ahead platoon (Plexe's presets): `platoon analyze`, `platoon predict`, `platoon simulate` and `platoon sweep` (its analysis) read it; cosim, check, sweep --runs, bench --scenario and the Python API do not run look-ahead platoons yet (docs/plexe.md)",
+                "a look-ahead platoon (Plexe's presets): `platoon analyze`, `platoon predict`, `platoon simulate`, `platoon check` and `platoon sweep` (its analysis) read it; cosim, sweep --runs, bench --scenario and the Python API do not run look-ahead platoons yet (docs/plexe.md)",
             ));
         }
         validate(&src, raw, path)

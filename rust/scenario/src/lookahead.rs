@@ -184,6 +184,8 @@ pub struct LookAheadScenario {
     pub followers: Vec<Follower>,
     pub channel: LinkChannel,
     pub seed: u64,
+    /// What `platoon check` expects (`[expect]`: `verdict`, `conclusion`).
+    pub expect: Expect,
 }
 
 /// A scenario file of either kind: the paper's predecessor-following loops, or look-ahead
@@ -547,11 +549,13 @@ fn validate_lookahead(
     if let Some(s) = &raw.sumo {
         return Err(src.error(span(s), "sumo", "a co-simulation of look-ahead presets (SUMO's own CC model, `sumo.actuator = \"plexe\"`) is not built yet: `platoon analyze`, `platoon predict`, `platoon simulate` and `platoon sweep` read this file; remove [sumo]"));
     }
-    if let Some(x) = &raw.expect {
+    let expect = expect::validate_expect(src, raw.expect.as_ref())?;
+    if let (Some(_), Some(x)) = (expect.string_stable, &raw.expect) {
+        let at = x.get_ref().string_stable.as_ref().map(|b| b.span());
         return Err(src.error(
-            span(x),
-            "expect",
-            "`platoon check` does not run look-ahead platoons yet; remove [expect]",
+            at,
+            "expect.string_stable",
+            "string stability is not computed for look-ahead platoons yet (docs/lookahead.md); expect `verdict` or `conclusion`",
         ));
     }
     let mut entries = Vec::new();
@@ -595,6 +599,7 @@ fn validate_lookahead(
         .and_then(span);
     let out = LookAheadScenario {
         name,
+        expect,
         description: raw.description,
         path: path.to_path_buf(),
         source: src.text.to_string(),

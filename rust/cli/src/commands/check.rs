@@ -7,7 +7,7 @@ use crate::experiments::{cosim, ensemble_options, simulate, CosimArgs};
 use crate::files::{bars, progress_bar_of};
 use crate::InputError;
 use anyhow::{Context, Result};
-use platoon_scenario::Scenario;
+use platoon_scenario::{Document, LookAheadScenario, Scenario};
 use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -64,27 +64,65 @@ pub struct Check {
     pub seconds: f64,
 }
 
+/// A file `check` reads: the paper's loops, or a look-ahead platoon of presets.
+enum Item {
+    Paper(Scenario),
+    LookAhead(LookAheadScenario),
+}
+
+impl Item {
+    fn path(&self) -> &Path {
+        match self {
+            Item::Paper(s) => &s.path,
+            Item::LookAhead(s) => &s.path,
+        }
+    }
+
+    fn name(&self) -> &str {
+        match self {
+            Item::Paper(s) => &s.name,
+            Item::LookAhead(s) => &s.name,
+        }
+    }
+}
+
 pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
     // Every file and option is checked before anything runs or is written.
-    let scenarios: Vec<Scenario> = files
+    let scenarios: Vec<Item> = files
         .iter()
-        .map(|f| crate::commands::load(f).map(|s| s.with_seed(o.seed)))
+        .map(|f| {
+            Ok(match Document::load(f)? {
+                Document::Paper(s) => Item::Paper(s.with_seed(o.seed)),
+                Document::LookAhead(s) => Item::LookAhead(s.with_seed(o.seed)),
+            })
+        })
         .collect::<Result<_>>()?;
     if files.is_empty() {
         return Err(InputError("no scenario file given".into()).into());
     }
-    if let Some(runs) = o.runs {
-        for s in &scenarios {
-            if o.cosim.is_some() {
-                crate::files::check_sampling(s, runs)?;
-            } else {
-                crate::files::check_runs(s, runs)?;
+    for item in &scenarios {
+        match item {
+            Item::Paper(s) => {
+                if let Some(runs) = o.runs {
+                    if o.cosim.is_some() {
+                        crate::files::check_sampling(s, runs)?;
+                    } else {
+                        crate::files::check_runs(s, runs)?;
+                    }
+                }
+                if let Some(a) = &o.cosim {
+                    ensemble_options(s, o.runs.unwrap_or(2), 0, a)?;
+                }
             }
-        }
-    }
-    if let Some(a) = &o.cosim {
-        for s in &scenarios {
-            ensemble_options(s, o.runs.unwrap_or(2), 0, a)?;
+            Item::LookAhead(s) => {
+                if o.cosim.is_some() {
+                    return Err(InputError(format!("{}: `--cosim`: a look-ahead platoon (Plexe's presets) is not co-simulated yet (SUMO's CC model, `sumo.actuator = \"plexe\"`, docs/plexe.md); check it without --cosim", s.path.display())).into());
+                }
+                if let Some(runs) = o.runs {
+                    platoon_experiment::lookahead::check_runs(s, runs, 0)
+                        .map_err(|e| InputError(e.to_string()))?;
+                }
+            }
         }
     }
     let folders = folders(&scenarios, &o.out);
@@ -92,8 +130,11 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
     let mut report = Report::new("platoon check");
     let mut failed = 0;
     for (s, dir) in scenarios.iter().zip(&folders) {
-        let checks = check_one(s, o, dir)?;
-        let mut suite = TestSuite::new(s.path.display().to_string());
+        let checks = match s {
+            Item::Paper(s) => check_one(s, o, dir)?,
+            Item::LookAhead(s) => check_lookahead(s, o, dir)?,
+        };
+        let mut suite = TestSuite::new(s.path().display().to_string());
         for c in &checks {
             failed += (c.status == Status::Fail) as usize;
             let word = match c.status {
@@ -101,7 +142,7 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
                 Status::Fail => "FAIL",
                 Status::Skip => "SKIP",
             };
-            let line = format!("{word} {} {}: {}\n", s.path.display(), c.name, c.message);
+            let line = format!("{word} {} {}: {}\n", s.path().display(), c.name, c.message);
             bars().suspend(|| crate::output::print(&line))?;
             suite.add_test_case(junit_case(s, c));
         }
@@ -133,13 +174,13 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
 }
 
 /// One output folder per file under `out`, named by its stem (`-2`, `-3`, ... on a repeat).
-fn folders(scenarios: &[Scenario], out: &Path) -> Vec<PathBuf> {
+fn folders(scenarios: &[Item], out: &Path) -> Vec<PathBuf> {
     let mut seen = std::collections::BTreeMap::<String, usize>::new();
     scenarios
         .iter()
         .map(|s| {
             let stem = s
-                .path
+                .path()
                 .file_stem()
                 .map_or("scenario".into(), |x| x.to_string_lossy().into_owned());
             let n = seen.entry(stem.clone()).or_default();
@@ -153,12 +194,7 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
     let e = &s.expect;
     let mut checks = vec![];
     if e.is_empty() {
-        checks.push(Check {
-            name: "expect",
-            status: Status::Skip,
-            message: "no [expect] table: nothing to check".into(),
-            seconds: 0.0,
-        });
+        checks.push(no_expectations());
         return Ok(checks);
     }
     if let Some(want) = &e.verdict {
@@ -213,12 +249,7 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
     }
     if let Some(want) = &e.conclusion {
         let Some(runs) = o.runs else {
-            checks.push(Check {
-                name: "conclusion",
-                status: Status::Skip,
-                message: format!("expected {want}: not run (give --runs R to simulate, with --cosim to co-simulate)"),
-                seconds: 0.0,
-            });
+            checks.push(not_run(want));
             return Ok(checks);
         };
         let started = Instant::now();
@@ -229,38 +260,118 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
             }
             None => simulate(s, runs, 0, o.alpha, dir)?,
         };
-        let got = summary.decision.as_str();
-        let mut message = format!(
-            "expected {want}, got {got} (\"{}\"; p = {:.3}, critical value {:.2}, alpha = {})",
-            summary.conclusion, summary.p_value, summary.critical_value, summary.alpha
+        let what = match o.cosim.is_some() {
+            true => "SUMO",
+            false => "Monte-Carlo",
+        };
+        checks.push(conclusion(want, &summary, runs, what, dir, started));
+    }
+    Ok(checks)
+}
+
+/// [`check_one`] for a look-ahead platoon: its verdict from the look-ahead analysis, and its
+/// conclusion from `simulate` (`[expect]` has no `string_stable` for presets: refused when read).
+fn check_lookahead(s: &LookAheadScenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
+    let e = &s.expect;
+    if e.is_empty() {
+        return Ok(vec![no_expectations()]);
+    }
+    let mut checks = vec![];
+    if let Some(want) = &e.verdict {
+        let started = Instant::now();
+        let none = platoon_mss::StationaryBudget {
+            vehicles: 0,
+            seconds: 0.0,
+        };
+        let rep = platoon_experiment::lookahead::report(s, &none);
+        let got = platoon_experiment::lookahead::verdict(rep.mss);
+        let mut numbers = format!(
+            "rho(M) = {}, rho(second moment) = {}",
+            num(rep.rho_mean),
+            num(rep.rho_second_moment)
         );
-        if let Some(d) = &summary.detectable {
-            message += &format!("; {}", d.sentence);
+        for why in &rep.failed {
+            numbers += &format!("; {why}");
         }
-        message += &format!(
-            "; {runs} {} runs in {}",
-            if o.cosim.is_some() {
-                "SUMO"
-            } else {
-                "Monte-Carlo"
-            },
-            dir.display()
-        );
         checks.push(Check {
-            name: "conclusion",
+            name: "verdict",
             status: Status::of(got == want),
-            message,
+            message: format!("expected {want}, got {got} ({numbers})"),
             seconds: started.elapsed().as_secs_f64(),
         });
     }
+    if let Some(want) = &e.conclusion {
+        let Some(runs) = o.runs else {
+            checks.push(not_run(want));
+            return Ok(checks);
+        };
+        let started = Instant::now();
+        let summary = crate::experiments::simulate_lookahead(s, runs, 0, o.alpha, dir)?;
+        checks.push(conclusion(
+            want,
+            &summary,
+            runs,
+            "Monte-Carlo",
+            dir,
+            started,
+        ));
+    }
     Ok(checks)
+}
+
+/// A file without `[expect]`: skipped.
+fn no_expectations() -> Check {
+    Check {
+        name: "expect",
+        status: Status::Skip,
+        message: "no [expect] table: nothing to check".into(),
+        seconds: 0.0,
+    }
+}
+
+/// An expected conclusion without `--runs`: skipped.
+fn not_run(want: &str) -> Check {
+    Check {
+        name: "conclusion",
+        status: Status::Skip,
+        message: format!(
+            "expected {want}: not run (give --runs R to simulate, with --cosim to co-simulate)"
+        ),
+        seconds: 0.0,
+    }
+}
+
+/// The conclusion check from a run's summary.
+fn conclusion(
+    want: &str,
+    summary: &platoon_experiment::Summary,
+    runs: usize,
+    what: &str,
+    dir: &Path,
+    started: Instant,
+) -> Check {
+    let got = summary.decision.as_str();
+    let mut message = format!(
+        "expected {want}, got {got} (\"{}\"; p = {:.3}, critical value {:.2}, alpha = {})",
+        summary.conclusion, summary.p_value, summary.critical_value, summary.alpha
+    );
+    if let Some(d) = &summary.detectable {
+        message += &format!("; {}", d.sentence);
+    }
+    message += &format!("; {runs} {what} runs in {}", dir.display());
+    Check {
+        name: "conclusion",
+        status: Status::of(got == want),
+        message,
+        seconds: started.elapsed().as_secs_f64(),
+    }
 }
 
 fn num(x: Option<f64>) -> String {
     x.map_or("-".into(), |v| format!("{v:.5}"))
 }
 
-fn junit_case(s: &Scenario, c: &Check) -> TestCase {
+fn junit_case(s: &Item, c: &Check) -> TestCase {
     let status = match c.status {
         Status::Pass => TestCaseStatus::success(),
         Status::Fail => {
@@ -277,7 +388,7 @@ fn junit_case(s: &Scenario, c: &Check) -> TestCase {
         }
     };
     let mut case = TestCase::new(c.name, status);
-    case.set_classname(s.name.clone())
+    case.set_classname(s.name().to_string())
         .set_time(std::time::Duration::from_secs_f64(c.seconds));
     case
 }
