@@ -66,8 +66,8 @@ pub struct Check {
 
 /// A file `check` reads: the paper's loops, or a look-ahead platoon of presets.
 enum Item {
-    Paper(Scenario),
-    LookAhead(LookAheadScenario),
+    Paper(Box<Scenario>),
+    LookAhead(Box<LookAheadScenario>),
 }
 
 impl Item {
@@ -92,8 +92,8 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
         .iter()
         .map(|f| {
             Ok(match Document::load(f)? {
-                Document::Paper(s) => Item::Paper(s.with_seed(o.seed)),
-                Document::LookAhead(s) => Item::LookAhead(s.with_seed(o.seed)),
+                Document::Paper(s) => Item::Paper(Box::new(s.with_seed(o.seed))),
+                Document::LookAhead(s) => Item::LookAhead(Box::new(s.with_seed(o.seed))),
             })
         })
         .collect::<Result<_>>()?;
