@@ -188,7 +188,6 @@ fn the_cacc_region_is_the_whole_square() {
 fn commands_without_presets_refuse_them_by_name() {
     let (path, _) = scenario("cacc");
     for args in [
-        vec!["cosim", path.as_str(), "--runs", "2"],
         vec![
             "sweep",
             path.as_str(),
@@ -197,6 +196,7 @@ fn commands_without_presets_refuse_them_by_name() {
             "--runs",
             "10",
         ],
+        vec!["bench", "--scenario", path.as_str(), "--quick"],
     ] {
         let dir = scratch(&format!("lookahead-refused-{}", args[0]));
         let mut full = args.clone();
@@ -305,8 +305,8 @@ fn simulate_runs_presets_beside_the_prediction() {
 
 /// `check` on the preset files: each file's `[expect]` (the verdict, and the calibrated test's
 /// conclusion at `--runs`) holds, with a JUnit report; a wrong expectation fails with exit 3,
-/// saying what came; `--cosim` is refused as bad input (not built for presets), before anything
-/// runs.
+/// saying what came; `--cosim` on a file without `[sumo]` is refused as bad input, before
+/// anything runs.
 #[test]
 fn check_runs_the_preset_files() {
     let files: Vec<String> = ["acc", "cacc", "ploeg", "flatbed", "consensus"]
@@ -335,11 +335,14 @@ fn check_runs_the_preset_files() {
     let (path, _) = scenario("cacc");
     let text = std::fs::read_to_string(&path).unwrap();
     let wrong = dir.join("wrong.toml");
-    std::fs::write(
-        &wrong,
-        text.replace("verdict = \"mss\"", "verdict = \"not-mss\""),
-    )
-    .unwrap();
+    let net = format!(
+        "{:?}",
+        root().join("sumo_scenarios/straight/straight.net.xml")
+    );
+    let text = text
+        .replace("verdict = \"mss\"", "verdict = \"not-mss\"")
+        .replace("\"../straight/straight.net.xml\"", &net);
+    std::fs::write(&wrong, text).unwrap();
     let out = platoon(&[
         "check",
         wrong.to_str().unwrap(),
@@ -356,11 +359,12 @@ fn check_runs_the_preset_files() {
         stdout.contains("SKIP") && stdout.contains("--runs"),
         "{stdout}"
     );
-    // --cosim.
+    // --cosim on a file without a scene.
     let none = scratch("lookahead-check-cosim");
+    let (consensus, _) = scenario("consensus");
     let out = platoon(&[
         "check",
-        &path,
+        &consensus,
         "--cosim",
         "--runs",
         "2",
@@ -369,6 +373,9 @@ fn check_runs_the_preset_files() {
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("`--cosim`"), "{err}");
+    assert!(
+        err.contains("`--cosim`") && err.contains("no [sumo] table"),
+        "{err}"
+    );
     assert!(std::fs::read_dir(&none).map_or(true, |mut d| d.next().is_none()));
 }

@@ -20,6 +20,7 @@ mod lookahead;
 mod markov;
 mod ns3;
 mod paper;
+mod plexe_cosim;
 mod predict;
 mod simulate;
 mod sweep;

@@ -36,12 +36,13 @@ from typing import Any, Self
 import numpy as np
 import sumo  # first: it points SUMO_HOME at the package with bin/
 
-from . import contract, wire
+from . import contract, plexe, wire
 from .flat import all_nonnegative, gaps_ahead, route_positions
 from .lanes import lane_plan
 from .nets import geo_reference, sumo_binary
 from .ns3channel import Medium, Ns3Config, Ns3Unavailable, attach, placement
 from .phases import Phases
+from .plexe import PlexeFollower
 from .tiles import prefixed
 
 # Options the bridge sets itself; a scene's extra options must not repeat them.
@@ -117,6 +118,8 @@ class SceneConfig:
     depart_speed: float = 0.0
     # The bridge's own channel (ns-3), when the scene's losses come from it.
     channel: Ns3Config | None = None
+    # The followers' Plexe presets on SUMO's CC model (sumo.actuator = "plexe"), or None.
+    plexe: list[PlexeFollower] | None = None
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> SceneConfig:
@@ -148,6 +151,7 @@ class SceneConfig:
             world=bool(d.get("world", False)),
             depart_speed=float(d.get("depart_speed", 0.0)),
             channel=Ns3Config.from_json(d["channel"]) if d.get("channel") else None,
+            plexe=[PlexeFollower.from_json(f) for f in d["plexe"]] if d.get("plexe") else None,
         )
 
 
@@ -190,6 +194,15 @@ def _sumo_command(
         "--no-step-log",
         "true",
     ]
+    if config.plexe is not None:
+        # The followers' CC vehicle type, with the scene's limits (the CC engine's caps).
+        v, gaps = config.vtype, {m.min_gap for m in config.members[1:]}
+        if len(gaps) != 1:
+            raise SceneError("sumo.actuator = plexe: the followers need one minimum gap")
+        additional = [
+            *additional,
+            plexe.vtype_file(v.get("accel", 2.6), v.get("decel", 4.5), v.get("max_speed", 50.0), gaps.pop()),
+        ]
     if routes:
         cmd += ["-r", ",".join(routes)]
     if additional:
@@ -312,6 +325,7 @@ class Scene(_Simulation):
         self._next_lanes: dict[str, set[str]] = {}
         self._lane_ends: dict[tuple[str, str], bool] = {}
         self.seq = 0
+        self.relay: plexe.Relay | None = None
 
     def insert(self) -> wire.State:
         """Warms up until ``begin``, inserts the platoon at rest and returns the state k = 0."""
@@ -369,7 +383,7 @@ class Scene(_Simulation):
             sim.vehicle.add(
                 vid,
                 route_id,
-                typeID=vtype,
+                typeID=plexe.VTYPE if (i and c.plexe is not None) else vtype,
                 depart="now",
                 departLane=str(c.depart_lane),
                 departPos=repr(pos),
@@ -377,8 +391,8 @@ class Scene(_Simulation):
             )
             sim.vehicle.setLength(vid, m.length)
             sim.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE[c.lane_changes])
-            if i == 0 and c.leader_driven_by_sumo:
-                continue
+            if (i == 0 and c.leader_driven_by_sumo) or (i and c.plexe is not None):
+                continue  # SUMO drives it (the CC model: its own speed mode and caps)
             sim.vehicle.setSpeedMode(vid, RESPECT_LIMITS_SPEED_MODE if c.respect_limits else 0)
 
     def inserted(self) -> wire.State:
@@ -396,6 +410,12 @@ class Scene(_Simulation):
             math.nan if (i == 0 and c.leader_driven_by_sumo) else c.depart_speed for i in range(len(self.ids))
         ]
         self.left_to_sumo = {0} if c.leader_driven_by_sumo else set()
+        if c.plexe is not None:
+            # SUMO's CC model drives the followers: no commanded speed, their own.
+            self.commanded[1:] = [math.nan] * (len(self.ids) - 1)
+            self.left_to_sumo |= set(range(1, len(self.ids)))
+            self.relay = plexe.Relay(sim, self.ids, c.plexe, c.vtype)
+            self.relay.set_up(c.step_length)
         if c.lane_changes != "off":
             self.lane = [sim.vehicle.getLaneID(v) for v in self.ids]
         return self.state()
@@ -708,6 +728,8 @@ class Scene(_Simulation):
         if len(command.speed) != len(self.ids):
             raise SceneError(f"command for {len(command.speed)} vehicles, the platoon has {len(self.ids)}")
         sim = self.sim
+        if self.relay is not None:
+            self.relay.deliver(list(command.theta))
         present = None if self._all_present() else self._present()
         set_speed, clipped, commanded = _raw(sim, "setSpeed"), self.clipped, self.commanded
         speeds = command.speed
@@ -745,6 +767,9 @@ class Scene(_Simulation):
             self.arrived.update(v for v in arrived if v in self.ids)
         if self.config.lane_changes != "off":
             self._lane_changes()
+        if self.relay is not None:
+            for i in self.relay.capped():
+                self.clipped[i] = wire.CLIPPED
         if self.config.respect_limits:
             present = self._present()
             for i, vid in enumerate(self.ids):

@@ -79,5 +79,11 @@ def test_the_scene_fixture_is_read_as_the_rust_side_wrote_it():
         want["seed"],
     )
     assert set(want) == set(ch.__dataclass_fields__)
+    # The followers' presets on SUMO's CC model: every field read, as written.
+    assert c.plexe is not None and len(c.plexe) == len(d["plexe"])
+    for f, w in zip(c.plexe, d["plexe"], strict=True):
+        assert (f.controller, f.engine_lag, f.links) == (w["controller"], w["engine_lag"], w["links"])
+        assert f.parameters == [tuple(kv) for kv in w["parameters"]]
+        assert set(w) == set(f.__dataclass_fields__)
     # Every field of the message is one SceneConfig reads.
     assert set(d) == {f for f in SceneConfig.__dataclass_fields__ if f != "members"} | {"members"}

@@ -13,7 +13,9 @@ the beacons and which from the radar, the first-order engine lag, the caps, and 
 """
 
 import math
+import multiprocessing
 import random
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import libsumo as t
@@ -45,6 +47,20 @@ PLATOON = [
     ("v4", 6, "v3", True),  # FLATBED
 ]
 STEPS = 400
+# Every option these runs rely on, given: libsumo keeps options of an earlier start in the same
+# process (another test's) where a start does not set them.
+QUIET = [
+    "--no-step-log",
+    "true",
+    "--collision.action",
+    "warn",
+    "--time-to-teleport",
+    "-1",
+    "--step-method.ballistic",
+    "false",
+    "--begin",
+    "0",
+]
 LEADER_DS = [(0.0, 25.0), (10.0, 15.0), (25.0, 28.0)]  # the leader's desired speed from t
 
 
@@ -63,6 +79,14 @@ ROUTES = f"""<routes>
 """
 
 
+def fresh(run, *args):
+    """``run(*args)`` in a process of its own: libsumo in a process that has loaded other
+    simulators' libraries (the ns-3 tests', through cppyy) runs CONSENSUS differently, so each
+    SUMO here starts clean."""
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(run, *args).result(timeout=300)
+
+
 def leader_ds(time):
     return [d for t0, d in LEADER_DS if time >= t0 - 1e-9][-1]
 
@@ -73,7 +97,7 @@ def run_sumo(tmp_path, seed):
     rng = random.Random(seed)
     routes = tmp_path / "cc.rou.xml"
     routes.write_text(ROUTES)
-    t.start(["sumo", "-n", NET, "-r", str(routes), "--step-length", str(DT), "--no-step-log", "true"])
+    t.start(["sumo", "-n", NET, "-r", str(routes), "--step-length", str(DT), *QUIET])
     try:
         # Standing 5 m (CACC's spacing) apart at 20 m/s, PLOEG's follower at 2 + 0.5 v.
         x, gaps = 3000.0, {"v1": 5.0, "v2": 5.0, "v3": 12.0, "v4": 5.0}
@@ -160,7 +184,7 @@ def replica_step(state, u_prev, held, inited, ds, lane_max):
 
 
 def test_sumo_cc_equals_the_replica_with_lossy_beacons(tmp_path):
-    log = run_sumo(tmp_path, seed=7)
+    log = fresh(run_sumo, tmp_path, 7)
     u_prev = {vid: 0.0 for vid, *_ in PLATOON}
     worst, held_steps = 0.0, 0
     for k in range(len(log) - 1):
@@ -201,7 +225,7 @@ def run_consensus(tmp_path, seed):
     rng = random.Random(seed)
     routes = tmp_path / "cc.rou.xml"
     routes.write_text(ROUTES)
-    t.start(["sumo", "-n", NET, "-r", str(routes), "--step-length", str(DT), "--no-step-log", "true"])
+    t.start(["sumo", "-n", NET, "-r", str(routes), "--step-length", str(DT), *QUIET])
     try:
         # Front to front: the length, SUMO's hard-coded 15 m and h v_0 apart at 20 m/s.
         x = 3000.0
@@ -281,7 +305,7 @@ def test_sumo_consensus_equals_the_replica_with_lossy_beacons(tmp_path):
     """CONSENSUS with 20 % of ``ccvd`` beacons lost: SUMO holds a lost beacon with its old time
     stamp and extrapolates it by its age, as the replica (and ``plexe::consensus``, which
     carries the extrapolation as a memory per link) does; to the bit."""
-    log = run_consensus(tmp_path, seed=11)
+    log = fresh(run_consensus, tmp_path, 11)
     worst, aged = 0.0, 0
     for k in range(len(log) - 1):
         now, nxt = log[k], log[k + 1]

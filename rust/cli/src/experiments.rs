@@ -75,7 +75,7 @@ pub fn simulate_lookahead(
     let seconds = started.elapsed().as_secs_f64();
     remove_stale(out, &LEADER_FILES);
     remove_stale(out, &FIT_FILES);
-    let summary = crate::files::write_lookahead_outputs(out, s, &outcome)?;
+    let summary = crate::files::write_lookahead_outputs(out, s, &outcome, None)?;
     let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
     eprintln!(
         "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} runs, {:.1} M vehicle-steps/s; wrote {}",
@@ -87,6 +87,125 @@ pub fn simulate_lookahead(
         out.join("report.html").display()
     );
     Ok(summary)
+}
+
+/// A co-simulated ensemble of a look-ahead platoon on SUMO's own CC model (`sumo.actuator =
+/// "plexe"`, [`platoon_cosim::plexe`]): `runs` runs, one SUMO each, recorded to
+/// `out/cosim.mcap`, compared with the presets' prediction as `simulate` compares its runs,
+/// with what SUMO did that the linear model does not (its caps) in the summary.
+pub fn cosim_lookahead(
+    s: &platoon_scenario::LookAheadScenario,
+    runs: usize,
+    keep: usize,
+    alpha: f64,
+    a: &CosimArgs,
+    out: &Path,
+) -> Result<Summary> {
+    check_alpha(alpha)?;
+    let keep = keep.min(runs);
+    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
+        .map_err(|e| InputError(e.to_string()))?;
+    if s.sumo.is_none() {
+        return Err(InputError(format!(
+            "{}: no [sumo] table: nothing to co-simulate (docs/plexe.md: a scene for SUMO's CC model)",
+            s.path.display()
+        ))
+        .into());
+    }
+    if a.batch.is_some_and(|b| b > 1) || a.pool.is_some() || a.live.is_some() {
+        return Err(InputError("--batch, --external-workers and --live: not built for presets on SUMO's CC model yet; each run goes to a SUMO of its own on the local workers".into()).into());
+    }
+    let python = bridge_python(a)?;
+    let members = s.followers.len() + 1;
+    ensure_dir(out)?;
+    let o = EnsembleOptions {
+        runs,
+        batch: 1,
+        workers: a.workers,
+        external_pool: None,
+        cosim: cosim_options(a, python, members, 0, 1)?,
+        recording: out.join("cosim.mcap"),
+    };
+    let bar = progress_bar(runs, "cosim");
+    let ensemble = run_ensemble(s, &o, &|p| match p {
+        Progress::Done { done } => bar.set_position(done as u64),
+        Progress::Lingered { worker, how } => {
+            bar.suspend(|| eprintln!("warning: worker bridge {worker} {how}"))
+        }
+        Progress::Requeued { .. } => {}
+    });
+    bar.finish_and_clear();
+    let ensemble = match ensemble {
+        Ok(e) => e,
+        Err(CosimError::Scene { stderr, .. }) => {
+            return Err(InputError(format!(
+                "{}: the scene cannot be run: {stderr}",
+                s.path.display()
+            ))
+            .into())
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let results = &ensemble.results;
+    let n = s.followers.len();
+    let (sim, no_data) = compare::statistics(results, s.steps + 1, n, keep, true);
+    let prediction =
+        platoon_experiment::lookahead::LookAheadPrediction::of(s, prefix).with_alpha(alpha);
+    let outcome = prediction.compare(sim);
+    let departures = compare::departures_summary(results);
+    let mut notes = compare::departure_notes(&departures);
+    if no_data > 0 {
+        notes.push(format!("{no_data} (step, vehicle) points have fewer than two runs with data (members missing in SUMO): they have no simulated statistics"));
+    }
+    let failure = ensemble.failure.map(|e| e.to_string());
+    if let Some(f) = &failure {
+        notes.push(format!("A run failed and is left out of the statistics: {f}. {} runs completed and are compared here, of {runs} asked for", results.len()));
+    }
+    let mut rec = ensemble.recorder;
+    rec.flush()?;
+    compare::record_ensemble(rec, s, results, results, &|k, i| {
+        let p = outcome.cmp.at(k, i);
+        (p.predicted_mean, p.predicted_variance)
+    })?;
+    remove_stale(out, &LEADER_FILES);
+    remove_stale(out, &FIT_FILES);
+    let summary = crate::files::write_lookahead_outputs(
+        out,
+        s,
+        &outcome,
+        Some((
+            departures,
+            compare::linear_until(results, s.steps + 1),
+            notes,
+        )),
+    )?;
+    write_atomic(out, "departures.json", |w| {
+        serde_json::to_writer_pretty(
+            &mut *w,
+            &serde_json::json!({
+                "what": "per run, kind and member, each SUMO event that the linear model does not have, with its first step and the number of steps; on SUMO's CC model, clipped marks a follower that SUMO's caps (the vehicle type's accel, decel or top speed) may have bound; vehicle 0 is the leader",
+                "events": compare::run_events(results),
+            }),
+        )?;
+        writeln!(w)
+    })?;
+    eprintln!(
+        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} runs on SUMO's CC model; wrote {}",
+        s.name,
+        summary.conclusion,
+        summary.mean_coverage,
+        summary.variance_coverage,
+        results.len(),
+        out.join("report.html").display()
+    );
+    match failure {
+        Some(f) => Err(anyhow::anyhow!(
+            "{f}; the {} completed runs are kept in {}",
+            results.len(),
+            out.display()
+        )),
+        None => Ok(summary),
+    }
 }
 
 /// A co-simulated ensemble of `s` (its seed) on worker bridges, recorded to `out/cosim.mcap`
@@ -479,13 +598,6 @@ pub fn ensemble_options(
     keep: usize,
     a: &CosimArgs,
 ) -> Result<EnsembleOptions> {
-    if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
-        return Err(InputError(format!(
-            "--step-timeout {}: expected a number of seconds > 0",
-            a.step_timeout
-        ))
-        .into());
-    }
     if s.sumo.is_none() {
         return Err(InputError(format!(
             "{}: no [sumo] table: nothing to co-simulate",
@@ -493,17 +605,7 @@ pub fn ensemble_options(
         ))
         .into());
     }
-    let python = a
-        .python
-        .clone()
-        .unwrap_or_else(|| platoon_cosim::default_python(&crate::output::project_root()));
-    if !python.exists() {
-        return Err(InputError(format!(
-            "{}: no Python with the bridge; run `bash tools/setup-venv.sh`, or pass --python",
-            python.display()
-        ))
-        .into());
-    }
+    let python = bridge_python(a)?;
     if s.external_channel() {
         external::check_external(s, runs, &python)?;
     }
@@ -536,6 +638,48 @@ pub fn ensemble_options(
     } else {
         batch
     };
+    Ok(EnsembleOptions {
+        runs,
+        batch,
+        workers: a.workers,
+        external_pool: a.pool.clone(),
+        cosim: cosim_options(a, python, members, views, batch)?,
+        recording: std::path::PathBuf::new(),
+    })
+}
+
+/// `--python`, or the project's virtual environment, which must exist.
+fn bridge_python(a: &CosimArgs) -> Result<std::path::PathBuf> {
+    if !(a.step_timeout.is_finite() && a.step_timeout > 0.0) {
+        return Err(InputError(format!(
+            "--step-timeout {}: expected a number of seconds > 0",
+            a.step_timeout
+        ))
+        .into());
+    }
+    let python = a
+        .python
+        .clone()
+        .unwrap_or_else(|| platoon_cosim::default_python(&crate::output::project_root()));
+    if !python.exists() {
+        return Err(InputError(format!(
+            "{}: no Python with the bridge; run `bash tools/setup-venv.sh`, or pass --python",
+            python.display()
+        ))
+        .into());
+    }
+    Ok(python)
+}
+
+/// The co-simulation's options for `members` members in batches of `batch` runs, the first
+/// `views` runs with world views (`--live` checked here).
+fn cosim_options(
+    a: &CosimArgs,
+    python: std::path::PathBuf,
+    members: usize,
+    views: usize,
+    batch: usize,
+) -> Result<platoon_cosim::CosimOptions> {
     let live = match &a.live {
         None => None,
         Some(_) if views == 0 => {
@@ -566,28 +710,21 @@ pub fn ensemble_options(
             Some(std::sync::Arc::new(live))
         }
     };
-    Ok(EnsembleOptions {
-        runs,
-        batch,
-        workers: a.workers,
-        external_pool: a.pool.clone(),
-        cosim: platoon_cosim::CosimOptions {
-            low_latency: platoon_cosim::fits_low_latency(members, views > 0, batch),
-            views,
-            live,
-            python,
-            zenoh_config: a.zenoh_config.clone(),
-            gui: a.gui,
-            step_timeout: std::time::Duration::from_secs_f64(a.step_timeout),
-            start_timeout: std::time::Duration::from_secs(60),
-            run_prefix: format!(
-                "cosim-{}-{}",
-                std::process::id(),
-                std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.as_nanos() % 1_000_000_000)
-            ),
-        },
-        recording: std::path::PathBuf::new(),
+    Ok(platoon_cosim::CosimOptions {
+        low_latency: platoon_cosim::fits_low_latency(members, views > 0, batch),
+        views,
+        live,
+        python,
+        zenoh_config: a.zenoh_config.clone(),
+        gui: a.gui,
+        step_timeout: std::time::Duration::from_secs_f64(a.step_timeout),
+        start_timeout: std::time::Duration::from_secs(60),
+        run_prefix: format!(
+            "cosim-{}-{}",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() % 1_000_000_000)
+        ),
     })
 }

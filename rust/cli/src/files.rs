@@ -77,12 +77,23 @@ pub fn write_lookahead_outputs(
     out: &Path,
     s: &platoon_scenario::LookAheadScenario,
     o: &platoon_experiment::lookahead::LookAheadOutcome,
+    cosim: Option<(
+        platoon_experiment::SumoDepartures,
+        platoon_experiment::LinearUntil,
+        Vec<String>,
+    )>,
 ) -> Result<Summary> {
     write_stats(out, &o.cmp)?;
     if !o.sim.trajectories.is_empty() {
         write_trajectories(out, &o.sim)?;
     }
-    let summary = o.summary(s);
+    let mut summary = o.summary(s);
+    if let Some((departures, linear, notes)) = cosim {
+        summary.traffic = s.sumo.as_ref().map(|sumo| sumo.traffic.name());
+        summary.sumo_departures = Some(departures);
+        summary.linear_until = Some(linear);
+        summary.assumptions.extend(notes);
+    }
     write_atomic(out, "analysis.json", |w| {
         serde_json::to_writer_pretty(&mut *w, &o.rep).map_err(std::io::Error::other)
     })?;

@@ -204,12 +204,12 @@ pub fn tracking_messages(
 /// ensemble beside its prediction, and ends the recording (after every run's [`record_run`]).
 pub fn record_ensemble(
     mut rec: Recorder,
-    s: &Scenario,
+    s: &dyn crate::Cosimulated,
     results: &[RunResult],
     all: &[RunResult],
     prediction: &dyn Fn(usize, usize) -> (f64, f64),
 ) -> Result<(), mcap::McapError> {
-    let n = s.vehicles.len();
+    let n = s.followers();
     let views = rec.views;
     for r in results.iter().filter(|r| (r.run as usize) < views) {
         for (k, z) in r.zeta.iter().enumerate() {
@@ -225,7 +225,7 @@ pub fn record_ensemble(
     }
     // The ensemble beside the prediction, step by step: the simulated mean and variance over
     // the runs with a finite ζ there.
-    for k in 0..=s.steps {
+    for k in 0..=s.steps() {
         let (mean, var): (Vec<f64>, Vec<f64>) = (0..n).map(|i| prediction(k, i)).unzip();
         let (mut m, mut v) = (vec![f64::NAN; n], vec![f64::NAN; n]);
         for i in 0..n {
@@ -264,26 +264,23 @@ pub fn linear_until(results: &[RunResult], steps: usize) -> LinearUntil {
     LinearUntil::of(&firsts, steps)
 }
 
-/// The co-simulated runs as the simulator's statistics, compared with `prediction`; the
-/// first `keep` runs' trajectories kept. `failure` names a run that failed and is left out,
-/// of `asked` runs.
-pub fn compare(
-    s: &Scenario,
-    platoon: &Platoon,
+/// The co-simulated runs as the simulator's statistics over `steps` steps and `n` followers:
+/// per point the moments over the runs with a finite ζ there (a vehicle, or one ahead of it,
+/// missing in SUMO has none from then on), the first `keep` runs' rows, and with `grouped`
+/// the calibrated test's groups (every run its own up to the limit, as in `simulate`). With
+/// the number of points that have fewer than two runs with data.
+pub fn statistics(
     results: &[RunResult],
-    prediction: Prediction,
-    mut notes: Vec<String>,
+    steps: usize,
+    n: usize,
     keep: usize,
-    failure: Option<(&str, usize)>,
-) -> CosimOutcome {
-    let (steps, n) = (s.steps + 1, s.vehicles.len());
+    grouped: bool,
+) -> (SimResult, usize) {
     let mut moments = Vec::with_capacity(steps * n);
     let mut no_data = 0usize;
     let mut sample = Vec::with_capacity(results.len());
     for k in 0..steps {
         for i in 0..n {
-            // Runs where the vehicle (or one ahead of it) went missing in SUMO have no finite
-            // ζ from then on; the statistics use the runs that do.
             sample.clear();
             sample.extend(
                 results
@@ -300,28 +297,43 @@ pub fn compare(
         .take(keep)
         .flat_map(|r| r.rows.iter().copied())
         .collect();
-    // The calibrated test's groups: every run its own up to the limit, as in `simulate`
-    // (given each run's leader, the prediction holds the runs centred on their own).
     let mut groups = GroupSums::new(results.len(), steps * n);
-    for (r, run) in results
-        .iter()
-        .enumerate()
-        .filter(|_| !prediction.leader_conditional())
-    {
-        for (k, z) in run.zeta.iter().enumerate() {
-            for (i, v) in z.iter().enumerate() {
-                groups.add(r, k * n + i, *v);
+    if grouped {
+        for (r, run) in results.iter().enumerate() {
+            for (k, z) in run.zeta.iter().enumerate() {
+                for (i, v) in z.iter().enumerate() {
+                    groups.add(r, k * n + i, *v);
+                }
             }
         }
     }
-    let outcome = prediction.compare(SimResult {
+    let sim = SimResult {
         runs: results.len(),
         steps,
         vehicles: n,
         moments,
         trajectories,
         groups,
-    });
+    };
+    (sim, no_data)
+}
+
+/// The co-simulated runs as the simulator's statistics, compared with `prediction`; the
+/// first `keep` runs' trajectories kept. `failure` names a run that failed and is left out,
+/// of `asked` runs.
+pub fn compare(
+    s: &Scenario,
+    platoon: &Platoon,
+    results: &[RunResult],
+    prediction: Prediction,
+    mut notes: Vec<String>,
+    keep: usize,
+    failure: Option<(&str, usize)>,
+) -> CosimOutcome {
+    let (steps, n) = (s.steps + 1, s.vehicles.len());
+    // Given each run's leader, the prediction holds the runs centred on their own: no groups.
+    let (sim, no_data) = statistics(results, steps, n, keep, !prediction.leader_conditional());
+    let outcome = prediction.compare(sim);
     if no_data > 0 {
         notes.push(format!(
             "{no_data} (step, vehicle) points have fewer than two runs with data (members missing in SUMO): they have no simulated statistics (empty in stats.csv) and are left out of the coverage"

@@ -25,6 +25,7 @@
 pub mod channel;
 pub mod compare;
 pub mod lockstep;
+pub mod plexe;
 pub mod pool;
 pub mod record;
 pub mod step;
@@ -199,6 +200,69 @@ fn one() -> usize {
     1
 }
 
+/// What the lockstep and the pool need of a scenario: its scene for SUMO, a stepper per run,
+/// its size and its time. The paper's loops ([`Scenario`]: the controller commands every
+/// follower's speed) and Plexe's presets ([`platoon_scenario::LookAheadScenario`]: SUMO's CC
+/// model drives them, [`plexe`]) are both.
+pub trait Cosimulated: Sync {
+    fn steps(&self) -> usize;
+    fn step_length(&self) -> f64;
+    fn followers(&self) -> usize;
+    /// The scenario's text and file, for the recording.
+    fn source(&self) -> &str;
+    fn path(&self) -> &Path;
+    /// The scene of run `run` (`world`: with the world geometry).
+    fn scene_message(
+        &self,
+        run: u64,
+        world: bool,
+    ) -> Result<platoon_wire::SceneMessage, CosimError>;
+    /// Run `run`'s stepper: state in, command out.
+    fn stepper(&self, run: u64) -> Result<Box<dyn RunStepper>, CosimError>;
+}
+
+/// One run's controller side of the lockstep ([`step::Stepper`], [`plexe::PlexeStepper`]).
+pub trait RunStepper: Send {
+    /// Takes step `k`'s state; the command for the bridge, or `None` after the last step.
+    fn step(&mut self, state: State) -> Result<Option<Command>, String>;
+    /// The last state taken, its followers' tracking errors and the command answered.
+    fn last(&self) -> Option<(&State, &[f64], Option<&Command>)>;
+    /// The finished run.
+    fn finish(
+        self: Box<Self>,
+        timing: Option<Timing>,
+        geometry: Option<platoon_wire::Geometry>,
+    ) -> RunResult;
+}
+
+impl Cosimulated for Scenario {
+    fn steps(&self) -> usize {
+        self.steps
+    }
+    fn step_length(&self) -> f64 {
+        self.step_length
+    }
+    fn followers(&self) -> usize {
+        self.vehicles.len()
+    }
+    fn source(&self) -> &str {
+        &self.source
+    }
+    fn path(&self) -> &Path {
+        &self.path
+    }
+    fn scene_message(
+        &self,
+        run: u64,
+        world: bool,
+    ) -> Result<platoon_wire::SceneMessage, CosimError> {
+        scene_message(self, run, world)
+    }
+    fn stepper(&self, run: u64) -> Result<Box<dyn RunStepper>, CosimError> {
+        Ok(Box::new(step::Stepper::new(self, run)?))
+    }
+}
+
 /// The scene as the bridge takes it (`bridge/platoon_bridge/scene.py`, `SceneConfig`).
 /// `world`: the bridge reports the world geometry for this run.
 pub fn scene_message(
@@ -263,6 +327,7 @@ pub fn scene_message(
                 .ns3
                 .clone()
                 .map(|c| platoon_wire::Ns3Channel { seed: s.seed, ..c }),
+            plexe: None,
         },
         batch: Vec::new(),
     })

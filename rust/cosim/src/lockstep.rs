@@ -3,8 +3,7 @@
 //! itself (state in, command out) is [`crate::step::Stepper`]; the scheduling of runs over
 //! workers is [`crate::pool`].
 
-use crate::{scene_message, step, CosimError, CosimOptions, RunResult, Timing};
-use platoon_scenario::Scenario;
+use crate::{CosimError, CosimOptions, Cosimulated, RunResult, Timing};
 use platoon_wire::{keys, State};
 use std::path::Path;
 use std::process::{Child, Stdio};
@@ -415,7 +414,7 @@ fn declare(
 /// One co-simulation run on a worker bridge of a pool, which serves run after run: the run's
 /// keys are declared, the worker is handed the run id, and the lockstep goes to the end.
 pub fn run_on(
-    s: &Scenario,
+    s: &dyn Cosimulated,
     run: u64,
     session: &zenoh::Session,
     opts: &CosimOptions,
@@ -428,10 +427,10 @@ pub fn run_on(
         step,
         message,
     };
-    let mut stepper = step::Stepper::new(s, run)?;
+    let mut stepper = s.stepper(run)?;
 
     let views = (run as usize) < opts.views;
-    let scene = scene_message(s, run, views)?;
+    let scene = s.scene_message(run, views)?;
     let Declared {
         queryable,
         states,
@@ -450,7 +449,7 @@ pub fn run_on(
         .expect("lock")
         .set(Next::Run(run_id.clone()));
 
-    for k in 0..=s.steps {
+    for k in 0..=s.steps() {
         let timeout = if k == 0 {
             opts.start_timeout
         } else {
@@ -468,11 +467,11 @@ pub fn run_on(
             }
             if let (Some(g), Some((st, zeta, cmd))) = (&geom, stepper.last()) {
                 let theta = cmd.map(|c| c.theta.as_slice());
-                let mut views = crate::world::step_views(run, st, theta, zeta, g, s.step_length);
+                let mut views = crate::world::step_views(run, st, theta, zeta, g, s.step_length());
                 views.push(crate::world::run_tracking(run, st.seq, zeta));
                 live.log(
                     &views,
-                    crate::world::timestamp(st.seq, s.step_length).total_nanos(),
+                    crate::world::timestamp(st.seq, s.step_length()).total_nanos(),
                 );
             }
         }
@@ -491,7 +490,7 @@ pub fn run_on(
         .flatten()
         .ok_or_else(|| {
             fail(
-                s.steps as u64,
+                s.steps() as u64,
                 "the worker bridge did not finish the run".into(),
             )
         })?;
@@ -512,7 +511,7 @@ pub fn run_on(
 /// every run of it is lost. A run that fails on its own (its stepper rejects a state) is
 /// that run's `Err`; its vehicles are left to SUMO and the other runs go on to the end.
 pub fn run_batch_on(
-    s: &Scenario,
+    s: &dyn Cosimulated,
     runs: &[u64],
     session: &zenoh::Session,
     opts: &CosimOptions,
@@ -531,10 +530,10 @@ pub fn run_batch_on(
     };
     let mut steppers = runs
         .iter()
-        .map(|&r| step::Stepper::new(s, r))
+        .map(|&r| s.stepper(r))
         .collect::<Result<Vec<_>, _>>()?;
     let mut failed: Vec<Option<CosimError>> = runs.iter().map(|_| None).collect();
-    let mut scene = scene_message(s, first, false)?;
+    let mut scene = s.scene_message(first, false)?;
     scene.batch = runs.to_vec();
     let d = declare(session, &batch_id, &scene)?;
     worker
@@ -543,14 +542,14 @@ pub fn run_batch_on(
         .expect("lock")
         .set(Next::Run(batch_id.clone()));
 
-    let n = s.vehicles.len() + 1;
-    for k in 0..=s.steps {
+    let n = s.followers() + 1;
+    for k in 0..=s.steps() {
         let timeout = if k == 0 {
             opts.start_timeout
         } else {
             opts.step_timeout
         };
-        let last = k == s.steps;
+        let last = k == s.steps();
         // The step's states come in parts, each a batch message of the next consecutive runs
         // (the bridge's `link.parts`), each part answered with its commands at once: the
         // bridge reads and sends the next part while the controller computes this one's.
@@ -624,7 +623,7 @@ pub fn run_batch_on(
         .flatten()
         .ok_or_else(|| {
             fail_all(
-                s.steps as u64,
+                s.steps() as u64,
                 "the worker bridge did not finish the batch".into(),
             )
         })?;

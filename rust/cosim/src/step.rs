@@ -277,7 +277,7 @@ impl Stepper {
     }
 
     /// The finished run, with the bridge's timings if it sent them.
-    pub fn finish(
+    pub fn finish_run(
         self,
         timing: Option<Timing>,
         geometry: Option<platoon_wire::Geometry>,
@@ -293,6 +293,22 @@ impl Stepper {
             commands: self.commands,
             leader: self.leader,
         }
+    }
+}
+
+impl crate::RunStepper for Stepper {
+    fn step(&mut self, state: State) -> Result<Option<Command>, String> {
+        Stepper::step(self, state)
+    }
+    fn last(&self) -> Option<(&State, &[f64], Option<&Command>)> {
+        Stepper::last(self)
+    }
+    fn finish(
+        self: Box<Self>,
+        timing: Option<Timing>,
+        geometry: Option<platoon_wire::Geometry>,
+    ) -> RunResult {
+        self.finish_run(timing, geometry)
     }
 }
 
@@ -350,7 +366,7 @@ mod tests {
                 None => break,
             }
         }
-        st.finish(None, None)
+        st.finish_run(None, None)
     }
 
     /// The scene formed in motion (`[platoon] start = "cruise"`), far enough into the road for

@@ -63,22 +63,23 @@ impl Leader {
         })
     }
 
-    /// `(y_0(k), v_0(k), a_0(k−1))` for `k = 0..=steps`: the position, the speed over the next
-    /// step (`y_0(k+1) = y_0(k) + v_0(k) Ts`, as [`Self::positions`]) and the acceleration that
-    /// gave that speed (0 at `k = 0`: the leader cruised before). What a look-ahead leader
-    /// beacons: Plexe's `[y, v, u]` with `u` the command of the step before.
+    /// `(y_0(k), v_0(k), a_0(k))` for `k = 0..=steps` as SUMO reports a vehicle after step
+    /// `k − 1 → k` (and as a CC vehicle's beacon, Plexe's `[y, v, u]`, carries them): the
+    /// position, the speed that brought it there (`y_0(k) = y_0(k−1) + v_0(k) Ts`, Euler), and
+    /// the acceleration that gave that speed, `(v_0(k) − v_0(k−1)) / Ts`. At `k = 0` the
+    /// leader has cruised: its initial speed, no acceleration. The positions are
+    /// [`Self::positions`]'s.
     pub fn signals(&self, ts: f64, steps: usize) -> Vec<[f64; 3]> {
-        let (mut pos, mut v, mut applied) = (0.0, self.initial_speed(), 0.0);
+        let (mut pos, mut v) = (0.0, self.initial_speed());
+        // What the leader reports at step k: the speed over the step before, and its change.
+        let (mut v_then, mut a_then) = (v, 0.0);
         (0..=steps)
             .map(|k| {
-                let out = [pos, v, applied];
+                let out = [pos, v_then, a_then];
+                a_then = (v - v_then) / ts;
+                v_then = v;
                 pos += v * ts;
-                let a = self.accel(k as f64 * ts);
-                let next = v + a * ts;
-                (v, applied) = match next < 0.0 {
-                    true => (0.0, -v / ts),
-                    false => (next, a),
-                };
+                v = (v + self.accel(k as f64 * ts) * ts).max(0.0);
                 out
             })
             .collect()

@@ -32,8 +32,8 @@ pub use lookahead::{Document, Follower, LinkChannel, LinkSpec, LookAheadScenario
 pub use overrides::{OverrideError, Overrides};
 use sumo::validate_sumo;
 pub use sumo::{
-    background_per_copy, background_vehicles, SumoFile, SumoScene, Traffic, ASSUMED_BACKGROUND,
-    BRIDGE_SUMO_OPTIONS,
+    background_per_copy, background_vehicles, Actuator, SumoFile, SumoScene, Traffic,
+    ASSUMED_BACKGROUND, BRIDGE_SUMO_OPTIONS,
 };
 use vehicles::validate_vehicle;
 pub use vehicles::{Vehicle, VehicleKind};
@@ -129,7 +129,7 @@ impl Scenario {
             return Err(src.error(
                 Some(sp),
                 format!("vehicles[{e}].controller.preset"),
-                "a look-ahead platoon (Plexe's presets): `platoon analyze`, `platoon predict`, `platoon simulate`, `platoon check` and `platoon sweep` (its analysis) read it; cosim, sweep --runs, bench --scenario and the Python API do not run look-ahead platoons yet (docs/plexe.md)",
+                "a look-ahead platoon (Plexe's presets): `platoon analyze`, `predict`, `simulate`, `cosim` (SUMO's CC model), `check` and `sweep` (its analysis) read it; sweep --runs, bench --scenario and the Python API do not run look-ahead platoons yet (docs/plexe.md)",
             ));
         }
         validate(&src, raw, path)
@@ -486,7 +486,12 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
         seed,
         sumo: match &raw.sumo {
             None => None,
-            Some(s) => Some(validate_sumo(src, s, path)?),
+            Some(s) => {
+                if let (sumo::Actuator::Plexe, at) = sumo::actuator(src, s, sumo::Actuator::Speed)? {
+                    return Err(src.error(at, "sumo.actuator", "\"plexe\" runs SUMO's own CC model with Plexe's controllers, and these followers have none: give them a preset (`controller = { preset = \"plexe-cacc\" }`, docs/plexe.md), or drop `actuator` to command their speeds"));
+                }
+                Some(validate_sumo(src, s, path)?)
+            }
         },
         expect: expect::validate_expect(src, raw.expect.as_ref())?,
         start: Start::Rest,

@@ -186,6 +186,9 @@ pub struct LookAheadScenario {
     pub seed: u64,
     /// What `platoon check` expects (`[expect]`: `verdict`, `conclusion`).
     pub expect: Expect,
+    /// The SUMO scene `platoon cosim` runs the presets in, on SUMO's own CC model
+    /// (`sumo.actuator = "plexe"`).
+    pub sumo: Option<SumoScene>,
 }
 
 /// A scenario file of either kind: the paper's predecessor-following loops, or look-ahead
@@ -537,6 +540,52 @@ fn follower(
     })
 }
 
+/// `[sumo]` of a file of presets: the scene, with SUMO's CC model as the actuator (the
+/// default here; `"speed"` is refused), for the presets it runs so far, one minimum gap for
+/// all followers (their vehicle type's), and SUMO's default Euler update (the presets'
+/// discretisation).
+fn plexe_scene(
+    src: &Source,
+    raw: &Spanned<RawSumo>,
+    path: &Path,
+    followers: &[Follower],
+) -> Result<SumoScene, ScenarioError> {
+    let (actuator, at) = sumo::actuator(src, raw, sumo::Actuator::Plexe)?;
+    if actuator == sumo::Actuator::Speed {
+        return Err(src.error(at, "sumo.actuator", "\"speed\" would have the controller command the followers' speeds, and a preset is SUMO's own CC model's to run: use \"plexe\" (the default for presets)"));
+    }
+    let mut scene = sumo::validate_sumo(src, raw, path)?;
+    scene.actuator = actuator;
+    for f in followers {
+        if matches!(f.preset, Preset::Acc(_) | Preset::Consensus(_)) {
+            return Err(src.error(
+                None,
+                format!("vehicles[{}].controller.preset", f.entry),
+                format!("{} is not co-simulated on SUMO's CC model yet (plexe-cacc, plexe-ploeg and plexe-flatbed are); analyse, predict and simulate it without [sumo]", f.preset.name()),
+            ));
+        }
+        if f.min_gap != followers[0].min_gap {
+            return Err(src.error(
+                None,
+                format!("vehicles[{}].min_gap", f.entry),
+                format!("{} where follower 1 has {}: SUMO's CC model measures every gap with its vehicle type's minGap, one for the platoon", f.min_gap, followers[0].min_gap),
+            ));
+        }
+    }
+    if let Some(o) = scene
+        .options
+        .iter()
+        .find(|o| o.starts_with("--step-method.ballistic"))
+    {
+        return Err(src.error(
+            raw.get_ref().options.as_ref().and_then(span),
+            "sumo.options",
+            format!("{o}: the presets are discretised as SUMO's default Euler update steps them; the ballistic update is not modelled"),
+        ));
+    }
+    Ok(scene)
+}
+
 fn validate_lookahead(
     src: &Source,
     raw: RawScenario,
@@ -545,9 +594,6 @@ fn validate_lookahead(
     let (name, step_length, steps, leader) = header(src, &raw)?;
     if let Leader::Sumo { .. } = leader {
         return Err(src.error(span(&raw.leader), "leader.driven_by", "a look-ahead platoon's leader is a commanded profile here: a leader driven by SUMO needs the co-simulation of presets, not built yet"));
-    }
-    if let Some(s) = &raw.sumo {
-        return Err(src.error(span(s), "sumo", "a co-simulation of look-ahead presets (SUMO's own CC model, `sumo.actuator = \"plexe\"`) is not built yet: `platoon analyze`, `platoon predict`, `platoon simulate` and `platoon sweep` read this file; remove [sumo]"));
     }
     let expect = expect::validate_expect(src, raw.expect.as_ref())?;
     if let (Some(_), Some(x)) = (expect.string_stable, &raw.expect) {
@@ -573,6 +619,10 @@ fn validate_lookahead(
     let (channel, seed) = match &raw.channels {
         None => (LinkChannel::Independent, 0),
         Some(c) => link_channel(src, c, &followers)?,
+    };
+    let sumo = match &raw.sumo {
+        None => None,
+        Some(r) => Some(plexe_scene(src, r, path, &followers)?),
     };
     let start = match raw
         .platoon
@@ -600,6 +650,7 @@ fn validate_lookahead(
     let out = LookAheadScenario {
         name,
         expect,
+        sumo,
         description: raw.description,
         path: path.to_path_buf(),
         source: src.text.to_string(),

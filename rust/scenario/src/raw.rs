@@ -51,6 +51,9 @@ pub struct RawSumo {
     pub respect_limits: Option<bool>,
     pub vtype: Option<Spanned<RawVtype>>,
     pub options: Option<Spanned<Vec<String>>>,
+    /// Who drives the followers in SUMO: `"speed"` (the controller's commanded speeds, the
+    /// default for the paper's loops) or `"plexe"` (SUMO's own CC model, for presets).
+    pub actuator: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -46,6 +46,39 @@ pub struct SumoScene {
     pub max_speed: f64,
     /// Extra SUMO options, passed as argv (never through a shell).
     pub options: Vec<String>,
+    /// Who drives the followers in SUMO (`sumo.actuator`).
+    pub actuator: Actuator,
+}
+
+/// `sumo.actuator`: who drives the followers in SUMO.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Actuator {
+    /// The controller process commands every follower's speed (the paper's loops).
+    #[default]
+    Speed,
+    /// SUMO's own CC model (Plexe's controllers) drives the followers with their preset; the
+    /// controller process decides which beacons arrive (look-ahead presets).
+    Plexe,
+}
+
+/// `sumo.actuator` as given, or `default`; the value's span for errors.
+pub(crate) fn actuator(
+    src: &Source,
+    raw: &Spanned<RawSumo>,
+    default: Actuator,
+) -> Result<(Actuator, Option<std::ops::Range<usize>>), ScenarioError> {
+    match &raw.get_ref().actuator {
+        None => Ok((default, span(raw))),
+        Some(a) => match a.get_ref().as_str() {
+            "speed" => Ok((Actuator::Speed, span(a))),
+            "plexe" => Ok((Actuator::Plexe, span(a))),
+            other => Err(src.error(
+                span(a),
+                "sumo.actuator",
+                format!("\"{other}\": expected \"speed\" (the controller commands each follower's speed) or \"plexe\" (SUMO's CC model runs the followers' Plexe presets)"),
+            )),
+        },
+    }
 }
 
 /// `sumo.traffic`: which SUMO random draws (departures, driver imperfection, routing) the runs
@@ -335,6 +368,7 @@ pub(crate) fn validate_sumo(
         decel,
         max_speed,
         options,
+        actuator: Actuator::Speed,
     })
 }
 

@@ -40,6 +40,9 @@ pub struct Roundoff {
     pub mean: f64,
     /// `ROUNDOFF_RELATIVE · variance_scale + 2 σ ε_ζ + ε_ζ²` [m²].
     pub variance: f64,
+    /// `ROUNDOFF_RELATIVE · variance_scale + ε_ζ²` [m²]: the variance rounding alone can give
+    /// a point whose runs are all the same (its spread at most `ε_ζ`).
+    pub deterministic: f64,
 }
 
 impl Roundoff {
@@ -47,16 +50,22 @@ impl Roundoff {
     pub fn of(p: &platoon_mss::Point) -> Self {
         let mean = ROUNDOFF_RELATIVE * p.mean_scale;
         let sd = p.variance.max(0.0).sqrt();
+        let floor = ROUNDOFF_RELATIVE * p.variance_scale + mean * mean;
         Self {
             mean,
-            variance: ROUNDOFF_RELATIVE * p.variance_scale + 2.0 * sd * mean + mean * mean,
+            variance: floor + 2.0 * sd * mean,
+            deterministic: floor,
         }
     }
 
     /// Whether a predicted variance `variance` is zero up to round-off: the point is
-    /// deterministic, and the runs must agree with it exactly, up to [`Self::mean`].
+    /// deterministic, and the runs must agree with it exactly, up to [`Self::mean`]. That
+    /// needs the predicted spread itself within the round-off, `σ² ≤ R S_var + ε_ζ²`: a
+    /// point whose `σ` is a few `ε_ζ` (a variance decaying towards zero) has runs that scatter
+    /// by more than `ε_ζ`, and is tested statistically (measured: PLOEG at 20 runs, `σ ≈
+    /// 2.2 ε_ζ` near step 574, departed as "deterministic" when `2 σ ε_ζ` counted here too).
     pub fn deterministic(&self, variance: f64) -> bool {
-        variance <= self.variance
+        variance <= self.deterministic
     }
 }
 

@@ -555,6 +555,28 @@ pub struct Scene {
     /// from the controller's draws (`[channels] model = "ns3"`); absent otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channel: Option<Ns3Channel>,
+    /// The followers' Plexe presets on SUMO's CC model (`sumo.actuator = "plexe"`), one per
+    /// follower in order; absent when the controller commands their speeds. Then a command's
+    /// `theta[i]` is a bit mask of follower `i`'s links that arrived at the step, bit `b` for
+    /// `links[b]`, and its `speed[i]` is NaN (SUMO's CC model drives it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plexe: Option<Vec<PlexeFollower>>,
+}
+
+/// One follower on SUMO's CC model: its controller (`ccac`), the CC model's parameters to set
+/// (`carFollowModel.<key>`), its engine lag and the senders of its beacons.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlexeFollower {
+    /// SUMO's active-controller code: 2 CACC, 4 PLOEG, 6 FLATBED.
+    pub controller: u8,
+    /// `(key, value)`: `ccc1`, `ccxi`, `ccon`, `ccph`, `ccpkp`, `ccpkd`, `ccfka`, ...
+    pub parameters: Vec<(String, f64)>,
+    /// `tauEngine` [s].
+    pub engine_lag: f64,
+    /// The senders of its links, in link order: 0 the leader, `j` follower `j`. A beacon
+    /// from the predecessor goes to `ccpsa`, from the leader to `cclsa`; the first follower's
+    /// one link (its predecessor is the leader) fills both.
+    pub links: Vec<usize>,
 }
 
 /// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.

@@ -200,6 +200,20 @@ fn example_scene() -> crate::SceneMessage {
                 antenna_height_m: 1.75,
                 seed: 9,
             }),
+            plexe: Some(vec![
+                crate::PlexeFollower {
+                    controller: 2,
+                    parameters: vec![("ccc1".into(), 0.5), ("ccxi".into(), 1.0)],
+                    engine_lag: 0.5,
+                    links: vec![0],
+                },
+                crate::PlexeFollower {
+                    controller: 4,
+                    parameters: vec![("ccph".into(), 0.5)],
+                    engine_lag: 0.4,
+                    links: vec![1],
+                },
+            ]),
         },
         batch: vec![],
     }

@@ -115,8 +115,8 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
                 }
             }
             Item::LookAhead(s) => {
-                if o.cosim.is_some() {
-                    return Err(InputError(format!("{}: `--cosim`: a look-ahead platoon (Plexe's presets) is not co-simulated yet (SUMO's CC model, `sumo.actuator = \"plexe\"`, docs/plexe.md); check it without --cosim", s.path.display())).into());
+                if o.cosim.is_some() && s.sumo.is_none() {
+                    return Err(InputError(format!("{}: `--cosim`: no [sumo] table: nothing to co-simulate (docs/plexe.md: a scene for SUMO's CC model)", s.path.display())).into());
                 }
                 if let Some(runs) = o.runs {
                     platoon_experiment::lookahead::check_runs(s, runs, 0)
@@ -270,7 +270,8 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
 }
 
 /// [`check_one`] for a look-ahead platoon: its verdict from the look-ahead analysis, and its
-/// conclusion from `simulate` (`[expect]` has no `string_stable` for presets: refused when read).
+/// conclusion from `simulate`, or with `--cosim` from SUMO's CC model (`[expect]` has no
+/// `string_stable` for presets: refused when read).
 fn check_lookahead(s: &LookAheadScenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
     let e = &s.expect;
     if e.is_empty() {
@@ -306,15 +307,17 @@ fn check_lookahead(s: &LookAheadScenario, o: &CheckOptions, dir: &Path) -> Resul
             return Ok(checks);
         };
         let started = Instant::now();
-        let summary = crate::experiments::simulate_lookahead(s, runs, 0, o.alpha, dir)?;
-        checks.push(conclusion(
-            want,
-            &summary,
-            runs,
-            "Monte-Carlo",
-            dir,
-            started,
-        ));
+        let (summary, what) = match &o.cosim {
+            Some(a) => (
+                crate::experiments::cosim_lookahead(s, runs, 0, o.alpha, a, dir)?,
+                "SUMO (CC model)",
+            ),
+            None => (
+                crate::experiments::simulate_lookahead(s, runs, 0, o.alpha, dir)?,
+                "Monte-Carlo",
+            ),
+        };
+        checks.push(conclusion(want, &summary, runs, what, dir, started));
     }
     Ok(checks)
 }

@@ -104,13 +104,8 @@ pub fn run(cli: Cli) -> Result<()> {
             step_timeout,
             live,
             live_wait,
-        } => cosim::run(
-            &load(&run.scenario)?,
-            run.runs,
-            run.seed,
-            run.keep_trajectories,
-            run.alpha,
-            &CosimArgs {
+        } => {
+            let args = CosimArgs {
                 workers: workers.unwrap_or_else(cores),
                 batch,
                 gui,
@@ -120,10 +115,30 @@ pub fn run(cli: Cli) -> Result<()> {
                 step_timeout,
                 live,
                 live_wait,
-            },
-            &run.out,
-        )
-        .map(|_| ()),
+            };
+            match Document::load(&run.scenario)? {
+                Document::LookAhead(s) => crate::experiments::cosim_lookahead(
+                    &s.with_seed(run.seed),
+                    run.runs,
+                    run.keep_trajectories,
+                    run.alpha,
+                    &args,
+                    &run.out,
+                )
+                .map(|_| ()),
+                Document::Paper(s) => cosim::run(
+                    &s,
+                    run.runs,
+                    run.seed,
+                    run.keep_trajectories,
+                    run.alpha,
+                    &args,
+                    &run.out,
+                )
+                .map(|_| ()),
+            }
+        }
+
         Command::Check {
             scenarios,
             runs,

@@ -7,8 +7,7 @@ use crate::lockstep::{
     declare_coordinator, open_session, run_batch_on, run_on, BridgeProcess, PoolWatch, WorkerHandle,
 };
 use crate::record::Recorder;
-use crate::{CosimError, CosimOptions, RunResult};
-use platoon_scenario::Scenario;
+use crate::{CosimError, CosimOptions, Cosimulated, RunResult};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -43,7 +42,7 @@ pub struct Ensemble {
 /// The Zenoh pool: local bridges spawned for it, or external workers that join it.
 struct ZenohPool<'a> {
     batched: bool,
-    s: &'a Scenario,
+    s: &'a dyn Cosimulated,
     session: &'a zenoh::Session,
     opts: &'a CosimOptions,
     pool: String,
@@ -56,7 +55,7 @@ struct ZenohPool<'a> {
 }
 
 struct ZenohWorker<'a> {
-    s: &'a Scenario,
+    s: &'a dyn Cosimulated,
     session: &'a zenoh::Session,
     opts: &'a CosimOptions,
     handle: WorkerHandle,
@@ -147,13 +146,13 @@ impl<'a> Workers for ZenohPool<'a> {
 /// recorded. A failure after some runs completed is returned in [`Ensemble::failure`] with
 /// those runs; with none completed, it is the error.
 pub fn run_ensemble(
-    s: &Scenario,
+    s: &dyn Cosimulated,
     o: &EnsembleOptions,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Ensemble, CosimError> {
     let opts = &o.cosim;
     let (session, endpoint) = open_session(opts)?;
-    let rec = Recorder::create(&o.recording, &s.source, &s.path, s.step_length)
+    let rec = Recorder::create(&o.recording, s.source(), s.path(), s.step_length())
         .map(|r| r.with_views(o.cosim.views))
         .map_err(|e| CosimError::Setup(format!("cannot write {}: {e}", o.recording.display())))?;
     let pool = o

@@ -211,9 +211,8 @@ pub fn predict(
 }
 
 /// [`predict`] with each point's round-off scales ([`crate::Point`]), which the comparison
-/// with runs needs: `mean_scale = Σ_c |z_ic| (|m_c| + sd x_c) + |z_0| |s_0|` (entrywise, the
-/// standard deviations from the diagonal of `P(c, c)`), the size of the states and signals
-/// `ζ_i` is computed from; `variance_scale = Σ_{c,d} |z_ic| |P(c, d)| |z_id|ᵀ`, the sum of the
+/// with runs needs: `mean_scale` the size of the states and signals `ζ_i` is computed from
+/// ([`mean_scale`]); `variance_scale = Σ_{c,d} |z_ic| |P(c, d)| |z_id|ᵀ`, the sum of the
 /// absolute values of the terms of `Var ζ_i`.
 pub fn predict_points(
     platoon: &LookAheadPlatoon,
@@ -245,19 +244,22 @@ pub fn predict_points(
     crate::Moments::from_points(rows.len(), out)
 }
 
-/// `Σ_c |z_c| (|m_c| + sd x_c) + |z_0| |s_0|` ([`predict_points`]).
+/// `Σ_c ‖z_c‖₁ (‖m_c‖∞ + max sd x_c) + ‖z_0‖₁ ‖s_0‖∞` ([`predict_points`]): the size of
+/// every state `ζ_i` is computed from, not only of the entries it reads. A computed position
+/// carries the rounding of every term that moved it (`v dt`, the held values), and a cruise
+/// start carries the rounding of its steady-state solve, of the size of the speeds, even where
+/// the positions themselves are near zero (the presets' frame puts a cruising platoon at 0).
 fn mean_scale(r: &Row, m: &[DVector<f64>], p: &Pairs, s0: &DVector<f64>) -> f64 {
     let mut out = 0.0;
     for (c, z) in &r.zeta {
         let pc = &p.blocks[*c][*c];
-        for (k, zk) in z.iter().enumerate() {
-            out += zk.abs() * (m[*c][k].abs() + pc[(k, k)].max(0.0).sqrt());
-        }
+        let size = m[*c].amax()
+            + (0..pc.nrows())
+                .map(|k| pc[(k, k)].max(0.0).sqrt())
+                .fold(0.0, f64::max);
+        out += z.iter().map(|x| x.abs()).sum::<f64>() * size;
     }
-    for (k, zk) in r.zeta0.iter().enumerate() {
-        out += zk.abs() * s0[k].abs();
-    }
-    out
+    out + r.zeta0.iter().map(|x| x.abs()).sum::<f64>() * s0.amax()
 }
 
 /// `Σ_{c,d} |z_c| |P(c, d)| |z_d|ᵀ` ([`predict_points`]).

@@ -1,0 +1,325 @@
+//! Plexe's presets co-simulated on SUMO's own CC model (`sumo.actuator = "plexe"`,
+//! docs/plexe.md): SUMO's `MSCFModel_CC` drives every follower with its preset's controller,
+//! and this side of the lockstep decides, from the scenario's channel, which beacons arrive.
+//! Each step the controller draws every link's outcome (the same counter-based draws as
+//! `platoon simulate`'s run of the same number: a pure function of seed, run, step and link),
+//! commands the leader's speed, and sends each follower a bit mask of its links that arrived;
+//! the bridge relays those beacons to SUMO (`ccpsa`, `cclsa`) and leaves the others held, as
+//! Plexe does. The tracking errors are computed from SUMO's positions and speeds.
+
+use crate::{CosimError, Cosimulated, Departures, Row, RunResult, RunStepper, Timing};
+use platoon_channel::ChannelSampler;
+use platoon_scenario::{LookAheadScenario, Preset, Start};
+use platoon_wire::{Command, Member, PlexeFollower, Scene, SceneMessage, State, VehicleType};
+use std::path::Path;
+
+/// A follower's spacing policy on SUMO's gap: `ζ = gap − standstill − h v` (the presets'
+/// spacing errors, `platoon_mss::lookahead::plexe`), with SUMO's radar gap
+/// `x_{i−1} − L_{i−1} − x_i − minGap`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spacing {
+    pub standstill: f64,
+    pub headway: f64,
+}
+
+/// The spacing policy of a preset on SUMO's CC model: CACC's constant 5 m (`caccSpacing`),
+/// PLOEG's `2 m + h v`, FLATBED's `d` at equal speeds.
+pub fn spacing(p: &Preset) -> Spacing {
+    match p {
+        Preset::Cacc(_) => Spacing {
+            standstill: 5.0,
+            headway: 0.0,
+        },
+        Preset::Ploeg(x) => Spacing {
+            standstill: 2.0,
+            headway: x.h,
+        },
+        Preset::Flatbed(f) => Spacing {
+            standstill: f.d,
+            headway: 0.0,
+        },
+        Preset::Acc(a) => Spacing {
+            standstill: 2.0,
+            headway: a.h,
+        },
+        Preset::Consensus(c) => Spacing {
+            standstill: 15.0,
+            headway: c.h,
+        },
+    }
+}
+
+/// SUMO's active-controller code and the CC model's parameter keys of a preset
+/// (docs/research/plexe-cc.md, the keys' table).
+pub fn cc_controller(p: &Preset) -> (u8, Vec<(String, f64)>) {
+    let keyed = |code: u8, kv: &[(&str, f64)]| {
+        (code, kv.iter().map(|(k, v)| (k.to_string(), *v)).collect())
+    };
+    match p {
+        Preset::Acc(a) => keyed(1, &[("ccaht", a.h)]),
+        Preset::Cacc(c) => keyed(2, &[("ccc1", c.c1), ("ccxi", c.xi), ("ccon", c.omega_n)]),
+        Preset::Ploeg(x) => keyed(4, &[("ccph", x.h), ("ccpkp", x.kp), ("ccpkd", x.kd)]),
+        Preset::Consensus(_) => keyed(5, &[]),
+        Preset::Flatbed(f) => keyed(
+            6,
+            &[
+                ("ccfka", f.ka),
+                ("ccfkv", f.kv),
+                ("ccfkp", f.kp),
+                ("ccfh", f.h),
+                ("ccfd", f.d),
+            ],
+        ),
+    }
+}
+
+/// The leader's length: the platoon's cars are alike (Plexe's examples), so the first
+/// follower's.
+fn leader_length(s: &LookAheadScenario) -> f64 {
+    s.followers
+        .first()
+        .map_or(platoon_scenario::DEFAULT_LENGTH, |f| f.length)
+}
+
+impl Cosimulated for LookAheadScenario {
+    fn steps(&self) -> usize {
+        self.steps
+    }
+    fn step_length(&self) -> f64 {
+        self.step_length
+    }
+    fn followers(&self) -> usize {
+        self.followers.len()
+    }
+    fn source(&self) -> &str {
+        &self.source
+    }
+    fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The scene: the leader commanded by its profile, every follower a CC vehicle with its
+    /// preset, placed at its spacing policy's gap (at the leader's initial speed when formed
+    /// in motion).
+    fn scene_message(&self, run: u64, world: bool) -> Result<SceneMessage, CosimError> {
+        let sumo = self.sumo.as_ref().ok_or_else(|| {
+            CosimError::Setup(format!(
+                "{}: no [sumo] table: nothing to co-simulate",
+                self.path.display()
+            ))
+        })?;
+        let v0 = match self.start {
+            Start::Rest => 0.0,
+            Start::Cruise => self.leader.initial_speed(),
+        };
+        let mut members = vec![Member {
+            id: "leader".into(),
+            length: leader_length(self),
+            min_gap: 0.0,
+            start_gap: None,
+        }];
+        let mut plexe = Vec::with_capacity(self.followers.len());
+        for f in &self.followers {
+            let sp = spacing(&f.preset);
+            members.push(Member {
+                id: format!("f{}", f.index),
+                length: f.length,
+                min_gap: f.min_gap,
+                start_gap: Some(f.min_gap + sp.standstill + sp.headway * v0),
+            });
+            let (controller, parameters) = cc_controller(&f.preset);
+            plexe.push(PlexeFollower {
+                controller,
+                parameters,
+                engine_lag: f.engine_lag,
+                links: f.links.iter().map(|l| l.sender).collect(),
+            });
+        }
+        Ok(SceneMessage {
+            steps: self.steps,
+            run,
+            scene: Scene {
+                net: sumo.net.to_bridge(),
+                routes: sumo.routes.iter().map(|f| f.to_bridge()).collect(),
+                additional: sumo.additional.iter().map(|f| f.to_bridge()).collect(),
+                route: sumo.route.clone(),
+                depart_pos: sumo.depart_pos,
+                depart_lane: sumo.depart_lane,
+                lane_changes: sumo.lane_changes,
+                begin: sumo.begin,
+                step_length: self.step_length,
+                respect_limits: sumo.respect_limits,
+                vtype: VehicleType {
+                    accel: sumo.accel,
+                    decel: sumo.decel,
+                    max_speed: sumo.max_speed,
+                },
+                options: sumo.options.clone(),
+                seed: sumo.traffic.sumo_seed(self.seed, run),
+                members,
+                leader_driven_by_sumo: false,
+                world,
+                depart_speed: v0,
+                channel: None,
+                plexe: Some(plexe),
+            },
+            batch: Vec::new(),
+        })
+    }
+
+    fn stepper(&self, run: u64) -> Result<Box<dyn RunStepper>, CosimError> {
+        Ok(Box::new(PlexeStepper::new(self, run)?))
+    }
+}
+
+/// One run of presets on SUMO's CC model, stepped one state at a time: the links' draws, the
+/// leader's command, the tracking errors from SUMO's state.
+pub struct PlexeStepper {
+    run: u64,
+    steps: usize,
+    ts: f64,
+    /// The leader's positions `y_0(k)`, `k = 0..=steps`, in the model's frame.
+    y0: Vec<f64>,
+    spacing: Vec<Spacing>,
+    /// `L_{i−1} + minGap_i`, follower by follower.
+    offset: Vec<f64>,
+    /// Each follower's links, among the platoon's.
+    links: Vec<std::ops::Range<usize>>,
+    sampler: ChannelSampler,
+    theta: Vec<f64>,
+    /// Every follower's position in the model's frame at `k = 0`.
+    base: Vec<f64>,
+    start: Vec<f64>,
+    k: usize,
+    zeta: Vec<Vec<f64>>,
+    rows: Vec<Row>,
+    departures: Departures,
+    leader: Vec<f64>,
+    states: Vec<State>,
+    commands: Vec<Command>,
+}
+
+impl PlexeStepper {
+    pub fn new(s: &LookAheadScenario, run: u64) -> Result<Self, CosimError> {
+        let platoon = s.platoon();
+        let x0 = s
+            .initial_states(&platoon)
+            .map_err(|e| CosimError::Setup(format!("{}: {e}", s.path.display())))?;
+        let n = s.followers.len();
+        let mut offset = Vec::with_capacity(n);
+        let mut prev_length = leader_length(s);
+        for f in &s.followers {
+            offset.push(prev_length + f.min_gap);
+            prev_length = f.length;
+        }
+        let signals = s.leader_signals();
+        let mut base = vec![signals.first().map_or(0.0, |x| x[0])];
+        base.extend(x0.iter().map(|x| x[0]));
+        Ok(Self {
+            run,
+            steps: s.steps,
+            ts: s.step_length,
+            y0: signals.iter().map(|x| x[0]).collect(),
+            spacing: s.followers.iter().map(|f| spacing(&f.preset)).collect(),
+            offset,
+            links: (0..n).map(|i| platoon.links_of(i)).collect(),
+            sampler: ChannelSampler::new(&s.channel_model(), s.seed, run, 1),
+            theta: vec![0.0; platoon.p.len()],
+            base,
+            start: vec![0.0; n + 1],
+            k: 0,
+            zeta: Vec::with_capacity(s.steps + 1),
+            rows: Vec::new(),
+            departures: Departures::default(),
+            leader: Vec::with_capacity(s.steps + 1),
+            states: Vec::with_capacity(s.steps + 1),
+            commands: Vec::with_capacity(s.steps),
+        })
+    }
+}
+
+impl RunStepper for PlexeStepper {
+    fn step(&mut self, state: State) -> Result<Option<Command>, String> {
+        let (k, n) = (self.k, self.spacing.len());
+        if state.seq != k as u64 {
+            return Err(format!("state for step {} arrived at step {k}: lockstep broken (lost, repeated or reordered message)", state.seq));
+        }
+        if state.position.len() != n + 1 || state.speed.len() != n + 1 {
+            return Err(format!(
+                "state for {} vehicles, the platoon has {}",
+                state.position.len(),
+                n + 1
+            ));
+        }
+        self.departures.add(k, &state.flags);
+        if k == 0 {
+            self.start.copy_from_slice(&state.position);
+        }
+        self.sampler.draw(k as u64, None, &mut self.theta);
+        let (x, v) = (&state.position, &state.speed);
+        self.leader.push(x[0] - self.start[0] + self.base[0]);
+        let mut z_k = Vec::with_capacity(n);
+        let mut theta = vec![1u8];
+        for i in 0..n {
+            let sp = self.spacing[i];
+            let zk = (x[i] - x[i + 1]) - self.offset[i] - sp.standstill - sp.headway * v[i + 1];
+            z_k.push(zk);
+            let mut mask = 0u8;
+            for (b, l) in self.links[i].clone().enumerate() {
+                mask |= u8::from(self.theta[l] != 0.0) << b;
+            }
+            theta.push(mask);
+            // The predecessor's beacon's outcome (1 where there is no link).
+            let pred = self.links[i].clone().next().map_or(1.0, |l| self.theta[l]);
+            self.rows.push(Row {
+                run: self.run,
+                step: k,
+                vehicle: i + 1,
+                position: x[i + 1] - self.start[i + 1] + self.base[i + 1],
+                zeta: zk,
+                theta: pred,
+                command: f64::NAN,
+            });
+        }
+        self.zeta.push(z_k);
+        self.states.push(state);
+        self.k += 1;
+        if k == self.steps {
+            return Ok(None);
+        }
+        let mut speed = vec![f64::NAN; n + 1];
+        speed[0] = (self.y0[k + 1] - self.y0[k]) / self.ts;
+        let command = Command {
+            seq: k as u64,
+            run: self.run as u32,
+            speed,
+            theta,
+        };
+        self.commands.push(command.clone());
+        Ok(Some(command))
+    }
+
+    fn last(&self) -> Option<(&State, &[f64], Option<&Command>)> {
+        let st = self.states.last()?;
+        let zeta = self.zeta.last().map_or(&[][..], |z| z.as_slice());
+        Some((st, zeta, self.commands.get(st.seq as usize)))
+    }
+
+    fn finish(
+        self: Box<Self>,
+        timing: Option<Timing>,
+        geometry: Option<platoon_wire::Geometry>,
+    ) -> RunResult {
+        RunResult {
+            timing,
+            geometry,
+            run: self.run,
+            zeta: self.zeta,
+            rows: self.rows,
+            departures: self.departures,
+            states: self.states,
+            commands: self.commands,
+            leader: self.leader,
+        }
+    }
+}

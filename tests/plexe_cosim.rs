@@ -1,0 +1,169 @@
+//! Plexe's presets against SUMO's own implementation of them: `platoon cosim` with
+//! `sumo.actuator = "plexe"` runs the followers on SUMO's CC model (`MSCFModel_CC`), the
+//! controller deciding from the scenario's channel which beacons arrive and the bridge relaying
+//! them as Plexe does (docs/plexe.md). A real SUMO from the pip package, a real Zenoh session on
+//! loopback.
+
+use crate::common::{platoon, python, root, scratch};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// `(run, step, vehicle) → (ζ, θ, position)` of a `trajectories.csv`.
+fn kept(dir: &Path) -> BTreeMap<(u64, usize, usize), (f64, f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().unwrap();
+            (
+                (
+                    f[0].parse().unwrap(),
+                    f[1].parse().unwrap(),
+                    f[2].parse().unwrap(),
+                ),
+                (num(4), num(5), num(3)),
+            )
+        })
+        .collect()
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// SUMO's CC model against the presets' exact linear loops, run by run: 200 co-simulated runs
+/// of the shipped CACC and PLOEG files (10 % and 20 % of beacons lost) beside `simulate`'s runs
+/// of the same seed, which draw the same outcomes (a pure function of seed, run, step and
+/// link). In the 10 kept runs every spacing error of every step equals the simulated one within
+/// round-off, with the same outcomes: `2¹² ε` (`ROUNDOFF_RELATIVE`) of the sizes the two sides
+/// compute it from (SUMO's route positions, up to the 500 m start plus the distance driven, the
+/// model's positions, and the two sides' differences of them: four), measured 2e-11 m against
+/// a bound of 8e-9 m. A model one step off (the leader's beacon a step early, as the first
+/// version had it) is off by 0.02 m at the first braking step. SUMO never capped a follower
+/// (no `clipped` events), and the calibrated test on the 200 runs confirms the prediction.
+#[test]
+fn sumos_cc_model_runs_the_presets_exactly() {
+    let _ = python();
+    for stem in ["cacc", "ploeg"] {
+        let file = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
+        let file = file.to_str().unwrap();
+        let (cos, sim) = (
+            scratch(&format!("plexe-cosim-{stem}")),
+            scratch(&format!("plexe-cosim-{stem}-sim")),
+        );
+        let args = ["--runs", "200", "--keep-trajectories", "10", "--seed", "3"];
+        for (verb, dir) in [("cosim", &cos), ("simulate", &sim)] {
+            let mut all = vec![verb, file, "--out", dir.to_str().unwrap()];
+            all.extend(args);
+            let out = platoon(&all);
+            assert!(
+                out.status.success(),
+                "{verb} {stem}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let (a, b) = (kept(&cos), kept(&sim));
+        assert_eq!(a.len(), 10 * 601 * 7, "{stem}");
+        assert_eq!(a.len(), b.len());
+        let (mut worst, mut lost, mut moved) = (0.0f64, 0, 0.0f64);
+        for (key, (z_cos, t_cos, _)) in &a {
+            let (z_sim, t_sim, y_sim) = b[key];
+            assert_eq!(*t_cos, t_sim, "{stem} {key:?}: the outcomes differ");
+            let tol = 4096.0 * f64::EPSILON * 4.0 * (y_sim.abs() + 500.0);
+            let d = (z_cos - z_sim).abs();
+            assert!(
+                d <= tol,
+                "{stem} {key:?}: ζ {z_cos} on SUMO against {z_sim} ({d} > {tol})"
+            );
+            worst = worst.max(d / tol);
+            lost += usize::from(*t_cos == 0.0);
+            moved = moved.max(z_sim.abs());
+        }
+        eprintln!("{stem}: largest |ζ_SUMO − ζ_model| / tolerance {worst:.3e}");
+        // Not vacuous: beacons were lost, and the spacing errors moved by decimetres.
+        assert!(lost > 1000, "{stem}: {lost} losses");
+        assert!(moved > 0.1, "{stem}: {moved}");
+        let s = summary(&cos);
+        assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
+        assert_eq!(
+            s["sumo_departures"]["kinds"],
+            serde_json::json!([]),
+            "{stem}"
+        );
+        assert_eq!(s["runs"], 200);
+        assert!(cos.join("cosim.mcap").exists() && cos.join("report.html").exists());
+    }
+}
+
+/// With every beacon received, SUMO's CC model gives the prediction itself: every point is
+/// deterministic, and every run's spacing error equals Lemma 2's mean within its round-off
+/// (the test confirms with no spread at all), for CACC and PLOEG.
+#[test]
+fn with_perfect_links_sumo_is_the_prediction() {
+    let _ = python();
+    for stem in ["cacc", "ploeg"] {
+        let path = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
+        let text = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace("p = [0.9, 0.8]", "p = [1.0, 1.0]")
+            .replace("p = 0.8", "p = 1.0")
+            .replace(
+                "\"../straight/straight.net.xml\"",
+                &format!(
+                    "{:?}",
+                    root().join("sumo_scenarios/straight/straight.net.xml")
+                ),
+            );
+        let dir = scratch(&format!("plexe-cosim-ideal-{stem}"));
+        let files = scratch(&format!("plexe-cosim-ideal-{stem}-file"));
+        std::fs::create_dir_all(&files).unwrap();
+        let file = files.join(format!("{stem}.toml"));
+        std::fs::write(&file, &text).unwrap();
+        let out = platoon(&[
+            "cosim",
+            file.to_str().unwrap(),
+            "--runs",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{stem}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = summary(&dir);
+        assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
+        assert_eq!(s["test_statistics"], 0, "{stem}: every point deterministic");
+        let stats = std::fs::read_to_string(dir.join("stats.csv")).unwrap();
+        let moved = stats
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().parse::<f64>().unwrap().abs())
+            .fold(0.0, f64::max);
+        assert!(
+            moved > 0.1,
+            "{stem}: the manoeuvre moved the errors by {moved}"
+        );
+    }
+}
+
+/// Bad input for the co-simulation of presets, before anything runs: a file without [sumo].
+#[test]
+fn presets_without_a_scene_are_refused() {
+    let file = root().join("sumo_scenarios/plexe/consensus.toml");
+    let dir = scratch("plexe-cosim-no-scene");
+    let out = platoon(&[
+        "cosim",
+        file.to_str().unwrap(),
+        "--runs",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("no [sumo] table"), "{err}");
+    assert!(std::fs::read_dir(&dir).map_or(true, |mut d| d.next().is_none()));
+}
