@@ -361,10 +361,10 @@ fn check_runs_the_preset_files() {
     );
     // --cosim on a file without a scene.
     let none = scratch("lookahead-check-cosim");
-    let (consensus, _) = scenario("consensus");
+    let (acc, _) = scenario("acc");
     let out = platoon(&[
         "check",
-        &consensus,
+        &acc,
         "--cosim",
         "--runs",
         "2",

@@ -33,7 +33,8 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 /// SUMO's CC model against the presets' exact linear loops, run by run: 200 co-simulated runs
-/// of the shipped CACC and PLOEG files (10 % and 20 % of beacons lost) beside `simulate`'s runs
+/// of the shipped CACC and PLOEG files and 20 of CONSENSUS (10 % and 20 % of beacons lost;
+/// CONSENSUS's held beacons extrapolated by their age) beside `simulate`'s runs
 /// of the same seed, which draw the same outcomes (a pure function of seed, run, step and
 /// link). In the 10 kept runs every spacing error of every step equals the simulated one within
 /// round-off, with the same outcomes: `2¹² ε` (`ROUNDOFF_RELATIVE`) of the sizes the two sides
@@ -42,17 +43,23 @@ fn summary(dir: &Path) -> serde_json::Value {
 /// a bound of 8e-9 m. A model one step off (the leader's beacon a step early, as the first
 /// version had it) is off by 0.02 m at the first braking step. SUMO never capped a follower
 /// (no `clipped` events), and the calibrated test on the 200 runs confirms the prediction.
+/// Measured: 2.0e-11 m (CACC), 6.7e-12 m (PLOEG), 6.4e-12 m (CONSENSUS).
 #[test]
 fn sumos_cc_model_runs_the_presets_exactly() {
     let _ = python();
-    for stem in ["cacc", "ploeg"] {
+    // (file, runs, whether the calibrated test must confirm them)
+    for (stem, runs, decided) in [
+        ("cacc", "200", true),
+        ("ploeg", "200", true),
+        ("consensus", "20", false),
+    ] {
         let file = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
         let file = file.to_str().unwrap();
         let (cos, sim) = (
             scratch(&format!("plexe-cosim-{stem}")),
             scratch(&format!("plexe-cosim-{stem}-sim")),
         );
-        let args = ["--runs", "200", "--keep-trajectories", "10", "--seed", "3"];
+        let args = ["--runs", runs, "--keep-trajectories", "10", "--seed", "3"];
         for (verb, dir) in [("cosim", &cos), ("simulate", &sim)] {
             let mut all = vec![verb, file, "--out", dir.to_str().unwrap()];
             all.extend(args);
@@ -85,24 +92,26 @@ fn sumos_cc_model_runs_the_presets_exactly() {
         assert!(lost > 1000, "{stem}: {lost} losses");
         assert!(moved > 0.1, "{stem}: {moved}");
         let s = summary(&cos);
-        assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
+        if decided {
+            assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
+        }
         assert_eq!(
             s["sumo_departures"]["kinds"],
             serde_json::json!([]),
             "{stem}"
         );
-        assert_eq!(s["runs"], 200);
+        assert_eq!(s["runs"].to_string(), runs);
         assert!(cos.join("cosim.mcap").exists() && cos.join("report.html").exists());
     }
 }
 
 /// With every beacon received, SUMO's CC model gives the prediction itself: every point is
 /// deterministic, and every run's spacing error equals Lemma 2's mean within its round-off
-/// (the test confirms with no spread at all), for CACC and PLOEG.
+/// (the test confirms with no spread at all), for CACC, PLOEG and CONSENSUS.
 #[test]
 fn with_perfect_links_sumo_is_the_prediction() {
     let _ = python();
-    for stem in ["cacc", "ploeg"] {
+    for stem in ["cacc", "ploeg", "consensus"] {
         let path = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
         let text = std::fs::read_to_string(&path)
             .unwrap()
@@ -152,7 +161,7 @@ fn with_perfect_links_sumo_is_the_prediction() {
 /// Bad input for the co-simulation of presets, before anything runs: a file without [sumo].
 #[test]
 fn presets_without_a_scene_are_refused() {
-    let file = root().join("sumo_scenarios/plexe/consensus.toml");
+    let file = root().join("sumo_scenarios/plexe/acc.toml");
     let dir = scratch("plexe-cosim-no-scene");
     let out = platoon(&[
         "cosim",

@@ -28,6 +28,8 @@ from . import wire
 
 P = "carFollowModel."
 VTYPE = "plexe-cc"
+# SUMO's active-controller code of CONSENSUS, which takes every beacon through ``ccvd``.
+CONSENSUS = 5
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,10 @@ class Relay:
             for key, value in sets:
                 sim.vehicle.setParameter(vid, P + key, repr(value))
             sim.vehicle.setParameter(vid, P + "ccds", repr(self.max_speed))
+            if f.controller == CONSENSUS:
+                # Its index in the platoon and the platoon's size (it waits for every member).
+                sim.vehicle.setParameter(vid, P + "ccvp", str(i + 1))
+                sim.vehicle.setParameter(vid, P + "ccps", str(len(self.ids)))
             sim.vehicle.setParameter(vid, P + "ccac", str(f.controller))
             for key, want in (("ccac", float(f.controller)), ("ccds", self.max_speed)):
                 got = float(sim.vehicle.getParameter(vid, P + key))
@@ -101,10 +107,18 @@ class Relay:
                     raise RuntimeError(f"{vid}: SUMO's CC model holds {key} = {got}, not {want}")
         self.acc = [sim.vehicle.getAcceleration(v) for v in self.ids]
         self.deliver([1] + [(1 << len(f.links)) - 1 for f in self.followers], initial=True)
+        # CONSENSUS commands nothing until it holds data of every other member: their beacons
+        # once (only the links' enter its law, the leader's and the predecessor's).
+        for i, f in enumerate(self.followers):
+            if f.controller == CONSENSUS:
+                for j in range(len(self.ids)):
+                    if j != i + 1 and j not in f.links:
+                        sim.vehicle.setParameter(self.ids[i + 1], P + "ccvd", self._beacon(j, True))
 
-    def _beacon(self, j: int) -> str:
-        """Member ``j``'s beacon now, as ``ccpsa``/``cclsa`` take it:
-        ``speed:acc:x:y:time:u:vx:vy:angle``, at full precision."""
+    def _beacon(self, j: int, consensus: bool = False) -> str:
+        """Member ``j``'s beacon now, as ``ccpsa``/``cclsa`` take it,
+        ``speed:acc:x:y:time:u:vx:vy:angle``, or as CONSENSUS's ``ccvd`` does,
+        ``index:speed:acc:x:y:time:length:u:vx:vy:angle``; at full precision."""
         veh, vid = self.sim.vehicle, self.ids[j]
         v, a = veh.getSpeed(vid), veh.getAcceleration(vid)
         u = a if j == 0 else (a - (1.0 - self.alpha[j - 1]) * self.acc[j]) / self.alpha[j - 1]
@@ -112,6 +126,9 @@ class Relay:
         angle = veh.getAngle(vid)
         vx, vy = v * math.sin(math.radians(angle)), v * math.cos(math.radians(angle))
         t = self.sim.simulation.getTime()
+        if consensus:
+            fields = (v, a, x, y, t, veh.getLength(vid), u, vx, vy, angle)
+            return ":".join([str(j), *(repr(float(z)) for z in fields)])
         return ":".join(repr(float(z)) for z in (v, a, x, y, t, u, vx, vy, angle))
 
     def deliver(self, theta: list[int], *, initial: bool = False) -> None:
@@ -120,17 +137,23 @@ class Relay:
         if len(theta) != len(self.ids):
             raise wire.WireError(f"link outcomes for {len(theta)} vehicles, the platoon has {len(self.ids)}")
         veh = self.sim.vehicle
-        beacons: dict[int, str] = {}
+        beacons: dict[tuple[int, bool], str] = {}
         for i, f in enumerate(self.followers):
             vid, mask = self.ids[i + 1], theta[i + 1]
+            consensus = f.controller == CONSENSUS
             for b, sender in enumerate(f.links):
                 if not (mask >> b) & 1:
                     continue
-                if sender not in beacons:
-                    beacons[sender] = self._beacon(sender)
-                keys = ("ccpsa", "cclsa") if i == 0 else (("ccpsa",) if sender == i else ("cclsa",))
+                if (sender, consensus) not in beacons:
+                    beacons[(sender, consensus)] = self._beacon(sender, consensus)
+                if consensus:
+                    keys: tuple[str, ...] = ("ccvd",)
+                elif i == 0:
+                    keys = ("ccpsa", "cclsa")
+                else:
+                    keys = ("ccpsa",) if sender == i else ("cclsa",)
                 for key in keys:
-                    veh.setParameter(vid, P + key, beacons[sender])
+                    veh.setParameter(vid, P + key, beacons[(sender, consensus)])
         if not initial:
             self.acc = [veh.getAcceleration(v) for v in self.ids]
 

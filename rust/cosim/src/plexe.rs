@@ -15,11 +15,13 @@ use std::path::Path;
 
 /// A follower's spacing policy on SUMO's gap: `ζ = gap − standstill − h v` (the presets'
 /// spacing errors, `platoon_mss::lookahead::plexe`), with SUMO's radar gap
-/// `x_{i−1} − L_{i−1} − x_i − minGap`.
+/// `x_{i−1} − L_{i−1} − x_i − minGap`; CONSENSUS, which has no radar, measures the gap between
+/// the bumpers, without the minimum gap (`radar`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Spacing {
     pub standstill: f64,
     pub headway: f64,
+    pub radar: bool,
 }
 
 /// The spacing policy of a preset on SUMO's CC model: CACC's constant 5 m (`caccSpacing`),
@@ -29,22 +31,27 @@ pub fn spacing(p: &Preset) -> Spacing {
         Preset::Cacc(_) => Spacing {
             standstill: 5.0,
             headway: 0.0,
+            radar: true,
         },
         Preset::Ploeg(x) => Spacing {
             standstill: 2.0,
             headway: x.h,
+            radar: true,
         },
         Preset::Flatbed(f) => Spacing {
             standstill: f.d,
             headway: 0.0,
+            radar: true,
         },
         Preset::Acc(a) => Spacing {
             standstill: 2.0,
             headway: a.h,
+            radar: true,
         },
         Preset::Consensus(c) => Spacing {
             standstill: 15.0,
             headway: c.h,
+            radar: false,
         },
     }
 }
@@ -121,11 +128,12 @@ impl Cosimulated for LookAheadScenario {
         let mut plexe = Vec::with_capacity(self.followers.len());
         for f in &self.followers {
             let sp = spacing(&f.preset);
+            let radar_gap = if sp.radar { f.min_gap } else { 0.0 };
             members.push(Member {
                 id: format!("f{}", f.index),
                 length: f.length,
                 min_gap: f.min_gap,
-                start_gap: Some(f.min_gap + sp.standstill + sp.headway * v0),
+                start_gap: Some(radar_gap + sp.standstill + sp.headway * v0),
             });
             let (controller, parameters) = cc_controller(&f.preset);
             plexe.push(PlexeFollower {
@@ -209,7 +217,12 @@ impl PlexeStepper {
         let mut offset = Vec::with_capacity(n);
         let mut prev_length = leader_length(s);
         for f in &s.followers {
-            offset.push(prev_length + f.min_gap);
+            let radar_gap = if spacing(&f.preset).radar {
+                f.min_gap
+            } else {
+                0.0
+            };
+            offset.push(prev_length + radar_gap);
             prev_length = f.length;
         }
         let signals = s.leader_signals();

@@ -557,12 +557,20 @@ fn plexe_scene(
     let mut scene = sumo::validate_sumo(src, raw, path)?;
     scene.actuator = actuator;
     for f in followers {
-        if matches!(f.preset, Preset::Acc(_) | Preset::Consensus(_)) {
+        if matches!(f.preset, Preset::Acc(_)) {
             return Err(src.error(
                 None,
                 format!("vehicles[{}].controller.preset", f.entry),
-                format!("{} is not co-simulated on SUMO's CC model yet (plexe-cacc, plexe-ploeg and plexe-flatbed are); analyse, predict and simulate it without [sumo]", f.preset.name()),
+                format!("{} is not co-simulated on SUMO's CC model yet (plexe-cacc, plexe-ploeg, plexe-flatbed and plexe-consensus are); analyse, predict and simulate it without [sumo]", f.preset.name()),
             ));
+        }
+        if let Preset::Consensus(c) = &f.preset {
+            if *c != platoon_mss::lookahead::plexe::Consensus::default() {
+                return Err(src.error(None, format!("vehicles[{}].controller", f.entry), "SUMO's CONSENSUS has Plexe's gains compiled in (no TraCI key sets b, h or K): co-simulated, it would not run the file's; drop the overrides, or analyse and simulate them without [sumo]"));
+            }
+            if followers.len() + 1 > 8 {
+                return Err(src.error(None, format!("vehicles[{}].count", f.entry), format!("SUMO's CONSENSUS holds at most 8 cars (MAX_N_CARS), the leader included; this platoon has {}", followers.len() + 1)));
+            }
         }
         if f.min_gap != followers[0].min_gap {
             return Err(src.error(
