@@ -361,10 +361,12 @@ fn check_runs_the_preset_files() {
     );
     // --cosim on a file without a scene.
     let none = scratch("lookahead-check-cosim");
-    let (acc, _) = scenario("acc");
+    let acc = dir.join("no-scene.toml");
+    let text = std::fs::read_to_string(scenario("acc").0).unwrap();
+    std::fs::write(&acc, &text[..text.find("\n[sumo]").unwrap()]).unwrap();
     let out = platoon(&[
         "check",
-        &acc,
+        acc.to_str().unwrap(),
         "--cosim",
         "--runs",
         "2",

@@ -107,11 +107,11 @@ fn sumos_cc_model_runs_the_presets_exactly() {
 
 /// With every beacon received, SUMO's CC model gives the prediction itself: every point is
 /// deterministic, and every run's spacing error equals Lemma 2's mean within its round-off
-/// (the test confirms with no spread at all), for CACC, PLOEG and CONSENSUS.
+/// (the test confirms with no spread at all), for ACC (radar only), CACC, PLOEG and CONSENSUS.
 #[test]
 fn with_perfect_links_sumo_is_the_prediction() {
     let _ = python();
-    for stem in ["cacc", "ploeg", "consensus"] {
+    for stem in ["acc", "cacc", "ploeg", "consensus"] {
         let path = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
         let text = std::fs::read_to_string(&path)
             .unwrap()
@@ -161,7 +161,12 @@ fn with_perfect_links_sumo_is_the_prediction() {
 /// Bad input for the co-simulation of presets, before anything runs: a file without [sumo].
 #[test]
 fn presets_without_a_scene_are_refused() {
-    let file = root().join("sumo_scenarios/plexe/acc.toml");
+    let text = std::fs::read_to_string(root().join("sumo_scenarios/plexe/acc.toml")).unwrap();
+    let text = &text[..text.find("\n[sumo]").unwrap()];
+    let files = scratch("plexe-cosim-no-scene-file");
+    std::fs::create_dir_all(&files).unwrap();
+    let file = files.join("acc.toml");
+    std::fs::write(&file, text).unwrap();
     let dir = scratch("plexe-cosim-no-scene");
     let out = platoon(&[
         "cosim",

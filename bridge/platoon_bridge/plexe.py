@@ -28,6 +28,8 @@ from . import wire
 
 P = "carFollowModel."
 VTYPE = "plexe-cc"
+# SUMO's ACC (code 1): min(cc, acc), its cruise-control branch bounded by ccAccel (default).
+ACC, CC_ACCEL = 1, 1.5
 # SUMO's active-controller code of CONSENSUS, which takes every beacon through ``ccvd``.
 CONSENSUS = 5
 
@@ -38,6 +40,8 @@ class PlexeFollower:
     parameters: list[tuple[str, float]]
     engine_lag: float
     links: list[int]
+    # Vehicle-type attributes no TraCI key sets (ACC's lambda), one type for the followers.
+    vtype: list[tuple[str, float]]
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> PlexeFollower:
@@ -46,17 +50,22 @@ class PlexeFollower:
             parameters=[(str(k), float(v)) for k, v in d["parameters"]],
             engine_lag=float(d["engine_lag"]),
             links=[int(x) for x in d["links"]],
+            vtype=[(str(k), float(v)) for k, v in d.get("vtype", [])],
         )
 
 
-def vtype_file(accel: float, decel: float, max_speed: float, min_gap: float) -> str:
+def vtype_file(
+    accel: float, decel: float, max_speed: float, min_gap: float, extra: dict[str, float] | None = None
+) -> str:
     """An additional file with the followers' CC vehicle type (its limits are the CC engine's
-    and SUMO's caps); content-addressed in the temporary folder, so a reload finds it."""
+    and SUMO's caps; ``extra``, attributes such as ACC's ``lambda``); content-addressed in the
+    temporary folder, so a reload finds it."""
+    more = "".join(f' {k}="{v!r}"' for k, v in sorted((extra or {}).items()))
     text = (
         "<additional>\n"
         f'  <vType id="{VTYPE}" carFollowModel="CC" accel="{accel!r}" decel="{decel!r}"'
         f' maxSpeed="{max_speed!r}" minGap="{min_gap!r}" speedFactor="1" speedDev="0"'
-        ' lanesCount="1"/>\n'
+        f' lanesCount="1"{more}/>\n'
         "</additional>\n"
     )
     name = hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -167,8 +176,10 @@ class Relay:
             a, v = veh.getAcceleration(vid), veh.getSpeed(vid)
             u = (a - (1.0 - self.alpha[i]) * self.acc[i + 1]) / self.alpha[i]
             tol = 1e-9 * max(1.0, self.accel, self.decel)
+            acc_cruise = self.followers[i].controller == ACC and u >= CC_ACCEL - tol
             if (
-                u >= self.accel - tol
+                acc_cruise
+                or u >= self.accel - tol
                 or a >= self.accel - tol
                 or a <= -self.decel + tol
                 or v >= self.max_speed - 1e-9

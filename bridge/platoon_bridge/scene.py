@@ -201,7 +201,13 @@ def _sumo_command(
             raise SceneError("sumo.actuator = plexe: the followers need one minimum gap")
         additional = [
             *additional,
-            plexe.vtype_file(v.get("accel", 2.6), v.get("decel", 4.5), v.get("max_speed", 50.0), gaps.pop()),
+            plexe.vtype_file(
+                v.get("accel", 2.6),
+                v.get("decel", 4.5),
+                v.get("max_speed", 50.0),
+                gaps.pop(),
+                {k: x for f in config.plexe for k, x in f.vtype},
+            ),
         ]
     if routes:
         cmd += ["-r", ",".join(routes)]

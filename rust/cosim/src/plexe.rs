@@ -141,6 +141,10 @@ impl Cosimulated for LookAheadScenario {
                 parameters,
                 engine_lag: f.engine_lag,
                 links: f.links.iter().map(|l| l.sender).collect(),
+                vtype: match &f.preset {
+                    Preset::Acc(a) => vec![("lambda".to_string(), a.lambda)],
+                    _ => vec![],
+                },
             });
         }
         Ok(SceneMessage {

@@ -541,9 +541,9 @@ fn follower(
 }
 
 /// `[sumo]` of a file of presets: the scene, with SUMO's CC model as the actuator (the
-/// default here; `"speed"` is refused), for the presets it runs so far, one minimum gap for
-/// all followers (their vehicle type's), and SUMO's default Euler update (the presets'
-/// discretisation).
+/// default here; `"speed"` is refused); one minimum gap and one ACC `λ` for all followers
+/// (their vehicle type's); CONSENSUS with Plexe's compiled-in gains, at most 8 cars; and
+/// SUMO's default Euler update (the presets' discretisation).
 fn plexe_scene(
     src: &Source,
     raw: &Spanned<RawSumo>,
@@ -557,12 +557,15 @@ fn plexe_scene(
     let mut scene = sumo::validate_sumo(src, raw, path)?;
     scene.actuator = actuator;
     for f in followers {
-        if matches!(f.preset, Preset::Acc(_)) {
-            return Err(src.error(
-                None,
-                format!("vehicles[{}].controller.preset", f.entry),
-                format!("{} is not co-simulated on SUMO's CC model yet (plexe-cacc, plexe-ploeg, plexe-flatbed and plexe-consensus are); analyse, predict and simulate it without [sumo]", f.preset.name()),
-            ));
+        if let Preset::Acc(a) = &f.preset {
+            // λ is an attribute of the followers' one vehicle type in SUMO.
+            let first = followers.iter().find_map(|g| match &g.preset {
+                Preset::Acc(b) => Some(b.lambda),
+                _ => None,
+            });
+            if first != Some(a.lambda) {
+                return Err(src.error(None, format!("vehicles[{}].controller.lambda", f.entry), format!("{} where the first ACC follower has {}: SUMO's CC model takes λ from the followers' vehicle type, one for the platoon", a.lambda, first.unwrap_or(a.lambda))));
+            }
         }
         if let Preset::Consensus(c) = &f.preset {
             if *c != platoon_mss::lookahead::plexe::Consensus::default() {

@@ -577,6 +577,9 @@ pub struct PlexeFollower {
     /// from the predecessor goes to `ccpsa`, from the leader to `cclsa`; the first follower's
     /// one link (its predecessor is the leader) fills both.
     pub links: Vec<usize>,
+    /// Attributes of its vehicle type that no TraCI key sets (ACC's `lambda`), the same for
+    /// every follower that gives one.
+    pub vtype: Vec<(String, f64)>,
 }
 
 /// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.
