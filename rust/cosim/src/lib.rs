@@ -270,7 +270,7 @@ pub fn scene_message(
     run: u64,
     world: bool,
 ) -> Result<platoon_wire::SceneMessage, CosimError> {
-    use platoon_wire::{Member, Scene, SceneMessage, VehicleType};
+    use platoon_wire::{Member, SceneMessage};
     let sumo = s.sumo.as_ref().ok_or_else(|| {
         CosimError::Setup(format!(
             "{}: no [sumo] table: nothing to co-simulate",
@@ -294,43 +294,61 @@ pub fn scene_message(
                 .then(|| v.min_gap + y[v.index - 1] - y[v.index]),
         }
     }));
+    let mut scene = sumo_scene(sumo, s.step_length, s.seed, run, members, world);
+    scene.leader_driven_by_sumo = matches!(s.leader, platoon_scenario::Leader::Sumo { .. });
+    scene.depart_speed = match s.start {
+        platoon_scenario::Start::Rest => 0.0,
+        platoon_scenario::Start::Cruise => s.leader.initial_speed(),
+    };
+    scene.channel = s
+        .ns3
+        .clone()
+        .map(|c| platoon_wire::Ns3Channel { seed: s.seed, ..c });
     Ok(SceneMessage {
         steps: s.steps,
         run,
-        scene: Scene {
-            net: sumo.net.to_bridge(),
-            routes: sumo.routes.iter().map(|f| f.to_bridge()).collect(),
-            additional: sumo.additional.iter().map(|f| f.to_bridge()).collect(),
-            route: sumo.route.clone(),
-            depart_pos: sumo.depart_pos,
-            depart_lane: sumo.depart_lane,
-            lane_changes: sumo.lane_changes,
-            begin: sumo.begin,
-            step_length: s.step_length,
-            respect_limits: sumo.respect_limits,
-            vtype: VehicleType {
-                accel: sumo.accel,
-                decel: sumo.decel,
-                max_speed: sumo.max_speed,
-            },
-            options: sumo.options.clone(),
-            seed: sumo.traffic.sumo_seed(s.seed, run),
-            members,
-            leader_driven_by_sumo: matches!(s.leader, platoon_scenario::Leader::Sumo { .. }),
-            world,
-            depart_speed: match s.start {
-                platoon_scenario::Start::Rest => 0.0,
-                platoon_scenario::Start::Cruise => s.leader.initial_speed(),
-            },
-            // ns-3's seed is the run's seed (`--seed` included); each run has its own streams.
-            channel: s
-                .ns3
-                .clone()
-                .map(|c| platoon_wire::Ns3Channel { seed: s.seed, ..c }),
-            plexe: None,
-        },
+        scene,
         batch: Vec::new(),
     })
+}
+
+/// The bridge's scene of a scenario's `[sumo]` table for run `run` (SUMO's seed from the
+/// scenario's `seed` and `sumo.traffic`): a leader that the controller commands, inserted at
+/// rest, no channel in the bridge, the controller commanding every follower; the callers set
+/// what differs.
+pub(crate) fn sumo_scene(
+    sumo: &platoon_scenario::SumoScene,
+    step_length: f64,
+    seed: u64,
+    run: u64,
+    members: Vec<platoon_wire::Member>,
+    world: bool,
+) -> platoon_wire::Scene {
+    platoon_wire::Scene {
+        net: sumo.net.to_bridge(),
+        routes: sumo.routes.iter().map(|f| f.to_bridge()).collect(),
+        additional: sumo.additional.iter().map(|f| f.to_bridge()).collect(),
+        route: sumo.route.clone(),
+        depart_pos: sumo.depart_pos,
+        depart_lane: sumo.depart_lane,
+        lane_changes: sumo.lane_changes,
+        begin: sumo.begin,
+        step_length,
+        respect_limits: sumo.respect_limits,
+        vtype: platoon_wire::VehicleType {
+            accel: sumo.accel,
+            decel: sumo.decel,
+            max_speed: sumo.max_speed,
+        },
+        options: sumo.options.clone(),
+        seed: sumo.traffic.sumo_seed(seed, run),
+        members,
+        leader_driven_by_sumo: false,
+        world,
+        depart_speed: 0.0,
+        channel: None,
+        plexe: None,
+    }
 }
 
 /// The Python of the project's virtual environment.

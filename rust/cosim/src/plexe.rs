@@ -10,7 +10,7 @@
 use crate::{CosimError, Cosimulated, Departures, Row, RunResult, RunStepper, Timing};
 use platoon_channel::ChannelSampler;
 use platoon_scenario::{LookAheadScenario, Preset, Start};
-use platoon_wire::{Command, Member, PlexeFollower, Scene, SceneMessage, State, VehicleType};
+use platoon_wire::{Command, Member, PlexeFollower, SceneMessage, State};
 use std::path::Path;
 
 /// A follower's spacing policy on SUMO's gap: `ζ = gap − standstill − h v` (the presets'
@@ -147,34 +147,13 @@ impl Cosimulated for LookAheadScenario {
                 },
             });
         }
+        let mut scene = crate::sumo_scene(sumo, self.step_length, self.seed, run, members, world);
+        scene.depart_speed = v0;
+        scene.plexe = Some(plexe);
         Ok(SceneMessage {
             steps: self.steps,
             run,
-            scene: Scene {
-                net: sumo.net.to_bridge(),
-                routes: sumo.routes.iter().map(|f| f.to_bridge()).collect(),
-                additional: sumo.additional.iter().map(|f| f.to_bridge()).collect(),
-                route: sumo.route.clone(),
-                depart_pos: sumo.depart_pos,
-                depart_lane: sumo.depart_lane,
-                lane_changes: sumo.lane_changes,
-                begin: sumo.begin,
-                step_length: self.step_length,
-                respect_limits: sumo.respect_limits,
-                vtype: VehicleType {
-                    accel: sumo.accel,
-                    decel: sumo.decel,
-                    max_speed: sumo.max_speed,
-                },
-                options: sumo.options.clone(),
-                seed: sumo.traffic.sumo_seed(self.seed, run),
-                members,
-                leader_driven_by_sumo: false,
-                world,
-                depart_speed: v0,
-                channel: None,
-                plexe: Some(plexe),
-            },
+            scene,
             batch: Vec::new(),
         })
     }
