@@ -34,17 +34,28 @@ pub fn simulate(s: &Scenario, runs: usize, keep: usize, alpha: f64, out: &Path) 
     remove_stale(out, &LEADER_FILES);
     remove_stale(out, &FIT_FILES);
     let summary = write_outputs(out, s, &outcome, vec![], None)?;
-    let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
+    said(
+        &summary,
+        runs * outcome.cmp.steps * outcome.cmp.vehicles,
+        seconds,
+        out,
+    );
+    Ok(summary)
+}
+
+/// The line a Monte-Carlo run ends with: its conclusion, coverages and speed, and where the
+/// report is.
+fn said(summary: &Summary, vehicle_steps: usize, seconds: f64, out: &Path) {
     eprintln!(
-        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} runs, {:.1} M vehicle-steps/s; wrote {}",
-        s.name,
+        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} runs, {:.1} M vehicle-steps/s; wrote {}",
+        summary.name,
         summary.conclusion,
         summary.mean_coverage,
         summary.variance_coverage,
-        steps as f64 / seconds / 1e6,
+        summary.runs,
+        vehicle_steps as f64 / seconds / 1e6,
         out.join("report.html").display()
     );
-    Ok(summary)
 }
 
 /// `runs` Monte-Carlo runs of a look-ahead platoon (Plexe's presets; its seed) beside the
@@ -76,15 +87,11 @@ pub fn simulate_lookahead(
     remove_stale(out, &LEADER_FILES);
     remove_stale(out, &FIT_FILES);
     let summary = crate::files::write_lookahead_outputs(out, s, &outcome, None)?;
-    let steps = runs * outcome.cmp.steps * outcome.cmp.vehicles;
-    eprintln!(
-        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} runs, {:.1} M vehicle-steps/s; wrote {}",
-        s.name,
-        summary.conclusion,
-        summary.mean_coverage,
-        summary.variance_coverage,
-        steps as f64 / seconds / 1e6,
-        out.join("report.html").display()
+    said(
+        &summary,
+        runs * outcome.cmp.steps * outcome.cmp.vehicles,
+        seconds,
+        out,
     );
     Ok(summary)
 }

@@ -134,7 +134,7 @@ struct Setup<'a> {
 }
 
 /// What one batch gives back: per-point moments, kept rows, the group sums of its runs.
-type BatchOut = (Vec<Moments>, Vec<TrajectoryRow>, check::BatchGroups);
+pub(crate) type BatchOut = (Vec<Moments>, Vec<TrajectoryRow>, check::BatchGroups);
 
 /// Simulates `runs_in_batch` runs starting at run `first_run`; returns the per-point moments
 /// of the batch and the rows of kept runs (`run < keep`).
@@ -407,7 +407,7 @@ fn simulate_runs(
     let n = scenario.vehicles.len();
     let y0 = scenario.leader_trajectory();
     let steps = y0.len();
-    let mut groups = check::GroupSums::new(runs, steps * n);
+    let groups = check::GroupSums::new(runs, steps * n);
     // A platoon formed in motion starts every run at its cruise equilibrium.
     let initial = match scenario.start {
         platoon_scenario::Start::Rest => None,
@@ -428,10 +428,26 @@ fn simulate_runs(
         initial,
         given,
     };
+    in_batches(runs, steps, n, groups, progress, |first, lanes| {
+        batch(&setup, first as u64, lanes, keep as u64)
+    })
+}
+
+/// `runs` runs over `steps` steps of `n` followers, `batch(first, lanes)` simulating runs
+/// `first..first + lanes` (at most [`LANES`]): batches in parallel, a few per thread at a time
+/// (bounded memory), their moments, group sums and kept rows merged in batch order, so the
+/// numbers do not depend on the thread count. `progress` is called with the runs done.
+pub(crate) fn in_batches(
+    runs: usize,
+    steps: usize,
+    n: usize,
+    mut groups: check::GroupSums,
+    progress: &(dyn Fn(usize) + Sync),
+    batch: impl Fn(usize, usize) -> BatchOut + Sync,
+) -> SimResult {
     let batches = runs.div_ceil(LANES);
     let mut total = vec![Moments::default(); steps * n];
     let mut trajectories = Vec::new();
-    // Batches in groups of a few per thread: bounded memory, merged in batch order.
     let group = 4 * rayon::current_num_threads().max(1);
     let done = std::sync::atomic::AtomicUsize::new(0);
     for g0 in (0..batches).step_by(group) {
@@ -440,7 +456,7 @@ fn simulate_runs(
             .map(|b| {
                 let first = b * LANES;
                 let lanes = LANES.min(runs - first);
-                let r = batch(&setup, first as u64, lanes, keep as u64);
+                let r = batch(first, lanes);
                 let d = done.fetch_add(lanes, std::sync::atomic::Ordering::Relaxed) + lanes;
                 progress(d);
                 r

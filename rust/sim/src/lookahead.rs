@@ -6,11 +6,10 @@
 //! thread count. `platoon simulate` runs it for a preset file (`platoon_experiment::lookahead`).
 
 use crate::stats::Moments;
-use crate::{check, SimResult, TrajectoryRow, LANES};
+use crate::{check, SimResult, TrajectoryRow};
 use nalgebra::{DMatrix, DVector};
 use platoon_channel::{ChannelModel, ChannelSampler};
 use platoon_mss::lookahead::LookAheadPlatoon;
-use rayon::prelude::*;
 
 /// `M`'s nonzeros `(row, column, value)`: the presets' matrices are mostly zeros (memories,
 /// plant rows), and a product by a nonzero list costs its length.
@@ -139,7 +138,7 @@ pub fn simulate(
     );
     let n = platoon.vehicles.len();
     let steps = s0.len();
-    let mut groups = check::GroupSums::new(runs, steps * n);
+    let groups = check::GroupSums::new(runs, steps * n);
     let setup = Setup {
         loops: Loop::of(platoon),
         channel,
@@ -148,40 +147,9 @@ pub fn simulate(
         x0,
         groups: groups.layout(),
     };
-    let batches = runs.div_ceil(LANES);
-    let mut total = vec![Moments::default(); steps * n];
-    let mut trajectories = Vec::new();
-    // Batches a few per thread at a time: bounded memory, merged in batch order.
-    let group = 4 * rayon::current_num_threads().max(1);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    for g0 in (0..batches).step_by(group) {
-        let results: Vec<_> = (g0..(g0 + group).min(batches))
-            .into_par_iter()
-            .map(|b| {
-                let first = b * LANES;
-                let lanes = LANES.min(runs - first);
-                let r = batch(&setup, first, lanes, keep);
-                let d = done.fetch_add(lanes, std::sync::atomic::Ordering::Relaxed) + lanes;
-                progress(d);
-                r
-            })
-            .collect();
-        for (m, rows, sums) in results {
-            for (t, b) in total.iter_mut().zip(&m) {
-                *t = t.merge(b);
-            }
-            groups.merge_batch(&sums, &m);
-            trajectories.extend(rows);
-        }
-    }
-    SimResult {
-        runs,
-        steps,
-        vehicles: n,
-        moments: total,
-        trajectories,
-        groups,
-    }
+    crate::in_batches(runs, steps, n, groups, progress, |first, lanes| {
+        batch(&setup, first, lanes, keep)
+    })
 }
 
 /// `out[r] += Σ v x[c]` over the lanes, for a nonzero list and lane-major rows.

@@ -208,19 +208,9 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-pub(crate) fn load(path: &Path) -> Result<Scenario> {
-    Ok(Scenario::load(path)?)
-}
-
-/// [`load`] for `simulate`, which draws the scenario's chain or replays a trace (`model =
+/// A scenario for `simulate`, which draws the scenario's chain or replays a trace (`model =
 /// "trace"`): a scenario whose losses come from ns-3 has no chain before a co-simulation fits
 /// one, and is refused as bad input, with what to do ([`drawn`]).
-#[allow(dead_code)]
-pub(crate) fn load_replayable(path: &Path) -> Result<Scenario> {
-    replayable(load(path)?)
-}
-
-/// [`load_replayable`] of a loaded scenario.
 fn replayable(s: Scenario) -> Result<Scenario> {
     match s.replay.is_some() {
         true => Ok(s),
