@@ -540,63 +540,6 @@ fn follower(
     })
 }
 
-/// `[sumo]` of a file of presets: the scene, with SUMO's CC model as the actuator (the
-/// default here; `"speed"` is refused); one minimum gap and one ACC `λ` for all followers
-/// (their vehicle type's); CONSENSUS with Plexe's compiled-in gains, at most 8 cars; and
-/// SUMO's default Euler update (the presets' discretisation).
-fn plexe_scene(
-    src: &Source,
-    raw: &Spanned<RawSumo>,
-    path: &Path,
-    followers: &[Follower],
-) -> Result<SumoScene, ScenarioError> {
-    let (actuator, at) = sumo::actuator(src, raw, sumo::Actuator::Plexe)?;
-    if actuator == sumo::Actuator::Speed {
-        return Err(src.error(at, "sumo.actuator", "\"speed\" would have the controller command the followers' speeds, and a preset is SUMO's own CC model's to run: use \"plexe\" (the default for presets)"));
-    }
-    let mut scene = sumo::validate_sumo(src, raw, path)?;
-    scene.actuator = actuator;
-    for f in followers {
-        if let Preset::Acc(a) = &f.preset {
-            // λ is an attribute of the followers' one vehicle type in SUMO.
-            let first = followers.iter().find_map(|g| match &g.preset {
-                Preset::Acc(b) => Some(b.lambda),
-                _ => None,
-            });
-            if first != Some(a.lambda) {
-                return Err(src.error(None, format!("vehicles[{}].controller.lambda", f.entry), format!("{} where the first ACC follower has {}: SUMO's CC model takes λ from the followers' vehicle type, one for the platoon", a.lambda, first.unwrap_or(a.lambda))));
-            }
-        }
-        if let Preset::Consensus(c) = &f.preset {
-            if *c != platoon_mss::lookahead::plexe::Consensus::default() {
-                return Err(src.error(None, format!("vehicles[{}].controller", f.entry), "SUMO's CONSENSUS has Plexe's gains compiled in (no TraCI key sets b, h or K): co-simulated, it would not run the file's; drop the overrides, or analyse and simulate them without [sumo]"));
-            }
-            if followers.len() + 1 > 8 {
-                return Err(src.error(None, format!("vehicles[{}].count", f.entry), format!("SUMO's CONSENSUS holds at most 8 cars (MAX_N_CARS), the leader included; this platoon has {}", followers.len() + 1)));
-            }
-        }
-        if f.min_gap != followers[0].min_gap {
-            return Err(src.error(
-                None,
-                format!("vehicles[{}].min_gap", f.entry),
-                format!("{} where follower 1 has {}: SUMO's CC model measures every gap with its vehicle type's minGap, one for the platoon", f.min_gap, followers[0].min_gap),
-            ));
-        }
-    }
-    if let Some(o) = scene
-        .options
-        .iter()
-        .find(|o| o.starts_with("--step-method.ballistic"))
-    {
-        return Err(src.error(
-            raw.get_ref().options.as_ref().and_then(span),
-            "sumo.options",
-            format!("{o}: the presets are discretised as SUMO's default Euler update steps them; the ballistic update is not modelled"),
-        ));
-    }
-    Ok(scene)
-}
-
 fn validate_lookahead(
     src: &Source,
     raw: RawScenario,
@@ -633,7 +576,7 @@ fn validate_lookahead(
     };
     let sumo = match &raw.sumo {
         None => None,
-        Some(r) => Some(plexe_scene(src, r, path, &followers)?),
+        Some(r) => Some(sumo::plexe_scene(src, r, path, &followers)?),
     };
     let start = match raw
         .platoon

@@ -1,8 +1,8 @@
 //! Sections of `report.html` that stand on their own: what the co-simulation says about the
 //! linear model run by run (`summary.json`, `linear_until`) and the string-stability norms
-//! along the string (`analysis.json`, `string_stability`).
+//! along the string (`analysis.json`, `string_stability`), and a look-ahead platoon's analysis.
 
-use super::{chart, esc, Mark, PRED};
+use super::{chart, esc, fmt, Mark, PRED};
 use anyhow::Result;
 use plotters::prelude::*;
 use serde_json::Value;
@@ -331,6 +331,84 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
             level.0,
             level.1,
             corr["largest"].as_f64().map_or("—".into(), |c| format!("{c:.3}")),
+        )?;
+    }
+    Ok(())
+}
+
+/// The analysis of a look-ahead platoon (`analyze --json` of a preset file): its radii, zeros
+/// and stationary values per follower, beside the runs' coverage.
+pub(super) fn lookahead_analysis(
+    html: &mut String,
+    analysis: &Value,
+    summary: &Value,
+) -> Result<()> {
+    write!(
+        html,
+        "<h2>Analysis</h2><p>Look-ahead platoon (Plexe's presets), {} lossy links, {} channels: ρ(M) = max ρ(α_i) = {}, \
+         the largest second-moment radius = {}; verdict <b>{}</b>.</p>",
+        fmt(&analysis["links"]),
+        fmt(&analysis["channels"]),
+        fmt(&analysis["rho_mean"]),
+        fmt(&analysis["rho_second_moment"]),
+        fmt(&summary["verdict"]),
+    )?;
+    for f in analysis["failed"].as_array().cloned().unwrap_or_default() {
+        write!(html, "<p class=\"bad\">{}</p>", fmt(&f))?;
+    }
+    html.push_str("<table><tr><th>i</th><th>preset</th><th>hears (sender: p)</th><th>ρ(α_i)</th><th>ρ(2nd moment)</th><th>spacing zeros</th><th>link zeros</th><th>stationary mean</th><th>stationary var.</th><th>mean cov.</th><th>var. cov.</th><th>kurtosis growth</th></tr>");
+    let sv = summary["vehicles"].as_array().cloned().unwrap_or_default();
+    for (i, v) in analysis["vehicles"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .iter()
+        .enumerate()
+    {
+        let s = sv.get(i).cloned().unwrap_or(Value::Null);
+        let links: Vec<String> = v["links"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+            .iter()
+            .map(|l| match l["sender"].as_u64() {
+                Some(0) => format!("leader: {}", fmt(&l["p"])),
+                _ => format!("{}: {}", fmt(&l["sender"]), fmt(&l["p"])),
+            })
+            .collect();
+        write!(
+            html,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            fmt(&v["index"]),
+            fmt(&v["preset"]),
+            match links.is_empty() {
+                true => "radar only".to_string(),
+                false => esc(&links.join(", ")),
+            },
+            fmt(&v["rho_mean"]),
+            fmt(&v["rho_second_moment"]),
+            fmt(&v["mean_zeros"]),
+            fmt(&v["link_zeros"]),
+            fmt(&v["stationary_mean"]),
+            fmt(&v["stationary_variance"]),
+            fmt(&s["mean_coverage"]),
+            fmt(&s["variance_coverage"]),
+            fmt(&s["kurtosis_growth"]),
+        )?;
+    }
+    html.push_str("</table><p style=\"font-size:13px\">Spacing zeros and link zeros: the zeros at z = 1 of each follower's mean spacing error and of what its links gate (2 means at least 2: the stationary values are zero). See docs/lookahead.md.</p>");
+    let missing: Vec<String> = analysis["not_computed"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|x| x.as_str().map(esc))
+        .collect();
+    if !missing.is_empty() {
+        write!(
+            html,
+            "<p class=\"note\">Not computed for look-ahead platoons yet: {}.</p>",
+            missing.join("; ")
         )?;
     }
     Ok(())
