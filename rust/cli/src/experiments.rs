@@ -142,17 +142,7 @@ pub fn cosim_lookahead(
         Progress::Requeued { .. } => {}
     });
     bar.finish_and_clear();
-    let ensemble = match ensemble {
-        Ok(e) => e,
-        Err(CosimError::Scene { stderr, .. }) => {
-            return Err(InputError(format!(
-                "{}: the scene cannot be run: {stderr}",
-                s.path.display()
-            ))
-            .into())
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let ensemble = scene_as_input(ensemble, &s.path)?;
     let results = &ensemble.results;
     let n = s.followers.len();
     let (sim, no_data) = compare::statistics(results, s.steps + 1, n, keep, true);
@@ -271,17 +261,7 @@ pub fn cosim(
     if let Some(live) = &o.cosim.live {
         live.stop();
     }
-    let ensemble = match ensemble {
-        Ok(e) => e,
-        Err(CosimError::Scene { stderr, .. }) => {
-            return Err(InputError(format!(
-                "{}: the scene cannot be run: {stderr}",
-                s.path.display()
-            ))
-            .into())
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let ensemble = scene_as_input(ensemble, &s.path)?;
     let failure = ensemble.failure.map(|e| e.to_string());
     // ns-3's losses: the trace of every beacon, and the chain the theory predicts from,
     // fitted on one half of the runs; the other half is compared with it.
@@ -389,6 +369,23 @@ pub fn cosim(
             summary.conclusion
         )),
         None => Ok(summary),
+    }
+}
+
+/// An ensemble's result, a scene SUMO cannot run (`CosimError::Scene`) as bad input naming
+/// the file.
+fn scene_as_input(
+    ensemble: Result<platoon_cosim::Ensemble, CosimError>,
+    file: &Path,
+) -> Result<platoon_cosim::Ensemble> {
+    match ensemble {
+        Ok(e) => Ok(e),
+        Err(CosimError::Scene { stderr, .. }) => Err(InputError(format!(
+            "{}: the scene cannot be run: {stderr}",
+            file.display()
+        ))
+        .into()),
+        Err(e) => Err(e.into()),
     }
 }
 
