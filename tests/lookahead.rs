@@ -9,8 +9,13 @@ use nalgebra::DVector;
 use platoon_mss::lookahead::Dense;
 use platoon_scenario::{Document, LookAheadScenario};
 
+/// A file of `sumo_scenarios/plexe/` (Plexe's presets) or of `sumo_scenarios/lookahead/` (the
+/// linear controller's topologies).
 fn scenario(stem: &str) -> (String, LookAheadScenario) {
-    let path = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
+    let mut path = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
+    if !path.exists() {
+        path = root().join(format!("sumo_scenarios/lookahead/{stem}.toml"));
+    }
     match Document::load(&path).unwrap() {
         Document::LookAhead(s) => (path.display().to_string(), *s),
         Document::Paper(_) => panic!("{stem} is a look-ahead file"),
@@ -76,6 +81,83 @@ fn plexe_presets_analyze_as_the_dense_platoon() {
     }
 }
 
+/// The linear controller's three topologies (`sumo_scenarios/lookahead/`): the radii of
+/// `analyze --json` against the dense platoon's (as for the presets above), and the stationary
+/// mean and variance against the dense Lemma 2 recursion run behind a leader cruising at the
+/// file's speed until its transient is gone (2,000 steps: the second-moment radius is at most
+/// 0.95, 0.95^2000 < 1e-44). The stationary values are zero with `zero` and `extrapolate`, and
+/// not zero where a position is held (the two-predecessor file): a held position lags its
+/// vehicle by its speed times the beacon's age. Tolerances: the radii 1e-6 relative (as above);
+/// the stationary mean 1e-9 of the positions the recursion carries (up to 6e3 m), the variance
+/// 1e-6 relative plus that floor's square, far above round-off and far below the values
+/// (0.3-0.6 m, 0.04-0.07 m²).
+#[test]
+fn linear_topologies_analyze_as_the_dense_platoon() {
+    for (stem, zeros) in [
+        ("linear-predecessor", 2),
+        ("linear-predecessor-leader", 2),
+        ("linear-two-predecessors", 1),
+    ] {
+        let (path, s) = scenario(stem);
+        let r = json(&platoon(&["analyze", &path, "--json"]));
+        assert_eq!(r["mss"], true, "{stem}: {r}");
+        let head = s.platoon().prefix(4);
+        let dense = Dense::of(&head).radii().unwrap();
+        let per: Vec<&serde_json::Value> =
+            r["vehicles"].as_array().unwrap().iter().take(4).collect();
+        let max = |key: &str| {
+            per.iter()
+                .map(|v| v[key].as_f64().unwrap())
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            (max("rho_mean") - dense.mean).abs() <= 1e-6 * dense.mean,
+            "{stem}"
+        );
+        assert!(
+            (max("rho_second_moment") - dense.second_moment).abs() <= 1e-6 * dense.second_moment,
+            "{stem}"
+        );
+        // Behind a cruising leader, from the cruise start.
+        let x0 = s.initial_states(&head).unwrap();
+        let stacked = DVector::from_iterator(
+            x0.iter().map(|x| x.len()).sum(),
+            x0.iter().flat_map(|x| x.iter().copied()),
+        );
+        let (s0, s1) = s.cruise_signals(s.leader.initial_speed());
+        let long = 2000;
+        let leader: Vec<DVector<f64>> = (0..long).map(|k| &s0 + &s1 * k as f64).collect();
+        let last = &Dense::of(&head).moments_from(&leader, stacked)[long - 1];
+        let floor = 1e-9 * leader[long - 1][0].abs();
+        let mut nonzero = 0;
+        for (i, v) in per.iter().enumerate() {
+            if i > 0 {
+                assert_eq!(v["mean_zeros"], zeros, "{stem} vehicle {}", i + 1);
+            }
+            let (m, var) = last[i];
+            let (sm, sv) = (
+                v["stationary_mean"].as_f64().unwrap(),
+                v["stationary_variance"].as_f64().unwrap(),
+            );
+            assert!(
+                (sm - m).abs() <= floor,
+                "{stem} vehicle {}: {sm} against {m}",
+                i + 1
+            );
+            assert!(
+                (sv - var).abs() <= 1e-6 * var + floor * floor,
+                "{stem} vehicle {}: {sv} against {var}",
+                i + 1
+            );
+            if sm.abs() > 0.1 && sv > 0.01 {
+                nonzero += 1;
+            }
+        }
+        // Holding a position leaves a stationary error behind every follower but the first.
+        assert_eq!(nonzero, if zeros == 1 { 3 } else { 0 }, "{stem}");
+    }
+}
+
 /// `predict`'s file against the dense Lemma 2 recursion of the whole platoon from the same
 /// start (the cruise equilibrium), over the whole horizon. Both are round-off of the same
 /// recursion in different orders: 1e-9 of the largest mean (positions of ~1e3 m enter) and of
@@ -84,7 +166,15 @@ fn plexe_presets_analyze_as_the_dense_platoon() {
 /// (~1e-12) and far below the variances themselves (1e-2 m²).
 #[test]
 fn predict_is_the_dense_recursion() {
-    for stem in ["cacc", "ploeg", "flatbed", "consensus"] {
+    for stem in [
+        "cacc",
+        "ploeg",
+        "flatbed",
+        "consensus",
+        "linear-predecessor",
+        "linear-predecessor-leader",
+        "linear-two-predecessors",
+    ] {
         let (path, s) = scenario(stem);
         let dir = scratch(&format!("lookahead-predict-{stem}"));
         let out = platoon(&["predict", &path, "--out", dir.to_str().unwrap()]);

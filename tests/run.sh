@@ -41,6 +41,8 @@ phase "platoon check"
 target/release/platoon check sumo_scenarios/paper/*.toml --junit out/check/junit.xml
 # Plexe's presets: their verdicts, and the calibrated test of 2,000 Monte-Carlo runs each.
 target/release/platoon check sumo_scenarios/plexe/*.toml --runs 2000 --junit out/check/plexe-junit.xml --out out/check/plexe
+# The linear look-ahead controller in its three topologies (sumo_scenarios/lookahead/), likewise.
+target/release/platoon check sumo_scenarios/lookahead/*.toml --runs 2000 --junit out/check/lookahead-junit.xml --out out/check/lookahead
 # Every build step is now a no-op (a fresh clone compiles each crate once).
 phase "every build step a no-op"
 bash tools/check-builds.sh

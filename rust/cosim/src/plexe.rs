@@ -53,6 +53,7 @@ pub fn spacing(p: &Preset) -> Spacing {
             headway: c.h,
             radar: false,
         },
+        Preset::Linear(_) => unreachable!("the scenario refuses [sumo] for the linear preset"),
     }
 }
 
@@ -67,6 +68,7 @@ pub fn cc_controller(p: &Preset) -> (u8, Vec<(String, f64)>) {
         Preset::Cacc(c) => keyed(2, &[("ccc1", c.c1), ("ccxi", c.xi), ("ccon", c.omega_n)]),
         Preset::Ploeg(x) => keyed(4, &[("ccph", x.h), ("ccpkp", x.kp), ("ccpkd", x.kd)]),
         Preset::Consensus(_) => keyed(5, &[]),
+        Preset::Linear(_) => unreachable!("the scenario refuses [sumo] for the linear preset"),
         Preset::Flatbed(f) => keyed(
             6,
             &[

@@ -23,6 +23,9 @@ pub struct LinkReport {
     /// 0 is the leader.
     pub sender: usize,
     pub p: f64,
+    /// What the receiver does with a lost beacon, for the `linear` preset (Plexe's hold).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compensation: Option<&'static str>,
 }
 
 /// One follower's numbers.
@@ -141,6 +144,7 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
                 .map(|l| LinkReport {
                     sender: l.sender,
                     p: l.p,
+                    compensation: (!f.preset.is_plexe()).then(|| l.compensation.name()),
                 })
                 .collect(),
             rho_mean: radii[i].map(|r| r.mean),

@@ -31,6 +31,7 @@
 //! block-triangular argument: the pair blocks are dominated by their diagonal ones, as the
 //! property tests check against [`Dense`]).
 
+pub mod linear;
 pub mod moments;
 pub mod plexe;
 pub mod steady;

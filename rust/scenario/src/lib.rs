@@ -45,7 +45,7 @@ use platoon_lti::{Root, TransferFunction};
 use platoon_mss::{Platoon, Strategy, VehicleBlocks, VehicleModel};
 use raw::{
     ListOrLists, NumOrList, RawChannels, RawLeader, RawRoot, RawScenario, RawSumo, RawTf,
-    RawVehicle,
+    RawVehicle, StrOrList,
 };
 use std::path::{Path, PathBuf};
 use toml::Spanned;

@@ -22,6 +22,7 @@
 //!   not built for links yet and are refused, naming `channels.model`.
 
 use super::*;
+use platoon_mss::lookahead::linear::{self, Compensation};
 use platoon_mss::lookahead::{plexe, LookAheadPlatoon, LookAheadVehicle};
 
 /// The preset parameter fields of a `controller` table that are set, with their spans
@@ -57,15 +58,19 @@ pub enum Preset {
     Ploeg(plexe::Ploeg),
     Flatbed(plexe::Flatbed),
     Consensus(plexe::Consensus),
+    /// The linear look-ahead controller on any set of vehicles ahead (`uses`), each link
+    /// with its own `compensation` ([`linear`]). Not Plexe's: SUMO has no such controller.
+    Linear(linear::Linear),
 }
 
 /// The preset names a file may give.
-pub const PRESETS: [&str; 5] = [
+pub const PRESETS: [&str; 6] = [
     "plexe-acc",
     "plexe-cacc",
     "plexe-ploeg",
     "plexe-flatbed",
     "plexe-consensus",
+    "linear",
 ];
 
 impl Preset {
@@ -76,6 +81,7 @@ impl Preset {
             Preset::Ploeg(_) => "plexe-ploeg",
             Preset::Flatbed(_) => "plexe-flatbed",
             Preset::Consensus(_) => "plexe-consensus",
+            Preset::Linear(_) => "linear",
         }
     }
 
@@ -99,7 +105,13 @@ impl Preset {
                 ("k_predecessor", c.k_predecessor),
                 ("k_first", c.k_first),
             ],
+            Preset::Linear(l) => vec![("kp", l.kp), ("kv", l.kv), ("ka", l.ka), ("h", l.h)],
         }
+    }
+
+    /// Whether it is one of Plexe's (SUMO's CC model runs it), or this project's `linear`.
+    pub fn is_plexe(&self) -> bool {
+        !matches!(self, Preset::Linear(_))
     }
 
     /// Whether it beacons with the leader besides the predecessor.
@@ -115,9 +127,14 @@ impl Preset {
         !matches!(self, Preset::Acc(_))
     }
 
-    /// Follower `i`'s loop (1-based).
-    pub fn vehicle(&self, dt: f64, tau: f64, i: usize) -> LookAheadVehicle {
+    /// Follower `i`'s loop (1-based), hearing `links` (a Plexe preset's are its own).
+    pub fn vehicle(&self, dt: f64, tau: f64, i: usize, links: &[LinkSpec]) -> LookAheadVehicle {
         match self {
+            Preset::Linear(l) => {
+                let links: Vec<(usize, Compensation)> =
+                    links.iter().map(|l| (l.sender, l.compensation)).collect();
+                linear::linear(l, dt, tau, i, &links)
+            }
             Preset::Acc(a) => plexe::acc(a, dt, tau),
             Preset::Cacc(c) => plexe::cacc(c, dt, tau, i),
             Preset::Ploeg(p) => plexe::ploeg(p, dt, tau, i),
@@ -126,7 +143,8 @@ impl Preset {
         }
     }
 
-    /// The senders of follower `i`'s links, in the loop's link order.
+    /// The senders of follower `i`'s links, in the loop's link order (a Plexe preset's; the
+    /// linear controller's are its `uses`).
     fn senders(&self, i: usize) -> Vec<usize> {
         match (self.has_links(), self.hears_leader(), i) {
             (false, _, _) => vec![],
@@ -144,6 +162,8 @@ pub struct LinkSpec {
     pub sender: usize,
     /// The arrival probability `p_ℓ`.
     pub p: f64,
+    /// What the receiver does with a lost beacon (Plexe's presets hold).
+    pub compensation: Compensation,
 }
 
 /// One follower of a look-ahead platoon.
@@ -339,6 +359,15 @@ fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, Sce
                 d: param(src, t, field, "d", d.d, nonneg)?,
             })
         }
+        "linear" => {
+            let d = linear::Linear::default();
+            Preset::Linear(linear::Linear {
+                kp: param(src, t, field, "kp", d.kp, any)?,
+                kv: param(src, t, field, "kv", d.kv, any)?,
+                ka: param(src, t, field, "ka", d.ka, any)?,
+                h: param(src, t, field, "h", d.h, nonneg)?,
+            })
+        }
         "plexe-consensus" => {
             let d = plexe::Consensus::default();
             Preset::Consensus(plexe::Consensus {
@@ -376,14 +405,16 @@ fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, Sce
     Ok(p)
 }
 
-/// A name of `uses` as the sender it names, for follower `i` of `n`.
+/// A name of `uses` as the sender it names, for follower `i` of `n`; `None` for a
+/// `predecessor-K` that reaches past the leader for this follower (the first `K − 1`
+/// followers of a two-predecessor platoon hear fewer vehicles, as in the literature's TPF).
 fn sender(
     src: &Source,
     name: &Spanned<String>,
     field: &str,
     i: usize,
     n: usize,
-) -> Result<usize, ScenarioError> {
+) -> Result<Option<usize>, ScenarioError> {
     let text = name.get_ref().as_str();
     let bad = |m: String| src.error(span(name), field, m);
     let j: i64 = match text {
@@ -394,6 +425,12 @@ fn sender(
                 let k: i64 = k.parse().ok().filter(|k| *k >= 1).ok_or_else(|| {
                     bad(format!("\"{text}\": expected predecessor-K with K >= 1"))
                 })?;
+                if k as usize > n {
+                    return Err(bad(format!("\"{text}\" is beyond the platoon for every follower: it has {n} followers, so K <= {n}")));
+                }
+                if k as usize > i {
+                    return Ok(None);
+                }
                 i as i64 - k
             } else if let Some(j) = text.strip_prefix("vehicle-") {
                 j.parse().map_err(|_| {
@@ -417,7 +454,7 @@ fn sender(
     if j as usize >= i {
         return Err(bad(format!("\"{text}\" is vehicle {j}, which is not ahead of follower {i}: information flows backwards only")));
     }
-    Ok(j as usize)
+    Ok(Some(j as usize))
 }
 
 fn probability(
@@ -463,40 +500,68 @@ fn follower(
         ("custom", v.custom.as_ref().map(|s| s.span())),
     ] {
         if let Some(sp) = given {
-            return Err(src.error(Some(sp), at(name), format!("does not go with a preset: {} has its own plant (SUMO's first-order engine lag, `engine_lag`), spacing policy and compensation (hold)", preset.name())));
+            return Err(src.error(Some(sp), at(name), format!("does not go with a preset: {} has its own plant (SUMO's first-order engine lag, `engine_lag`), spacing policy and compensation ({})", preset.name(), if preset.is_plexe() { "hold, as Plexe's" } else { "per link: `compensation`" })));
         }
     }
     let engine_lag = optional_nonneg(src, &v.engine_lag, &at("engine_lag"), 0.5)?;
     let length = optional_nonneg(src, &v.length, &at("length"), DEFAULT_LENGTH)?;
     let min_gap = optional_nonneg(src, &v.min_gap, &at("min_gap"), DEFAULT_MIN_GAP)?;
-    let senders = preset.senders(i);
-    // `uses`: the preset's set, in the file's order (which orders `p`).
-    let roles: Vec<usize> = match &v.uses {
-        None => match (preset.has_links(), preset.hears_leader()) {
-            (false, _) => vec![],
-            (true, true) => vec![i - 1, 0],
-            (true, false) => vec![i - 1],
-        },
+    // `uses`, in the file's order (which orders `p` and `compensation`): a Plexe preset's
+    // set is its controller's; the linear controller's is free (default: the predecessor).
+    let roles: Vec<Option<usize>> = match &v.uses {
+        None if !preset.is_plexe() => vec![Some(i - 1)],
+        None => preset.senders(i).into_iter().map(Some).collect(),
         Some(list) => {
             let mut out = Vec::new();
             for name in list.get_ref() {
                 out.push(sender(src, name, &at("uses"), i, n)?);
             }
-            let mut want = senders.clone();
-            want.sort_unstable();
-            let mut got = out.clone();
-            got.sort_unstable();
-            got.dedup();
-            if got != want || (i > 1 && out.len() != want.len()) {
-                let hears = match (preset.has_links(), preset.hears_leader()) {
-                    (false, _) => "nothing over the air (radar only)",
-                    (true, true) => "its predecessor and the leader",
-                    (true, false) => "its predecessor",
-                };
-                return Err(src.error(span(list), at("uses"), format!("{} hears {hears}: uses = [{}] names other vehicles (follower {i} would hear {got:?}, the preset hears {want:?}); a preset's topology is its controller's", preset.name(), list.get_ref().iter().map(|s| format!("\"{}\"", s.get_ref())).collect::<Vec<_>>().join(", "))));
+            if preset.is_plexe() {
+                let mut want = preset.senders(i);
+                want.sort_unstable();
+                let mut got: Vec<usize> = out.iter().flatten().copied().collect();
+                got.sort_unstable();
+                got.dedup();
+                if got != want || (i > 1 && out.len() != want.len()) || out.contains(&None) {
+                    let hears = match (preset.has_links(), preset.hears_leader()) {
+                        (false, _) => "nothing over the air (radar only)",
+                        (true, true) => "its predecessor and the leader",
+                        (true, false) => "its predecessor",
+                    };
+                    return Err(src.error(span(list), at("uses"), format!("{} hears {hears}: uses = [{}] names other vehicles (follower {i} would hear {got:?}, the preset hears {want:?}); a Plexe preset's topology is its controller's (the `linear` preset hears any set)", preset.name(), list.get_ref().iter().map(|s| format!("\"{}\"", s.get_ref())).collect::<Vec<_>>().join(", "))));
+                }
+            } else if out.iter().all(Option::is_none) {
+                return Err(src.error(span(list), at("uses"), format!("follower {i} would hear no vehicle: the linear controller needs at least one ahead of it (add \"predecessor\" or \"leader\")")));
             }
             out
         }
+    };
+    // The links: one per distinct sender, in the order of first mention (the first
+    // follower's predecessor is the leader: one beacon, one link, the first entry's).
+    let mut senders: Vec<usize> = Vec::new();
+    let mut entry_of: Vec<usize> = Vec::new();
+    let order: Vec<usize> = if preset.is_plexe() {
+        preset.senders(i)
+    } else {
+        roles.iter().flatten().copied().collect()
+    };
+    for s in order {
+        if !senders.contains(&s) {
+            senders.push(s);
+            entry_of.push(
+                roles
+                    .iter()
+                    .position(|r| *r == Some(s))
+                    .expect("a sender of `uses`"),
+            );
+        }
+    }
+    let entries_text = if v.uses.is_some() {
+        "as given"
+    } else if preset.is_plexe() {
+        "the preset's: predecessor, leader"
+    } else {
+        "the default: predecessor"
     };
     let ps: Vec<f64> = match &v.p {
         None if senders.is_empty() => vec![],
@@ -513,17 +578,44 @@ fn follower(
             }
             NumOrList::Many(list) => {
                 if list.len() != roles.len() {
-                    return Err(src.error(span(sp), at("p"), format!("{} values for the {} entries of uses ({}): give one per entry, or one number for every link", list.len(), roles.len(), if v.uses.is_some() { "as given" } else { "the preset's: predecessor, leader" })));
+                    return Err(src.error(span(sp), at("p"), format!("{} values for the {} entries of uses ({entries_text}): give one per entry, or one number for every link", list.len(), roles.len())));
                 }
                 let mut out = Vec::with_capacity(senders.len());
-                for s in &senders {
-                    // The first follower's one link is its predecessor's entry.
-                    let k = roles.iter().position(|r| r == s).expect("checked against the preset");
-                    out.push(probability(src, sp, list[k], &at("p"))?);
+                for k in &entry_of {
+                    out.push(probability(src, sp, list[*k], &at("p"))?);
                 }
                 out
             }
         },
+    };
+    let comps: Vec<Compensation> = match &v.compensation {
+        None => vec![Compensation::Hold; senders.len()],
+        Some(c) if preset.is_plexe() => {
+            return Err(src.error(span(c), at("compensation"), format!("{} holds a lost beacon, as Plexe does; the compensation is chosen per link for the `linear` preset only", preset.name())))
+        }
+        Some(c) => {
+            let name = |x: &str| {
+                Compensation::from_name(x).ok_or_else(|| {
+                    src.error(span(c), at("compensation"), format!("unknown compensation \"{x}\"; expected one of {}", Compensation::NAMES.join(", ")))
+                })
+            };
+            match c.get_ref() {
+                StrOrList::One(x) => vec![name(x)?; senders.len()],
+                StrOrList::Many(list) => {
+                    if list.len() != roles.len() {
+                        return Err(src.error(span(c), at("compensation"), format!("{} values for the {} entries of uses ({entries_text}): give one per entry, or one name for every link", list.len(), roles.len())));
+                    }
+                    let mut out = Vec::with_capacity(senders.len());
+                    for x in list {
+                        name(x)?;
+                    }
+                    for k in &entry_of {
+                        out.push(name(&list[*k])?);
+                    }
+                    out
+                }
+            }
+        }
     };
     Ok(Follower {
         index: i,
@@ -535,7 +627,12 @@ fn follower(
         links: senders
             .into_iter()
             .zip(ps)
-            .map(|(sender, p)| LinkSpec { sender, p })
+            .zip(comps)
+            .map(|((sender, p), compensation)| LinkSpec {
+                sender,
+                p,
+                compensation,
+            })
             .collect(),
     })
 }
@@ -718,7 +815,10 @@ impl LookAheadScenario {
         let vehicles = self
             .followers
             .iter()
-            .map(|f| f.preset.vehicle(self.step_length, f.engine_lag, f.index))
+            .map(|f| {
+                f.preset
+                    .vehicle(self.step_length, f.engine_lag, f.index, &f.links)
+            })
             .collect();
         LookAheadPlatoon::new(plexe::SIGNALS, vehicles, self.p(), self.covariance())
             .expect("validated scenarios form valid platoons")

@@ -96,6 +96,9 @@ pub struct RawVehicle {
     pub uses: Option<Spanned<Vec<Spanned<String>>>>,
     /// Look-ahead presets: the engine's first-order lag `τ` [s].
     pub engine_lag: Option<Spanned<f64>>,
+    /// Look-ahead `linear` controller: what each link does with a lost beacon (`hold`,
+    /// `extrapolate`, `zero`), one for all or one per entry of `uses`.
+    pub compensation: Option<Spanned<StrOrList>>,
     pub length: Option<Spanned<f64>>,
     pub min_gap: Option<Spanned<f64>>,
     pub gain_schedule_window: Option<Spanned<i64>>,
@@ -244,6 +247,14 @@ pub struct RawIncluded {
 pub enum ListOrLists {
     One(Vec<f64>),
     Many(Vec<Vec<f64>>),
+}
+
+/// One name for every link, or a list with one per link.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum StrOrList {
+    One(String),
+    Many(Vec<String>),
 }
 
 /// One number for every link, or a list with one per link.

@@ -441,6 +441,9 @@ pub(crate) fn plexe_scene(
     followers: &[crate::Follower],
 ) -> Result<SumoScene, ScenarioError> {
     let (actuator, at) = actuator(src, raw, Actuator::Plexe)?;
+    if let Some(f) = followers.iter().find(|f| !f.preset.is_plexe()) {
+        return Err(src.error(at, "sumo.actuator", format!("SUMO's CC model has no `{}` controller (vehicles[{}].controller.preset), and the controller process does not command look-ahead loops yet: analyse, predict and simulate this file without [sumo]; co-simulating it is not built yet (docs/lookahead.md)", f.preset.name(), f.entry)));
+    }
     if actuator == Actuator::Speed {
         return Err(src.error(at, "sumo.actuator", "\"speed\" would have the controller command the followers' speeds, and a preset is SUMO's own CC model's to run: use \"plexe\" (the default for presets)"));
     }

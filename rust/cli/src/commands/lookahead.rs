@@ -44,9 +44,12 @@ fn groups(r: &platoon_experiment::lookahead::LookAheadReport) -> Vec<String> {
                     (0, 1) => "leader (its predecessor)".to_string(),
                     (0, _) => "leader".to_string(),
                     (s, i) if s + 1 == i => "predecessor".to_string(),
-                    (s, _) => format!("vehicle {s}"),
+                    (s, i) => format!("predecessor-{}", i - s),
                 };
-                format!("{from} p = {}", l.p)
+                match l.compensation {
+                    Some(c) => format!("{from} p = {} ({c})", l.p),
+                    None => format!("{from} p = {}", l.p),
+                }
             })
             .collect();
         let key = format!(
@@ -85,10 +88,15 @@ pub fn analyze(
     }
     writeln!(
         o,
-        "{} — {} follower{}, look-ahead (Plexe's presets), {} lossy link{}, {} channels",
+        "{} — {} follower{}, look-ahead ({}), {} lossy link{}, {} channels",
         r.name,
         r.followers,
         if r.followers == 1 { "" } else { "s" },
+        if s.followers.iter().all(|f| f.preset.is_plexe()) {
+            "Plexe's presets"
+        } else {
+            "presets"
+        },
         r.links,
         if r.links == 1 { "" } else { "s" },
         r.channels

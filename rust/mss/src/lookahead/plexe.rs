@@ -143,13 +143,13 @@ impl Default for Consensus {
 
 /// The plant and engine rows shared by every preset: the state starts `[y, v, a, u]`, and
 /// `e` is how a command `u(k)` enters them.
-struct Plant {
+pub(super) struct Plant {
     dt: f64,
     alpha: f64,
 }
 
 impl Plant {
-    fn new(dt: f64, tau: f64) -> Self {
+    pub(super) fn new(dt: f64, tau: f64) -> Self {
         Self {
             dt,
             alpha: dt / (tau + dt),
@@ -158,7 +158,7 @@ impl Plant {
 
     /// `x(k+1)`'s first four rows without the command: `[y + dt v + dt²(1−α) a, v + dt(1−α) a,
     /// (1−α) a, 0]`, into `a` (n × n).
-    fn homogeneous(&self, a: &mut DMatrix<f64>) {
+    pub(super) fn homogeneous(&self, a: &mut DMatrix<f64>) {
         let (dt, k) = (self.dt, 1.0 - self.alpha);
         a[(0, 0)] = 1.0;
         a[(0, 1)] = dt;
@@ -169,14 +169,14 @@ impl Plant {
     }
 
     /// How the command enters `[y, v, a, u]` at the next step.
-    fn e(&self) -> [f64; 4] {
+    pub(super) fn e(&self) -> [f64; 4] {
         let (dt, al) = (self.dt, self.alpha);
         [dt * dt * al, dt * al, al, 1.0]
     }
 }
 
 /// Adds `e ⊗ row` (the command's coefficients `row`) to rows 0..4 of `m`.
-fn command(m: &mut DMatrix<f64>, e: &[f64; 4], row: &[f64]) {
+pub(super) fn command(m: &mut DMatrix<f64>, e: &[f64; 4], row: &[f64]) {
     for (r, er) in e.iter().enumerate() {
         for (c, x) in row.iter().enumerate() {
             m[(r, c)] += er * x;
@@ -185,7 +185,7 @@ fn command(m: &mut DMatrix<f64>, e: &[f64; 4], row: &[f64]) {
 }
 
 /// The signals `[y, v, u]` of a state that starts `[y, v, a, u]`.
-fn signal_rows(n: usize) -> DMatrix<f64> {
+pub(super) fn signal_rows(n: usize) -> DMatrix<f64> {
     let mut s = DMatrix::zeros(SIGNALS, n);
     s[(0, 0)] = 1.0;
     s[(1, 1)] = 1.0;
@@ -195,7 +195,7 @@ fn signal_rows(n: usize) -> DMatrix<f64> {
 
 /// `ζ = y_{i−1} − y_i − h v_i` (`h = 0`: a constant spacing) as `(C_ζ, D_ζ)` for a state
 /// that starts `[y, v, …]`.
-fn spacing_error(n: usize, h: f64) -> (RowDVector<f64>, RowDVector<f64>) {
+pub(super) fn spacing_error(n: usize, h: f64) -> (RowDVector<f64>, RowDVector<f64>) {
     let mut c_zeta = RowDVector::zeros(n);
     c_zeta[0] = -1.0;
     c_zeta[1] = -h;

@@ -345,7 +345,7 @@ pub(super) fn lookahead_analysis(
 ) -> Result<()> {
     write!(
         html,
-        "<h2>Analysis</h2><p>Look-ahead platoon (Plexe's presets), {} lossy links, {} channels: ρ(M) = max ρ(α_i) = {}, \
+        "<h2>Analysis</h2><p>Look-ahead platoon, {} lossy links, {} channels: ρ(M) = max ρ(α_i) = {}, \
          the largest second-moment radius = {}; verdict <b>{}</b>.</p>",
         fmt(&analysis["links"]),
         fmt(&analysis["channels"]),
@@ -371,9 +371,15 @@ pub(super) fn lookahead_analysis(
             .cloned()
             .unwrap_or_default()
             .iter()
-            .map(|l| match l["sender"].as_u64() {
-                Some(0) => format!("leader: {}", fmt(&l["p"])),
-                _ => format!("{}: {}", fmt(&l["sender"]), fmt(&l["p"])),
+            .map(|l| {
+                let at = match l["sender"].as_u64() {
+                    Some(0) => format!("leader: {}", fmt(&l["p"])),
+                    _ => format!("{}: {}", fmt(&l["sender"]), fmt(&l["p"])),
+                };
+                match l["compensation"].as_str() {
+                    Some(c) => format!("{at} ({c})"),
+                    None => at,
+                }
             })
             .collect();
         write!(
