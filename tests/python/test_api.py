@@ -75,15 +75,102 @@ def test_bad_input_raises_with_the_field_and_the_clis_text(tmp_path):
     assert isinstance(err.value, ValueError)
 
 
-def test_a_preset_file_is_refused_by_name():
-    """Plexe's presets are read by the CLI's analyze, predict, simulate and sweep, so far: the API
-    refuses them as bad input, naming the field and what reads the file."""
-    path = ROOT / "sumo_scenarios" / "plexe" / "cacc.toml"
-    with pytest.raises(platoon.ScenarioError) as err:
-        platoon.Scenario.load(str(path))
-    assert "vehicles[0].controller.preset" in str(err.value)
-    assert "platoon analyze" in str(err.value)
-    assert cli("analyze", str(path)).returncode == 0
+PRESETS = sorted((ROOT / "sumo_scenarios" / "plexe").glob("*.toml")) + sorted(
+    (ROOT / "sumo_scenarios" / "lookahead").glob("*.toml")
+)
+
+
+@pytest.mark.parametrize("path", PRESETS, ids=lambda p: p.stem)
+def test_a_preset_file_analyzes_as_analyze_json(path):
+    """Look-ahead presets (Plexe's five, the linear controller's three topologies) through the
+    API: the same object as `platoon analyze --json`, its second-moment radius as
+    `rho_variance`."""
+    s = platoon.Scenario.load(str(path))
+    assert s.kind == "look-ahead" and s.followers == 7
+    got = platoon.analyze(s)
+    out = cli("analyze", str(path), "--json")
+    assert out.returncode == 0, out.stderr
+    want = json.loads(out.stdout)
+    assert got.to_dict() == want
+    assert got.verdict == "mss" and got.mss is True
+    assert got.rho_mean == want["rho_mean"] and got.rho_variance == want["rho_second_moment"]
+
+
+@pytest.mark.parametrize("stem", ["plexe/cacc", "lookahead/linear-two-predecessors"])
+def test_a_preset_file_predicts_as_prediction_csv(stem, tmp_path):
+    path = ROOT / "sumo_scenarios" / f"{stem}.toml"
+    p = platoon.predict(platoon.Scenario.load(str(path)))
+    out = cli("predict", str(path), "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    csv = np.loadtxt(tmp_path / "prediction.csv", delimiter=",", skiprows=1)
+    steps, n = p.mean.shape
+    assert (steps, n) == (601, 7) and csv.shape == (steps * n, 4)
+    assert np.array_equal(csv[:, 2].reshape(steps, n), p.mean)
+    assert np.array_equal(csv[:, 3].reshape(steps, n), p.variance)
+    assert p.variance.max() > 1e-3
+    assert p.leader.shape == (steps,)
+
+
+def test_a_preset_file_simulates_as_platoon_simulate(tmp_path):
+    """The same seed gives the CLI's stats.csv and summary.json for a look-ahead file, bit for bit."""
+    path = ROOT / "sumo_scenarios" / "lookahead" / "linear-predecessor-leader.toml"
+    sim = platoon.simulate(platoon.Scenario.load(str(path)), 200, seed=3, keep=1, progress=False)
+    out = cli(
+        "simulate",
+        str(path),
+        "--runs",
+        "200",
+        "--seed",
+        "3",
+        "--keep-trajectories",
+        "1",
+        "--out",
+        str(tmp_path),
+    )
+    assert out.returncode == 0, out.stderr
+    csv = np.genfromtxt(tmp_path / "stats.csv", delimiter=",", skip_header=1)
+    assert np.array_equal(sim.to_pandas().to_numpy(), csv, equal_nan=True)
+    want = json.loads((tmp_path / "summary.json").read_text())
+    assert sim.summary == want
+    assert sim.conclusion == want["conclusion"] == "prediction confirmed"
+    traj = np.genfromtxt(tmp_path / "trajectories.csv", delimiter=",", skip_header=1)
+    cols = ["run", "step", "vehicle", "position", "zeta", "theta", "command"]
+    got = np.column_stack([sim.trajectories[c].astype(float) for c in cols])
+    assert got.shape == traj.shape and got.shape[0] > 0
+    assert np.array_equal(got, traj, equal_nan=True)
+
+
+def test_a_preset_file_sweeps_and_takes_with_(tmp_path):
+    """`sweep` over a preset's gain and a link's rate equals `platoon sweep`'s CSV; `with_`
+    sets a preset's paths as the sweep does; runs at every point are refused, naming `runs`."""
+    import pandas as pd
+
+    path = ROOT / "sumo_scenarios" / "lookahead" / "linear-predecessor.toml"
+    out = cli(
+        "sweep",
+        str(path),
+        "--set",
+        "vehicles.1.controller.kp=0.1:2.5:5",
+        "--set",
+        "vehicles.1.p=0.2:1:3",
+        "--out",
+        str(tmp_path),
+    )
+    assert out.returncode == 0, out.stderr
+    want = pd.read_csv(tmp_path / "sweep.csv", keep_default_na=False, na_values=[""])
+    s = platoon.Scenario.load(str(path))
+    kp = sorted(set(want["vehicles.1.controller.kp"]))
+    p = sorted(set(want["vehicles.1.p"]))
+    got = platoon.sweep(s, {"vehicles.1.controller.kp": kp, "vehicles.1.p": p}, progress=False)
+    table = got.to_pandas()
+    assert np.array_equal(table["rho_mean"].to_numpy(float), want["rho_mean"].to_numpy(float))
+    assert list(table["mss"]) == list(want["mss"])
+    # Not vacuous: the gain crosses the MSS boundary.
+    assert {"holds", "fails"} <= set(want["mss"])
+    one = platoon.analyze(s.with_(**{"vehicles.1.controller.kp": kp[-1], "vehicles.1.p": p[0]}))
+    assert one.rho_mean == table["rho_mean"].to_numpy(float)[len(p) * (len(kp) - 1)]
+    with pytest.raises(platoon.ScenarioError, match="runs"):
+        platoon.sweep(s, {"vehicles.1.p": [0.5]}, runs=10, progress=False)
 
 
 def test_with_sets_the_paths_of_set():

@@ -50,21 +50,39 @@ impl Analysis {
 /// z = 1, the stationary values within the default budget, string stability.
 #[pyfunction]
 pub fn analyze(py: Python<'_>, scenario: &PyScenario) -> PyResult<Analysis> {
-    let s = scenario.drawn("analyse")?.clone();
-    let json = py
-        .detach(move || {
-            let (rep, _, _) = platoon_experiment::analysis::report(&s);
-            serde_json::to_value(&rep).map(|v| {
-                (
-                    v["verdict"].as_str().unwrap_or_default().to_string(),
-                    v["mss"].as_bool(),
-                    v["rho_mean"].as_f64(),
-                    v["rho_variance"].as_f64(),
-                    serde_json::to_string_pretty(&v).unwrap_or_default(),
-                )
+    let fields = |v: serde_json::Value, verdict: String, rho_variance: &str| {
+        (
+            verdict,
+            v["mss"].as_bool(),
+            v["rho_mean"].as_f64(),
+            v[rho_variance].as_f64(),
+            serde_json::to_string_pretty(&v).unwrap_or_default(),
+        )
+    };
+    let json = match scenario.lookahead() {
+        // A look-ahead platoon: `analyze --json`'s look-ahead report; its second-moment
+        // radius is `rho_variance`.
+        Some(la) => {
+            let la = la.clone();
+            py.detach(move || {
+                use platoon_experiment::lookahead::{report, verdict};
+                let rep = report(&la, &platoon_experiment::analysis::DEFAULT_STATIONARY);
+                let word = verdict(rep.mss).to_string();
+                serde_json::to_value(&rep).map(|v| fields(v, word, "rho_second_moment"))
             })
-        })
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        }
+        None => {
+            let s = scenario.drawn("analyse")?.clone();
+            py.detach(move || {
+                let (rep, _, _) = platoon_experiment::analysis::report(&s);
+                serde_json::to_value(&rep).map(|v| {
+                    let word = v["verdict"].as_str().unwrap_or_default().to_string();
+                    fields(v, word, "rho_variance")
+                })
+            })
+        }
+    }
+    .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let (verdict, mss, rho_mean, rho_variance, json) = json;
     Ok(Analysis {
         json,
@@ -108,6 +126,9 @@ impl Prediction {
 #[pyfunction]
 #[pyo3(signature = (scenario, progress = true))]
 pub fn predict(py: Python<'_>, scenario: &PyScenario, progress: bool) -> PyResult<Prediction> {
+    if let Some(la) = scenario.lookahead() {
+        return predict_lookahead(py, la);
+    }
     let s = scenario.drawn("predict from")?.clone();
     let total = s.steps as u64 + 1;
     let out = crate::progress::run(
@@ -157,7 +178,51 @@ pub fn predict(py: Python<'_>, scenario: &PyScenario, progress: bool) -> PyResul
         mean: shape(mean)?.into_pyarray(py).unbind(),
         variance: shape(var)?.into_pyarray(py).unbind(),
         leader: leader.into_pyarray(py).unbind(),
-        step_length: scenario.inner.step_length,
+        step_length: scenario.paper("predict from")?.step_length,
+        stopped_at,
+    })
+}
+
+/// [`predict`] of a look-ahead platoon: Lemma 2 of its spacing errors from its start, for
+/// the followers that fit the budgets, as `platoon predict` writes them.
+fn predict_lookahead(
+    py: Python<'_>,
+    s: &platoon_scenario::LookAheadScenario,
+) -> PyResult<Prediction> {
+    use platoon_experiment::budget::{memory_budget, time_budget};
+    use platoon_experiment::lookahead::{predict, prediction_prefix};
+    let s = s.clone();
+    let out = py.detach(move || -> Result<_, String> {
+        let bytes = memory_budget().map_err(|e| e.to_string())?;
+        let seconds = time_budget().map_err(|e| e.to_string())?;
+        let steps = s.steps + 1;
+        let prefix = prediction_prefix(&s.platoon(), bytes, seconds, steps);
+        if prefix.vehicles == 0 {
+            return Err(format!(
+                "{}: `steps`: the prediction of even the first vehicle does not fit the budgets: give fewer steps",
+                s.path.display()
+            ));
+        }
+        let rows = predict(&s, prefix.vehicles);
+        let n = prefix.vehicles;
+        let mean: Vec<f64> = rows.iter().flat_map(|r| r.iter().map(|p| p.0)).collect();
+        let var: Vec<f64> = rows.iter().flat_map(|r| r.iter().map(|p| p.1)).collect();
+        let leader: Vec<f64> = s.leader_signals().iter().map(|x| x[0]).collect();
+        let stopped = (!prefix.complete()).then(|| prefix.sentence());
+        Ok((mean, var, rows.len(), n, leader, stopped, s.step_length))
+    });
+    let (mean, var, rows, n, leader, stopped_at, step_length) =
+        out.map_err(PyValueError::new_err)?;
+    let shape = |v: Vec<f64>| {
+        Array2::from_shape_vec((rows, n), v).map_err(|e| PyValueError::new_err(e.to_string()))
+    };
+    Ok(Prediction {
+        mean: shape(mean)?.into_pyarray(py).unbind(),
+        variance: shape(var)?.into_pyarray(py).unbind(),
+        leader: numpy::ndarray::Array1::from(leader)
+            .into_pyarray(py)
+            .unbind(),
+        step_length,
         stopped_at,
     })
 }
@@ -167,7 +232,10 @@ pub fn predict(py: Python<'_>, scenario: &PyScenario, progress: bool) -> PyResul
 /// (`tools/bench_python_api.py`).
 #[pyfunction]
 pub fn _report_seconds(py: Python<'_>, scenario: &PyScenario, reps: usize) -> f64 {
-    let s = scenario.inner.clone();
+    let Ok(s) = scenario.paper("time") else {
+        return f64::NAN;
+    };
+    let s = s.clone();
     py.detach(move || {
         let mut t: Vec<f64> = (0..reps.max(1))
             .map(|_| {

@@ -148,8 +148,8 @@ impl Recording {
     /// The recorded scenario, read against the recorded file's folder (its network must be
     /// where it was, as for `platoon report --from-recording`).
     fn scenario(&self) -> PyResult<crate::PyScenario> {
-        platoon_scenario::Scenario::parse(&self.scenario_text, &self.scenario_file)
-            .map(|inner| crate::PyScenario { inner })
+        platoon_scenario::Document::parse(&self.scenario_text, &self.scenario_file)
+            .map(|doc| crate::PyScenario { doc })
             .map_err(crate::scenario_error)
     }
 

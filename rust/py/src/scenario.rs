@@ -2,25 +2,53 @@
 //! paths of `--set`.
 
 use crate::scenario_error;
+use platoon_scenario::overrides::Overrides;
+use platoon_scenario::Document;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 
 /// A validated scenario (`Scenario.load(path)`, `Scenario.from_toml(text)`,
-/// `Scenario.from_dict(d)`).
+/// `Scenario.from_dict(d)`): the paper's predecessor-following loops, or look-ahead presets
+/// (Plexe's, or the linear controller on any topology).
 #[pyclass(name = "Scenario", module = "platoon", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
-    pub(crate) inner: platoon_scenario::Scenario,
+    pub(crate) doc: Document,
 }
 
 impl PyScenario {
-    /// The scenario, for a call that analyses or draws its chain (`verb`); a `ValueError`
-    /// where its losses come from ns-3 or a trace (no chain before a fit).
+    fn of(doc: Document) -> Self {
+        Self { doc }
+    }
+
+    /// The look-ahead scenario, if it is one.
+    pub(crate) fn lookahead(&self) -> Option<&platoon_scenario::LookAheadScenario> {
+        match &self.doc {
+            Document::LookAhead(s) => Some(s),
+            Document::Paper(_) => None,
+        }
+    }
+
+    /// The paper's scenario, for a call (`verb`) that look-ahead presets do not have in the
+    /// API yet: a `ScenarioError` naming the field that makes it one.
+    pub(crate) fn paper(&self, verb: &str) -> PyResult<&platoon_scenario::Scenario> {
+        match &self.doc {
+            Document::Paper(s) => Ok(s),
+            Document::LookAhead(s) => Err(scenario_error(format!(
+                "{}: field `vehicles[0].controller.preset`: {verb} look-ahead presets is not in the Python API yet (analyze, predict, simulate and sweep without runs are)",
+                s.path.display()
+            ))),
+        }
+    }
+
+    /// The paper's scenario, for a call that analyses or draws its chain (`verb`); a
+    /// `ValueError` where its losses come from ns-3 or a trace (no chain before a fit).
     pub(crate) fn drawn(&self, verb: &str) -> PyResult<&platoon_scenario::Scenario> {
-        match self.inner.no_chain_to(verb) {
+        let s = self.paper(verb)?;
+        match s.no_chain_to(verb) {
             Some(why) => Err(pyo3::exceptions::PyValueError::new_err(why)),
-            None => Ok(&self.inner),
+            None => Ok(s),
         }
     }
 }
@@ -30,9 +58,7 @@ impl PyScenario {
     /// Reads and validates a scenario file.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        platoon_scenario::Scenario::load(&path)
-            .map(|inner| Self { inner })
-            .map_err(scenario_error)
+        Document::load(&path).map(Self::of).map_err(scenario_error)
     }
 
     /// Validates scenario text. `path` names it in errors and anchors its relative paths
@@ -41,8 +67,8 @@ impl PyScenario {
     #[pyo3(signature = (text, path = None))]
     fn from_toml(text: &str, path: Option<PathBuf>) -> PyResult<Self> {
         let path = path.unwrap_or_else(|| PathBuf::from("<string>"));
-        platoon_scenario::Scenario::parse(text, &path)
-            .map(|inner| Self { inner })
+        Document::parse(text, &path)
+            .map(Self::of)
             .map_err(scenario_error)
     }
 
@@ -55,8 +81,8 @@ impl PyScenario {
         let table = to_table(d, "")?;
         let text = toml::to_string(&table).map_err(|e| scenario_error(format!("<dict>: {e}")))?;
         let path = path.unwrap_or_else(|| PathBuf::from("<dict>"));
-        platoon_scenario::Scenario::parse(&text, &path)
-            .map(|inner| Self { inner })
+        Document::parse(&text, &path)
+            .map(Self::of)
             .map_err(scenario_error)
     }
 
@@ -75,47 +101,86 @@ impl PyScenario {
                 sets.push((key.replace("__", "."), value));
             }
         }
-        let o = platoon_scenario::overrides::Overrides::of(&self.inner).map_err(scenario_error)?;
         let refs: Vec<(&str, f64)> = sets.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        o.apply(&refs)
-            .map(|inner| Self { inner })
-            .map_err(scenario_error)
+        match &self.doc {
+            Document::Paper(s) => {
+                let o = Overrides::of(s).map_err(scenario_error)?;
+                o.apply(&refs)
+                    .map(|s| Self::of(Document::Paper(Box::new(s))))
+                    .map_err(scenario_error)
+            }
+            Document::LookAhead(s) => {
+                let o = Overrides::of_source(&s.source, &s.path).map_err(scenario_error)?;
+                o.apply_lookahead(&refs)
+                    .map(|s| Self::of(Document::LookAhead(Box::new(s))))
+                    .map_err(scenario_error)
+            }
+        }
     }
 
     #[getter]
     fn name(&self) -> String {
-        self.inner.name.clone()
+        match &self.doc {
+            Document::Paper(s) => s.name.clone(),
+            Document::LookAhead(s) => s.name.clone(),
+        }
     }
 
     #[getter]
     fn steps(&self) -> usize {
-        self.inner.steps
+        match &self.doc {
+            Document::Paper(s) => s.steps,
+            Document::LookAhead(s) => s.steps,
+        }
     }
 
     #[getter]
     fn step_length(&self) -> f64 {
-        self.inner.step_length
+        match &self.doc {
+            Document::Paper(s) => s.step_length,
+            Document::LookAhead(s) => s.step_length,
+        }
     }
 
     /// The number of followers.
     #[getter]
     fn followers(&self) -> usize {
-        self.inner.vehicles.len()
+        match &self.doc {
+            Document::Paper(s) => s.vehicles.len(),
+            Document::LookAhead(s) => s.followers.len(),
+        }
+    }
+
+    /// `"paper"` (predecessor-following loops, the paper's model) or `"look-ahead"` (presets).
+    #[getter]
+    fn kind(&self) -> &'static str {
+        match &self.doc {
+            Document::Paper(_) => "paper",
+            Document::LookAhead(_) => "look-ahead",
+        }
     }
 
     /// The file the scenario was read from (or the `path` it was given).
     #[getter]
     fn path(&self) -> PathBuf {
-        self.inner.path.clone()
+        match &self.doc {
+            Document::Paper(s) => s.path.clone(),
+            Document::LookAhead(s) => s.path.clone(),
+        }
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "Scenario({:?}: {} followers, {} steps of {} s)",
-            self.inner.name,
-            self.inner.vehicles.len(),
-            self.inner.steps,
-            self.inner.step_length
+            "Scenario({:?}: {} followers{}, {} steps of {} s)",
+            self.name(),
+            self.followers(),
+            if self.lookahead().is_some() {
+                ", look-ahead"
+            } else {
+                ""
+            },
+            self.steps(),
+            self.step_length()
         )
     }
 }

@@ -87,51 +87,43 @@ pub fn simulate(
             "alpha = {alpha}: expected a false-rejection rate strictly between 0 and 1, e.g. 0.05"
         )));
     }
-    let s = scenario.drawn("simulate")?.with_seed(seed);
     let keep = keep.min(runs);
-    platoon_experiment::check_runs(&s, runs).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    platoon_experiment::check_memory(&s, runs, keep, false)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let (cols, rows, trajectories, summary_json, conclusion) =
-        crate::progress::run(py, progress, runs as u64, "run", move |done| {
-            let o = platoon_experiment::simulate_and_compare(&s, runs, keep, alpha, &|n| {
-                done.set(n as u64)
-            });
-            let summary = platoon_experiment::Summary::of(&s, &o, vec![]);
-            let c = &o.cmp;
-            let mut cols: [Vec<f64>; 8] = Default::default();
-            for k in 0..c.steps {
-                for i in 0..c.vehicles {
-                    let p = c.at(k, i);
-                    let data = |x: f64| if p.has_data { x } else { f64::NAN };
-                    let row = [
-                        p.predicted_mean,
-                        p.predicted_variance,
-                        data(p.simulated_mean),
-                        data(p.simulated_variance),
-                        data(p.mean_ci.lo),
-                        data(p.mean_ci.hi),
-                        data(p.variance_ci.lo),
-                        data(p.variance_ci.hi),
-                    ];
-                    for (col, x) in cols.iter_mut().zip(row) {
-                        col.push(x);
-                    }
-                }
-            }
-            let mut t = o.sim.trajectories.clone();
-            t.sort_by_key(|r| (r.run, r.step, r.vehicle));
-            serde_json::to_string(&summary).map(|j| {
-                (
-                    cols,
-                    (c.steps, c.vehicles),
-                    t,
-                    j,
-                    summary.conclusion.to_string(),
+    let bad = |e: &dyn std::fmt::Display| PyValueError::new_err(e.to_string());
+    let (cols, rows, trajectories, summary_json, conclusion) = match scenario.lookahead() {
+        // Look-ahead presets: the runs of their loops beside Lemma 2, as `platoon simulate`.
+        Some(la) => {
+            let s = la.with_seed(seed);
+            let prefix =
+                platoon_experiment::lookahead::check_runs(&s, runs, keep).map_err(|e| bad(&e))?;
+            crate::progress::run(py, progress, runs as u64, "run", move |done| {
+                let o = platoon_experiment::lookahead::simulate_and_compare(
+                    &s,
+                    prefix,
+                    runs,
+                    keep,
+                    alpha,
+                    &|n| done.set(n as u64),
+                );
+                gathered(&o.cmp, &o.sim, &o.summary(&s))
+            })?
+        }
+        None => {
+            let s = scenario.drawn("simulate")?.with_seed(seed);
+            platoon_experiment::check_runs(&s, runs).map_err(|e| bad(&e))?;
+            platoon_experiment::check_memory(&s, runs, keep, false).map_err(|e| bad(&e))?;
+            crate::progress::run(py, progress, runs as u64, "run", move |done| {
+                let o = platoon_experiment::simulate_and_compare(&s, runs, keep, alpha, &|n| {
+                    done.set(n as u64)
+                });
+                gathered(
+                    &o.cmp,
+                    &o.sim,
+                    &platoon_experiment::Summary::of(&s, &o, vec![]),
                 )
-            })
-        })?
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            })?
+        }
+    }
+    .map_err(|e| bad(&e))?;
     let [pm, pv, sm, sv, ml, mh, vl, vh] = cols;
     let arr = |v: Vec<f64>| -> PyResult<Py<PyArray2<f64>>> {
         Ok(Array2::from_shape_vec(rows, v)
@@ -162,5 +154,56 @@ pub fn simulate(
         trajectories: d.unbind(),
         summary_json,
         conclusion,
+    })
+}
+
+/// What [`simulate`] returns, from the comparison, the runs and the summary: the eight columns
+/// (step-major), their shape, the kept rows sorted as the CSV, `summary.json` and the
+/// conclusion.
+#[allow(clippy::type_complexity)]
+fn gathered(
+    c: &platoon_sim::compare::Comparison,
+    sim: &platoon_sim::SimResult,
+    summary: &platoon_experiment::Summary,
+) -> Result<
+    (
+        [Vec<f64>; 8],
+        (usize, usize),
+        Vec<platoon_sim::TrajectoryRow>,
+        String,
+        String,
+    ),
+    serde_json::Error,
+> {
+    let mut cols: [Vec<f64>; 8] = Default::default();
+    for k in 0..c.steps {
+        for i in 0..c.vehicles {
+            let p = c.at(k, i);
+            let data = |x: f64| if p.has_data { x } else { f64::NAN };
+            let row = [
+                p.predicted_mean,
+                p.predicted_variance,
+                data(p.simulated_mean),
+                data(p.simulated_variance),
+                data(p.mean_ci.lo),
+                data(p.mean_ci.hi),
+                data(p.variance_ci.lo),
+                data(p.variance_ci.hi),
+            ];
+            for (col, x) in cols.iter_mut().zip(row) {
+                col.push(x);
+            }
+        }
+    }
+    let mut t = sim.trajectories.clone();
+    t.sort_by_key(|r| (r.run, r.step, r.vehicle));
+    serde_json::to_string(summary).map(|j| {
+        (
+            cols,
+            (c.steps, c.vehicles),
+            t,
+            j,
+            summary.conclusion.to_string(),
+        )
     })
 }

@@ -113,31 +113,44 @@ pub fn sweep(
             values,
         });
     }
-    let base = platoon_scenario::overrides::Overrides::of(scenario.drawn("sweep")?)
-        .map_err(scenario_error)?;
+    // A look-ahead file is swept by its analysis only, as `platoon sweep` does.
+    if let (Some(la), Some(_)) = (scenario.lookahead(), runs) {
+        return Err(scenario_error(format!("{}: `runs`: a look-ahead platoon (presets) is swept by its analysis only, so far; `platoon.simulate` runs a preset file at one point", la.path.display())));
+    }
+    let base = match scenario.lookahead() {
+        Some(la) => platoon_scenario::overrides::Overrides::of_source(&la.source, &la.path),
+        None => platoon_scenario::overrides::Overrides::of(scenario.drawn("sweep")?),
+    }
+    .map_err(scenario_error)?;
     let grid = Grid::from_axes(&base, list).map_err(|e| scenario_error(e.0))?;
     let total = grid.total as u64;
-    let points = crate::progress::run(py, progress, total, "point", |done| {
-        grid.analyze(&base, false, &|| done.tick())
+    let lookahead = scenario.lookahead().is_some();
+    let (points, paper) = crate::progress::run(py, progress, total, "point", |done| {
+        if lookahead {
+            grid.analyze_lookahead(&base, false, &|| done.tick())
+                .map(|p| (p.into_iter().map(|(_, p)| p).collect::<Vec<_>>(), None))
+        } else {
+            grid.analyze(&base, false, &|| done.tick()).map(|p| {
+                let points = p.iter().map(|(_, p)| p.clone()).collect::<Vec<_>>();
+                (points, Some(p))
+            })
+        }
     })?
     .map_err(|e| scenario_error(e.0))?;
-    let checks = match runs {
-        Some(runs) => Some(check_every_point(
-            py, &grid, &points, runs, alpha, progress,
-        )?),
-        None => None,
+    let checks = match (runs, &paper) {
+        (Some(runs), Some(paper)) => {
+            Some(check_every_point(py, &grid, paper, runs, alpha, progress)?)
+        }
+        _ => None,
     };
     let shape: Vec<usize> = grid.axes.iter().map(|a| a.values.len()).collect();
     let np = py.import("numpy")?;
     let columns = PyDict::new(py);
     let num = |f: fn(&platoon_experiment::sweep::Point) -> Option<f64>| -> Vec<f64> {
-        points
-            .iter()
-            .map(|(_, p)| f(p).unwrap_or(f64::NAN))
-            .collect()
+        points.iter().map(|p| f(p).unwrap_or(f64::NAN)).collect()
     };
     let word = |f: fn(&platoon_experiment::sweep::Point) -> &'static str| -> Vec<&'static str> {
-        points.iter().map(|(_, p)| f(p)).collect()
+        points.iter().map(f).collect()
     };
     let put = |name: &str, a: Bound<'_, PyAny>| -> PyResult<()> {
         columns.set_item(name, a.call_method1("reshape", (shape.clone(),))?)
