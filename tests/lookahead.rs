@@ -277,32 +277,78 @@ fn the_cacc_region_is_the_whole_square() {
 #[test]
 fn commands_without_presets_refuse_them_by_name() {
     let (path, _) = scenario("cacc");
-    for args in [
-        vec![
-            "sweep",
-            path.as_str(),
-            "--set",
-            "vehicles.1.p.1=0.5:1:2",
-            "--runs",
-            "10",
-        ],
-        vec!["bench", "--scenario", path.as_str(), "--quick"],
-    ] {
-        let dir = scratch(&format!("lookahead-refused-{}", args[0]));
-        let mut full = args.clone();
-        full.extend(["--out", dir.to_str().unwrap()]);
-        let out = platoon(&full);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(
-            err.contains("vehicles[0].controller.preset") || err.contains("`--runs`"),
-            "{args:?}: {err}"
-        );
-        assert!(err.contains("platoon analyze"), "{args:?}: {err}");
-        let left: Vec<_> =
-            std::fs::read_dir(&dir).map_or(vec![], |d| d.map(|e| e.unwrap().file_name()).collect());
-        assert!(left.is_empty(), "{args:?} wrote {left:?}");
+    let args = ["bench", "--scenario", path.as_str(), "--quick"];
+    let dir = scratch("lookahead-refused-bench");
+    let mut full = args.to_vec();
+    full.extend(["--out", dir.to_str().unwrap()]);
+    let out = platoon(&full);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(
+        err.contains("vehicles[0].controller.preset"),
+        "{args:?}: {err}"
+    );
+    assert!(err.contains("platoon analyze"), "{args:?}: {err}");
+    let left: Vec<_> =
+        std::fs::read_dir(&dir).map_or(vec![], |d| d.map(|e| e.unwrap().file_name()).collect());
+    assert!(left.is_empty(), "{args:?} wrote {left:?}");
+}
+
+/// `sweep --runs` on a preset file: every grid point is run as `simulate` runs the file, so the
+/// point at the file's own values has `simulate`'s `summary.json` and `stats.csv`, byte for
+/// byte, and the sweep's CSV carries its coverage and conclusion.
+#[test]
+fn sweep_runs_presets_as_simulate_does() {
+    let (path, _) = scenario("cacc");
+    let dir = scratch("lookahead-sweep-runs");
+    let out = platoon(&[
+        "sweep",
+        &path,
+        "--set",
+        "vehicles.1.p.1=0.5:0.9:2",
+        "--runs",
+        "100",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sim = scratch("lookahead-sweep-runs-simulate");
+    let out = platoon(&[
+        "simulate",
+        &path,
+        "--runs",
+        "100",
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for file in ["summary.json", "stats.csv"] {
+        let a = std::fs::read(dir.join("points/00001").join(file)).unwrap();
+        let b = std::fs::read(sim.join(file)).unwrap();
+        assert!(a == b, "{file} differs");
     }
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sim.join("summary.json")).unwrap()).unwrap();
+    let last = csv.lines().nth(2).unwrap();
+    assert!(last.contains("points/00001"), "{last}");
+    assert!(
+        last.contains(summary["conclusion"].as_str().unwrap()),
+        "{last} against {}",
+        summary["conclusion"]
+    );
+    // The other point, at p = 0.5 on the predecessor links, was run too.
+    assert!(dir.join("points/00000/summary.json").exists());
 }
 
 /// `simulate` on a preset file: the same files as for the paper's loops, its predicted columns

@@ -142,7 +142,7 @@ def test_a_preset_file_simulates_as_platoon_simulate(tmp_path):
 
 def test_a_preset_file_sweeps_and_takes_with_(tmp_path):
     """`sweep` over a preset's gain and a link's rate equals `platoon sweep`'s CSV; `with_`
-    sets a preset's paths as the sweep does; runs at every point are refused, naming `runs`."""
+    sets a preset's paths as the sweep does; with runs, `platoon sweep --runs`'s checks."""
     import pandas as pd
 
     path = ROOT / "sumo_scenarios" / "lookahead" / "linear-predecessor.toml"
@@ -169,8 +169,17 @@ def test_a_preset_file_sweeps_and_takes_with_(tmp_path):
     assert {"holds", "fails"} <= set(want["mss"])
     one = platoon.analyze(s.with_(**{"vehicles.1.controller.kp": kp[-1], "vehicles.1.p": p[0]}))
     assert one.rho_mean == table["rho_mean"].to_numpy(float)[len(p) * (len(kp) - 1)]
-    with pytest.raises(platoon.ScenarioError, match="runs"):
-        platoon.sweep(s, {"vehicles.1.p": [0.5]}, runs=10, progress=False)
+    # With runs: every point's check equals `platoon sweep --runs`'s, word for word.
+    runs_dir = tmp_path / "runs"
+    out = cli("sweep", str(path), "--set", "vehicles.1.p=0.4:0.9:2", "--runs", "200", "--out", str(runs_dir))
+    assert out.returncode == 0, out.stderr
+    want = pd.read_csv(runs_dir / "sweep.csv", keep_default_na=False, na_values=[""])
+    got = platoon.sweep(s, {"vehicles.1.p": sorted(set(want["vehicles.1.p"]))}, runs=200, progress=False)
+    table = got.to_pandas()
+    for col in ["mean_coverage", "variance_coverage"]:
+        assert np.array_equal(table[col].to_numpy(float), want[col].to_numpy(float)), col
+    assert list(table["conclusion"]) == list(want["conclusion"])
+    assert (runs_dir / "points" / "00001" / "summary.json").exists()
 
 
 def test_with_sets_the_paths_of_set():

@@ -113,10 +113,6 @@ pub fn sweep(
             values,
         });
     }
-    // A look-ahead file is swept by its analysis only, as `platoon sweep` does.
-    if let (Some(la), Some(_)) = (scenario.lookahead(), runs) {
-        return Err(scenario_error(format!("{}: `runs`: a look-ahead platoon (presets) is swept by its analysis only, so far; `platoon.simulate` runs a preset file at one point", la.path.display())));
-    }
     let base = match scenario.lookahead() {
         Some(la) => platoon_scenario::overrides::Overrides::of_source(&la.source, &la.path),
         None => platoon_scenario::overrides::Overrides::of(scenario.drawn("sweep")?),
@@ -125,23 +121,26 @@ pub fn sweep(
     let grid = Grid::from_axes(&base, list).map_err(|e| scenario_error(e.0))?;
     let total = grid.total as u64;
     let lookahead = scenario.lookahead().is_some();
-    let (points, paper) = crate::progress::run(py, progress, total, "point", |done| {
+    let (points, scenarios) = crate::progress::run(py, progress, total, "point", |done| {
         if lookahead {
             grid.analyze_lookahead(&base, false, &|| done.tick())
-                .map(|p| (p.into_iter().map(|(_, p)| p).collect::<Vec<_>>(), None))
+                .map(|p| {
+                    let (s, p): (Vec<_>, Vec<_>) = p.into_iter().unzip();
+                    (p, Points::LookAhead(s))
+                })
         } else {
             grid.analyze(&base, false, &|| done.tick()).map(|p| {
-                let points = p.iter().map(|(_, p)| p.clone()).collect::<Vec<_>>();
-                (points, Some(p))
+                let (s, p): (Vec<_>, Vec<_>) = p.into_iter().unzip();
+                (p, Points::Paper(s))
             })
         }
     })?
     .map_err(|e| scenario_error(e.0))?;
-    let checks = match (runs, &paper) {
-        (Some(runs), Some(paper)) => {
-            Some(check_every_point(py, &grid, paper, runs, alpha, progress)?)
-        }
-        _ => None,
+    let checks = match runs {
+        Some(runs) => Some(check_every_point(
+            py, &grid, &points, &scenarios, runs, alpha, progress,
+        )?),
+        None => None,
     };
     let shape: Vec<usize> = grid.axes.iter().map(|a| a.values.len()).collect();
     let np = py.import("numpy")?;
@@ -213,10 +212,8 @@ pub fn sweep(
 fn check_every_point(
     py: Python<'_>,
     grid: &platoon_experiment::sweep::Grid,
-    points: &[(
-        Option<platoon_scenario::Scenario>,
-        platoon_experiment::sweep::Point,
-    )],
+    points: &[platoon_experiment::sweep::Point],
+    scenarios: &Points,
     runs: usize,
     alpha: f64,
     progress: bool,
@@ -228,34 +225,81 @@ fn check_every_point(
         )));
     }
     // Every point checked before minutes of running.
-    for (s, p) in points {
-        let Some(s) = s else { continue };
-        platoon_experiment::check_runs(s, runs)
-            .and_then(|()| platoon_experiment::check_memory(s, runs, 0, false))
-            .map_err(|e| {
-                PyValueError::new_err(format!("at grid point {}: {e}", grid.describe(&p.values)))
-            })?;
+    let at = |j: usize, e: &dyn std::fmt::Display| {
+        PyValueError::new_err(format!(
+            "at grid point {}: {e}",
+            grid.describe(&points[j].values)
+        ))
+    };
+    let mut prefixes = Vec::new();
+    match scenarios {
+        Points::Paper(list) => {
+            for (j, s) in list.iter().enumerate() {
+                let Some(s) = s else { continue };
+                platoon_experiment::check_runs(s, runs)
+                    .and_then(|()| platoon_experiment::check_memory(s, runs, 0, false))
+                    .map_err(|e| at(j, &e))?;
+            }
+        }
+        Points::LookAhead(list) => {
+            for (j, s) in list.iter().enumerate() {
+                prefixes.push(match s {
+                    Some(s) => Some(
+                        platoon_experiment::lookahead::check_runs(s, runs, 0)
+                            .map_err(|e| at(j, &e))?,
+                    ),
+                    None => None,
+                });
+            }
+        }
     }
     let total = (points.len() * runs) as u64;
-    crate::progress::run(py, progress, total, "run", |done| {
-        points
+    let words = |summary: platoon_experiment::Summary| {
+        (
+            summary.mean_coverage,
+            summary.variance_coverage,
+            summary.conclusion.to_string(),
+        )
+    };
+    let none = || (f64::NAN, f64::NAN, String::new());
+    crate::progress::run(py, progress, total, "run", |done| match scenarios {
+        Points::Paper(list) => list
             .iter()
             .enumerate()
-            .map(|(j, (s, _))| {
-                let Some(s) = s else {
-                    return (f64::NAN, f64::NAN, String::new());
-                };
+            .map(|(j, s)| {
+                let Some(s) = s else { return none() };
                 let before = (j * runs) as u64;
                 let o = platoon_experiment::simulate_and_compare(s, runs, 0, alpha, &|d| {
                     done.set(before + d as u64)
                 });
-                let summary = platoon_experiment::Summary::of(s, &o, vec![]);
-                (
-                    summary.mean_coverage,
-                    summary.variance_coverage,
-                    summary.conclusion.to_string(),
-                )
+                words(platoon_experiment::Summary::of(s, &o, vec![]))
             })
-            .collect()
+            .collect(),
+        Points::LookAhead(list) => list
+            .iter()
+            .zip(&prefixes)
+            .enumerate()
+            .map(|(j, (s, prefix))| {
+                let (Some(s), Some(prefix)) = (s, prefix) else {
+                    return none();
+                };
+                let before = (j * runs) as u64;
+                let o = platoon_experiment::lookahead::simulate_and_compare(
+                    s,
+                    prefix.clone(),
+                    runs,
+                    0,
+                    alpha,
+                    &|d| done.set(before + d as u64),
+                );
+                words(o.summary(s))
+            })
+            .collect(),
     })
+}
+
+/// Every grid point's scenario (`None` where invalid), of either kind.
+enum Points {
+    Paper(Vec<Option<platoon_scenario::Scenario>>),
+    LookAhead(Vec<Option<platoon_scenario::LookAheadScenario>>),
 }

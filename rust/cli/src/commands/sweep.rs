@@ -51,26 +51,42 @@ pub fn run(
 ) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
     if let platoon_scenario::Document::LookAhead(la) = platoon_scenario::Document::load(scenario)? {
-        if ensemble.is_some() {
-            return Err(InputError(format!("{}: `--runs`/`--cosim`: a look-ahead platoon (Plexe's presets) is swept by its analysis only (`platoon analyze` at every point), so far: `platoon simulate` runs a preset file at one point, and `cosim` does not run presets yet", scenario.display())).into());
-        }
         let base = Overrides::of_source(&la.source, &la.path)?;
         let grid = Grid::new(&base, sets).map_err(|e| InputError(e.0))?;
         ensure_dir(out)?;
         let bar = crate::files::progress_bar(grid.total, "sweep");
         let analysed = grid.analyze_lookahead(&base, skip_invalid, &|| bar.inc(1));
         bar.finish_and_clear();
-        let points: Vec<Point> = analysed
-            .map_err(|e| InputError(e.0))?
-            .into_iter()
-            .map(|(_, p)| p)
-            .collect();
+        let (scenarios, mut points): (Vec<_>, Vec<_>) =
+            analysed.map_err(|e| InputError(e.0))?.into_iter().unzip();
+        if let Some(e) = &ensemble {
+            // The presets' ensembles, as `simulate` (or `cosim` on SUMO's CC model) runs them.
+            run_points(&grid, out, &mut points, &scenarios, |s, dir| {
+                match &e.cosim {
+                    None => crate::experiments::simulate_lookahead(
+                        s,
+                        e.runs,
+                        0,
+                        platoon_experiment::DEFAULT_ALPHA,
+                        dir,
+                    ),
+                    Some(args) => crate::experiments::cosim_lookahead(
+                        s,
+                        e.runs,
+                        0,
+                        platoon_experiment::DEFAULT_ALPHA,
+                        args,
+                        dir,
+                    ),
+                }
+            })?;
+        }
         return write_outputs(
             scenario,
             out,
             &grid.axes,
             &points,
-            false,
+            ensemble.is_some(),
             &la.name,
             Radii::LookAhead,
         );
@@ -91,35 +107,22 @@ pub fn run(
     let (scenarios, mut points): (Vec<_>, Vec<_>) = analysed.map_err(bad)?.into_iter().unzip();
 
     if let Some(e) = &ensemble {
-        // The ensembles, one grid point after another (each one parallel inside).
-        for (j, (p, s)) in points.iter_mut().zip(&scenarios).enumerate() {
-            let Some(s) = s else { continue };
-            let folder = format!("points/{j:05}");
-            let dir = out.join(&folder);
-            let at = grid.describe(&p.values);
-            eprintln!("grid point {} of {total}: {at}", j + 1);
-            let summary = match &e.cosim {
+        run_points(&grid, out, &mut points, &scenarios, |s, dir| {
+            match &e.cosim {
                 None => crate::experiments::simulate(
                     s,
                     e.runs,
                     0,
                     platoon_experiment::DEFAULT_ALPHA,
-                    &dir,
+                    dir,
                 ),
                 Some(args) => {
                     crate::experiments::ensemble_options(s, e.runs, 0, args).and_then(|o| {
-                        crate::experiments::cosim(s, &o, 0, platoon_experiment::DEFAULT_ALPHA, &dir)
+                        crate::experiments::cosim(s, &o, 0, platoon_experiment::DEFAULT_ALPHA, dir)
                     })
                 }
             }
-            .with_context(|| format!("at grid point {at}"))?;
-            p.ensemble = Some(Checked {
-                folder,
-                mean_coverage: summary.mean_coverage,
-                variance_coverage: summary.variance_coverage,
-                conclusion: summary.conclusion,
-            });
-        }
+        })?;
     }
     let radii = match base_scenario.platoon().markov_links() {
         Some(_) => Radii::Markov,
@@ -134,6 +137,31 @@ pub fn run(
         &base_scenario.name,
         radii,
     )
+}
+
+/// The ensembles, one grid point after another (each one parallel inside), each in
+/// `points/<index>/`, its coverage and conclusion put in the point.
+fn run_points<S>(
+    grid: &Grid,
+    out: &Path,
+    points: &mut [Point],
+    scenarios: &[Option<S>],
+    run: impl Fn(&S, &Path) -> Result<platoon_experiment::Summary>,
+) -> Result<()> {
+    for (j, (p, s)) in points.iter_mut().zip(scenarios).enumerate() {
+        let Some(s) = s else { continue };
+        let folder = format!("points/{j:05}");
+        let at = grid.describe(&p.values);
+        eprintln!("grid point {} of {}: {at}", j + 1, grid.total);
+        let summary = run(s, &out.join(&folder)).with_context(|| format!("at grid point {at}"))?;
+        p.ensemble = Some(Checked {
+            folder,
+            mean_coverage: summary.mean_coverage,
+            variance_coverage: summary.variance_coverage,
+            conclusion: summary.conclusion,
+        });
+    }
+    Ok(())
 }
 
 /// `sweep.csv`, `sweep.json`, and for one or two axes the figures and `report.html` (without
