@@ -286,7 +286,7 @@ fn check_every_point(
                 let before = (j * runs) as u64;
                 let o = platoon_experiment::lookahead::simulate_and_compare(
                     s,
-                    prefix.clone(),
+                    *prefix,
                     runs,
                     0,
                     alpha,
