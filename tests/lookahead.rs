@@ -84,19 +84,20 @@ fn plexe_presets_analyze_as_the_dense_platoon() {
 /// The linear controller's three topologies (`sumo_scenarios/lookahead/`): the radii of
 /// `analyze --json` against the dense platoon's (as for the presets above), and the stationary
 /// mean and variance against the dense Lemma 2 recursion run behind a leader cruising at the
-/// file's speed until its transient is gone (2,000 steps: the second-moment radius is at most
-/// 0.95, 0.95^2000 < 1e-44). The stationary values are zero with `zero` and `extrapolate`, and
-/// not zero where a position is held (the two-predecessor file): a held position lags its
+/// file's speed until its transient is gone (2,000 steps: every radius is at most 0.981, and
+/// 0.981^2000 < 1e-16). The stationary values are zero with `zero` and `extrapolate`, and
+/// not zero where a position is held (the two-predecessor hold file): a held position lags its
 /// vehicle by its speed times the beacon's age. Tolerances: the radii 1e-6 relative (as above);
 /// the stationary mean 1e-9 of the positions the recursion carries (up to 6e3 m), the variance
 /// 1e-6 relative plus that floor's square, far above round-off and far below the values
-/// (0.3-0.6 m, 0.04-0.07 m²).
+/// (0.3-0.6 m, 0.05-0.08 m²).
 #[test]
 fn linear_topologies_analyze_as_the_dense_platoon() {
     for (stem, zeros) in [
         ("linear-predecessor", 2),
         ("linear-predecessor-leader", 2),
-        ("linear-two-predecessors", 1),
+        ("linear-two-predecessors", 2),
+        ("linear-two-predecessors-hold", 1),
     ] {
         let (path, s) = scenario(stem);
         let r = json(&platoon(&["analyze", &path, "--json"]));
@@ -174,6 +175,7 @@ fn predict_is_the_dense_recursion() {
         "linear-predecessor",
         "linear-predecessor-leader",
         "linear-two-predecessors",
+        "linear-two-predecessors-hold",
     ] {
         let (path, s) = scenario(stem);
         let dir = scratch(&format!("lookahead-predict-{stem}"));

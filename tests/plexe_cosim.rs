@@ -181,3 +181,94 @@ fn presets_without_a_scene_are_refused() {
     assert!(err.contains("no [sumo] table"), "{err}");
     assert!(std::fs::read_dir(&dir).map_or(true, |mut d| d.next().is_none()));
 }
+
+/// The linear look-ahead controller on SUMO's CC model as its plant (`sumo_scenarios/lookahead/`):
+/// this process computes every command from SUMO's positions and speeds with the loop's own
+/// step ([`platoon_mss::lookahead::LookAheadVehicle::step`]), and SUMO applies it through its
+/// engine lag (`ccfa`). Run by run, every spacing error of the kept runs equals `simulate`'s
+/// run of the same seed within the round-off bound of the presets' test above (measured
+/// 1.6e-12 m, 2e-15 of the positions), with the same outcomes, in the three topologies; the
+/// two-predecessor file's 200 runs confirm the prediction, with no SUMO event. Holding the
+/// vehicle two ahead's position instead makes SUMO's vehicle limits bind within the first
+/// steps, and the co-simulation says so (`clipped`), where the linear model no longer holds.
+#[test]
+fn sumos_cc_model_is_the_linear_controllers_plant() {
+    let _ = python();
+    for (stem, runs, decided) in [
+        ("linear-two-predecessors", "200", true),
+        ("linear-predecessor", "20", false),
+        ("linear-predecessor-leader", "20", false),
+    ] {
+        let file = root().join(format!("sumo_scenarios/lookahead/{stem}.toml"));
+        let file = file.to_str().unwrap();
+        let (cos, sim) = (
+            scratch(&format!("linear-cosim-{stem}")),
+            scratch(&format!("linear-cosim-{stem}-sim")),
+        );
+        let args = ["--runs", runs, "--keep-trajectories", "10", "--seed", "3"];
+        for (verb, dir) in [("cosim", &cos), ("simulate", &sim)] {
+            let mut all = vec![verb, file, "--out", dir.to_str().unwrap()];
+            all.extend(args);
+            let out = platoon(&all);
+            assert!(
+                out.status.success(),
+                "{verb} {stem}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let (a, b) = (kept(&cos), kept(&sim));
+        assert_eq!(a.len(), 10 * 601 * 7, "{stem}");
+        let (mut worst, mut lost, mut moved) = (0.0f64, 0, 0.0f64);
+        for (key, (z_cos, t_cos, _)) in &a {
+            let (z_sim, t_sim, y_sim) = b[key];
+            assert_eq!(*t_cos, t_sim, "{stem} {key:?}: the outcomes differ");
+            let tol = 4096.0 * f64::EPSILON * 4.0 * (y_sim.abs() + 500.0);
+            let d = (z_cos - z_sim).abs();
+            assert!(
+                d <= tol,
+                "{stem} {key:?}: ζ {z_cos} on SUMO against {z_sim} ({d} > {tol})"
+            );
+            worst = worst.max(d / tol);
+            lost += usize::from(*t_cos == 0.0);
+            moved = moved.max(z_sim.abs());
+        }
+        eprintln!("{stem}: largest |ζ_SUMO − ζ_model| / tolerance {worst:.3e}");
+        assert!(lost > 1000, "{stem}: {lost} losses");
+        assert!(moved > 0.1, "{stem}: {moved}");
+        let s = summary(&cos);
+        assert_eq!(
+            s["sumo_departures"]["kinds"],
+            serde_json::json!([]),
+            "{stem}"
+        );
+        if decided {
+            assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
+        }
+    }
+    // Held positions: SUMO's limits bind early, and the summary says where.
+    let file = root().join("sumo_scenarios/lookahead/linear-two-predecessors-hold.toml");
+    let dir = scratch("linear-cosim-hold");
+    let out = platoon(&[
+        "cosim",
+        file.to_str().unwrap(),
+        "--runs",
+        "20",
+        "--seed",
+        "3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kinds = summary(&dir)["sumo_departures"]["kinds"].clone();
+    let clipped = kinds
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|k| k["kind"] == "clipped")
+        .unwrap_or_else(|| panic!("no clipped steps: {kinds}"));
+    assert!(clipped["first_step"].as_u64().unwrap() <= 10, "{clipped}");
+}

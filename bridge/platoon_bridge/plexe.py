@@ -7,6 +7,11 @@ links, bit ``b`` for its ``b``-th sender. An arrived beacon is relayed as Plexe'
 (``ccpsa`` from the predecessor, ``cclsa`` from the leader; the first follower's one link fills
 both); a lost one is not set, so SUMO holds the last one received.
 
+A follower whose controller runs in the controller process (the ``linear`` preset,
+``commanded``) gets no beacons: each command's ``accel[i]`` is set as its fixed acceleration
+(``ccfa``, ``1:<u>``), which SUMO's CC model applies through its engine lag in place of its own
+controller's output.
+
 A beacon carries the sender's speed, acceleration and commanded acceleration ``u``. ``ccsa``
 prints them at 6 significant digits (docs/research/plexe-cc.md §6), so the relay reads them at
 full precision instead: the speed, acceleration and position from libsumo, and ``u`` from the
@@ -42,6 +47,8 @@ class PlexeFollower:
     links: list[int]
     # Vehicle-type attributes no TraCI key sets (ACC's lambda), one type for the followers.
     vtype: list[tuple[str, float]]
+    # Its controller runs in the controller process: commanded through ``ccfa``.
+    commanded: bool = False
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> PlexeFollower:
@@ -51,6 +58,7 @@ class PlexeFollower:
             engine_lag=float(d["engine_lag"]),
             links=[int(x) for x in d["links"]],
             vtype=[(str(k), float(v)) for k, v in d.get("vtype", [])],
+            commanded=bool(d.get("commanded", False)),
         )
 
 
@@ -140,12 +148,25 @@ class Relay:
             return ":".join([str(j), *(repr(float(z)) for z in fields)])
         return ":".join(repr(float(z)) for z in (v, a, x, y, t, u, vx, vy, angle))
 
-    def deliver(self, theta: list[int], *, initial: bool = False) -> None:
+    def deliver(self, theta: list[int], accel: Any = (), *, initial: bool = False) -> None:
         """The beacons of the step: follower ``i``'s link ``b`` arrives where bit ``b`` of
-        ``theta[i + 1]`` is set. Then every member's acceleration is kept for the next ``u``."""
+        ``theta[i + 1]`` is set; a commanded follower's acceleration ``accel[i + 1]`` is set as
+        its fixed acceleration. Then every member's acceleration is kept for the next ``u``."""
         if len(theta) != len(self.ids):
             raise wire.WireError(f"link outcomes for {len(theta)} vehicles, the platoon has {len(self.ids)}")
         veh = self.sim.vehicle
+        if any(f.commanded for f in self.followers) and not initial:
+            if len(accel) != len(self.ids):
+                raise wire.WireError(
+                    f"accelerations for {len(accel)} vehicles, the platoon has {len(self.ids)}"
+                    " (commanded CC followers need a version-3 command)"
+                )
+            for i, f in enumerate(self.followers):
+                if f.commanded:
+                    u = float(accel[i + 1])
+                    if not math.isfinite(u):
+                        raise wire.WireError(f"{self.ids[i + 1]}: commanded acceleration {u}")
+                    veh.setParameter(self.ids[i + 1], P + "ccfa", f"1:{u!r}")
         beacons: dict[tuple[int, bool], str] = {}
         for i, f in enumerate(self.followers):
             vid, mask = self.ids[i + 1], theta[i + 1]
@@ -176,7 +197,8 @@ class Relay:
             a, v = veh.getAcceleration(vid), veh.getSpeed(vid)
             u = (a - (1.0 - self.alpha[i]) * self.acc[i + 1]) / self.alpha[i]
             tol = 1e-9 * max(1.0, self.accel, self.decel)
-            acc_cruise = self.followers[i].controller == ACC and u >= CC_ACCEL - tol
+            f = self.followers[i]
+            acc_cruise = f.controller == ACC and not f.commanded and u >= CC_ACCEL - tol
             if (
                 acc_cruise
                 or u >= self.accel - tol

@@ -735,7 +735,7 @@ class Scene(_Simulation):
             raise SceneError(f"command for {len(command.speed)} vehicles, the platoon has {len(self.ids)}")
         sim = self.sim
         if self.relay is not None:
-            self.relay.deliver(list(command.theta))
+            self.relay.deliver(list(command.theta), command.accel)
         present = None if self._all_present() else self._present()
         set_speed, clipped, commanded = _raw(sim, "setSpeed"), self.clipped, self.commanded
         speeds = command.speed

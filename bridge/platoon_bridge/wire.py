@@ -8,7 +8,8 @@ work::
              | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]   (version 2)
              | rssi f64[n] | distance f64[n]                                      (version 3)
              | between u32[n] | flags u8[n] | received u8[n] (version 3) | zero padding to 8
-    Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
+    Command  n u32 | run u32 | speed f64[n] | accel f64[n] (version 3) | theta u8[n]
+             | zero padding to a multiple of 8
     Batch    count u32 | zero u32 | count x (len u32 | zero u32 | one State or Command)
 
 A batch (kind 3) carries the states, or the commands, of the runs one SUMO steps together on
@@ -81,8 +82,9 @@ def state_len(n: int, version: int = COMMAND_VERSION) -> int:
     return 16 + _pad8(8 + 8 + n * (8 + 8 + 8 + world + link + 4 + 1))
 
 
-def command_len(n: int, version: int = VERSION) -> int:
-    return 16 + _pad8(8 + n * (8 + 1))
+def command_len(n: int, version: int = COMMAND_VERSION) -> int:
+    accel = 8 if version >= 3 else 0
+    return 16 + _pad8(8 + n * (8 + accel + 1))
 
 
 def _nan(n: int) -> array:
@@ -190,34 +192,44 @@ class State:
 
 @dataclass
 class Command:
-    """The controller's answer for step ``seq``. A speed of NaN leaves the vehicle to SUMO."""
+    """The controller's answer for step ``seq``. A speed of NaN leaves the vehicle to SUMO.
+    ``accel`` (version 3; empty otherwise) is the acceleration commanded to CC followers whose
+    controller runs in the controller process (``ccfa``), NaN for the others."""
 
     seq: int
     run: int
     speed: array = field(default_factory=lambda: array("d"))
     theta: bytearray = field(default_factory=bytearray)
+    accel: array = field(default_factory=lambda: array("d"))
 
     def encode(self) -> bytes:
         n = len(self.speed)
-        if len(self.theta) != n:
+        if len(self.theta) != n or len(self.accel) not in (0, n):
             raise WireError("arrays of different lengths")
+        version = 3 if len(self.accel) else COMMAND_VERSION
         body = b"".join(
             (
-                _HEADER.pack(MAGIC, COMMAND_VERSION, KIND_COMMAND, self.seq),
+                _HEADER.pack(MAGIC, version, KIND_COMMAND, self.seq),
                 _COUNTS.pack(n, self.run),
                 _bytes(array("d", self.speed)),
+                _bytes(array("d", self.accel)),
                 bytes(self.theta),
             )
         )
-        return body + bytes(command_len(n) - len(body))
+        return body + bytes(command_len(n, version) - len(body))
 
     @classmethod
     def decode(cls, data: bytes | memoryview) -> Command:
-        _, seq, n, run = _open(data, KIND_COMMAND, command_len)
+        version, seq, n, run = _open(data, KIND_COMMAND, command_len)
         m = memoryview(data)
         speed = _array("d", m[24 : 24 + 8 * n])
-        theta = bytearray(m[24 + 8 * n : 24 + 9 * n])
-        return cls(seq=seq, run=run, speed=speed, theta=theta)
+        at = 24 + 8 * n
+        accel = array("d")
+        if version >= 3:
+            accel = _array("d", m[at : at + 8 * n])
+            at += 8 * n
+        theta = bytearray(m[at : at + n])
+        return cls(seq=seq, run=run, speed=speed, theta=theta, accel=accel)
 
 
 def _open_header(data: bytes | memoryview, kind: int) -> tuple[int, int]:

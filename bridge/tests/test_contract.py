@@ -83,6 +83,7 @@ def test_the_scene_fixture_is_read_as_the_rust_side_wrote_it():
     assert c.plexe is not None and len(c.plexe) == len(d["plexe"])
     for f, w in zip(c.plexe, d["plexe"], strict=True):
         assert (f.controller, f.engine_lag, f.links) == (w["controller"], w["engine_lag"], w["links"])
+        assert f.commanded == w["commanded"]
         assert f.parameters == [tuple(kv) for kv in w["parameters"]]
         assert f.vtype == [tuple(kv) for kv in w["vtype"]]
         assert set(w) == set(f.__dataclass_fields__)

@@ -170,3 +170,19 @@ def test_version_3_fixture_carries_the_link_outcomes():
     assert raw[4:6] == (3).to_bytes(2, "little")
     s.received, s.rssi, s.distance = bytearray(), wire.array("d"), wire.array("d")
     assert s.encode() == (FIXTURES / "state-v2.bin").read_bytes()
+
+
+def test_command_v3_fixture():
+    """A command with accelerations (``ccfa`` followers) is version 3; without, version 2."""
+    raw = (FIXTURES / "command-v3.bin").read_bytes()
+    want = json.loads((FIXTURES / "command-v3.json").read_text())
+    c = wire.Command.decode(raw)
+    assert int.from_bytes(raw[4:6], "little") == 3
+    assert _same(list(c.accel), _floats(want["accel"]))
+    assert _same(list(c.speed), _floats(want["speed"]))
+    assert list(c.theta) == want["theta"]
+    assert c.encode() == raw
+    v2 = wire.Command(seq=c.seq, run=c.run, speed=c.speed, theta=c.theta)
+    assert v2.encode() == (FIXTURES / "command-v2.bin").read_bytes()
+    with pytest.raises(wire.WireError, match="different lengths"):
+        wire.Command(seq=1, run=0, speed=c.speed, theta=c.theta, accel=array("d", [0.0])).encode()

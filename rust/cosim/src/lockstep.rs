@@ -603,6 +603,7 @@ pub fn run_batch_on(
                     seq: k as u64,
                     run: run as u32,
                     speed: vec![f64::NAN; n],
+                    accel: Vec::new(),
                     theta: vec![1; n],
                 });
                 out.push(command.encode().expect("consistent lengths"));

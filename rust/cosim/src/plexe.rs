@@ -8,7 +8,9 @@
 //! Plexe does. The tracking errors are computed from SUMO's positions and speeds.
 
 use crate::{CosimError, Cosimulated, Departures, Row, RunResult, RunStepper, Timing};
+use nalgebra::DVector;
 use platoon_channel::ChannelSampler;
+use platoon_mss::lookahead::LookAheadVehicle;
 use platoon_scenario::{LookAheadScenario, Preset, Start};
 use platoon_wire::{Command, Member, PlexeFollower, SceneMessage, State};
 use std::path::Path;
@@ -53,7 +55,12 @@ pub fn spacing(p: &Preset) -> Spacing {
             headway: c.h,
             radar: false,
         },
-        Preset::Linear(_) => unreachable!("the scenario refuses [sumo] for the linear preset"),
+        // The linear controller's spacing: the radar's gap at `d + h v`.
+        Preset::Linear(l) => Spacing {
+            standstill: l.d,
+            headway: l.h,
+            radar: true,
+        },
     }
 }
 
@@ -68,7 +75,9 @@ pub fn cc_controller(p: &Preset) -> (u8, Vec<(String, f64)>) {
         Preset::Cacc(c) => keyed(2, &[("ccc1", c.c1), ("ccxi", c.xi), ("ccon", c.omega_n)]),
         Preset::Ploeg(x) => keyed(4, &[("ccph", x.h), ("ccpkp", x.kp), ("ccpkd", x.kd)]),
         Preset::Consensus(_) => keyed(5, &[]),
-        Preset::Linear(_) => unreachable!("the scenario refuses [sumo] for the linear preset"),
+        // Any active controller: the fixed acceleration (`ccfa`) the controller process
+        // commands replaces its law.
+        Preset::Linear(_) => keyed(1, &[]),
         Preset::Flatbed(f) => keyed(
             6,
             &[
@@ -128,25 +137,43 @@ impl Cosimulated for LookAheadScenario {
             start_gap: None,
         }];
         let mut plexe = Vec::with_capacity(self.followers.len());
-        for f in &self.followers {
+        // Each follower's spacing error at the start: zero for Plexe's presets; the mean steady
+        // state's where a held position lags (the `linear` preset under hold, formed in motion).
+        let platoon = self.platoon();
+        let x0 = self
+            .initial_states(&platoon)
+            .map_err(|e| CosimError::Setup(format!("{}: {e}", self.path.display())))?;
+        let signals = self.leader_signals();
+        let mut sent = signals
+            .first()
+            .cloned()
+            .unwrap_or_else(|| nalgebra::DVector::zeros(3));
+        for (f, (v, x)) in self.followers.iter().zip(platoon.vehicles.iter().zip(&x0)) {
+            let zeta0 = (&v.c_zeta * x)[0] + (&v.d_zeta * &sent)[0];
+            sent = &v.s * x;
             let sp = spacing(&f.preset);
             let radar_gap = if sp.radar { f.min_gap } else { 0.0 };
             members.push(Member {
                 id: format!("f{}", f.index),
                 length: f.length,
                 min_gap: f.min_gap,
-                start_gap: Some(radar_gap + sp.standstill + sp.headway * v0),
+                start_gap: Some(radar_gap + sp.standstill + sp.headway * v0 + zeta0),
             });
             let (controller, parameters) = cc_controller(&f.preset);
             plexe.push(PlexeFollower {
                 controller,
                 parameters,
                 engine_lag: f.engine_lag,
-                links: f.links.iter().map(|l| l.sender).collect(),
+                // The linear controller's beacons are the controller process's to apply.
+                links: match f.preset.is_plexe() {
+                    true => f.links.iter().map(|l| l.sender).collect(),
+                    false => vec![],
+                },
                 vtype: match &f.preset {
                     Preset::Acc(a) => vec![("lambda".to_string(), a.lambda)],
                     _ => vec![],
                 },
+                commanded: !f.preset.is_plexe(),
             });
         }
         let mut scene = crate::sumo_scene(sumo, self.step_length, self.seed, run, members, world);
@@ -190,6 +217,62 @@ pub struct PlexeStepper {
     leader: Vec<f64>,
     states: Vec<State>,
     commands: Vec<Command>,
+    /// The `linear` followers' loops, which this process runs ([`Commanded`]).
+    commanded: Option<Commanded>,
+}
+
+/// The followers whose controller runs here (the `linear` preset): each one's loop and state,
+/// stepped with [`LookAheadVehicle::step`] from SUMO's positions and speeds, its acceleration
+/// the change of its speed over the step (SUMO's Euler step: `v(k) = v(k−1) + dt a(k)`), and
+/// its own last command. The command `u(k)` is the next state's fourth entry; SUMO's CC model
+/// applies it through the engine lag (`ccfa`).
+struct Commanded {
+    loops: Vec<LookAheadVehicle>,
+    x: Vec<DVector<f64>>,
+    /// The leader's command at the start, and every member's speed at the last state.
+    u0: f64,
+    speed: Vec<f64>,
+}
+
+impl Commanded {
+    /// The commands of step `k` (NaN for the leader), from state `k`'s model-frame positions
+    /// `y` and speeds `v`, and the links' outcomes.
+    fn commands(
+        &mut self,
+        k: usize,
+        ts: f64,
+        y: &[f64],
+        v: &[f64],
+        links: &[std::ops::Range<usize>],
+        theta: &[f64],
+    ) -> Vec<f64> {
+        let n = self.loops.len();
+        let rate = |j: usize, first: f64| {
+            if k == 0 {
+                first
+            } else {
+                (v[j] - self.speed[j]) / ts
+            }
+        };
+        // Every member's signals `[y, v, u]`: a follower's `u` is its last command.
+        let mut signals = vec![DVector::from_vec(vec![y[0], v[0], rate(0, self.u0)])];
+        for i in 0..n {
+            signals.push(DVector::from_vec(vec![y[i + 1], v[i + 1], self.x[i][3]]));
+        }
+        let mut accel = vec![f64::NAN; n + 1];
+        for i in 0..n {
+            let mut x = self.x[i].clone();
+            x[0] = y[i + 1];
+            x[1] = v[i + 1];
+            x[2] = rate(i + 1, x[2]);
+            let next =
+                self.loops[i].step(i + 1, &x, &signals, |b| theta[links[i].start + b] != 0.0);
+            accel[i + 1] = next[3];
+            self.x[i] = next;
+        }
+        self.speed.copy_from_slice(v);
+        accel
+    }
 }
 
 impl PlexeStepper {
@@ -213,6 +296,16 @@ impl PlexeStepper {
         let signals = s.leader_signals();
         let mut base = vec![signals.first().map_or(0.0, |x| x[0])];
         base.extend(x0.iter().map(|x| x[0]));
+        let commanded = s
+            .followers
+            .iter()
+            .any(|f| !f.preset.is_plexe())
+            .then(|| Commanded {
+                loops: platoon.vehicles.clone(),
+                x: x0.clone(),
+                u0: signals.first().map_or(0.0, |x| x[2]),
+                speed: vec![0.0; n + 1],
+            });
         Ok(Self {
             run,
             steps: s.steps,
@@ -232,6 +325,7 @@ impl PlexeStepper {
             leader: Vec::with_capacity(s.steps + 1),
             states: Vec::with_capacity(s.steps + 1),
             commands: Vec::with_capacity(s.steps),
+            commanded,
         })
     }
 }
@@ -280,6 +374,16 @@ impl RunStepper for PlexeStepper {
             });
         }
         self.zeta.push(z_k);
+        // The commands of the followers whose controller runs here, from this state.
+        let accel = match &mut self.commanded {
+            Some(c) if k < self.steps => {
+                let y: Vec<f64> = (0..=n)
+                    .map(|j| x[j] - self.start[j] + self.base[j])
+                    .collect();
+                c.commands(k, self.ts, &y, v, &self.links, &self.theta)
+            }
+            _ => Vec::new(),
+        };
         self.states.push(state);
         self.k += 1;
         if k == self.steps {
@@ -291,6 +395,7 @@ impl RunStepper for PlexeStepper {
             seq: k as u64,
             run: self.run as u32,
             speed,
+            accel,
             theta,
         };
         self.commands.push(command.clone());

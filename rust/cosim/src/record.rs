@@ -641,6 +641,7 @@ mod tests {
                     seq: step,
                     run: run as u32,
                     speed: vec![1.0; 3],
+                    accel: Vec::new(),
                     theta: vec![1, 1, 0],
                 };
                 rec.command(run, &cmd).unwrap();

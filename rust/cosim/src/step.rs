@@ -246,6 +246,7 @@ impl Stepper {
             seq: k as u64,
             run: self.run as u32,
             speed,
+            accel: Vec::new(),
             theta,
         };
         self.commands.push(command.clone());

@@ -88,6 +88,27 @@ impl LookAheadVehicle {
     pub fn n_x(&self) -> usize {
         self.a.nrows()
     }
+
+    /// One step of follower `i`'s loop (1-based; module docs' equation):
+    /// `x_i(k+1) = A x + G s_{i−1} + Σ_ℓ θ_ℓ B_ℓ (C_ℓ x + D_ℓ s_snd(ℓ))`, with `signals[j]` the
+    /// signals of vehicle `j` (0 the leader) at step `k` and `arrived(b)` the outcome of the
+    /// vehicle's `b`-th link. The co-simulation steps a follower with it from SUMO's state;
+    /// the Monte-Carlo engine runs the same equation over many runs at once.
+    pub fn step(
+        &self,
+        i: usize,
+        x: &DVector<f64>,
+        signals: &[DVector<f64>],
+        arrived: impl Fn(usize) -> bool,
+    ) -> DVector<f64> {
+        let mut next = &self.a * x + &self.g * &signals[i - 1];
+        for (b, link) in self.links.iter().enumerate() {
+            if arrived(b) {
+                next += &link.b * (&link.c * x + &link.d * &signals[link.sender]);
+            }
+        }
+        next
+    }
 }
 
 /// A look-ahead platoon: its followers, the leader's signal count, and the links' outcome

@@ -105,7 +105,13 @@ impl Preset {
                 ("k_predecessor", c.k_predecessor),
                 ("k_first", c.k_first),
             ],
-            Preset::Linear(l) => vec![("kp", l.kp), ("kv", l.kv), ("ka", l.ka), ("h", l.h)],
+            Preset::Linear(l) => vec![
+                ("kp", l.kp),
+                ("kv", l.kv),
+                ("ka", l.ka),
+                ("h", l.h),
+                ("d", l.d),
+            ],
         }
     }
 
@@ -366,6 +372,7 @@ fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, Sce
                 kv: param(src, t, field, "kv", d.kv, any)?,
                 ka: param(src, t, field, "ka", d.ka, any)?,
                 h: param(src, t, field, "h", d.h, nonneg)?,
+                d: param(src, t, field, "d", d.d, nonneg)?,
             })
         }
         "plexe-consensus" => {

@@ -441,8 +441,13 @@ pub(crate) fn plexe_scene(
     followers: &[crate::Follower],
 ) -> Result<SumoScene, ScenarioError> {
     let (actuator, at) = actuator(src, raw, Actuator::Plexe)?;
-    if let Some(f) = followers.iter().find(|f| !f.preset.is_plexe()) {
-        return Err(src.error(at, "sumo.actuator", format!("SUMO's CC model has no `{}` controller (vehicles[{}].controller.preset), and the controller process does not command look-ahead loops yet: analyse, predict and simulate this file without [sumo]; co-simulating it is not built yet (docs/lookahead.md)", f.preset.name(), f.entry)));
+    // The linear controller runs in the controller process, SUMO's CC model as its plant
+    // (`ccfa`); it cannot share a platoon with Plexe's presets there, whose commands SUMO
+    // computes and does not report at full precision.
+    if followers.iter().any(|f| !f.preset.is_plexe()) {
+        if let Some(f) = followers.iter().find(|f| f.preset.is_plexe()) {
+            return Err(src.error(None, format!("vehicles[{}].controller.preset", f.entry), format!("{} beside `linear` followers: co-simulated, a platoon is all Plexe presets (SUMO's controllers) or all `linear` (the controller process's), not both", f.preset.name())));
+        }
     }
     if actuator == Actuator::Speed {
         return Err(src.error(at, "sumo.actuator", "\"speed\" would have the controller command the followers' speeds, and a preset is SUMO's own CC model's to run: use \"plexe\" (the default for presets)"));

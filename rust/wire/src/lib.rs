@@ -15,7 +15,8 @@
 //!          | x f64[n] | y f64[n] | heading f64[n] | lon f64[n] | lat f64[n]      (version 2)
 //!          | rssi f64[n] | distance f64[n]                                           (version 3)
 //!          | between u32[n] | flags u8[n] | received u8[n] (version 3) | zero padding to 8
-//! Command  n u32 | run u32 | speed f64[n] | theta u8[n] | zero padding to a multiple of 8
+//! Command  n u32 | run u32 | speed f64[n] | accel f64[n] (version 3) | theta u8[n]
+//!          | zero padding to a multiple of 8
 //! Batch    count u32 | zero u32 | count × (len u32 | zero u32 | one State or Command, len bytes)
 //! ```
 //!
@@ -45,7 +46,13 @@
 //! the beacon's received power [dBm] (NaN when lost) and the antenna distance [m] (NaN for the
 //! leader). A state carries them ([`State::link`]) only when the scene's channel is ns-3, and is
 //! then encoded as version 3; otherwise as version 2 (or 1, from the bridge, without the world
-//! geometry), as before. Commands and batch headers are still written as version 2.
+//! geometry), as before. Batch headers are still written as version 2.
+//!
+//! A command of version 3 adds `accel`: the commanded acceleration of each member whose
+//! controller runs in the controller process and which SUMO's CC model drives as its fixed
+//! acceleration (`ccfa`; the `linear` look-ahead preset, docs/lookahead.md), NaN for the others.
+//! A command carries it ([`Command::accel`] non-empty) only then, and is written as version 3;
+//! otherwise as version 2, as before.
 
 use serde::{Deserialize, Serialize};
 
@@ -169,6 +176,11 @@ pub struct Command {
     pub run: u32,
     /// Commanded speed [m/s]; NaN leaves the vehicle to SUMO.
     pub speed: Vec<f64>,
+    /// Commanded acceleration [m/s²] (version 3): SUMO's CC model applies it as the member's
+    /// fixed acceleration (`ccfa`), through its engine lag; NaN leaves the member to its own
+    /// controller. Empty when no member is commanded so (written as version 2).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub accel: Vec<f64>,
     /// Channel outcomes of the links into each vehicle (1 arrived, 0 lost; 1 for the leader).
     pub theta: Vec<u8>,
 }
@@ -214,8 +226,9 @@ fn state_len_of(version: u16, n: usize) -> usize {
     HEADER + pad8(8 + 8 + n * (8 + 8 + 8 + world + link + 4 + 1))
 }
 
-fn command_len(_version: u16, n: usize) -> usize {
-    HEADER + pad8(8 + n * (8 + 1))
+fn command_len(version: u16, n: usize) -> usize {
+    let accel = if version >= 3 { 8 } else { 0 };
+    HEADER + pad8(8 + n * (8 + accel + 1))
 }
 
 fn header(out: &mut Vec<u8>, version: u16, kind: Kind, seq: u64) {
@@ -425,30 +438,41 @@ impl State {
 impl Command {
     pub fn encode(&self) -> Result<Vec<u8>, WireError> {
         let n = self.speed.len();
-        if self.theta.len() != n {
+        if self.theta.len() != n || !(self.accel.is_empty() || self.accel.len() == n) {
             return Err(WireError::Ragged);
         }
-        let mut out = Vec::with_capacity(command_len(COMMAND_VERSION, n));
-        header(&mut out, COMMAND_VERSION, Kind::Command, self.seq);
+        let version = if self.accel.is_empty() {
+            COMMAND_VERSION
+        } else {
+            3
+        };
+        let mut out = Vec::with_capacity(command_len(version, n));
+        header(&mut out, version, Kind::Command, self.seq);
         out.extend_from_slice(&(n as u32).to_le_bytes());
         out.extend_from_slice(&self.run.to_le_bytes());
-        for x in &self.speed {
+        for x in self.speed.iter().chain(&self.accel) {
             out.extend_from_slice(&x.to_le_bytes());
         }
         out.extend_from_slice(&self.theta);
-        out.resize(command_len(COMMAND_VERSION, n), 0);
+        out.resize(command_len(version, n), 0);
         Ok(out)
     }
 
     pub fn decode(b: &[u8]) -> Result<Self, WireError> {
-        let (_, seq, n, run) = open(b, Kind::Command, command_len)?;
+        let (version, seq, n, run) = open(b, Kind::Command, command_len)?;
         let mut at = HEADER + 8;
         let speed = f64s(b, &mut at, n);
+        let accel = if version >= 3 {
+            f64s(b, &mut at, n)
+        } else {
+            Vec::new()
+        };
         let theta = b[at..at + n].to_vec();
         Ok(Self {
             seq,
             run,
             speed,
+            accel,
             theta,
         })
     }
@@ -580,6 +604,11 @@ pub struct PlexeFollower {
     /// Attributes of its vehicle type that no TraCI key sets (ACC's `lambda`), the same for
     /// every follower that gives one.
     pub vtype: Vec<(String, f64)>,
+    /// Its controller runs in the controller process (the `linear` preset): SUMO's CC model
+    /// applies each command's [`Command::accel`] as its fixed acceleration (`ccfa`), through
+    /// the engine lag, and no beacon is relayed to it.
+    #[serde(default)]
+    pub commanded: bool,
 }
 
 /// `sumo.lane_changes`: whether SUMO may change the platoon's lanes.

@@ -57,7 +57,16 @@ fn example_command() -> Command {
         seq: 42,
         run: 3,
         speed: vec![f64::NAN, 34.75, 0.5],
+        accel: Vec::new(),
         theta: vec![1, 0, 1],
+    }
+}
+
+/// A command with accelerations for the CC followers the controller commands (version 3).
+fn example_command_v3() -> Command {
+    Command {
+        accel: vec![f64::NAN, -1.25, 0.375],
+        ..example_command()
     }
 }
 
@@ -207,6 +216,7 @@ fn example_scene() -> crate::SceneMessage {
                     engine_lag: 0.5,
                     links: vec![0],
                     vtype: vec![],
+                    commanded: false,
                 },
                 crate::PlexeFollower {
                     controller: 4,
@@ -214,6 +224,15 @@ fn example_scene() -> crate::SceneMessage {
                     engine_lag: 0.4,
                     links: vec![1],
                     vtype: vec![("lambda".into(), 0.1)],
+                    commanded: false,
+                },
+                crate::PlexeFollower {
+                    controller: 1,
+                    parameters: vec![],
+                    engine_lag: 0.5,
+                    links: vec![],
+                    vtype: vec![],
+                    commanded: true,
                 },
             ]),
         },
@@ -294,6 +313,16 @@ fn regenerate_fixtures() {
     std::fs::write(
         fixtures().join("command-v2.json"),
         serde_json::to_string_pretty(&example_command()).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        fixtures().join("command-v3.bin"),
+        example_command_v3().encode().unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        fixtures().join("command-v3.json"),
+        serde_json::to_string_pretty(&example_command_v3()).unwrap(),
     )
     .unwrap();
 }
@@ -434,4 +463,28 @@ proptest! {
         }
         let _ = decode_batch(&b);
     }
+}
+
+/// A command with accelerations is version 3 and round-trips; one without is still version 2,
+/// byte for byte the version-2 fixture; the version-3 fixture is what this build writes.
+#[test]
+fn commands_with_accelerations_are_version_3() {
+    let raw = example_command_v3().encode().unwrap();
+    assert_eq!(u16::from_le_bytes([raw[4], raw[5]]), 3);
+    let back = Command::decode(&raw).unwrap();
+    assert!(back.accel[0].is_nan() && back.accel[1..] == example_command_v3().accel[1..]);
+    assert_eq!(back.theta, example_command().theta);
+    assert_eq!(
+        raw,
+        std::fs::read(fixtures().join("command-v3.bin")).unwrap()
+    );
+    let v2 = example_command().encode().unwrap();
+    assert_eq!(u16::from_le_bytes([v2[4], v2[5]]), 2);
+    assert!(Command::decode(&v2).unwrap().accel.is_empty());
+    // An acceleration list of the wrong length is refused.
+    let bad = Command {
+        accel: vec![0.0; 2],
+        ..example_command()
+    };
+    assert_eq!(bad.encode(), Err(WireError::Ragged));
 }

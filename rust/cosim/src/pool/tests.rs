@@ -28,6 +28,7 @@ fn run(id: u64) -> RunResult {
             seq: 0,
             run: id as u32,
             speed: vec![1.0; 2],
+            accel: Vec::new(),
             theta: vec![1, 1],
         }],
         leader: vec![0.0; 2],

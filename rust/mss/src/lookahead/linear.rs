@@ -67,15 +67,21 @@ pub struct Linear {
     pub kv: f64,
     pub ka: f64,
     pub h: f64,
+    /// The standstill distance beyond the vehicle's minimum gap [m]: the desired gap to the
+    /// predecessor is `min_gap + d + h v` on the road (SUMO's radar gap). The model's frame is
+    /// shifted by it, so it enters no equation here, only the co-simulation's placement and
+    /// its spacing errors.
+    pub d: f64,
 }
 
 impl Default for Linear {
     fn default() -> Self {
         Self {
-            kp: 0.2,
-            kv: 0.6,
-            ka: 0.2,
+            kp: 0.5,
+            kv: 1.0,
+            ka: 0.3,
             h: 0.0,
+            d: 5.0,
         }
     }
 }
