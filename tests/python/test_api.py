@@ -150,7 +150,7 @@ def test_a_preset_file_sweeps_and_takes_with_(tmp_path):
         "sweep",
         str(path),
         "--set",
-        "vehicles.1.controller.kp=0.1:2.5:5",
+        "vehicles.1.controller.ka=2:14:4",
         "--set",
         "vehicles.1.p=0.2:1:3",
         "--out",
@@ -159,16 +159,16 @@ def test_a_preset_file_sweeps_and_takes_with_(tmp_path):
     assert out.returncode == 0, out.stderr
     want = pd.read_csv(tmp_path / "sweep.csv", keep_default_na=False, na_values=[""])
     s = platoon.Scenario.load(str(path))
-    kp = sorted(set(want["vehicles.1.controller.kp"]))
+    ka = sorted(set(want["vehicles.1.controller.ka"]))
     p = sorted(set(want["vehicles.1.p"]))
-    got = platoon.sweep(s, {"vehicles.1.controller.kp": kp, "vehicles.1.p": p}, progress=False)
+    got = platoon.sweep(s, {"vehicles.1.controller.ka": ka, "vehicles.1.p": p}, progress=False)
     table = got.to_pandas()
     assert np.array_equal(table["rho_mean"].to_numpy(float), want["rho_mean"].to_numpy(float))
     assert list(table["mss"]) == list(want["mss"])
     # Not vacuous: the gain crosses the MSS boundary.
     assert {"holds", "fails"} <= set(want["mss"])
-    one = platoon.analyze(s.with_(**{"vehicles.1.controller.kp": kp[-1], "vehicles.1.p": p[0]}))
-    assert one.rho_mean == table["rho_mean"].to_numpy(float)[len(p) * (len(kp) - 1)]
+    one = platoon.analyze(s.with_(**{"vehicles.1.controller.ka": ka[-1], "vehicles.1.p": p[0]}))
+    assert one.rho_mean == table["rho_mean"].to_numpy(float)[len(p) * (len(ka) - 1)]
     # With runs: every point's check equals `platoon sweep --runs`'s, word for word.
     runs_dir = tmp_path / "runs"
     out = cli("sweep", str(path), "--set", "vehicles.1.p=0.4:0.9:2", "--runs", "200", "--out", str(runs_dir))
