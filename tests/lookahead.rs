@@ -519,3 +519,115 @@ fn check_runs_the_preset_files() {
     );
     assert!(std::fs::read_dir(&none).map_or(true, |mut d| d.next().is_none()));
 }
+
+/// A custom look-ahead loop (`controller = { preset = "custom" }` with its `loop` matrices) is
+/// exactly the loop its matrices give: the linear controller's two-predecessor loop written
+/// out as a custom loop for followers 2-7 has `analyze`'s radii and zeros and `predict`'s
+/// moments bit for bit (the same matrices in the same sums), beside the `linear` preset's file.
+/// And a custom loop whose `D` does not take its sender's signals is refused, naming its `loop`.
+#[test]
+fn a_custom_loop_is_the_loop_its_matrices_give() {
+    use platoon_mss::lookahead::linear::{linear, Compensation, Linear};
+    let v = linear(
+        &Linear::default(),
+        0.1,
+        0.5,
+        3,
+        &[
+            (2, Compensation::Extrapolate),
+            (1, Compensation::Extrapolate),
+        ],
+    );
+    let m = |x: &nalgebra::DMatrix<f64>| {
+        let rows: Vec<String> = (0..x.nrows())
+            .map(|r| {
+                let row: Vec<String> = (0..x.ncols()).map(|c| format!("{:?}", x[(r, c)])).collect();
+                format!("[{}]", row.join(", "))
+            })
+            .collect();
+        format!("[{}]", rows.join(", "))
+    };
+    let row = |x: &nalgebra::RowDVector<f64>| {
+        let v: Vec<String> = x.iter().map(|x| format!("{x:?}")).collect();
+        format!("[{}]", v.join(", "))
+    };
+    let links: Vec<String> = v
+        .links
+        .iter()
+        .map(|l| format!("{{ b = {}, c = {}, d = {} }}", m(&l.b), m(&l.c), m(&l.d)))
+        .collect();
+    let custom = format!(
+        "controller = {{ preset = \"custom\" }}\nuses = [\"predecessor\", \"predecessor-2\"]\np = [0.8, 0.7]\nloop = {{ a = {}, g = {}, s = {}, c_zeta = {}, d_zeta = {}, links = [{}] }}\n",
+        m(&v.a),
+        m(&v.g),
+        m(&v.s),
+        row(&v.c_zeta),
+        row(&v.d_zeta),
+        links.join(", ")
+    );
+    let head = "name = \"custom\"\nstep_length = 0.1\nsteps = 300\n\n[leader]\ninitial_speed = 27.78\nsegments = [{ until = 10.0, accel = 0.0 }, { until = 13.0, accel = -2.0 }, { until = 19.0, accel = 1.0 }]\n\n[platoon]\nstart = \"cruise\"\n\n[[vehicles]]\ncontroller = { preset = \"linear\" }\np = 0.8\ncompensation = \"extrapolate\"\n\n[[vehicles]]\ncount = 6\n";
+    let linear_entry = "controller = { preset = \"linear\" }\nuses = [\"predecessor\", \"predecessor-2\"]\np = [0.8, 0.7]\ncompensation = \"extrapolate\"\n";
+    let dir = scratch("lookahead-custom");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (a, b) = (dir.join("custom.toml"), dir.join("linear.toml"));
+    std::fs::write(&a, format!("{head}{custom}")).unwrap();
+    std::fs::write(&b, format!("{head}{linear_entry}")).unwrap();
+    let (ra, rb) = (
+        json(&platoon(&["analyze", a.to_str().unwrap(), "--json"])),
+        json(&platoon(&["analyze", b.to_str().unwrap(), "--json"])),
+    );
+    assert_eq!(ra["mss"], true);
+    for key in ["rho_mean", "rho_second_moment", "mss"] {
+        assert_eq!(ra[key], rb[key], "{key}");
+    }
+    for (x, y) in ra["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(rb["vehicles"].as_array().unwrap())
+    {
+        for key in [
+            "rho_mean",
+            "rho_second_moment",
+            "mean_zeros",
+            "link_zeros",
+            "stationary_mean",
+            "stationary_variance",
+        ] {
+            assert_eq!(x[key], y[key], "vehicle {}: {key}", x["index"]);
+        }
+    }
+    assert_eq!(ra["vehicles"][2]["preset"], "custom");
+    let (pa, pb) = (dir.join("pa"), dir.join("pb"));
+    for (f, out) in [(&a, &pa), (&b, &pb)] {
+        let o = platoon(&[
+            "predict",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    assert_eq!(
+        std::fs::read(pa.join("prediction.csv")).unwrap(),
+        std::fs::read(pb.join("prediction.csv")).unwrap()
+    );
+    // A link whose D takes 2 signals where its sender sends 3.
+    let bad = format!("{head}{custom}").replacen(
+        &format!("d = {}", m(&v.links[1].d)),
+        "d = [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]",
+        1,
+    );
+    assert_ne!(bad, format!("{head}{custom}"));
+    let c = dir.join("bad.toml");
+    std::fs::write(&c, bad).unwrap();
+    let o = platoon(&["analyze", c.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("vehicles[1].loop"), "{err}");
+}

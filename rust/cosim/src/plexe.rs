@@ -55,6 +55,7 @@ pub fn spacing(p: &Preset) -> Spacing {
             headway: c.h,
             radar: false,
         },
+        Preset::Custom(_) => unreachable!("the scenario refuses [sumo] for custom loops"),
         // The linear controller's spacing: the radar's gap at `d + h v`.
         Preset::Linear(l) => Spacing {
             standstill: l.d,
@@ -78,6 +79,7 @@ pub fn cc_controller(p: &Preset) -> (u8, Vec<(String, f64)>) {
         // Any active controller: the fixed acceleration (`ccfa`) the controller process
         // commands replaces its law.
         Preset::Linear(_) => keyed(1, &[]),
+        Preset::Custom(_) => unreachable!("the scenario refuses [sumo] for custom loops"),
         Preset::Flatbed(f) => keyed(
             6,
             &[

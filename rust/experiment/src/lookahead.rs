@@ -23,7 +23,8 @@ pub struct LinkReport {
     /// 0 is the leader.
     pub sender: usize,
     pub p: f64,
-    /// What the receiver does with a lost beacon, for the `linear` preset (Plexe's hold).
+    /// What the receiver does with a lost beacon, for the `linear` preset (Plexe's presets
+    /// hold; a custom loop's is in its matrices).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub compensation: Option<&'static str>,
 }
@@ -144,7 +145,8 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
                 .map(|l| LinkReport {
                     sender: l.sender,
                     p: l.p,
-                    compensation: (!f.preset.is_plexe()).then(|| l.compensation.name()),
+                    compensation: matches!(f.preset, platoon_scenario::Preset::Linear(_))
+                        .then(|| l.compensation.name()),
                 })
                 .collect(),
             rho_mean: radii[i].map(|r| r.mean),

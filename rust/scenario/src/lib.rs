@@ -44,7 +44,7 @@ use platoon_channel::{ChainError, ChannelModel, Distance, MarkovChain, MarkovLin
 use platoon_lti::{Root, TransferFunction};
 use platoon_mss::{Platoon, Strategy, VehicleBlocks, VehicleModel};
 use raw::{
-    ListOrLists, NumOrList, RawChannels, RawLeader, RawRoot, RawScenario, RawSumo, RawTf,
+    ListOrLists, NumOrList, RawChannels, RawLeader, RawLoop, RawRoot, RawScenario, RawSumo, RawTf,
     RawVehicle, StrOrList,
 };
 use std::path::{Path, PathBuf};

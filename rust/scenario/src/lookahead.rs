@@ -51,7 +51,7 @@ pub(crate) fn preset_fields(
 }
 
 /// Plexe's controllers (SUMO's CC model), with their parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Preset {
     Acc(plexe::Acc),
     Cacc(plexe::Cacc),
@@ -61,16 +61,19 @@ pub enum Preset {
     /// The linear look-ahead controller on any set of vehicles ahead (`uses`), each link
     /// with its own `compensation` ([`linear`]). Not Plexe's: SUMO has no such controller.
     Linear(linear::Linear),
+    /// A loop given by its matrices (the `loop` table), its links' senders those of `uses`.
+    Custom(Box<LookAheadVehicle>),
 }
 
 /// The preset names a file may give.
-pub const PRESETS: [&str; 6] = [
+pub const PRESETS: [&str; 7] = [
     "plexe-acc",
     "plexe-cacc",
     "plexe-ploeg",
     "plexe-flatbed",
     "plexe-consensus",
     "linear",
+    "custom",
 ];
 
 impl Preset {
@@ -82,6 +85,7 @@ impl Preset {
             Preset::Flatbed(_) => "plexe-flatbed",
             Preset::Consensus(_) => "plexe-consensus",
             Preset::Linear(_) => "linear",
+            Preset::Custom(_) => "custom",
         }
     }
 
@@ -112,12 +116,13 @@ impl Preset {
                 ("h", l.h),
                 ("d", l.d),
             ],
+            Preset::Custom(_) => vec![],
         }
     }
 
     /// Whether it is one of Plexe's (SUMO's CC model runs it), or this project's `linear`.
     pub fn is_plexe(&self) -> bool {
-        !matches!(self, Preset::Linear(_))
+        !matches!(self, Preset::Linear(_) | Preset::Custom(_))
     }
 
     /// Whether it beacons with the leader besides the predecessor.
@@ -140,6 +145,13 @@ impl Preset {
                 let links: Vec<(usize, Compensation)> =
                     links.iter().map(|l| (l.sender, l.compensation)).collect();
                 linear::linear(l, dt, tau, i, &links)
+            }
+            Preset::Custom(v) => {
+                let mut v = (**v).clone();
+                for (link, spec) in v.links.iter_mut().zip(links) {
+                    link.sender = spec.sender;
+                }
+                v
             }
             Preset::Acc(a) => plexe::acc(a, dt, tau),
             Preset::Cacc(c) => plexe::cacc(c, dt, tau, i),
@@ -306,7 +318,12 @@ fn param(
     Ok(x)
 }
 
-fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, ScenarioError> {
+fn preset(
+    src: &Source,
+    raw: &Spanned<RawTf>,
+    field: &str,
+    lookahead_loop: Option<&Spanned<RawLoop>>,
+) -> Result<Preset, ScenarioError> {
     let t = raw.get_ref();
     if let Some(tf) = [
         ("zeros", t.zeros.is_some()),
@@ -375,6 +392,13 @@ fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, Sce
                 d: param(src, t, field, "d", d.d, nonneg)?,
             })
         }
+        "custom" => {
+            let vehicle = field.trim_end_matches(".controller");
+            let Some(l) = lookahead_loop else {
+                return Err(src.error(span(raw), format!("{vehicle}.loop"), "missing: preset \"custom\" is the loop given by its matrices, `loop = { a, g, s, c_zeta, d_zeta, links = [{ b, c, d }, ...] }` (one link per entry of `uses`; docs/lookahead.md)"));
+            };
+            Preset::Custom(Box::new(custom_loop(src, l, &format!("{vehicle}.loop"))?))
+        }
         "plexe-consensus" => {
             let d = plexe::Consensus::default();
             Preset::Consensus(plexe::Consensus {
@@ -410,6 +434,53 @@ fn preset(src: &Source, raw: &Spanned<RawTf>, field: &str) -> Result<Preset, Sce
         ));
     }
     Ok(p)
+}
+
+/// A `loop` table's matrices as a loop; the senders are set from `uses` per follower, and the
+/// shapes are checked with the whole platoon ([`LookAheadPlatoon::new`]).
+fn custom_loop(
+    src: &Source,
+    raw: &Spanned<RawLoop>,
+    field: &str,
+) -> Result<LookAheadVehicle, ScenarioError> {
+    let l = raw.get_ref();
+    let sp = span(raw);
+    let m =
+        |rows: &[Vec<f64>], name: &str| matrix(src, rows, format!("{field}.{name}"), sp.clone());
+    let a = m(&l.a, "a")?;
+    let s = m(&l.s, "s")?;
+    let n = a.nrows();
+    let n_pred = l.d_zeta.len();
+    let g = match &l.g {
+        Some(g) => m(g, "g")?,
+        None => DMatrix::zeros(n, n_pred),
+    };
+    let mut links = Vec::with_capacity(l.links.len());
+    for (k, link) in l.links.iter().enumerate() {
+        links.push(platoon_mss::lookahead::Link {
+            sender: 0,
+            b: m(&link.b, &format!("links[{k}].b"))?,
+            c: m(&link.c, &format!("links[{k}].c"))?,
+            d: m(&link.d, &format!("links[{k}].d"))?,
+        });
+    }
+    for (name, x) in [("a", &l.a), ("s", &l.s)] {
+        if x.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(src.error(
+                sp.clone(),
+                format!("{field}.{name}"),
+                "every entry must be a finite number",
+            ));
+        }
+    }
+    Ok(LookAheadVehicle {
+        a,
+        g,
+        links,
+        s,
+        c_zeta: nalgebra::RowDVector::from_row_slice(&l.c_zeta),
+        d_zeta: nalgebra::RowDVector::from_row_slice(&l.d_zeta),
+    })
 }
 
 /// A name of `uses` as the sender it names, for follower `i` of `n`; `None` for a
@@ -495,7 +566,17 @@ fn follower(
     if ctrl.get_ref().preset.is_none() {
         return Err(src.error(span(ctrl), at("controller.preset"), "missing: the platoon's other followers have look-ahead presets; a paper loop, which beacons only its position, cannot mix with presets that need speeds and commands"));
     }
-    let preset = preset(src, ctrl, &at("controller"))?;
+    let preset = preset(src, ctrl, &at("controller"), v.lookahead_loop.as_ref())?;
+    if let (Some(l), false) = (&v.lookahead_loop, matches!(preset, Preset::Custom(_))) {
+        return Err(src.error(
+            span(l),
+            at("loop"),
+            format!(
+                "goes with `controller = {{ preset = \"custom\" }}` only; {} builds its own loop",
+                preset.name()
+            ),
+        ));
+    }
     for (name, given) in [
         ("plant", v.plant.as_ref().map(|s| s.span())),
         ("headway", v.headway.as_ref().map(|s| s.span())),
@@ -508,6 +589,16 @@ fn follower(
     ] {
         if let Some(sp) = given {
             return Err(src.error(Some(sp), at(name), format!("does not go with a preset: {} has its own plant (SUMO's first-order engine lag, `engine_lag`), spacing policy and compensation ({})", preset.name(), if preset.is_plexe() { "hold, as Plexe's" } else { "per link: `compensation`" })));
+        }
+    }
+    if let Preset::Custom(_) = preset {
+        for (name, given) in [
+            ("engine_lag", v.engine_lag.as_ref().map(|s| s.span())),
+            ("compensation", v.compensation.as_ref().map(|s| s.span())),
+        ] {
+            if let Some(sp) = given {
+                return Err(src.error(Some(sp), at(name), "does not go with preset \"custom\": the plant and each link's compensation are in the loop's matrices"));
+            }
         }
     }
     let engine_lag = optional_nonneg(src, &v.engine_lag, &at("engine_lag"), 0.5)?;
@@ -543,6 +634,27 @@ fn follower(
             out
         }
     };
+    if let Preset::Custom(c) = &preset {
+        let at_uses = v.uses.as_ref().map_or_else(|| span(raw), span);
+        let resolved: Vec<usize> = roles.iter().flatten().copied().collect();
+        let mut distinct = resolved.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        if resolved.len() != roles.len() || distinct.len() != roles.len() {
+            return Err(src.error(at_uses, at("uses"), format!("follower {i} would hear {resolved:?} for the {} entries of uses: a custom loop's links are its own matrices, so every entry must name a distinct vehicle for every follower of the entry (give the first followers an entry of their own)", roles.len())));
+        }
+        if c.links.len() != roles.len() {
+            return Err(src.error(
+                v.lookahead_loop.as_ref().and_then(span),
+                at("loop.links"),
+                format!(
+                    "{} links for the {} entries of uses: give one `{{ b, c, d }}` per entry",
+                    c.links.len(),
+                    roles.len()
+                ),
+            ));
+        }
+    }
     // The links: one per distinct sender, in the order of first mention (the first
     // follower's predecessor is the leader: one beacon, one link, the first entry's).
     let mut senders: Vec<usize> = Vec::new();
@@ -678,6 +790,40 @@ fn validate_lookahead(
         None => (LinkChannel::Independent, 0),
         Some(c) => link_channel(src, c, &followers)?,
     };
+    // A custom loop's shapes against its senders' and its own, with the whole platoon.
+    if followers
+        .iter()
+        .any(|f| matches!(f.preset, Preset::Custom(_)))
+    {
+        let vehicles = followers
+            .iter()
+            .map(|f| {
+                f.preset
+                    .vehicle(step_length, f.engine_lag, f.index, &f.links)
+            })
+            .collect();
+        let p: Vec<f64> = followers
+            .iter()
+            .flat_map(|f| f.links.iter().map(|l| l.p))
+            .collect();
+        let cov = platoon_channel::Covariance::Diagonal(p.iter().map(|p| p * (1.0 - p)).collect());
+        if let Err(e) = LookAheadPlatoon::new(plexe::SIGNALS, vehicles, p, cov) {
+            let at = match &e {
+                platoon_mss::lookahead::LookAheadError::Shape { vehicle, .. }
+                | platoon_mss::lookahead::LookAheadError::NotAhead { vehicle, .. } => {
+                    format!("vehicles[{}].loop", followers[vehicle - 1].entry)
+                }
+                _ => "vehicles".to_string(),
+            };
+            return Err(src.error(
+                None,
+                at,
+                format!(
+                    "{e} (the leader sends 3 signals, [y, v, u]; a follower sends its `s` rows)"
+                ),
+            ));
+        }
+    }
     let sumo = match &raw.sumo {
         None => None,
         Some(r) => Some(sumo::plexe_scene(src, r, path, &followers)?),

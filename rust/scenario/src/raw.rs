@@ -103,6 +103,9 @@ pub struct RawVehicle {
     pub min_gap: Option<Spanned<f64>>,
     pub gain_schedule_window: Option<Spanned<i64>>,
     pub custom: Option<Spanned<RawCustom>>,
+    /// Look-ahead `custom` preset: the loop's matrices.
+    #[serde(rename = "loop")]
+    pub lookahead_loop: Option<Spanned<RawLoop>>,
 }
 
 /// A root: a real number, or `[re, im]` for the conjugate pair `re ± i im`.
@@ -186,6 +189,30 @@ pub struct RawCustom {
     pub c_v: Vec<Vec<f64>>,
     pub d_zeta: f64,
     pub d_v: Vec<f64>,
+}
+
+/// A look-ahead loop's own matrices (`controller = { preset = "custom" }`, the `loop` table),
+/// rows as arrays, after `platoon_mss::lookahead::LookAheadVehicle`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLoop {
+    pub a: Vec<Vec<f64>>,
+    /// The lossless on-board measurement of the predecessor's signals (default zero).
+    pub g: Option<Vec<Vec<f64>>>,
+    pub s: Vec<Vec<f64>>,
+    pub c_zeta: Vec<f64>,
+    pub d_zeta: Vec<f64>,
+    /// One per entry of `uses`.
+    pub links: Vec<RawLoopLink>,
+}
+
+/// One link's `B`, `C`, `D`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLoopLink {
+    pub b: Vec<Vec<f64>>,
+    pub c: Vec<Vec<f64>>,
+    pub d: Vec<Vec<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

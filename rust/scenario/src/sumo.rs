@@ -444,6 +444,12 @@ pub(crate) fn plexe_scene(
     // The linear controller runs in the controller process, SUMO's CC model as its plant
     // (`ccfa`); it cannot share a platoon with Plexe's presets there, whose commands SUMO
     // computes and does not report at full precision.
+    if let Some(f) = followers
+        .iter()
+        .find(|f| matches!(f.preset, crate::Preset::Custom(_)))
+    {
+        return Err(src.error(at, "sumo.actuator", format!("vehicles[{}]: a custom loop's state need not be SUMO's [y, v, a, u], so the controller process cannot run it on SUMO's CC model: analyse, predict and simulate it without [sumo]", f.entry)));
+    }
     if followers.iter().any(|f| !f.preset.is_plexe()) {
         if let Some(f) = followers.iter().find(|f| f.preset.is_plexe()) {
             return Err(src.error(None, format!("vehicles[{}].controller.preset", f.entry), format!("{} beside `linear` followers: co-simulated, a platoon is all Plexe presets (SUMO's controllers) or all `linear` (the controller process's), not both", f.preset.name())));

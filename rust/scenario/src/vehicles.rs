@@ -114,6 +114,7 @@ pub(crate) fn validate_vehicle(
         ("uses", v.uses.as_ref().map(|u| u.span())),
         ("engine_lag", v.engine_lag.as_ref().map(|x| x.span())),
         ("compensation", v.compensation.as_ref().map(|x| x.span())),
+        ("loop", v.lookahead_loop.as_ref().map(|x| x.span())),
     ] {
         if let Some(sp) = given {
             return Err(src.error(Some(sp), at(name), "goes with a look-ahead preset (`controller = { preset = \"plexe-cacc\" }`, ...) only"));
