@@ -191,6 +191,7 @@ fn presets_without_a_scene_are_refused() {
 /// two-predecessor file's 200 runs confirm the prediction, with no SUMO event. Holding the
 /// vehicle two ahead's position instead makes SUMO's vehicle limits bind within the first
 /// steps, and the co-simulation says so (`clipped`), where the linear model no longer holds.
+/// The recording alone rebuilds the two-predecessor ensemble's comparison, byte for byte.
 #[test]
 fn sumos_cc_model_is_the_linear_controllers_plant() {
     let _ = python();
@@ -243,6 +244,20 @@ fn sumos_cc_model_is_the_linear_controllers_plant() {
         );
         if decided {
             assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
+            // The recording alone gives the same comparison back (`report --from-recording`).
+            let (summary_before, stats_before) = (
+                std::fs::read(cos.join("summary.json")).unwrap(),
+                std::fs::read(cos.join("stats.csv")).unwrap(),
+            );
+            std::fs::remove_file(cos.join("stats.csv")).unwrap();
+            let out = platoon(&["report", cos.to_str().unwrap(), "--from-recording"]);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            assert!(std::fs::read(cos.join("stats.csv")).unwrap() == stats_before);
+            assert!(std::fs::read(cos.join("summary.json")).unwrap() == summary_before);
         }
     }
     // Held positions: SUMO's limits bind early, and the summary says where.

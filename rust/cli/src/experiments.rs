@@ -144,6 +144,67 @@ pub fn cosim_lookahead(
     bar.finish_and_clear();
     let ensemble = scene_as_input(ensemble, &s.path)?;
     let results = &ensemble.results;
+    let failure = ensemble.failure.map(|e| e.to_string());
+    let mut extra = Vec::new();
+    if let Some(f) = &failure {
+        extra.push(format!("A run failed and is left out of the statistics: {f}. {} runs completed and are compared here, of {runs} asked for", results.len()));
+    }
+    let mut rec = ensemble.recorder;
+    // The ensemble's plots go in the recording before the files that point at it.
+    // Every run's tracking errors beside the prediction (what `report --from-recording`
+    // reads back), then the ensemble's plots.
+    let record = |outcome: &platoon_experiment::lookahead::LookAheadOutcome| -> Result<()> {
+        let point = |k: usize, i: usize| {
+            if k >= outcome.cmp.steps || i >= outcome.cmp.vehicles {
+                return (f64::NAN, f64::NAN); // beyond the predicted prefix
+            }
+            let p = outcome.cmp.at(k, i);
+            (p.predicted_mean, p.predicted_variance)
+        };
+        for r in results {
+            for (k, data) in compare::tracking_messages(r, &point) {
+                rec.put_tracking(k, &data)?;
+            }
+        }
+        rec.flush()?;
+        compare::record_ensemble(rec, s, results, results, &point)?;
+        Ok(())
+    };
+    let summary = lookahead_cosim_outputs(out, s, prefix, results, keep, alpha, extra, record)?;
+    eprintln!(
+        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} runs on SUMO's CC model; wrote {}",
+        s.name,
+        summary.conclusion,
+        summary.mean_coverage,
+        summary.variance_coverage,
+        results.len(),
+        out.join("report.html").display()
+    );
+    match failure {
+        Some(f) => Err(anyhow::anyhow!(
+            "{f}; the {} completed runs are kept in {}",
+            results.len(),
+            out.display()
+        )),
+        None => Ok(summary),
+    }
+}
+
+/// The files of a co-simulated look-ahead ensemble from its completed runs (by
+/// [`cosim_lookahead`], or read back from its recording by [`rebuild_cosim`]): those of
+/// `simulate`, and `departures.json`; `extra` notes go in the summary, and `before_files` runs
+/// on the outcome before any file is written.
+#[allow(clippy::too_many_arguments)]
+fn lookahead_cosim_outputs(
+    out: &Path,
+    s: &platoon_scenario::LookAheadScenario,
+    prefix: platoon_experiment::budget::Prefix,
+    results: &[platoon_cosim::RunResult],
+    keep: usize,
+    alpha: f64,
+    extra: Vec<String>,
+    before_files: impl FnOnce(&platoon_experiment::lookahead::LookAheadOutcome) -> Result<()>,
+) -> Result<Summary> {
     let n = s.followers.len();
     let (sim, no_data) = compare::statistics(results, s.steps + 1, n, keep, true);
     let prediction =
@@ -154,16 +215,8 @@ pub fn cosim_lookahead(
     if no_data > 0 {
         notes.push(format!("{no_data} (step, vehicle) points have fewer than two runs with data (members missing in SUMO): they have no simulated statistics"));
     }
-    let failure = ensemble.failure.map(|e| e.to_string());
-    if let Some(f) = &failure {
-        notes.push(format!("A run failed and is left out of the statistics: {f}. {} runs completed and are compared here, of {runs} asked for", results.len()));
-    }
-    let mut rec = ensemble.recorder;
-    rec.flush()?;
-    compare::record_ensemble(rec, s, results, results, &|k, i| {
-        let p = outcome.cmp.at(k, i);
-        (p.predicted_mean, p.predicted_variance)
-    })?;
+    notes.extend(extra);
+    before_files(&outcome)?;
     remove_stale(out, &LEADER_FILES);
     remove_stale(out, &FIT_FILES);
     let summary = crate::files::write_lookahead_outputs(
@@ -186,23 +239,7 @@ pub fn cosim_lookahead(
         )?;
         writeln!(w)
     })?;
-    eprintln!(
-        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} runs on SUMO's CC model; wrote {}",
-        s.name,
-        summary.conclusion,
-        summary.mean_coverage,
-        summary.variance_coverage,
-        results.len(),
-        out.join("report.html").display()
-    );
-    match failure {
-        Some(f) => Err(anyhow::anyhow!(
-            "{f}; the {} completed runs are kept in {}",
-            results.len(),
-            out.display()
-        )),
-        None => Ok(summary),
-    }
+    Ok(summary)
 }
 
 /// A co-simulated ensemble of `s` (its seed) on worker bridges, recorded to `out/cosim.mcap`
@@ -412,12 +449,39 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
     let bad = |why: String| InputError(format!("{}: {why}", path.display()));
     let recording = platoon_cosim::record::read(&bytes).map_err(|e| bad(e.to_string()))?;
     let (text, file) = (recording.text.clone(), recording.file.clone());
-    let s = Scenario::parse(&text, &file).map_err(|e| {
+    let doc = platoon_scenario::Document::parse(&text, &file).map_err(|e| {
         bad(format!(
             "the recorded scenario cannot be read against {} (its network must be where it was): {e}",
             file.display()
         ))
     })?;
+    // The runs' seed, which `--seed` may have replaced (the calibrated test resamples with it).
+    let s = match doc {
+        platoon_scenario::Document::Paper(s) => s.with_seed(recording.seed),
+        // Presets on SUMO's CC model: their runs against the look-ahead prediction, as
+        // `platoon cosim` compared them.
+        platoon_scenario::Document::LookAhead(la) => {
+            let la = la.with_seed(recording.seed);
+            let results = recording.completed_runs(la.steps + 1);
+            if results.is_empty() {
+                return Err(bad("no completed run in the recording".into()).into());
+            }
+            let prefix = platoon_experiment::lookahead::check_runs(&la, results.len(), 0)
+                .map_err(|e| InputError(e.to_string()))?;
+            let summary =
+                lookahead_cosim_outputs(dir, &la, prefix, &results, 0, alpha, Vec::new(), |_| {
+                    Ok(())
+                })?;
+            eprintln!(
+                "{}: {} — rebuilt from {} ({} runs)",
+                la.name,
+                summary.conclusion,
+                path.display(),
+                results.len()
+            );
+            return Ok(());
+        }
+    };
     // ns-3's losses: the fit on the first half of the runs again, from the recorded link
     // outcomes, and the other half compared with it, as `platoon cosim` did.
     let fitted = match s.external_channel() {

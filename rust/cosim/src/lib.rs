@@ -210,6 +210,8 @@ pub trait Cosimulated: Sync {
     fn followers(&self) -> usize;
     /// The scenario's text and file, for the recording.
     fn source(&self) -> &str;
+    /// The seed its runs draw from (the file's, or `--seed`'s).
+    fn seed(&self) -> u64;
     fn path(&self) -> &Path;
     /// The scene of run `run` (`world`: with the world geometry).
     fn scene_message(
@@ -247,6 +249,9 @@ impl Cosimulated for Scenario {
     }
     fn source(&self) -> &str {
         &self.source
+    }
+    fn seed(&self) -> u64 {
+        self.seed
     }
     fn path(&self) -> &Path {
         &self.path

@@ -114,6 +114,9 @@ impl Cosimulated for LookAheadScenario {
     fn source(&self) -> &str {
         &self.source
     }
+    fn seed(&self) -> u64 {
+        self.seed
+    }
     fn path(&self) -> &Path {
         &self.path
     }

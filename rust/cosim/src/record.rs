@@ -130,6 +130,7 @@ impl Recorder {
         scenario_text: &str,
         scenario_file: &Path,
         step_length: f64,
+        seed: u64,
     ) -> McapResult<Self> {
         let file = File::create(path).map_err(mcap::McapError::from)?;
         let mut w = mcap::WriteOptions::new()
@@ -144,7 +145,7 @@ impl Recorder {
             "jsonschema",
             &schema(
                 "platoon.Scenario",
-                &[("text", "string"), ("file", "string")],
+                &[("text", "string"), ("file", "string"), ("seed", "integer")],
             ),
         )?;
         let s_state = w.add_schema(
@@ -197,8 +198,12 @@ impl Recorder {
         let command = w.add_channel(s_cmd, TOPIC_COMMAND, "json", &none)?;
         let tracking = w.add_channel(s_track, TOPIC_TRACKING, "json", &none)?;
         let file = scenario_file.display().to_string();
-        let msg = serde_json::to_vec(&serde_json::json!({"text": scenario_text, "file": file}))
-            .expect("JSON");
+        // The seed the runs drew from (`--seed` may replace the file's), so that a rebuild
+        // from the recording resamples the calibrated test as the run did.
+        let msg = serde_json::to_vec(
+            &serde_json::json!({"text": scenario_text, "file": file, "seed": seed}),
+        )
+        .expect("JSON");
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id: scen,
@@ -481,6 +486,8 @@ pub struct Recording {
     /// The scenario text and the file it was read from.
     pub text: String,
     pub file: std::path::PathBuf,
+    /// The seed the runs drew from (recordings before it was recorded: `None`, the file's).
+    pub seed: Option<u64>,
     pub runs: BTreeMap<u64, RecordedRun>,
 }
 
@@ -550,7 +557,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReadError> {
             .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
             .unwrap_or_default()
     };
-    let (mut text, mut file) = (None, None);
+    let (mut text, mut file, mut seed) = (None, None, None);
     let mut runs: BTreeMap<u64, RecordedRun> = BTreeMap::new();
     let stream = mcap::MessageStream::new(bytes).map_err(|e| ReadError::NotMcap(e.to_string()))?;
     for m in stream {
@@ -569,6 +576,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReadError> {
             TOPIC_SCENARIO => {
                 text = v["text"].as_str().map(str::to_string);
                 file = v["file"].as_str().map(std::path::PathBuf::from);
+                seed = v["seed"].as_u64();
             }
             TOPIC_TRACKING => {
                 runs.entry(run)
@@ -601,7 +609,12 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReadError> {
         }
     }
     match (text, file) {
-        (Some(text), Some(file)) => Ok(Recording { text, file, runs }),
+        (Some(text), Some(file)) => Ok(Recording {
+            text,
+            file,
+            seed,
+            runs,
+        }),
         _ => Err(ReadError::NoScenario),
     }
 }
@@ -618,7 +631,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("platoon-record-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.mcap");
-        let mut rec = Recorder::create(&path, "name = \"x\"", Path::new("/s/x.toml"), 0.5).unwrap();
+        let mut rec =
+            Recorder::create(&path, "name = \"x\"", Path::new("/s/x.toml"), 0.5, 0).unwrap();
         for run in [3u64, 7] {
             for step in 0..4u64 {
                 let mut f = vec![0u8; 3];

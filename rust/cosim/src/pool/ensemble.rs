@@ -152,9 +152,15 @@ pub fn run_ensemble(
 ) -> Result<Ensemble, CosimError> {
     let opts = &o.cosim;
     let (session, endpoint) = open_session(opts)?;
-    let rec = Recorder::create(&o.recording, s.source(), s.path(), s.step_length())
-        .map(|r| r.with_views(o.cosim.views))
-        .map_err(|e| CosimError::Setup(format!("cannot write {}: {e}", o.recording.display())))?;
+    let rec = Recorder::create(
+        &o.recording,
+        s.source(),
+        s.path(),
+        s.step_length(),
+        s.seed(),
+    )
+    .map(|r| r.with_views(o.cosim.views))
+    .map_err(|e| CosimError::Setup(format!("cannot write {}: {e}", o.recording.display())))?;
     let pool = o
         .external_pool
         .clone()

@@ -42,7 +42,7 @@ fn recorder(name: &str) -> (Recorder, std::path::PathBuf) {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("t.mcap");
     (
-        Recorder::create(&path, "x", Path::new("x.toml"), 1.0).unwrap(),
+        Recorder::create(&path, "x", Path::new("x.toml"), 1.0, 0).unwrap(),
         path,
     )
 }
