@@ -32,6 +32,49 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
 }
 
+/// `cosim` and `simulate` of `file` with `runs` runs (`--keep-trajectories 10 --seed 3`) into
+/// scratch folders named after `tag`, and every kept spacing error of the two compared run by
+/// run: the same outcomes, and ζ within `2¹² ε` of the four sizes it is computed from (SUMO's
+/// route positions, up to the 500 m start plus the distance driven, the model's positions, and
+/// the two sides' differences of them). Returns the co-simulation's folder; prints the largest
+/// difference against its bound. Not vacuous: beacons were lost and the errors moved.
+fn cosim_equals_simulate(file: &Path, runs: &str, tag: &str) -> std::path::PathBuf {
+    let file = file.to_str().unwrap();
+    let (cos, sim) = (scratch(tag), scratch(&format!("{tag}-sim")));
+    let args = ["--runs", runs, "--keep-trajectories", "10", "--seed", "3"];
+    for (verb, dir) in [("cosim", &cos), ("simulate", &sim)] {
+        let mut all = vec![verb, file, "--out", dir.to_str().unwrap()];
+        all.extend(args);
+        let out = platoon(&all);
+        assert!(
+            out.status.success(),
+            "{verb} {tag}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (a, b) = (kept(&cos), kept(&sim));
+    assert_eq!(a.len(), 10 * 601 * 7, "{tag}");
+    assert_eq!(a.len(), b.len());
+    let (mut worst, mut lost, mut moved) = (0.0f64, 0, 0.0f64);
+    for (key, (z_cos, t_cos, _)) in &a {
+        let (z_sim, t_sim, y_sim) = b[key];
+        assert_eq!(*t_cos, t_sim, "{tag} {key:?}: the outcomes differ");
+        let tol = 4096.0 * f64::EPSILON * 4.0 * (y_sim.abs() + 500.0);
+        let d = (z_cos - z_sim).abs();
+        assert!(
+            d <= tol,
+            "{tag} {key:?}: ζ {z_cos} on SUMO against {z_sim} ({d} > {tol})"
+        );
+        worst = worst.max(d / tol);
+        lost += usize::from(*t_cos == 0.0);
+        moved = moved.max(z_sim.abs());
+    }
+    eprintln!("{tag}: largest |ζ_SUMO − ζ_model| / tolerance {worst:.3e}");
+    assert!(lost > 1000, "{tag}: {lost} losses");
+    assert!(moved > 0.1, "{tag}: {moved}");
+    cos
+}
+
 /// SUMO's CC model against the presets' exact linear loops, run by run: 200 co-simulated runs
 /// of the shipped CACC and PLOEG files and 20 of CONSENSUS (10 % and 20 % of beacons lost;
 /// CONSENSUS's held beacons extrapolated by their age) beside `simulate`'s runs
@@ -54,43 +97,7 @@ fn sumos_cc_model_runs_the_presets_exactly() {
         ("consensus", "20", false),
     ] {
         let file = root().join(format!("sumo_scenarios/plexe/{stem}.toml"));
-        let file = file.to_str().unwrap();
-        let (cos, sim) = (
-            scratch(&format!("plexe-cosim-{stem}")),
-            scratch(&format!("plexe-cosim-{stem}-sim")),
-        );
-        let args = ["--runs", runs, "--keep-trajectories", "10", "--seed", "3"];
-        for (verb, dir) in [("cosim", &cos), ("simulate", &sim)] {
-            let mut all = vec![verb, file, "--out", dir.to_str().unwrap()];
-            all.extend(args);
-            let out = platoon(&all);
-            assert!(
-                out.status.success(),
-                "{verb} {stem}: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        let (a, b) = (kept(&cos), kept(&sim));
-        assert_eq!(a.len(), 10 * 601 * 7, "{stem}");
-        assert_eq!(a.len(), b.len());
-        let (mut worst, mut lost, mut moved) = (0.0f64, 0, 0.0f64);
-        for (key, (z_cos, t_cos, _)) in &a {
-            let (z_sim, t_sim, y_sim) = b[key];
-            assert_eq!(*t_cos, t_sim, "{stem} {key:?}: the outcomes differ");
-            let tol = 4096.0 * f64::EPSILON * 4.0 * (y_sim.abs() + 500.0);
-            let d = (z_cos - z_sim).abs();
-            assert!(
-                d <= tol,
-                "{stem} {key:?}: ζ {z_cos} on SUMO against {z_sim} ({d} > {tol})"
-            );
-            worst = worst.max(d / tol);
-            lost += usize::from(*t_cos == 0.0);
-            moved = moved.max(z_sim.abs());
-        }
-        eprintln!("{stem}: largest |ζ_SUMO − ζ_model| / tolerance {worst:.3e}");
-        // Not vacuous: beacons were lost, and the spacing errors moved by decimetres.
-        assert!(lost > 1000, "{stem}: {lost} losses");
-        assert!(moved > 0.1, "{stem}: {moved}");
+        let cos = cosim_equals_simulate(&file, runs, &format!("plexe-cosim-{stem}"));
         let s = summary(&cos);
         if decided {
             assert_eq!(s["decision"], "confirmed", "{stem}: {}", s["conclusion"]);
@@ -201,41 +208,7 @@ fn sumos_cc_model_is_the_linear_controllers_plant() {
         ("linear-predecessor-leader", "20", false),
     ] {
         let file = root().join(format!("sumo_scenarios/lookahead/{stem}.toml"));
-        let file = file.to_str().unwrap();
-        let (cos, sim) = (
-            scratch(&format!("linear-cosim-{stem}")),
-            scratch(&format!("linear-cosim-{stem}-sim")),
-        );
-        let args = ["--runs", runs, "--keep-trajectories", "10", "--seed", "3"];
-        for (verb, dir) in [("cosim", &cos), ("simulate", &sim)] {
-            let mut all = vec![verb, file, "--out", dir.to_str().unwrap()];
-            all.extend(args);
-            let out = platoon(&all);
-            assert!(
-                out.status.success(),
-                "{verb} {stem}: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        let (a, b) = (kept(&cos), kept(&sim));
-        assert_eq!(a.len(), 10 * 601 * 7, "{stem}");
-        let (mut worst, mut lost, mut moved) = (0.0f64, 0, 0.0f64);
-        for (key, (z_cos, t_cos, _)) in &a {
-            let (z_sim, t_sim, y_sim) = b[key];
-            assert_eq!(*t_cos, t_sim, "{stem} {key:?}: the outcomes differ");
-            let tol = 4096.0 * f64::EPSILON * 4.0 * (y_sim.abs() + 500.0);
-            let d = (z_cos - z_sim).abs();
-            assert!(
-                d <= tol,
-                "{stem} {key:?}: ζ {z_cos} on SUMO against {z_sim} ({d} > {tol})"
-            );
-            worst = worst.max(d / tol);
-            lost += usize::from(*t_cos == 0.0);
-            moved = moved.max(z_sim.abs());
-        }
-        eprintln!("{stem}: largest |ζ_SUMO − ζ_model| / tolerance {worst:.3e}");
-        assert!(lost > 1000, "{stem}: {lost} losses");
-        assert!(moved > 0.1, "{stem}: {moved}");
+        let cos = cosim_equals_simulate(&file, runs, &format!("linear-cosim-{stem}"));
         let s = summary(&cos);
         assert_eq!(
             s["sumo_departures"]["kinds"],
