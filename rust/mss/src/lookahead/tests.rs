@@ -7,6 +7,31 @@
 use super::*;
 use crate::{Platoon, Strategy, VehicleModel};
 
+/// One CC vehicle as SUMO steps it, `[y, v, a, u]` with `u` the command of the step before:
+/// the replica the presets' tests step by hand (`plexe::tests`, `linear::tests`).
+#[derive(Clone, Copy, Default, Debug)]
+pub(super) struct Car {
+    pub(super) y: f64,
+    pub(super) v: f64,
+    pub(super) a: f64,
+    pub(super) u: f64,
+}
+
+impl Car {
+    /// The command `u`, then the engine lag, then SUMO's Euler step.
+    pub(super) fn step(&self, u: f64, dt: f64, tau: f64) -> Car {
+        let alpha = dt / (tau + dt);
+        let a = alpha * u + (1.0 - alpha) * self.a;
+        let v = self.v + dt * a;
+        Car {
+            y: self.y + dt * v,
+            v,
+            a,
+            u,
+        }
+    }
+}
+
 /// A small deterministic generator (the tests' own; the model has no randomness).
 pub(super) struct Lcg(pub(super) u64);
 

@@ -2,32 +2,10 @@
 //! module docs' sum, with each link's compensation done by hand), under random losses, on
 //! the three topologies and every compensation.
 
+use super::super::tests::Car;
 use super::super::{conditions, LookAheadPlatoon, LookAheadVehicle};
 use super::*;
 use nalgebra::DVector;
-
-/// One vehicle as SUMO steps it: `[y, v, a, u_prev]`.
-#[derive(Clone, Copy, Default, Debug)]
-struct Car {
-    y: f64,
-    v: f64,
-    a: f64,
-    u: f64,
-}
-
-impl Car {
-    fn step(&self, u: f64, dt: f64, tau: f64) -> Car {
-        let alpha = dt / (tau + dt);
-        let a = alpha * u + (1.0 - alpha) * self.a;
-        let v = self.v + dt * a;
-        Car {
-            y: self.y + dt * v,
-            v,
-            a,
-            u,
-        }
-    }
-}
 
 /// What a follower knows of one sender: the estimate it used at the last step.
 #[derive(Clone, Copy, Default, Debug)]

@@ -2,6 +2,7 @@
 //! `bridge/tests/test_plexe_cc.py` checks against SUMO itself, to the bit, without saturation
 //! and with the controllers running from the first step), with beacons lost and held.
 
+use super::super::tests::Car;
 use super::super::{LookAheadPlatoon, LookAheadVehicle};
 use super::*;
 use nalgebra::DVector;
@@ -11,29 +12,6 @@ use nalgebra::DVector;
 struct Held {
     v: f64,
     u: f64,
-}
-
-/// One CC vehicle as SUMO steps it: `[y, v, a, u_prev]`.
-#[derive(Clone, Copy, Default)]
-struct Car {
-    y: f64,
-    v: f64,
-    a: f64,
-    u: f64,
-}
-
-impl Car {
-    fn step(&self, u: f64, dt: f64, tau: f64) -> Car {
-        let alpha = dt / (tau + dt);
-        let a = alpha * u + (1.0 - alpha) * self.a;
-        let v = self.v + dt * a;
-        Car {
-            y: self.y + dt * v,
-            v,
-            a,
-            u,
-        }
-    }
 }
 
 #[derive(Clone, Copy)]
