@@ -47,7 +47,8 @@ import numpy as np  # noqa: E402
 import tomllib  # noqa: E402
 
 from numpy_mc_baseline import ScenarioError, load_scenario, tf2ss  # noqa: E402
-from platoon_bridge.scene import Member, Scene, SceneConfig  # noqa: E402
+from platoon_bridge.config import Member  # noqa: E402
+from platoon_bridge.scene import Scene, SceneConfig  # noqa: E402
 
 
 class Law:

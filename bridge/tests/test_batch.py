@@ -11,7 +11,8 @@ import pytest
 from platoon_bridge import link, tiles, wire
 from platoon_bridge.batch import Batch, Flat
 from platoon_bridge.batch import encode as batch_message
-from platoon_bridge.scene import Member, Scene, SceneConfig
+from platoon_bridge.config import Member
+from platoon_bridge.scene import Scene, SceneConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENES = ROOT / "sumo_scenarios"

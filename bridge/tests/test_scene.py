@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from platoon_bridge import contract, wire
-from platoon_bridge.scene import Member, Scene, SceneConfig, SceneError
+from platoon_bridge.config import Member
+from platoon_bridge.scene import Scene, SceneConfig, SceneError
 
 ROOT = Path(__file__).resolve().parents[2]
 NET = str(ROOT / "sumo_scenarios" / "straight" / "straight.net.xml")
