@@ -15,25 +15,33 @@ struct Estimate {
     u: f64,
 }
 
+/// Follower `i`'s links (1-based) in a topology of relative senders (1 the predecessor), those
+/// past the leader left out and a repeated sender once; its `r`-th link's compensation is
+/// `comps[r % 3]`.
+fn links(
+    topology: fn(usize) -> Vec<usize>,
+    i: usize,
+    comps: [Compensation; 3],
+) -> Vec<(usize, Compensation)> {
+    let mut senders: Vec<usize> = topology(i)
+        .into_iter()
+        .filter(|k| *k <= i)
+        .map(|k| i - k)
+        .collect();
+    senders.dedup();
+    senders
+        .into_iter()
+        .enumerate()
+        .map(|(r, j)| (j, comps[r % 3]))
+        .collect()
+}
+
 /// Each follower `i` (1-based) hears the senders `topology(i)` (relative: 1 the predecessor);
 /// the compensation of its `r`-th link is `comps[r % 3]`.
 fn run(topology: fn(usize) -> Vec<usize>, comps: [Compensation; 3], gains: Linear) {
     let (dt, tau, n, p) = (0.1, 0.5, 6, 0.6);
-    let links: Vec<Vec<(usize, Compensation)>> = (1..=n)
-        .map(|i| {
-            let mut senders: Vec<usize> = topology(i)
-                .into_iter()
-                .filter(|k| *k <= i)
-                .map(|k| i - k)
-                .collect();
-            senders.dedup();
-            senders
-                .into_iter()
-                .enumerate()
-                .map(|(r, j)| (j, comps[r % 3]))
-                .collect()
-        })
-        .collect();
+    let links: Vec<Vec<(usize, Compensation)>> =
+        (1..=n).map(|i| links(topology, i, comps)).collect();
     let vehicles: Vec<LookAheadVehicle> = (1..=n)
         .map(|i| linear(&gains, dt, tau, i, &links[i - 1]))
         .collect();
@@ -147,13 +155,8 @@ fn run(topology: fn(usize) -> Vec<usize>, comps: [Compensation; 3], gains: Linea
                     x[i0][q]
                 );
             }
-            let mut step = &v.a * &x[i0] + &v.g * &signals[i0];
-            for (link, l) in v.links.iter().zip(la.links_of(i0)) {
-                if theta[l] {
-                    step += &link.b * (&link.c * &x[i0] + &link.d * &signals[link.sender]);
-                }
-            }
-            xn.push(step);
+            let first = la.links_of(i0).start;
+            xn.push(v.step(i0 + 1, &x[i0], &signals, |b| theta[first + b]));
         }
         x = xn;
         cars = next;
@@ -214,15 +217,8 @@ fn the_defaults_are_stable_with_perfect_links() {
     for topology in [predecessor, predecessor_leader, two_predecessors] {
         let vehicles: Vec<LookAheadVehicle> = (1..=4)
             .map(|i| {
-                let mut s: Vec<usize> = topology(i)
-                    .into_iter()
-                    .filter(|k| *k <= i)
-                    .map(|k| i - k)
-                    .collect();
-                s.dedup();
-                let l: Vec<(usize, Compensation)> =
-                    s.into_iter().map(|j| (j, Compensation::Hold)).collect();
-                linear(&Linear::default(), 0.1, 0.5, i, &l)
+                let hold = [Compensation::Hold; 3];
+                linear(&Linear::default(), 0.1, 0.5, i, &links(topology, i, hold))
             })
             .collect();
         let total: usize = vehicles.iter().map(|v| v.links.len()).sum();
@@ -260,17 +256,7 @@ fn dense_reference() {
         for comps in [[Zero, Hold, Extrapolate], [Extrapolate, Zero, Hold]] {
             let vehicles: Vec<LookAheadVehicle> = (1..=4)
                 .map(|i| {
-                    let mut s: Vec<usize> = topology(i)
-                        .into_iter()
-                        .filter(|k| *k <= i)
-                        .map(|k| i - k)
-                        .collect();
-                    s.dedup();
-                    let l: Vec<(usize, Compensation)> = s
-                        .into_iter()
-                        .enumerate()
-                        .map(|(r, j)| (j, comps[r % 3]))
-                        .collect();
+                    let l = links(topology, i, comps);
                     let gains = Linear {
                         kp: 0.5,
                         h: 0.4,

@@ -175,13 +175,8 @@ fn presets_step_as_sumo_does() {
                 i + 1
             );
             assert!((x[i][0] - cars[i].y).abs() <= 1e-12 * scale);
-            let mut step = &v.a * &x[i] + &v.g * &signals[i];
-            for (link, l) in v.links.iter().zip(la.links_of(i)) {
-                if theta[l] {
-                    step += &link.b * (&link.c * &x[i] + &link.d * &signals[link.sender]);
-                }
-            }
-            xn.push(step);
+            let first = la.links_of(i).start;
+            xn.push(v.step(i + 1, &x[i], &signals, |b| theta[first + b]));
         }
         x = xn;
         cars = next;
@@ -393,13 +388,8 @@ fn consensus_steps_as_sumo_does() {
                 i + 1
             );
             assert!((x[i][0] - cars[i].y).abs() <= 1e-12 * scale);
-            let mut step = &v.a * &x[i] + &v.g * &signals[i];
-            for (link, l) in v.links.iter().zip(la.links_of(i)) {
-                if theta[l] {
-                    step += &link.b * (&link.c * &x[i] + &link.d * &signals[link.sender]);
-                }
-            }
-            xn.push(step);
+            let first = la.links_of(i).start;
+            xn.push(v.step(i + 1, &x[i], &signals, |b| theta[first + b]));
         }
         x = xn;
         cars = next;
