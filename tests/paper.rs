@@ -186,6 +186,71 @@ fn string_stability_of_sections_5_2_and_5_5() {
     assert!(ss["mean_unavailable"].as_str().unwrap().contains("shared"));
 }
 
+/// A figure that does not exist is said in words, never a NaN, and the verdict it decides is
+/// given (issue 36): case 2 of section 5.1 at (p1, p2) = (0.5, 0.9) schedules vehicle 1's
+/// gain to K_VA/p1, so its loop with perfect links is unstable (its own radius in the
+/// analysis, `rho_ideal` = 1.089) and its variance diverges (`rho_second_moment` = 1.129);
+/// vehicle 2's figures exist. Both verdicts are "not string stable", with the reason, in the
+/// JSON, in the text and in the sweep's table.
+#[test]
+fn figures_that_do_not_exist_are_said_in_words() {
+    let file = paper_dir().join("arrival-rates-case2-p050-p090.toml");
+    let a = analyze_json(&file);
+    let v1 = &a["vehicles"][0];
+    assert!(v1["rho_ideal"].as_f64().unwrap() > 1.0, "{v1}");
+    let s = &a["string_stability"];
+    assert_eq!(s["ideal_string_stable"], Value::Bool(false), "{s}");
+    assert_eq!(s["variance_string_stable"], Value::Bool(false), "{s}");
+    assert_eq!(
+        s["ideal_reason"],
+        "the loop of vehicle 1 is unstable with perfect links"
+    );
+    assert_eq!(s["variance_reason"], "the variance diverges at vehicle 1");
+    assert!(s["ideal_product"].is_null() && s["second_moment_product"].is_null());
+    let (w1, w2) = (&s["vehicles"][0], &s["vehicles"][1]);
+    assert!(w1["ideal_hinf"].is_null());
+    assert_eq!(
+        w1["ideal_hinf_reason"],
+        "the loop is unstable with perfect links"
+    );
+    assert_eq!(w1["second_moment_gain_reason"], "the variance diverges");
+    assert!(w2["ideal_hinf"].as_f64().is_some() && w2.get("ideal_hinf_reason").is_none());
+    let text = crate::common::platoon(&["analyze", file.to_str().unwrap()]);
+    let text = String::from_utf8(text.stdout).unwrap();
+    assert!(
+        !text.contains("NaN") && !text.contains("undetermined"),
+        "{text}"
+    );
+    assert!(text.contains("perfect links: NOT string stable: the loop of vehicle 1 is unstable with perfect links"), "{text}");
+    assert!(
+        text.contains(
+            "the variance under losses: NOT string stable: the variance diverges at vehicle 1"
+        ),
+        "{text}"
+    );
+    let dir = crate::common::scratch("sweep-unbounded");
+    let out = crate::common::platoon(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--set",
+        "vehicles.1.p=0.5:0.9:2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let row = csv.lines().nth(1).unwrap();
+    assert!(
+        row.contains(",inf,")
+            && row.ends_with(",fails,\"the loop of vehicle 1 is unstable with perfect links\""),
+        "{csv}"
+    );
+}
+
 /// Section 5.3 at p = 0.82: vehicle 8 is the first to lose the variance, and every vehicle
 /// behind it loses it too; the mean converges everywhere.
 #[test]

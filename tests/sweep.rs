@@ -11,7 +11,7 @@ fn region(dir: &Path) -> Vec<(f64, f64, bool)> {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "vehicles.1.p,vehicles.2.p,rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,second_moment_gain,string_stable"
+        "vehicles.1.p,vehicles.2.p,rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,second_moment_gain,string_stable,string_reason"
     );
     lines
         .map(|l| {

@@ -63,13 +63,13 @@ pub(super) fn string(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
         .vehicles
         .iter()
         .flat_map(|v| [v.ideal, v.mean, v.second_moment])
-        .flatten()
+        .flat_map(Result::ok)
         .map(|p| p.value)
         .fold(0.0, f64::max);
     let gains = s
         .vehicles
         .iter()
-        .filter(|v| v.second_moment.is_some())
+        .filter(|v| v.second_moment.is_ok())
         .count();
     if gains == 0 {
         anyhow::bail!("no follower of the benchmark platoon has a mean-square gain: the comparison leaves it out");
@@ -103,7 +103,7 @@ pub(super) fn string(rows: &mut Vec<Row>, reps: usize) -> Result<()> {
         "string stability N = 10,000 distinct loops ({} mean-square gains): {t:.3} s",
         st.vehicles
             .iter()
-            .filter(|v| v.second_moment.is_some())
+            .filter(|v| v.second_moment.is_ok())
             .count()
     );
     rows.push(Row::alone(

@@ -44,8 +44,9 @@ pub struct Report {
 #[derive(Debug, Clone, Serialize)]
 pub struct StringReport {
     /// `true` when every follower's ideal-link loop has `‖T_i‖∞ ≤ 1` (within the round-off of
-    /// the structural unit gain at ω = 0), `false` when one exceeds `1 + 1e-9`, `null` in
-    /// between or where a loop is unstable.
+    /// the structural unit gain at ω = 0), `false` when one exceeds `1 + 1e-9` or a loop is
+    /// unstable with perfect links (its norm is infinite: `ideal_reason` says which), `null`
+    /// in between.
     pub ideal_string_stable: Option<bool>,
     /// The same for the mean dynamics under the losses (`α_i`, `β_i`; per mode over Markov
     /// links with a chain per link); `null` with one chain shared by all links
@@ -59,17 +60,28 @@ pub struct StringReport {
     /// `Π_i ‖T_i‖∞` and `Π_i ‖T̄_i‖∞`: bounds on the amplification from the leader to the last.
     pub ideal_product: Option<f64>,
     pub mean_product: Option<f64>,
+    /// Where an ideal-link norm is infinite, why, in words: "the loop of vehicle 1 is
+    /// unstable with perfect links" (then `ideal_product` is `null` and the verdict `false`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ideal_reason: Option<String>,
+    /// Where a mean norm is infinite: "the mean diverges at vehicle 3".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_reason: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mean_unavailable: Option<String>,
     /// `true` when every follower's mean-square ℓ2 gain `γ_i` (from the predecessor's
     /// position to its own, the losses included: docs/string-stability.md) is at most 1
     /// within the round-off, so that for **every** manoeuvre of the leader the energy
     /// `E Σ_k |ỹ_i(k)|²` of the deviations does not grow along the string; `false` when one
-    /// exceeds `1 + 1e-9`; `null` in between, where a loop is not mean-square stable, or where
-    /// the gain does not bound the string (`variance_unavailable` says why).
+    /// exceeds `1 + 1e-9` or a follower's variance diverges (its gain is infinite:
+    /// `variance_reason`); `null` in between, or where the gain does not bound the string
+    /// (`variance_unavailable` says why).
     pub variance_string_stable: Option<bool>,
     /// `Π_i γ_i`: the bound on the leader-to-last mean-square amplification.
     pub second_moment_product: Option<f64>,
+    /// Where a gain is infinite: "the variance diverges at vehicle 1" (or the mean).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub variance_reason: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub variance_unavailable: Option<String>,
     /// This scenario's manoeuvre: the peaks over the horizon of `|E ζ_i|` and `Var ζ_i`
@@ -106,17 +118,26 @@ pub struct ManoeuvrePeaks {
 pub const PEAK_SECONDS: f64 = 1.0;
 
 /// One follower's string-stability figures: the H∞ norms and their frequencies [rad per
-/// sample]; `null` where the loop is not stable (or, for the mean, not a cascade).
+/// sample]; `null` where the figure does not exist, with the reason in words beside it
+/// (`ideal_hinf_reason`: "the loop is unstable with perfect links"; `mean_hinf_reason`,
+/// `second_moment_gain_reason`: "the mean diverges", "the variance diverges", or "not
+/// computed for these links").
 #[derive(Debug, Clone, Serialize)]
 pub struct StringVehicle {
     pub index: usize,
     pub ideal_hinf: Option<f64>,
     pub ideal_hinf_frequency: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ideal_hinf_reason: Option<&'static str>,
     pub mean_hinf: Option<f64>,
     pub mean_hinf_frequency: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_hinf_reason: Option<&'static str>,
     /// `γ_i`, the mean-square ℓ2 gain, and its frequency.
     pub second_moment_gain: Option<f64>,
     pub second_moment_gain_frequency: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub second_moment_gain_reason: Option<&'static str>,
     /// `max_k |E ζ_i(k)|` and `max_k Var ζ_i(k)` over the horizon for the scenario's leader.
     pub mean_peak: Option<f64>,
     pub variance_peak: Option<f64>,
@@ -132,7 +153,7 @@ impl StringReport {
         let worst = s
             .vehicles
             .iter()
-            .filter_map(|v| v.mean.map(|p| p.value))
+            .filter_map(|v| v.mean.ok().map(|p| p.value))
             .fold(f64::NAN, f64::max);
         Self {
             ideal_string_stable: s.ideal_string_stable,
@@ -141,9 +162,12 @@ impl StringReport {
             doubling_vehicles: s.growth_per_vehicle.map(|_| 2f64.ln() / worst.ln()),
             ideal_product: s.ideal_product,
             mean_product: s.mean_product,
+            ideal_reason: s.ideal_reason,
+            mean_reason: s.mean_reason,
             mean_unavailable: s.mean_unavailable,
             variance_string_stable: s.variance_string_stable,
             second_moment_product: s.second_moment_product,
+            variance_reason: s.variance_reason,
             variance_unavailable: s.variance_unavailable,
             manoeuvre,
             tolerance: platoon_mss::string::TOL,
@@ -153,17 +177,31 @@ impl StringReport {
                 .enumerate()
                 .map(|(i, v)| StringVehicle {
                     index: v.index,
-                    ideal_hinf: v.ideal.map(|p| p.value),
-                    ideal_hinf_frequency: v.ideal.map(|p| p.omega),
-                    mean_hinf: v.mean.map(|p| p.value),
-                    mean_hinf_frequency: v.mean.map(|p| p.omega),
-                    second_moment_gain: v.second_moment.map(|p| p.value),
-                    second_moment_gain_frequency: v.second_moment.map(|p| p.omega),
+                    ideal_hinf: v.ideal.ok().map(|p| p.value),
+                    ideal_hinf_frequency: v.ideal.ok().map(|p| p.omega),
+                    ideal_hinf_reason: v.ideal.err().map(missing_words),
+                    mean_hinf: v.mean.ok().map(|p| p.value),
+                    mean_hinf_frequency: v.mean.ok().map(|p| p.omega),
+                    mean_hinf_reason: v.mean.err().map(missing_words),
+                    second_moment_gain: v.second_moment.ok().map(|p| p.value),
+                    second_moment_gain_frequency: v.second_moment.ok().map(|p| p.omega),
+                    second_moment_gain_reason: v.second_moment.err().map(missing_words),
                     mean_peak: peaks.get(i).map(|p| p.0),
                     variance_peak: peaks.get(i).map(|p| p.1),
                 })
                 .collect(),
         }
+    }
+}
+
+/// A vehicle's missing figure in words, for its row of the tables (the vehicle is the row).
+pub fn missing_words(m: platoon_mss::string::Missing) -> &'static str {
+    use platoon_mss::string::Missing;
+    match m {
+        Missing::UnstableWithPerfectLinks => "the loop is unstable with perfect links",
+        Missing::MeanDiverges => "the mean diverges",
+        Missing::VarianceDiverges => "the variance diverges",
+        Missing::NotComputed => "not computed for these links",
     }
 }
 

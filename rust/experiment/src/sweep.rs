@@ -178,6 +178,7 @@ impl Grid {
                     mean_hinf: largest(st.vehicles.iter().map(|v| v.mean)),
                     second_moment_gain: largest(st.vehicles.iter().map(|v| v.second_moment)),
                     string_stable: string_word(&st),
+                    string_reason: string_reason(&st),
                     invalid: None,
                     ensemble: None,
                 }
@@ -221,6 +222,7 @@ impl Grid {
                     mean_hinf: None,
                     second_moment_gain: None,
                     string_stable: "undetermined",
+                    string_reason: None,
                     invalid: None,
                     ensemble: None,
                 }
@@ -314,6 +316,9 @@ pub struct Point {
     /// `platoon_mss::StringStability::verdict`), `"fails"` when one fails, `"undetermined"`
     /// otherwise.
     pub string_stable: &'static str,
+    /// Where a figure is infinite, why ("the variance diverges at vehicle 1").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub string_reason: Option<String>,
     /// With `--skip-invalid`: why the scenario at this point is not valid (then the decisions
     /// are `"invalid"` and the radii empty).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -322,10 +327,27 @@ pub struct Point {
     pub ensemble: Option<Checked>,
 }
 
-/// The largest norm, or `None` when any vehicle has none (an unstable loop).
-fn largest(it: impl Iterator<Item = Option<platoon_mss::string::Peak>>) -> Option<f64> {
-    it.map(|p| p.map(|p| p.value))
-        .try_fold(0.0f64, |a, v| v.map(|v| a.max(v)))
+/// The largest norm: infinite when any vehicle's is ([`platoon_mss::string::Missing::is_infinite`]:
+/// an unstable loop, a diverging moment; `sweep.csv` writes `inf`, `sweep.json` `null` beside
+/// `string_reason`), `None` when one is not computed for the links.
+fn largest(it: impl Iterator<Item = platoon_mss::string::Figure>) -> Option<f64> {
+    let mut worst = 0.0f64;
+    for p in it {
+        match p {
+            Ok(p) => worst = worst.max(p.value),
+            Err(m) if m.is_infinite() => return Some(f64::INFINITY),
+            Err(_) => return None,
+        }
+    }
+    Some(worst)
+}
+
+/// Why a string-stability figure of the point is infinite, in words (the first that is:
+/// the ideal loop, the mean, the variance).
+fn string_reason(st: &platoon_mss::StringStability) -> Option<String> {
+    [&st.ideal_reason, &st.mean_reason, &st.variance_reason]
+        .into_iter()
+        .find_map(|r| r.clone())
 }
 
 fn string_word(st: &platoon_mss::StringStability) -> &'static str {
@@ -357,6 +379,7 @@ impl Point {
             mean_hinf: None,
             second_moment_gain: None,
             string_stable: "invalid",
+            string_reason: None,
             invalid: Some(why),
             ensemble: None,
         }

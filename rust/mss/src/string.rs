@@ -47,32 +47,85 @@ use platoon_lti::Polynomial;
 /// to the round-off of evaluating `T` on the unit circle, far below it.
 pub const TOL: f64 = 1e-9;
 
+/// Why one follower's figure does not exist. The first three are facts about the loop that
+/// make the gain infinite, so the verdict they lead to is "not string stable"; the last is a
+/// limit of the theory for these links, and leaves the verdict open.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Missing {
+    /// `ρ(α_i(1)) ≥ 1`: the loop is unstable even with every packet arriving (Lemma 1 at
+    /// `p_i = 1`), so `T_i` has a pole on or outside the unit circle and no finite norm.
+    UnstableWithPerfectLinks,
+    /// `ρ(α_i) ≥ 1` (over Markov links `ρ(Λ1_i) ≥ 1`): the mean diverges (Theorem 1).
+    MeanDiverges,
+    /// The second-moment operator's radius is at least 1 (Theorem 2): the variance diverges,
+    /// and the energy with it.
+    VarianceDiverges,
+    /// Not derived for these links; the platoon's `mean_unavailable` or
+    /// `variance_unavailable` says why.
+    NotComputed,
+}
+
+impl Missing {
+    /// Whether the figure is infinite (a fact of the loop), not merely not computed.
+    pub fn is_infinite(self) -> bool {
+        self != Missing::NotComputed
+    }
+
+    /// The reason in words, for vehicle `index` (1-based).
+    pub fn words(self, index: usize) -> String {
+        match self {
+            Missing::UnstableWithPerfectLinks => {
+                format!("the loop of vehicle {index} is unstable with perfect links")
+            }
+            Missing::MeanDiverges => format!("the mean diverges at vehicle {index}"),
+            Missing::VarianceDiverges => format!("the variance diverges at vehicle {index}"),
+            Missing::NotComputed => format!("not computed for vehicle {index}'s links"),
+        }
+    }
+}
+
+/// A figure: its peak, or why it does not exist.
+pub type Figure = Result<Peak, Missing>;
+
 /// One follower's figures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleString {
     /// 1-based.
     pub index: usize,
-    /// `‖T_i‖∞` with every packet arriving, and its frequency [rad per sample]; `None` where the
-    /// ideal loop is not stable (no finite norm).
-    pub ideal: Option<Peak>,
-    /// `‖T̄_i‖∞` of the mean dynamics under losses; `None` where the mean loop is not stable
-    /// or (Markov links) not a cascade.
-    pub mean: Option<Peak>,
+    /// `‖T_i‖∞` with every packet arriving, and its frequency [rad per sample];
+    /// [`Missing::UnstableWithPerfectLinks`] where the ideal loop is not stable.
+    pub ideal: Figure,
+    /// `‖T̄_i‖∞` of the mean dynamics under losses; [`Missing::MeanDiverges`] where the mean
+    /// loop is not stable, [`Missing::NotComputed`] where (one shared Markov chain) it is not a
+    /// cascade.
+    pub mean: Figure,
     /// `γ_i`, the mean-square ℓ2 gain from the predecessor's position to the own under the
-    /// losses ([`second_moment_gain`]), and its frequency; `None` where the loop is not
-    /// mean-square stable or the links are not independent Bernoulli ones.
-    pub second_moment: Option<Peak>,
+    /// losses ([`second_moment_gain`]), and its frequency; [`Missing::MeanDiverges`] or
+    /// [`Missing::VarianceDiverges`] where the loop is not mean-square stable,
+    /// [`Missing::NotComputed`] where the links are not independent Bernoulli ones.
+    pub second_moment: Figure,
 }
 
 /// The string-stability figures of a platoon.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StringStability {
     pub vehicles: Vec<VehicleString>,
+    /// `false` also where a follower's ideal loop is unstable (its norm is infinite):
+    /// `ideal_reason` says so.
     pub ideal_string_stable: Option<bool>,
+    /// `false` also where a follower's mean diverges (`mean_reason`).
     pub mean_string_stable: Option<bool>,
-    /// `Π_i ‖T_i‖∞` and `Π_i ‖T̄_i‖∞` over the string: bounds on the leader-to-last amplification.
+    /// `Π_i ‖T_i‖∞` and `Π_i ‖T̄_i‖∞` over the string: bounds on the leader-to-last
+    /// amplification; `None` where a factor is infinite or not computed (the reasons say which).
     pub ideal_product: Option<f64>,
     pub mean_product: Option<f64>,
+    /// Why the ideal figures are infinite, where one is: the first follower whose figure
+    /// does not exist, in words ("the loop of vehicle 1 is unstable with perfect links").
+    pub ideal_reason: Option<String>,
+    /// The same for the mean figures ("the mean diverges at vehicle 3").
+    pub mean_reason: Option<String>,
+    /// The same for the second-moment gains ("the variance diverges at vehicle 1").
+    pub variance_reason: Option<String>,
     /// The largest mean norm less 1 where it exceeds 1: a disturbance at its frequency grows
     /// by this fraction per vehicle.
     pub growth_per_vehicle: Option<f64>,
@@ -327,20 +380,30 @@ impl Response {
 /// against the size of its terms. A norm within it of 1 is the structural unit gain at `ω = 0`.
 const ROUNDOFF: f64 = 4096.0 * f64::EPSILON;
 
-/// Stable when every norm is at most `1 + ROUNDOFF`, unstable when one exceeds `1 + TOL`,
-/// undetermined in between (or where a norm does not exist).
-fn verdict(peaks: &[Option<Peak>]) -> Option<bool> {
-    let mut stable = true;
+/// Stable when every norm is at most `1 + ROUNDOFF`, unstable when one exceeds `1 + TOL` or
+/// is infinite (a loop unstable, a moment diverging: [`Missing::is_infinite`]), undetermined in
+/// between or where a norm is not computed.
+fn verdict(peaks: &[Figure]) -> Option<bool> {
+    let mut stable = Some(true);
     for p in peaks {
-        let p = (*p)?;
-        if p.value > 1.0 + TOL {
-            return Some(false);
-        }
-        if p.value > 1.0 + ROUNDOFF {
-            stable = false;
+        match p {
+            Err(m) if m.is_infinite() => return Some(false),
+            Err(_) => stable = None,
+            Ok(p) if p.value > 1.0 + TOL => return Some(false),
+            Ok(p) if p.value > 1.0 + ROUNDOFF => stable = None,
+            Ok(_) => {}
         }
     }
-    stable.then_some(true)
+    stable
+}
+
+/// The first follower whose figure is infinite, in words (`None`: every one is finite or not
+/// computed).
+fn reason(vehicles: &[VehicleString], figure: fn(&VehicleString) -> Figure) -> Option<String> {
+    vehicles.iter().find_map(|v| match figure(v) {
+        Err(m) if m.is_infinite() => Some(m.words(v.index)),
+        _ => None,
+    })
 }
 
 /// The figures of every follower, computed once per distinct loop (a homogeneous platoon of
@@ -359,21 +422,29 @@ pub fn string_stability(platoon: &Platoon) -> StringStability {
     }
     let variance_unavailable = variance_cascade(platoon);
     let cascade = variance_unavailable.is_none();
-    let by_model: Vec<[Option<Peak>; 3]> = first
+    let by_model: Vec<[Figure; 3]> = first
         .par_iter()
         .map(|&i| {
             let f = platoon.vehicle(i);
             let t = platoon.terms(i);
-            let ideal = hinf(&f.alpha(1.0), &f.beta(1.0), &f.c_y);
-            let mean = if markov {
-                markov_mean(platoon, i).and_then(|(l, b, c)| hinf(&l, &b, &c))
+            let ideal =
+                hinf(&f.alpha(1.0), &f.beta(1.0), &f.c_y).ok_or(Missing::UnstableWithPerfectLinks);
+            let mean = if shared {
+                Err(Missing::NotComputed)
+            } else if markov {
+                markov_mean(platoon, i)
+                    .and_then(|(l, b, c)| hinf(&l, &b, &c))
+                    .ok_or(Missing::MeanDiverges)
             } else {
-                hinf(&t.alpha, &t.beta, &f.c_y)
+                hinf(&t.alpha, &t.beta, &f.c_y).ok_or(Missing::MeanDiverges)
             };
-            let second = if cascade {
-                second_moment_gain(f, platoon.p()[i], platoon.p_theta().get(i, i))
+            let second = if !cascade {
+                Err(Missing::NotComputed)
+            } else if !spectral_radius(&t.alpha).is_ok_and(|r| r < 1.0) {
+                Err(Missing::MeanDiverges)
             } else {
-                None
+                second_moment_gain(f, platoon.p()[i], platoon.p_theta().get(i, i))
+                    .ok_or(Missing::VarianceDiverges)
             };
             [ideal, mean, second]
         })
@@ -389,24 +460,24 @@ pub fn string_stability(platoon: &Platoon) -> StringStability {
             }
         })
         .collect();
-    let second: Vec<Option<Peak>> = vehicles.iter().map(|v| v.second_moment).collect();
-    let ideal: Vec<Option<Peak>> = vehicles.iter().map(|v| v.ideal).collect();
-    let mean: Vec<Option<Peak>> = vehicles.iter().map(|v| v.mean).collect();
-    let product = |ps: &[Option<Peak>]| -> Option<f64> {
+    let second: Vec<Figure> = vehicles.iter().map(|v| v.second_moment).collect();
+    let ideal: Vec<Figure> = vehicles.iter().map(|v| v.ideal).collect();
+    let mean: Vec<Figure> = vehicles.iter().map(|v| v.mean).collect();
+    let product = |ps: &[Figure]| -> Option<f64> {
         ps.iter()
-            .try_fold(0.0f64, |acc, p| p.map(|p| acc + p.value.ln()))
+            .try_fold(0.0f64, |acc, p| p.ok().map(|p| acc + p.value.ln()))
             .map(f64::exp)
     };
-    let worst_mean = mean
-        .iter()
-        .flatten()
-        .map(|p| p.value)
-        .fold(f64::NAN, f64::max);
+    // The largest finite mean norm; a diverging mean is said by `mean_reason`, not as growth.
+    let worst_mean = mean.iter().flatten().map(|p| p.value).fold(0.0, f64::max);
     StringStability {
         ideal_string_stable: verdict(&ideal),
         mean_string_stable: if shared { None } else { verdict(&mean) },
         ideal_product: product(&ideal),
         mean_product: if shared { None } else { product(&mean) },
+        ideal_reason: reason(&vehicles, |v| v.ideal),
+        mean_reason: reason(&vehicles, |v| v.mean),
+        variance_reason: reason(&vehicles, |v| v.second_moment),
         growth_per_vehicle: (worst_mean > 1.0 + TOL).then_some(worst_mean - 1.0),
         mean_unavailable: shared.then(|| {
             "one Markov chain shared by all links: the predecessor's mean is per mode of the chain too, so the means are a cascade of per-mode (S x S) transfers, not of scalar ones; not computed".to_string()
@@ -464,7 +535,7 @@ mod tests {
                 "h = {h}: {ideal:?} vs {at}"
             );
             assert_eq!(s.ideal_string_stable, Some(false), "h = {h}");
-            assert!(s.vehicles.iter().all(|v| v.ideal == Some(ideal)));
+            assert!(s.vehicles.iter().all(|v| v.ideal == Ok(ideal)));
             let product = s.ideal_product.unwrap();
             assert!((product.ln() - n as f64 * ideal.value.ln()).abs() < 1e-12);
         }

@@ -14,9 +14,11 @@ pub struct Sweep {
     /// `[(path, values)]`, one per axis.
     #[pyo3(get)]
     axes: Vec<(String, Vec<f64>)>,
-    /// `rho_mean`, `rho_variance`, `ideal_hinf`, `mean_hinf`, `second_moment_gain` (NaN where
-    /// none), and `mean`, `variance`, `mss`, `string_stable` ("holds", "fails",
-    /// "undetermined"): numpy arrays shaped by the axes. With `runs`, also `mean_coverage`,
+    /// `rho_mean`, `rho_variance`, `ideal_hinf`, `mean_hinf`, `second_moment_gain` (`inf`
+    /// where a loop is unstable or a moment diverges, NaN where not computed for the links),
+    /// `mean`, `variance`, `mss`, `string_stable` ("holds", "fails", "undetermined"), and
+    /// `string_reason` (why a figure is infinite, in words; "" where none is): numpy arrays
+    /// shaped by the axes. With `runs`, also `mean_coverage`,
     /// `variance_coverage` and `conclusion` (the calibrated test's, as in `summary.json`).
     #[pyo3(get)]
     columns: Py<PyDict>,
@@ -181,6 +183,11 @@ pub fn sweep(
         "string_stable",
         np.call_method1("array", (word(|p| p.string_stable),))?,
     )?;
+    let reasons: Vec<&str> = points
+        .iter()
+        .map(|p| p.string_reason.as_deref().unwrap_or(""))
+        .collect();
+    put("string_reason", np.call_method1("array", (reasons,))?)?;
     if let Some(c) = &checks {
         let (mean, var, words): (Vec<f64>, Vec<f64>, Vec<String>) = c.iter().fold(
             (vec![], vec![], vec![]),

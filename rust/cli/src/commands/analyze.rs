@@ -99,21 +99,40 @@ fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringRepo
                 .reduce(|a, b| if b.0 > a.0 { b } else { a })
         };
     writeln!(o, "string stability (the H∞ norm of each follower's transfer from its predecessor's position to its own; <= 1 needed):")?;
-    match worst(|v| (v.ideal_hinf, v.ideal_hinf_frequency)) {
-        Some((x, w, i)) => writeln!(
+    // A verdict that an infinite figure decides says that fact; the largest finite norm
+    // follows where there is one.
+    let largest = |what: &str, worst: Option<(f64, f64, usize)>| {
+        worst.map_or(String::new(), |(x, w, i)| {
+            format!("; the largest finite {what} = {x:.9} at {w:.5} rad/step, vehicle {i}")
+        })
+    };
+    let ideal = worst(|v| (v.ideal_hinf, v.ideal_hinf_frequency));
+    match (&r.ideal_reason, ideal) {
+        (Some(why), w) => writeln!(
+            o,
+            "  perfect links: NOT string stable: {why}, so its norm is infinite{}",
+            largest("||T_i||", w)
+        )?,
+        (None, Some((x, w, i))) => writeln!(
             o,
             "  perfect links: {} (largest ||T_i|| = {x:.9} at {w:.5} rad/step, vehicle {i}; product along the string {:.6})",
             word(r.ideal_string_stable),
             r.ideal_product.unwrap_or(f64::NAN)
         )?,
-        None => writeln!(o, "  perfect links: undetermined (a loop is unstable even with perfect links)")?,
+        (None, None) => writeln!(o, "  perfect links: no follower")?,
     }
     match (
         &r.mean_unavailable,
+        &r.mean_reason,
         worst(|v| (v.mean_hinf, v.mean_hinf_frequency)),
     ) {
-        (Some(why), _) => writeln!(o, "  the mean under losses: not computed ({why})")?,
-        (None, Some((x, w, i))) => {
+        (Some(why), _, _) => writeln!(o, "  the mean under losses: not computed ({why})")?,
+        (None, Some(why), w) => writeln!(
+            o,
+            "  the mean under losses: NOT string stable: {why}, so its norm is infinite{}",
+            largest("||T-bar_i||", w)
+        )?,
+        (None, None, Some((x, w, i))) => {
             write!(
                 o,
                 "  the mean under losses: {} (largest ||T-bar_i|| = {x:.9} at {w:.5} rad/step, vehicle {i})",
@@ -133,17 +152,20 @@ fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringRepo
             }
             writeln!(o)?;
         }
-        (None, None) => writeln!(
-            o,
-            "  the mean under losses: undetermined (the mean loop is unstable)"
-        )?,
+        (None, None, None) => writeln!(o, "  the mean under losses: no follower")?,
     }
     match (
         &r.variance_unavailable,
+        &r.variance_reason,
         worst(|v| (v.second_moment_gain, v.second_moment_gain_frequency)),
     ) {
-        (Some(why), _) => writeln!(o, "  the variance under losses: not computed ({why})")?,
-        (None, Some((x, w, i))) => writeln!(
+        (Some(why), _, _) => writeln!(o, "  the variance under losses: not computed ({why})")?,
+        (None, Some(why), w) => writeln!(
+            o,
+            "  the variance under losses: NOT string stable: {why}, so its mean-square gain is infinite{}",
+            largest("mean-square gain", w)
+        )?,
+        (None, None, Some((x, w, i))) => writeln!(
             o,
             "  the variance under losses: {} (largest mean-square gain {x:.9} at {w:.5} rad/step, vehicle {i}: E||y_i||^2 <= gain^2 E||y_i-1||^2)",
             match r.variance_string_stable {
@@ -152,10 +174,7 @@ fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringRepo
                 None => "undetermined",
             }
         )?,
-        (None, None) => writeln!(
-            o,
-            "  the variance under losses: undetermined (a loop is not mean-square stable)"
-        )?,
+        (None, None, None) => writeln!(o, "  the variance under losses: no follower")?,
     }
     let m = &r.manoeuvre;
     let peaks: Vec<(usize, f64)> = r

@@ -227,13 +227,16 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
         let started = Instant::now();
         let r = platoon_mss::string_stability(&s.platoon());
         let got = r.verdict();
-        let worst =
-            |f: fn(&platoon_mss::string::VehicleString) -> Option<platoon_mss::string::Peak>| {
-                r.vehicles
-                    .iter()
-                    .filter_map(|v| f(v).map(|p| p.value))
-                    .fold(f64::NAN, f64::max)
-            };
+        let worst = |f: fn(&platoon_mss::string::VehicleString) -> platoon_mss::string::Figure| {
+            r.vehicles
+                .iter()
+                .map(|v| match f(v) {
+                    Ok(p) => p.value,
+                    Err(m) if m.is_infinite() => f64::INFINITY,
+                    Err(_) => f64::NAN,
+                })
+                .fold(f64::NAN, f64::max)
+        };
         checks.push(Check {
             name: "string_stable",
             status: Status::of(got == Some(want)),

@@ -182,7 +182,7 @@ fn write_outputs(
         }
         write!(
             w,
-            "rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,second_moment_gain,string_stable"
+            "rho_mean,rho_variance,mean,variance,mss,ideal_hinf,mean_hinf,second_moment_gain,string_stable,string_reason"
         )?;
         if ensemble {
             write!(w, ",runs_folder,mean_coverage,variance_coverage,conclusion")?;
@@ -195,7 +195,7 @@ fn write_outputs(
             }
             write!(
                 w,
-                "{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{}",
                 num(p.rho_mean),
                 num(p.rho_variance),
                 p.mean,
@@ -204,7 +204,10 @@ fn write_outputs(
                 num(p.ideal_hinf),
                 num(p.mean_hinf),
                 num(p.second_moment_gain),
-                p.string_stable
+                p.string_stable,
+                p.string_reason
+                    .as_ref()
+                    .map_or(String::new(), |r| format!("\"{r}\""))
             )?;
             if let Some(c) = &p.ensemble {
                 write!(
@@ -223,7 +226,7 @@ fn write_outputs(
     let json = SweepJson {
         scenario: scenario.display().to_string(),
         axes,
-        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1); for a look-ahead platoon (Plexe's presets) rho_mean is the largest rho(alpha_i), rho_variance the largest per-vehicle second-moment radius, and the string-stability columns are empty (not computed yet); the first axis varies slowest",
+        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1; fails when one is inf: a loop unstable with perfect links, or a moment diverging, which string_reason says in words); for a look-ahead platoon (Plexe's presets) rho_mean is the largest rho(alpha_i), rho_variance the largest per-vehicle second-moment radius, and the string-stability columns are empty (not computed yet); the first axis varies slowest",
         points,
     };
     write_atomic(out, "sweep.json", |w| {

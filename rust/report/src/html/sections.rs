@@ -111,10 +111,19 @@ pub(super) fn string_norms(html: &mut String, ss: &Value) -> Result<()> {
         Some(false) => "<b>not string stable</b>",
         None => "undetermined",
     };
+    // A verdict an infinite figure decides says that fact ("the loop of vehicle 1 is
+    // unstable with perfect links").
+    let because = |key: &str| {
+        ss[key]
+            .as_str()
+            .map_or(String::new(), |why| format!(": {}", esc(why)))
+    };
     let mut text = format!(
-        "With perfect links the platoon is {}; the mean under the losses is {}",
+        "With perfect links the platoon is {}{}; the mean under the losses is {}{}",
         word(&ss["ideal_string_stable"]),
-        word(&ss["mean_string_stable"])
+        because("ideal_reason"),
+        word(&ss["mean_string_stable"]),
+        because("mean_reason")
     );
     if let (Some(g), Some(d)) = (
         ss["growth_per_vehicle"].as_f64(),
@@ -129,8 +138,9 @@ pub(super) fn string_norms(html: &mut String, ss: &Value) -> Result<()> {
         text += &format!(" ({})", esc(why));
     }
     text += &format!(
-        "; the mean square under the losses (every manoeuvre of the leader at once) is {}",
-        word(&ss["variance_string_stable"])
+        "; the mean square under the losses (every manoeuvre of the leader at once) is {}{}",
+        word(&ss["variance_string_stable"]),
+        because("variance_reason")
     );
     if let Some(why) = ss["variance_unavailable"].as_str() {
         text += &format!(" ({})", esc(why));
