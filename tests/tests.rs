@@ -6,6 +6,7 @@ mod common;
 mod conditional;
 mod cosim;
 mod departures;
+mod design;
 mod distributed;
 mod docs;
 mod edge;

@@ -149,6 +149,41 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Design from the conditions: search the controller's numbers and the compensation
+    /// strategy for an objective of the exact analysis (the loss tolerance, the margins, the
+    /// peak variance, the string-stability norms) under constraints, and the Pareto front of
+    /// two; write the best designs as scenario files, each analysed again from its file
+    /// (docs/design.md).
+    Design {
+        /// The scenario file (TOML); its optional [design] table says what is free.
+        scenario: PathBuf,
+        /// Output folder: best.toml, front-NN.toml, design.csv, front.csv, design.json and
+        /// report.html.
+        #[arg(long)]
+        out: PathBuf,
+        /// The objective (default: [design] objective, else loss-tolerance where the channel
+        /// defines it, else variance-margin).
+        #[arg(long, value_parser = platoon_scenario::OBJECTIVES)]
+        objective: Option<String>,
+        /// The two objectives of the Pareto front, A,B (default: [design] front, else the
+        /// objective and peak-variance).
+        #[arg(long, value_delimiter = ',', num_args = 2, value_parser = platoon_scenario::OBJECTIVES)]
+        front: Vec<String>,
+        /// Constraints besides mean-square stability, comma-separated (default: [design]
+        /// constraints, else none).
+        #[arg(long, value_delimiter = ',', value_parser = platoon_scenario::CONSTRAINTS)]
+        constraints: Option<Vec<String>>,
+        /// The seed of the random starts (default: [design] seed, else the file's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The budget of evaluations (default: [design] evaluations, else 3,000).
+        #[arg(long)]
+        evaluations: Option<usize>,
+        /// Starts per strategy: the file's design and STARTS - 1 random points (default:
+        /// [design] starts, else 3).
+        #[arg(long)]
+        starts: Option<usize>,
+    },
     /// A Zenoh router, for co-simulation ensembles spread over machines: coordinator and
     /// workers connect to it. Runs until stopped (Ctrl-C).
     Router {

@@ -7,6 +7,7 @@
 //! Nothing here computes theory: every number drawn is read from the files (or the sweep's
 //! points) the experiment layer produced.
 
+pub mod design;
 pub mod files;
 pub mod html;
 pub mod sweep;

@@ -10,6 +10,7 @@
 //! leader `y_0(k)` in metres. All states start at zero in the paper's frame.
 
 mod channels;
+mod design;
 mod error;
 mod expect;
 mod external;
@@ -23,6 +24,7 @@ mod vehicles;
 
 pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
+pub use design::{DesignTable, CONSTRAINTS, OBJECTIVES};
 pub use error::ScenarioError;
 pub use expect::{Expect, CONCLUSIONS, VERDICTS};
 pub use external::{Calibration, External, Piece, Replay};
@@ -71,6 +73,8 @@ pub struct Scenario {
     pub expect: Expect,
     /// How the platoon starts (`[platoon] start`).
     pub start: Start,
+    /// What `platoon design` searches (`[design]`; `None` without the table: the defaults).
+    pub design: Option<DesignTable>,
     /// `[channels] model = "ns3"`: ns-3 decides every beacon in the co-simulation, and
     /// `channel` holds ideal links until a fitted chain replaces it
     /// ([`Scenario::with_channels`]); the front ends refuse to analyse or simulate it before.
@@ -494,6 +498,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
             }
         },
         expect: expect::validate_expect(src, raw.expect.as_ref())?,
+        design: design::validate_design(src, raw.design.as_ref())?,
         start: Start::Rest,
         ns3,
         replay: external.replay,

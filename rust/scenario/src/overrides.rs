@@ -86,6 +86,131 @@ impl Overrides {
 }
 
 impl Overrides {
+    /// The number at `path` in the file as written (`None`: no number there).
+    pub fn number(&self, path: &str) -> Option<f64> {
+        match get(&self.doc, path)? {
+            toml::Value::Float(x) => Some(*x),
+            toml::Value::Integer(i) => Some(*i as f64),
+            _ => None,
+        }
+    }
+
+    /// How many entries the array at `path` has (`None`: no array there).
+    pub fn entries(&self, path: &str) -> Option<usize> {
+        get(&self.doc, path)?.as_array().map(Vec::len)
+    }
+
+    /// The string at `path` (a strategy's name, a preset's), `None` where there is none.
+    pub fn word(&self, path: &str) -> Option<&str> {
+        get(&self.doc, path)?.as_str()
+    }
+
+    /// [`Self::apply`] with string fields replaced as well (`(path, word)`: each must be a
+    /// string of the file already, such as `vehicles.1.strategy`).
+    pub fn apply_words(
+        &self,
+        sets: &[(&str, f64)],
+        words: &[(&str, &str)],
+    ) -> Result<Scenario, OverrideError> {
+        Scenario::parse(&self.text(sets, words)?, &self.path).map_err(OverrideError::Invalid)
+    }
+
+    /// The file's text (the TOML re-serialised: comments are not kept) with each
+    /// `(path, value)` and `(path, word)` put in: what a designed scenario file holds.
+    pub fn text(
+        &self,
+        sets: &[(&str, f64)],
+        words: &[(&str, &str)],
+    ) -> Result<String, OverrideError> {
+        let mut doc = self.doc.clone();
+        for &(path, word) in words {
+            let bad = |message: String| OverrideError::Path {
+                path: path.to_string(),
+                message,
+            };
+            let t = match path.rsplit_once('.') {
+                None => (path, &mut doc),
+                Some((table, key)) => (
+                    key,
+                    get_mut(&mut doc, table)
+                        .and_then(toml::Value::as_table_mut)
+                        .ok_or_else(|| bad(format!("'{table}' is not a table of the file")))?,
+                ),
+            };
+            let (key, t) = t;
+            match t.get_mut(key) {
+                Some(v @ toml::Value::String(_)) => *v = toml::Value::String(word.to_string()),
+                // A new field of an existing table, checked by the validation like any other.
+                None => {
+                    t.insert(key.to_string(), toml::Value::String(word.to_string()));
+                }
+                _ => return Err(bad(format!("'{path}' is not a string field of the file"))),
+            }
+        }
+        for &(path, value) in sets {
+            put(&mut doc, path, value).map_err(|message| OverrideError::Path {
+                path: path.to_string(),
+                message,
+            })?;
+        }
+        toml::to_string(&doc).map_err(|e| OverrideError::Path {
+            path: String::new(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The same file with its file paths (`sumo.net`, `sumo.routes`, `sumo.additional`,
+    /// `channels.file`) made absolute, resolved against the file's folder as the scenario
+    /// resolves them: its text then reads the same from any folder (a designed file
+    /// written into an output folder).
+    pub fn portable(&self) -> Self {
+        let dir = self
+            .path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        let absolute = |v: &mut toml::Value| {
+            if let toml::Value::String(p) = v {
+                let full = dir.join(&*p);
+                *p = full.canonicalize().unwrap_or(full).display().to_string();
+            }
+        };
+        let mut doc = self.doc.clone();
+        for (table, key) in [
+            ("sumo", "net"),
+            ("sumo", "routes"),
+            ("sumo", "additional"),
+            ("channels", "file"),
+        ] {
+            let Some(v) = doc
+                .get_mut(table)
+                .and_then(toml::Value::as_table_mut)
+                .and_then(|t| t.get_mut(key))
+            else {
+                continue;
+            };
+            match v {
+                toml::Value::Array(items) => items.iter_mut().for_each(absolute),
+                v => absolute(v),
+            }
+        }
+        Self {
+            doc,
+            path: self.path.clone(),
+        }
+    }
+
+    /// The same file without its top-level table `name` (`expect`: a designed file states
+    /// its own).
+    pub fn without(&self, name: &str) -> Self {
+        let mut doc = self.doc.clone();
+        doc.remove(name);
+        Self {
+            doc,
+            path: self.path.clone(),
+        }
+    }
+
     /// The file's text with each `(path, value)` put in.
     fn edited(&self, sets: &[(&str, f64)]) -> Result<String, OverrideError> {
         let mut doc = self.doc.clone();
@@ -126,6 +251,36 @@ impl Scenario {
         let text = toml::to_string(&doc).map_err(|e| bad("", e.to_string()))?;
         Scenario::parse(&text, &self.path)
     }
+}
+
+/// The value at `path` (array entries counting from 1), if there is one.
+fn get<'a>(doc: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
+    let mut parts = path.split('.');
+    let mut here = doc.get(parts.next()?)?;
+    for part in parts {
+        here = match here {
+            toml::Value::Array(items) => items.get(part.parse::<usize>().ok()?.checked_sub(1)?)?,
+            toml::Value::Table(t) => t.get(part)?,
+            _ => return None,
+        };
+    }
+    Some(here)
+}
+
+/// [`get`], mutable.
+fn get_mut<'a>(doc: &'a mut toml::Table, path: &str) -> Option<&'a mut toml::Value> {
+    let mut parts = path.split('.');
+    let mut here = doc.get_mut(parts.next()?)?;
+    for part in parts {
+        here = match here {
+            toml::Value::Array(items) => {
+                items.get_mut(part.parse::<usize>().ok()?.checked_sub(1)?)?
+            }
+            toml::Value::Table(t) => t.get_mut(part)?,
+            _ => return None,
+        };
+    }
+    Some(here)
 }
 
 /// Puts `value` at `path` in the scenario document. The field must exist already or its table

@@ -17,6 +17,7 @@ pub struct RawScenario {
     pub sumo: Option<Spanned<RawSumo>>,
     pub expect: Option<Spanned<RawExpect>>,
     pub platoon: Option<Spanned<RawPlatoon>>,
+    pub design: Option<Spanned<crate::design::RawDesign>>,
 }
 
 /// The `[platoon]` table: how the platoon starts.

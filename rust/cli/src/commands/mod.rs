@@ -3,6 +3,7 @@
 mod analyze;
 pub(crate) mod check;
 mod cosim;
+mod design;
 mod fit;
 mod lookahead;
 mod predict;
@@ -168,6 +169,27 @@ pub fn run(cli: Cli) -> Result<()> {
                 alpha,
                 junit,
                 out,
+            },
+        ),
+        Command::Design {
+            scenario,
+            out,
+            objective,
+            front,
+            constraints,
+            seed,
+            evaluations,
+            starts,
+        } => design::run(
+            &scenario,
+            &out,
+            &platoon_design::Choices {
+                objective,
+                front: (front.len() == 2).then(|| [front[0].clone(), front[1].clone()]),
+                constraints,
+                seed,
+                evaluations,
+                starts,
             },
         ),
         Command::Router { listen, config } => router(&listen, config.as_deref()),
