@@ -82,19 +82,19 @@ fn the_loss_tolerance_is_the_critical_p_of_a_fine_sweep() {
     }
 }
 
-/// The design for the smallest mean-square gain: its figures in design.json are those
-/// `analyze` gives of best.toml, bit for bit; it is string stable in all three senses and
-/// mean-square stable at p = 0.5 or lower (issue 36's target, also in the bench); the
-/// calibrated test confirms it by Monte Carlo (`platoon check best.toml --runs 2000`, the
+/// The design for the largest loss tolerance among the string-stable ones (γ ≤ 1): its
+/// figures in design.json are those `analyze` gives of best.toml, bit for bit; it is string
+/// stable in all three senses and mean-square stable at p = 0.5 or lower (issue 36's target,
+/// also in the bench); the calibrated test confirms it by Monte Carlo (`platoon check best.toml --runs 2000`, the
 /// expectations the design wrote); a fixed seed gives the same front and the same points.
 #[test]
 fn the_design_is_what_analyze_and_monte_carlo_say_of_its_file() {
-    let dir = scratch("design-gamma");
+    let dir = scratch("design-string-stable");
     let args = [
-        "--objective",
-        "gamma",
+        "--constraints",
+        "variance-string-stable",
         "--evaluations",
-        "600",
+        "1000",
         "--seed",
         "5",
     ];
@@ -148,7 +148,7 @@ fn the_design_is_what_analyze_and_monte_carlo_say_of_its_file() {
         "{text}"
     );
     // Determinism.
-    let again = scratch("design-gamma-again");
+    let again = scratch("design-string-stable-again");
     design(&paper(), &again, &args);
     for file in ["front.csv", "design.csv", "best.toml"] {
         assert_eq!(

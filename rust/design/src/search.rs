@@ -355,9 +355,23 @@ pub fn search(space: &Space, base: &Overrides, progress: &(dyn Fn(usize, usize) 
         Ok(f) if e.feasible => space.objective.cost(f),
         _ => f64::INFINITY,
     };
-    let best = (0..all.len())
+    // The best objective; among the points within its round-off (2^12 ε: a string-stable
+    // loop's γ is 1 to round-off wherever it is stable, so many points tie), the one best on
+    // the front's other objective.
+    let lowest = (0..all.len())
         .filter(|&i| all[i].feasible)
-        .min_by(|&a, &b| cost(&all[a]).total_cmp(&cost(&all[b])));
+        .map(|i| cost(&all[i]))
+        .fold(f64::INFINITY, f64::min);
+    let other = if space.front[0] == space.objective {
+        space.front[1]
+    } else {
+        space.front[0]
+    };
+    let tie = 4096.0 * f64::EPSILON * lowest.abs().max(f64::MIN_POSITIVE);
+    let other_cost = |e: &Evaluation| e.figures.as_ref().map_or(f64::INFINITY, |f| other.cost(f));
+    let best = (0..all.len())
+        .filter(|&i| all[i].feasible && cost(&all[i]) <= lowest + tie)
+        .min_by(|&a, &b| other_cost(&all[a]).total_cmp(&other_cost(&all[b])));
     let closest = (0..all.len())
         .filter_map(|i| match &all[i].figures {
             Ok(f) => miss(space, f).map(|m| (i, m)),
@@ -435,13 +449,24 @@ pub fn pareto(space: &Space, all: &[Evaluation]) -> Vec<usize> {
             .then(x.1.total_cmp(&y.1))
             .then(x.2.cmp(&y.2))
     });
-    let mut front = vec![];
+    let mut front: Vec<(f64, f64, usize)> = vec![];
     let mut best_b = f64::INFINITY;
-    for (_, cb, i) in pts {
+    for (ca, cb, i) in pts {
         if cb < best_b {
             best_b = cb;
-            front.push(i);
+            front.push((ca, cb, i));
         }
     }
-    front
+    // Within the round-off of the first cost (2^12 ε of it), points are equal on it: keep
+    // the one better on the second (a string-stable γ is 1 to round-off, at many points).
+    let tie = |a: f64, b: f64| (a - b).abs() <= 4096.0 * f64::EPSILON * a.abs().max(b.abs());
+    let kept: Vec<usize> = (0..front.len())
+        .filter(|&j| {
+            !front
+                .iter()
+                .any(|k| tie(k.0, front[j].0) && k.1 < front[j].1)
+        })
+        .map(|j| front[j].2)
+        .collect();
+    kept
 }
