@@ -321,3 +321,38 @@ def test_sweep_with_runs_is_platoon_sweep_runs(tmp_path):
     assert len(set(want["conclusion"])) >= 2
     with pytest.raises(ValueError, match="at grid point vehicles.1.p = 0.5: .*runs"):
         platoon.sweep(s, {"vehicles.1.p": [0.5]}, runs=1)
+
+
+def test_design_is_platoon_design(tmp_path):
+    """`platoon.design` returns what `platoon design` writes: design.json's content (but the
+    time it took), best.toml and the front files byte for byte, design.csv as a table; and
+    `write` writes the same files."""
+    import pandas as pd
+
+    path = ROOT / "sumo_scenarios" / "paper" / "homogeneous-p090.toml"
+    args = ["--constraints", "variance-string-stable", "--evaluations", "300", "--seed", "5"]
+    out = cli("design", str(path), "--out", str(tmp_path / "cli"), *args)
+    assert out.returncode == 0, out.stderr
+    want = json.loads((tmp_path / "cli" / "design.json").read_text())
+    d = platoon.design(
+        platoon.Scenario.load(str(path)),
+        constraints=["variance-string-stable"],
+        evaluations=300,
+        seed=5,
+        progress=False,
+    )
+    got = d.json
+    for j in (want, got):
+        j.pop("seconds")
+        j.pop("file")
+    assert got == want
+    assert d.best == (tmp_path / "cli" / "best.toml").read_text()
+    assert d.front == [(tmp_path / "cli" / f"front-{k + 1:02}.toml").read_text() for k in range(len(d.front))]
+    table = pd.read_csv(tmp_path / "cli" / "design.csv")
+    assert d.evaluations.shape == table.shape and len(table) == want["evaluated"]
+    # Not vacuous: the design is string stable where the file's is not.
+    assert got["best"]["figures"]["variance_string_stable"] is True
+    assert got["file_design"]["figures"]["variance_string_stable"] is False
+    d.write(str(tmp_path / "py"))
+    assert (tmp_path / "py" / "best.toml").read_text() == d.best
+    assert (tmp_path / "py" / "report.html").exists()

@@ -31,6 +31,7 @@ pub(crate) fn scenario_error(e: impl std::fmt::Display) -> PyErr {
 }
 
 mod analysis;
+mod design;
 mod outputs;
 mod progress;
 mod scenario;
@@ -78,12 +79,14 @@ fn platoon(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<analysis::Prediction>()?;
     m.add_class::<simulation::Simulation>()?;
     m.add_class::<sweep::Sweep>()?;
+    m.add_class::<design::Design>()?;
     m.add_class::<outputs::Outputs>()?;
     m.add_class::<outputs::Recording>()?;
     m.add_function(wrap_pyfunction!(analysis::analyze, m)?)?;
     m.add_function(wrap_pyfunction!(analysis::predict, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(design::design, m)?)?;
     m.add_function(wrap_pyfunction!(outputs::read, m)?)?;
     m.add_function(wrap_pyfunction!(outputs::read_recording, m)?)?;
     m.add_function(wrap_pyfunction!(outputs::report, m)?)?;
