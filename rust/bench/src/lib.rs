@@ -10,6 +10,7 @@
 mod analysis;
 mod conditional;
 mod cosim;
+mod design;
 mod ensemble;
 mod fit;
 mod long;
@@ -280,6 +281,9 @@ pub fn run(out: &Path, o: &Options) -> Result<()> {
     }
     if part("string") {
         string::string(&mut rows, reps)?;
+    }
+    if part("design") {
+        design::design(&mut rows)?;
     }
     if part("lookahead") {
         lookahead::lookahead(&mut rows, out, o.quick)?;

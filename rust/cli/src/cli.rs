@@ -265,8 +265,10 @@ pub enum Command {
         /// grid, and at N = 10,000 distinct loops), long (analyze at N = 10,000 and 100,000 and
         /// predict over 10^7 steps, with their peak memory), ns3 (the straight-road ensemble of
         /// 60 runs with ns-3's losses against drawn ones, and ns-3's start per worker), fit
-        /// (`platoon fit`'s models on 10 links x 100,000 beacons).
-        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov", "conditional", "string", "long", "lookahead", "ns3", "fit"])]
+        /// (`platoon fit`'s models on 10 links x 100,000 beacons), design (`platoon design` on the
+        /// paper's section 5.2 file beside a random search of as many evaluations, and on the
+        /// bursty example).
+        #[arg(long, value_delimiter = ',', value_parser = ["monte-carlo", "cosim", "ensemble", "analysis", "markov", "conditional", "string", "long", "lookahead", "ns3", "fit", "design"])]
         only: Vec<String>,
         /// The Monte-Carlo part's scenario (default: the paper's homogeneous p = 0.9 example over
         /// 400 steps); its numpy baseline reads the same file.
