@@ -223,3 +223,54 @@ fn bad_design_input_names_the_field() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--objective"));
 }
+
+/// The search is free of the scenario's units: the paper's file with its positions scaled by
+/// 1e3 and by 1e-3 (the leader's speed, the lengths and the gaps) gives the same designs, the
+/// same strategies and values, and a peak variance scaled by 1e6 and 1e-6 to the round-off
+/// of computing it (the costs are normalised by the file's own design's value, docs/design.md).
+#[test]
+fn the_design_is_the_same_at_any_scale() {
+    let text = std::fs::read_to_string(paper()).unwrap();
+    let fronts: Vec<(f64, Vec<String>, f64)> = [1.0, 1e3, 1e-3]
+        .iter()
+        .map(|&scale| {
+            let dir = scratch(&format!("design-scale-{scale}"));
+            let file = dir.join("scaled.toml");
+            let scaled = text
+                .replace("speed = 35.0", &format!("speed = {:?}", 35.0 * scale))
+                .replace("length = 5.0", &format!("length = {:?}", 5.0 * scale))
+                .replace("min_gap = 2.0", &format!("min_gap = {:?}", 2.0 * scale));
+            std::fs::write(&file, scaled).unwrap();
+            let d = design(
+                &file,
+                &dir.join("out"),
+                &[
+                    "--objective",
+                    "peak-variance",
+                    "--evaluations",
+                    "300",
+                    "--seed",
+                    "2",
+                ],
+            );
+            let front = std::fs::read_to_string(dir.join("out/front.csv")).unwrap();
+            // The designs: file, strategy and the free numbers (the first 7 columns).
+            let designs = front
+                .lines()
+                .map(|l| l.split(',').take(7).collect::<Vec<_>>().join(","))
+                .collect();
+            let peak = d["best"]["figures"]["peak_variance"].as_f64().unwrap();
+            (scale, designs, peak)
+        })
+        .collect();
+    let (_, base, peak) = &fronts[0];
+    assert!(base.len() > 2, "{base:?}");
+    for (scale, designs, p) in &fronts[1..] {
+        assert_eq!(designs, base, "scale {scale}");
+        let want = peak * scale * scale;
+        assert!(
+            (p - want).abs() <= 1e-9 * want,
+            "scale {scale}: {p} against {want}"
+        );
+    }
+}

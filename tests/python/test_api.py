@@ -291,7 +291,9 @@ def test_sweep_is_platoon_sweep(tmp_path):
     assert list(table.columns) == list(want.columns)
     for col in want.columns:
         if not pd.api.types.is_numeric_dtype(want[col]):
-            assert list(table[col]) == list(want[col]), col
+            # An empty cell of the CSV is the API's "" (string_reason where no figure is
+            # infinite).
+            assert list(table[col].fillna("")) == list(want[col].fillna("")), col
         else:
             assert np.array_equal(table[col].to_numpy(float), want[col].to_numpy(float), equal_nan=True), col
     # Not vacuous: the grid crosses the MSS boundary.

@@ -71,7 +71,7 @@ impl Sweep {
 /// The columns of `sweep.csv --runs`'s check (its `runs_folder` aside: nothing is written).
 const CHECKED: [&str; 3] = ["mean_coverage", "variance_coverage", "conclusion"];
 
-const COLUMNS: [&str; 9] = [
+const COLUMNS: [&str; 10] = [
     "rho_mean",
     "rho_variance",
     "mean",
@@ -81,6 +81,7 @@ const COLUMNS: [&str; 9] = [
     "mean_hinf",
     "second_moment_gain",
     "string_stable",
+    "string_reason",
 ];
 
 /// The verdict at every point of a grid (`platoon sweep`): `axes` maps `--set` paths to
