@@ -274,3 +274,58 @@ fn the_design_is_the_same_at_any_scale() {
         );
     }
 }
+
+/// A preset's gains are a design space too: Plexe's PLOEG (`sumo_scenarios/plexe/ploeg.toml`)
+/// frees its kp and kd (the headway kept), within a factor of 4; the design is what `analyze`
+/// says of best.toml, its peak variance no larger than the file's own, and string-stability
+/// constraints, not computed for look-ahead platoons yet, are refused naming the field.
+#[test]
+fn a_presets_gains_are_designed() {
+    let file = root().join("sumo_scenarios/plexe/ploeg.toml");
+    let dir = scratch("design-ploeg");
+    let d = design(
+        &file,
+        &dir,
+        &[
+            "--objective",
+            "peak-variance",
+            "--evaluations",
+            "40",
+            "--seed",
+            "3",
+        ],
+    );
+    let paths: Vec<&str> = d["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["path"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        paths,
+        ["vehicles.1.controller.kd", "vehicles.1.controller.kp"]
+    );
+    let f = &d["best"]["figures"];
+    let a = analyze_json(&dir.join("best.toml"));
+    assert_eq!(f["rho_mean"], a["rho_mean"]);
+    assert_eq!(f["rho_variance"], a["rho_second_moment"]);
+    assert_eq!(a["mss"], Value::Bool(true));
+    let own = d["file_design"]["figures"]["peak_variance"]
+        .as_f64()
+        .unwrap();
+    assert!(f["peak_variance"].as_f64().unwrap() <= own, "{f}");
+    let out = platoon(&[
+        "design",
+        file.to_str().unwrap(),
+        "--out",
+        dir.join("refused").to_str().unwrap(),
+        "--constraints",
+        "variance-string-stable",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--constraints") && err.contains("look-ahead"),
+        "{err}"
+    );
+}

@@ -9,17 +9,20 @@
 use super::*;
 use platoon_design::{Choices, Needs, Space};
 
-fn load(rel: &str) -> Result<platoon_scenario::Scenario> {
-    Ok(platoon_scenario::Scenario::load(
+fn load(rel: &str) -> Result<platoon_scenario::Document> {
+    Ok(platoon_scenario::Document::load(
         &crate::project_root().join(rel),
     )?)
 }
 
 /// `n` uniformly drawn points (and strategies) of `space`: the best feasible value of the
 /// space's objective found, and how many points were feasible.
-fn random_search(s: &platoon_scenario::Scenario, space: &Space, n: usize) -> Result<(f64, usize)> {
+fn random_search(s: &platoon_scenario::Document, space: &Space, n: usize) -> Result<(f64, usize)> {
     use platoon_channel::rng::{mix, uniform};
     use rayon::prelude::*;
+    let platoon_scenario::Document::Paper(s) = s else {
+        anyhow::bail!("the random search baseline runs on the paper's loops");
+    };
     let base = platoon_scenario::Overrides::of(s)?.portable();
     let needs: Needs = space.needs();
     let found: Vec<Option<f64>> = (0..n)
@@ -128,7 +131,7 @@ pub(super) fn design(rows: &mut Vec<Row>) -> Result<()> {
         b.loss_tolerance.map_or(f64::NAN, |t| t.loss),
         o.search.evaluations[o.best.evaluation]
             .strategy
-            .map_or("custom", |s| s.name()),
+            .unwrap_or("the file's"),
     );
     rows.push(Row::alone(
         "design (gilbert-elliott-bursts, max stationary loss rate at its burstiness)",

@@ -5,7 +5,7 @@
 //! ([`platoon_mss::string`]), with the reason where one does not exist.
 
 use platoon_mss::conditions::Decision;
-use platoon_scenario::{Overrides, Scenario};
+use platoon_scenario::{Document, LookAheadScenario, Overrides, Scenario};
 use serde::Serialize;
 
 /// The loss rate to which the loss tolerance's bisection brackets the critical one: 14
@@ -19,10 +19,10 @@ pub const BISECTION_TOL: f64 = 1e-4;
 #[derive(Debug, Clone, PartialEq)]
 pub enum Losses {
     /// Bernoulli links (independent, or a common shock): one arrival probability `p` for
-    /// every link (`vehicles.K.p` of every `[[vehicles]]` table), the correlation as the file
-    /// gives it. The tolerance is `1 − p*`, `p*` the smallest `p` at which the platoon is
-    /// mean-square stable.
-    Bernoulli { groups: usize },
+    /// every link (`vehicles.K.p` of every `[[vehicles]]` table, or each entry of a look-ahead
+    /// table's list), the correlation as the file gives it. The tolerance is `1 − p*`, `p*`
+    /// the smallest `p` at which the platoon is mean-square stable.
+    Bernoulli { paths: Vec<String> },
     /// Gilbert–Elliott links at the file's burstiness: the mean bad-state run
     /// `1/p_bad_to_good` and the states' loss probabilities kept, `p_good_to_bad = g` for
     /// every link. The stationary loss rate `L(g) = (g l_bad + b l_good)/(g + b)` grows with
@@ -46,9 +46,7 @@ impl Losses {
     /// The paths and values that put a loss rate parameter `x` (`p` or `g`) into the file.
     fn sets(&self, x: f64) -> Vec<(String, f64)> {
         match self {
-            Losses::Bernoulli { groups } => (1..=*groups)
-                .map(|k| (format!("vehicles.{k}.p"), x))
-                .collect(),
+            Losses::Bernoulli { paths } => paths.iter().map(|p| (p.clone(), x)).collect(),
             Losses::GilbertElliott {
                 entries, with_p, ..
             } => {
@@ -149,39 +147,14 @@ pub fn figures(
     sets: &[(&str, f64)],
     words: &[(&str, &str)],
 ) -> Result<Figures, String> {
-    let s = o.apply_words(sets, words).map_err(|e| e.to_string())?;
+    let doc = o.apply_document(sets, words).map_err(|e| e.to_string())?;
     let mut reasons = vec![];
-    let pl = s.platoon();
-    let an = platoon_mss::analyze(&pl);
-    let st = platoon_mss::string_stability(&pl);
-    let rho_mean = an.rho_mean.unwrap_or(f64::INFINITY);
-    let rho_variance = an.rho_variance.unwrap_or(f64::INFINITY);
-    let stationary_variance = if needs.stationary_variance {
-        let stationary = platoon_mss::stationary(&pl, &an, s.leader.final_slope(s.step_length));
-        let v = stationary
-            .variance
-            .iter()
-            .try_fold(0.0f64, |a, v| v.map(|v| a.max(v)));
-        if v.is_none() {
-            reasons.push("stationary_variance: the variance diverges".into());
-        }
-        v
-    } else {
-        reasons.push(format!("stationary_variance: {NOT_SEARCHED}"));
-        None
-    };
-    let peak_variance = if needs.peak_variance {
-        let v = peak_variance(&s);
-        if v.is_none() {
-            reasons.push(
-                "peak_variance: Lemma 2 is not defined for these links here (docs/bursty-links.md)"
-                    .into(),
-            );
-        }
-        v
-    } else {
-        reasons.push(format!("peak_variance: {NOT_SEARCHED}"));
-        None
+    let (core, st) = match &doc {
+        Document::Paper(s) => (
+            paper_core(s, needs, &mut reasons),
+            Some(platoon_mss::string_stability(&s.platoon())),
+        ),
+        Document::LookAhead(la) => (lookahead_core(la, needs, &mut reasons), None),
     };
     let loss_tolerance = match losses {
         _ if !needs.tolerance => {
@@ -206,6 +179,10 @@ pub fn figures(
     let largest = |f: fn(&platoon_mss::VehicleString) -> platoon_mss::string::Figure,
                    what: &str,
                    reasons: &mut Vec<String>| {
+        let Some(st) = &st else {
+            reasons.push(format!("{what}: string stability is not computed for look-ahead platoons yet (docs/lookahead.md)"));
+            return None;
+        };
         let mut worst = 0.0f64;
         for v in &st.vehicles {
             match f(v) {
@@ -221,23 +198,130 @@ pub fn figures(
     let ideal_hinf = largest(|v| v.ideal, "ideal_hinf", &mut reasons);
     let mean_hinf = largest(|v| v.mean, "mean_hinf", &mut reasons);
     let gamma = largest(|v| v.second_moment, "gamma", &mut reasons);
+    let verdicts = st.as_ref().map_or([None; 3], |st| {
+        [
+            st.ideal_string_stable,
+            st.mean_string_stable,
+            st.variance_string_stable,
+        ]
+    });
     Ok(Figures {
-        mss: an.mss == Decision::Holds,
-        rho_mean,
-        rho_variance,
-        mean_margin: 1.0 - rho_mean,
-        variance_margin: 1.0 - rho_variance,
+        mss: core.mss,
+        rho_mean: core.rho_mean,
+        rho_variance: core.rho_variance,
+        mean_margin: 1.0 - core.rho_mean,
+        variance_margin: 1.0 - core.rho_variance,
         loss_tolerance,
-        peak_variance,
-        stationary_variance,
+        peak_variance: core.peak_variance,
+        stationary_variance: core.stationary_variance,
         ideal_hinf,
         mean_hinf,
         gamma,
-        ideal_string_stable: st.ideal_string_stable,
-        mean_string_stable: st.mean_string_stable,
-        variance_string_stable: st.variance_string_stable,
+        ideal_string_stable: verdicts[0],
+        mean_string_stable: verdicts[1],
+        variance_string_stable: verdicts[2],
         reasons,
     })
+}
+
+/// The verdict and the moments' figures, of either kind.
+struct Core {
+    mss: bool,
+    rho_mean: f64,
+    rho_variance: f64,
+    peak_variance: Option<f64>,
+    stationary_variance: Option<f64>,
+}
+
+fn paper_core(s: &Scenario, needs: &Needs, reasons: &mut Vec<String>) -> Core {
+    let pl = s.platoon();
+    let an = platoon_mss::analyze(&pl);
+    let stationary_variance = if needs.stationary_variance {
+        let stationary = platoon_mss::stationary(&pl, &an, s.leader.final_slope(s.step_length));
+        let v = stationary
+            .variance
+            .iter()
+            .try_fold(0.0f64, |a, v| v.map(|v| a.max(v)));
+        if v.is_none() {
+            reasons.push("stationary_variance: the variance diverges".into());
+        }
+        v
+    } else {
+        reasons.push(format!("stationary_variance: {NOT_SEARCHED}"));
+        None
+    };
+    let peak_variance = if needs.peak_variance {
+        let v = peak_variance(s);
+        if v.is_none() {
+            reasons.push(
+                "peak_variance: Lemma 2 is not defined for these links here (docs/bursty-links.md)"
+                    .into(),
+            );
+        }
+        v
+    } else {
+        reasons.push(format!("peak_variance: {NOT_SEARCHED}"));
+        None
+    };
+    Core {
+        mss: an.mss == Decision::Holds,
+        rho_mean: an.rho_mean.unwrap_or(f64::INFINITY),
+        rho_variance: an.rho_variance.unwrap_or(f64::INFINITY),
+        peak_variance,
+        stationary_variance,
+    }
+}
+
+/// A look-ahead platoon's (docs/lookahead.md): the per-vehicle conditions, the steady state
+/// behind the cruising leader, Lemma 2 over the horizon.
+fn lookahead_core(la: &LookAheadScenario, needs: &Needs, reasons: &mut Vec<String>) -> Core {
+    let budget = if needs.stationary_variance {
+        platoon_mss::StationaryBudget::ALL
+    } else {
+        platoon_mss::StationaryBudget {
+            vehicles: 0,
+            seconds: f64::INFINITY,
+        }
+    };
+    let rep = platoon_experiment::lookahead::report(la, &budget);
+    let stationary_variance = if needs.stationary_variance {
+        let v = rep
+            .vehicles
+            .iter()
+            .try_fold(0.0f64, |a, v| v.stationary_variance.map(|v| a.max(v)));
+        if v.is_none() {
+            reasons.push(format!(
+                "stationary_variance: {}",
+                if rep.variance_converges == Some(false) {
+                    "the variance diverges"
+                } else {
+                    "not computed (analyze says why)"
+                }
+            ));
+        }
+        v
+    } else {
+        reasons.push(format!("stationary_variance: {NOT_SEARCHED}"));
+        None
+    };
+    let peak_variance = if needs.peak_variance {
+        let m = platoon_experiment::lookahead::predict(la, la.followers.len());
+        Some(
+            m.iter()
+                .flat_map(|row| row.iter().map(|p| p.1))
+                .fold(0.0, f64::max),
+        )
+    } else {
+        reasons.push(format!("peak_variance: {NOT_SEARCHED}"));
+        None
+    };
+    Core {
+        mss: rep.mss == Some(true),
+        rho_mean: rep.rho_mean.unwrap_or(f64::INFINITY),
+        rho_variance: rep.rho_second_moment.unwrap_or(f64::INFINITY),
+        peak_variance,
+        stationary_variance,
+    }
 }
 
 /// `max_{i,k} Var ζ_i(k)` over the file's horizon for its leader, by Lemma 2 step by step
@@ -266,8 +350,15 @@ fn stable_at(
     let extra = losses.sets(x);
     let mut all: Vec<(&str, f64)> = sets.to_vec();
     all.extend(extra.iter().map(|(p, v)| (p.as_str(), *v)));
-    match o.apply_words(&all, words) {
-        Ok(s) => platoon_mss::analyze(&s.platoon()).mss == Decision::Holds,
+    match o.apply_document(&all, words) {
+        Ok(Document::Paper(s)) => platoon_mss::analyze(&s.platoon()).mss == Decision::Holds,
+        Ok(Document::LookAhead(la)) => {
+            let none = platoon_mss::StationaryBudget {
+                vehicles: 0,
+                seconds: f64::INFINITY,
+            };
+            platoon_experiment::lookahead::report(&la, &none).mss == Some(true)
+        }
         Err(_) => false,
     }
 }

@@ -16,7 +16,7 @@ pub use figures::{Figures, Losses, Needs, Tolerance, BISECTION_TOL};
 pub use search::{Evaluation, Search};
 pub use space::{Choices, Constraint, Objective, Parameter, Space};
 
-use platoon_scenario::{Overrides, Scenario, ScenarioError};
+use platoon_scenario::{Document, Overrides, ScenarioError};
 use std::path::Path;
 
 /// The most front designs written as files: the front is thinned to this many, evenly along
@@ -56,12 +56,17 @@ pub struct Outcome {
 /// `progress(done, budget)` after each evaluation, from any thread. Bad input is a
 /// [`ScenarioError`] that names the field.
 pub fn design(
-    scenario: &Scenario,
+    doc: &Document,
     choices: &Choices,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Outcome, ScenarioError> {
-    let base = Overrides::of(scenario)?.portable();
-    let space = Space::of(scenario, &base, choices)?;
+    let (name, path, source) = match doc {
+        Document::Paper(s) => (&s.name, &s.path, &s.source),
+        Document::LookAhead(s) => (&s.name, &s.path, &s.source),
+    };
+    let scenario = File { name, path };
+    let base = Overrides::of_source(source, path)?.portable();
+    let space = Space::of(doc, &base, choices)?;
     let bad = |m: String| ScenarioError {
         file: scenario.path.display().to_string(),
         line: None,
@@ -82,7 +87,7 @@ pub fn design(
         }
     };
     let write = |stem: &str, i: usize| -> Result<Designed, ScenarioError> {
-        certify(scenario, &base, &space, &search, stem, i)
+        certify(&scenario, &base, &space, &search, stem, i)
     };
     let best = write("best", best_i)?;
     let front = thin(&search.front, FRONT_FILES)
@@ -112,9 +117,15 @@ fn thin(items: &[usize], n: usize) -> Vec<usize> {
     out
 }
 
+/// The designed file's name and path.
+struct File<'a> {
+    name: &'a str,
+    path: &'a Path,
+}
+
 /// The scenario file of evaluation `i` and its figures from that file's text.
 fn certify(
-    scenario: &Scenario,
+    scenario: &File,
     base: &Overrides,
     space: &Space,
     search: &Search,
@@ -125,9 +136,7 @@ fn certify(
     let sets = space.sets(&e.values);
     let words = space.words(e.strategy);
     let name = format!("{}-{stem}", scenario.name);
-    let strategy = e
-        .strategy
-        .map_or("the file's own".to_string(), |s| s.name().to_string());
+    let strategy = e.strategy.unwrap_or("the file's own");
     let description = format!(
         "Designed by `platoon design` from {} ({}: {} {}; strategy {strategy}; its figures, analysed again from this file, are in design.json).",
         scenario.path.display(),

@@ -12,7 +12,6 @@ use crate::figures::{figures, Figures};
 use crate::space::{Objective, Space};
 use argmin::core::{CostFunction, Error, Executor};
 use argmin::solver::neldermead::NelderMead;
-use platoon_mss::Strategy;
 use platoon_scenario::Overrides;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -26,7 +25,7 @@ pub struct Evaluation {
     pub phase: String,
     /// The run within the search (each a Nelder–Mead from one start).
     pub run: usize,
-    pub strategy: Option<Strategy>,
+    pub strategy: Option<&'static str>,
     /// The free numbers, in the space's order, inside the bounds.
     pub values: Vec<f64>,
     /// `Err`: the point is not a valid scenario (the validation's message).
@@ -107,7 +106,11 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn evaluate(&self, strategy: Option<Strategy>, x: &[f64]) -> (Result<Figures, String>, bool) {
+    fn evaluate(
+        &self,
+        strategy: Option<&'static str>,
+        x: &[f64],
+    ) -> (Result<Figures, String>, bool) {
         let sets = self.space.sets(x);
         let words = self.space.words(strategy);
         let words: Vec<(&str, &str)> = words.iter().map(|(p, w)| (p.as_str(), *w)).collect();
@@ -157,7 +160,7 @@ pub fn miss(space: &Space, f: &Figures) -> Option<f64> {
 struct Run<'a, 'b> {
     ctx: &'a Ctx<'b>,
     goal: Goal,
-    strategy: Option<Strategy>,
+    strategy: Option<&'static str>,
     phase: String,
     run: usize,
     /// This run's share of the budget: past it, the cost is an error and argmin stops (per
@@ -208,7 +211,7 @@ impl CostFunction for Run<'_, '_> {
 
 /// A run to start: its strategy, start and goal.
 struct Start {
-    strategy: Option<Strategy>,
+    strategy: Option<&'static str>,
     x0: Vec<f64>,
     goal: Goal,
     phase: String,
@@ -392,7 +395,7 @@ pub fn search(space: &Space, base: &Overrides, progress: &(dyn Fn(usize, usize) 
 fn best_start(
     ctx: &Ctx,
     all: &[Evaluation],
-    strategy: Option<Strategy>,
+    strategy: Option<&'static str>,
     goal: &Goal,
 ) -> Option<Vec<f64>> {
     all.iter()

@@ -3,8 +3,9 @@
 //! drawn from the file's own values where both are silent (docs/design.md).
 
 use crate::figures::{Figures, Losses};
-use platoon_mss::Strategy;
-use platoon_scenario::{OverrideError, Overrides, Scenario, ScenarioError};
+use platoon_scenario::{
+    Document, OverrideError, Overrides, ScenarioError, LINK_COMPENSATIONS, PAPER_STRATEGIES,
+};
 
 /// A figure to optimise, with its direction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -163,11 +164,17 @@ pub struct Choices {
 #[derive(Debug, Clone)]
 pub struct Space {
     pub parameters: Vec<Parameter>,
-    /// The strategies to choose among; `[None]` where a loop's strategy is its own matrices
-    /// (`strategy = "custom"`), which keeps it.
-    pub strategies: Vec<Option<Strategy>>,
+    /// The strategies to choose among, by name, put at `vehicles.K.<choice_key>` of every
+    /// table; `[None]` where the file's own is kept (a loop with its own matrices,
+    /// `strategy = "custom"`, or look-ahead presets other than the linear one).
+    pub strategies: Vec<Option<&'static str>>,
+    /// `strategy` for the paper's loops, `compensation` for the linear look-ahead preset.
+    pub choice_key: &'static str,
     /// The file's own strategy (the comparison's), where it is one by name for every table.
-    pub file_strategy: Option<Strategy>,
+    pub file_strategy: Option<&'static str>,
+    /// A look-ahead file (Plexe's presets, the linear controller): no string-stability
+    /// figures yet (docs/lookahead.md).
+    pub lookahead: bool,
     /// How many `[[vehicles]]` tables the file has (each table's strategy is set alike).
     pub groups: usize,
     pub objective: Objective,
@@ -191,12 +198,12 @@ impl Space {
     /// over it, the defaults where both are silent. Bad input names the field:
     /// `design.parameters."PATH"` for a path that names no number or a bound that is not a
     /// valid value there, `design.objective` for an objective the channel does not define.
-    pub fn of(
-        scenario: &Scenario,
-        o: &Overrides,
-        choices: &Choices,
-    ) -> Result<Space, ScenarioError> {
-        let file = scenario.path.display().to_string();
+    pub fn of(doc: &Document, o: &Overrides, choices: &Choices) -> Result<Space, ScenarioError> {
+        let (path, table, file_seed, lookahead) = match doc {
+            Document::Paper(s) => (&s.path, s.design.clone(), s.seed, None),
+            Document::LookAhead(s) => (&s.path, s.design.clone(), s.seed, Some(&**s)),
+        };
+        let file = path.display().to_string();
         let bad = |field: &str, message: String| ScenarioError {
             file: file.clone(),
             line: None,
@@ -204,9 +211,9 @@ impl Space {
             field: field.to_string(),
             message,
         };
-        let table = scenario.design.clone().unwrap_or_default();
+        let table = table.unwrap_or_default();
         let groups = o.entries("vehicles").unwrap_or(0);
-        let losses = losses(o);
+        let losses = losses(o, groups);
         // Objectives.
         let objective_field = if choices.objective.is_some() {
             "--objective"
@@ -304,34 +311,70 @@ impl Space {
                 .map(|c| Constraint::from_name(c).expect("checked by the scenario"))
                 .collect(),
         };
-        // Strategies: by name in every table, or the file's own matrices.
-        let names: Vec<Option<Strategy>> = (1..=groups)
+        // Strategies: by name in every table, or the file's own.
+        let (choice_key, allowed): (&'static str, &'static [&'static str]) = match lookahead {
+            None => ("strategy", &PAPER_STRATEGIES),
+            Some(_) => ("compensation", &LINK_COMPENSATIONS),
+        };
+        let names: Vec<Option<&'static str>> = (1..=groups)
             .map(|k| {
-                o.word(&format!("vehicles.{k}.strategy"))
-                    .and_then(Strategy::from_name)
+                let word = o.word(&format!("vehicles.{k}.{choice_key}"));
+                match lookahead {
+                    None => word.and_then(|w| allowed.iter().copied().find(|a| *a == w)),
+                    // The linear preset's links: one compensation for all (or none given:
+                    // its default); a list per link, or another preset, keeps the file's.
+                    Some(_) => {
+                        let linear =
+                            o.word(&format!("vehicles.{k}.controller.preset")) == Some("linear");
+                        let listed = o.entries(&format!("vehicles.{k}.{choice_key}")).is_some();
+                        match (linear && !listed, word) {
+                            (false, _) => None,
+                            (true, None) => Some("zero"),
+                            (true, Some(w)) => allowed.iter().copied().find(|a| *a == w),
+                        }
+                    }
+                }
             })
             .collect();
-        let named = names.iter().all(Option::is_some);
+        let named = groups > 0 && names.iter().all(Option::is_some);
         let file_strategy = names
             .first()
             .copied()
             .flatten()
             .filter(|s| named && names.iter().all(|n| *n == Some(*s)));
-        let strategies: Vec<Option<Strategy>> = match &table.strategies {
+        let strategies: Vec<Option<&'static str>> = match &table.strategies {
             Some(list) if !named => {
                 return Err(bad(
                     "design.strategies",
                     format!(
-                        "a [[vehicles]] table has strategy = \"custom\" (its own matrices), so the strategy cannot be chosen; drop `strategies` (the {} named ones are {})",
-                        list.len(),
-                        list.iter().map(|s| s.name()).collect::<Vec<_>>().join(", ")
+                        "{}, so the strategy cannot be chosen; drop `strategies` ({})",
+                        if lookahead.is_some() {
+                            "a [[vehicles]] table is not the linear preset with one compensation for its links"
+                        } else {
+                            "a [[vehicles]] table has strategy = \"custom\" (its own matrices)"
+                        },
+                        list.join(", ")
                     ),
                 ))
             }
             Some(list) => list.iter().copied().map(Some).collect(),
-            None if named => Strategy::ALL.into_iter().map(Some).collect(),
+            None if named => allowed.iter().copied().map(Some).collect(),
             None => vec![None],
         };
+        if let Some(la) = lookahead {
+            for (o, field) in [
+                (objective, objective_field),
+                (front[0], front_field),
+                (front[1], front_field),
+            ] {
+                if matches!(
+                    o,
+                    Objective::IdealHinf | Objective::MeanHinf | Objective::Gamma
+                ) {
+                    return Err(bad(field, format!("\"{}\": string stability is not computed for look-ahead platoons yet (docs/lookahead.md), so {} cannot be designed for it", o.name(), la.name)));
+                }
+            }
+        }
         // Parameters: the table's, checked, or the controllers' own numbers.
         let parameters = match &table.parameters {
             Some(list) => {
@@ -341,7 +384,10 @@ impl Space {
                 }
                 out
             }
-            None => default_parameters(o, groups),
+            None => match lookahead {
+                None => default_parameters(o, groups),
+                Some(la) => preset_parameters(o, la),
+            },
         };
         if parameters.is_empty() && strategies.len() <= 1 {
             return Err(bad(
@@ -349,16 +395,24 @@ impl Space {
                 "the design space is empty: no number is free (no [design.parameters], and the controllers have no zero, pole, gain or coefficient to vary) and at most one strategy to choose".into(),
             ));
         }
+        if lookahead.is_some() && !constraints.is_empty() {
+            return Err(bad(
+                if choices.constraints.is_some() { "--constraints" } else { "design.constraints" },
+                "string stability is not computed for look-ahead platoons yet (docs/lookahead.md): the string-stability constraints do not apply".into(),
+            ));
+        }
         Ok(Space {
             parameters,
             strategies,
+            choice_key,
             file_strategy,
+            lookahead: lookahead.is_some(),
             groups,
             objective,
             front,
             constraints,
             losses,
-            seed: choices.seed.or(table.seed).unwrap_or(scenario.seed),
+            seed: choices.seed.or(table.seed).unwrap_or(file_seed),
             starts: choices.starts.or(table.starts).unwrap_or(DEFAULT_STARTS),
             evaluations: choices
                 .evaluations
@@ -377,11 +431,11 @@ impl Space {
     }
 
     /// The strategy of every table, for [`Overrides::apply_words`].
-    pub fn words(&self, strategy: Option<Strategy>) -> Vec<(String, &'static str)> {
+    pub fn words(&self, strategy: Option<&'static str>) -> Vec<(String, &'static str)> {
         match strategy {
             None => vec![],
             Some(s) => (1..=self.groups)
-                .map(|k| (format!("vehicles.{k}.strategy"), s.name()))
+                .map(|k| (format!("vehicles.{k}.{}", self.choice_key), s))
                 .collect(),
         }
     }
@@ -505,13 +559,80 @@ fn default_parameters(o: &Overrides, groups: usize) -> Vec<Parameter> {
     out
 }
 
+/// Bounds around a positive or negative `v` by a factor: ×¼ to ×4, or the widest of ×½–×2,
+/// ÷1.5–×1.5 and ÷1.1–×1.1 whose both ends are valid values of `path` in the file (a preset's
+/// gain may have a range of its own, such as CACC's C1 in (0, 1)). `None` where none is.
+fn by_factor(o: &Overrides, path: &str, v: f64) -> Option<(f64, f64)> {
+    for f in [4.0, 2.0, 1.5, 1.1] {
+        let (lo, hi) = if v > 0.0 {
+            (v / f, v * f)
+        } else {
+            (v * f, v / f)
+        };
+        if o.apply_document(&[(path, lo)], &[]).is_ok()
+            && o.apply_document(&[(path, hi)], &[]).is_ok()
+        {
+            return Some((lo, hi));
+        }
+    }
+    None
+}
+
+/// A look-ahead file's presets' own parameters (`platoon analyze`'s `parameters` of each
+/// table's first follower, Plexe's defaults where the file gives none), each free within a
+/// factor of 4 where the preset allows it ([`by_factor`]); the spacing policy (`h`, `d`) is
+/// kept, as the paper's headway is.
+fn preset_parameters(o: &Overrides, la: &platoon_scenario::LookAheadScenario) -> Vec<Parameter> {
+    let none = platoon_mss::StationaryBudget {
+        vehicles: 0,
+        seconds: f64::INFINITY,
+    };
+    let rep = platoon_experiment::lookahead::report(la, &none);
+    let mut out = vec![];
+    let mut seen = std::collections::BTreeSet::new();
+    for (f, v) in la.followers.iter().zip(&rep.vehicles) {
+        if !seen.insert(f.entry) {
+            continue;
+        }
+        for (name, value) in &v.parameters {
+            if matches!(*name, "h" | "d") || *value == 0.0 {
+                continue;
+            }
+            let path = format!("vehicles.{}.controller.{name}", f.entry + 1);
+            if let Some((lo, hi)) = by_factor(o, &path, *value) {
+                out.push(Parameter {
+                    path,
+                    lo,
+                    hi,
+                    initial: *value,
+                });
+            }
+        }
+    }
+    out
+}
+
 /// How the loss tolerance is defined for the file's channel ([`Losses`]).
-fn losses(o: &Overrides) -> Losses {
+fn losses(o: &Overrides, groups: usize) -> Losses {
     let model = o.word("channels.model").unwrap_or("independent");
     match model {
-        "independent" | "common-shock" => Losses::Bernoulli {
-            groups: o.entries("vehicles").unwrap_or(0),
-        },
+        "independent" | "common-shock" => {
+            // Every link's `p`: one per table, or (look-ahead presets) one per link of it.
+            let mut paths = vec![];
+            for k in 1..=groups {
+                let at = format!("vehicles.{k}.p");
+                match o.entries(&at) {
+                    Some(n) => paths.extend((1..=n).map(|j| format!("{at}.{j}"))),
+                    None if o.number(&at).is_some() => paths.push(at),
+                    None => {}
+                }
+            }
+            if paths.is_empty() {
+                Losses::Unsupported("no link of the platoon is lossy (no `p`): its loss tolerance is not defined".into())
+            } else {
+                Losses::Bernoulli { paths }
+            }
+        }
         "gilbert-elliott" => {
             let num = |k: &str| o.number(&format!("channels.{k}"));
             match (num("p_bad_to_good"), num("loss_good"), num("loss_bad")) {

@@ -94,7 +94,14 @@ pub fn design(
     starts: Option<usize>,
     progress: bool,
 ) -> PyResult<Design> {
-    let s = scenario.drawn("design")?.clone();
+    let doc = match scenario.lookahead() {
+        Some(la) => platoon_scenario::Document::LookAhead(Box::new(la.clone())),
+        None => platoon_scenario::Document::Paper(Box::new(scenario.drawn("design")?.clone())),
+    };
+    let (name, path) = match &doc {
+        platoon_scenario::Document::Paper(s) => (s.name.clone(), s.path.clone()),
+        platoon_scenario::Document::LookAhead(s) => (s.name.clone(), s.path.clone()),
+    };
     let choices = platoon_design::Choices {
         objective,
         front: front.map(|(a, b)| [a, b]),
@@ -106,13 +113,13 @@ pub fn design(
     let total = evaluations.unwrap_or(platoon_design::space::DEFAULT_EVALUATIONS) as u64;
     let started = std::time::Instant::now();
     let outcome = progress::run(py, progress, total, "evaluation", |done| {
-        platoon_design::design(&s, &choices, &|n, _| done.set(n as u64))
+        platoon_design::design(&doc, &choices, &|n, _| done.set(n as u64))
     })?
     .map_err(scenario_error)?;
     Ok(Design {
         outcome,
-        name: s.name.clone(),
-        path: s.path.clone(),
+        name,
+        path,
         seconds: started.elapsed().as_secs_f64(),
     })
 }

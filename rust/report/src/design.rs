@@ -242,8 +242,10 @@ fn figure_cells(f: &Figures) -> String {
     )
 }
 
-fn strategy_name(s: Option<platoon_mss::Strategy>) -> &'static str {
-    s.map_or("custom", |s| s.name())
+/// A design's strategy (or link compensation), or "the file's" where it keeps the file's
+/// own (a `custom` loop, a preset without a choice).
+fn strategy_name(s: Option<&'static str>) -> &'static str {
+    s.unwrap_or("the file's")
 }
 
 pub fn design_csv(o: &Outcome) -> String {
@@ -323,7 +325,7 @@ pub fn design_json(name: &str, path: &Path, o: &Outcome, seconds: f64) -> serde_
         "bisection_tolerance": platoon_design::BISECTION_TOL,
         "seconds": seconds,
         "file_design": {
-            "strategy": o.space.file_strategy.map_or("custom", |s| s.name()),
+            "strategy": strategy_name(o.space.file_strategy),
             "values": sp.parameters.iter().map(|p| (p.path.clone(), json!(p.initial))).collect::<serde_json::Map<_, _>>(),
             "feasible": platoon_design::search::miss(sp, &o.file).is_none(),
             "figures": o.file,
@@ -367,11 +369,8 @@ pub fn comparison(o: &Outcome) -> Vec<(String, String, String)> {
     let (a, b) = (&o.file, &o.best.figures);
     let best = &o.search.evaluations[o.best.evaluation];
     let mut rows = vec![(
-        "strategy".to_string(),
-        o.space
-            .file_strategy
-            .map_or("custom", |s| s.name())
-            .to_string(),
+        o.space.choice_key.to_string(),
+        strategy_name(o.space.file_strategy).to_string(),
         strategy_name(best.strategy).to_string(),
     )];
     for (p, v) in o.space.parameters.iter().zip(&best.values) {
@@ -384,6 +383,14 @@ pub fn comparison(o: &Outcome) -> Vec<(String, String, String)> {
     ));
     for obj in Objective::ALL {
         rows.push((obj.name().to_string(), show(obj, a), show(obj, b)));
+    }
+    if o.space.lookahead {
+        rows.push((
+            "string stable (ideal, mean, variance)".into(),
+            "not computed for look-ahead platoons yet".into(),
+            "not computed for look-ahead platoons yet".into(),
+        ));
+        return rows;
     }
     rows.push((
         "string stable (ideal, mean, variance)".into(),

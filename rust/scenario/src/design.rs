@@ -6,7 +6,6 @@
 //! `design.parameters."PATH"`.
 
 use crate::error::{ScenarioError, Source};
-use platoon_mss::Strategy;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -50,8 +49,10 @@ pub struct DesignTable {
     pub objective: Option<String>,
     pub front: Option<[String; 2]>,
     pub constraints: Vec<String>,
-    /// The compensation strategies to choose among (the paper's names).
-    pub strategies: Option<Vec<Strategy>>,
+    /// The compensation strategies to choose among: the paper's names
+    /// ([`PAPER_STRATEGIES`]), or for look-ahead presets the compensation of their links
+    /// ([`LINK_COMPENSATIONS`]).
+    pub strategies: Option<Vec<&'static str>>,
     /// `(path, lo, hi)`, in the file's order.
     pub parameters: Option<Vec<(String, f64, f64)>>,
     pub seed: Option<u64>,
@@ -59,9 +60,24 @@ pub struct DesignTable {
     pub evaluations: Option<usize>,
 }
 
+/// The paper's compensation strategies, by name (`strategy = ...`).
+pub const PAPER_STRATEGIES: [&str; 5] = [
+    "extrapolate-measurement",
+    "zero-error",
+    "hold-error-and-control",
+    "zero-measurement",
+    "hold-measurement",
+];
+
+/// A look-ahead link's compensations (`compensation = ...` of the linear preset).
+pub const LINK_COMPENSATIONS: [&str; 3] = ["hold", "extrapolate", "zero"];
+
+/// `strategies` names one of `allowed` each ([`PAPER_STRATEGIES`] or
+/// [`LINK_COMPENSATIONS`], by the file's kind).
 pub(crate) fn validate_design(
     src: &Source,
     raw: Option<&Spanned<RawDesign>>,
+    allowed: &'static [&'static str],
 ) -> Result<Option<DesignTable>, ScenarioError> {
     let Some(raw) = raw else {
         return Ok(None);
@@ -138,15 +154,15 @@ pub(crate) fn validate_design(
     let strategies = match &r.strategies {
         None => None,
         Some(s) => {
-            let mut out = vec![];
+            let mut out: Vec<&'static str> = vec![];
             for n in s.get_ref() {
-                let st = Strategy::from_name(n).ok_or_else(|| {
+                let st = allowed.iter().copied().find(|a| a == n).ok_or_else(|| {
                     src.error(
                         Some(s.span()),
                         "design.strategies",
                         format!(
                             "unknown strategy \"{n}\"; expected some of {}",
-                            list(&Strategy::ALL.map(Strategy::name))
+                            list(allowed)
                         ),
                     )
                 })?;

@@ -24,7 +24,7 @@ mod vehicles;
 
 pub use channels::check_bernoulli_covariance;
 use channels::validate_channels;
-pub use design::{DesignTable, CONSTRAINTS, OBJECTIVES};
+pub use design::{DesignTable, CONSTRAINTS, LINK_COMPENSATIONS, OBJECTIVES, PAPER_STRATEGIES};
 pub use error::ScenarioError;
 pub use expect::{Expect, CONCLUSIONS, VERDICTS};
 pub use external::{Calibration, External, Piece, Replay};
@@ -498,7 +498,7 @@ fn validate(src: &Source, raw: RawScenario, path: &Path) -> Result<Scenario, Sce
             }
         },
         expect: expect::validate_expect(src, raw.expect.as_ref())?,
-        design: design::validate_design(src, raw.design.as_ref())?,
+        design: design::validate_design(src, raw.design.as_ref(), &design::PAPER_STRATEGIES)?,
         start: Start::Rest,
         ns3,
         replay: external.replay,

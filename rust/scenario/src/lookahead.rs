@@ -206,6 +206,8 @@ pub struct LookAheadScenario {
     /// The SUMO scene `platoon cosim` runs the presets in, on SUMO's own CC model
     /// (`sumo.actuator = "plexe"`).
     pub sumo: Option<SumoScene>,
+    /// What `platoon design` searches (`[design]`; its `strategies` are link compensations).
+    pub design: Option<crate::DesignTable>,
 }
 
 /// A scenario file of either kind: the paper's predecessor-following loops, or look-ahead
@@ -355,10 +357,16 @@ fn validate_lookahead(
         .as_ref()
         .and_then(|p| p.get_ref().start.as_ref())
         .and_then(span);
+    let design = crate::design::validate_design(
+        src,
+        raw.design.as_ref(),
+        &crate::design::LINK_COMPENSATIONS,
+    )?;
     let out = LookAheadScenario {
         name,
         expect,
         sumo,
+        design,
         description: raw.description,
         path: path.to_path_buf(),
         source: src.text.to_string(),

@@ -115,6 +115,15 @@ impl Overrides {
         Scenario::parse(&self.text(sets, words)?, &self.path).map_err(OverrideError::Invalid)
     }
 
+    /// [`Self::apply_words`] for a file of either kind ([`crate::Document`]).
+    pub fn apply_document(
+        &self,
+        sets: &[(&str, f64)],
+        words: &[(&str, &str)],
+    ) -> Result<crate::Document, OverrideError> {
+        crate::Document::parse(&self.text(sets, words)?, &self.path).map_err(OverrideError::Invalid)
+    }
+
     /// The file's text (the TOML re-serialised: comments are not kept) with each
     /// `(path, value)` and `(path, word)` put in: what a designed scenario file holds.
     pub fn text(

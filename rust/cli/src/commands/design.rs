@@ -14,19 +14,16 @@ use std::path::Path;
 use std::time::Instant;
 
 pub fn run(scenario: &Path, out: &Path, choices: &Choices) -> Result<()> {
-    let s = match Document::load(scenario)? {
-        Document::Paper(s) => *s,
-        Document::LookAhead(_) => {
-            return Err(InputError(format!(
-                "{}: design of look-ahead presets (`controller = {{ preset = ... }}`) is not built yet; it takes the paper's loops (docs/design.md)",
-                scenario.display()
-            ))
-            .into())
+    let doc = Document::load(scenario)?;
+    let name = match &doc {
+        Document::Paper(s) => {
+            if let Some(why) = s.no_chain_to("design") {
+                return Err(InputError(why).into());
+            }
+            s.name.clone()
         }
+        Document::LookAhead(s) => s.name.clone(),
     };
-    if let Some(why) = s.no_chain_to("design") {
-        return Err(InputError(why).into());
-    }
     let started = Instant::now();
     // The budget is known once the space is: the bar starts at the default and is resized.
     let bar = crate::files::progress_bar_of(
@@ -36,13 +33,13 @@ pub fn run(scenario: &Path, out: &Path, choices: &Choices) -> Result<()> {
         "design",
         "evaluations",
     );
-    let o = platoon_design::design(&s, choices, &|done, total| {
+    let o = platoon_design::design(&doc, choices, &|done, total| {
         bar.set_length(total.max(done) as u64);
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
-    let summary = platoon_report::design::write(out, &s.name, scenario, &o, seconds)?;
+    let summary = platoon_report::design::write(out, &name, scenario, &o, seconds)?;
     let mut text = summary.join("\n");
     text.push('\n');
     for (what, a, b) in platoon_report::design::comparison(&o) {
