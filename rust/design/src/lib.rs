@@ -67,13 +67,7 @@ pub fn design(
     let scenario = File { name, path };
     let base = Overrides::of_source(source, path)?.portable();
     let space = Space::of(doc, &base, choices)?;
-    let bad = |m: String| ScenarioError {
-        file: scenario.path.display().to_string(),
-        line: None,
-        column: None,
-        field: String::new(),
-        message: m,
-    };
+    let bad = |m: String| failure(scenario.path, m);
     let file =
         figures::figures(&base, &space.losses, &figures::Needs::ALL, &[], &[]).map_err(bad)?;
     let search = search::search(&space, &base, progress);
@@ -103,6 +97,17 @@ pub fn design(
         best_feasible,
         front,
     })
+}
+
+/// An error of the design as a whole (no one field to name), about the file at `path`.
+fn failure(path: &Path, message: String) -> ScenarioError {
+    ScenarioError {
+        file: path.display().to_string(),
+        line: None,
+        column: None,
+        field: String::new(),
+        message,
+    }
 }
 
 /// At most `n` of `items`, evenly spaced, the first and the last kept.
@@ -147,13 +152,7 @@ fn certify(
     let mut all: Vec<(&str, &str)> = words.iter().map(|(p, w)| (p.as_str(), *w)).collect();
     all.push(("name", &name));
     all.push(("description", &description));
-    let bad = |m: String| ScenarioError {
-        file: scenario.path.display().to_string(),
-        line: None,
-        column: None,
-        field: String::new(),
-        message: m,
-    };
+    let bad = |m: String| failure(scenario.path, m);
     let body = base
         .without("expect")
         .text(&sets, &all)

@@ -222,17 +222,7 @@ impl Overrides {
 
     /// The file's text with each `(path, value)` put in.
     fn edited(&self, sets: &[(&str, f64)]) -> Result<String, OverrideError> {
-        let mut doc = self.doc.clone();
-        for &(path, value) in sets {
-            put(&mut doc, path, value).map_err(|message| OverrideError::Path {
-                path: path.to_string(),
-                message,
-            })?;
-        }
-        toml::to_string(&doc).map_err(|e| OverrideError::Path {
-            path: String::new(),
-            message: e.to_string(),
-        })
+        self.text(sets, &[])
     }
 }
 
