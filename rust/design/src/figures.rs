@@ -5,6 +5,7 @@
 //! ([`platoon_mss::string`]), with the reason where one does not exist.
 
 use platoon_mss::conditions::Decision;
+use platoon_mss::Platoon;
 use platoon_scenario::{Document, LookAheadScenario, Overrides, Scenario};
 use serde::Serialize;
 
@@ -150,10 +151,14 @@ pub fn figures(
     let doc = o.apply_document(sets, words).map_err(|e| e.to_string())?;
     let mut reasons = vec![];
     let (core, st) = match &doc {
-        Document::Paper(s) => (
-            paper_core(s, needs, &mut reasons),
-            Some(platoon_mss::string_stability(&s.platoon())),
-        ),
+        Document::Paper(s) => {
+            // One platoon for the verdict, the moments and the norms.
+            let pl = s.platoon();
+            (
+                paper_core(s, &pl, needs, &mut reasons),
+                Some(platoon_mss::string_stability(&pl)),
+            )
+        }
         Document::LookAhead(la) => (lookahead_core(la, needs, &mut reasons), None),
     };
     let loss_tolerance = match losses {
@@ -233,11 +238,10 @@ struct Core {
     stationary_variance: Option<f64>,
 }
 
-fn paper_core(s: &Scenario, needs: &Needs, reasons: &mut Vec<String>) -> Core {
-    let pl = s.platoon();
-    let an = platoon_mss::analyze(&pl);
+fn paper_core(s: &Scenario, pl: &Platoon, needs: &Needs, reasons: &mut Vec<String>) -> Core {
+    let an = platoon_mss::analyze(pl);
     let stationary_variance = if needs.stationary_variance {
-        let stationary = platoon_mss::stationary(&pl, &an, s.leader.final_slope(s.step_length));
+        let stationary = platoon_mss::stationary(pl, &an, s.leader.final_slope(s.step_length));
         let v = stationary
             .variance
             .iter()
@@ -251,7 +255,7 @@ fn paper_core(s: &Scenario, needs: &Needs, reasons: &mut Vec<String>) -> Core {
         None
     };
     let peak_variance = if needs.peak_variance {
-        let v = peak_variance(s);
+        let v = peak_variance(s, pl);
         if v.is_none() {
             reasons.push(
                 "peak_variance: Lemma 2 is not defined for these links here (docs/bursty-links.md)"
@@ -326,11 +330,10 @@ fn lookahead_core(la: &LookAheadScenario, needs: &Needs, reasons: &mut Vec<Strin
 
 /// `max_{i,k} Var ζ_i(k)` over the file's horizon for its leader, by Lemma 2 step by step
 /// (memory does not grow with the steps).
-fn peak_variance(s: &Scenario) -> Option<f64> {
-    let pl = s.platoon();
+fn peak_variance(s: &Scenario, pl: &Platoon) -> Option<f64> {
     let mut peak = 0.0f64;
     let mut y0 = s.leader.positions(s.step_length, s.steps);
-    platoon_mss::predict_each(&pl, &mut y0, &mut |_, row| {
+    platoon_mss::predict_each(pl, &mut y0, &mut |_, row| {
         for p in row {
             peak = peak.max(p.variance);
         }

@@ -163,11 +163,7 @@ pub fn report_html(
     front_rows: &[Vec<String>],
     front_header: &[String],
 ) -> Result<String> {
-    let esc = |t: &str| {
-        t.replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;")
-    };
+    use crate::html::esc;
     let mut h = String::new();
     h.push_str("<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>");
     h.push_str(&esc(name));

@@ -351,7 +351,8 @@ fn sci(v: &Value) -> String {
     }
 }
 
-fn esc(s: &str) -> String {
+/// `s` with `&`, `<` and `>` escaped for HTML text (every report of this crate).
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -203,11 +203,7 @@ pub fn report_html(
     points: &[Point],
     figures: &[(String, String)],
 ) -> String {
-    let esc = |t: &str| {
-        t.replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;")
-    };
+    use crate::html::esc;
     let holds = points.iter().filter(|p| p.mss == "holds").count();
     let undetermined = points.iter().filter(|p| p.mss == "undetermined").count();
     let mut h = String::new();
