@@ -277,8 +277,8 @@ fn the_design_is_the_same_at_any_scale() {
 
 /// A preset's gains are a design space too: Plexe's PLOEG (`sumo_scenarios/plexe/ploeg.toml`)
 /// frees its kp and kd (the headway kept), within a factor of 4; the design is what `analyze`
-/// says of best.toml, its peak variance no larger than the file's own, and string-stability
-/// constraints, not computed for look-ahead platoons yet, are refused naming the field.
+/// says of best.toml, its peak variance no larger than the file's own; and the mean-square gain
+/// from the leader (string stability with a leader input) as the objective.
 #[test]
 fn a_presets_gains_are_designed() {
     let file = root().join("sumo_scenarios/plexe/ploeg.toml");
@@ -314,18 +314,23 @@ fn a_presets_gains_are_designed() {
         .as_f64()
         .unwrap();
     assert!(f["peak_variance"].as_f64().unwrap() <= own, "{f}");
-    let out = platoon(&[
-        "design",
-        file.to_str().unwrap(),
-        "--out",
-        dir.join("refused").to_str().unwrap(),
-        "--constraints",
-        "variance-string-stable",
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("--constraints") && err.contains("look-ahead"),
-        "{err}"
+    // String stability with a leader input is an objective too: the mean-square gain of
+    // best.toml is what `analyze` says of it, and no worse than the file's own.
+    let dir = scratch("design-ploeg-gamma");
+    let d = design(
+        &file,
+        &dir,
+        &["--objective", "gamma", "--evaluations", "40", "--seed", "3"],
     );
+    let a = analyze_json(&dir.join("best.toml"));
+    let largest = a["string_stability"]["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["second_moment_gain"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    let f = &d["best"]["figures"];
+    assert_eq!(f["gamma"].as_f64().unwrap(), largest, "{f}");
+    let own = d["file_design"]["figures"]["gamma"].as_f64().unwrap();
+    assert!(largest <= own, "{largest} against the file's {own}");
 }

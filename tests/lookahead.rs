@@ -442,7 +442,7 @@ fn simulate_runs_presets_beside_the_prediction() {
 }
 
 /// `check` on the preset files: each file's `[expect]` (the verdict, and the calibrated test's
-/// conclusion at `--runs`) holds, with a JUnit report; a wrong expectation fails with exit 3,
+/// conclusion at `--runs`, and string stability with a leader input) holds, with a JUnit report; a wrong expectation fails with exit 3,
 /// saying what came; `--cosim` on a file without `[sumo]` is refused as bad input, before
 /// anything runs.
 #[test]
@@ -465,9 +465,10 @@ fn check_runs_the_preset_files() {
         "{stdout}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(stdout.matches("PASS").count(), 10, "{stdout}");
+    // verdict, string_stable and conclusion for each of the five.
+    assert_eq!(stdout.matches("PASS").count(), 15, "{stdout}");
     let xml = std::fs::read_to_string(&junit).unwrap();
-    assert_eq!(xml.matches("<testcase").count(), 10, "{xml}");
+    assert_eq!(xml.matches("<testcase").count(), 15, "{xml}");
     assert!(dir.join("cacc/summary.json").exists());
     // A wrong verdict.
     let (path, _) = scenario("cacc");
@@ -479,6 +480,7 @@ fn check_runs_the_preset_files() {
     );
     let text = text
         .replace("verdict = \"mss\"", "verdict = \"not-mss\"")
+        .replace("string_stable = false", "string_stable = true")
         .replace("\"../straight/straight.net.xml\"", &net);
     std::fs::write(&wrong, text).unwrap();
     let out = platoon(&[
@@ -491,6 +493,10 @@ fn check_runs_the_preset_files() {
     assert_eq!(out.status.code(), Some(3), "{stdout}");
     assert!(
         stdout.contains("FAIL") && stdout.contains("expected not-mss, got mss"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("expected string_stable = true, got false (with a leader input: largest gain 1.190981998 with perfect links"),
         "{stdout}"
     );
     assert!(

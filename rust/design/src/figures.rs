@@ -150,16 +150,29 @@ pub fn figures(
 ) -> Result<Figures, String> {
     let doc = o.apply_document(sets, words).map_err(|e| e.to_string())?;
     let mut reasons = vec![];
-    let (core, st) = match &doc {
+    // The string figures: the paper model's from the predecessor, a look-ahead platoon's
+    // from the leader (docs/lookahead.md), each follower's with the three verdicts.
+    let (core, (vehicles, verdicts)) = match &doc {
         Document::Paper(s) => {
             // One platoon for the verdict, the moments and the norms.
             let pl = s.platoon();
-            (
-                paper_core(s, &pl, needs, &mut reasons),
-                Some(platoon_mss::string_stability(&pl)),
-            )
+            let st = platoon_mss::string_stability(&pl);
+            let v = [
+                st.ideal_string_stable,
+                st.mean_string_stable,
+                st.variance_string_stable,
+            ];
+            (paper_core(s, &pl, needs, &mut reasons), (st.vehicles, v))
         }
-        Document::LookAhead(la) => (lookahead_core(la, needs, &mut reasons), None),
+        Document::LookAhead(la) => {
+            let (core, st) = lookahead_core(la, needs, &mut reasons);
+            let v = [
+                st.ideal_string_stable,
+                st.mean_string_stable,
+                st.variance_string_stable,
+            ];
+            (core, (st.vehicles, v))
+        }
     };
     let loss_tolerance = match losses {
         _ if !needs.tolerance => {
@@ -184,12 +197,8 @@ pub fn figures(
     let largest = |f: fn(&platoon_mss::VehicleString) -> platoon_mss::string::Figure,
                    what: &str,
                    reasons: &mut Vec<String>| {
-        let Some(st) = &st else {
-            reasons.push(format!("{what}: string stability is not computed for look-ahead platoons yet (docs/lookahead.md)"));
-            return None;
-        };
         let mut worst = 0.0f64;
-        for v in &st.vehicles {
+        for v in &vehicles {
             match f(v) {
                 Ok(p) => worst = worst.max(p.value),
                 Err(m) => {
@@ -203,13 +212,6 @@ pub fn figures(
     let ideal_hinf = largest(|v| v.ideal, "ideal_hinf", &mut reasons);
     let mean_hinf = largest(|v| v.mean, "mean_hinf", &mut reasons);
     let gamma = largest(|v| v.second_moment, "gamma", &mut reasons);
-    let verdicts = st.as_ref().map_or([None; 3], |st| {
-        [
-            st.ideal_string_stable,
-            st.mean_string_stable,
-            st.variance_string_stable,
-        ]
-    });
     Ok(Figures {
         mss: core.mss,
         rho_mean: core.rho_mean,
@@ -278,7 +280,11 @@ fn paper_core(s: &Scenario, pl: &Platoon, needs: &Needs, reasons: &mut Vec<Strin
 
 /// A look-ahead platoon's (docs/lookahead.md): the per-vehicle conditions, the steady state
 /// behind the cruising leader, Lemma 2 over the horizon.
-fn lookahead_core(la: &LookAheadScenario, needs: &Needs, reasons: &mut Vec<String>) -> Core {
+fn lookahead_core(
+    la: &LookAheadScenario,
+    needs: &Needs,
+    reasons: &mut Vec<String>,
+) -> (Core, platoon_mss::lookahead::string::LeaderString) {
     let budget = if needs.stationary_variance {
         platoon_mss::StationaryBudget::ALL
     } else {
@@ -319,13 +325,14 @@ fn lookahead_core(la: &LookAheadScenario, needs: &Needs, reasons: &mut Vec<Strin
         reasons.push(format!("peak_variance: {NOT_SEARCHED}"));
         None
     };
-    Core {
+    let core = Core {
         mss: rep.mss == Some(true),
         rho_mean: rep.rho_mean.unwrap_or(f64::INFINITY),
         rho_variance: rep.rho_second_moment.unwrap_or(f64::INFINITY),
         peak_variance,
         stationary_variance,
-    }
+    };
+    (core, rep.string_stability.figures)
 }
 
 /// `max_{i,k} Var ζ_i(k)` over the file's horizon for its leader, by Lemma 2 step by step

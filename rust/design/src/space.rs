@@ -361,20 +361,6 @@ impl Space {
             None if named => allowed.iter().copied().map(Some).collect(),
             None => vec![None],
         };
-        if let Some(la) = lookahead {
-            for (o, field) in [
-                (objective, objective_field),
-                (front[0], front_field),
-                (front[1], front_field),
-            ] {
-                if matches!(
-                    o,
-                    Objective::IdealHinf | Objective::MeanHinf | Objective::Gamma
-                ) {
-                    return Err(bad(field, format!("\"{}\": string stability is not computed for look-ahead platoons yet (docs/lookahead.md), so {} cannot be designed for it", o.name(), la.name)));
-                }
-            }
-        }
         // Parameters: the table's, checked, or the controllers' own numbers.
         let parameters = match &table.parameters {
             Some(list) => {
@@ -393,12 +379,6 @@ impl Space {
             return Err(bad(
                 "design.parameters",
                 "the design space is empty: no number is free (no [design.parameters], and the controllers have no zero, pole, gain or coefficient to vary) and at most one strategy to choose".into(),
-            ));
-        }
-        if lookahead.is_some() && !constraints.is_empty() {
-            return Err(bad(
-                if choices.constraints.is_some() { "--constraints" } else { "design.constraints" },
-                "string stability is not computed for look-ahead platoons yet (docs/lookahead.md): the string-stability constraints do not apply".into(),
             ));
         }
         Ok(Space {

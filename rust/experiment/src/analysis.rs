@@ -201,6 +201,7 @@ pub fn missing_words(m: platoon_mss::string::Missing) -> &'static str {
         Missing::UnstableWithPerfectLinks => "the loop is unstable with perfect links",
         Missing::MeanDiverges => "the mean diverges",
         Missing::VarianceDiverges => "the variance diverges",
+        Missing::CruiseVariance => "a change of speed leaves a variance that never decays",
         Missing::NotComputed => "not computed for these links",
     }
 }

@@ -35,6 +35,7 @@ pub mod linear;
 pub mod moments;
 pub mod plexe;
 pub mod steady;
+pub mod string;
 
 use crate::spectral::{spectral_radius, NoConvergence};
 use nalgebra::{DMatrix, DVector, RowDVector};

@@ -60,6 +60,11 @@ pub enum Missing {
     /// The second-moment operator's radius is at least 1 (Theorem 2): the variance diverges,
     /// and the energy with it.
     VarianceDiverges,
+    /// A link ahead (or its own) has one zero at z = 1: a loss changes what it carries even at
+    /// constant speed, so after a change of the leader's speed a variance remains that never
+    /// decays, and the mean-square gain from the leader's acceleration is infinite
+    /// ([`crate::lookahead::string`]).
+    CruiseVariance,
     /// Not derived for these links; the platoon's `mean_unavailable` or
     /// `variance_unavailable` says why.
     NotComputed,
@@ -79,6 +84,7 @@ impl Missing {
             }
             Missing::MeanDiverges => format!("the mean diverges at vehicle {index}"),
             Missing::VarianceDiverges => format!("the variance diverges at vehicle {index}"),
+            Missing::CruiseVariance => format!("a loss at vehicle {index} changes what a link carries even at constant speed, so a change of speed leaves a variance that never decays"),
             Missing::NotComputed => format!("not computed for vehicle {index}'s links"),
         }
     }
@@ -383,7 +389,7 @@ const ROUNDOFF: f64 = 4096.0 * f64::EPSILON;
 /// Stable when every norm is at most `1 + ROUNDOFF`, unstable when one exceeds `1 + TOL` or
 /// is infinite (a loop unstable, a moment diverging: [`Missing::is_infinite`]), undetermined in
 /// between or where a norm is not computed.
-fn verdict(peaks: &[Figure]) -> Option<bool> {
+pub(crate) fn verdict(peaks: &[Figure]) -> Option<bool> {
     let mut stable = Some(true);
     for p in peaks {
         match p {

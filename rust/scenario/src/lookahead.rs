@@ -272,14 +272,6 @@ fn validate_lookahead(
         return Err(src.error(span(&raw.leader), "leader.driven_by", "a look-ahead platoon's leader is a commanded profile here: a leader driven by SUMO needs the co-simulation of presets, not built yet"));
     }
     let expect = expect::validate_expect(src, raw.expect.as_ref())?;
-    if let (Some(_), Some(x)) = (expect.string_stable, &raw.expect) {
-        let at = x.get_ref().string_stable.as_ref().map(|b| b.span());
-        return Err(src.error(
-            at,
-            "expect.string_stable",
-            "string stability is not computed for look-ahead platoons yet (docs/lookahead.md); expect `verdict` or `conclusion`",
-        ));
-    }
     let mut entries = Vec::new();
     for (e, v) in raw.vehicles.get_ref().iter().enumerate() {
         entries.extend(std::iter::repeat_n(

@@ -273,8 +273,8 @@ fn check_one(s: &Scenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
 }
 
 /// [`check_one`] for a look-ahead platoon: its verdict from the look-ahead analysis, and its
-/// conclusion from `simulate`, or with `--cosim` from SUMO's CC model (`[expect]` has no
-/// `string_stable` for presets: refused when read).
+/// string stability with a leader input, and its conclusion from `simulate`, or with `--cosim`
+/// from SUMO's CC model.
 fn check_lookahead(s: &LookAheadScenario, o: &CheckOptions, dir: &Path) -> Result<Vec<Check>> {
     let e = &s.expect;
     if e.is_empty() {
@@ -301,6 +301,38 @@ fn check_lookahead(s: &LookAheadScenario, o: &CheckOptions, dir: &Path) -> Resul
             name: "verdict",
             status: Status::of(got == want),
             message: format!("expected {want}, got {got} ({numbers})"),
+            seconds: started.elapsed().as_secs_f64(),
+        });
+    }
+    if let Some(want) = e.string_stable {
+        let started = Instant::now();
+        let none = platoon_mss::StationaryBudget {
+            vehicles: 0,
+            seconds: 0.0,
+        };
+        let r = platoon_experiment::lookahead::report(s, &none).string_stability;
+        let worst = |f: fn(
+            &platoon_experiment::lookahead::LeaderStringVehicle,
+        ) -> (Option<f64>, Option<&'static str>)| {
+            r.vehicles
+                .iter()
+                .map(|v| match f(v) {
+                    (Some(x), _) => x,
+                    (None, Some(w)) if !w.starts_with("not computed") => f64::INFINITY,
+                    _ => f64::NAN,
+                })
+                .fold(f64::NAN, f64::max)
+        };
+        checks.push(Check {
+            name: "string_stable",
+            status: Status::of(r.string_stable == Some(want)),
+            message: format!(
+                "expected string_stable = {want}, got {} (with a leader input: largest gain {:.9} with perfect links, {:.9} for the mean under losses, {:.9} in mean square)",
+                r.string_stable.map_or("undetermined".to_string(), |g| g.to_string()),
+                worst(|v| (v.ideal_gain, v.ideal_gain_reason)),
+                worst(|v| (v.mean_gain, v.mean_gain_reason)),
+                worst(|v| (v.second_moment_gain, v.second_moment_gain_reason)),
+            ),
             seconds: started.elapsed().as_secs_f64(),
         });
     }

@@ -74,6 +74,80 @@ fn groups(r: &platoon_experiment::lookahead::LookAheadReport) -> Vec<String> {
         .collect()
 }
 
+/// The string-stability section: the largest gain from the leader's position to a
+/// follower's, with perfect links, of the mean, and in mean square, and the verdicts.
+fn leader_string(
+    o: &mut String,
+    r: &platoon_experiment::lookahead::LeaderStringReport,
+) -> Result<()> {
+    use platoon_experiment::lookahead::LeaderStringVehicle as V;
+    let largest = |f: fn(&V) -> (Option<f64>, Option<f64>)| {
+        r.vehicles
+            .iter()
+            .filter_map(|v| match f(v) {
+                (Some(x), Some(w)) => Some((x, w, v.index)),
+                _ => None,
+            })
+            .reduce(|a, b| if b.0 > a.0 { b } else { a })
+    };
+    writeln!(o, "string stability with a leader input (the gain from the leader's acceleration to each follower's; <= 1 for every follower needed):")?;
+    let rows: [(
+        &str,
+        Option<bool>,
+        &Option<String>,
+        Option<(f64, f64, usize)>,
+    ); 3] = [
+        (
+            "perfect links",
+            r.ideal_string_stable,
+            &r.ideal_reason,
+            largest(|v| (v.ideal_gain, v.ideal_gain_frequency)),
+        ),
+        (
+            "the mean under losses",
+            r.mean_string_stable,
+            &r.mean_reason,
+            largest(|v| (v.mean_gain, v.mean_gain_frequency)),
+        ),
+        (
+            "mean square under losses",
+            r.variance_string_stable,
+            &r.variance_reason,
+            largest(|v| (v.second_moment_gain, v.second_moment_gain_frequency)),
+        ),
+    ];
+    for (what, verdict, why, worst) in rows {
+        let largest = worst.map_or(String::new(), |(x, w, i)| {
+            format!("largest gain {x:.9} at {w:.5} rad/step, vehicle {i}")
+        });
+        match why {
+            Some(why) => writeln!(
+                o,
+                "  {what}: NOT string stable: {why}, so its gain is infinite{}",
+                if largest.is_empty() {
+                    String::new()
+                } else {
+                    format!("; among the finite ones the {largest}")
+                }
+            )?,
+            None => writeln!(
+                o,
+                "  {what}: {} ({})",
+                word(verdict, "string stable", "NOT string stable"),
+                if largest.is_empty() {
+                    "no gain computed".to_string()
+                } else {
+                    largest
+                }
+            )?,
+        }
+    }
+    for note in r.limit.iter() {
+        writeln!(o, "  note: {note}")?;
+    }
+    Ok(())
+}
+
 pub fn analyze(
     s: &LookAheadScenario,
     json: bool,
@@ -141,10 +215,11 @@ pub fn analyze(
             writeln!(o, "  - {f}")?;
         }
     }
+    leader_string(&mut o, &r.string_stability)?;
     writeln!(o)?;
     writeln!(
         o,
-        "{:>7}  {:<15} {:>5}  {:>9}  {:>9}  {:>5}  {:>5}  {:>12}  {:>12}",
+        "{:>7}  {:<15} {:>5}  {:>9}  {:>9}  {:>5}  {:>5}  {:>12}  {:>12}  {:>9}  {:>9}  {:>9}",
         "vehicle",
         "preset",
         "links",
@@ -153,7 +228,10 @@ pub fn analyze(
         "M11",
         "M21",
         "stat. mean",
-        "stat. var"
+        "stat. var",
+        "gain",
+        "mean gain",
+        "ms gain"
     )?;
     let show: Vec<usize> = match all || r.vehicles.len() <= 20 {
         true => (0..r.vehicles.len()).collect(),
@@ -174,9 +252,16 @@ pub fn analyze(
         last = Some(i);
         let v = &r.vehicles[i];
         let opt = |x: Option<f64>| x.map_or_else(|| "-".into(), |v| format!("{v:.4e}"));
+        let g = &r.string_stability.vehicles[i];
+        let gain = |x: Option<f64>, why: Option<&str>| match (x, why) {
+            (Some(x), _) => format!("{x:.6}"),
+            (None, Some(w)) if w.starts_with("not computed") => "-".into(),
+            (None, Some(_)) => "inf".into(),
+            (None, None) => "-".into(),
+        };
         writeln!(
             o,
-            "{:>7}  {:<15} {:>5}  {:>9}  {:>9}  {:>5}  {:>5}  {:>12}  {:>12}",
+            "{:>7}  {:<15} {:>5}  {:>9}  {:>9}  {:>5}  {:>5}  {:>12}  {:>12}  {:>9}  {:>9}  {:>9}",
             v.index,
             v.preset,
             v.links.len(),
@@ -185,7 +270,10 @@ pub fn analyze(
             zeros(v.mean_zeros),
             zeros(v.link_zeros),
             opt(v.stationary_mean),
-            opt(v.stationary_variance)
+            opt(v.stationary_variance),
+            gain(g.ideal_gain, g.ideal_gain_reason),
+            gain(g.mean_gain, g.mean_gain_reason),
+            gain(g.second_moment_gain, g.second_moment_gain_reason)
         )?;
     }
     if let Some(l) = &r.stationary_limit {
