@@ -195,7 +195,9 @@ fn presets_without_a_scene_are_refused() {
 /// engine lag (`ccfa`). Run by run, every spacing error of the kept runs equals `simulate`'s
 /// run of the same seed within the round-off bound of the presets' test above (measured
 /// 1.6e-12 m, 2e-15 of the positions), with the same outcomes, in the three topologies; the
-/// two-predecessor file's 200 runs confirm the prediction, with no SUMO event. Holding the
+/// two-predecessor file's 200 runs confirm the prediction, with no SUMO event. So do Plexe's
+/// CACC's runs on SUMO's own controller over a bursty chain shared by every link
+/// (`cacc-interferer`: the bursts drawn here, the beacons held there). Holding the
 /// vehicle two ahead's position instead makes SUMO's vehicle limits bind within the first
 /// steps, and the co-simulation says so (`clipped`), where the linear model no longer holds.
 /// The recording alone rebuilds the two-predecessor ensemble's comparison, byte for byte.
@@ -206,6 +208,8 @@ fn sumos_cc_model_is_the_linear_controllers_plant() {
         ("linear-two-predecessors", "200", true),
         ("linear-predecessor", "20", false),
         ("linear-predecessor-leader", "20", false),
+        // Plexe's CACC on SUMO's own CC controller, every link behind one bursty chain.
+        ("cacc-interferer", "20", false),
     ] {
         let file = root().join(format!("sumo_scenarios/lookahead/{stem}.toml"));
         let cos = cosim_equals_simulate(&file, runs, &format!("linear-cosim-{stem}"));

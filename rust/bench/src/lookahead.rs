@@ -22,6 +22,12 @@ fn cacc(dir: &Path, count: usize, steps: usize) -> Result<std::path::PathBuf> {
             && text.contains(&format!("steps = {steps}\n")),
         "cacc.toml no longer has `count = 7` and `steps = 600` to scale"
     );
+    // The scene is for `cosim` and names its network relative to the shipped file: the
+    // analysis does not read it, so the copy leaves it out.
+    let text = match (text.find("\n[sumo]"), text.find("\n[expect]")) {
+        (Some(a), Some(b)) if a < b => format!("{}{}", &text[..a], &text[b..]),
+        _ => text,
+    };
     let file = dir.join(format!("cacc-n{count}-k{steps}.toml"));
     std::fs::write(&file, text)?;
     Ok(file)

@@ -35,9 +35,9 @@ pub enum Losses {
         loss_bad: f64,
         /// `Some(n)`: `p_good_to_bad` is a list of `n` links, each set to `g`.
         entries: Option<usize>,
-        /// The `[[vehicles]]` tables that give a `p`, which must agree with the chain's: set
-        /// to `1 − L(g)` with it.
-        with_p: Vec<usize>,
+        /// The `p` paths the file gives (a table's, or each entry of a look-ahead table's
+        /// list), which must agree with the chain's: set to `1 − L(g)` with it.
+        with_p: Vec<String>,
     },
     /// Not defined for this channel model; the reason.
     Unsupported(String),
@@ -58,7 +58,7 @@ impl Losses {
                         .collect(),
                 };
                 let p = 1.0 - self.loss_rate(x);
-                sets.extend(with_p.iter().map(|k| (format!("vehicles.{k}.p"), p)));
+                sets.extend(with_p.iter().map(|k| (k.clone(), p)));
                 sets
             }
             Losses::Unsupported(_) => vec![],

@@ -621,8 +621,17 @@ fn losses(o: &Overrides, groups: usize) -> Losses {
                     loss_good,
                     loss_bad,
                     entries: o.entries("channels.p_good_to_bad"),
+                    // A `p` given with the chain must agree with it: every one is set, a list
+                    // (look-ahead presets) entry by entry.
                     with_p: (1..=o.entries("vehicles").unwrap_or(0))
-                        .filter(|k| o.number(&format!("vehicles.{k}.p")).is_some())
+                        .flat_map(|k| {
+                            let at = format!("vehicles.{k}.p");
+                            match o.entries(&at) {
+                                Some(n) => (1..=n).map(|j| format!("{at}.{j}")).collect(),
+                                None if o.number(&at).is_some() => vec![at],
+                                None => vec![],
+                            }
+                        })
                         .collect(),
                 },
                 _ => Losses::Unsupported("the loss tolerance at the file's burstiness needs one p_bad_to_good, loss_good and loss_bad for every link (lists per link are not varied)".into()),

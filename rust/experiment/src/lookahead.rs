@@ -7,6 +7,8 @@ use crate::budget::{
     memory_budget, time_budget, BudgetError, Prefix, PrefixReason, SECONDS_PER_WORK,
 };
 use crate::outcome::{Head, RunError, Summary};
+use nalgebra::DVector;
+use platoon_channel::MarkovLinks;
 use platoon_mss::lookahead::{
     conditions, fourth_moment_radii, moments, steady, LookAheadPlatoon, Radii,
 };
@@ -75,8 +77,22 @@ pub struct LookAheadReport {
     /// String stability with the leader as the input (docs/lookahead.md, "String stability
     /// with a leader input").
     pub string_stability: LeaderStringReport,
+    /// Over bursty links: the radii and verdict the paper's theory gives at the same marginal
+    /// rates, as if the losses were independent in time (burstiness alone can flip the
+    /// verdict); the zero conditions are not part of it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bursty: Option<IndependentInTime>,
     /// What this analysis does not give yet for look-ahead platoons.
     pub not_computed: Vec<&'static str>,
+}
+
+/// `bursty.independent_in_time`'s radii and their verdict.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct IndependentInTime {
+    pub rho_mean: Option<f64>,
+    pub rho_second_moment: Option<f64>,
+    /// Both radii below 1.
+    pub mss: Option<bool>,
 }
 
 /// The gains from the leader's position to each follower's (`string_stability`;
@@ -138,12 +154,35 @@ pub const LEADER_STRING_DEFINITION: &str = "the gain from the leader's accelerat
 impl LeaderStringReport {
     /// The figures of `platoon`, whose leader's beacons are those of a scenario with step
     /// `ts`; the followers' link zeros say where a change of speed leaves a variance.
-    pub fn of(platoon: &LookAheadPlatoon, ts: f64, vehicles: &[FollowerReport]) -> Self {
+    pub fn of(
+        platoon: &LookAheadPlatoon,
+        means: Option<&LookAheadPlatoon>,
+        ts: f64,
+        vehicles: &[FollowerReport],
+    ) -> Self {
         use platoon_mss::lookahead::string::{beacon_taps, leader_string, BUDGET};
         let one_zero = vehicles
             .iter()
             .position(|v| v.link_zeros.is_some_and(|z| z < 2));
-        let s = leader_string(platoon, &beacon_taps(ts), ts, one_zero, BUDGET);
+        let mut s = leader_string(platoon, &beacon_taps(ts), ts, one_zero, BUDGET);
+        // Over bursty links the mean gains are the lifted platoon's (exact, per mode), and the
+        // mean-square ones are not derived: the losses are correlated in time.
+        if let Some(lifted) = means {
+            let m = leader_string(lifted, &beacon_taps(ts), ts, one_zero, BUDGET);
+            for (v, w) in s.vehicles.iter_mut().zip(&m.vehicles) {
+                v.mean = w.mean;
+                v.second_moment = Err(platoon_mss::string::Missing::NotComputed);
+            }
+            s.mean_string_stable = m.mean_string_stable;
+            s.mean_reason = m.mean_reason;
+            s.variance_string_stable = None;
+            s.variance_reason = None;
+            let why = "the mean-square gains over bursty links are not derived (the losses are correlated in time)";
+            s.limit = Some(match s.limit {
+                Some(l) => format!("{l}; {why}"),
+                None => why.into(),
+            });
+        }
         let fig = |f: platoon_mss::string::Figure| {
             (
                 f.ok().map(|p| p.value),
@@ -196,9 +235,25 @@ impl LeaderStringReport {
 pub const NOT_COMPUTED: [&str; 1] = ["bursty (Markov) links: not built for look-ahead links yet"];
 
 fn channels(s: &LookAheadScenario) -> String {
-    match s.channel {
+    match &s.channel {
         LinkChannel::Independent => "independent".into(),
         LinkChannel::CommonShock { shock } => format!("common-shock (shock = {shock})"),
+        LinkChannel::Markov {
+            links,
+            gilbert_elliott,
+        } => format!(
+            "{} ({})",
+            if *gilbert_elliott {
+                "gilbert-elliott"
+            } else {
+                "markov"
+            },
+            if links.shared {
+                "one chain shared by every link"
+            } else {
+                "one chain per link"
+            }
+        ),
     }
 }
 
@@ -225,10 +280,18 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
     let platoon = s.platoon();
     let n = platoon.vehicles.len();
     // Where an eigenvalue iteration fails (never seen), every vehicle is undetermined.
-    let radii: Vec<Option<Radii>> = match conditions(&platoon) {
+    let markov = s.markov();
+    let radii: Vec<Option<Radii>> = match markov.map_or_else(
+        || conditions(&platoon),
+        |m| platoon_mss::lookahead::markov::radii(&platoon, m),
+    ) {
         Ok(r) => r.into_iter().map(Some).collect(),
         Err(_) => vec![None; n],
     };
+    // Over bursty links the means are the lifted platoon's (per mode of the chains), whose
+    // steady state gives the zeros of every per-mode gated mean and the stationary means.
+    let means = markov.map(|m| platoon_mss::lookahead::markov::lifted(&platoon, m));
+    let mean_platoon = means.as_ref().unwrap_or(&platoon);
     let mean_d: Vec<Decision> = radii
         .iter()
         .map(|r| Decision::radius_below_one(r.map(|r| r.mean)))
@@ -241,7 +304,7 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
     let stable = mean_d.iter().take_while(|d| **d == Decision::Holds).count();
     let v0 = s.leader.initial_speed();
     let (s0, s1) = s.cruise_signals(v0);
-    let head = platoon.prefix(stable);
+    let head = mean_platoon.prefix(stable);
     let st = steady::steady_state(&head, &s0, &s1).ok();
     let mut failed = Vec::new();
     let mut vehicles = Vec::with_capacity(n);
@@ -328,7 +391,9 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
         .take_while(|d| **d == Decision::Holds)
         .count();
     let mut limit = None;
-    if let Some(st) = &st {
+    if markov.is_some() {
+        limit = Some("the stationary variances over bursty links are not computed for look-ahead platoons: `platoon predict` gives the exact variance over the horizon".to_string());
+    } else if let Some(st) = &st {
         // Zero without a solve (hold's innovations vanish at cruise): every one, at no cost.
         let mut k = converging.min(budget.vehicles);
         while k > 0 && !st.variance_vanishes(k) && stationary_seconds(&platoon, k) > budget.seconds
@@ -353,7 +418,20 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
             Err(e) => limit = Some(e.to_string()),
         }
     }
-    let string_stability = LeaderStringReport::of(&platoon, s.step_length, &vehicles);
+    let string_stability =
+        LeaderStringReport::of(&platoon, means.as_ref(), s.step_length, &vehicles);
+    // What the paper's theory (losses independent in time) says at the same marginal rates.
+    let bursty = markov.map(|_| {
+        let r = conditions(&platoon).ok();
+        let max = |f: fn(&Radii) -> f64| r.as_ref().map(|r| r.iter().map(f).fold(0.0, f64::max));
+        IndependentInTime {
+            rho_mean: max(|r| r.mean),
+            rho_second_moment: max(|r| r.second_moment),
+            mss: r
+                .as_ref()
+                .map(|r| r.iter().all(|r| r.mean < 1.0 && r.second_moment < 1.0)),
+        }
+    });
     LookAheadReport {
         name: s.name.clone(),
         topology: "look-ahead",
@@ -370,6 +448,7 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
         vehicles,
         stationary_limit: limit,
         string_stability,
+        bursty,
         not_computed: NOT_COMPUTED.to_vec(),
     }
 }
@@ -382,8 +461,12 @@ fn max(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
     out
 }
 
-/// The exact moments' bytes for the first `k` followers: two generations of pair blocks.
-pub fn memory_bytes(platoon: &LookAheadPlatoon, k: usize) -> f64 {
+/// The exact moments' bytes for the first `k` followers: two generations of pair blocks; over
+/// bursty links the per-mode moments of the joint state of their links' chains.
+pub fn memory_bytes(platoon: &LookAheadPlatoon, markov: Option<&MarkovLinks>, k: usize) -> f64 {
+    if let Some(m) = markov {
+        return platoon_mss::lookahead::markov::cost(platoon, m, k).1;
+    }
     let dims: Vec<f64> = platoon.vehicles[..k]
         .iter()
         .map(|v| v.n_x() as f64)
@@ -395,7 +478,10 @@ pub fn memory_bytes(platoon: &LookAheadPlatoon, k: usize) -> f64 {
 /// The work of one step for the first `k` followers, in the units of
 /// [`crate::budget::SECONDS_PER_WORK`] (multiply-adds): per pair, every pair of the two rows'
 /// blocks through a pair block.
-pub fn step_work(platoon: &LookAheadPlatoon, k: usize) -> f64 {
+pub fn step_work(platoon: &LookAheadPlatoon, markov: Option<&MarkovLinks>, k: usize) -> f64 {
+    if let Some(m) = markov {
+        return platoon_mss::lookahead::markov::cost(platoon, m, k).2;
+    }
     let rows: Vec<(f64, f64)> = platoon.vehicles[..k]
         .iter()
         .enumerate()
@@ -416,25 +502,58 @@ pub fn step_work(platoon: &LookAheadPlatoon, k: usize) -> f64 {
 /// Lemma 2 for the first `k` followers over the scenario's horizon, from its start:
 /// `[step][vehicle] = (mean, variance)` of the spacing error.
 pub fn predict(s: &LookAheadScenario, k: usize) -> Vec<Vec<(f64, f64)>> {
+    let pts = predict_points(s, k);
+    (0..pts.steps)
+        .map(|t| {
+            (0..pts.vehicles)
+                .map(|i| {
+                    let p = pts.point(t, i);
+                    (p.mean, p.variance)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// [`predict`] with each point's round-off scales: the look-ahead Lemma 2, or over bursty links
+/// its per-mode form ([`platoon_mss::lookahead::markov::moments`]).
+pub fn predict_points(s: &LookAheadScenario, k: usize) -> platoon_mss::Moments {
     let platoon = s.platoon();
     let head = platoon.prefix(k);
     let x0 = s
         .initial_states(&platoon)
         .expect("a cruise start is validated against the steady state");
-    moments::predict(&head, &s.leader_signals(), &x0[..head.vehicles.len()])
+    let x0 = &x0[..head.vehicles.len()];
+    match s.markov() {
+        None => moments::predict_points(&head, &s.leader_signals(), x0),
+        Some(m) => {
+            let stacked = DVector::from_iterator(
+                x0.iter().map(|x| x.len()).sum(),
+                x0.iter().flat_map(|x| x.iter().copied()),
+            );
+            let rows =
+                platoon_mss::lookahead::markov::moments(&head, m, &s.leader_signals(), &stacked);
+            platoon_mss::Moments::from_points(
+                head.vehicles.len(),
+                rows.into_iter().flatten().collect(),
+            )
+        }
+    }
 }
 
 /// The followers whose exact moments over `steps` steps fit `bytes` and `seconds`: the
 /// largest prefix (the moments of the first `k` followers do not depend on those behind).
 pub fn prediction_prefix(
     platoon: &LookAheadPlatoon,
+    markov: Option<&MarkovLinks>,
     bytes: f64,
     seconds: f64,
     steps: usize,
 ) -> Prefix {
     let of = platoon.vehicles.len();
-    let by_memory = |k: usize| memory_bytes(platoon, k) <= bytes;
-    let by_time = |k: usize| step_work(platoon, k) * steps as f64 * SECONDS_PER_WORK <= seconds;
+    let by_memory = |k: usize| memory_bytes(platoon, markov, k) <= bytes;
+    let by_time =
+        |k: usize| step_work(platoon, markov, k) * steps as f64 * SECONDS_PER_WORK <= seconds;
     let largest = |fits: &dyn Fn(usize) -> bool| {
         let (mut lo, mut hi) = (0, of);
         while lo < hi {
@@ -453,7 +572,7 @@ pub fn prediction_prefix(
     } else if both < memory {
         Some(PrefixReason::Time {
             budget: seconds,
-            needed: step_work(platoon, of) * steps as f64 * SECONDS_PER_WORK,
+            needed: step_work(platoon, markov, of) * steps as f64 * SECONDS_PER_WORK,
         })
     } else {
         Some(PrefixReason::Memory { budget: bytes })
@@ -484,13 +603,13 @@ pub fn check_runs(s: &LookAheadScenario, runs: usize, keep: usize) -> Result<Pre
     let seconds = time_budget()?;
     let platoon = s.platoon();
     let steps = s.steps + 1;
-    let prefix = prediction_prefix(&platoon, budget / 2.0, seconds, steps);
+    let prefix = prediction_prefix(&platoon, s.markov(), budget / 2.0, seconds, steps);
     let file = s.path.display().to_string();
     if prefix.vehicles == 0 {
         return Err(BudgetError::TooLarge {
             file,
             field: "steps",
-            needed: memory_bytes(&platoon, 1),
+            needed: memory_bytes(&platoon, s.markov(), 1),
             budget: budget / 2.0,
             way_out: "not even the first vehicle's prediction fits the memory and time budgets; give fewer steps, or raise PLATOON_MEMORY or PLATOON_TIME".into(),
         }
@@ -499,7 +618,7 @@ pub fn check_runs(s: &LookAheadScenario, runs: usize, keep: usize) -> Result<Pre
     let points = steps * platoon.vehicles.len();
     let runs_part = run_bytes(runs, 0, points);
     let keep_part = run_bytes(runs, keep, points) - runs_part;
-    let needed = runs_part + keep_part + memory_bytes(&platoon, prefix.vehicles);
+    let needed = runs_part + keep_part + memory_bytes(&platoon, s.markov(), prefix.vehicles);
     if needed > budget {
         let (field, way_out) = match keep_part > runs_part {
             true => (
@@ -584,11 +703,16 @@ impl LookAheadPrediction {
         let x0 = s
             .initial_states(&platoon)
             .expect("a cruise start is validated against the steady state");
-        let head = platoon.prefix(prefix.vehicles);
         let rep = report(s, &crate::analysis::DEFAULT_STATIONARY);
-        let pred = moments::predict_points(&head, &s.leader_signals(), &x0[..head.vehicles.len()]);
+        let _ = x0;
+        let pred = predict_points(s, prefix.vehicles);
         let r2: Vec<Option<f64>> = rep.vehicles.iter().map(|v| v.rho_second_moment).collect();
-        let r4 = fourth_moment_radii(&platoon);
+        // Over bursty links the fourth moments are not computed: every variance check is
+        // one-sided there (conservative: the test can only be less able to reject).
+        let r4 = match s.markov() {
+            None => fourth_moment_radii(&platoon),
+            Some(_) => vec![None; platoon.vehicles.len()],
+        };
         let nonzero: Vec<bool> = rep
             .vehicles
             .iter()

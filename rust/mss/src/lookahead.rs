@@ -32,6 +32,7 @@
 //! property tests check against [`Dense`]).
 
 pub mod linear;
+pub mod markov;
 pub mod moments;
 pub mod plexe;
 pub mod steady;

@@ -196,7 +196,7 @@ fn predict_lookahead(
         let bytes = memory_budget().map_err(|e| e.to_string())?;
         let seconds = time_budget().map_err(|e| e.to_string())?;
         let steps = s.steps + 1;
-        let prefix = prediction_prefix(&s.platoon(), bytes, seconds, steps);
+        let prefix = prediction_prefix(&s.platoon(), s.markov(), bytes, seconds, steps);
         if prefix.vehicles == 0 {
             return Err(format!(
                 "{}: `steps`: the prediction of even the first vehicle does not fit the budgets: give fewer steps",

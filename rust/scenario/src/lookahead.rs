@@ -178,12 +178,19 @@ pub struct Follower {
 }
 
 /// The outcomes' joint law over every link of the platoon.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum LinkChannel {
     Independent,
     /// `θ_ℓ = s b_ℓ`, `s ~ Bern(shock)` shared by every link, `b_ℓ ~ Bern(p_ℓ / shock)`.
     CommonShock {
         shock: f64,
+    },
+    /// Bursty links: a Markov chain per link (independent), or one behind every link
+    /// (`links.shared`), in the platoon's link order; each link's `p` is its chain's
+    /// stationary arrival rate (`platoon_mss::lookahead::markov`).
+    Markov {
+        links: platoon_channel::MarkovLinks,
+        gilbert_elliott: bool,
     },
 }
 
@@ -280,13 +287,20 @@ fn validate_lookahead(
         ));
     }
     let n = entries.len();
+    // Over bursty links each link's p is its chain's; a p given must agree with it.
+    let bursty = raw.channels.as_ref().is_some_and(|c| {
+        c.get_ref()
+            .model
+            .as_ref()
+            .is_some_and(|m| matches!(m.get_ref().as_str(), "gilbert-elliott" | "markov"))
+    });
     let mut followers = Vec::with_capacity(n);
     for (idx, (e, v)) in entries.iter().enumerate() {
-        followers.push(follower(src, *e, idx + 1, n, v)?);
+        followers.push(follower(src, *e, idx + 1, n, v, bursty)?);
     }
     let (channel, seed) = match &raw.channels {
         None => (LinkChannel::Independent, 0),
-        Some(c) => link_channel(src, c, &followers)?,
+        Some(c) => link_channel(src, c, &mut followers, &entries)?,
     };
     // A custom loop's shapes against its senders' and its own, with the whole platoon.
     if followers
@@ -385,7 +399,8 @@ fn validate_lookahead(
 fn link_channel(
     src: &Source,
     raw: &Spanned<RawChannels>,
-    followers: &[Follower],
+    followers: &mut [Follower],
+    entries: &[(usize, &Spanned<RawVehicle>)],
 ) -> Result<(LinkChannel, u64), ScenarioError> {
     let c = raw.get_ref();
     let model = c
@@ -404,11 +419,41 @@ fn link_channel(
         }
         Some(s) => *s.get_ref() as u64,
     };
-    if !matches!(model, "independent" | "common-shock") {
-        return Err(src.error(model_span, "channels.model", format!("model = \"{model}\" is not built for look-ahead links yet; independent and common-shock are (docs/plexe.md)")));
+    if !matches!(
+        model,
+        "independent" | "common-shock" | "gilbert-elliott" | "markov"
+    ) {
+        return Err(src.error(model_span, "channels.model", format!("model = \"{model}\" is not built for look-ahead links yet; independent, common-shock, gilbert-elliott and markov are (docs/plexe.md)")));
     }
     channels::check_fields(src, c, model, model_span.clone())?;
     let channel = match model {
+        "gilbert-elliott" | "markov" => {
+            // One chain per link, in the platoon's link order (follower by follower, each
+            // follower's links in the order of its `uses`), or one shared.
+            let count: usize = followers.iter().map(|f| f.links.len()).sum();
+            let links = channels::validate_markov(src, c, model, count, model_span.clone())?;
+            let mut at = 0;
+            for f in followers.iter_mut() {
+                for l in f.links.iter_mut() {
+                    let p = links.marginal(at);
+                    if p <= 0.0 {
+                        return Err(src.error(model_span.clone(), "channels", format!("follower {}'s link from vehicle {} (link {} of the platoon) never delivers: its arrival probability is 0 in every state its chain visits", f.index, l.sender, at + 1)));
+                    }
+                    if l.p.is_nan() {
+                        l.p = p;
+                    } else if (l.p - p).abs() > 1e-6 {
+                        let raw = entries[f.index - 1].1;
+                        let at_p = raw.get_ref().p.as_ref().map_or_else(|| span(raw), span);
+                        return Err(src.error(at_p, format!("vehicles[{}].p", f.entry), format!("p = {}, but the {model} channel gives p = {p:.9} for follower {}'s link from vehicle {}; remove p or make them agree", l.p, f.index, l.sender)));
+                    }
+                    at += 1;
+                }
+            }
+            LinkChannel::Markov {
+                links,
+                gilbert_elliott: model == "gilbert-elliott",
+            }
+        }
         "common-shock" => {
             let (shock, s) = channels::common_shock(src, c, model_span)?;
             for f in followers {
@@ -436,13 +481,14 @@ impl LookAheadScenario {
     pub fn covariance(&self) -> platoon_channel::Covariance {
         let p = self.p();
         let diag = p.iter().map(|p| p * (1.0 - p)).collect();
-        match self.channel {
+        match &self.channel {
             LinkChannel::Independent => platoon_channel::Covariance::Diagonal(diag),
             LinkChannel::CommonShock { shock } => platoon_channel::Covariance::CommonShock {
                 diag,
                 p,
                 scale: 1.0 / shock - 1.0,
             },
+            LinkChannel::Markov { links, .. } => links.marginal_covariance(),
         }
     }
 
@@ -450,11 +496,26 @@ impl LookAheadScenario {
     /// order: its law has the marginals [`Self::p`] and the covariance [`Self::covariance`].
     pub fn channel_model(&self) -> platoon_channel::ChannelModel {
         let p = self.p();
-        match self.channel {
+        match &self.channel {
             LinkChannel::Independent => platoon_channel::ChannelModel::Independent { p },
             LinkChannel::CommonShock { shock } => {
-                platoon_channel::ChannelModel::CommonShock { p, shock }
+                platoon_channel::ChannelModel::CommonShock { p, shock: *shock }
             }
+            LinkChannel::Markov {
+                links,
+                gilbert_elliott,
+            } => platoon_channel::ChannelModel::Markov {
+                links: links.clone(),
+                gilbert_elliott: *gilbert_elliott,
+            },
+        }
+    }
+
+    /// The chains behind the links, over bursty links.
+    pub fn markov(&self) -> Option<&platoon_channel::MarkovLinks> {
+        match &self.channel {
+            LinkChannel::Markov { links, .. } => Some(links),
+            _ => None,
         }
     }
 

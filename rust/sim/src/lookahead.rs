@@ -347,6 +347,117 @@ mod tests {
         assert!(varied > 100, "the losses leave variances ({varied} points)");
     }
 
+    /// Bursty links: the same platoon over Gilbert–Elliott chains, one per link and one shared
+    /// (bursts of 2–5 steps losing 60–90 %), from a cruise: the sample moments of 20,000 runs
+    /// against the bursty Lemma 2 (`lookahead::markov::moments`, on the whole platoon's
+    /// per-mode moments), with the same limits as above; and the same runs reject the
+    /// Bernoulli prediction at the same marginal rates somewhere (burstiness matters).
+    #[test]
+    fn the_runs_have_the_bursty_moments() {
+        use platoon_channel::{MarkovChain, MarkovLinks};
+        use platoon_mss::lookahead::markov;
+        let (dt, tau) = (0.1, 0.5);
+        let vehicles = vec![
+            plexe::cacc(&plexe::Cacc::default(), dt, tau, 1),
+            plexe::ploeg(&plexe::Ploeg::default(), dt, tau, 2),
+            plexe::cacc(&plexe::Cacc::default(), dt, tau, 3),
+        ];
+        let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
+        for shared in [false, true] {
+            let chains = MarkovLinks {
+                chains: match shared {
+                    true => vec![MarkovChain::gilbert_elliott(0.08, 0.25).unwrap()],
+                    false => (0..links)
+                        .map(|l| {
+                            MarkovChain::gilbert_elliott(
+                                0.05 + 0.02 * l as f64,
+                                0.2 + 0.05 * l as f64,
+                            )
+                            .unwrap()
+                        })
+                        .collect(),
+                },
+                shared,
+                arrival: (0..links)
+                    .map(|l| vec![0.98, 0.1 + 0.05 * l as f64])
+                    .collect(),
+            };
+            let p: Vec<f64> = (0..links).map(|l| chains.marginal(l)).collect();
+            let la = LookAheadPlatoon::new(
+                plexe::SIGNALS,
+                vehicles.clone(),
+                p.clone(),
+                chains.marginal_covariance(),
+            )
+            .unwrap();
+            let (mut y, mut v) = (0.0, 20.0);
+            let s0: Vec<DVector<f64>> = (0..150)
+                .map(|k| {
+                    let a = match k {
+                        20..=39 => -2.0,
+                        40..=79 => 1.0,
+                        _ => 0.0,
+                    };
+                    let prev = if (21..=40).contains(&k) {
+                        -2.0
+                    } else if (41..=80).contains(&k) {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    let s = DVector::from_vec(vec![y, v, prev]);
+                    y += v * dt;
+                    v += a * dt;
+                    s
+                })
+                .collect();
+            let x0: Vec<DVector<f64>> = la
+                .vehicles
+                .iter()
+                .map(|v| DVector::zeros(v.n_x()))
+                .collect();
+            let runs = 20_000;
+            let model = ChannelModel::Markov {
+                links: chains.clone(),
+                gilbert_elliott: true,
+            };
+            let got = simulate(&la, &model, 41, &s0, &x0, runs, 0, &|_| {}).moments;
+            let tx: usize = la.vehicles.iter().map(|v| v.n_x()).sum();
+            let want = markov::moments(&la, &chains, &s0, &DVector::zeros(tx));
+            let bern = moments::predict(&la, &s0, &x0);
+            let r = runs as f64;
+            let n = la.vehicles.len();
+            let (mut varied, mut bernoulli_off) = (0, 0);
+            for (k, row) in want.iter().enumerate() {
+                for (i, w) in row.iter().enumerate() {
+                    let s = &got[k * n + i];
+                    let floor = 1e-12 * (1.0 + s0[k][0].abs());
+                    assert!(
+                        (s.mean - w.mean).abs() <= 6.0 * (w.variance / r).sqrt() + floor,
+                        "shared {shared}, k {k} vehicle {i}: mean {} against {}",
+                        s.mean,
+                        w.mean
+                    );
+                    let var = s.variance();
+                    let sd = ((s.m4 / s.n - var * var).max(0.0) / r).sqrt();
+                    assert!(
+                        (var - w.variance).abs() <= 6.0 * sd + floor * floor,
+                        "shared {shared}, k {k} vehicle {i}: variance {var} against {} (sd {sd})",
+                        w.variance
+                    );
+                    varied += usize::from(w.variance > 1e-4);
+                    bernoulli_off +=
+                        usize::from((var - bern[k][i].1).abs() > 6.0 * sd + floor * floor);
+                }
+            }
+            assert!(varied > 100, "the losses leave variances ({varied} points)");
+            assert!(
+                bernoulli_off > 0,
+                "shared {shared}: the runs cannot tell the bursts from independent losses"
+            );
+        }
+    }
+
     /// The same seed gives the same numbers, whatever the batching's parallelism.
     #[test]
     fn runs_are_reproducible() {

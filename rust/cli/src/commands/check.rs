@@ -323,15 +323,19 @@ fn check_lookahead(s: &LookAheadScenario, o: &CheckOptions, dir: &Path) -> Resul
                 })
                 .fold(f64::NAN, f64::max)
         };
+        let gain = |x: f64| match x.is_nan() {
+            true => "not computed".to_string(),
+            false => format!("{x:.9}"),
+        };
         checks.push(Check {
             name: "string_stable",
             status: Status::of(r.string_stable == Some(want)),
             message: format!(
-                "expected string_stable = {want}, got {} (with a leader input: largest gain {:.9} with perfect links, {:.9} for the mean under losses, {:.9} in mean square)",
+                "expected string_stable = {want}, got {} (with a leader input: largest gain {} with perfect links, {} for the mean under losses, {} in mean square)",
                 r.string_stable.map_or("undetermined".to_string(), |g| g.to_string()),
-                worst(|v| (v.ideal_gain, v.ideal_gain_reason)),
-                worst(|v| (v.mean_gain, v.mean_gain_reason)),
-                worst(|v| (v.second_moment_gain, v.second_moment_gain_reason)),
+                gain(worst(|v| (v.ideal_gain, v.ideal_gain_reason))),
+                gain(worst(|v| (v.mean_gain, v.mean_gain_reason))),
+                gain(worst(|v| (v.second_moment_gain, v.second_moment_gain_reason))),
             ),
             seconds: started.elapsed().as_secs_f64(),
         });

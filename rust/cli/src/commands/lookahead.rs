@@ -24,6 +24,16 @@ fn word(x: Option<bool>, yes: &str, no: &str) -> String {
     }
 }
 
+/// `x` to 6 significant digits, without trailing zeros.
+fn trim(x: f64) -> String {
+    let digits = (5 - x.abs().log10().floor().max(-10.0) as i32).max(0) as usize;
+    let s = format!("{x:.digits$}");
+    match s.contains('.') {
+        true => s.trim_end_matches('0').trim_end_matches('.').to_string(),
+        false => s,
+    }
+}
+
 fn zeros(z: Option<usize>) -> String {
     match z {
         Some(2) => ">=2".into(),
@@ -46,9 +56,14 @@ fn groups(r: &platoon_experiment::lookahead::LookAheadReport) -> Vec<String> {
                     (s, i) if s + 1 == i => "predecessor".to_string(),
                     (s, i) => format!("predecessor-{}", i - s),
                 };
+                // Over bursty links p is the chain's stationary rate, shown to 6 digits.
+                let p = match r.bursty.is_some() {
+                    true => format!("{} (stationary)", trim(l.p)),
+                    false => l.p.to_string(),
+                };
                 match l.compensation {
-                    Some(c) => format!("{from} p = {} ({c})", l.p),
-                    None => format!("{from} p = {}", l.p),
+                    Some(c) => format!("{from} p = {p} ({c})"),
+                    None => format!("{from} p = {p}"),
                 }
             })
             .collect();
@@ -130,6 +145,9 @@ fn leader_string(
                     format!("; among the finite ones the {largest}")
                 }
             )?,
+            None if largest.is_empty() && verdict.is_none() => {
+                writeln!(o, "  {what}: not computed (the note below says why)")?
+            }
             None => writeln!(
                 o,
                 "  {what}: {} ({})",
@@ -199,6 +217,19 @@ pub fn analyze(
         "  rho(second moment)  = {}   (max over vehicles of the radius of alpha_i kron alpha_i + its links' joint outcome covariance terms; < 1 needed)",
         num(r.rho_second_moment)
     )?;
+    if let Some(b) = &r.bursty {
+        writeln!(
+            o,
+            "  independent in time at the same rates (the paper's theory): {} (rho(M) = {}, rho(second moment) = {})",
+            match b.mss {
+                Some(true) => "mean-square stable",
+                Some(false) => "NOT mean-square stable",
+                None => "undetermined",
+            },
+            num(b.rho_mean),
+            num(b.rho_second_moment)
+        )?;
+    }
     let every = |f: fn(&platoon_experiment::lookahead::FollowerReport) -> Option<usize>| {
         r.vehicles.iter().map(f).min().flatten()
     };
@@ -295,15 +326,15 @@ fn prefix(s: &LookAheadScenario) -> Result<(usize, Option<String>)> {
     let steps = (s.steps + 1) as f64;
     let n = platoon.vehicles.len();
     let fits = |k: usize| {
-        memory_bytes(&platoon, k) <= budget
-            && step_work(&platoon, k) * steps * SECONDS_PER_WORK <= seconds
+        memory_bytes(&platoon, s.markov(), k) <= budget
+            && step_work(&platoon, s.markov(), k) * steps * SECONDS_PER_WORK <= seconds
     };
     if !fits(1) {
         return Err(InputError(format!(
             "{}: `steps`: the prediction of even the first vehicle would hold {} or take {} (the budgets are {}, PLATOON_MEMORY, and {}, PLATOON_TIME): give fewer steps",
             s.path.display(),
-            size(memory_bytes(&platoon, 1)),
-            duration(step_work(&platoon, 1) * steps * SECONDS_PER_WORK),
+            size(memory_bytes(&platoon, s.markov(), 1)),
+            duration(step_work(&platoon, s.markov(), 1) * steps * SECONDS_PER_WORK),
             size(budget),
             duration(seconds)
         ))
@@ -320,8 +351,8 @@ fn prefix(s: &LookAheadScenario) -> Result<(usize, Option<String>)> {
     let why = (lo < n).then(|| {
         format!(
             "the exact moments of all {n} followers would hold {} and take {} (budgets {} and {}: PLATOON_MEMORY, PLATOON_TIME); predicted: the first {lo}, which nothing behind them changes",
-            size(memory_bytes(&platoon, n)),
-            duration(step_work(&platoon, n) * steps * SECONDS_PER_WORK),
+            size(memory_bytes(&platoon, s.markov(), n)),
+            duration(step_work(&platoon, s.markov(), n) * steps * SECONDS_PER_WORK),
             size(budget),
             duration(seconds)
         )

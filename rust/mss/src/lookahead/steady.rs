@@ -132,10 +132,16 @@ impl Solve {
             .try_inverse()
             .filter(|m| m.iter().all(|x| x.is_finite()))
             .ok_or(NoSteadyState { vehicle })?;
+        // Higham, Theorem 9.4: the computed solution solves `(A + ΔA) x̂ = b` with
+        // `|ΔA| ≤ γ_3n Pᵀ |L̂| |Û|`, which is larger than `γ |A|` wherever pivoting fills in
+        // entries that are zero in `A` (the bursty links' lifted loops have such zeros).
+        let lu = i_minus.clone().lu();
+        let mut lu_abs = lu.l().abs() * lu.u().abs();
+        lu.p().inv_permute_rows(&mut lu_abs);
         Ok(Self {
-            lu: i_minus.clone().lu(),
+            lu,
             inv_abs: inv.abs(),
-            i_minus_abs: i_minus.abs(),
+            i_minus_abs: lu_abs.zip_map(&i_minus.abs(), f64::max),
         })
     }
 }

@@ -48,7 +48,7 @@
 //! method on predecessor-following cascades, and against a dense uniform grid on every preset.
 
 use super::moments::{rows, Pairs, Row};
-use super::{radius, LookAheadPlatoon};
+use super::LookAheadPlatoon;
 use crate::string::{verdict, Figure, Missing, Peak, VehicleString};
 use nalgebra::{Complex, DMatrix, DVector};
 use std::collections::HashMap;
@@ -118,14 +118,14 @@ pub fn leader_string(
         platoon_channel::Covariance::Diagonal(vec![0.0; links]),
     )
     .expect("the same loops with every packet arriving");
-    let ideal = System::new(&ideal_platoon, taps);
-    let mean = System::new(platoon, taps);
     // The first follower whose loop (ideal, mean) or second moment diverges: everything behind
-    // it is driven by it, so its gain is infinite too.
+    // it is driven by it, so its gain is infinite too. The radii cost O(N) (a follower like the
+    // one before it shares its radii).
     let radii = super::conditions(platoon).ok();
+    let ideal_radii = super::conditions(&ideal_platoon).ok();
     let first_bad = |bad: &dyn Fn(usize) -> bool| (0..n).find(|&i| bad(i)).unwrap_or(n);
-    let ideal_bad = first_bad(&|i| !ideal.stable[i]);
-    let mean_bad = first_bad(&|i| !mean.stable[i]);
+    let ideal_bad = first_bad(&|i| !ideal_radii.as_ref().is_some_and(|r| r[i].mean < 1.0));
+    let mean_bad = first_bad(&|i| !radii.as_ref().is_some_and(|r| r[i].mean < 1.0));
     let var_bad = first_bad(&|i| {
         !radii.as_ref().is_some_and(|r| r[i].second_moment < 1.0)
             || one_zero.is_some_and(|z| i >= z)
@@ -160,13 +160,18 @@ pub fn leader_string(
     while var_upto > 0 && work(var_upto).0 + work(var_upto).1 > budget {
         var_upto -= 1;
     }
-    let lagged = with_lags(platoon);
+    // The frequency responses of the followers within the budget only: nothing behind them
+    // reaches them, and a whole long platoon in complex form would be most of the memory.
+    let ideal = System::new(&ideal_platoon.prefix(upto), taps);
+    let mean = System::new(&platoon.prefix(upto), taps);
+    let head = platoon.prefix(var_upto);
+    let lagged = with_lags(&head);
     let var_sys = System::new(&lagged, taps);
     let gramians = Gramians::new(
         &lagged,
         &var_sys.rows,
         var_upto,
-        &acceleration_rows(platoon, ts),
+        &acceleration_rows(&head, ts),
     );
     let peaks =
         |sys: &System, bad: usize, gram: Option<(&Gramians, f64)>, k: usize| -> Vec<Option<Peak>> {
@@ -321,6 +326,21 @@ pub fn beacon_taps(ts: f64) -> Vec<DVector<f64>> {
     ]
 }
 
+/// The eigenvalues of `m`, block by block over its strongly connected components (an exact
+/// similarity; the loops' repeated eigenvalues can stall a Schur iteration on the whole),
+/// and none of a block whose iteration does not converge (never seen; its poles would then
+/// place no grid points of their own).
+fn eigenvalues(m: &DMatrix<f64>) -> Vec<C> {
+    let mut out = Vec::new();
+    for block in super::components(m) {
+        let sub = DMatrix::from_fn(block.len(), block.len(), |r, c| m[(block[r], block[c])]);
+        if let Some(schur) = sub.try_schur(f64::EPSILON, 10_000) {
+            out.extend(schur.complex_eigenvalues().iter().copied());
+        }
+    }
+    out
+}
+
 fn cx(m: &DMatrix<f64>) -> DMatrix<C> {
     m.map(|x| C::new(x, 0.0))
 }
@@ -338,9 +358,8 @@ struct System {
     /// Which distinct `α` each follower has, and those.
     group: Vec<usize>,
     alphas: Vec<DMatrix<C>>,
-    /// The poles strictly inside the unit circle, and whether each follower's loop is stable.
+    /// The poles strictly inside the unit circle.
     poles: Vec<C>,
-    stable: Vec<bool>,
     taps: Vec<DVector<C>>,
 }
 
@@ -348,31 +367,16 @@ impl System {
     fn new(platoon: &LookAheadPlatoon, taps: &[DVector<f64>]) -> Self {
         let rows = rows(platoon);
         let mut seen: HashMap<Vec<u64>, usize> = HashMap::new();
-        let (mut group, mut alphas, mut poles, mut stable) = (vec![], vec![], vec![], vec![]);
-        let mut group_stable: Vec<bool> = vec![];
+        let (mut group, mut alphas, mut poles) = (vec![], vec![], vec![]);
         for r in &rows {
             let alpha = &r.t[0].1;
             let key: Vec<u64> = alpha.iter().map(|x| x.to_bits()).collect();
             let g = *seen.entry(key).or_insert_with(|| {
-                let ok = radius(alpha).is_ok_and(|r| r < 1.0);
-                group_stable.push(ok);
-                if let Some(schur) = alpha.clone().try_schur(f64::EPSILON, 10_000) {
-                    poles.extend(
-                        schur
-                            .complex_eigenvalues()
-                            .iter()
-                            .filter(|l| l.norm() < 1.0),
-                    );
-                }
+                poles.extend(eigenvalues(alpha).into_iter().filter(|l| l.norm() < 1.0));
                 alphas.push(cx(alpha));
                 alphas.len() - 1
             });
             group.push(g);
-            stable.push(group_stable[g]);
-        }
-        // A follower behind an unstable one is driven by a diverging signal.
-        for i in 1..stable.len() {
-            stable[i] = stable[i] && stable[i - 1];
         }
         Self {
             t: rows
@@ -404,7 +408,6 @@ impl System {
             group,
             alphas,
             poles,
-            stable,
             taps: taps.iter().map(|t| t.map(|x| C::new(x, 0.0))).collect(),
         }
     }

@@ -305,6 +305,7 @@ pub(super) fn follower(
     i: usize,
     n: usize,
     raw: &Spanned<RawVehicle>,
+    bursty: bool,
 ) -> Result<Follower, ScenarioError> {
     let v = raw.get_ref();
     let at = |name: &str| format!("vehicles[{e}].{name}");
@@ -432,6 +433,8 @@ pub(super) fn follower(
     };
     let ps: Vec<f64> = match &v.p {
         None if senders.is_empty() => vec![],
+        // Over bursty links the chain gives p (filled in with the channels).
+        None if bursty => vec![f64::NAN; senders.len()],
         None => {
             return Err(src.error(span(raw), at("p"), "missing: the arrival probability of each link (one number for all, or one per entry of `uses`)"))
         }
