@@ -82,15 +82,15 @@ PRESETS = sorted((ROOT / "sumo_scenarios" / "plexe").glob("*.toml")) + sorted(
 
 @pytest.mark.parametrize("path", PRESETS, ids=lambda p: p.stem)
 def test_a_preset_file_analyzes_as_analyze_json(path):
-    """Look-ahead presets (Plexe's five, the linear controller's three topologies) through the
+    """Look-ahead presets (Plexe's five, the linear controller's topologies, the bursty files) through the
     API: the same object as `platoon analyze --json`, its second-moment radius as
     `rho_variance`."""
     s = platoon.Scenario.load(str(path))
-    assert s.kind == "look-ahead" and s.followers == 7
     got = platoon.analyze(s)
     out = cli("analyze", str(path), "--json")
     assert out.returncode == 0, out.stderr
     want = json.loads(out.stdout)
+    assert s.kind == "look-ahead" and s.followers == want["followers"] == len(want["vehicles"])
     assert got.to_dict() == want
     assert got.verdict == "mss" and got.mss is True
     assert got.rho_mean == want["rho_mean"] and got.rho_variance == want["rho_second_moment"]

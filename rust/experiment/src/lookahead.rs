@@ -156,6 +156,7 @@ impl LeaderStringReport {
     /// `ts`; the followers' link zeros say where a change of speed leaves a variance.
     pub fn of(
         platoon: &LookAheadPlatoon,
+        radii: Option<&[Radii]>,
         means: Option<&LookAheadPlatoon>,
         ts: f64,
         vehicles: &[FollowerReport],
@@ -164,11 +165,11 @@ impl LeaderStringReport {
         let one_zero = vehicles
             .iter()
             .position(|v| v.link_zeros.is_some_and(|z| z < 2));
-        let mut s = leader_string(platoon, &beacon_taps(ts), ts, one_zero, BUDGET);
+        let mut s = leader_string(platoon, radii, &beacon_taps(ts), ts, one_zero, BUDGET);
         // Over bursty links the mean gains are the lifted platoon's (exact, per mode), and the
         // mean-square ones are not derived: the losses are correlated in time.
         if let Some(lifted) = means {
-            let m = leader_string(lifted, &beacon_taps(ts), ts, one_zero, BUDGET);
+            let m = leader_string(lifted, None, &beacon_taps(ts), ts, one_zero, BUDGET);
             for (v, w) in s.vehicles.iter_mut().zip(&m.vehicles) {
                 v.mean = w.mean;
                 v.second_moment = Err(platoon_mss::string::Missing::NotComputed);
@@ -418,8 +419,18 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
             Err(e) => limit = Some(e.to_string()),
         }
     }
-    let string_stability =
-        LeaderStringReport::of(&platoon, means.as_ref(), s.step_length, &vehicles);
+    // The radii already computed, where they are the Bernoulli conditions the gains need.
+    let known: Option<Vec<Radii>> = match markov {
+        None => radii.iter().copied().collect(),
+        Some(_) => None,
+    };
+    let string_stability = LeaderStringReport::of(
+        &platoon,
+        known.as_deref(),
+        means.as_ref(),
+        s.step_length,
+        &vehicles,
+    );
     // What the paper's theory (losses independent in time) says at the same marginal rates.
     let bursty = markov.map(|_| {
         let r = conditions(&platoon).ok();

@@ -102,8 +102,13 @@ pub const BUDGET: f64 = 4e9;
 /// and `limit` says so. `one_zero` is the first follower (0-based) with a link of one zero at
 /// z = 1 (`steady::Steady::link_zeros`), where there is one: its mean-square gain and those
 /// behind it are [`Missing::CruiseVariance`].
+///
+/// `radii` are the platoon's per-vehicle conditions where the caller has them
+/// ([`super::conditions`], which costs `O(N)` eigenvalue problems for a platoon whose loops all
+/// differ); they are computed otherwise.
 pub fn leader_string(
     platoon: &LookAheadPlatoon,
+    radii: Option<&[super::Radii]>,
     taps: &[DVector<f64>],
     ts: f64,
     one_zero: Option<usize>,
@@ -118,19 +123,22 @@ pub fn leader_string(
         platoon_channel::Covariance::Diagonal(vec![0.0; links]),
     )
     .expect("the same loops with every packet arriving");
-    // The first follower whose loop (ideal, mean) or second moment diverges: everything behind
-    // it is driven by it, so its gain is infinite too. The radii cost O(N) (a follower like the
-    // one before it shares its radii).
-    let radii = super::conditions(platoon).ok();
-    let ideal_radii = super::conditions(&ideal_platoon).ok();
+    // The first follower whose mean or second moment diverges: everything behind it is driven
+    // by it, so its gain is infinite too (the ideal loops' below, within the budget's prefix).
+    let own;
+    let radii = match radii {
+        Some(r) => Some(r),
+        None => {
+            own = super::conditions(platoon).ok();
+            own.as_deref()
+        }
+    };
     let first_bad = |bad: &dyn Fn(usize) -> bool| (0..n).find(|&i| bad(i)).unwrap_or(n);
-    let ideal_bad = first_bad(&|i| !ideal_radii.as_ref().is_some_and(|r| r[i].mean < 1.0));
-    let mean_bad = first_bad(&|i| !radii.as_ref().is_some_and(|r| r[i].mean < 1.0));
+    let mean_bad = first_bad(&|i| !radii.is_some_and(|r| r[i].mean < 1.0));
     let var_bad = first_bad(&|i| {
-        !radii.as_ref().is_some_and(|r| r[i].second_moment < 1.0)
-            || one_zero.is_some_and(|z| i >= z)
+        !radii.is_some_and(|r| r[i].second_moment < 1.0) || one_zero.is_some_and(|z| i >= z)
     });
-    let var_why = |i: usize| match radii.as_ref().map(|r| r[i].second_moment < 1.0) {
+    let var_why = |i: usize| match radii.map(|r| r[i].second_moment < 1.0) {
         Some(true) if one_zero.is_some_and(|z| i >= z) => Missing::CruiseVariance,
         _ => Missing::VarianceDiverges,
     };
@@ -163,6 +171,8 @@ pub fn leader_string(
     // The frequency responses of the followers within the budget only: nothing behind them
     // reaches them, and a whole long platoon in complex form would be most of the memory.
     let ideal = System::new(&ideal_platoon.prefix(upto), taps);
+    // An ideal loop unstable within the prefix (beyond it the figures are not computed).
+    let ideal_bad = (0..upto).find(|&i| !ideal.stable[i]).unwrap_or(n);
     let mean = System::new(&platoon.prefix(upto), taps);
     let head = platoon.prefix(var_upto);
     let lagged = with_lags(&head);
@@ -358,8 +368,10 @@ struct System {
     /// Which distinct `α` each follower has, and those.
     group: Vec<usize>,
     alphas: Vec<DMatrix<C>>,
-    /// The poles strictly inside the unit circle.
+    /// The poles strictly inside the unit circle, and whether each follower's loop and every
+    /// loop ahead of it are stable (all their eigenvalues computed, inside the circle).
     poles: Vec<C>,
+    stable: Vec<bool>,
     taps: Vec<DVector<C>>,
 }
 
@@ -367,16 +379,21 @@ impl System {
     fn new(platoon: &LookAheadPlatoon, taps: &[DVector<f64>]) -> Self {
         let rows = rows(platoon);
         let mut seen: HashMap<Vec<u64>, usize> = HashMap::new();
-        let (mut group, mut alphas, mut poles) = (vec![], vec![], vec![]);
+        let (mut group, mut alphas, mut poles, mut stable) = (vec![], vec![], vec![], vec![]);
+        let mut group_stable = vec![];
         for r in &rows {
             let alpha = &r.t[0].1;
             let key: Vec<u64> = alpha.iter().map(|x| x.to_bits()).collect();
             let g = *seen.entry(key).or_insert_with(|| {
-                poles.extend(eigenvalues(alpha).into_iter().filter(|l| l.norm() < 1.0));
+                let eig = eigenvalues(alpha);
+                group_stable.push(eig.len() == alpha.nrows() && eig.iter().all(|l| l.norm() < 1.0));
+                poles.extend(eig.into_iter().filter(|l| l.norm() < 1.0));
                 alphas.push(cx(alpha));
                 alphas.len() - 1
             });
             group.push(g);
+            // Behind an unstable loop every signal diverges.
+            stable.push(group_stable[g] && stable.last().copied().unwrap_or(true));
         }
         Self {
             t: rows
@@ -408,6 +425,7 @@ impl System {
             group,
             alphas,
             poles,
+            stable,
             taps: taps.iter().map(|t| t.map(|x| C::new(x, 0.0))).collect(),
         }
     }
@@ -462,14 +480,31 @@ impl System {
         let (y, _) = self.respond(w, k);
         let mut out: Vec<f64> = y.iter().map(|y| y.norm_sqr()).collect();
         if let Some((g, ts)) = gram {
-            let w = w.max(OMEGA_MIN);
-            let (_, wl) = self.respond(w, k);
-            let d2 = ((2.0 - 2.0 * w.cos()) / (ts * ts)).powi(2);
+            let (wl, d2) = self.gated(w, k, ts);
             for (i, o) in out.iter_mut().enumerate() {
                 *o += g.form(i, &wl) / d2;
             }
         }
         out
+    }
+
+    /// Follower `i`'s square alone ([`Self::squares`] of the first `i + 1`, whose Gramian terms
+    /// for the others it does not need): what the refinement evaluates.
+    fn square(&self, w: f64, i: usize, gram: Option<(&Gramians, f64)>) -> f64 {
+        let (y, _) = self.respond(w, i + 1);
+        let mut out = y[i].norm_sqr();
+        if let Some((g, ts)) = gram {
+            let (wl, d2) = self.gated(w, i + 1, ts);
+            out += g.form(i, &wl) / d2;
+        }
+        out
+    }
+
+    /// The gated means `w_ℓ` at `max(ω, OMEGA_MIN)` and `|D|²` there.
+    fn gated(&self, w: f64, k: usize, ts: f64) -> (Vec<DVector<C>>, f64) {
+        let w = w.max(OMEGA_MIN);
+        let (_, wl) = self.respond(w, k);
+        (wl, ((2.0 - 2.0 * w.cos()) / (ts * ts)).powi(2))
     }
 
     /// The grid of the module docs, from `ω = 0` to `π`.
@@ -499,7 +534,7 @@ impl System {
         let samples: Vec<Vec<f64>> = grid.iter().map(|&w| self.squares(w, k, gram)).collect();
         (0..k)
             .map(|i| {
-                let f = |w: f64| self.squares(w, i + 1, gram)[i];
+                let f = |w: f64| self.square(w, i, gram);
                 let col: Vec<f64> = samples.iter().map(|s| s[i]).collect();
                 let best = col.iter().cloned().fold(0.0, f64::max);
                 if !best.is_finite() {

@@ -72,7 +72,14 @@ fn predecessor_following_gains_are_the_paper_models() {
     for (h, p) in [(4.0, 0.9), (6.0, 0.95), (4.0, 0.97)] {
         let f = paper_loop(h);
         let la = paper_cascade(&f, p, 4, None);
-        let s = leader_string(&la, &[DVector::from_element(1, 1.0)], 1.0, None, BUDGET);
+        let s = leader_string(
+            &la,
+            None,
+            &[DVector::from_element(1, 1.0)],
+            1.0,
+            None,
+            BUDGET,
+        );
         let ideal = crate::string::hinf(&f.alpha(1.0), &f.beta(1.0), &f.c_y).unwrap();
         let mean = crate::string::hinf(&f.alpha(p), &f.beta(p), &f.c_y).unwrap();
         let gamma = crate::string::second_moment_gain(&f, p, p * (1.0 - p)).unwrap();
@@ -233,7 +240,7 @@ fn the_second_moment_gain_is_the_energy() {
 fn peaks_are_the_maxima() {
     for la in [plexe_mix(6, 0.8, None), plexe_mix(5, 0.6, Some(0.7))] {
         let taps = beacon_taps(0.1);
-        let s = leader_string(&la, &taps, 0.1, None, BUDGET);
+        let s = leader_string(&la, None, &taps, 0.1, None, BUDGET);
         let mean = System::new(&la, &taps);
         let lagged = with_lags(&la);
         let var = System::new(&lagged, &taps);
@@ -298,7 +305,14 @@ fn missing_figures_are_said() {
     let q = 0.09;
     let la =
         LookAheadPlatoon::new(1, vehicles, vec![0.9; 3], Covariance::Diagonal(vec![q; 3])).unwrap();
-    let s = leader_string(&la, &[DVector::from_element(1, 1.0)], 1.0, None, BUDGET);
+    let s = leader_string(
+        &la,
+        None,
+        &[DVector::from_element(1, 1.0)],
+        1.0,
+        None,
+        BUDGET,
+    );
     assert!(s.vehicles[0].ideal.is_ok());
     assert_eq!(s.vehicles[1].ideal, Err(Missing::UnstableWithPerfectLinks));
     assert_eq!(s.vehicles[2].ideal, Err(Missing::UnstableWithPerfectLinks));
@@ -310,7 +324,14 @@ fn missing_figures_are_said() {
     // The paper's h = 6 loop at p = 0.8 is not mean-square stable (radius 1.018): the
     // mean-square gains are infinite, the others finite.
     let la = paper_cascade(&paper_loop(6.0), 0.8, 3, None);
-    let s = leader_string(&la, &[DVector::from_element(1, 1.0)], 1.0, None, BUDGET);
+    let s = leader_string(
+        &la,
+        None,
+        &[DVector::from_element(1, 1.0)],
+        1.0,
+        None,
+        BUDGET,
+    );
     assert!(s
         .vehicles
         .iter()
@@ -320,7 +341,14 @@ fn missing_figures_are_said() {
         s.variance_reason.as_deref(),
         Some("the variance diverges at vehicle 1")
     );
-    let none = leader_string(&plexe_mix(3, 0.8, None), &beacon_taps(0.1), 0.1, None, 0.0);
+    let none = leader_string(
+        &plexe_mix(3, 0.8, None),
+        None,
+        &beacon_taps(0.1),
+        0.1,
+        None,
+        0.0,
+    );
     assert!(none
         .vehicles
         .iter()
