@@ -1,7 +1,8 @@
 //! Ensembles over a Zenoh router: `platoon router`, three worker bridges started by hand
 //! (`python -m platoon_bridge --connect ... --worker`), and `platoon cosim --external-workers`.
 //! One worker is killed (SIGKILL) in the middle of a run: every run still completes, once, and
-//! the statistics equal those of an undisturbed local run with the same seed. Everything on
+//! the statistics equal those of an undisturbed local run with the same seed. The surviving
+//! workers then run Plexe's CACC on SUMO's CC model, as a local run does. Everything on
 //! loopback, multicast scouting off, every wait under a timeout.
 
 use crate::common::{
@@ -121,4 +122,38 @@ fn router_ensemble_survives_a_killed_worker() {
     assert_eq!(summary["runs"], 36);
     // The surviving workers are still serving the pool.
     assert!(workers[1].0.try_wait().unwrap().is_none());
+
+    // Plexe's presets on SUMO's CC model through the same pool, in batches of two: the same
+    // numbers as a local run in its default batch.
+    let (plexe_out, plexe_local) = (dir.join("plexe"), dir.join("plexe-local"));
+    let pool_args = [
+        "--runs",
+        "6",
+        "--batch",
+        "2",
+        "--external-workers",
+        "--pool",
+        &pool,
+        "--zenoh-config",
+        cfg.to_str().unwrap(),
+    ];
+    run_ok(
+        "cosim",
+        "sumo_scenarios/plexe/cacc.toml",
+        &plexe_out,
+        &pool_args,
+    );
+    run_ok(
+        "cosim",
+        "sumo_scenarios/plexe/cacc.toml",
+        &plexe_local,
+        &["--runs", "6"],
+    );
+    for name in ["stats.csv", "summary.json"] {
+        assert!(
+            std::fs::read(plexe_out.join(name)).unwrap()
+                == std::fs::read(plexe_local.join(name)).unwrap(),
+            "plexe: {name} differs from the local run"
+        );
+    }
 }

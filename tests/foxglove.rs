@@ -150,18 +150,22 @@ print(json.dumps({"counts": counts, "last": last}))
 }
 
 /// `--live`: a WebSocket client subscribes to run 0's scene and receives scene updates with
-/// the platoon's 11 boxes while the ensemble runs; the recording is byte-identical to one made
-/// without `--live`.
+/// the platoon's boxes (11 on the straight road; Plexe's 8 cars on SUMO's CC model) while the
+/// ensemble runs; the recording is byte-identical to one made without `--live`.
 #[test]
 fn live_view_streams_scene_updates_and_leaves_the_recording_alone() {
-    let dir = scratch("foxglove-live");
+    live_view_of("sumo_scenarios/straight/straight.toml", 11, "foxglove-live");
+    live_view_of("sumo_scenarios/plexe/cacc.toml", 8, "foxglove-live-plexe");
+}
+
+/// The live-view check of [`live_view_streams_scene_updates_and_leaves_the_recording_alone`]
+/// on `file`, whose platoon has `boxes` members.
+fn live_view_of(file: &str, boxes: u64, tag: &str) {
+    let dir = scratch(tag);
     let mut child = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args([
             "cosim",
-            root()
-                .join("sumo_scenarios/straight/straight.toml")
-                .to_str()
-                .unwrap(),
+            root().join(file).to_str().unwrap(),
             "--runs",
             "2",
             "--keep-trajectories",
@@ -204,21 +208,21 @@ fn live_view_streams_scene_updates_and_leaves_the_recording_alone() {
         .output()
         .unwrap();
     let status = child.wait().unwrap();
-    assert!(status.success());
+    assert!(status.success(), "{file}");
     let v: serde_json::Value = serde_json::from_slice(&client.stdout)
         .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&client.stderr)));
-    assert!(client.status.success(), "{v}");
-    assert!(v["received"].as_u64().unwrap() >= 20, "{v}");
-    assert_eq!(v["boxes"], 11, "{v}");
+    assert!(client.status.success(), "{file}: {v}");
+    assert!(v["received"].as_u64().unwrap() >= 20, "{file}: {v}");
+    assert_eq!(v["boxes"], boxes, "{file}: {v}");
     run_ok(
         "cosim",
-        "sumo_scenarios/straight/straight.toml",
+        file,
         &dir.join("plain"),
         &["--runs", "2", "--keep-trajectories", "1"],
     );
     assert_eq!(
         std::fs::read(dir.join("live/cosim.mcap")).unwrap(),
         std::fs::read(dir.join("plain/cosim.mcap")).unwrap(),
-        "the recording does not depend on --live"
+        "{file}: the recording does not depend on --live"
     );
 }

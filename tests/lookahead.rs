@@ -4,10 +4,11 @@
 //! form, `simulate` beside `predict` and `analyze`, and the commands that do not run presets
 //! yet refusing them by name.
 
-use crate::common::{platoon, root, scratch};
+use crate::common::{analyze_json, platoon, root, scratch};
 use nalgebra::DVector;
 use platoon_mss::lookahead::Dense;
 use platoon_scenario::{Document, LookAheadScenario};
+use std::path::Path;
 
 /// A file of `sumo_scenarios/plexe/` (Plexe's presets) or of `sumo_scenarios/lookahead/` (the
 /// linear controller's topologies).
@@ -226,7 +227,8 @@ fn predict_is_the_dense_recursion() {
 
 /// The sweep over CACC's two links' arrival rates: MSS at every point, with `ρ(M)` equal to
 /// what hold gives in closed form, `max(ρ_ideal, 1 − p)` over the links, `ρ_ideal` from the
-/// dense platoon with perfect links (docs/plexe.md). 1e-6 as in the analysis test.
+/// dense platoon with perfect links (docs/plexe.md). 1e-6 as in the analysis test. And not
+/// string stable with a leader input anywhere, at the file's own gain with perfect links.
 #[test]
 fn the_cacc_region_is_the_whole_square() {
     let (path, s) = scenario("cacc");
@@ -268,10 +270,26 @@ fn the_cacc_region_is_the_whole_square() {
         assert_eq!(p["mss"], "holds", "{v:?}");
     }
     assert!(dir.join("mss_region.svg").exists());
-    assert!(
-        !dir.join("string_region.svg").exists(),
-        "string stability is not computed for presets"
-    );
+    // String stability with a leader input at every point: the perfect links' gain does not
+    // depend on the rates, and is what `analyze` says of the file (1.190982 > 1: fails).
+    let ideal = analyze_json(Path::new(&path))["string_stability"]["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v["ideal_gain"].as_f64())
+        .fold(0.0, f64::max);
+    assert!(ideal > 1.0, "{ideal}");
+    for p in points {
+        let got = p["ideal_hinf"].as_f64().unwrap();
+        assert!(
+            (got - ideal).abs() <= 1e-9 * ideal,
+            "{}: {got} against {ideal}",
+            p["values"]
+        );
+        assert_eq!(p["string_stable"], "fails", "{}", p["values"]);
+        assert!(p["mean_hinf"].as_f64().unwrap() > 1.0, "{}", p["values"]);
+    }
+    assert!(dir.join("string_region.svg").exists());
 }
 
 /// The commands that do not run presets yet refuse them as bad input, naming the preset's
@@ -636,4 +654,82 @@ fn a_custom_loop_is_the_loop_its_matrices_give() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("vehicles[1].loop"), "{err}");
+}
+
+/// A memoryless chain (`p_good_to_bad + p_bad_to_good = 1`) is the Bernoulli channel at its
+/// marginal rate, in `analyze`'s figures of the shipped bursty file (the lifted per-mode loops
+/// and the bursty radii on one side, the paper-style Bernoulli loops on the other): the same
+/// radii, mean string gains (the lifted loops' mean gains were once all infinite, from the
+/// lifted loops' own conditions) and stationary variances, to 1e-9 of their size (both sides
+/// are round-off of the same sums in other orders, measured ~1e-14). The file's own bursts
+/// have finite mean gains too.
+#[test]
+fn a_memoryless_chain_analyses_as_bernoulli_links() {
+    let bursty = root().join("sumo_scenarios/lookahead/linear-predecessor-leader-bursts.toml");
+    let text = std::fs::read_to_string(&bursty).unwrap();
+    let dir = scratch("lookahead-memoryless");
+    let memoryless = text
+        .replace("p_good_to_bad = 0.025", "p_good_to_bad = 0.2")
+        .replace("p_bad_to_good = 0.1", "p_bad_to_good = 0.8");
+    // π_bad = 0.2 either way: every link arrives with 0.8 × 0.98 + 0.2 × 0.1 = 0.804.
+    let a = text.find("[channels]").unwrap();
+    let b = text.find("[expect]").unwrap();
+    let bernoulli = format!(
+        "{}[channels]\nmodel = \"independent\"\nseed = 1\n\n{}",
+        &text[..a],
+        &text[b..]
+    )
+    .replace(
+        "engine_lag = 0.5\n",
+        "engine_lag = 0.5\np = [0.804, 0.804]\n",
+    );
+    let (m, bern) = (dir.join("memoryless.toml"), dir.join("bernoulli.toml"));
+    std::fs::write(&m, memoryless).unwrap();
+    std::fs::write(&bern, bernoulli).unwrap();
+    let (m, b, own) = (analyze_json(&m), analyze_json(&bern), analyze_json(&bursty));
+    let close = |x: &serde_json::Value, y: &serde_json::Value, what: &str| {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        assert!(
+            (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-12),
+            "{what}: {x} against {y}"
+        );
+    };
+    close(&m["rho_mean"], &b["rho_mean"], "rho_mean");
+    close(
+        &m["rho_second_moment"],
+        &b["rho_second_moment"],
+        "rho_second_moment",
+    );
+    let vehicles = |r: &serde_json::Value| r["vehicles"].as_array().unwrap().clone();
+    for (i, (x, y)) in vehicles(&m).iter().zip(&vehicles(&b)).enumerate() {
+        close(
+            &x["stationary_variance"],
+            &y["stationary_variance"],
+            &format!("vehicle {} stationary variance", i + 1),
+        );
+    }
+    let gains = |r: &serde_json::Value| {
+        r["string_stability"]["vehicles"]
+            .as_array()
+            .unwrap()
+            .clone()
+    };
+    for (i, (x, y)) in gains(&m).iter().zip(&gains(&b)).enumerate() {
+        close(
+            &x["mean_gain"],
+            &y["mean_gain"],
+            &format!("vehicle {} mean gain", i + 1),
+        );
+        close(
+            &x["ideal_gain"],
+            &y["ideal_gain"],
+            &format!("vehicle {} ideal gain", i + 1),
+        );
+    }
+    // A follower's speed follows the leader's, so its gain at ω = 0 is 1 and every peak is at
+    // least 1, up to the round-off of the responses (measured 3e-15).
+    for v in gains(&own) {
+        let g = v["mean_gain"].as_f64().unwrap();
+        assert!(g.is_finite() && g >= 1.0 - 1e-12, "{v}");
+    }
 }

@@ -165,6 +165,71 @@ fn with_perfect_links_sumo_is_the_prediction() {
     }
 }
 
+/// Neither the batch size nor the worker count changes anything on SUMO's CC model: PLOEG's
+/// runs alone (`--batch 1`), in batches of 3 runs per SUMO on tiled copies of the net (each
+/// copy's CC followers with their own beacons), and in the default batch, with one or two
+/// workers, give byte-identical statistics, summary, report, recording and kept trajectories.
+/// The timings show the batches were really used: runs 0 and 1 (kept, with views) alone,
+/// the other five in batches.
+#[test]
+fn batches_change_nothing_on_sumos_cc_model() {
+    let _ = python();
+    let file = root().join("sumo_scenarios/plexe/ploeg.toml");
+    let configs = [("1", "1"), ("3", "2"), ("", "1")];
+    let dirs: Vec<_> = configs
+        .iter()
+        .map(|(b, w)| {
+            let dir = scratch(&format!("plexe-cosim-batch-{b}-workers-{w}"));
+            let mut args = vec![
+                "cosim",
+                file.to_str().unwrap(),
+                "--runs",
+                "7",
+                "--workers",
+                w,
+                "--keep-trajectories",
+                "2",
+                "--seed",
+                "3",
+                "--out",
+                dir.to_str().unwrap(),
+            ];
+            if !b.is_empty() {
+                args.extend(["--batch", b]);
+            }
+            let out = platoon(&args);
+            assert!(
+                out.status.success(),
+                "batch {b:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            dir
+        })
+        .collect();
+    for dir in &dirs[1..] {
+        for name in [
+            "stats.csv",
+            "summary.json",
+            "cosim.mcap",
+            "report.html",
+            "trajectories.csv",
+        ] {
+            assert!(
+                std::fs::read(dirs[0].join(name)).unwrap()
+                    == std::fs::read(dir.join(name)).unwrap(),
+                "{name} of {} differs from the unbatched run",
+                dir.display()
+            );
+        }
+    }
+    for (dir, largest) in dirs.iter().zip([1, 3, 5]) {
+        let t: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("timing.json")).unwrap()).unwrap();
+        assert_eq!(t["largest_batch"], largest, "{}", dir.display());
+        assert_eq!(t["runs_with_timing"], 7, "{}", dir.display());
+    }
+}
+
 /// Bad input for the co-simulation of presets, before anything runs: a file without [sumo].
 #[test]
 fn presets_without_a_scene_are_refused() {

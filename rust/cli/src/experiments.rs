@@ -3,6 +3,9 @@
 //! folder written. Shared by `simulate`, `cosim`, `sweep` and `report`.
 
 mod external;
+mod lookahead;
+
+pub use lookahead::{cosim_lookahead, simulate_lookahead};
 
 use crate::files::{progress_bar, write_outputs};
 use crate::output::{ensure_dir, write_atomic};
@@ -58,188 +61,47 @@ fn said(summary: &Summary, vehicle_steps: usize, seconds: f64, out: &Path) {
     );
 }
 
-/// `runs` Monte-Carlo runs of a look-ahead platoon (Plexe's presets; its seed) beside the
-/// prediction, the first `keep` runs' trajectories kept, written to `out`: the files of
-/// [`simulate`].
-pub fn simulate_lookahead(
-    s: &platoon_scenario::LookAheadScenario,
-    runs: usize,
-    keep: usize,
-    alpha: f64,
-    out: &Path,
-) -> Result<Summary> {
-    check_alpha(alpha)?;
-    let keep = keep.min(runs);
-    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
-        .map_err(|e| InputError(e.to_string()))?;
-    if !prefix.complete() {
-        eprintln!("{}: {}", s.name, prefix.sentence());
+/// `run_ensemble` of `s` with a progress bar, a warning for each lingering or lost worker,
+/// and `--live`'s messages (its address, the wait for a viewer) and end.
+fn run_watched(
+    s: &dyn platoon_cosim::Cosimulated,
+    o: &EnsembleOptions,
+) -> Result<platoon_cosim::pool::Ensemble, CosimError> {
+    if let Some(live) = &o.cosim.live {
+        eprintln!(
+            "live view on ws://{}:{} (in Foxglove: Open connection, Foxglove WebSocket): runs 0..{} as they are computed",
+            live.host, live.port, o.cosim.views
+        );
+        if !live.wait.is_zero() && !live.wait_for_viewer(live.wait) {
+            eprintln!(
+                "no viewer subscribed within {:.0} s: running anyway",
+                live.wait.as_secs_f64()
+            );
+        }
     }
-    ensure_dir(out)?;
-    let bar = progress_bar(runs, "simulate");
-    let started = std::time::Instant::now();
-    let outcome =
-        platoon_experiment::lookahead::simulate_and_compare(s, prefix, runs, keep, alpha, &|d| {
-            bar.set_position(d as u64)
-        });
-    bar.finish_and_clear();
-    let seconds = started.elapsed().as_secs_f64();
-    remove_stale(out, &LEADER_FILES);
-    remove_stale(out, &FIT_FILES);
-    let summary = crate::files::write_lookahead_outputs(out, s, &outcome, None)?;
-    said(
-        &summary,
-        runs * outcome.cmp.steps * outcome.cmp.vehicles,
-        seconds,
-        out,
-    );
-    Ok(summary)
-}
-
-/// A co-simulated ensemble of a look-ahead platoon on SUMO's own CC model (`sumo.actuator =
-/// "plexe"`, [`platoon_cosim::plexe`]): `runs` runs, one SUMO each, recorded to
-/// `out/cosim.mcap`, compared with the presets' prediction as `simulate` compares its runs,
-/// with what SUMO did that the linear model does not (its caps) in the summary.
-pub fn cosim_lookahead(
-    s: &platoon_scenario::LookAheadScenario,
-    runs: usize,
-    keep: usize,
-    alpha: f64,
-    a: &CosimArgs,
-    out: &Path,
-) -> Result<Summary> {
-    check_alpha(alpha)?;
-    let keep = keep.min(runs);
-    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
-        .map_err(|e| InputError(e.to_string()))?;
-    if s.sumo.is_none() {
-        return Err(InputError(format!(
-            "{}: no [sumo] table: nothing to co-simulate (docs/plexe.md: a scene for SUMO's CC model)",
-            s.path.display()
-        ))
-        .into());
-    }
-    if a.batch.is_some_and(|b| b > 1) || a.pool.is_some() || a.live.is_some() {
-        return Err(InputError("--batch, --external-workers and --live: not built for presets on SUMO's CC model yet; each run goes to a SUMO of its own on the local workers".into()).into());
-    }
-    let python = bridge_python(a)?;
-    let members = s.followers.len() + 1;
-    ensure_dir(out)?;
-    let o = EnsembleOptions {
-        runs,
-        batch: 1,
-        workers: a.workers,
-        external_pool: None,
-        cosim: cosim_options(a, python, members, 0, 1)?,
-        recording: out.join("cosim.mcap"),
-    };
-    let bar = progress_bar(runs, "cosim");
-    let ensemble = run_ensemble(s, &o, &|p| match p {
+    let bar = progress_bar(o.runs, "cosim");
+    let ensemble = run_ensemble(s, o, &|p| match p {
         Progress::Done { done } => bar.set_position(done as u64),
         Progress::Lingered { worker, how } => {
             bar.suspend(|| eprintln!("warning: worker bridge {worker} {how}"))
         }
-        Progress::Requeued { .. } => {}
+        Progress::Requeued { worker, runs, why } => bar.suspend(|| {
+            let what = match runs.as_slice() {
+                [run] => format!("run {run} goes"),
+                [first, .., last] => format!("its batch of runs {first}..={last} goes"),
+                [] => "nothing goes".into(),
+            };
+            eprintln!(
+                "warning: worker {worker} of pool {} is gone; {what} back in the queue ({why})",
+                o.external_pool.as_deref().unwrap_or_default()
+            )
+        }),
     });
     bar.finish_and_clear();
-    let ensemble = scene_as_input(ensemble, &s.path)?;
-    let results = &ensemble.results;
-    let failure = ensemble.failure.map(|e| e.to_string());
-    let mut extra = Vec::new();
-    if let Some(f) = &failure {
-        extra.push(format!("A run failed and is left out of the statistics: {f}. {} runs completed and are compared here, of {runs} asked for", results.len()));
+    if let Some(live) = &o.cosim.live {
+        live.stop();
     }
-    let mut rec = ensemble.recorder;
-    // The ensemble's plots go in the recording before the files that point at it.
-    // Every run's tracking errors beside the prediction (what `report --from-recording`
-    // reads back), then the ensemble's plots.
-    let record = |outcome: &platoon_experiment::lookahead::LookAheadOutcome| -> Result<()> {
-        let point = |k: usize, i: usize| {
-            if k >= outcome.cmp.steps || i >= outcome.cmp.vehicles {
-                return (f64::NAN, f64::NAN); // beyond the predicted prefix
-            }
-            let p = outcome.cmp.at(k, i);
-            (p.predicted_mean, p.predicted_variance)
-        };
-        for r in results {
-            for (k, data) in compare::tracking_messages(r, &point) {
-                rec.put_tracking(k, &data)?;
-            }
-        }
-        rec.flush()?;
-        compare::record_ensemble(rec, s, results, results, &point)?;
-        Ok(())
-    };
-    let summary = lookahead_cosim_outputs(out, s, prefix, results, keep, alpha, extra, record)?;
-    eprintln!(
-        "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} runs on SUMO's CC model; wrote {}",
-        s.name,
-        summary.conclusion,
-        summary.mean_coverage,
-        summary.variance_coverage,
-        results.len(),
-        out.join("report.html").display()
-    );
-    match failure {
-        Some(f) => Err(anyhow::anyhow!(
-            "{f}; the {} completed runs are kept in {}",
-            results.len(),
-            out.display()
-        )),
-        None => Ok(summary),
-    }
-}
-
-/// The files of a co-simulated look-ahead ensemble from its completed runs (by
-/// [`cosim_lookahead`], or read back from its recording by [`rebuild_cosim`]): those of
-/// `simulate`, and `departures.json`; `extra` notes go in the summary, and `before_files` runs
-/// on the outcome before any file is written.
-#[allow(clippy::too_many_arguments)]
-fn lookahead_cosim_outputs(
-    out: &Path,
-    s: &platoon_scenario::LookAheadScenario,
-    prefix: platoon_experiment::budget::Prefix,
-    results: &[platoon_cosim::RunResult],
-    keep: usize,
-    alpha: f64,
-    extra: Vec<String>,
-    before_files: impl FnOnce(&platoon_experiment::lookahead::LookAheadOutcome) -> Result<()>,
-) -> Result<Summary> {
-    let n = s.followers.len();
-    let (sim, no_data) = compare::statistics(results, s.steps + 1, n, keep, true);
-    let prediction =
-        platoon_experiment::lookahead::LookAheadPrediction::of(s, prefix).with_alpha(alpha);
-    let outcome = prediction.compare(sim);
-    let departures = compare::departures_summary(results);
-    let mut notes = compare::departure_notes(&departures);
-    if no_data > 0 {
-        notes.push(format!("{no_data} (step, vehicle) points have fewer than two runs with data (members missing in SUMO): they have no simulated statistics"));
-    }
-    notes.extend(extra);
-    before_files(&outcome)?;
-    remove_stale(out, &LEADER_FILES);
-    remove_stale(out, &FIT_FILES);
-    let summary = crate::files::write_lookahead_outputs(
-        out,
-        s,
-        &outcome,
-        Some((
-            departures,
-            compare::linear_until(results, s.steps + 1),
-            notes,
-        )),
-    )?;
-    write_atomic(out, "departures.json", |w| {
-        serde_json::to_writer_pretty(
-            &mut *w,
-            &serde_json::json!({
-                "what": "per run, kind and member, each SUMO event that the linear model does not have, with its first step and the number of steps; on SUMO's CC model, clipped marks a follower that SUMO's caps (the vehicle type's accel, decel or top speed) may have bound; vehicle 0 is the leader",
-                "events": compare::run_events(results),
-            }),
-        )?;
-        writeln!(w)
-    })?;
-    Ok(summary)
+    ensemble
 }
 
 /// A co-simulated ensemble of `s` (its seed) on worker bridges, recorded to `out/cosim.mcap`
@@ -264,40 +126,7 @@ pub fn cosim(
         recording: out.join("cosim.mcap"),
         ..o.clone()
     };
-    if let Some(live) = &o.cosim.live {
-        eprintln!(
-            "live view on ws://{}:{} (in Foxglove: Open connection, Foxglove WebSocket): runs 0..{} as they are computed",
-            live.host, live.port, o.cosim.views
-        );
-        if !live.wait.is_zero() && !live.wait_for_viewer(live.wait) {
-            eprintln!(
-                "no viewer subscribed within {:.0} s: running anyway",
-                live.wait.as_secs_f64()
-            );
-        }
-    }
-    let bar = progress_bar(o.runs, "cosim");
-    let ensemble = run_ensemble(s, &o, &|p| match p {
-        Progress::Done { done } => bar.set_position(done as u64),
-        Progress::Lingered { worker, how } => {
-            bar.suspend(|| eprintln!("warning: worker bridge {worker} {how}"))
-        }
-        Progress::Requeued { worker, runs, why } => bar.suspend(|| {
-            let what = match runs.as_slice() {
-                [run] => format!("run {run} goes"),
-                [first, .., last] => format!("its batch of runs {first}..={last} goes"),
-                [] => "nothing goes".into(),
-            };
-            eprintln!(
-                "warning: worker {worker} of pool {} is gone; {what} back in the queue ({why})",
-                o.external_pool.as_deref().unwrap_or_default()
-            )
-        }),
-    });
-    bar.finish_and_clear();
-    if let Some(live) = &o.cosim.live {
-        live.stop();
-    }
+    let ensemble = run_watched(s, &o);
     let ensemble = scene_as_input(ensemble, &s.path)?;
     let failure = ensemble.failure.map(|e| e.to_string());
     // ns-3's losses: the trace of every beacon, and the chain the theory predicts from,
@@ -461,25 +290,7 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
         // Presets on SUMO's CC model: their runs against the look-ahead prediction, as
         // `platoon cosim` compared them.
         platoon_scenario::Document::LookAhead(la) => {
-            let la = la.with_seed(recording.seed);
-            let results = recording.completed_runs(la.steps + 1);
-            if results.is_empty() {
-                return Err(bad("no completed run in the recording".into()).into());
-            }
-            let prefix = platoon_experiment::lookahead::check_runs(&la, results.len(), 0)
-                .map_err(|e| InputError(e.to_string()))?;
-            let summary =
-                lookahead_cosim_outputs(dir, &la, prefix, &results, 0, alpha, Vec::new(), |_| {
-                    Ok(())
-                })?;
-            eprintln!(
-                "{}: {} — rebuilt from {} ({} runs)",
-                la.name,
-                summary.conclusion,
-                path.display(),
-                results.len()
-            );
-            return Ok(());
+            return lookahead::rebuild(dir, &la, recording, alpha);
         }
     };
     // ns-3's losses: the fit on the first half of the runs again, from the recorded link
@@ -510,6 +321,30 @@ pub fn rebuild_cosim(dir: &Path, alpha: f64) -> Result<()> {
     write_cosim(dir, &s, &c, results.len()).map(|_| ())
 }
 
+/// `timing.json`, when the bridge sent timings, and a line of its medians.
+fn write_timing(out: &Path, t: Option<&platoon_cosim::compare::TimingSummary>) -> Result<()> {
+    if let Some(t) = t {
+        write_atomic(out, "timing.json", |w| {
+            serde_json::to_writer_pretty(&mut *w, t)?;
+            writeln!(w)
+        })?;
+        let batches = if t.largest_batch > 1 {
+            format!(" of batches of up to {} runs", t.largest_batch)
+        } else {
+            String::new()
+        };
+        eprintln!(
+            "bridge round trip per step (Zenoh both ways and both encodings, without the SUMO step): median {:.0} µs, p99 {:.0} µs over {} steps{batches}; SUMO step median {:.0} µs; wrote {}",
+            t.round_trip_us.median,
+            t.round_trip_us.p99,
+            t.round_trip_us.steps,
+            t.sumo_step_us.median,
+            out.join("timing.json").display()
+        );
+    }
+    Ok(())
+}
+
 /// The files of a co-simulated ensemble: those of `simulate`, `departures.json` and, when the
 /// bridge sent timings, `timing.json`.
 fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Result<Summary> {
@@ -535,25 +370,7 @@ fn write_cosim(out: &Path, s: &Scenario, c: &CosimOutcome, runs: usize) -> Resul
         )?;
         writeln!(w)
     })?;
-    if let Some(t) = &c.timing {
-        write_atomic(out, "timing.json", |w| {
-            serde_json::to_writer_pretty(&mut *w, t)?;
-            writeln!(w)
-        })?;
-        let batches = if t.largest_batch > 1 {
-            format!(" of batches of up to {} runs", t.largest_batch)
-        } else {
-            String::new()
-        };
-        eprintln!(
-            "bridge round trip per step (Zenoh both ways and both encodings, without the SUMO step): median {:.0} µs, p99 {:.0} µs over {} steps{batches}; SUMO step median {:.0} µs; wrote {}",
-            t.round_trip_us.median,
-            t.round_trip_us.p99,
-            t.round_trip_us.steps,
-            t.sumo_step_us.median,
-            out.join("timing.json").display()
-        );
-    }
+    write_timing(out, c.timing.as_ref())?;
     eprintln!(
         "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {runs} SUMO runs; wrote {} and {}",
         s.name,
@@ -677,30 +494,56 @@ pub fn ensemble_options(
     if s.external_channel() {
         external::check_external(s, runs, &python)?;
     }
-    let views = keep.min(runs);
-    let members = s.vehicles.len() + 1;
     // Read once: it parses the route files (450 kB of them on the A10).
     let background = platoon_scenario::background_per_copy(s);
+    let sumo = s.sumo.as_ref().expect("checked above");
+    let members = s.vehicles.len() + 1;
+    plan(
+        &s.name,
+        sumo,
+        members,
+        background,
+        s.ns3.is_some(),
+        runs,
+        keep,
+        a,
+        python,
+    )
+}
+
+/// The ensemble options of a scene of `members` members and `background` background vehicles
+/// per copy (`ns3`: its channel is ns-3's), for `runs` runs, the first `keep` with views:
+/// the batch size (`--batch`, or the default for the scene's size), the workers or the pool,
+/// and the co-simulation's options. Shared by both kinds of scenario file.
+#[allow(clippy::too_many_arguments)]
+fn plan(
+    name: &str,
+    sumo: &platoon_scenario::SumoScene,
+    members: usize,
+    background: usize,
+    ns3: bool,
+    runs: usize,
+    keep: usize,
+    a: &CosimArgs,
+    python: std::path::PathBuf,
+) -> Result<EnsembleOptions> {
+    let views = keep.min(runs);
     let batch = match a.batch {
         Some(0) => return Err(InputError("--batch 0: expected a batch size >= 1".into()).into()),
         Some(b) => b,
         // ns-3 costs far more per copy than SUMO, and batching saves it nothing (each copy has
         // its own channel): the runs are spread over the workers, two batches each.
-        None if s.ns3.is_some() => platoon_cosim::pool::default_batch(members + background, runs)
+        None if ns3 => platoon_cosim::pool::default_batch(members + background, runs)
             .min(runs.div_ceil(2 * a.workers.max(1)))
             .max(1),
         None => platoon_cosim::pool::default_batch(members + background, runs),
     };
     // Tiled copies in one SUMO share its random stream: with background traffic they cannot
     // all see the same traffic, so `traffic = "same"` runs one run per SUMO.
-    let same_traffic = s
-        .sumo
-        .as_ref()
-        .is_some_and(|sumo| sumo.traffic == platoon_scenario::Traffic::Same);
+    let same_traffic = sumo.traffic == platoon_scenario::Traffic::Same;
     let batch = if batch > 1 && same_traffic && background > 0 {
         eprintln!(
-            "{}: sumo.traffic = \"same\" with background traffic: every run sees the same SUMO draws only alone in its SUMO, so the runs are not batched (sumo.traffic = \"per-run\" batches them, each copy with its own traffic)",
-            s.name
+            "{name}: sumo.traffic = \"same\" with background traffic: every run sees the same SUMO draws only alone in its SUMO, so the runs are not batched (sumo.traffic = \"per-run\" batches them, each copy with its own traffic)",
         );
         1
     } else {

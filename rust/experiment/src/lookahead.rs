@@ -19,7 +19,9 @@ use platoon_sim::SimResult;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+mod stationary;
 mod string;
+use stationary::{bursty_stationary, stationary_seconds};
 pub use string::{LeaderStringReport, LeaderStringVehicle, LEADER_STRING_DEFINITION};
 
 /// One link into a follower.
@@ -100,7 +102,7 @@ pub struct IndependentInTime {
 
 /// What the look-ahead analysis leaves out, said in every report.
 pub const NOT_COMPUTED: [&str; 1] =
-    ["over bursty (Markov) links: the stationary variances and the mean-square string gains"];
+    ["over bursty (Markov) links: the mean-square string gains and the fourth-moment radii (so the variance checks are one-sided there)"];
 
 fn channels(s: &LookAheadScenario) -> String {
     match &s.channel {
@@ -123,23 +125,6 @@ fn channels(s: &LookAheadScenario) -> String {
             }
         ),
     }
-}
-
-/// The pair Stein solves' time: an LU of size `n_i n_j` per pair, `(n_i n_j)³ / 1.5`
-/// floating-point operations, at 1e9 per second (a round figure for one core of this
-/// machine's class; the budget is a guard against hours, not a promise of seconds).
-fn stationary_seconds(platoon: &LookAheadPlatoon, k: usize) -> f64 {
-    let dims: Vec<f64> = platoon.vehicles[..k]
-        .iter()
-        .map(|v| v.n_x() as f64)
-        .collect();
-    let mut flops = 0.0;
-    for (i, a) in dims.iter().enumerate() {
-        for b in &dims[..=i] {
-            flops += (a * b).powi(3) / 1.5;
-        }
-    }
-    flops / 1e9
 }
 
 /// The analysis of `s`: the verdict for every follower, the steady state behind its leader's
@@ -172,8 +157,24 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
     let stable = mean_d.iter().take_while(|d| **d == Decision::Holds).count();
     let v0 = s.leader.initial_speed();
     let (s0, s1) = s.cruise_signals(v0);
-    let head = mean_platoon.prefix(stable);
-    let st = steady::steady_state(&head, &s0, &s1).ok();
+    let head_own;
+    let head: &LookAheadPlatoon = match stable == n {
+        true => mean_platoon,
+        false => {
+            head_own = mean_platoon.prefix(stable);
+            &head_own
+        }
+    };
+    // The whole platoon's, computed once for the scenario (a platoon formed in motion has it
+    // from its load); a prefix's or the lifted loops' here.
+    let own;
+    let st = match (markov, stable == n) {
+        (None, true) => s.cruise_steady_state().ok(),
+        _ => {
+            own = steady::steady_state(head, &s0, &s1).ok();
+            own.as_ref()
+        }
+    };
     let mut failed = Vec::new();
     let mut vehicles = Vec::with_capacity(n);
     for (i, f) in s.followers.iter().enumerate() {
@@ -259,8 +260,12 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
         .take_while(|d| **d == Decision::Holds)
         .count();
     let mut limit = None;
-    if markov.is_some() {
-        limit = Some("the stationary variances over bursty links are not computed for look-ahead platoons: `platoon predict` gives the exact variance over the horizon".to_string());
+    if let Some(m) = markov {
+        let (var, why) = bursty_stationary(s, &platoon, m, st, &radii, converging, budget);
+        for (v, x) in vehicles.iter_mut().zip(var) {
+            v.stationary_variance = Some(x);
+        }
+        limit = why;
     } else if let Some(st) = &st {
         // Zero without a solve (hold's innovations vanish at cruise): every one, at no cost.
         let mut k = converging.min(budget.vehicles);
@@ -277,7 +282,7 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
                 budget.seconds
             ));
         }
-        match steady::stationary_variance(&head, st, k) {
+        match steady::stationary_variance(head, st, k) {
             Ok(var) => {
                 for (v, x) in vehicles.iter_mut().zip(var) {
                     v.stationary_variance = Some(x);
@@ -291,10 +296,12 @@ pub fn report(s: &LookAheadScenario, budget: &StationaryBudget) -> LookAheadRepo
         None => radii.iter().copied().collect(),
         Some(_) => None,
     };
+    // Over bursty links, the chains' radii: the lifted loops' mean radii are their `ρ(Λ1_i)`.
+    let bursty_radii: Option<Vec<Radii>> = markov.and_then(|_| radii.iter().copied().collect());
     let string_stability = LeaderStringReport::of(
         &platoon,
         known.as_deref(),
-        means.as_ref(),
+        means.as_ref().map(|m| (m, bursty_radii.as_deref())),
         s.step_length,
         &vehicles,
     );

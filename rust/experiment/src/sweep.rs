@@ -187,8 +187,9 @@ impl Grid {
     }
 
     /// [`Self::analyze`] for a look-ahead file (Plexe's presets): the verdict of
-    /// [`crate::lookahead::report`] at every point. String stability is not computed for
-    /// look-ahead platoons yet: its columns are empty and `string_stable` is "undetermined".
+    /// [`crate::lookahead::report`] at every point. The string columns are string stability
+    /// with a leader input (docs/lookahead.md): the largest gain from the leader's
+    /// acceleration to a follower's, with perfect links, of the mean and in mean square.
     pub fn analyze_lookahead(
         &self,
         base: &Overrides,
@@ -211,6 +212,8 @@ impl Grid {
                     Some(false) => "fails",
                     None => "undetermined",
                 };
+                let ss = &r.string_stability;
+                let gains = &ss.figures.vehicles;
                 Point {
                     values,
                     rho_mean: r.rho_mean,
@@ -218,11 +221,15 @@ impl Grid {
                     mean: w(r.mean_converges),
                     variance: w(r.variance_converges),
                     mss: w(r.mss),
-                    ideal_hinf: None,
-                    mean_hinf: None,
-                    second_moment_gain: None,
-                    string_stable: "undetermined",
-                    string_reason: None,
+                    ideal_hinf: largest(gains.iter().map(|v| v.ideal)),
+                    mean_hinf: largest(gains.iter().map(|v| v.mean)),
+                    second_moment_gain: largest(gains.iter().map(|v| v.second_moment)),
+                    string_stable: w(ss.string_stable),
+                    string_reason: ss
+                        .ideal_reason
+                        .clone()
+                        .or_else(|| ss.mean_reason.clone())
+                        .or_else(|| ss.variance_reason.clone()),
                     invalid: None,
                     ensemble: None,
                 }

@@ -275,11 +275,20 @@ impl LookAheadPlatoon {
         })
     }
 
-    /// Whether follower `i` has follower `j`'s loop, links' rates and joint outcome
-    /// covariance: then its radii are `j`'s.
+    /// Whether follower `i` has follower `j`'s loop (`A`, and each link's `B` and `C`; whom a
+    /// link hears does not enter the radii), links' rates and joint outcome covariance: then
+    /// its radii are `j`'s. (Comparing the senders too made every follower of a look-ahead
+    /// platoon differ from the one before it: `N` eigenvalue problems.)
     fn same_as(&self, i: usize, j: usize) -> bool {
         let (a, b) = (self.links_of(i), self.links_of(j));
-        self.vehicles[i] == self.vehicles[j]
+        let (vi, vj) = (&self.vehicles[i], &self.vehicles[j]);
+        vi.a == vj.a
+            && vi.links.len() == vj.links.len()
+            && vi
+                .links
+                .iter()
+                .zip(&vj.links)
+                .all(|(x, y)| x.b == y.b && x.c == y.c)
             && self.p[a.clone()] == self.p[b.clone()]
             && a.clone().all(|l| {
                 a.clone()

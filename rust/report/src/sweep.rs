@@ -82,7 +82,10 @@ pub fn figures(axes: &[Axis], points: &[Point], radii: Radii) -> Result<Vec<(Str
             heat_map(
                 axes,
                 points,
-                "String-stable region (green: every ‖T_i‖∞ ≤ 1, perfect links and the mean)",
+                match radii {
+                    Radii::LookAhead => "String-stable region with a leader input (green: every gain from the leader's acceleration ≤ 1)",
+                    _ => "String-stable region (green: every ‖T_i‖∞ ≤ 1, perfect links and the mean)",
+                },
                 |p| region_colour(p.string_stable),
             )?,
         ));

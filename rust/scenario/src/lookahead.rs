@@ -215,6 +215,36 @@ pub struct LookAheadScenario {
     pub sumo: Option<SumoScene>,
     /// What `platoon design` searches (`[design]`; its `strategies` are link compensations).
     pub design: Option<crate::DesignTable>,
+    /// The whole platoon's steady state behind the leader's initial speed, computed once
+    /// ([`Self::cruise_steady_state`]): at load for a platoon formed in motion (which needs it),
+    /// else at first use. The other fields are what load validated; a scenario changed in code
+    /// is loaded again (`Overrides`), so the cache never goes stale.
+    pub cruise: CruiseSteady,
+}
+
+/// [`LookAheadScenario::cruise`]: a steady state computed once and shared by the scenario's
+/// copies.
+#[derive(Clone, Default)]
+pub struct CruiseSteady(
+    std::sync::Arc<
+        std::sync::OnceLock<
+            Result<
+                platoon_mss::lookahead::steady::SteadyState,
+                platoon_mss::lookahead::steady::NoSteadyState,
+            >,
+        >,
+    >,
+);
+
+impl std::fmt::Debug for CruiseSteady {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let state = match self.0.get() {
+            None => "not computed",
+            Some(Ok(_)) => "computed",
+            Some(Err(_)) => "none",
+        };
+        write!(f, "CruiseSteady({state})")
+    }
 }
 
 /// A scenario file of either kind: the paper's predecessor-following loops, or look-ahead
@@ -383,10 +413,11 @@ fn validate_lookahead(
         followers,
         channel,
         seed,
+        cruise: CruiseSteady::default(),
     };
     // A platoon formed in motion starts at the steady state behind its leader's initial
     // speed, which every loop must have.
-    if let Err(e) = out.initial_states(&out.platoon()) {
+    if let (Start::Cruise, Err(e)) = (out.start, out.cruise_steady_state()) {
         return Err(src.error(
             start_span,
             "platoon.start",
@@ -561,7 +592,8 @@ impl LookAheadScenario {
     }
 
     /// `x_i(0)`: zero at rest; formed in motion, the steady state behind the leader at its
-    /// initial speed (every memory holding what the beacons say, every error zero).
+    /// initial speed (every memory holding what the beacons say, every error zero). `platoon` is
+    /// the scenario's platoon ([`Self::platoon`]) or a prefix of it.
     pub fn initial_states(
         &self,
         platoon: &LookAheadPlatoon,
@@ -572,14 +604,31 @@ impl LookAheadScenario {
                 .iter()
                 .map(|v| DVector::zeros(v.n_x()))
                 .collect()),
+            // A prefix's steady state is the whole platoon's first followers' (nothing behind
+            // a follower reaches it).
             Start::Cruise => {
-                let (s0, s1) = self.cruise_signals(self.leader.initial_speed());
-                Ok(
-                    platoon_mss::lookahead::steady::steady_state(platoon, &s0, &s1)?
-                        .constant_state
-                        .clone(),
-                )
+                let n = platoon.vehicles.len();
+                debug_assert!(n <= self.followers.len());
+                Ok(self.cruise_steady_state()?.constant_state[..n].to_vec())
             }
         }
+    }
+
+    /// The whole platoon's steady state behind a leader at its initial speed
+    /// ([`Self::cruise_signals`]), computed once for the scenario and its copies.
+    pub fn cruise_steady_state(
+        &self,
+    ) -> Result<
+        &platoon_mss::lookahead::steady::SteadyState,
+        platoon_mss::lookahead::steady::NoSteadyState,
+    > {
+        self.cruise
+            .0
+            .get_or_init(|| {
+                let (s0, s1) = self.cruise_signals(self.leader.initial_speed());
+                platoon_mss::lookahead::steady::steady_state(&self.platoon(), &s0, &s1)
+            })
+            .as_ref()
+            .map_err(Clone::clone)
     }
 }

@@ -268,13 +268,53 @@ mod tests {
     use super::*;
     use platoon_mss::lookahead::{moments, plexe, Covariance};
 
+    /// The sample moments `got` (`[k * n + i]`) of `runs` runs against the predicted
+    /// `(mean, variance)` of every point: normal limits at 6 standard errors, the mean within
+    /// `6 σ/√R`, the variance within `6 √((μ4 − σ⁴)/R)` (`μ4` the sample fourth central
+    /// moment), plus the round-off of the positions the errors are computed from (1e-12 of
+    /// the leader's position `s0[k][0]`). `other` is a second prediction the runs should tell
+    /// apart. Returns the points whose predicted variance exceeds 1e-4 and those where
+    /// `other`'s variance falls outside the limits.
+    fn check_moments(
+        got: &[Moments],
+        want: &[Vec<(f64, f64)>],
+        other: Option<&[Vec<(f64, f64)>]>,
+        s0: &[DVector<f64>],
+        runs: usize,
+        what: &str,
+    ) -> (usize, usize) {
+        let r = runs as f64;
+        let n = want.first().map_or(0, Vec::len);
+        let (mut varied, mut other_off) = (0, 0);
+        for (k, row) in want.iter().enumerate() {
+            for (i, &(m, v)) in row.iter().enumerate() {
+                let s = &got[k * n + i];
+                let floor = 1e-12 * (1.0 + s0[k][0].abs());
+                assert!(
+                    (s.mean - m).abs() <= 6.0 * (v / r).sqrt() + floor,
+                    "{what}k {k} vehicle {i}: mean {} against {m}",
+                    s.mean
+                );
+                let var = s.variance();
+                let sd = ((s.m4 / s.n - var * var).max(0.0) / r).sqrt();
+                assert!(
+                    (var - v).abs() <= 6.0 * sd + floor * floor,
+                    "{what}k {k} vehicle {i}: variance {var} against {v} (sd {sd})"
+                );
+                varied += usize::from(v > 1e-4);
+                if let Some(o) = other {
+                    other_off += usize::from((var - o[k][i].1).abs() > 6.0 * sd + floor * floor);
+                }
+            }
+        }
+        (varied, other_off)
+    }
+
     /// A CACC, PLOEG, FLATBED, CACC platoon behind a leader that brakes and speeds up, every
     /// link received with probability 0.7: the sample moments of 20,000 runs against Lemma 2
-    /// block by block (`moments::predict`), a computation that shares nothing with the runs.
-    /// Normal limits at 6 standard errors: the mean within `6 σ/√R`, the variance within
-    /// `6 √((μ4 − σ⁴)/R)` (`μ4` the sample fourth central moment); over the 4 × 120 points a
-    /// false failure has probability below 1e-6, and the runs are seeded. Plus the round-off
-    /// of the positions the errors are computed from (1e-12 of 10³ m).
+    /// block by block (`moments::predict`), a computation that shares nothing with the runs,
+    /// within [`check_moments`]' limits: over the 4 × 120 points a false failure has
+    /// probability below 1e-6, and the runs are seeded.
     #[test]
     fn the_runs_have_lemma_2s_moments() {
         let (dt, tau) = (0.1, 0.5);
@@ -323,27 +363,7 @@ mod tests {
         )
         .moments;
         let want = moments::predict(&la, &s0, &x0);
-        let r = runs as f64;
-        let n = la.vehicles.len();
-        let mut varied = 0;
-        for (k, row) in want.iter().enumerate() {
-            for (i, &(m, v)) in row.iter().enumerate() {
-                let s = &got[k * n + i];
-                let floor = 1e-12 * (1.0 + s0[k][0].abs());
-                assert!(
-                    (s.mean - m).abs() <= 6.0 * (v / r).sqrt() + floor,
-                    "k {k} vehicle {i}: mean {} against {m}",
-                    s.mean
-                );
-                let var = s.variance();
-                let sd = ((s.m4 / s.n - var * var).max(0.0) / r).sqrt();
-                assert!(
-                    (var - v).abs() <= 6.0 * sd + floor * floor,
-                    "k {k} vehicle {i}: variance {var} against {v} (sd {sd})"
-                );
-                varied += usize::from(v > 1e-4);
-            }
-        }
+        let (varied, _) = check_moments(&got, &want, None, &s0, runs, "");
         assert!(varied > 100, "the losses leave variances ({varied} points)");
     }
 
@@ -425,31 +445,12 @@ mod tests {
             let tx: usize = la.vehicles.iter().map(|v| v.n_x()).sum();
             let want = markov::moments(&la, &chains, &s0, &DVector::zeros(tx));
             let bern = moments::predict(&la, &s0, &x0);
-            let r = runs as f64;
-            let n = la.vehicles.len();
-            let (mut varied, mut bernoulli_off) = (0, 0);
-            for (k, row) in want.iter().enumerate() {
-                for (i, w) in row.iter().enumerate() {
-                    let s = &got[k * n + i];
-                    let floor = 1e-12 * (1.0 + s0[k][0].abs());
-                    assert!(
-                        (s.mean - w.mean).abs() <= 6.0 * (w.variance / r).sqrt() + floor,
-                        "shared {shared}, k {k} vehicle {i}: mean {} against {}",
-                        s.mean,
-                        w.mean
-                    );
-                    let var = s.variance();
-                    let sd = ((s.m4 / s.n - var * var).max(0.0) / r).sqrt();
-                    assert!(
-                        (var - w.variance).abs() <= 6.0 * sd + floor * floor,
-                        "shared {shared}, k {k} vehicle {i}: variance {var} against {} (sd {sd})",
-                        w.variance
-                    );
-                    varied += usize::from(w.variance > 1e-4);
-                    bernoulli_off +=
-                        usize::from((var - bern[k][i].1).abs() > 6.0 * sd + floor * floor);
-                }
-            }
+            let want: Vec<Vec<(f64, f64)>> = want
+                .iter()
+                .map(|row| row.iter().map(|w| (w.mean, w.variance)).collect())
+                .collect();
+            let what = format!("shared {shared}, ");
+            let (varied, bernoulli_off) = check_moments(&got, &want, Some(&bern), &s0, runs, &what);
             assert!(varied > 100, "the losses leave variances ({varied} points)");
             assert!(
                 bernoulli_off > 0,

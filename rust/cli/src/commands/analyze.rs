@@ -90,13 +90,7 @@ fn string_stability(o: &mut String, r: &platoon_experiment::analysis::StringRepo
     };
     let worst =
         |f: fn(&platoon_experiment::analysis::StringVehicle) -> (Option<f64>, Option<f64>)| {
-            r.vehicles
-                .iter()
-                .filter_map(|v| match f(v) {
-                    (Some(x), Some(w)) => Some((x, w, v.index)),
-                    _ => None,
-                })
-                .reduce(|a, b| if b.0 > a.0 { b } else { a })
+            super::largest_figure(&r.vehicles, f, |v| v.index)
         };
     writeln!(o, "string stability (the H∞ norm of each follower's transfer from its predecessor's position to its own; <= 1 needed):")?;
     // A verdict that an infinite figure decides says that fact; the largest finite norm

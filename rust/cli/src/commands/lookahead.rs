@@ -97,13 +97,7 @@ fn leader_string(
 ) -> Result<()> {
     use platoon_experiment::lookahead::LeaderStringVehicle as V;
     let largest = |f: fn(&V) -> (Option<f64>, Option<f64>)| {
-        r.vehicles
-            .iter()
-            .filter_map(|v| match f(v) {
-                (Some(x), Some(w)) => Some((x, w, v.index)),
-                _ => None,
-            })
-            .reduce(|a, b| if b.0 > a.0 { b } else { a })
+        super::largest_figure(&r.vehicles, f, |v| v.index)
     };
     writeln!(o, "string stability with a leader input (the gain from the leader's acceleration to each follower's; <= 1 for every follower needed):")?;
     let rows: [(

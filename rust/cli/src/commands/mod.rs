@@ -246,3 +246,19 @@ fn drawn(s: Scenario, verb: &str) -> Result<Scenario> {
         None => Ok(s),
     }
 }
+
+/// The largest figure of `rows` where both it and its frequency are given (`f`), with its
+/// frequency and its vehicle (`index`): the string sections' "largest gain ... at ... rad/step,
+/// vehicle i".
+fn largest_figure<T>(
+    rows: &[T],
+    f: impl Fn(&T) -> (Option<f64>, Option<f64>),
+    index: impl Fn(&T) -> usize,
+) -> Option<(f64, f64, usize)> {
+    rows.iter()
+        .filter_map(|v| match f(v) {
+            (Some(x), Some(w)) => Some((x, w, index(v))),
+            _ => None,
+        })
+        .reduce(|a, b| if b.0 > a.0 { b } else { a })
+}

@@ -226,7 +226,7 @@ fn write_outputs(
     let json = SweepJson {
         scenario: scenario.display().to_string(),
         axes,
-        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1; fails when one is inf: a loop unstable with perfect links, or a moment diverging, which string_reason says in words); for a look-ahead platoon (Plexe's presets) rho_mean is the largest rho(alpha_i), rho_variance the largest per-vehicle second-moment radius, and the string-stability columns are empty (not computed yet); the first axis varies slowest",
+        what: "per grid point: rho_mean = rho(A) (Theorem 1, mean), rho_variance = rho(A kron A + Delta) (second moment) (for bursty links the radii of the per-mode operators, max rho(Lambda1_i) and max rho(Lambda2_i)), and the decisions of analyze (mean, variance, mss: holds, fails or undetermined at the tolerance; invalid, with the reason, for points skipped by --skip-invalid); ideal_hinf and mean_hinf, the largest H-inf norm along the string of the transfer from a predecessor's position to the own with perfect links and for the mean under the losses, second_moment_gain, the largest mean-square gain (the same with the losses' variance, independent Bernoulli links), and string_stable (holds when every one that applies is at most 1; fails when one is inf: a loop unstable with perfect links, or a moment diverging, which string_reason says in words); for a look-ahead platoon (Plexe's presets) rho_mean is the largest rho(alpha_i), rho_variance the largest per-vehicle second-moment radius, and the string-stability columns are string stability with a leader input (ideal_hinf, mean_hinf and second_moment_gain the largest gains from the leader's acceleration to a follower's, with perfect links, of the mean and in mean square; docs/lookahead.md); the first axis varies slowest",
         points,
     };
     write_atomic(out, "sweep.json", |w| {
@@ -237,11 +237,7 @@ fn write_outputs(
     let invalid = points.iter().filter(|p| p.invalid.is_some()).count();
     let mut written = vec!["sweep.csv".to_string(), "sweep.json".to_string()];
     if axes.len() <= 2 {
-        // Without string stability (look-ahead platoons, not computed yet), no region of it.
-        let figures: Vec<(String, String)> = platoon_report::sweep::figures(axes, points, radii)?
-            .into_iter()
-            .filter(|(name, _)| radii != Radii::LookAhead || name != "string_region.svg")
-            .collect();
+        let figures: Vec<(String, String)> = platoon_report::sweep::figures(axes, points, radii)?;
         for (name, svg) in &figures {
             write_atomic(out, name, |w| w.write_all(svg.as_bytes()))?;
             written.push(name.clone());

@@ -68,19 +68,38 @@ impl LeaderStringReport {
     pub fn of(
         platoon: &LookAheadPlatoon,
         radii: Option<&[Radii]>,
-        means: Option<&LookAheadPlatoon>,
+        means: Option<(&LookAheadPlatoon, Option<&[Radii]>)>,
         ts: f64,
         vehicles: &[FollowerReport],
     ) -> Self {
-        use platoon_mss::lookahead::string::{beacon_taps, leader_string, BUDGET};
+        use platoon_mss::lookahead::string::{beacon_taps, leader_string_parts, Parts, BUDGET};
         let one_zero = vehicles
             .iter()
             .position(|v| v.link_zeros.is_some_and(|z| z < 2));
-        let mut s = leader_string(platoon, radii, &beacon_taps(ts), ts, one_zero, BUDGET);
+        let taps = beacon_taps(ts);
         // Over bursty links the mean gains are the lifted platoon's (exact, per mode), and the
-        // mean-square ones are not derived: the losses are correlated in time.
-        if let Some(lifted) = means {
-            let m = leader_string(lifted, None, &beacon_taps(ts), ts, one_zero, BUDGET);
+        // mean-square ones are not derived: the losses are correlated in time. The platoon
+        // gives the perfect links' gains alone, then.
+        let parts = match means {
+            None => Parts::ALL,
+            Some(_) => Parts {
+                ideal: true,
+                mean: false,
+                second_moment: false,
+            },
+        };
+        let mut s = leader_string_parts(platoon, radii, &taps, ts, one_zero, BUDGET, parts);
+        if let Some((lifted, lifted_radii)) = means {
+            let mean_only = Parts {
+                ideal: false,
+                mean: true,
+                second_moment: false,
+            };
+            // The lifted loops are deterministic: their mean radii are the chains' `ρ(Λ1_i)`,
+            // which the report has (their own conditions would solve the lifted loops'
+            // second-moment problems, large, for nothing).
+            let m =
+                leader_string_parts(lifted, lifted_radii, &taps, ts, one_zero, BUDGET, mean_only);
             for (v, w) in s.vehicles.iter_mut().zip(&m.vehicles) {
                 v.mean = w.mean;
                 v.second_moment = Err(platoon_mss::string::Missing::NotComputed);
@@ -90,7 +109,8 @@ impl LeaderStringReport {
             s.variance_string_stable = None;
             s.variance_reason = None;
             let why = "the mean-square gains over bursty links are not derived (the losses are correlated in time)";
-            s.limit = Some(match s.limit {
+            // The lifted loops are the larger: where the budget bounds them, theirs is the limit.
+            s.limit = Some(match m.limit.or(s.limit) {
                 Some(l) => format!("{l}; {why}"),
                 None => why.into(),
             });

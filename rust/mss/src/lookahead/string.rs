@@ -114,6 +114,37 @@ pub fn leader_string(
     one_zero: Option<usize>,
     budget: f64,
 ) -> LeaderString {
+    leader_string_parts(platoon, radii, taps, ts, one_zero, budget, Parts::ALL)
+}
+
+/// Which of [`leader_string`]'s three figures to compute; the others are
+/// [`Missing::NotComputed`], at no cost. Over bursty links the perfect links' gains are the
+/// platoon's and the mean gains the lifted platoon's: each is computed once, on its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Parts {
+    pub ideal: bool,
+    pub mean: bool,
+    pub second_moment: bool,
+}
+
+impl Parts {
+    pub const ALL: Parts = Parts {
+        ideal: true,
+        mean: true,
+        second_moment: true,
+    };
+}
+
+/// [`leader_string`] of the figures `parts` asks for.
+pub fn leader_string_parts(
+    platoon: &LookAheadPlatoon,
+    radii: Option<&[super::Radii]>,
+    taps: &[DVector<f64>],
+    ts: f64,
+    one_zero: Option<usize>,
+    budget: f64,
+    parts: Parts,
+) -> LeaderString {
     let n = platoon.vehicles.len();
     let links: usize = (0..n).map(|i| platoon.links_of(i).len()).sum();
     let ideal_platoon = LookAheadPlatoon::new(
@@ -164,16 +195,24 @@ pub fn leader_string(
     while upto < n && work(upto + 1).0 <= budget {
         upto += 1;
     }
-    let mut var_upto = upto.min(var_bad);
+    let mut var_upto = match parts.second_moment {
+        true => upto.min(var_bad),
+        false => 0,
+    };
     while var_upto > 0 && work(var_upto).0 + work(var_upto).1 > budget {
         var_upto -= 1;
     }
     // The frequency responses of the followers within the budget only: nothing behind them
     // reaches them, and a whole long platoon in complex form would be most of the memory.
-    let ideal = System::new(&ideal_platoon.prefix(upto), taps);
+    let ideal = parts
+        .ideal
+        .then(|| System::new(&ideal_platoon.prefix(upto), taps));
     // An ideal loop unstable within the prefix (beyond it the figures are not computed).
-    let ideal_bad = (0..upto).find(|&i| !ideal.stable[i]).unwrap_or(n);
-    let mean = System::new(&platoon.prefix(upto), taps);
+    let ideal_bad = ideal
+        .as_ref()
+        .and_then(|s| (0..upto).find(|&i| !s.stable[i]))
+        .unwrap_or(n);
+    let mean = parts.mean.then(|| System::new(&platoon.prefix(upto), taps));
     let head = platoon.prefix(var_upto);
     let lagged = with_lags(&head);
     let var_sys = System::new(&lagged, taps);
@@ -187,8 +226,13 @@ pub fn leader_string(
         |sys: &System, bad: usize, gram: Option<(&Gramians, f64)>, k: usize| -> Vec<Option<Peak>> {
             sys.peaks(k.min(bad), gram)
         };
-    let ideal_peaks = peaks(&ideal, ideal_bad, None, upto);
-    let mean_peaks = peaks(&mean, mean_bad, None, upto);
+    let skipped = vec![None; upto];
+    let ideal_peaks = ideal
+        .as_ref()
+        .map_or_else(|| skipped.clone(), |s| peaks(s, ideal_bad, None, upto));
+    let mean_peaks = mean
+        .as_ref()
+        .map_or(skipped, |s| peaks(s, mean_bad, None, upto));
     let var_peaks = peaks(
         &var_sys,
         mean_bad.min(var_bad),
@@ -236,7 +280,13 @@ pub fn leader_string(
         })
     };
     // Beyond the first infinite figure nothing is missing: everything behind it is infinite.
-    let (gains_needed, var_needed) = (ideal_bad.max(mean_bad), var_bad.min(mean_bad));
+    let (gains_needed, var_needed) = (
+        ideal_bad.max(mean_bad),
+        match parts.second_moment {
+            true => var_bad.min(mean_bad),
+            false => 0,
+        },
+    );
     let limit = (upto < gains_needed || var_upto < var_needed).then(|| {
         format!(
             "the gains are computed for the first {} of {n} followers, the mean-square ones for the first {}: the rest exceed the work budget ({budget:e} operations; the cost grows as N² for the gains and N³ for the Gramians)",

@@ -307,3 +307,106 @@ fn mixing_is_the_product_chain() {
     assert!((total - 1.0).abs() < 1e-14);
     let _ = Covariance::Diagonal(vec![]);
 }
+
+/// Memoryless chains (both rows of `P` alike: `p_gb + p_bg = 1`) make the losses independent
+/// in time. Over them the stationary variances of random stable look-ahead platoons behind a
+/// constant leader (`topologies`, both shapes; chains per link and shared) equal the Bernoulli
+/// model's at the same marginals: `steady::stationary_variance`'s pair Stein solves, which
+/// share nothing with the recursion. Over bursty chains at the same marginals the limit is
+/// where [`moments`] goes over three times the steps it took, and differs from the
+/// Bernoulli one. At scales 1e-3, 1 and 1e3 of the signals. Relative tolerance 1e-7 of the
+/// largest variance: the stopping rule leaves at most `STATIONARY_TOLERANCE` = 1e-9 of each,
+/// the Stein solves ~1e-13 (the structured tests' figure).
+#[test]
+fn stationary_variances_over_bursty_links() {
+    use crate::lookahead::steady;
+    use crate::lookahead::tests::topologies;
+    let mut g = Lcg(41);
+    let (mut checked, mut bursty_differs) = (0, 0);
+    for unit in [1e-3, 1.0, 1e3] {
+        for _ in 0..3 {
+            for base in topologies(&mut g, 0.25) {
+                let links = base.p.len();
+                for (shared, memoryless) in
+                    [(false, true), (true, true), (false, false), (true, false)]
+                {
+                    let chain = |l: usize| {
+                        let gb = 0.1 + 0.05 * l as f64;
+                        match memoryless {
+                            true => ge(gb, 1.0 - gb),
+                            false => ge(0.3 * gb, 0.15),
+                        }
+                    };
+                    let chains = MarkovLinks {
+                        chains: match shared {
+                            true => vec![chain(0)],
+                            false => (0..links).map(chain).collect(),
+                        },
+                        shared,
+                        arrival: (0..links)
+                            .map(|l| vec![0.95, 0.2 + 0.05 * l as f64])
+                            .collect(),
+                    };
+                    let p: Vec<f64> = (0..links).map(|l| chains.marginal(l)).collect();
+                    let la = LookAheadPlatoon::new(
+                        2,
+                        base.vehicles.clone(),
+                        p,
+                        chains.marginal_covariance(),
+                    )
+                    .unwrap();
+                    let worst = |r: &[Radii]| {
+                        r.iter()
+                            .map(|r| r.mean.max(r.second_moment))
+                            .fold(0.0, f64::max)
+                    };
+                    let rate = worst(&radii(&la, &chains).unwrap());
+                    if rate >= 0.9 || worst(&conditions(&la).unwrap()) >= 0.9 {
+                        continue;
+                    }
+                    let sigma0 = DVector::from_vec(vec![unit, -0.5 * unit]);
+                    let zero = DVector::zeros(2);
+                    let st = steady::steady_state(&la, &sigma0, &zero).unwrap();
+                    let bern = steady::stationary_variance(&la, &st, usize::MAX).unwrap();
+                    let x0 = DVector::from_iterator(
+                        la.vehicles.iter().map(|v| v.n_x()).sum(),
+                        st.constant_state.iter().flat_map(|x| x.iter().copied()),
+                    );
+                    let got =
+                        stationary_variance(&la, &chains, &x0, (&sigma0, &zero), rate, 100_000)
+                            .unwrap();
+                    let want = match memoryless {
+                        true => bern.clone(),
+                        false => {
+                            let long =
+                                moments(&la, &chains, &vec![sigma0.clone(); 3 * got.steps], &x0);
+                            long.last().unwrap().iter().map(|p| p.variance).collect()
+                        }
+                    };
+                    let scale = want.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                    assert!(scale > 1e-6 * unit * unit, "not vacuous: {want:?}");
+                    for (i, (a, b)) in got.variance.iter().zip(&want).enumerate() {
+                        assert!(
+                            (a - b).abs() <= 1e-7 * scale,
+                            "unit {unit} shared {shared} memoryless {memoryless} vehicle {i}: {a} against {b}"
+                        );
+                    }
+                    if !memoryless {
+                        bursty_differs += usize::from(
+                            got.variance
+                                .iter()
+                                .zip(&bern)
+                                .any(|(a, b)| (a - b).abs() > 1e-3 * scale),
+                        );
+                    }
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked >= 24, "{checked} cases");
+    assert!(
+        bursty_differs > 0,
+        "the bursts change the stationary variances"
+    );
+}
