@@ -677,8 +677,28 @@ impl Gramians {
             }
         }
         let cov = &platoon.cov;
-        let mut lu: HashMap<(usize, usize), nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>> =
-            HashMap::new();
+        // A pair's operator is its two loops' own transitions and links, and the covariances
+        // between their links. Those are the loops' class's (`same_as`: the loop, the rates
+        // and the own links' covariance) where the covariance between two vehicles' links is a
+        // function of their rates alone (independent links: zero; a common shock:
+        // `p_ℓ p_m (1/s − 1)`): then pairs of the same classes share one factorisation, and
+        // a homogeneous platoon needs three, not `k²/2`.
+        let by_class = matches!(
+            cov,
+            platoon_channel::Covariance::Diagonal(_)
+                | platoon_channel::Covariance::CommonShock { .. }
+        );
+        let mut class: Vec<usize> = (0..k).collect();
+        for i in 1..k {
+            if by_class && platoon.same_as(i, i - 1) {
+                class[i] = class[i - 1];
+            }
+        }
+        let key = |a: usize, b: usize| (class[a], class[b], a == b);
+        let mut lu: HashMap<
+            (usize, usize, bool),
+            nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+        > = HashMap::new();
         let mut forms = Vec::with_capacity(k);
         for i in 0..k {
             let mut p = Pairs::zeros(&dims[..=i]);
@@ -705,7 +725,7 @@ impl Gramians {
                             }
                         }
                     }
-                    let f = lu.entry((a, b)).or_insert_with(|| {
+                    let f = lu.entry(key(a, b)).or_insert_with(|| {
                         // vec(F' X G) = (G' ⊗ F') vec X.
                         let (ta, tb) = (&rows[a].t[0].1, &rows[b].t[0].1);
                         let mut op = -tb.transpose().kronecker(&ta.transpose());
