@@ -281,6 +281,18 @@ impl LookAheadPlatoon {
     /// platoon differ from the one before it: `N` eigenvalue problems.)
     fn same_as(&self, i: usize, j: usize) -> bool {
         let (a, b) = (self.links_of(i), self.links_of(j));
+        self.same_loop(i, j)
+            && self.p[a.clone()] == self.p[b.clone()]
+            && a.clone().all(|l| {
+                a.clone()
+                    .zip(b.clone())
+                    .all(|(m, lb)| self.cov.get(l, m) == self.cov.get(l - a.start + b.start, lb))
+            })
+    }
+
+    /// Whether followers `i` and `j` have the same own loop: `A`, and each link's `B` and `C`
+    /// in order (whom the links hear, and what of the sender they read, `D`, may differ).
+    fn same_loop(&self, i: usize, j: usize) -> bool {
         let (vi, vj) = (&self.vehicles[i], &self.vehicles[j]);
         vi.a == vj.a
             && vi.links.len() == vj.links.len()
@@ -289,12 +301,6 @@ impl LookAheadPlatoon {
                 .iter()
                 .zip(&vj.links)
                 .all(|(x, y)| x.b == y.b && x.c == y.c)
-            && self.p[a.clone()] == self.p[b.clone()]
-            && a.clone().all(|l| {
-                a.clone()
-                    .zip(b.clone())
-                    .all(|(m, lb)| self.cov.get(l, m) == self.cov.get(l - a.start + b.start, lb))
-            })
     }
 
     /// `α_i = A_i + Σ_{ℓ∈L(i)} p_ℓ B_ℓ C_ℓ` (0-based `i`).

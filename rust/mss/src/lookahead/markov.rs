@@ -173,13 +173,15 @@ pub fn radii(
     platoon: &LookAheadPlatoon,
     chains: &MarkovLinks,
 ) -> Result<Vec<Radii>, NoConvergence> {
-    let key = |i: usize| {
+    // The radii read the own loop (not whom its links hear) and its links' chains.
+    let chains_of = |i: usize| {
         let ids: Vec<usize> = platoon.links_of(i).collect();
-        (&platoon.vehicles[i], Joint::of(chains, &ids))
+        Joint::of(chains, &ids)
     };
     let mut out: Vec<Radii> = Vec::with_capacity(platoon.vehicles.len());
     for i in 0..platoon.vehicles.len() {
-        let r = match i > 0 && key(i) == key(i - 1) {
+        let same = i > 0 && platoon.same_loop(i, i - 1) && chains_of(i) == chains_of(i - 1);
+        let r = match same {
             true => out[i - 1],
             false => vehicle_radii(platoon, chains, i)?,
         };
