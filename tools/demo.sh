@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main demonstration, headless: builds `platoon` and the bridge's Python environment
-# (SUMO from PyPI), co-simulates the paper's examples in SUMO over Zenoh (reports and MCAP
-# recordings), checks five scenarios by Monte Carlo against the predicted mean and variance,
+# (SUMO from PyPI), co-simulates the paper's examples, and Plexe's CACC and PLOEG on SUMO's
+# own CC model, in SUMO over Zenoh (reports and MCAP recordings), checks seven scenarios by
+# Monte Carlo against the predicted mean and variance,
 # analyses every example of the paper, and writes out/demo/REPORT.md with links to the
 # HTML reports.
 set -euo pipefail
@@ -11,6 +12,8 @@ runs=${COSIM_RUNS:-30}
 # The two straight-road scenes without departures run long enough for the calibrated test to
 # confirm (about 240 runs detect a 50% variance error there; 30 runs are inconclusive).
 confirm_runs=${CONFIRM_RUNS:-300}
+# Plexe's CACC and PLOEG on SUMO's CC model: 200 runs each confirm (plexe_cosim's test).
+plexe_runs=${PLEXE_RUNS:-200}
 started=$(date +%s)
 # The bridge's environment (pip: SUMO, libsumo, Zenoh; mostly downloads) is set up while
 # cargo builds `platoon` (all compiling): neither waits for the other. The demo needs no
@@ -74,6 +77,19 @@ print(f"Bridge round trip per step on the straight scene (Zenoh both ways and bo
       f"in one SUMO): median {t['round_trip_us']['median']:.0f} µs, "
       f"p99 {t['round_trip_us']['p99']:.0f} µs; SUMO step median {t['sumo_step_us']['median']:.0f} µs.")
 PY
+{
+  echo
+  echo "## Plexe's controllers on SUMO's own CC model ($plexe_runs runs each; docs/plexe.md)"
+  echo
+  echo "SUMO's \\`MSCFModel_CC\\` drives the followers with Plexe's CACC and PLOEG (8 cars at 100 km/h, 0.1 s beacons); the controller process draws which beacons arrive (10 % and 20 % lost on the leader and predecessor links) and the bridge relays them as Plexe does. The exact look-ahead prediction is tested against SUMO's own implementation of the controllers."
+  echo
+  echo "| scenario | runs | analysis | conclusion (calibrated test, α = 0.05) | p-value | what the runs can detect (probability 0.9) | mean coverage | variance coverage | one-sided variance points | linear model | predicted from | what SUMO did differently | report |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+} >> "$out/REPORT.md"
+for stem in cacc ploeg; do
+  "$bin" cosim "sumo_scenarios/plexe/$stem.toml" --runs "$plexe_runs" --keep-trajectories 3 --out "$out/cosim/plexe-$stem"
+  summary_row "$out/cosim/plexe-$stem" "plexe-$stem" cosim >> "$out/REPORT.md"
+done
 {
   echo
   echo "## Predicted against simulated on the linear model (2,000 Monte-Carlo runs each)"
