@@ -186,3 +186,19 @@ impl Lcg {
         (self.step() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
+
+/// Every file of `names` in each of `dirs[1..]` byte-identical to the one in `dirs[0]`: the same
+/// results whatever the batch size or the worker count.
+pub fn assert_same_files(dirs: &[PathBuf], names: &[&str]) {
+    for dir in &dirs[1..] {
+        for name in names {
+            assert!(
+                std::fs::read(dirs[0].join(name)).unwrap()
+                    == std::fs::read(dir.join(name)).unwrap(),
+                "{name} of {} differs from {}",
+                dir.display(),
+                dirs[0].display()
+            );
+        }
+    }
+}

@@ -2,7 +2,7 @@
 //! `.venv` (made by `bash tools/setup-venv.sh`), a real headless SUMO and a real Zenoh session
 //! on loopback.
 
-use crate::common::{platoon, python, root, run_ok, run_scene, scratch};
+use crate::common::{assert_same_files, platoon, python, root, run_ok, run_scene, scratch};
 use std::path::Path;
 use std::process::Command;
 
@@ -288,22 +288,16 @@ fn results_do_not_depend_on_the_batch_or_the_worker_count() {
             dir
         })
         .collect();
-    for dir in &dirs[1..] {
-        for name in [
+    assert_same_files(
+        &dirs,
+        &[
             "stats.csv",
             "summary.json",
             "cosim.mcap",
             "report.html",
             "trajectories.csv",
-        ] {
-            assert!(
-                std::fs::read(dirs[0].join(name)).unwrap()
-                    == std::fs::read(dir.join(name)).unwrap(),
-                "{name} of {} differs from the unbatched run",
-                dir.display()
-            );
-        }
-    }
+        ],
+    );
     // Runs 0 and 1 (kept, with views) alone; the other five in batches of B.
     for (dir, largest) in dirs.iter().zip([1, 3, 5, 5]) {
         let t: serde_json::Value =

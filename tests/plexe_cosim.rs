@@ -4,7 +4,7 @@
 //! them as Plexe does (docs/plexe.md). A real SUMO from the pip package, a real Zenoh session on
 //! loopback.
 
-use crate::common::{platoon, python, root, scratch};
+use crate::common::{assert_same_files, platoon, python, root, scratch};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -206,22 +206,16 @@ fn batches_change_nothing_on_sumos_cc_model() {
             dir
         })
         .collect();
-    for dir in &dirs[1..] {
-        for name in [
+    assert_same_files(
+        &dirs,
+        &[
             "stats.csv",
             "summary.json",
             "cosim.mcap",
             "report.html",
             "trajectories.csv",
-        ] {
-            assert!(
-                std::fs::read(dirs[0].join(name)).unwrap()
-                    == std::fs::read(dir.join(name)).unwrap(),
-                "{name} of {} differs from the unbatched run",
-                dir.display()
-            );
-        }
-    }
+        ],
+    );
     for (dir, largest) in dirs.iter().zip([1, 3, 5]) {
         let t: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("timing.json")).unwrap()).unwrap();

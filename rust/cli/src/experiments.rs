@@ -483,20 +483,13 @@ pub fn ensemble_options(
     keep: usize,
     a: &CosimArgs,
 ) -> Result<EnsembleOptions> {
-    if s.sumo.is_none() {
-        return Err(InputError(format!(
-            "{}: no [sumo] table: nothing to co-simulate",
-            s.path.display()
-        ))
-        .into());
-    }
+    let sumo = scene_of(s.sumo.as_ref(), &s.path, "")?;
     let python = bridge_python(a)?;
     if s.external_channel() {
         external::check_external(s, runs, &python)?;
     }
     // Read once: it parses the route files (450 kB of them on the A10).
     let background = platoon_scenario::background_per_copy(s);
-    let sumo = s.sumo.as_ref().expect("checked above");
     let members = s.vehicles.len() + 1;
     plan(
         &s.name,
@@ -556,6 +549,22 @@ fn plan(
         external_pool: a.pool.clone(),
         cosim: cosim_options(a, python, members, views, batch)?,
         recording: std::path::PathBuf::new(),
+    })
+}
+
+/// A file's `[sumo]` scene, or bad input saying there is none (`hint`: where to read how to
+/// write one).
+fn scene_of<'a>(
+    sumo: Option<&'a platoon_scenario::SumoScene>,
+    path: &Path,
+    hint: &str,
+) -> Result<&'a platoon_scenario::SumoScene> {
+    sumo.ok_or_else(|| {
+        InputError(format!(
+            "{}: no [sumo] table: nothing to co-simulate{hint}",
+            path.display()
+        ))
+        .into()
     })
 }
 

@@ -2,7 +2,7 @@
 //! model: [`simulate_lookahead`], [`cosim_lookahead`] and the rebuild of its recording.
 
 use super::{
-    bridge_python, check_alpha, plan, remove_stale, run_watched, said, scene_as_input,
+    bridge_python, check_alpha, plan, remove_stale, run_watched, said, scene_as_input, scene_of,
     write_timing, CosimArgs, FIT_FILES, LEADER_FILES,
 };
 use crate::files::progress_bar;
@@ -68,15 +68,9 @@ pub fn cosim_lookahead(
     let keep = keep.min(runs);
     let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
         .map_err(|e| InputError(e.to_string()))?;
-    if s.sumo.is_none() {
-        return Err(InputError(format!(
-            "{}: no [sumo] table: nothing to co-simulate (docs/plexe.md: a scene for SUMO's CC model)",
-            s.path.display()
-        ))
-        .into());
-    }
+    let hint = " (docs/plexe.md: a scene for SUMO's CC model)";
+    let sumo = scene_of(s.sumo.as_ref(), &s.path, hint)?;
     let python = bridge_python(a)?;
-    let sumo = s.sumo.as_ref().expect("checked above");
     let until = sumo.begin + s.steps as f64 * s.step_length;
     let background = platoon_scenario::background_vehicles(sumo, until)
         .unwrap_or(platoon_scenario::ASSUMED_BACKGROUND);

@@ -695,10 +695,8 @@ impl Gramians {
             }
         }
         let key = |a: usize, b: usize| (class[a], class[b], a == b);
-        let mut lu: HashMap<
-            (usize, usize, bool),
-            nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
-        > = HashMap::new();
+        let mut lu: HashMap<(usize, usize, bool), nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>> =
+            HashMap::new();
         let mut forms = Vec::with_capacity(k);
         for i in 0..k {
             let mut p = Pairs::zeros(&dims[..=i]);
