@@ -733,3 +733,64 @@ fn a_memoryless_chain_analyses_as_bernoulli_links() {
         assert!(g.is_finite() && g >= 1.0 - 1e-12, "{v}");
     }
 }
+
+/// The stationary variances over bursty links on a prefix: `linear-two-predecessors-hold.toml`
+/// (held positions: the stationary variances are not zero) over a Gilbert–Elliott chain per
+/// link, with 3 and with 8 followers. The 8 followers' 15 links have 2^15 joint states, beyond
+/// the default 5 s budget, so `analyze` computes the leading followers that fit, says which are
+/// left out, and gives the same values as the 3-follower file for the followers both have (a
+/// follower's stationary variance depends on nothing behind it), to 1e-7 of their size: each is
+/// the stopping rule's 1e-9 from the limit. (The prefix once took the whole platoon's chains,
+/// and panicked.)
+#[test]
+fn bursty_stationary_variances_stop_at_the_budget() {
+    let text = std::fs::read_to_string(
+        root().join("sumo_scenarios/lookahead/linear-two-predecessors-hold.toml"),
+    )
+    .unwrap();
+    let a = text.find("[channels]").unwrap();
+    let b = text.find("[sumo]").unwrap();
+    let bursty = format!(
+        "{}[channels]\nmodel = \"gilbert-elliott\"\np_good_to_bad = 0.025\np_bad_to_good = 0.1\nloss_good = 0.02\nloss_bad = 0.9\nseed = 1\n",
+        &text[..a]
+    )
+    .replace("p = [0.8, 0.7]\n", "");
+    assert!(!bursty.contains("p = ["), "the rates come from the chains");
+    let dir = scratch("lookahead-bursty-stationary");
+    let file = |count: usize| {
+        let f = dir.join(format!("hold-bursty-{count}.toml"));
+        std::fs::write(&f, bursty.replace("count = 7", &format!("count = {count}"))).unwrap();
+        analyze_json(&f)
+    };
+    let (short, long) = (file(3), file(8));
+    let var = |r: &serde_json::Value| -> Vec<Option<f64>> {
+        r["vehicles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v["stationary_variance"].as_f64())
+            .collect()
+    };
+    let (vs, vl) = (var(&short), var(&long));
+    assert!(vs.iter().all(Option::is_some), "{vs:?}");
+    assert!(
+        vs[1].unwrap() > 1.0,
+        "held positions leave a variance: {vs:?}"
+    );
+    let k = vl.iter().take_while(|v| v.is_some()).count();
+    assert!((2..8).contains(&k), "{vl:?}");
+    assert!(vl[k..].iter().all(Option::is_none), "{vl:?}");
+    for i in 0..k.min(3) {
+        let (x, y) = (vl[i].unwrap(), vs[i].unwrap());
+        assert!(
+            (x - y).abs() <= 1e-7 * x.abs().max(y.abs()).max(1e-12),
+            "vehicle {}: {x} against {y}",
+            i + 1
+        );
+    }
+    let note = long["stationary_limit"].as_str().unwrap();
+    assert!(
+        note.contains(&format!("vehicles {}..8", k + 1)) && note.contains("time budget"),
+        "{note}"
+    );
+}

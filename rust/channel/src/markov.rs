@@ -217,6 +217,20 @@ impl MarkovLinks {
         self.arrival.len()
     }
 
+    /// The chains of the first `links` links, in the same order: those of a platoon's leading
+    /// followers (a prefix of the platoon has a prefix of its links).
+    pub fn prefix(&self, links: usize) -> Self {
+        let links = links.min(self.links());
+        Self {
+            chains: match self.shared {
+                true => self.chains.clone(),
+                false => self.chains[..links].to_vec(),
+            },
+            shared: self.shared,
+            arrival: self.arrival[..links].to_vec(),
+        }
+    }
+
     /// The chain that drives `link`.
     pub fn chain_of(&self, link: usize) -> &MarkovChain {
         &self.chains[if self.shared { 0 } else { link }]

@@ -416,8 +416,10 @@ pub fn predict_points(s: &LookAheadScenario, k: usize) -> platoon_mss::Moments {
                 x0.iter().map(|x| x.len()).sum(),
                 x0.iter().flat_map(|x| x.iter().copied()),
             );
+            // The prefix's links' chains.
+            let m = m.prefix(head.p.len());
             let rows =
-                platoon_mss::lookahead::markov::moments(&head, m, &s.leader_signals(), &stacked);
+                platoon_mss::lookahead::markov::moments(&head, &m, &s.leader_signals(), &stacked);
             platoon_mss::Moments::from_points(
                 head.vehicles.len(),
                 rows.into_iter().flatten().collect(),

@@ -109,11 +109,14 @@ impl LeaderStringReport {
             s.variance_string_stable = None;
             s.variance_reason = None;
             let why = "the mean-square gains over bursty links are not derived (the losses are correlated in time)";
-            // The lifted loops are the larger: where the budget bounds them, theirs is the limit.
-            s.limit = Some(match m.limit.or(s.limit) {
-                Some(l) => format!("{l}; {why}"),
-                None => why.into(),
-            });
+            // Each call's limit, said of its own figures.
+            let said = [
+                s.limit.take().map(|l| format!("with perfect links, {l}")),
+                m.limit
+                    .map(|l| format!("of the mean (the lifted loops), {l}")),
+                Some(why.to_string()),
+            ];
+            s.limit = Some(said.into_iter().flatten().collect::<Vec<_>>().join("; "));
         }
         let fig = |f: platoon_mss::string::Figure| {
             (

@@ -341,7 +341,10 @@ pub fn cost(platoon: &LookAheadPlatoon, chains: &MarkovLinks, k: usize) -> (f64,
 }
 
 mod moments;
-pub use moments::{moments, stationary_variance, Recursion, Stationary, STATIONARY_TOLERANCE};
+pub use moments::{
+    moments, stationary_steps, stationary_variance, stationary_window, Recursion, Stationary,
+    STATIONARY_TOLERANCE,
+};
 
 #[cfg(test)]
 mod tests;

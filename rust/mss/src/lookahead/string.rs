@@ -156,13 +156,16 @@ pub fn leader_string_parts(
     .expect("the same loops with every packet arriving");
     // The first follower whose mean or second moment diverges: everything behind it is driven
     // by it, so its gain is infinite too (the ideal loops' below, within the budget's prefix).
+    // The radii decide where the mean and mean-square figures are infinite: not needed for
+    // the perfect links' alone.
     let own;
     let radii = match radii {
         Some(r) => Some(r),
-        None => {
+        None if parts.mean || parts.second_moment => {
             own = super::conditions(platoon).ok();
             own.as_deref()
         }
+        None => None,
     };
     let first_bad = |bad: &dyn Fn(usize) -> bool| (0..n).find(|&i| bad(i)).unwrap_or(n);
     let mean_bad = first_bad(&|i| !radii.is_some_and(|r| r[i].mean < 1.0));
@@ -280,18 +283,18 @@ pub fn leader_string_parts(
         })
     };
     // Beyond the first infinite figure nothing is missing: everything behind it is infinite.
-    let (gains_needed, var_needed) = (
-        ideal_bad.max(mean_bad),
-        match parts.second_moment {
-            true => var_bad.min(mean_bad),
-            false => 0,
-        },
-    );
+    // Only the parts computed count (a part left out has nothing missing).
+    let needed = |asked: bool, bad: usize| if asked { bad } else { 0 };
+    let gains_needed = needed(parts.ideal, ideal_bad).max(needed(parts.mean, mean_bad));
+    let var_needed = needed(parts.second_moment, var_bad.min(mean_bad));
     let limit = (upto < gains_needed || var_upto < var_needed).then(|| {
+        let square = match parts.second_moment {
+            true => format!(", the mean-square ones for the first {}", var_upto.min(var_needed)),
+            false => String::new(),
+        };
         format!(
-            "the gains are computed for the first {} of {n} followers, the mean-square ones for the first {}: the rest exceed the work budget ({budget:e} operations; the cost grows as N² for the gains and N³ for the Gramians)",
+            "the gains are computed for the first {} of {n} followers{square}: the rest exceed the work budget ({budget:e} operations; the cost grows as N² for the gains and N³ for the Gramians)",
             upto.min(gains_needed),
-            var_upto.min(var_needed)
         )
     });
     LeaderString {

@@ -207,25 +207,49 @@ pub struct Stationary {
 }
 
 /// Where [`stationary_variance`] stops: each follower's last increment, carried over the
-/// geometric tail `r / (1 − r)`, within `STATIONARY_TOLERANCE` of its size.
+/// geometric tail `r / (1 − r)`, within `STATIONARY_TOLERANCE` of its size, for a window of
+/// [`stationary_window`] steps in a row.
 ///
 /// Derivation. Behind a cruising leader the recursion is a fixed affine map of `(μ − μ*, W)`
 /// whose linear part has spectral radius `r = max(ρ(Λ1), ρ(Λ2))` over the prefix (the mean's
 /// error enters the second moments through the gated means `g_ℓ`, so the mean's rate counts
 /// too). Once that rate dominates, the increments decay as `r^k`, and what is left to add is
-/// at most the last increment times `r + r² + … = r / (1 − r)`. The cascade's triangular
-/// coupling makes the decay `k^{N−1} r^k` at first, so the bound must hold over a window of
-/// `⌈1 / (1 − r)⌉` steps (the decay's time constant) before the iteration stops. `1e-9` of
-/// the variance (or of the sum of its terms' sizes, `variance_scale`, where that is larger)
-/// is far above the round-off of one step (`~ 2⁶ ε` of the scale) and below every figure the
-/// report prints (six significant digits).
+/// at most the last increment times `r + r² + … = r / (1 − r)`. The cascade of `N` followers
+/// makes the decay `k^{N−1} r^k` at first, whose ratio `r (1 + 1/k)^{N−1}` is below 1 only
+/// beyond `k ≈ N / (1 − r)`; so the bound must hold for `N / (1 − r)` steps in a row, and at
+/// least the state's dimension (a nilpotent part, `r = 0`, is done after that many steps).
+/// The rate is taken as at least 1/2, which only lengthens the window. `1e-9` of the variance
+/// (or of the sum of its terms' sizes, `variance_scale`, where that is larger) is far above
+/// the round-off of one step (`~ 2⁶ ε` of the scale) and below every figure the report
+/// prints (six significant digits).
 pub const STATIONARY_TOLERANCE: f64 = 1e-9;
+
+/// The rate the stopping rule uses: the recursion's, at least 1/2.
+fn rate_used(rate: f64) -> f64 {
+    rate.max(0.5)
+}
+
+/// The window of [`STATIONARY_TOLERANCE`]'s rule for `followers` followers of `states` states
+/// in all, at rate `rate`.
+pub fn stationary_window(rate: f64, followers: usize, states: usize) -> usize {
+    let r = rate_used(rate);
+    ((followers.max(1) as f64 / (1.0 - r)).ceil() as usize).max(states)
+}
+
+/// The steps [`stationary_variance`] is expected to take: the increments' decay from 1 to the
+/// tolerance, after the cascade's rise, then the window.
+pub fn stationary_steps(rate: f64, followers: usize, states: usize) -> f64 {
+    let r = rate_used(rate);
+    let tol = STATIONARY_TOLERANCE * (1.0 - r) / r;
+    (tol.ln() / r.ln()).max(0.0) + 2.0 * stationary_window(rate, followers, states) as f64
+}
 
 /// The stationary variance of every follower's `ζ` over bursty links, behind a leader at
 /// constant speed (`s_0(k) = s0 + k s1`), as the limit of [`moments`]' recursion from `x0`
 /// (any state: the limit does not depend on it; the mean steady state is the quickest), at
 /// rate `rate` (`max(ρ(Λ1), ρ(Λ2))` over the followers, below 1), stopped by
-/// [`STATIONARY_TOLERANCE`]'s rule, within `max_steps` steps. Only meaningful where every
+/// [`STATIONARY_TOLERANCE`]'s rule, within `max_steps` steps. `chains` are the platoon's
+/// links' ([`MarkovLinks::prefix`] of a longer platoon's). Only meaningful where every
 /// follower's mean and second moment converge and no link's gated mean drifts (its zeros at
 /// z = 1); an `Err` says it did not settle within the steps.
 pub fn stationary_variance(
@@ -241,13 +265,15 @@ pub fn stationary_variance(
             "the rate {rate} is not below 1: the second moment does not converge"
         ));
     }
-    let tail = rate / (1.0 - rate);
-    let window = (1.0 / (1.0 - rate)).ceil() as usize;
-    let mut r = Recursion::new(platoon, chains, x0);
+    let r = rate_used(rate);
+    let tail = r / (1.0 - r);
+    let states = x0.len();
+    let window = stationary_window(rate, platoon.vehicles.len(), states);
+    let mut rec = Recursion::new(platoon, chains, x0);
     let mut last: Option<Vec<f64>> = None;
     let mut settled = 0;
     for k in 0..max_steps {
-        let points = r.step(&(s0 + s1 * k as f64));
+        let points = rec.step(&(s0 + s1 * k as f64));
         let var: Vec<f64> = points.iter().map(|p| p.variance).collect();
         if let Some(prev) = &last {
             let within = points.iter().zip(prev).all(|(p, &v0)| {
