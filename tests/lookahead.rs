@@ -749,7 +749,6 @@ fn bursty_stationary_variances_stop_at_the_budget() {
     )
     .unwrap();
     let a = text.find("[channels]").unwrap();
-    let b = text.find("[sumo]").unwrap();
     let bursty = format!(
         "{}[channels]\nmodel = \"gilbert-elliott\"\np_good_to_bad = 0.025\np_bad_to_good = 0.1\nloss_good = 0.02\nloss_bad = 0.9\nseed = 1\n",
         &text[..a]
