@@ -38,7 +38,8 @@ extra = ""
 if link == "cosim":
     # Up to which step every run was the linear model given its leader, and the prediction.
     lu = s["linear_until"]
-    held = "throughout" if lu["first_step"] > s["steps"] else f"until step {lu['first_step']}"
+    # `steps` counts the points 0..steps-1: a first step at it is none.
+    held = "throughout" if lu["first_step"] >= s["steps"] else f"until step {lu['first_step']}"
     given = "each run's own leader" if s["leader_conditional"] else "the profile"
     extra = f"| {held} | {given} "
 print(f"| {stem} | {s['runs']} | {s['verdict']} | {s['conclusion']} | {s['p_value']:.3f} | {seen} | {s['mean_coverage']:.4f} | {s['variance_coverage']:.4f} "
@@ -81,7 +82,7 @@ PY
   echo
   echo "## Plexe's controllers on SUMO's own CC model ($plexe_runs runs each; docs/plexe.md)"
   echo
-  echo "SUMO's \\`MSCFModel_CC\\` drives the followers with Plexe's CACC and PLOEG (8 cars at 100 km/h, 0.1 s beacons); the controller process draws which beacons arrive (10 % and 20 % lost on the leader and predecessor links) and the bridge relays them as Plexe does. The exact look-ahead prediction is tested against SUMO's own implementation of the controllers."
+  echo "SUMO's \`MSCFModel_CC\` drives the followers with Plexe's CACC and PLOEG (8 cars at 100 km/h, 0.1 s beacons); the controller process draws which beacons arrive (10 % and 20 % lost on the leader and predecessor links) and the bridge relays them as Plexe does. The exact look-ahead prediction is tested against SUMO's own implementation of the controllers."
   echo
   echo "| scenario | runs | analysis | conclusion (calibrated test, α = 0.05) | p-value | what the runs can detect (probability 0.9) | mean coverage | variance coverage | one-sided variance points | linear model | predicted from | what SUMO did differently | report |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"

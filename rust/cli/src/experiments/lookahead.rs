@@ -53,7 +53,8 @@ pub fn simulate_lookahead(
 }
 
 /// A co-simulated ensemble of a look-ahead platoon on SUMO's own CC model (`sumo.actuator =
-/// "plexe"`, [`platoon_cosim::plexe`]): `runs` runs, one SUMO each, recorded to
+/// "plexe"`, [`platoon_cosim::plexe`]): `runs` runs in batches per SUMO (`--batch`, the default
+/// batch, or alone with `--keep-trajectories`' views), on local or external workers, recorded to
 /// `out/cosim.mcap`, compared with the presets' prediction as `simulate` compares its runs,
 /// with what SUMO did that the linear model does not (its caps) in the summary.
 pub fn cosim_lookahead(
