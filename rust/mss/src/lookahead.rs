@@ -303,6 +303,14 @@ impl LookAheadPlatoon {
                 .all(|(x, y)| x.b == y.b && x.c == y.c)
     }
 
+    /// Every follower's state at zero: a platoon at rest.
+    pub fn zero_states(&self) -> Vec<DVector<f64>> {
+        self.vehicles
+            .iter()
+            .map(|v| DVector::zeros(v.n_x()))
+            .collect()
+    }
+
     /// `α_i = A_i + Σ_{ℓ∈L(i)} p_ℓ B_ℓ C_ℓ` (0-based `i`).
     pub fn alpha(&self, i: usize) -> DMatrix<f64> {
         let v = &self.vehicles[i];

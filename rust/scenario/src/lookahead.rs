@@ -599,11 +599,7 @@ impl LookAheadScenario {
         platoon: &LookAheadPlatoon,
     ) -> Result<Vec<DVector<f64>>, platoon_mss::lookahead::steady::NoSteadyState> {
         match self.start {
-            Start::Rest => Ok(platoon
-                .vehicles
-                .iter()
-                .map(|v| DVector::zeros(v.n_x()))
-                .collect()),
+            Start::Rest => Ok(platoon.zero_states()),
             // A prefix's steady state is the whole platoon's first followers' (nothing behind
             // a follower reaches it).
             Start::Cruise => {

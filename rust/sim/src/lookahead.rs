@@ -345,11 +345,7 @@ mod tests {
                 s
             })
             .collect();
-        let x0: Vec<DVector<f64>> = la
-            .vehicles
-            .iter()
-            .map(|v| DVector::zeros(v.n_x()))
-            .collect();
+        let x0: Vec<DVector<f64>> = la.zero_states();
         let runs = 20_000;
         let got = simulate(
             &la,
@@ -431,11 +427,7 @@ mod tests {
                     s
                 })
                 .collect();
-            let x0: Vec<DVector<f64>> = la
-                .vehicles
-                .iter()
-                .map(|v| DVector::zeros(v.n_x()))
-                .collect();
+            let x0: Vec<DVector<f64>> = la.zero_states();
             let runs = 20_000;
             let model = ChannelModel::Markov {
                 links: chains.clone(),

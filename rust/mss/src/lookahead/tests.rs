@@ -277,11 +277,7 @@ fn dense_moments_match_monte_carlo() {
         let mut rng = Lcg(11);
         let shock = 0.9;
         for _ in 0..runs {
-            let mut x: Vec<DVector<f64>> = la
-                .vehicles
-                .iter()
-                .map(|v| DVector::zeros(v.n_x()))
-                .collect();
+            let mut x: Vec<DVector<f64>> = la.zero_states();
             for (k, s_lead) in s0.iter().enumerate() {
                 let shared = rng.uniform() < shock;
                 let theta: Vec<f64> = (0..links)

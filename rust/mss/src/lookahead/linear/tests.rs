@@ -66,11 +66,7 @@ fn run(topology: fn(usize) -> Vec<usize>, comps: [Compensation; 3], gains: Linea
         .iter()
         .map(|l| vec![Estimate::default(); l.len()])
         .collect();
-    let mut x: Vec<DVector<f64>> = la
-        .vehicles
-        .iter()
-        .map(|v| DVector::zeros(v.n_x()))
-        .collect();
+    let mut x: Vec<DVector<f64>> = la.zero_states();
     let mut lost = 0;
     for k in 0..300 {
         let u0 = match k {
@@ -292,11 +288,7 @@ fn dense_reference() {
                         DVector::from_vec(vec![unit * t * t * 0.01, unit * 0.02 * t, unit * 0.02])
                     })
                     .collect();
-                let x0: Vec<DVector<f64>> = la
-                    .vehicles
-                    .iter()
-                    .map(|v| DVector::zeros(v.n_x()))
-                    .collect();
+                let x0: Vec<DVector<f64>> = la.zero_states();
                 let want = dense.moments_from(
                     &s0,
                     DVector::zeros(la.vehicles.iter().map(|v| v.n_x()).sum()),

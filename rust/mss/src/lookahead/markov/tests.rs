@@ -126,18 +126,10 @@ fn equal_arrival_in_every_state_is_the_bernoulli_channel() {
                 ])
             })
             .collect();
-        let x0: Vec<DVector<f64>> = la
-            .vehicles
-            .iter()
-            .map(|v| DVector::zeros(v.n_x()))
-            .collect();
+        let x0: Vec<DVector<f64>> = la.zero_states();
         let b = bernoulli::predict(&la, &s0, &x0);
         let lifted = lifted(&la, &chains);
-        let lx0: Vec<DVector<f64>> = lifted
-            .vehicles
-            .iter()
-            .map(|v| DVector::zeros(v.n_x()))
-            .collect();
+        let lx0: Vec<DVector<f64>> = lifted.zero_states();
         let lm = bernoulli::predict(&lifted, &s0, &lx0);
         let tx: usize = la.vehicles.iter().map(|v| v.n_x()).sum();
         let m = moments(&la, &chains, &s0, &DVector::zeros(tx));
@@ -260,11 +252,7 @@ fn the_means_are_the_product_chains() {
             q = next;
         }
         let lifted = lifted(&la, &chains);
-        let lx0: Vec<DVector<f64>> = lifted
-            .vehicles
-            .iter()
-            .map(|v| DVector::zeros(v.n_x()))
-            .collect();
+        let lx0: Vec<DVector<f64>> = lifted.zero_states();
         let lm = bernoulli::predict(&lifted, &s0, &lx0);
         let m = moments(&la, &chains, &s0, &DVector::zeros(tx));
         let scale = dense.iter().map(|v| v.amax()).fold(0.0, f64::max);

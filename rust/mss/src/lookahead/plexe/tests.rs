@@ -70,11 +70,7 @@ fn presets_step_as_sumo_does() {
     let mut cars = vec![Car::default(); n];
     // held[i] = (predecessor's, leader's)
     let mut held = vec![(Held::default(), Held::default()); n];
-    let mut x: Vec<DVector<f64>> = la
-        .vehicles
-        .iter()
-        .map(|v| DVector::zeros(v.n_x()))
-        .collect();
+    let mut x: Vec<DVector<f64>> = la.zero_states();
     let mut lost = 0;
     for k in 0..400 {
         let u0 = match k {
@@ -315,11 +311,7 @@ fn consensus_steps_as_sumo_does() {
     let mut cars = vec![Car::default(); n];
     // beacons[i] = (predecessor's, leader's); the first follower's predecessor is the leader.
     let mut beacons = vec![(Beacon::default(), Beacon::default()); n];
-    let mut x: Vec<DVector<f64>> = la
-        .vehicles
-        .iter()
-        .map(|v| DVector::zeros(v.n_x()))
-        .collect();
+    let mut x: Vec<DVector<f64>> = la.zero_states();
     let mut lost = 0;
     for k in 0..400 {
         let u0 = match k {
