@@ -417,12 +417,15 @@ fn validate_lookahead(
     };
     // A platoon formed in motion starts at the steady state behind its leader's initial
     // speed, which every loop must have.
-    if let (Start::Cruise, Err(e)) = (out.start, out.cruise_steady_state()) {
-        return Err(src.error(
-            start_span,
-            "platoon.start",
-            format!("start = \"cruise\": {e}"),
-        ));
+    // (Only then: a platoon at rest has no use for it, and at N = 10,000 it is most of the load.)
+    if out.start == Start::Cruise {
+        if let Err(e) = out.cruise_steady_state() {
+            return Err(src.error(
+                start_span,
+                "platoon.start",
+                format!("start = \"cruise\": {e}"),
+            ));
+        }
     }
     Ok(out)
 }

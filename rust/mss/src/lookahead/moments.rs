@@ -275,6 +275,38 @@ fn variance_scale(r: &Row, p: &Pairs) -> f64 {
 }
 
 /// `m` zero with the shape `rows × cols`, reusing its storage when the shape is right.
+/// `m` of the shape `rows × cols`, its entries left as they are when it already has it (the
+/// caller overwrites every one).
+fn shaped(m: &mut DMatrix<f64>, rows: usize, cols: usize) {
+    if m.shape() != (rows, cols) {
+        *m = DMatrix::zeros(rows, cols);
+    }
+}
+
+/// `S_c P(c, d)` into `sp`, `S_c` picking rows `idx`: rows of `P(c, d)` for `c ≥ d`, else
+/// columns of the stored `P(d, c)` (contiguous), column-major.
+fn gather_rows(sp: &mut DMatrix<f64>, p: &Pairs, c: usize, d: usize, idx: &[usize]) {
+    let nk = idx.len();
+    let out = sp.as_mut_slice();
+    if c >= d {
+        let b = &p.blocks[c][d];
+        let (rows, bs) = (b.nrows(), b.as_slice());
+        for (col, oc) in out.chunks_exact_mut(nk.max(1)).enumerate().take(b.ncols()) {
+            for (o, &row) in oc.iter_mut().zip(idx) {
+                *o = bs[row + col * rows];
+            }
+        }
+    } else {
+        let b = &p.blocks[d][c];
+        let (rows, bs) = (b.nrows(), b.as_slice());
+        for (k, &row) in idx.iter().enumerate() {
+            for (col, x) in bs[row * rows..(row + 1) * rows].iter().enumerate() {
+                out[k + col * nk] = *x;
+            }
+        }
+    }
+}
+
 fn zeroed(m: &mut DMatrix<f64>, rows: usize, cols: usize) {
     match m.shape() == (rows, cols) {
         true => m.fill(0.0),
@@ -310,35 +342,124 @@ pub(crate) struct Step {
     tt: Vec<Vec<DMatrix<f64>>>,
     ft: Vec<Vec<DMatrix<f64>>>,
     sel: Vec<Option<Vec<usize>>>,
-    /// `α_i`'s nonzeros `(row, column, value)` where at most half its entries are nonzero
-    /// (the presets' memories and plant rows): products by it then cost its nonzeros.
-    sparse: Vec<Option<Vec<(usize, usize, f64)>>>,
+    /// `α_i`'s nonzeros where at most half its entries are nonzero (the presets' memories and
+    /// plant rows): products by it then cost its nonzeros.
+    sparse: Vec<Option<Sparse>>,
+}
+
+/// A matrix's nonzeros by row (compressed rows), columns ascending within a row, and by column
+/// as the span of rows each nonzero column covers. Each entry of a product by it is summed in
+/// the order of the column-major loop it replaces (`0 + v₁x₁ + v₂x₂ + …`, columns ascending;
+/// within a span the zeros add `±0`, which leaves a sum that started at `+0` unchanged), so the
+/// sums are bit for bit those of the dense product over the zeros left out.
+pub(crate) struct Sparse {
+    /// Row `r`'s entries are `starts[r]..starts[r + 1]`.
+    starts: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+    /// `(c, lo, hi)`: column `c`'s nonzeros are within rows `lo..hi`.
+    spans: Vec<(usize, usize, usize)>,
+    /// The matrix, column-major.
+    dense: Vec<f64>,
+}
+
+/// Whether the pair step takes the sparse products for follower `i` (for the tests that must
+/// reach them).
+#[cfg(test)]
+pub(crate) fn sparse_alpha(platoon: &LookAheadPlatoon, i: usize) -> bool {
+    nonzeros(&platoon.alpha(i)).is_some()
 }
 
 /// The nonzeros of `m`, where they are at most half of it.
-fn nonzeros(m: &DMatrix<f64>) -> Option<Vec<(usize, usize, f64)>> {
-    let nz: Vec<(usize, usize, f64)> = (0..m.ncols())
-        .flat_map(|c| (0..m.nrows()).map(move |r| (r, c)))
-        .filter(|&(r, c)| m[(r, c)] != 0.0)
-        .map(|(r, c)| (r, c, m[(r, c)]))
-        .collect();
-    (2 * nz.len() <= m.len()).then_some(nz)
+fn nonzeros(m: &DMatrix<f64>) -> Option<Sparse> {
+    let mut sp = Sparse {
+        starts: vec![0],
+        cols: Vec::new(),
+        vals: Vec::new(),
+        spans: Vec::new(),
+        dense: m.as_slice().to_vec(),
+    };
+    for r in 0..m.nrows() {
+        for c in 0..m.ncols() {
+            if m[(r, c)] != 0.0 {
+                sp.cols.push(c);
+                sp.vals.push(m[(r, c)]);
+            }
+        }
+        sp.starts.push(sp.cols.len());
+    }
+    for c in 0..m.ncols() {
+        let nz: Vec<usize> = (0..m.nrows()).filter(|&r| m[(r, c)] != 0.0).collect();
+        if let (Some(&lo), Some(&hi)) = (nz.first(), nz.last()) {
+            sp.spans.push((c, lo, hi + 1));
+        }
+    }
+    (2 * sp.vals.len() <= m.len()).then_some(sp)
 }
 
-/// `out += α X` with `α` given by its nonzeros.
-fn add_sparse_left(out: &mut DMatrix<f64>, nz: &[(usize, usize, f64)], x: &DMatrix<f64>) {
-    for col in 0..x.ncols() {
-        for &(r, c, v) in nz {
-            out[(r, col)] += v * x[(c, col)];
+/// `out = α X`, `α` sparse: column by column over the column-major storage (nalgebra's
+/// two-index access cost most of the pair step), each column of `out` the sum of `α`'s
+/// nonzero column spans, contiguous, times one entry of `X`.
+fn set_sparse_left(out: &mut DMatrix<f64>, a: &Sparse, x: &DMatrix<f64>) {
+    let (rows, xrows) = (a.starts.len() - 1, x.nrows());
+    shaped(out, rows, x.ncols());
+    out.fill(0.0);
+    if rows == 0 || xrows == 0 {
+        return;
+    }
+    for (oc, xc) in out
+        .as_mut_slice()
+        .chunks_exact_mut(rows)
+        .zip(x.as_slice().chunks_exact(xrows))
+    {
+        for &(c, lo, hi) in &a.spans {
+            let xv = xc[c];
+            let col = &a.dense[c * rows + lo..c * rows + hi];
+            for (o, v) in oc[lo..hi].iter_mut().zip(col) {
+                *o += v * xv;
+            }
         }
     }
 }
 
-/// `out += X αᵀ` with `α` given by its nonzeros.
-fn add_sparse_right(out: &mut DMatrix<f64>, x: &DMatrix<f64>, nz: &[(usize, usize, f64)]) {
-    for &(r, c, v) in nz {
-        for row in 0..x.nrows() {
-            out[(row, r)] += v * x[(row, c)];
+/// `out += A B` for a thin `A` (`n × k`, `k` a sender's few signals), as `k` contiguous
+/// column updates per column of `out`: `out[:, j] += A[:, l] B[l, j]`, `l` ascending. That is
+/// the order and rounding of nalgebra's own `gemm(1, A, B, 1)` at this size (column by column,
+/// `y ← (1·b_lj) a_l + 1·y`), without its generic dispatch, which cost a quarter of the step.
+fn add_thin(out: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
+    let (n, k) = a.shape();
+    debug_assert_eq!((out.nrows(), out.ncols()), (n, b.ncols()));
+    debug_assert_eq!(b.nrows(), k);
+    if n == 0 || k == 0 {
+        return;
+    }
+    let (asl, bsl) = (a.as_slice(), b.as_slice());
+    for (oc, bc) in out
+        .as_mut_slice()
+        .chunks_exact_mut(n)
+        .zip(bsl.chunks_exact(k))
+    {
+        for (l, &bl) in bc.iter().enumerate() {
+            for (o, x) in oc.iter_mut().zip(&asl[l * n..(l + 1) * n]) {
+                *o += x * bl;
+            }
+        }
+    }
+}
+
+/// `out = X αᵀ`, `α` sparse: column `r` of `out` is `Σ_c α_rc` times column `c` of `X`, both
+/// contiguous, columns `c` ascending.
+fn set_sparse_right(out: &mut DMatrix<f64>, x: &DMatrix<f64>, a: &Sparse) {
+    let rows = x.nrows();
+    shaped(out, rows, a.starts.len() - 1);
+    let (os, xs) = (out.as_mut_slice(), x.as_slice());
+    for (r, oc) in os.chunks_exact_mut(rows.max(1)).enumerate() {
+        oc.fill(0.0);
+        for k in a.starts[r]..a.starts[r + 1] {
+            let (v, c) = (a.vals[k], a.cols[k]);
+            for (o, x) in oc.iter_mut().zip(&xs[c * rows..(c + 1) * rows]) {
+                *o += v * x;
+            }
         }
     }
 }
@@ -392,26 +513,21 @@ fn step_pairs(
             w.r.resize(i + 1, DMatrix::zeros(0, 0));
             for d in 0..=i {
                 let mut r = std::mem::take(&mut w.r[d]);
-                zeroed(&mut r, dims[i], dims[d]);
                 // c = i: α_i P(i, d).
                 match &st.sparse[i] {
-                    Some(nz) => add_sparse_left(&mut r, nz, &p.blocks[i][d]),
-                    None => r.gemm(1.0, &rows[i].t[0].1, &p.blocks[i][d], 1.0),
+                    Some(a) => set_sparse_left(&mut r, a, &p.blocks[i][d]),
+                    None => {
+                        zeroed(&mut r, dims[i], dims[d]);
+                        r.gemm(1.0, &rows[i].t[0].1, &p.blocks[i][d], 1.0)
+                    }
                 }
                 for ((c, t), f) in rows[i].t[1..].iter().zip(&rows[i].f) {
                     match &st.sel[*c] {
                         Some(idx) => {
                             // S_c P(c, d): rows idx of P(c, d) (stored as P(d, c)ᵀ for c < d).
-                            zeroed(&mut w.sp, idx.len(), dims[d]);
-                            for (k, &row) in idx.iter().enumerate() {
-                                for col in 0..dims[d] {
-                                    w.sp[(k, col)] = match *c >= d {
-                                        true => p.blocks[*c][d][(row, col)],
-                                        false => p.blocks[d][*c][(col, row)],
-                                    };
-                                }
-                            }
-                            r.gemm(1.0, f, &w.sp, 1.0);
+                            shaped(&mut w.sp, idx.len(), dims[d]);
+                            gather_rows(&mut w.sp, p, *c, d, idx);
+                            add_thin(&mut r, f, &w.sp);
                         }
                         None => match *c >= d {
                             true => r.gemm(1.0, t, &p.blocks[*c][d], 1.0),
@@ -422,23 +538,25 @@ fn step_pairs(
                 w.r[d] = r;
             }
             for (j, q) in out.iter_mut().enumerate() {
-                zeroed(q, dims[i], dims[j]);
                 match &st.sparse[j] {
-                    Some(nz) => add_sparse_right(q, &w.r[j], nz),
-                    None => q.gemm(1.0, &w.r[j], &st.tt[j][0], 1.0),
+                    Some(a) => set_sparse_right(q, &w.r[j], a),
+                    None => {
+                        zeroed(q, dims[i], dims[j]);
+                        q.gemm(1.0, &w.r[j], &st.tt[j][0], 1.0)
+                    }
                 }
                 for (k, (d, _)) in rows[j].t.iter().enumerate().skip(1) {
                     match &st.sel[*d] {
                         Some(idx) => {
                             // R_i(d) S_dᵀ: columns idx of R_i(d).
                             let r = &w.r[*d];
-                            zeroed(&mut w.rs, dims[i], idx.len());
+                            shaped(&mut w.rs, dims[i], idx.len());
+                            let n = dims[i];
                             for (kk, &col) in idx.iter().enumerate() {
-                                for row in 0..dims[i] {
-                                    w.rs[(row, kk)] = r[(row, col)];
-                                }
+                                w.rs.as_mut_slice()[kk * n..(kk + 1) * n]
+                                    .copy_from_slice(&r.as_slice()[col * n..(col + 1) * n]);
                             }
-                            q.gemm(1.0, &w.rs, &st.ft[j][k - 1], 1.0);
+                            add_thin(q, &w.rs, &st.ft[j][k - 1]);
                         }
                         None => q.gemm(1.0, &w.r[*d], &st.tt[j][k], 1.0),
                     }

@@ -167,11 +167,14 @@ struct Cascade {
 }
 
 impl Cascade {
+    /// The values are allocated here, before the cascade: a value allocated in a step would
+    /// land among that step's freed temporaries and pin them (glibc's per-size caches do not
+    /// coalesce), which made the resident memory 2.5x the live heap at N = 10,000.
     fn new(rows: &[Row]) -> Self {
         Self {
             w: lookback(rows) + 1,
             omega: 1.0 / (rows.len() as f64 + 1.0),
-            value: Vec::with_capacity(rows.len()),
+            value: rows.iter().map(|r| DVector::zeros(r.u.nrows())).collect(),
             window: DMatrix::zeros(0, 0),
             members: Vec::new(),
         }
@@ -242,7 +245,7 @@ impl Cascade {
         for k in 0..n {
             e[(k, k)] += n as f64 * local[k] * local[k] / self.omega;
         }
-        self.value.push(x);
+        self.value[i].copy_from(&x);
         self.window = e;
         self.members = members;
     }
@@ -332,8 +335,29 @@ pub fn steady_state(
     let rows = rows(platoon);
     let dims: Vec<usize> = rows.iter().map(|r| r.u.nrows()).collect();
     let (mut d, mut c) = (Cascade::new(&rows), Cascade::new(&rows));
-    let mut vehicles = Vec::with_capacity(rows.len());
-    let mut h = Vec::with_capacity(rows.len());
+    // What the loop keeps is allocated before it, for the reason `Cascade::new` gives.
+    let zero = Bounded {
+        value: 0.0,
+        bound: 0.0,
+    };
+    let mut vehicles: Vec<Steady> = rows
+        .iter()
+        .map(|r| Steady {
+            zeta_drift: zero,
+            zeta_constant: zero,
+            link_drift: vec![zero; r.links.len()],
+            link_constant: vec![zero; r.links.len()],
+        })
+        .collect();
+    let mut h: Vec<Vec<DVector<f64>>> = rows
+        .iter()
+        .map(|r| {
+            r.links
+                .iter()
+                .map(|l| DVector::zeros(l.r0.nrows()))
+                .collect()
+        })
+        .collect();
     for (i, r) in rows.iter().enumerate() {
         let solve = Solve::new(&r.t[0].1, i + 1)?;
         d.step(i, r, &solve, sigma1, None, &dims);
@@ -341,28 +365,18 @@ pub fn steady_state(
         c.step(i, r, &solve, sigma0, Some((&d.value[i], &d_bound)), &dims);
         let (zd, zdb) = d.output(&r.zeta, &r.zeta0, sigma1, &dims);
         let (zc, zcb) = c.output(&r.zeta, &r.zeta0, sigma0, &dims);
-        let mut link_drift = Vec::new();
-        let mut link_constant = Vec::new();
-        let mut hv = Vec::new();
-        for l in &r.links {
+        let v = &mut vehicles[i];
+        v.zeta_drift = worst(&zd, &zdb);
+        v.zeta_constant = worst(&zc, &zcb);
+        for (k, l) in r.links.iter().enumerate() {
             let (hd, hdb) = d.output(&l.r, &l.r0, sigma1, &dims);
-            let (mut hc, hcb) = c.output(&l.r, &l.r0, sigma0, &dims);
-            link_drift.push(worst(&hd, &hdb));
-            link_constant.push(worst(&hc, &hcb));
-            for (x, b) in hc.iter_mut().zip(hcb.iter()) {
-                if x.abs() <= *b {
-                    *x = 0.0;
-                }
+            let (hc, hcb) = c.output(&l.r, &l.r0, sigma0, &dims);
+            v.link_drift[k] = worst(&hd, &hdb);
+            v.link_constant[k] = worst(&hc, &hcb);
+            for ((x, c), b) in h[i][k].iter_mut().zip(hc.iter()).zip(hcb.iter()) {
+                *x = if c.abs() <= *b { 0.0 } else { *c };
             }
-            hv.push(hc);
         }
-        vehicles.push(Steady {
-            zeta_drift: worst(&zd, &zdb),
-            zeta_constant: worst(&zc, &zcb),
-            link_drift,
-            link_constant,
-        });
-        h.push(hv);
     }
     Ok(SteadyState {
         vehicles,

@@ -61,6 +61,71 @@ fn structured_moments_equal_the_dense_recursion() {
     }
 }
 
+/// Plexe's presets, whose `α_i` are at most half nonzero and whose senders' signals are
+/// selectors: the pair step then takes its sparse and thin products (`moments::Sparse`,
+/// `add_thin`), which the random platoons above never reach. Against the dense recursion from
+/// a random state, every preset in one platoon, over correlated links (a common shock), at
+/// 1e-3, 1 and 1e3 m; the tolerance is the one above, for the same reason.
+#[test]
+fn preset_moments_equal_the_dense_recursion() {
+    use plexe::*;
+    let (dt, tau, steps) = (0.1, 0.5, 25);
+    let mut g = Lcg(35);
+    let vehicles = vec![
+        cacc(&Cacc::default(), dt, tau, 1),
+        cacc(&Cacc::default(), dt, tau, 2),
+        ploeg(&Ploeg::default(), dt, tau, 3),
+        flatbed(&Flatbed::default(), dt, tau, 4),
+        consensus(&Consensus::default(), dt, tau, 5),
+        cacc(&Cacc::default(), dt, tau, 6),
+    ];
+    let links: usize = vehicles.iter().map(|v| v.links.len()).sum();
+    let p: Vec<f64> = (0..links).map(|l| 0.6 + 0.05 * (l % 5) as f64).collect();
+    let la = LookAheadPlatoon::new(SIGNALS, vehicles, p.clone(), common_shock(&p, 0.9)).unwrap();
+    assert!(
+        (0..la.vehicles.len()).any(|i| moments::sparse_alpha(&la, i)),
+        "no preset takes the sparse products any more: this test would not reach them"
+    );
+    for unit in [1e-3, 1.0, 1e3] {
+        let s0: Vec<DVector<f64>> = (0..steps)
+            .map(|k| DVector::from_vec(vec![unit * 2.0 * dt * k as f64, unit * 2.0, 0.0]))
+            .collect();
+        let x0: Vec<DVector<f64>> = la
+            .vehicles
+            .iter()
+            .map(|v| DVector::from_fn(v.n_x(), |_, _| unit * g.between(-1.0, 1.0)))
+            .collect();
+        let stacked = DVector::from_iterator(
+            x0.iter().map(|x| x.len()).sum(),
+            x0.iter().flat_map(|x| x.iter().copied()),
+        );
+        let want = Dense::of(&la).moments_from(&s0, stacked);
+        let got = moments::predict(&la, &s0, &x0);
+        for (k, (w, r)) in want.iter().zip(&got).enumerate() {
+            let mscale = w
+                .iter()
+                .map(|p| p.0.abs())
+                .fold(unit * (k as f64 + 1.0), f64::max);
+            let vscale = w.iter().map(|p| p.1).fold(0.0, f64::max);
+            for (i, (a, b)) in w.iter().zip(r).enumerate() {
+                assert!(
+                    (a.0 - b.0).abs() <= 1e-9 * mscale,
+                    "unit {unit} k {k} vehicle {i}: mean {} against {}",
+                    b.0,
+                    a.0
+                );
+                assert!(
+                    (a.1 - b.1).abs() <= 1e-9 * vscale,
+                    "unit {unit} k {k} vehicle {i}: variance {} against {}",
+                    b.1,
+                    a.1
+                );
+            }
+        }
+        assert!(got[steps - 1].iter().any(|p| p.1 > 1e-6 * unit * unit));
+    }
+}
+
 /// Random platoons made stable (their `A` scaled down until every radius is below 0.9),
 /// behind a leader whose signals are constant: the mean drifts nowhere, the stationary values
 /// exist and are not zero, and the dense recursion, run until the transient is below 1e-12 of
