@@ -86,6 +86,33 @@ def test_read_recording_round_trips_the_cosimulation(cosim_dir):
     assert (rec.leader[rec.leader["step"] == 0]["y0"] == 0).all()
 
 
+def test_read_recording_reads_a_preset_cosimulation(tmp_path):
+    """A co-simulation of Plexe's PLOEG on SUMO's CC model (a look-ahead file): its recording
+    reads back with the file's own steps, every run complete, the kept runs' tracking errors
+    trajectories.csv's bit for bit."""
+    cli(
+        "cosim",
+        str(ROOT / "sumo_scenarios" / "plexe" / "ploeg.toml"),
+        "--runs",
+        "6",
+        "--keep-trajectories",
+        "2",
+        "--out",
+        str(tmp_path),
+    )
+    rec = platoon.read_recording(tmp_path / "cosim.mcap")
+    assert rec.runs == list(range(6))
+    scenario = rec.scenario()
+    assert scenario.kind == "look-ahead"
+    steps, n = scenario.steps + 1, scenario.followers
+    assert rec.tracking.shape == (6 * steps * n, 4)
+    kept = rec.tracking[rec.tracking["run"] < 2]
+    traj = tmp_path / "trajectories.csv"
+    assert np.array_equal(kept["zeta"].to_numpy(), exact_column(traj, "zeta"))
+    for c in ["run", "step", "vehicle"]:
+        assert np.array_equal(kept[c].to_numpy(), exact_column(traj, c).astype(int)), c
+
+
 def test_read_gives_an_output_folders_files(cosim_dir):
     o = platoon.read(cosim_dir)
     same_table(o.stats, cosim_dir / "stats.csv")

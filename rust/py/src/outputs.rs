@@ -171,8 +171,9 @@ pub fn read_recording(py: Python<'_>, path: PathBuf) -> PyResult<Recording> {
         let (text, file) = (recording.text.clone(), recording.file.clone());
         // The steps of a complete run: the recorded scenario's, or, where it cannot be read
         // here (its network is not where it was), the longest run's.
-        let steps = match platoon_scenario::Scenario::parse(&text, &file) {
-            Ok(s) => s.steps + 1,
+        let steps = match platoon_scenario::Document::parse(&text, &file) {
+            Ok(platoon_scenario::Document::Paper(s)) => s.steps + 1,
+            Ok(platoon_scenario::Document::LookAhead(s)) => s.steps + 1,
             Err(_) => recording
                 .runs
                 .values()

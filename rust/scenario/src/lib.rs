@@ -133,7 +133,7 @@ impl Scenario {
             return Err(src.error(
                 Some(sp),
                 format!("vehicles[{e}].controller.preset"),
-                "a look-ahead platoon (Plexe's presets): `platoon analyze`, `predict`, `simulate`, `cosim` (SUMO's CC model), `check` and `sweep` (its analysis) read it; sweep --runs, bench --scenario and the Python API do not run look-ahead platoons yet (docs/plexe.md)",
+                "a look-ahead platoon (Plexe's presets): `platoon analyze`, `predict`, `simulate`, `sweep`, `check`, `design`, `cosim` (SUMO's CC model) and the Python API read it; `bench --scenario` runs the paper's predecessor-following loops only, as its numpy baselines do (docs/plexe.md)",
             ));
         }
         validate(&src, raw, path)

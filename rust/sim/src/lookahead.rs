@@ -310,6 +310,27 @@ mod tests {
         (varied, other_off)
     }
 
+    /// The leader's beacons `[y, v, u]` over `steps` steps of `dt`: at 20 m/s, it brakes at
+    /// 2 m/s² from step 20 for 2 s, then speeds up at 1 m/s² for 4 s; `u(k)` is the
+    /// acceleration that took it from step `k − 1` to `k`.
+    fn brake_and_recover(steps: usize, dt: f64) -> Vec<DVector<f64>> {
+        let accel = |k: usize| match k {
+            20..=39 => -2.0,
+            40..=79 => 1.0,
+            _ => 0.0,
+        };
+        let (mut y, mut v) = (0.0, 20.0);
+        (0..steps)
+            .map(|k| {
+                let u = if k == 0 { 0.0 } else { accel(k - 1) };
+                let s = DVector::from_vec(vec![y, v, u]);
+                y += v * dt;
+                v += accel(k) * dt;
+                s
+            })
+            .collect()
+    }
+
     /// A CACC, PLOEG, FLATBED, CACC platoon behind a leader that brakes and speeds up, every
     /// link received with probability 0.7: the sample moments of 20,000 runs against Lemma 2
     /// block by block (`moments::predict`), a computation that shares nothing with the runs,
@@ -328,23 +349,7 @@ mod tests {
         let p = vec![0.7; links];
         let cov = Covariance::Diagonal(p.iter().map(|p| p * (1.0 - p)).collect());
         let la = LookAheadPlatoon::new(plexe::SIGNALS, vehicles, p.clone(), cov).unwrap();
-        // The leader at 20 m/s brakes at 2 m/s² for 2 s, then speeds up at 1 m/s² for 4 s.
-        let (mut y, mut v) = (0.0, 20.0);
-        let s0: Vec<DVector<f64>> = (0..120)
-            .map(|k| {
-                let a = match k {
-                    0..=19 => 0.0,
-                    20..=39 => -2.0,
-                    40..=79 => 1.0,
-                    _ => 0.0,
-                };
-                let prev = if k == 0 { 0.0 } else { a };
-                let s = DVector::from_vec(vec![y, v, prev]);
-                y += v * dt;
-                v += a * dt;
-                s
-            })
-            .collect();
+        let s0 = brake_and_recover(120, dt);
         let x0: Vec<DVector<f64>> = la.zero_states();
         let runs = 20_000;
         let got = simulate(
@@ -406,27 +411,7 @@ mod tests {
                 chains.marginal_covariance(),
             )
             .unwrap();
-            let (mut y, mut v) = (0.0, 20.0);
-            let s0: Vec<DVector<f64>> = (0..150)
-                .map(|k| {
-                    let a = match k {
-                        20..=39 => -2.0,
-                        40..=79 => 1.0,
-                        _ => 0.0,
-                    };
-                    let prev = if (21..=40).contains(&k) {
-                        -2.0
-                    } else if (41..=80).contains(&k) {
-                        1.0
-                    } else {
-                        0.0
-                    };
-                    let s = DVector::from_vec(vec![y, v, prev]);
-                    y += v * dt;
-                    v += a * dt;
-                    s
-                })
-                .collect();
+            let s0 = brake_and_recover(150, dt);
             let x0: Vec<DVector<f64>> = la.zero_states();
             let runs = 20_000;
             let model = ChannelModel::Markov {
