@@ -43,6 +43,16 @@ def same_table(frame, path: Path) -> None:
         assert np.array_equal(got, exact_column(path, name), equal_nan=True), name
 
 
+def kept_are_the_trajectories(rec, out: Path, kept: int) -> None:
+    """The recording's tracking errors of the first ``kept`` runs are ``out``'s
+    trajectories.csv, bit for bit."""
+    rows = rec.tracking[rec.tracking["run"] < kept]
+    traj = out / "trajectories.csv"
+    assert np.array_equal(rows["zeta"].to_numpy(), exact_column(traj, "zeta"))
+    for c in ["run", "step", "vehicle"]:
+        assert np.array_equal(rows[c].to_numpy(), exact_column(traj, c).astype(int)), c
+
+
 @pytest.fixture(scope="module")
 def cosim_dir(tmp_path_factory) -> Path:
     """30 co-simulated runs of the straight road, three kept: run 23 has its command clipped
@@ -70,11 +80,7 @@ def test_read_recording_round_trips_the_cosimulation(cosim_dir):
     steps, n = scenario.steps + 1, scenario.followers
     assert rec.tracking.shape == (30 * steps * n, 4)
     # The kept runs' tracking errors are trajectories.csv's, bit for bit.
-    kept = rec.tracking[rec.tracking["run"] < 3]
-    traj = cosim_dir / "trajectories.csv"
-    assert np.array_equal(kept["zeta"].to_numpy(), exact_column(traj, "zeta"))
-    for c in ["run", "step", "vehicle"]:
-        assert np.array_equal(kept[c].to_numpy(), exact_column(traj, c).astype(int)), c
+    kept_are_the_trajectories(rec, cosim_dir, 3)
     # The events are departures.json's, row for row.
     events = json.loads((cosim_dir / "departures.json").read_text())["events"]
     assert len(events) >= 1
@@ -106,11 +112,7 @@ def test_read_recording_reads_a_preset_cosimulation(tmp_path):
     assert scenario.kind == "look-ahead"
     steps, n = scenario.steps + 1, scenario.followers
     assert rec.tracking.shape == (6 * steps * n, 4)
-    kept = rec.tracking[rec.tracking["run"] < 2]
-    traj = tmp_path / "trajectories.csv"
-    assert np.array_equal(kept["zeta"].to_numpy(), exact_column(traj, "zeta"))
-    for c in ["run", "step", "vehicle"]:
-        assert np.array_equal(kept[c].to_numpy(), exact_column(traj, c).astype(int)), c
+    kept_are_the_trajectories(rec, tmp_path, 2)
 
 
 def test_read_gives_an_output_folders_files(cosim_dir):

@@ -8,6 +8,46 @@ use super::tests::{common_shock, topologies, vehicle, Lcg};
 use super::*;
 use crate::{Platoon, Strategy, VehicleModel};
 
+/// `moments::predict` from `x0` against the dense recursion from the same stacked state,
+/// within the tolerance of [`structured_moments_equal_the_dense_recursion`] (its doc gives the
+/// derivation): the means relative to the largest mean or `unit (k + 1)`, the variances
+/// relative to the largest variance of the step. Returns the structured moments.
+pub(super) fn assert_structured_is_dense(
+    la: &LookAheadPlatoon,
+    s0: &[DVector<f64>],
+    x0: &[DVector<f64>],
+    unit: f64,
+) -> Vec<Vec<(f64, f64)>> {
+    let stacked = DVector::from_iterator(
+        x0.iter().map(|x| x.len()).sum(),
+        x0.iter().flat_map(|x| x.iter().copied()),
+    );
+    let want = Dense::of(la).moments_from(s0, stacked);
+    let got = moments::predict(la, s0, x0);
+    for (k, (w, r)) in want.iter().zip(&got).enumerate() {
+        let mscale = w
+            .iter()
+            .map(|p| p.0.abs())
+            .fold(unit * (k as f64 + 1.0), f64::max);
+        let vscale = w.iter().map(|p| p.1).fold(0.0, f64::max);
+        for (i, (a, b)) in w.iter().zip(r).enumerate() {
+            assert!(
+                (a.0 - b.0).abs() <= 1e-9 * mscale,
+                "unit {unit} k {k} vehicle {i}: mean {} against {}",
+                b.0,
+                a.0
+            );
+            assert!(
+                (a.1 - b.1).abs() <= 1e-9 * vscale,
+                "unit {unit} k {k} vehicle {i}: variance {} against {}",
+                b.1,
+                a.1
+            );
+        }
+    }
+    got
+}
+
 /// Both sides compute the same sums in different orders, through recursions of a few dozen
 /// steps: their difference is round-off, ~`k eps` of the largest number in a row (the means
 /// of size |s_0| and |x0| and what the loops make of them, the variances of the largest
@@ -27,33 +67,7 @@ fn structured_moments_equal_the_dense_recursion() {
                     .iter()
                     .map(|v| DVector::from_fn(v.n_x(), |_, _| unit * g.between(-1.0, 1.0)))
                     .collect();
-                let stacked = DVector::from_iterator(
-                    x0.iter().map(|x| x.len()).sum(),
-                    x0.iter().flat_map(|x| x.iter().copied()),
-                );
-                let want = Dense::of(&la).moments_from(&s0, stacked);
-                let got = moments::predict(&la, &s0, &x0);
-                for (k, (w, r)) in want.iter().zip(&got).enumerate() {
-                    let mscale = w
-                        .iter()
-                        .map(|p| p.0.abs())
-                        .fold(unit * (k as f64 + 1.0), f64::max);
-                    let vscale = w.iter().map(|p| p.1).fold(0.0, f64::max);
-                    for (i, (a, b)) in w.iter().zip(r).enumerate() {
-                        assert!(
-                            (a.0 - b.0).abs() <= 1e-9 * mscale,
-                            "unit {unit} k {k} vehicle {i}: mean {} against {}",
-                            b.0,
-                            a.0
-                        );
-                        assert!(
-                            (a.1 - b.1).abs() <= 1e-9 * vscale,
-                            "unit {unit} k {k} vehicle {i}: variance {} against {}",
-                            b.1,
-                            a.1
-                        );
-                    }
-                }
+                let got = assert_structured_is_dense(&la, &s0, &x0, unit);
                 // Not vacuous: the outcomes leave variances.
                 assert!(got[steps - 1].iter().any(|p| p.1 > 1e-6 * unit * unit));
             }
@@ -95,33 +109,7 @@ fn preset_moments_equal_the_dense_recursion() {
             .iter()
             .map(|v| DVector::from_fn(v.n_x(), |_, _| unit * g.between(-1.0, 1.0)))
             .collect();
-        let stacked = DVector::from_iterator(
-            x0.iter().map(|x| x.len()).sum(),
-            x0.iter().flat_map(|x| x.iter().copied()),
-        );
-        let want = Dense::of(&la).moments_from(&s0, stacked);
-        let got = moments::predict(&la, &s0, &x0);
-        for (k, (w, r)) in want.iter().zip(&got).enumerate() {
-            let mscale = w
-                .iter()
-                .map(|p| p.0.abs())
-                .fold(unit * (k as f64 + 1.0), f64::max);
-            let vscale = w.iter().map(|p| p.1).fold(0.0, f64::max);
-            for (i, (a, b)) in w.iter().zip(r).enumerate() {
-                assert!(
-                    (a.0 - b.0).abs() <= 1e-9 * mscale,
-                    "unit {unit} k {k} vehicle {i}: mean {} against {}",
-                    b.0,
-                    a.0
-                );
-                assert!(
-                    (a.1 - b.1).abs() <= 1e-9 * vscale,
-                    "unit {unit} k {k} vehicle {i}: variance {} against {}",
-                    b.1,
-                    a.1
-                );
-            }
-        }
+        let got = assert_structured_is_dense(&la, &s0, &x0, unit);
         assert!(got[steps - 1].iter().any(|p| p.1 > 1e-6 * unit * unit));
     }
 }

@@ -2,6 +2,7 @@
 //! module docs' sum, with each link's compensation done by hand), under random losses, on
 //! the three topologies and every compensation.
 
+use super::super::structured_tests::assert_structured_is_dense;
 use super::super::tests::Car;
 use super::super::{conditions, LookAheadPlatoon, LookAheadVehicle};
 use super::*;
@@ -241,7 +242,7 @@ fn the_defaults_are_stable_with_perfect_links() {
 /// whole), agreeing to the iteration's ~1e-12.
 #[test]
 fn dense_reference() {
-    use super::super::{moments, tests::common_shock, Dense};
+    use super::super::{tests::common_shock, Dense};
     use Compensation::*;
     for topology in [
         predecessor,
@@ -289,34 +290,8 @@ fn dense_reference() {
                     })
                     .collect();
                 let x0: Vec<DVector<f64>> = la.zero_states();
-                let want = dense.moments_from(
-                    &s0,
-                    DVector::zeros(la.vehicles.iter().map(|v| v.n_x()).sum()),
-                );
-                let got = moments::predict(&la, &s0, &x0);
-                let mut largest_var: f64 = 0.0;
-                for (k, (w, r)) in want.iter().zip(&got).enumerate() {
-                    let mscale = w
-                        .iter()
-                        .map(|p| p.0.abs())
-                        .fold(unit * (k as f64 + 1.0), f64::max);
-                    let vscale = w.iter().map(|p| p.1).fold(0.0, f64::max);
-                    largest_var = largest_var.max(vscale);
-                    for (i, (a, b)) in w.iter().zip(r).enumerate() {
-                        assert!(
-                            (a.0 - b.0).abs() <= 1e-9 * mscale,
-                            "k {k} vehicle {i}: mean {} against {}",
-                            b.0,
-                            a.0
-                        );
-                        assert!(
-                            (a.1 - b.1).abs() <= 1e-9 * vscale,
-                            "k {k} vehicle {i}: variance {} against {}",
-                            b.1,
-                            a.1
-                        );
-                    }
-                }
+                let got = assert_structured_is_dense(&la, &s0, &x0, unit);
+                let largest_var = got.iter().flatten().map(|p| p.1).fold(0.0, f64::max);
                 // Not vacuous: the losses leave variances.
                 assert!(largest_var > 1e-8 * unit * unit, "{largest_var}");
             }
