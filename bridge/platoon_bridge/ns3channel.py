@@ -240,11 +240,20 @@ Placement = tuple[list[tuple[float, float]], list[tuple[float, float]]]
 class Round:
     """One copy's outcomes of a round: per member ``theta`` (1 received from the predecessor;
     1 for the leader), the received power [dBm] (NaN when lost, and for the leader), and the
-    antenna distance to the predecessor [m] (NaN for the leader)."""
+    antenna distance to the predecessor [m] (NaN for the leader).
+
+    Per member, over its links (:class:`Medium`'s ``links``, senders in bit order): ``heard``,
+    a bit mask (bit ``b`` set when the beacon of its ``b``-th sender was decoded; 0 for the
+    leader), and per link the received power (NaN when lost) and the antenna distance. With
+    the default links (each follower hears its predecessor) ``heard`` is ``theta`` bit for
+    bit, the leader's 0 aside."""
 
     theta: list[int]
     rssi: list[float]
     distance: list[float]
+    heard: list[int]
+    link_rssi: list[list[float]]
+    link_distance: list[list[float]]
 
 
 # Radios closer than this are moved apart (along x), as two antennas cannot share a place: two
@@ -298,11 +307,33 @@ def attach(state: Any, r: Round) -> None:
     state.distance = array("d", r.distance)
 
 
+def _distance(members: list[tuple[float, float]], i: int, j: int) -> float:
+    """The antenna distance of members ``i`` and ``j`` [m]; NaN when either is missing."""
+    d = math.hypot(members[i][0] - members[j][0], members[i][1] - members[j][1])
+    return d if math.isfinite(d) else math.nan
+
+
 class Medium:
     """The ns-3 channels of one SUMO: copy ``j`` (run ``runs[j]``) has ``members`` platoon nodes
-    and ``config.interferers`` more."""
+    and ``config.interferers`` more. ``links[i]`` lists the members whose beacons member ``i``
+    uses, each ahead of it, in the bit order of :class:`Round`'s ``heard`` (a look-ahead
+    topology's senders, as the Plexe relay numbers them); by default each follower uses its
+    predecessor's. Every member beacons whatever the links: they only say what is reported."""
 
-    def __init__(self, config: Ns3Config, runs: list[int], members: int, step_length: float) -> None:
+    def __init__(
+        self,
+        config: Ns3Config,
+        runs: list[int],
+        members: int,
+        step_length: float,
+        links: list[list[int]] | None = None,
+    ) -> None:
+        # links[i]: the members member i hears, ahead of it (the leader, 0, hears none).
+        self.links = links if links is not None else [[]] + [[i - 1] for i in range(1, members)]
+        if len(self.links) != members or any(
+            any(not 0 <= j < i for j in senders) for i, senders in enumerate(self.links)
+        ):
+            raise ValueError(f"links: {self.links!r} are not senders ahead of each of {members} members")
         ns = load()
         self.ns, self.config, self.ts, self.members = ns, config, step_length, members
         cpp = ns.cppyy.gbl.platoon_ns3
@@ -345,18 +376,35 @@ class Medium:
         self.cpp.RunUntil(start + ts)
         out = []
         for copy, (members, _) in zip(self.copies, placements):
-            got: dict[int, float] = {}
+            # (receiver, sender) -> received power, for this round's beacons between members.
+            got: dict[tuple[int, int], float] = {}
             for h in copy.heard:
-                if h.round == k and h.receiver < n and h.sender + 1 == h.receiver:
-                    got[h.receiver] = float(h.rssi)
+                if h.round == k and h.receiver < n and h.sender < n:
+                    got[(h.receiver, h.sender)] = float(h.rssi)
+
             theta, rssi, distance = [1], [math.nan], [math.nan]
             for i in range(1, n):
-                (xa, ya), (xb, yb) = members[i - 1], members[i]
-                d = math.hypot(xa - xb, ya - yb)
-                theta.append(1 if i in got else 0)
-                rssi.append(got.get(i, math.nan))
-                distance.append(d if math.isfinite(d) else math.nan)
-            out.append(Round(theta=theta, rssi=rssi, distance=distance))
+                theta.append(1 if (i, i - 1) in got else 0)
+                rssi.append(got.get((i, i - 1), math.nan))
+                distance.append(_distance(members, i, i - 1))
+            heard = [
+                sum(1 << b for b, j in enumerate(senders) if (i, j) in got)
+                for i, senders in enumerate(self.links)
+            ]
+            out.append(
+                Round(
+                    theta=theta,
+                    rssi=rssi,
+                    distance=distance,
+                    heard=heard,
+                    link_rssi=[
+                        [got.get((i, j), math.nan) for j in senders] for i, senders in enumerate(self.links)
+                    ],
+                    link_distance=[
+                        [_distance(members, i, j) for j in senders] for i, senders in enumerate(self.links)
+                    ],
+                )
+            )
         self.round += 1
         return out
 

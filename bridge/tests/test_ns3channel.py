@@ -33,8 +33,37 @@ def test_received_power_follows_the_distance():
             want = 40.0 - (46.6777 + 30.0 * math.log10(142.0))
             assert abs(r.rssi[1] - want) < 0.01 and abs(r.rssi[3] - want) < 0.01
             assert r.distance[1:] == pytest.approx([142.0, 3000.0, 142.0])
+            # The default links are the predecessors': their masks are theta.
+            assert r.heard == [0, 1, 0, 1]
+            assert r.link_distance[1:] == [[d] for d in r.distance[1:]]
     finally:
         m.close()
+
+
+def test_each_link_of_a_look_ahead_topology_is_reported():
+    """Member 1 hears the leader 3,000 m ahead (lost); members 2 and 3 hear their predecessors
+    142 m ahead (received) and, through their second links, the leader 3,142 m ahead (lost)
+    and member 1 284 m ahead (received): bit b of a mask is the b-th sender's beacon."""
+    links = [[], [0], [1, 0], [2, 1]]
+    m = Medium(DETERMINISTIC, [0], 4, 1.0, links=links)
+    try:
+        for _ in range(3):
+            (r,) = m.run_round([(_line([3000.0, 142.0, 142.0]), [])])
+            assert r.heard == [0, 0, 0b01, 0b11]
+            assert r.theta == [1, 0, 1, 1]
+            assert r.link_distance[2] == pytest.approx([142.0, 3142.0])
+            assert r.link_distance[3] == pytest.approx([142.0, 284.0])
+            assert math.isnan(r.link_rssi[1][0]) and math.isnan(r.link_rssi[2][1])
+            for d, got in [(142.0, r.link_rssi[3][0]), (284.0, r.link_rssi[3][1])]:
+                want = 40.0 - (46.6777 + 30.0 * math.log10(d))
+                assert abs(got - want) < 0.01, (d, got, want)
+    finally:
+        m.close()
+
+
+def test_links_from_behind_are_refused():
+    with pytest.raises(ValueError, match="links"):
+        Medium(DETERMINISTIC, [0], 3, 1.0, links=[[], [0], [1, 2]])
 
 
 def test_missing_member_neither_sends_nor_receives():
