@@ -18,12 +18,19 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
 
-/// The committed scenarios the mutants start from: the paper's and the checks' (the road
-/// scenes need SUMO for anything but `analyze`, and their SUMO files are covered by the
-/// co-simulation tests).
+/// The committed scenarios the mutants start from: the paper's, the checks', and the
+/// look-ahead files (Plexe's presets and the linear controller's topologies, about a third of
+/// the mutants; these three commands do not read their SUMO scenes). The road scenes need
+/// SUMO for anything but `analyze`, and their SUMO files are covered by the co-simulation
+/// tests.
 fn seeds() -> Vec<PathBuf> {
     let mut files = Vec::new();
-    for dir in ["sumo_scenarios/paper", "sumo_scenarios/checks"] {
+    for dir in [
+        "sumo_scenarios/paper",
+        "sumo_scenarios/checks",
+        "sumo_scenarios/plexe",
+        "sumo_scenarios/lookahead",
+    ] {
         for e in std::fs::read_dir(root().join(dir)).unwrap() {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "toml") {
