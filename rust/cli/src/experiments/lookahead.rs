@@ -14,6 +14,21 @@ use platoon_cosim::EnsembleOptions;
 use platoon_experiment::Summary;
 use std::path::Path;
 
+/// The level, the kept runs (at most `runs`) and the predicted prefix of an ensemble of
+/// `runs`, or bad input saying which is wrong: what `simulate` and `cosim` check first.
+fn checked(
+    s: &platoon_scenario::LookAheadScenario,
+    runs: usize,
+    keep: usize,
+    alpha: f64,
+) -> Result<(usize, platoon_experiment::budget::Prefix)> {
+    check_alpha(alpha)?;
+    let keep = keep.min(runs);
+    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
+        .map_err(|e| InputError(e.to_string()))?;
+    Ok((keep, prefix))
+}
+
 /// `runs` Monte-Carlo runs of a look-ahead platoon (Plexe's presets; its seed) beside the
 /// prediction, the first `keep` runs' trajectories kept, written to `out`: the files of
 /// [`simulate`].
@@ -24,10 +39,7 @@ pub fn simulate_lookahead(
     alpha: f64,
     out: &Path,
 ) -> Result<Summary> {
-    check_alpha(alpha)?;
-    let keep = keep.min(runs);
-    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
-        .map_err(|e| InputError(e.to_string()))?;
+    let (keep, prefix) = checked(s, runs, keep, alpha)?;
     if !prefix.complete() {
         eprintln!("{}: {}", s.name, prefix.sentence());
     }
@@ -65,10 +77,7 @@ pub fn cosim_lookahead(
     a: &CosimArgs,
     out: &Path,
 ) -> Result<Summary> {
-    check_alpha(alpha)?;
-    let keep = keep.min(runs);
-    let prefix = platoon_experiment::lookahead::check_runs(s, runs, keep)
-        .map_err(|e| InputError(e.to_string()))?;
+    let (keep, prefix) = checked(s, runs, keep, alpha)?;
     let hint = " (docs/plexe.md: a scene for SUMO's CC model)";
     let sumo = scene_of(s.sumo.as_ref(), &s.path, hint)?;
     let python = bridge_python(a)?;
