@@ -20,6 +20,7 @@ mod isolation;
 mod lookahead;
 mod markov;
 mod ns3;
+mod ns3_lookahead;
 mod paper;
 mod plexe_cosim;
 mod predict;

@@ -299,12 +299,16 @@ def placement(scene: Any, state: Any) -> Placement:
 
 
 def attach(state: Any, r: Round) -> None:
-    """Puts a round's outcomes into a :class:`~.wire.State` (making it version 3)."""
+    """Puts a round's outcomes into a :class:`~.wire.State` (making it version 3): per member
+    its ``heard`` mask (the leader's 1), and its first link's received power and antenna
+    distance. With the default links that is ``theta``, bit for bit; over a look-ahead
+    topology, bit ``b`` is the member's ``b``-th link (the wire carries no power or distance
+    of the others)."""
     from array import array
 
-    state.received = bytearray(r.theta)
-    state.rssi = array("d", r.rssi)
-    state.distance = array("d", r.distance)
+    state.received = bytearray([1] + r.heard[1:])
+    state.rssi = array("d", [math.nan] + [x[0] if x else math.nan for x in r.link_rssi[1:]])
+    state.distance = array("d", [math.nan] + [x[0] if x else math.nan for x in r.link_distance[1:]])
 
 
 def _distance(members: list[tuple[float, float]], i: int, j: int) -> float:

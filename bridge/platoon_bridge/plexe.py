@@ -169,6 +169,8 @@ class Relay:
                     veh.setParameter(self.ids[i + 1], P + "ccfa", f"1:{u!r}")
         beacons: dict[tuple[int, bool], str] = {}
         for i, f in enumerate(self.followers):
+            if f.commanded:
+                continue  # its controller, in the controller process, applies its beacons
             vid, mask = self.ids[i + 1], theta[i + 1]
             consensus = f.controller == CONSENSUS
             for b, sender in enumerate(f.links):

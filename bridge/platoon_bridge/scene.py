@@ -148,11 +148,13 @@ def _sumo_command(
 
 
 def medium(config: SceneConfig, runs: list[int], members: int) -> Medium:
-    """The ns-3 channels of a SUMO's runs (:mod:`.ns3channel`); ns-3 missing is a scene
-    that cannot run, with what to do."""
+    """The ns-3 channels of a SUMO's runs (:mod:`.ns3channel`): on SUMO's CC model, each
+    follower's links are its preset's senders (the relay's bit order), else its predecessor.
+    ns-3 missing is a scene that cannot run, with what to do."""
     assert config.channel is not None
+    links = None if config.plexe is None else [[]] + [list(f.links) for f in config.plexe]
     try:
-        return Medium(config.channel, runs, members, config.step_length)
+        return Medium(config.channel, runs, members, config.step_length, links)
     except Ns3Unavailable as e:
         raise SceneError(str(e)) from None
 

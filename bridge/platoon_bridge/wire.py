@@ -25,8 +25,10 @@ Version 1 messages still decode, with those arrays empty, and encode as version 
 
 Version 3 adds the link outcomes of the bridge's own channel (ns-3, :mod:`.ns3channel`): per
 member, whether it received its predecessor's beacon of the step (1 for the leader), the
-beacon's received power [dBm] (NaN when lost) and the antenna distance [m]. A state is version
-3 only when it carries them. Commands and batch headers are written as version 2
+beacon's received power [dBm] (NaN when lost) and the antenna distance [m]. On SUMO's CC model
+``received`` is each follower's mask of its links (bit ``b`` its ``b``-th sender's beacon, the
+relay's order), and the power and distance its first link's. A state is version 3 only when it
+carries them. Commands and batch headers are written as version 2
 (``COMMAND_VERSION``), as before.
 """
 

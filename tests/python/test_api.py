@@ -247,13 +247,18 @@ def test_an_ns3_channel_has_no_chain_to_analyse_or_draw():
     # ns-3 decides the losses inside a co-simulation: analysing or drawing the ideal links that
     # stand in before a fit would answer for a channel nobody asked about. The CLI refuses it
     # with the same text.
-    path = str(ROOT / "sumo_scenarios" / "ns3" / "straight.toml")
+    # The paper's loops, and Plexe's CACC over look-ahead links.
+    for name, swept in (("straight.toml", "headway"), ("plexe-cacc.toml", "engine_lag")):
+        _refused_without_a_chain(str(ROOT / "sumo_scenarios" / "ns3" / name), f"vehicles.1.{swept}")
+
+
+def _refused_without_a_chain(path: str, swept: str) -> None:
     s = platoon.Scenario.load(path)
     for call in (
         lambda: platoon.analyze(s),
         lambda: platoon.predict(s, progress=False),
         lambda: platoon.simulate(s, 10, progress=False),
-        lambda: platoon.sweep(s, {"vehicles.1.headway": [0.5, 1.0]}, progress=False),
+        lambda: platoon.sweep(s, {swept: [0.4, 0.6]}, progress=False),
     ):
         with pytest.raises(ValueError, match='channels.model = "ns3".*platoon cosim'):
             call()

@@ -53,6 +53,50 @@ pub fn push_beacons(out: &mut Vec<Beacon>, run: u64, step: u64, l: &platoon_wire
     }
 }
 
+/// Every beacon that the runs' states carry over a look-ahead topology ([`push_link_beacons`];
+/// `counts[i]`, follower `i + 1`'s number of links), in run, step and link order.
+pub fn link_beacons(results: &[RunResult], counts: &[usize]) -> Vec<Beacon> {
+    let mut out = Vec::new();
+    for r in results {
+        for st in &r.states {
+            if let Some(l) = &st.link {
+                push_link_beacons(&mut out, r.run, st.seq, l, counts);
+            }
+        }
+    }
+    out
+}
+
+/// The beacons of one state's link outcomes over a look-ahead topology: follower `i`'s
+/// `received[i]` is a mask, bit `b` its `b`-th link (`counts[i − 1]` of them), and the links
+/// are numbered from 1 in the platoon's order (follower by follower, each one's in the order
+/// of its `uses`), as the scenario's per-link channel lists are. The wire carries the received
+/// power and antenna distance of each follower's first link only: the others' are NaN.
+pub fn push_link_beacons(
+    out: &mut Vec<Beacon>,
+    run: u64,
+    step: u64,
+    l: &platoon_wire::LinkOutcomes,
+    counts: &[usize],
+) {
+    let mut link = 0;
+    for (i, &c) in counts.iter().enumerate() {
+        let mask = l.received.get(i + 1).copied().unwrap_or(0);
+        for b in 0..c {
+            link += 1;
+            let first = b == 0;
+            out.push(Beacon {
+                run,
+                step,
+                link,
+                received: (mask >> b) & 1 != 0,
+                rssi_dbm: if first { l.rssi_dbm[i + 1] } else { f64::NAN },
+                distance_m: if first { l.distance_m[i + 1] } else { f64::NAN },
+            });
+        }
+    }
+}
+
 /// `traces.csv`: one row per beacon, in the format `platoon fit` reads (`run`, `step`, `link`,
 /// `received`; the other columns are for readers). Empty values are NaN.
 pub fn traces_csv(beacons: &[Beacon]) -> String {
@@ -112,6 +156,10 @@ pub struct ChannelFit {
     pub links: Vec<LinkFit>,
     /// The scenario's `[channels]` table of the fitted chains.
     pub table: String,
+    /// Over a look-ahead topology, each link's `(receiver, sender)` (link `ℓ` at `ℓ − 1`), so
+    /// that what is said of a link names its vehicles; `None`: link `i` is vehicle `i`'s
+    /// from vehicle `i − 1`, the paper's.
+    pub ends: Option<Vec<(usize, usize)>>,
     /// The correlation of adjacent links' losses at the same step, over every run: the
     /// largest in magnitude and the mean (the theory's per-link chains are independent).
     pub max_adjacent_correlation: f64,
@@ -240,6 +288,14 @@ impl ChannelFit {
         ]
     }
 
+    /// Link `link`'s `(receiver, sender)`.
+    pub fn ends_of(&self, link: usize) -> (usize, usize) {
+        match &self.ends {
+            Some(e) => e[link - 1],
+            None => (link, link - 1),
+        }
+    }
+
     /// Why there is no prediction when links never delivered (`None` when every link did).
     pub fn never_sentence(&self) -> Option<String> {
         let what: Vec<String> = self
@@ -247,12 +303,10 @@ impl ChannelFit {
             .iter()
             .filter(|l| l.how == "never")
             .map(|l| {
+                let (to, from) = self.ends_of(l.link);
                 format!(
-                    "link {} (vehicle {} from vehicle {}) received none of its {} beacons in the fit runs",
-                    l.link,
-                    l.link,
-                    l.link - 1,
-                    l.beacons
+                    "link {} (vehicle {to} from vehicle {from}) received none of its {} beacons in the fit runs",
+                    l.link, l.beacons
                 )
             })
             .collect();
@@ -450,6 +504,7 @@ fn fit_with(
         never,
         links: fitted,
         table,
+        ends: None,
         max_adjacent_correlation: max_c,
         mean_adjacent_correlation: mean_c,
         adjacent_correlation: per_pair,

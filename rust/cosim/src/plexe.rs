@@ -6,6 +6,10 @@
 //! commands the leader's speed, and sends each follower a bit mask of its links that arrived;
 //! the bridge relays those beacons to SUMO (`ccpsa`, `cclsa`) and leaves the others held, as
 //! Plexe does. The tracking errors are computed from SUMO's positions and speeds.
+//!
+//! With `[channels] model = "ns3"` the bridge's ns-3 decides instead: each state carries,
+//! per follower, the mask of its links whose beacons ns-3 decoded in that step's round
+//! (`received`, in the same bit order), and the command sends it back as the mask to relay.
 
 use crate::{CosimError, Cosimulated, Departures, Row, RunResult, RunStepper, Timing};
 use nalgebra::DVector;
@@ -169,11 +173,9 @@ impl Cosimulated for LookAheadScenario {
                 controller,
                 parameters,
                 engine_lag: f.engine_lag,
-                // The linear controller's beacons are the controller process's to apply.
-                links: match f.preset.is_plexe() {
-                    true => f.links.iter().map(|l| l.sender).collect(),
-                    false => vec![],
-                },
+                // Every follower's senders, for ns-3 to report on; the linear controller's
+                // beacons are the controller process's to apply (`commanded`: none relayed).
+                links: f.links.iter().map(|l| l.sender).collect(),
                 vtype: match &f.preset {
                     Preset::Acc(a) => vec![("lambda".to_string(), a.lambda)],
                     _ => vec![],
@@ -184,6 +186,11 @@ impl Cosimulated for LookAheadScenario {
         let mut scene = crate::sumo_scene(sumo, self.step_length, self.seed, run, members, world);
         scene.depart_speed = v0;
         scene.plexe = Some(plexe);
+        // ns-3 in the bridge decides every link's beacon (its runs' streams from the seed).
+        scene.channel = self.ns3.clone().map(|c| platoon_wire::Ns3Channel {
+            seed: self.seed,
+            ..c
+        });
         Ok(SceneMessage {
             steps: self.steps,
             run,
@@ -211,6 +218,9 @@ pub struct PlexeStepper {
     /// Each follower's links, among the platoon's.
     links: Vec<std::ops::Range<usize>>,
     sampler: ChannelSampler,
+    /// The links' outcomes come from the bridge's ns-3 (each state's `link.received`: a mask
+    /// per follower, bit `b` its `b-th` link), not from the sampler.
+    bridge_channel: bool,
     theta: Vec<f64>,
     /// Every follower's position in the model's frame at `k = 0`.
     base: Vec<f64>,
@@ -320,6 +330,7 @@ impl PlexeStepper {
             offset,
             links: (0..n).map(|i| platoon.links_of(i)).collect(),
             sampler: ChannelSampler::new(&s.channel_model(), s.seed, run, 1),
+            bridge_channel: s.ns3.is_some(),
             theta: vec![0.0; platoon.p.len()],
             base,
             start: vec![0.0; n + 1],
@@ -352,7 +363,27 @@ impl RunStepper for PlexeStepper {
         if k == 0 {
             self.start.copy_from_slice(&state.position);
         }
-        self.sampler.draw(k as u64, None, &mut self.theta);
+        match &state.link {
+            // ns-3's outcomes: follower i's mask, bit b its b-th link (`received`).
+            Some(l) if self.bridge_channel => {
+                if l.received.len() != n + 1 {
+                    return Err(format!(
+                        "link outcomes for {} vehicles, the platoon has {}",
+                        l.received.len(),
+                        n + 1
+                    ));
+                }
+                for i in 0..n {
+                    for (b, at) in self.links[i].clone().enumerate() {
+                        self.theta[at] = f64::from((l.received[i + 1] >> b) & 1);
+                    }
+                }
+            }
+            None if self.bridge_channel => {
+                return Err(format!("state for step {k} carries no link outcomes, but channels.model = \"ns3\" has the bridge's ns-3 decide them"));
+            }
+            _ => self.sampler.draw(k as u64, None, &mut self.theta),
+        }
         let (x, v) = (&state.position, &state.speed);
         self.leader.push(x[0] - self.start[0] + self.base[0]);
         let mut z_k = Vec::with_capacity(n);

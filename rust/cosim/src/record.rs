@@ -507,6 +507,21 @@ impl Recording {
         out
     }
 
+    /// [`Self::beacons`] over a look-ahead topology ([`crate::channel::push_link_beacons`]:
+    /// `counts[i]`, follower `i + 1`'s number of links).
+    pub fn link_beacons(&self, steps: usize, counts: &[usize]) -> Vec<crate::channel::Beacon> {
+        let mut out = Vec::new();
+        for (run, r) in &self.runs {
+            if r.link.len() != steps {
+                continue;
+            }
+            for (step, l) in &r.link {
+                crate::channel::push_link_beacons(&mut out, *run, *step, l, counts);
+            }
+        }
+        out
+    }
+
     /// The runs that completed (a tracking message at each of the `steps` steps, `0..=K`), as
     /// the co-simulation returned them: `ζ`, the SUMO events and the leader's trajectory in
     /// the paper's frame (its position less the first). What `platoon report --from-recording`

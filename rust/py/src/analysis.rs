@@ -59,7 +59,7 @@ pub fn analyze(py: Python<'_>, scenario: &PyScenario) -> PyResult<Analysis> {
             serde_json::to_string_pretty(&v).unwrap_or_default(),
         )
     };
-    let json = match scenario.lookahead() {
+    let json = match scenario.lookahead_drawn("analyse")? {
         // A look-ahead platoon: `analyze --json`'s look-ahead report; its second-moment
         // radius is `rho_variance`.
         Some(la) => {
@@ -126,7 +126,7 @@ impl Prediction {
 #[pyfunction]
 #[pyo3(signature = (scenario, progress = true))]
 pub fn predict(py: Python<'_>, scenario: &PyScenario, progress: bool) -> PyResult<Prediction> {
-    if let Some(la) = scenario.lookahead() {
+    if let Some(la) = scenario.lookahead_drawn("predict from")? {
         return predict_lookahead(py, la);
     }
     let s = scenario.drawn("predict from")?.clone();

@@ -94,7 +94,7 @@ pub fn design(
     starts: Option<usize>,
     progress: bool,
 ) -> PyResult<Design> {
-    let doc = match scenario.lookahead() {
+    let doc = match scenario.lookahead_drawn("design")? {
         Some(la) => platoon_scenario::Document::LookAhead(Box::new(la.clone())),
         None => platoon_scenario::Document::Paper(Box::new(scenario.drawn("design")?.clone())),
     };

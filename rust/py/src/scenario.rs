@@ -30,6 +30,21 @@ impl PyScenario {
         }
     }
 
+    /// The look-ahead scenario, if it is one, for a call that analyses or draws its chain
+    /// (`verb`); a `ValueError` where ns-3 gives its losses (no chain before a fit).
+    pub(crate) fn lookahead_drawn(
+        &self,
+        verb: &str,
+    ) -> PyResult<Option<&platoon_scenario::LookAheadScenario>> {
+        match self.lookahead() {
+            Some(s) => match s.no_chain_to(verb) {
+                Some(why) => Err(pyo3::exceptions::PyValueError::new_err(why)),
+                None => Ok(Some(s)),
+            },
+            None => Ok(None),
+        }
+    }
+
     /// The paper's scenario, for a call (`verb`) that look-ahead presets do not have in the
     /// API yet: a `ScenarioError` naming the field that makes it one.
     pub(crate) fn paper(&self, verb: &str) -> PyResult<&platoon_scenario::Scenario> {

@@ -89,41 +89,42 @@ pub fn simulate(
     }
     let keep = keep.min(runs);
     let bad = |e: &dyn std::fmt::Display| PyValueError::new_err(e.to_string());
-    let (cols, rows, trajectories, summary_json, conclusion) = match scenario.lookahead() {
-        // Look-ahead presets: the runs of their loops beside Lemma 2, as `platoon simulate`.
-        Some(la) => {
-            let s = la.with_seed(seed);
-            let prefix =
-                platoon_experiment::lookahead::check_runs(&s, runs, keep).map_err(|e| bad(&e))?;
-            crate::progress::run(py, progress, runs as u64, "run", move |done| {
-                let o = platoon_experiment::lookahead::simulate_and_compare(
-                    &s,
-                    prefix,
-                    runs,
-                    keep,
-                    alpha,
-                    &|n| done.set(n as u64),
-                );
-                gathered(&o.cmp, &o.sim, &o.summary(&s))
-            })?
+    let (cols, rows, trajectories, summary_json, conclusion) =
+        match scenario.lookahead_drawn("simulate")? {
+            // Look-ahead presets: the runs of their loops beside Lemma 2, as `platoon simulate`.
+            Some(la) => {
+                let s = la.with_seed(seed);
+                let prefix = platoon_experiment::lookahead::check_runs(&s, runs, keep)
+                    .map_err(|e| bad(&e))?;
+                crate::progress::run(py, progress, runs as u64, "run", move |done| {
+                    let o = platoon_experiment::lookahead::simulate_and_compare(
+                        &s,
+                        prefix,
+                        runs,
+                        keep,
+                        alpha,
+                        &|n| done.set(n as u64),
+                    );
+                    gathered(&o.cmp, &o.sim, &o.summary(&s))
+                })?
+            }
+            None => {
+                let s = scenario.drawn("simulate")?.with_seed(seed);
+                platoon_experiment::check_runs(&s, runs).map_err(|e| bad(&e))?;
+                platoon_experiment::check_memory(&s, runs, keep, false).map_err(|e| bad(&e))?;
+                crate::progress::run(py, progress, runs as u64, "run", move |done| {
+                    let o = platoon_experiment::simulate_and_compare(&s, runs, keep, alpha, &|n| {
+                        done.set(n as u64)
+                    });
+                    gathered(
+                        &o.cmp,
+                        &o.sim,
+                        &platoon_experiment::Summary::of(&s, &o, vec![]),
+                    )
+                })?
+            }
         }
-        None => {
-            let s = scenario.drawn("simulate")?.with_seed(seed);
-            platoon_experiment::check_runs(&s, runs).map_err(|e| bad(&e))?;
-            platoon_experiment::check_memory(&s, runs, keep, false).map_err(|e| bad(&e))?;
-            crate::progress::run(py, progress, runs as u64, "run", move |done| {
-                let o = platoon_experiment::simulate_and_compare(&s, runs, keep, alpha, &|n| {
-                    done.set(n as u64)
-                });
-                gathered(
-                    &o.cmp,
-                    &o.sim,
-                    &platoon_experiment::Summary::of(&s, &o, vec![]),
-                )
-            })?
-        }
-    }
-    .map_err(|e| bad(&e))?;
+        .map_err(|e| bad(&e))?;
     let [pm, pv, sm, sv, ml, mh, vl, vh] = cols;
     let arr = |v: Vec<f64>| -> PyResult<Py<PyArray2<f64>>> {
         Ok(Array2::from_shape_vec(rows, v)

@@ -116,7 +116,7 @@ pub fn sweep(
             values,
         });
     }
-    let base = match scenario.lookahead() {
+    let base = match scenario.lookahead_drawn("sweep")? {
         Some(la) => platoon_scenario::overrides::Overrides::of_source(&la.source, &la.path),
         None => platoon_scenario::overrides::Overrides::of(scenario.drawn("sweep")?),
     }

@@ -208,6 +208,11 @@ pub struct LookAheadScenario {
     pub followers: Vec<Follower>,
     pub channel: LinkChannel,
     pub seed: u64,
+    /// `[channels] model = "ns3"`: ns-3 802.11p in the bridge decides every link's beacon
+    /// (`platoon cosim` only); until a chain is fitted on half the runs, the links are ideal
+    /// (`p = 1`) and every command that analyses or draws the chain refuses the file
+    /// ([`Self::no_chain_to`]).
+    pub ns3: Option<platoon_wire::Ns3Channel>,
     /// What `platoon check` expects (`[expect]`: `verdict`, `conclusion`).
     pub expect: Expect,
     /// The SUMO scene `platoon cosim` runs the presets in, on SUMO's own CC model
@@ -322,14 +327,14 @@ fn validate_lookahead(
         c.get_ref()
             .model
             .as_ref()
-            .is_some_and(|m| matches!(m.get_ref().as_str(), "gilbert-elliott" | "markov"))
+            .is_some_and(|m| matches!(m.get_ref().as_str(), "gilbert-elliott" | "markov" | "ns3"))
     });
     let mut followers = Vec::with_capacity(n);
     for (idx, (e, v)) in entries.iter().enumerate() {
         followers.push(follower(src, *e, idx + 1, n, v, bursty)?);
     }
-    let (channel, seed) = match &raw.channels {
-        None => (LinkChannel::Independent, 0),
+    let (channel, seed, ns3) = match &raw.channels {
+        None => (LinkChannel::Independent, 0, None),
         Some(c) => link_channel(src, c, &mut followers, &entries)?,
     };
     // A custom loop's shapes against its senders' and its own, with the whole platoon.
@@ -413,6 +418,7 @@ fn validate_lookahead(
         followers,
         channel,
         seed,
+        ns3,
         cruise: CruiseSteady::default(),
     };
     // A platoon formed in motion starts at the steady state behind its leader's initial
@@ -435,7 +441,7 @@ fn link_channel(
     raw: &Spanned<RawChannels>,
     followers: &mut [Follower],
     entries: &[(usize, &Spanned<RawVehicle>)],
-) -> Result<(LinkChannel, u64), ScenarioError> {
+) -> Result<(LinkChannel, u64, Option<platoon_wire::Ns3Channel>), ScenarioError> {
     let c = raw.get_ref();
     let model = c
         .model
@@ -455,11 +461,14 @@ fn link_channel(
     };
     if !matches!(
         model,
-        "independent" | "common-shock" | "gilbert-elliott" | "markov"
+        "independent" | "common-shock" | "gilbert-elliott" | "markov" | "ns3"
     ) {
-        return Err(src.error(model_span, "channels.model", format!("model = \"{model}\" is not built for look-ahead links yet; independent, common-shock, gilbert-elliott and markov are (docs/plexe.md)")));
+        return Err(src.error(model_span, "channels.model", format!("model = \"{model}\" is not built for look-ahead links yet; independent, common-shock, gilbert-elliott, markov and ns3 are (docs/plexe.md)")));
     }
     channels::check_fields(src, c, model, model_span.clone())?;
+    if model == "ns3" {
+        return ns3_links(src, c, followers, entries, seed);
+    }
     let channel = match model {
         "gilbert-elliott" | "markov" => {
             // One chain per link, in the platoon's link order (follower by follower, each
@@ -499,7 +508,32 @@ fn link_channel(
         }
         _ => LinkChannel::Independent,
     };
-    Ok((channel, seed))
+    Ok((channel, seed, None))
+}
+
+/// `model = "ns3"` over look-ahead links: ns-3 decides every link's beacon, so no `p` is
+/// given, and the links hold `p = 1` until a chain is fitted after the co-simulation.
+/// `channels.calibration` (an earlier fit's chains) is the paper path's only.
+fn ns3_links(
+    src: &Source,
+    c: &RawChannels,
+    followers: &mut [Follower],
+    entries: &[(usize, &Spanned<RawVehicle>)],
+    seed: u64,
+) -> Result<(LinkChannel, u64, Option<platoon_wire::Ns3Channel>), ScenarioError> {
+    if let Some(cal) = &c.calibration {
+        return Err(src.error(span(cal), "channels.calibration", "is not built for look-ahead links yet: a look-ahead co-simulation on ns-3 fits its chains on half its runs (docs/plexe.md)"));
+    }
+    for f in followers.iter_mut() {
+        if let Some(sp) = entries[f.index - 1].1.get_ref().p.as_ref() {
+            return Err(src.error(span(sp), format!("vehicles[{}].p", f.entry), "does not go with channels.model = \"ns3\": ns-3 decides every beacon, and the arrival rates are fitted after the run"));
+        }
+        for l in f.links.iter_mut() {
+            l.p = 1.0;
+        }
+    }
+    let ns3 = crate::external::validate_ns3(src, c, seed)?;
+    Ok((LinkChannel::Independent, seed, Some(ns3)))
 }
 
 impl LookAheadScenario {
@@ -550,6 +584,46 @@ impl LookAheadScenario {
         match &self.channel {
             LinkChannel::Markov { links, .. } => Some(links),
             _ => None,
+        }
+    }
+
+    /// Why a command that analyses or draws the chain (`verb`: "analyse", "sweep", ...) cannot
+    /// run on it: ns-3 gives its losses, and no chain exists before a co-simulation fits one.
+    pub fn no_chain_to(&self, verb: &str) -> Option<String> {
+        self.ns3.as_ref()?;
+        Some(format!(
+            "{}: channels.model = \"ns3\": the losses come from ns-3 inside a co-simulation, so there is no chain to {verb} before one runs. Run `platoon cosim {}` (it fits a chain per link on half the runs, tests the prediction on the others, and writes fit.toml), then put fit.toml's [channels] table in the scenario",
+            self.path.display(),
+            self.path.display()
+        ))
+    }
+
+    /// The same scenario with its `[channels]` table replaced by `table` (a `[channels]` table,
+    /// as a co-simulation's fit writes it), read again as a whole file: the chains the theory
+    /// predicts from after an ns-3 co-simulation.
+    pub fn with_channels(&self, table: &str) -> Result<Self, ScenarioError> {
+        let bad = |message: String| ScenarioError {
+            file: self.path.display().to_string(),
+            line: None,
+            column: None,
+            field: "channels".to_string(),
+            message,
+        };
+        let mut doc: toml::Table =
+            toml::from_str(&self.source).map_err(|e| bad(e.message().trim().to_string()))?;
+        let mut new: toml::Table =
+            toml::from_str(table).map_err(|e| bad(e.message().trim().to_string()))?;
+        let channels = new
+            .remove("channels")
+            .ok_or_else(|| bad("the table has no [channels]".into()))?;
+        doc.insert("channels".into(), channels);
+        let text = toml::to_string(&doc).map_err(|e| bad(e.to_string()))?;
+        match Document::parse(&text, &self.path)? {
+            Document::LookAhead(s) => Ok(Self {
+                seed: self.seed,
+                ..*s
+            }),
+            Document::Paper(_) => Err(bad("the platoon is no longer a look-ahead one".into())),
         }
     }
 

@@ -6,6 +6,8 @@ use serde::{Deserialize, Serialize};
 
 /// Per member of a [`State`], its link from the predecessor in this step, as the bridge's
 /// channel (ns-3) had it. Index 0 is the leader's, which has no link: received 1, NaN values.
+/// On SUMO's CC model `received` is the member's mask of its links (bit `b`, its `b`-th
+/// sender's beacon), and the power and distance are those of its first link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LinkOutcomes {
     /// 1: the predecessor's beacon of this step was received; 0: lost.

@@ -44,7 +44,11 @@
 //! "ns3"`: ns-3 802.11p in the bridge, `bridge/platoon_bridge/ns3channel.py`): per member,
 //! whether it received its predecessor's beacon of this step (`received`, 1 for the leader),
 //! the beacon's received power [dBm] (NaN when lost) and the antenna distance [m] (NaN for the
-//! leader). A state carries them ([`State::link`]) only when the scene's channel is ns-3, and is
+//! leader). On SUMO's CC model (`scene.plexe`) `received` is each follower's mask of its links
+//! instead, bit `b` its `b`-th sender's beacon (`PlexeFollower::links`' order, the command's
+//! `theta`'s), and the power and distance are its first link's; with the default links, each
+//! follower hearing its predecessor, the mask is the 0/1 above.
+//! A state carries them ([`State::link`]) only when the scene's channel is ns-3, and is
 //! then encoded as version 3; otherwise as version 2 (or 1, from the bridge, without the world
 //! geometry), as before. Batch headers are still written as version 2.
 //!

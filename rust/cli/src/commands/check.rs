@@ -93,7 +93,9 @@ pub fn run(files: &[PathBuf], o: &CheckOptions) -> Result<()> {
         .map(|f| {
             Ok(match Document::load(f)? {
                 Document::Paper(s) => Item::Paper(Box::new(s.with_seed(o.seed))),
-                Document::LookAhead(s) => Item::LookAhead(Box::new(s.with_seed(o.seed))),
+                Document::LookAhead(s) => Item::LookAhead(Box::new(
+                    super::drawn_lookahead(s, "check")?.with_seed(o.seed),
+                )),
             })
         })
         .collect::<Result<_>>()?;

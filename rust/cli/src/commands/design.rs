@@ -22,7 +22,12 @@ pub fn run(scenario: &Path, out: &Path, choices: &Choices) -> Result<()> {
             }
             s.name.clone()
         }
-        Document::LookAhead(s) => s.name.clone(),
+        Document::LookAhead(s) => {
+            if let Some(why) = s.no_chain_to("design") {
+                return Err(InputError(why).into());
+            }
+            s.name.clone()
+        }
     };
     let started = Instant::now();
     // The budget is known once the space is: the bar starts at the default and is resized.

@@ -27,12 +27,16 @@ pub fn run(cli: Cli) -> Result<()> {
         } => {
             let budget = analyze::budget(stationary.as_deref())?;
             match Document::load(&scenario)? {
-                Document::LookAhead(s) => lookahead::analyze(&s, json, all, &budget),
+                Document::LookAhead(s) => {
+                    lookahead::analyze(&*drawn_lookahead(s, "analyse")?, json, all, &budget)
+                }
                 Document::Paper(s) => analyze::run(&drawn(*s, "analyse")?, json, all, &budget),
             }
         }
         Command::Predict { scenario, out } => match Document::load(&scenario)? {
-            Document::LookAhead(s) => lookahead::predict(&s, &out),
+            Document::LookAhead(s) => {
+                lookahead::predict(&*drawn_lookahead(s, "predict from")?, &out)
+            }
             Document::Paper(s) => predict::run(&drawn(*s, "predict from")?, &out),
         },
         Command::Fit {
@@ -44,7 +48,7 @@ pub fn run(cli: Cli) -> Result<()> {
         } => fit::run(&trace, pooled, states, confidence, out.as_deref()),
         Command::Simulate { run } => match Document::load(&run.scenario)? {
             Document::LookAhead(s) => crate::experiments::simulate_lookahead(
-                &s.with_seed(run.seed),
+                &drawn_lookahead(s, "simulate")?.with_seed(run.seed),
                 run.runs,
                 run.keep_trajectories,
                 run.alpha,
@@ -237,6 +241,18 @@ fn replayable(s: Scenario) -> Result<Scenario> {
     match s.replay.is_some() {
         true => Ok(s),
         false => drawn(s, "simulate"),
+    }
+}
+
+/// A look-ahead scenario for a command that analyses or draws its chain (`verb`): refused as
+/// bad input, with what to do, where ns-3 gives its losses (no chain before a fit).
+pub(crate) fn drawn_lookahead(
+    s: Box<platoon_scenario::LookAheadScenario>,
+    verb: &str,
+) -> Result<Box<platoon_scenario::LookAheadScenario>> {
+    match s.no_chain_to(verb) {
+        Some(why) => Err(crate::InputError(why).into()),
+        None => Ok(s),
     }
 }
 

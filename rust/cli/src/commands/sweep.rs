@@ -51,6 +51,7 @@ pub fn run(
 ) -> Result<()> {
     // The file itself must be a valid scenario before anything is swept.
     if let platoon_scenario::Document::LookAhead(la) = platoon_scenario::Document::load(scenario)? {
+        let la = super::drawn_lookahead(la, "sweep")?;
         let base = Overrides::of_source(&la.source, &la.path)?;
         let grid = Grid::new(&base, sets).map_err(|e| InputError(e.0))?;
         ensure_dir(out)?;

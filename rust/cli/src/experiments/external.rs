@@ -78,6 +78,86 @@ pub(super) fn fit_external(
     out: &Path,
     verb: &str,
 ) -> Result<(Scenario, platoon_cosim::channel::ChannelFit)> {
+    let calibrated = s.calibrated();
+    let given = calibrated
+        .as_ref()
+        .map(|(_, chains)| (&**s.calibration.as_ref().expect("calibrated"), &chains[..]));
+    let fit = fit_files(&s.name, beacons, s.vehicles.len(), given, None, out)?;
+    if let Some((fitted, _)) = calibrated {
+        let cal = s.calibration.as_ref().expect("calibrated");
+        write_atomic(out, "fit.toml", |w| {
+            writeln!(
+                w,
+                "# The calibration's chains (channels.calibration = {}), which every run here is tested against.",
+                cal.file.display()
+            )?;
+            w.write_all(cal.table.as_bytes())
+        })?;
+        return Ok((fitted, fit));
+    }
+    let fitted = s.with_channels(&fit.table).with_context(|| {
+        format!(
+            "{}: the fitted chain is not a valid [channels] table",
+            s.name
+        )
+    })?;
+    write_fit_toml(out, verb, &fit)?;
+    Ok((fitted, fit))
+}
+
+/// [`fit_external`] for a look-ahead platoon on ns-3: a chain per link of the platoon (link
+/// `ℓ` numbered in the platoon's order, [`platoon_cosim::channel::push_link_beacons`]).
+pub(super) fn fit_lookahead(
+    s: &platoon_scenario::LookAheadScenario,
+    beacons: &[platoon_cosim::channel::Beacon],
+    out: &Path,
+    verb: &str,
+) -> Result<(
+    platoon_scenario::LookAheadScenario,
+    platoon_cosim::channel::ChannelFit,
+)> {
+    let ends: Vec<(usize, usize)> = s
+        .followers
+        .iter()
+        .flat_map(|f| f.links.iter().map(|l| (f.index, l.sender)))
+        .collect();
+    let fit = fit_files(&s.name, beacons, ends.len(), None, Some(ends), out)?;
+    let fitted = s.with_channels(&fit.table).with_context(|| {
+        format!(
+            "{}: the fitted chains are not a valid [channels] table",
+            s.name
+        )
+    })?;
+    write_fit_toml(out, verb, &fit)?;
+    Ok((fitted, fit))
+}
+
+/// `fit.toml`: the fitted chains' `[channels]` table, with where they come from.
+fn write_fit_toml(out: &Path, verb: &str, fit: &platoon_cosim::channel::ChannelFit) -> Result<()> {
+    write_atomic(out, "fit.toml", |w| {
+        writeln!(
+            w,
+            "# Gilbert–Elliott chains fitted by `platoon {verb}` to the losses in traces.csv, runs {:?},\n# one per link; include in a scenario as its [channels] table.",
+            fit.fit_runs
+        )?;
+        w.write_all(fit.table.as_bytes())
+    })
+}
+
+/// The fit of `links` links to the beacons, and its files: `traces.csv`, `fit.json`; with
+/// `given` (a calibration and its chains), the chains are those and every run is tested. A
+/// link that never delivered: a report of the channel alone, and the error naming it.
+fn fit_files(
+    name: &str,
+    beacons: &[platoon_cosim::channel::Beacon],
+    links: usize,
+    given: Option<(
+        &platoon_scenario::Calibration,
+        &[platoon_cosim::channel::GivenChain],
+    )>,
+    ends: Option<Vec<(usize, usize)>>,
+    out: &Path,
+) -> Result<platoon_cosim::channel::ChannelFit> {
     use platoon_cosim::channel;
     // The same words whether ns-3 or a replayed trace gave the losses: replaying an ns-3
     // run's trace gives that run's files byte for byte (docs/ns3.md).
@@ -85,18 +165,17 @@ pub(super) fn fit_external(
     write_atomic(out, "traces.csv", |w| {
         w.write_all(channel::traces_csv(beacons).as_bytes())
     })?;
-    let calibrated = s.calibrated();
-    let fit = match &calibrated {
-        None => channel::fit(beacons, s.vehicles.len()),
-        Some((_, chains)) => channel::fit_calibrated(beacons, s.vehicles.len(), chains),
+    let fit = match given {
+        None => channel::fit(beacons, links),
+        Some((_, chains)) => channel::fit_calibrated(beacons, links, chains),
     }
     .map_err(|e| {
         anyhow::anyhow!(
-            "{}: {e}; every beacon is in {}",
-            s.name,
+            "{name}: {e}; every beacon is in {}",
             out.join("traces.csv").display()
         )
     })?;
+    let fit = channel::ChannelFit { ends, ..fit };
     let bins = |b: &[channel::Bin]| -> Vec<serde_json::Value> {
         b.iter()
             .map(|b| serde_json::json!({"lo": b.lo, "hi": b.hi, "beacons": b.beacons, "lost": b.lost}))
@@ -107,7 +186,7 @@ pub(super) fn fit_external(
             .links
             .iter()
             .map(|l| {
-                serde_json::json!({
+                let mut link = serde_json::json!({
                     "link": l.link,
                     "model": l.how,
                     "beacons": l.beacons,
@@ -126,17 +205,24 @@ pub(super) fn fit_external(
                     "log_likelihood": l.chain.log_likelihood.is_finite().then_some(l.chain.log_likelihood),
                     "observed_mean_loss_run": l.mean_loss_run.is_finite().then_some(l.mean_loss_run),
                     "observed_mean_reception_run": l.mean_reception_run.is_finite().then_some(l.mean_reception_run),
-                })
+                });
+                // A look-ahead link names its vehicles (the paper's link i is i's from i − 1).
+                if fit.ends.is_some() {
+                    let (to, from) = fit.ends_of(l.link);
+                    link["receiver"] = to.into();
+                    link["sender"] = from.into();
+                }
+                link
             })
             .collect();
         serde_json::to_writer_pretty(
             &mut *w,
             &serde_json::json!({
-                "what": match &s.calibration {
+                "what": match given.map(|(c, _)| c) {
                     None => format!("the chains the prediction is from: one Gilbert-Elliott chain per link, fitted by maximum likelihood to {losses}, runs fit_runs; the calibrated test is on test_runs"),
                     Some(_) => format!("the chains the prediction is from: those of the calibration, an earlier ensemble's fit; the calibrated test is on every run here, test_runs, whose losses are {losses}"),
                 },
-                "calibration": s.calibration.as_ref().map(|c| c.file.display().to_string()),
+                "calibration": given.map(|(c, _)| c.file.display().to_string()),
                 "never_received": fit.never,
                 "fit_runs": fit.fit_runs,
                 "test_runs": fit.test_runs,
@@ -162,41 +248,14 @@ pub(super) fn fit_external(
         // the report is the channel's alone, saying why.
         remove_stale(out, &OUTCOME_FILES);
         remove_stale(out, &["fit.toml"]);
-        platoon_report::write_channel_report(out, &s.name, &why)?;
+        platoon_report::write_channel_report(out, name, &why)?;
         return Err(anyhow::anyhow!(
-            "{}: {why}. {} says so; every beacon is in {}",
-            s.name,
+            "{name}: {why}. {} says so; every beacon is in {}",
             out.join("report.html").display(),
             out.join("traces.csv").display()
         ));
     }
-    if let Some((fitted, _)) = calibrated {
-        let cal = s.calibration.as_ref().expect("calibrated");
-        write_atomic(out, "fit.toml", |w| {
-            writeln!(
-                w,
-                "# The calibration's chains (channels.calibration = {}), which every run here is tested against.",
-                cal.file.display()
-            )?;
-            w.write_all(cal.table.as_bytes())
-        })?;
-        return Ok((fitted, fit));
-    }
-    let fitted = s.with_channels(&fit.table).with_context(|| {
-        format!(
-            "{}: the fitted chain is not a valid [channels] table",
-            s.name
-        )
-    })?;
-    write_atomic(out, "fit.toml", |w| {
-        writeln!(
-            w,
-            "# Gilbert–Elliott chains fitted by `platoon {verb}` to {losses}, runs {:?},\n# one per link; include in a scenario as its [channels] table.",
-            fit.fit_runs
-        )?;
-        w.write_all(fit.table.as_bytes())
-    })?;
-    Ok((fitted, fit))
+    Ok(fit)
 }
 
 /// An ns-3 channel, or a replayed trace, is refused before anything starts when the runs
@@ -208,6 +267,23 @@ pub(super) fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result
     if s.ns3.is_none() {
         return Ok(());
     }
+    check_ns3_python(&s.path, python)
+}
+
+/// [`check_external`] for a look-ahead platoon on ns-3: runs for a fit half and a test half,
+/// and a Python with ns-3.
+pub(super) fn check_ns3(path: &Path, runs: usize, python: &Path) -> Result<()> {
+    if runs < 4 {
+        return Err(InputError(format!(
+            "{}: --runs {runs}: channels.model = \"ns3\" needs at least 4 runs: one half fits the chains the theory predicts from, and the other, at least 2 runs for a variance, tests them",
+            path.display()
+        ))
+        .into());
+    }
+    check_ns3_python(path, python)
+}
+
+fn check_ns3_python(path: &Path, python: &Path) -> Result<()> {
     let found = std::process::Command::new(python)
         .args([
             "-c",
@@ -218,7 +294,7 @@ pub(super) fn check_external(s: &Scenario, runs: usize, python: &Path) -> Result
     if !found {
         return Err(InputError(format!(
             "{}: channels.model = \"ns3\", but {} has no ns-3 (the ns3 wheel with cppyy); run `bash tools/setup-venv.sh --with-ns3` (tests/run.sh does), which installs it",
-            s.path.display(),
+            path.display(),
             python.display()
         ))
         .into());

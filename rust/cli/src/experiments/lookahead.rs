@@ -77,10 +77,13 @@ pub fn cosim_lookahead(
     a: &CosimArgs,
     out: &Path,
 ) -> Result<Summary> {
-    let (keep, prefix) = checked(s, runs, keep, alpha)?;
+    let (keep, mut prefix) = checked(s, runs, keep, alpha)?;
     let hint = " (docs/plexe.md: a scene for SUMO's CC model)";
     let sumo = scene_of(s.sumo.as_ref(), &s.path, hint)?;
     let python = bridge_python(a)?;
+    if s.ns3.is_some() {
+        super::external::check_ns3(&s.path, runs, &python)?;
+    }
     let until = sumo.begin + s.steps as f64 * s.step_length;
     let background = platoon_scenario::background_vehicles(sumo, until)
         .unwrap_or(platoon_scenario::ASSUMED_BACKGROUND);
@@ -94,12 +97,38 @@ pub fn cosim_lookahead(
     };
     let ensemble = run_watched(s, &o);
     let ensemble = scene_as_input(ensemble, &s.path)?;
-    let results = &ensemble.results;
+    let all_runs = &ensemble.results;
     let failure = ensemble.failure.map(|e| e.to_string());
     let mut extra = Vec::new();
     if let Some(f) = &failure {
-        extra.push(format!("A run failed and is left out of the statistics: {f}. {} runs completed and are compared here, of {runs} asked for", results.len()));
+        extra.push(format!("A run failed and is left out of the statistics: {f}. {} runs completed and are compared here, of {runs} asked for", all_runs.len()));
     }
+    // ns-3's losses: a chain per link fitted on one half of the runs (traces.csv, fit.toml,
+    // fit.json); the other half is compared with its prediction.
+    let fitted = match s.ns3.is_some() {
+        false => None,
+        true => {
+            let counts: Vec<usize> = s.followers.iter().map(|f| f.links.len()).collect();
+            let beacons = platoon_cosim::channel::link_beacons(all_runs, &counts);
+            let (fitted, fit) = super::external::fit_lookahead(s, &beacons, out, "cosim")?;
+            for line in fit.summary() {
+                eprintln!("{}: {line}", s.name);
+            }
+            let tested: Vec<_> = all_runs
+                .iter()
+                .filter(|r| fit.test_runs.contains(&r.run))
+                .cloned()
+                .collect();
+            prefix = platoon_experiment::lookahead::check_runs(&fitted, tested.len(), 0)
+                .map_err(|e| InputError(e.to_string()))?;
+            extra.push(ns3_note(&fit));
+            Some((fitted, tested))
+        }
+    };
+    let (s, results) = match &fitted {
+        None => (s, all_runs),
+        Some((fitted, tested)) => (fitted, tested),
+    };
     let mut rec = ensemble.recorder;
     // The ensemble's plots go in the recording before the files that point at it.
     // Every run's tracking errors beside the prediction (what `report --from-recording`
@@ -118,11 +147,21 @@ pub fn cosim_lookahead(
             }
         }
         rec.flush()?;
-        compare::record_ensemble(rec, s, results, results, &point)?;
+        compare::record_ensemble(rec, s, results, all_runs, &point)?;
         Ok(())
     };
-    let summary = lookahead_cosim_outputs(out, s, prefix, results, keep, alpha, extra, record)?;
-    let timing = compare::TimingSummary::of(results, members);
+    let summary = lookahead_cosim_outputs(
+        out,
+        s,
+        prefix,
+        results,
+        keep,
+        alpha,
+        extra,
+        fitted.is_none(),
+        record,
+    )?;
+    let timing = compare::TimingSummary::of(all_runs, members);
     write_timing(out, timing.as_ref())?;
     eprintln!(
         "{}: {} — mean coverage {:.4}, variance coverage {:.4}; {} runs on SUMO's CC model; wrote {}",
@@ -143,10 +182,25 @@ pub fn cosim_lookahead(
     }
 }
 
+/// The note of an ns-3 ensemble: which runs fitted the chains, which are tested.
+fn ns3_note(fit: &platoon_cosim::channel::ChannelFit) -> String {
+    // The halves are runs of consecutive ids, said as ranges.
+    let runs = |r: &[u64]| match (r.first(), r.last()) {
+        (Some(a), Some(b)) if (b - a) as usize + 1 == r.len() => format!("{a}..={b}"),
+        _ => format!("{r:?}"),
+    };
+    format!(
+        "The losses are ns-3's (802.11p in the bridge). The chains the prediction is from were fitted, one per link of the platoon, to runs {} (fit.toml, fit.json); runs {} are tested against them.",
+        runs(&fit.fit_runs),
+        runs(&fit.test_runs)
+    )
+}
+
 /// The files of a co-simulated look-ahead ensemble from its completed runs (by
 /// [`cosim_lookahead`], or read back from its recording by [`rebuild_cosim`]): those of
 /// `simulate`, and `departures.json`; `extra` notes go in the summary, and `before_files` runs
-/// on the outcome before any file is written.
+/// on the outcome before any file is written. `stale_fit`: the channel's files of an earlier
+/// ns-3 run in `out` are removed (the channel is the scenario's own).
 #[allow(clippy::too_many_arguments)]
 fn lookahead_cosim_outputs(
     out: &Path,
@@ -156,6 +210,7 @@ fn lookahead_cosim_outputs(
     keep: usize,
     alpha: f64,
     extra: Vec<String>,
+    stale_fit: bool,
     before_files: impl FnOnce(&platoon_experiment::lookahead::LookAheadOutcome) -> Result<()>,
 ) -> Result<Summary> {
     let n = s.followers.len();
@@ -171,7 +226,9 @@ fn lookahead_cosim_outputs(
     notes.extend(extra);
     before_files(&outcome)?;
     remove_stale(out, &LEADER_FILES);
-    remove_stale(out, &FIT_FILES);
+    if stale_fit {
+        remove_stale(out, &FIT_FILES);
+    }
     let summary = crate::files::write_lookahead_outputs(
         out,
         s,
@@ -205,7 +262,28 @@ pub(super) fn rebuild(
 ) -> Result<()> {
     let path = dir.join("cosim.mcap");
     let la = la.with_seed(recording.seed);
-    let results = recording.completed_runs(la.steps + 1);
+    // ns-3's losses: the fit on the first half of the runs again, from the recorded link
+    // outcomes, and the other half compared with it, as `platoon cosim` did.
+    let mut extra = Vec::new();
+    let fitted = match la.ns3.is_some() {
+        false => None,
+        true => {
+            let counts: Vec<usize> = la.followers.iter().map(|f| f.links.len()).collect();
+            let beacons = recording.link_beacons(la.steps + 1, &counts);
+            let (fitted, fit) = super::external::fit_lookahead(&la, &beacons, dir, "cosim")?;
+            extra.push(ns3_note(&fit));
+            Some((fitted, fit.test_runs))
+        }
+    };
+    let mut results = recording.completed_runs(la.steps + 1);
+    let stale_fit = fitted.is_none();
+    let la = match fitted {
+        None => la,
+        Some((fitted, test_runs)) => {
+            results.retain(|r| test_runs.contains(&r.run));
+            fitted
+        }
+    };
     if results.is_empty() {
         return Err(InputError(format!(
             "{}: no completed run in the recording",
@@ -215,8 +293,17 @@ pub(super) fn rebuild(
     }
     let prefix = platoon_experiment::lookahead::check_runs(&la, results.len(), 0)
         .map_err(|e| InputError(e.to_string()))?;
-    let summary =
-        lookahead_cosim_outputs(dir, &la, prefix, &results, 0, alpha, Vec::new(), |_| Ok(()))?;
+    let summary = lookahead_cosim_outputs(
+        dir,
+        &la,
+        prefix,
+        &results,
+        0,
+        alpha,
+        extra,
+        stale_fit,
+        |_| Ok(()),
+    )?;
     eprintln!(
         "{}: {} — rebuilt from {} ({} runs)",
         la.name,

@@ -32,12 +32,21 @@ use platoon_channel::MarkovLinks;
 
 /// The joint state of the chains behind a set of links: the product of independent factors
 /// (one per link, or the one shared chain), the first factor the most significant digit.
+///
+/// A link of its own chain (not shared) whose every state has the same arrival probability
+/// `a` gets no factor: its outcomes are Bernoulli(`a`), independent in time and of every
+/// other link, whatever state its chain is in, so summing the moments over its chain's
+/// states is exact and leaves a recursion of the same form without them (the ideal and
+/// Bernoulli links of an ns-3 fit, two-state chains with equal losses, are such). The
+/// radii are unchanged too: the dropped factor's operator is `P_ℓ' ⊗ Λ`, of radius
+/// `ρ(P_ℓ) ρ(Λ) = ρ(Λ)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Joint {
     /// Per factor: `P` and `π`.
     factors: Vec<(DMatrix<f64>, DVector<f64>)>,
-    /// Per link of the set: its factor and its arrival probability per state of the factor.
-    links: Vec<(usize, Vec<f64>)>,
+    /// Per link of the set: its factor (`None`: a constant arrival probability) and its
+    /// arrival probability per state of the factor.
+    links: Vec<(Option<usize>, Vec<f64>)>,
 }
 
 impl Joint {
@@ -45,16 +54,18 @@ impl Joint {
     pub fn of(chains: &MarkovLinks, ids: &[usize]) -> Self {
         let mut factors = Vec::new();
         let mut links = Vec::new();
-        for (k, &id) in ids.iter().enumerate() {
+        for &id in ids {
+            let a = &chains.arrival[id];
             let f = match chains.shared {
-                true => 0,
-                false => k,
+                true => Some(0),
+                false if a.iter().all(|x| *x == a[0]) => None,
+                false => Some(factors.len()),
             };
-            if f == factors.len() {
+            if f == Some(factors.len()) {
                 let c = chains.chain_of(id);
                 factors.push((c.transition().clone(), c.stationary().clone()));
             }
-            links.push((f, chains.arrival[id].clone()));
+            links.push((f, a.clone()));
         }
         Self { factors, links }
     }
@@ -78,8 +89,10 @@ impl Joint {
 
     /// The arrival probability of the set's `k`-th link in the joint state `s`.
     pub fn arrival(&self, s: usize, k: usize) -> f64 {
-        let (f, a) = &self.links[k];
-        a[self.digit(s, *f)]
+        match &self.links[k] {
+            (Some(f), a) => a[self.digit(s, *f)],
+            (None, a) => a[0],
+        }
     }
 
     /// `Pr(s(k+1) = t | s(k) = s)`.
@@ -325,8 +338,10 @@ pub fn cost(platoon: &LookAheadPlatoon, chains: &MarkovLinks, k: usize) -> (f64,
     let ids: Vec<usize> = (0..platoon.first_link[k]).collect();
     let states = match chains.shared {
         true => chains.chains[0].states() as f64,
+        // As many as `Joint` keeps: a link of constant arrival probability adds none.
         false => ids
             .iter()
+            .filter(|&&l| chains.arrival[l].iter().any(|x| *x != chains.arrival[l][0]))
             .map(|&l| chains.chain_of(l).states() as f64)
             .product(),
     };

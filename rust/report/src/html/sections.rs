@@ -212,11 +212,16 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
         None => "—".to_string(),
     };
     for l in fit["links"].as_array().cloned().unwrap_or_default() {
+        // A look-ahead link names its vehicles (the paper's link i is vehicle i's from i − 1).
+        let label = match (l["receiver"].as_u64(), l["sender"].as_u64()) {
+            (Some(to), Some(from)) => format!("{} ({to} from {from})", l["link"]),
+            _ => l["link"].to_string(),
+        };
         if l["model"] == "never" {
             write!(
                 html,
                 "<tr><td>{}</td><td>{} / {} (0)</td><td>never received: no chain</td><td>—</td><td>—</td><td>—</td><td>—</td><td>—</td></tr>",
-                l["link"], l["received"], l["beacons"],
+                label, l["received"], l["beacons"],
             )?;
             continue;
         }
@@ -224,7 +229,7 @@ pub(super) fn ns3_channel(html: &mut String, fit: &Value, rejected: bool) -> Res
         write!(
             html,
             "<tr><td>{}</td><td>{} / {} ({:.4})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td></tr>",
-            l["link"],
+            label,
             l["received"],
             l["beacons"],
             num(&l["received"]) / num(&l["beacons"]),

@@ -398,3 +398,82 @@ fn stationary_variances_over_bursty_links() {
         "the bursts change the stationary variances"
     );
 }
+
+/// A link of its own chain whose states all deliver alike adds no factor to the joint state
+/// ([`Joint`]): over `tiny` platoons with some such links (an ns-3 fit's ideal and Bernoulli
+/// links), the radii, the stationary per-mode means and Lemma 2 over 300 steps equal those of
+/// the same links driven by one shared chain, the product of every link's chain formed by
+/// hand here, which keeps every factor (a shared chain is never reduced). At scales 1e-3, 1
+/// and 1e3 of the signals; relative tolerance 1e-10 of the largest figure (the two sum the
+/// same terms in another order, ~1e-13 apart in the structured tests).
+#[test]
+fn links_that_deliver_alike_in_every_state_add_no_state() {
+    let mut rng = Lcg(57);
+    for unit in [1e-3, 1.0, 1e3] {
+        let (la, mut chains) = tiny(3, false, &mut rng);
+        let links = chains.links();
+        // Links 1, 2 and 4 deliver alike in both states: ideal, and two at 0.8 and 0.35.
+        chains.arrival[1] = vec![1.0, 1.0];
+        chains.arrival[2] = vec![0.8, 0.8];
+        chains.arrival[4] = vec![0.35, 0.35];
+        let reduced = Joint::of(&chains, &(0..links).collect::<Vec<_>>());
+        assert_eq!(reduced.states(), 4, "two bursty links left of {links}");
+        // The product chain of every link's chain, by hand: link `l` reads digit `l` (the
+        // first link the most significant).
+        let mut p = DMatrix::from_element(1, 1, 1.0);
+        for c in &chains.chains {
+            p = p.kronecker(c.transition());
+        }
+        let states = p.nrows();
+        let digit = |s: usize, l: usize| (s >> (links - 1 - l)) & 1;
+        let product = MarkovLinks {
+            chains: vec![MarkovChain::new(p).unwrap()],
+            shared: true,
+            arrival: (0..links)
+                .map(|l| {
+                    (0..states)
+                        .map(|s| chains.arrival[l][digit(s, l)])
+                        .collect()
+                })
+                .collect(),
+        };
+        let p: Vec<f64> = (0..links).map(|l| chains.marginal(l)).collect();
+        for (l, &pl) in p.iter().enumerate() {
+            assert!((pl - product.marginal(l)).abs() < 1e-14);
+        }
+        let la = LookAheadPlatoon::new(1, la.vehicles, p, chains.marginal_covariance()).unwrap();
+        let (a, b) = (radii(&la, &chains).unwrap(), radii(&la, &product).unwrap());
+        for (x, y) in a.iter().zip(&b) {
+            assert!(close(x.mean, y.mean, 1.0, 1e-10), "{x:?} vs {y:?}");
+            assert!(
+                close(x.second_moment, y.second_moment, 1.0, 1e-10),
+                "{x:?} vs {y:?}"
+            );
+        }
+        let s0: Vec<DVector<f64>> = (0..300)
+            .map(|k| DVector::from_element(1, unit * (1.0 + (k as f64 * 0.07).sin())))
+            .collect();
+        let x0 = DVector::zeros(la.vehicles.iter().map(|v| v.n_x()).sum());
+        let (m, w) = (
+            moments(&la, &chains, &s0, &x0),
+            moments(&la, &product, &s0, &x0),
+        );
+        let scale = |f: &dyn Fn(&crate::Point) -> f64| {
+            w.iter().flatten().map(|q| f(q).abs()).fold(0.0, f64::max)
+        };
+        let (sm, sv) = (scale(&|q| q.mean), scale(&|q| q.variance));
+        assert!(sv > 0.0, "the losses give a variance");
+        for (k, (x, y)) in m.iter().zip(&w).enumerate() {
+            for (i, (x, y)) in x.iter().zip(y).enumerate() {
+                assert!(
+                    close(x.mean, y.mean, sm, 1e-10),
+                    "{unit} k {k} i {i}: {x:?} vs {y:?}"
+                );
+                assert!(
+                    close(x.variance, y.variance, sv, 1e-10),
+                    "{unit} k {k} i {i}: {x:?} vs {y:?}"
+                );
+            }
+        }
+    }
+}
