@@ -103,24 +103,38 @@ impl Joint {
     }
 
     /// `x_t ← Σ_s P(s, t) x_s` over the joint states, one factor at a time (the product
-    /// chain's matrix is never formed).
+    /// chain's matrix is never formed), in place: per factor, the `size` matrices that differ
+    /// only in its digit are copied aside and mixed into their places, each entry's sum in the
+    /// order of `s` (the products and sums of the matrix form, so the same bits).
     pub fn mix(&self, x: &mut [DMatrix<f64>]) {
         let mut below = self.states();
+        let mut old: Vec<Vec<f64>> = Vec::new();
         for (p, pi) in &self.factors {
             let size = pi.len();
             below /= size;
             let block = size * below;
-            let mut out: Vec<DMatrix<f64>> = x.iter().map(|m| m * 0.0).collect();
-            for (at, o) in out.iter_mut().enumerate() {
-                let (base, t, low) = (at - at % block, (at / below) % size, at % below);
-                for s in 0..size {
-                    let w = p[(s, t)];
-                    if w != 0.0 {
-                        *o += &x[base + s * below + low] * w;
+            for base in (0..x.len()).step_by(block) {
+                for low in 0..below {
+                    let at = |s: usize| base + s * below + low;
+                    old.resize_with(size, Vec::new);
+                    for (s, o) in old.iter_mut().enumerate() {
+                        o.clear();
+                        o.extend_from_slice(x[at(s)].as_slice());
+                    }
+                    for t in 0..size {
+                        let out = x[at(t)].as_mut_slice();
+                        out.fill(0.0);
+                        for (s, o) in old.iter().enumerate() {
+                            let w = p[(s, t)];
+                            if w != 0.0 {
+                                for (y, v) in out.iter_mut().zip(o) {
+                                    *y += v * w;
+                                }
+                            }
+                        }
                     }
                 }
             }
-            x.clone_from_slice(&out);
         }
     }
 }
