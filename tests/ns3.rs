@@ -60,8 +60,19 @@ fn same_files(a: &Path, b: &Path, names: &[&str], what: &str) {
     }
 }
 
+/// The header and the rows of runs 2 and 3 of a `trajectories.csv`: the test half of an
+/// ensemble of 4, as an ns-3 co-simulation keeps them.
+pub(crate) fn tested_half(trajectories: &str) -> Vec<&str> {
+    trajectories
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| *i == 0 || l.starts_with("2,") || l.starts_with("3,"))
+        .map(|(_, l)| l)
+        .collect()
+}
+
 /// `traces.csv` as (run, step, link, received) rows.
-fn traces(dir: &Path) -> Vec<(u64, u64, usize, u8)> {
+pub(crate) fn traces(dir: &Path) -> Vec<(u64, u64, usize, u8)> {
     std::fs::read_to_string(dir.join("traces.csv"))
         .unwrap()
         .lines()
@@ -108,12 +119,7 @@ fn perfect_links_give_the_ideal_link_cosim() {
     let ta = std::fs::read_to_string(a.join("trajectories.csv")).unwrap();
     let tb = std::fs::read_to_string(b.join("trajectories.csv")).unwrap();
     assert_eq!(ta.lines().count(), 2 * 31 * 3 + 1);
-    let tested: Vec<&str> = tb
-        .lines()
-        .enumerate()
-        .filter(|(i, l)| *i == 0 || l.starts_with("2,") || l.starts_with("3,"))
-        .map(|(_, l)| l)
-        .collect();
+    let tested = tested_half(&tb);
     assert!(
         ta.lines().eq(tested.iter().copied()),
         "the ns-3 runs' trajectories are the ideal-link ones"

@@ -12,6 +12,7 @@
 //! the right bit of the right follower, the trace and the fit.
 
 use crate::common::{platoon, python, root, run_scene, scratch};
+use crate::ns3::{tested_half, traces};
 use std::path::{Path, PathBuf};
 
 /// A CACC platoon of 5 followers, `steps` steps of 0.1 s behind a leader at 27.78 m/s (with
@@ -50,24 +51,6 @@ const ENDS: [(u64, u64); 9] = [
     (5, 4),
     (5, 0),
 ];
-
-/// `traces.csv` as (run, step, link, received) rows.
-fn traces(dir: &Path) -> Vec<(u64, u64, usize, u8)> {
-    std::fs::read_to_string(dir.join("traces.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (
-                f[0].parse().unwrap(),
-                f[1].parse().unwrap(),
-                f[2].parse().unwrap(),
-                f[3].parse().unwrap(),
-            )
-        })
-        .collect()
-}
 
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
@@ -213,12 +196,7 @@ fn perfect_ns3_links_give_the_presets_ideal_link_cosim() {
     // The kept trajectories are the tested runs', the ideal-link cosim's runs 2 and 3.
     let ta = std::fs::read_to_string(oa.join("trajectories.csv")).unwrap();
     let tb = std::fs::read_to_string(ob.join("trajectories.csv")).unwrap();
-    let tested: Vec<&str> = tb
-        .lines()
-        .enumerate()
-        .filter(|(i, l)| *i == 0 || l.starts_with("2,") || l.starts_with("3,"))
-        .map(|(_, l)| l)
-        .collect();
+    let tested = tested_half(&tb);
     assert_eq!(ta.lines().count(), 2 * 31 * 5 + 1);
     assert!(
         ta.lines().eq(tested.iter().copied()),

@@ -28,11 +28,20 @@ pub struct Beacon {
 
 /// Every beacon that the runs' states carry, in run, step and link order.
 pub fn beacons(results: &[RunResult]) -> Vec<Beacon> {
+    each_state(results, push_beacons)
+}
+
+/// `push(out, run, step, outcomes)` for every state that carries link outcomes, in run and
+/// step order.
+fn each_state(
+    results: &[RunResult],
+    mut push: impl FnMut(&mut Vec<Beacon>, u64, u64, &platoon_wire::LinkOutcomes),
+) -> Vec<Beacon> {
     let mut out = Vec::new();
     for r in results {
         for st in &r.states {
             if let Some(l) = &st.link {
-                push_beacons(&mut out, r.run, st.seq, l);
+                push(&mut out, r.run, st.seq, l);
             }
         }
     }
@@ -56,15 +65,9 @@ pub fn push_beacons(out: &mut Vec<Beacon>, run: u64, step: u64, l: &platoon_wire
 /// Every beacon that the runs' states carry over a look-ahead topology ([`push_link_beacons`];
 /// `counts[i]`, follower `i + 1`'s number of links), in run, step and link order.
 pub fn link_beacons(results: &[RunResult], counts: &[usize]) -> Vec<Beacon> {
-    let mut out = Vec::new();
-    for r in results {
-        for st in &r.states {
-            if let Some(l) = &st.link {
-                push_link_beacons(&mut out, r.run, st.seq, l, counts);
-            }
-        }
-    }
-    out
+    each_state(results, |out, run, step, l| {
+        push_link_beacons(out, run, step, l, counts)
+    })
 }
 
 /// The beacons of one state's link outcomes over a look-ahead topology: follower `i`'s

@@ -495,28 +495,30 @@ impl Recording {
     /// Every beacon of the runs whose states carry the link outcomes of all `steps` steps
     /// (`0..=K`), in run, step and link order: the trace the co-simulation wrote, read back.
     pub fn beacons(&self, steps: usize) -> Vec<crate::channel::Beacon> {
-        let mut out = Vec::new();
-        for (run, r) in &self.runs {
-            if r.link.len() != steps {
-                continue;
-            }
-            for (step, l) in &r.link {
-                crate::channel::push_beacons(&mut out, *run, *step, l);
-            }
-        }
-        out
+        self.each_link(steps, crate::channel::push_beacons)
     }
 
     /// [`Self::beacons`] over a look-ahead topology ([`crate::channel::push_link_beacons`]:
     /// `counts[i]`, follower `i + 1`'s number of links).
     pub fn link_beacons(&self, steps: usize, counts: &[usize]) -> Vec<crate::channel::Beacon> {
+        self.each_link(steps, |out, run, step, l| {
+            crate::channel::push_link_beacons(out, run, step, l, counts)
+        })
+    }
+
+    /// `push(out, run, step, outcomes)` for every step of the runs that hold all `steps`.
+    fn each_link(
+        &self,
+        steps: usize,
+        mut push: impl FnMut(&mut Vec<crate::channel::Beacon>, u64, u64, &platoon_wire::LinkOutcomes),
+    ) -> Vec<crate::channel::Beacon> {
         let mut out = Vec::new();
         for (run, r) in &self.runs {
             if r.link.len() != steps {
                 continue;
             }
             for (step, l) in &r.link {
-                crate::channel::push_link_beacons(&mut out, *run, *step, l, counts);
+                push(&mut out, *run, *step, l);
             }
         }
         out
