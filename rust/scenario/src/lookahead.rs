@@ -17,9 +17,11 @@
 //!   vehicles the preset hears (in any order), and it orders the list `p`.
 //! - The first follower's predecessor is the leader: one beacon, one link, whose arrival
 //!   probability is the `predecessor` entry's.
-//! - `[channels]`: `independent`, or `common-shock` over every link of the platoon
-//!   (`θ_ℓ = s b_ℓ`, the rule the paper's followers use, now per link). The other models are
-//!   not built for links yet and are refused, naming `channels.model`.
+//! - `[channels]`: `independent`; `common-shock` over every link of the platoon (`θ_ℓ = s b_ℓ`,
+//!   the rule the paper's followers use, now per link); `gilbert-elliott` or `markov`, a chain
+//!   per link in the platoon's link order or one shared; or `ns3`, ns-3 in the bridge deciding
+//!   every link's beacon in a co-simulation, which fits a chain per link afterwards. The other
+//!   models are not built for links yet and are refused, naming `channels.model`.
 
 use super::*;
 use platoon_mss::lookahead::linear::{self, Compensation};
