@@ -547,6 +547,12 @@ impl LookAheadScenario {
             .collect()
     }
 
+    /// Each follower's number of links, in order: how the platoon's links (follower by
+    /// follower, [`Self::p`]'s order) split among them.
+    pub fn link_counts(&self) -> Vec<usize> {
+        self.followers.iter().map(|f| f.links.len()).collect()
+    }
+
     /// `Σ_Θ = Cov(θ)` over every link, structured (never a full matrix of every link).
     pub fn covariance(&self) -> platoon_channel::Covariance {
         let p = self.p();

@@ -108,8 +108,7 @@ pub fn cosim_lookahead(
     let fitted = match s.ns3.is_some() {
         false => None,
         true => {
-            let counts: Vec<usize> = s.followers.iter().map(|f| f.links.len()).collect();
-            let beacons = platoon_cosim::channel::link_beacons(all_runs, &counts);
+            let beacons = platoon_cosim::channel::link_beacons(all_runs, &s.link_counts());
             let (fitted, fit) = super::external::fit_lookahead(s, &beacons, out, "cosim")?;
             for line in fit.summary() {
                 eprintln!("{}: {line}", s.name);
@@ -268,8 +267,7 @@ pub(super) fn rebuild(
     let fitted = match la.ns3.is_some() {
         false => None,
         true => {
-            let counts: Vec<usize> = la.followers.iter().map(|f| f.links.len()).collect();
-            let beacons = recording.link_beacons(la.steps + 1, &counts);
+            let beacons = recording.link_beacons(la.steps + 1, &la.link_counts());
             let (fitted, fit) = super::external::fit_lookahead(&la, &beacons, dir, "cosim")?;
             extra.push(ns3_note(&fit));
             Some((fitted, fit.test_runs))
